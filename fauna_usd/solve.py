@@ -1,0 +1,573 @@
+"""Automatic repositioning of the model from anchored contour points (paper 3.5, 3.6).
+
+Pure numpy. In a frame, each contour point ``P`` (world units on the plate
+plane) pulls on its anchor ``A`` (a fixed position in its segment's frame,
+see :mod:`fauna_usd.anchoring`). The solver moves the model with the
+paper's closed-form updates, applied from the root outward:
+
+1. translation of the root parallel to the image plane (3.5.1), the mean of
+   ``P - A^pw`` over the translate points;
+2. for each segment, parents first: an image-plane rotation about world Z
+   through the segment origin, the ``r^2``-weighted mean of the angles
+   between ``A^pw - O^pw`` and ``P^pw - O^pw`` (3.5.2), carried into the
+   segment's frame; then an out-of-plane rotation about the axis
+   perpendicular to the segment's longitudinal axis and to world Z, with
+   the paper's ``tan(phi)`` solution (3.5.3).
+
+Passes repeat until no anchor moves by more than a tolerance. Points
+anchored to the world segment (:data:`fauna_usd.anchoring.WORLD`) first
+give the world's motion (3.6): a 2D rigid motion of the plate (translation
+and rotation about world Z at the plate origin), which is removed from the
+other points before the model is solved, so the model's pose is in the
+world frame and the world motion is the camera's curve.
+
+Beyond the paper (its section 5 open problems): joint limits clamp each
+update (Euler XYZ angles, :func:`fauna_usd.rotations.to_euler_xyz`), and
+robust (Tukey or Huber) weights, re-estimated every pass from the
+residuals, stop a single wild point from dragging a segment.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import rotations as rot
+from .anchoring import WORLD
+from .errors import InputError, SolveError
+from .kinematics import Hierarchy, forward_kinematics
+
+ROBUST_MODES = (None, "tukey", "huber")
+#: Default cut-off multiples of the robust sigma (95 % Gaussian efficiency).
+_DEFAULT_K = {"tukey": 4.685, "huber": 1.345}
+#: Median absolute residual to Gaussian sigma.
+_MAD_TO_SIGMA = 1.4826
+
+
+@dataclass(frozen=True)
+class SolveOptions:
+    """Tuning of :func:`solve_frame`.
+
+    Attributes
+    ----------
+    tolerance : float or None
+        Convergence threshold, world units: passes stop when no anchor
+        moved by more than this during a pass. None (default): ``1e-6``
+        times the model's size (sum of segment lengths), a micrometre for a
+        human in metres.
+    max_passes : int
+        Limit on passes over the hierarchy (default 100).
+    robust : {"tukey", "huber", None}
+        Robust point weights (default "tukey"). Each pass, the residuals
+        ``|P - A^pw|`` of the points anchored to one segment give a scale
+        ``sigma = 1.4826 * median`` (segments with fewer than
+        ``robust_min_points`` points use the median over all points); a
+        point's weight is Tukey's biweight ``(1 - (r/c)^2)^2`` (0 beyond
+        ``c``) or Huber's ``min(1, c/r)``, with
+        ``c = robust_k * max(sigma, robust_min_scale)``. None: all weights 1.
+        The robust weight multiplies the caller's weight.
+    robust_k : float or None
+        Cut-off in multiples of sigma; None: 4.685 (Tukey) or 1.345 (Huber),
+        the usual 95 %-efficiency constants.
+    robust_min_scale : float or None
+        Floor of sigma, world units, so converged, noise-free points are not
+        down-weighted; None: ``10 * tolerance``.
+    robust_min_points : int
+        Fewest points for a per-segment scale (default 4).
+    joint_limits : bool
+        Clamp every segment with ``hierarchy.limits_enabled`` to its
+        ``limits_min`` / ``limits_max`` (default True).
+    root_pivot : {"centroid", "origin"}
+        Point about which the root's rotations turn while the root also
+        translates. "origin": the root joint, as in the paper; the
+        translation and the rotation then undo each other's work and the
+        passes converge at the rate ``|mean a|^2 / mean |a|^2`` (``a`` the
+        translate anchors relative to the joint), about 0.9 for points along
+        a segment starting at its joint. "centroid" (default): the weighted
+        centroid of the translate anchors, which decouples the two; this is
+        the same rotation about the joint followed by a translation parallel
+        to the image plane, so the model's degrees of freedom are unchanged.
+        Without translate points the root turns about its joint either way.
+    """
+
+    tolerance: float | None = None
+    max_passes: int = 100
+    robust: str | None = "tukey"
+    robust_k: float | None = None
+    robust_min_scale: float | None = None
+    robust_min_points: int = 4
+    joint_limits: bool = True
+    root_pivot: str = "centroid"
+
+    def __post_init__(self):
+        if self.root_pivot not in ("centroid", "origin"):
+            raise InputError(f"root_pivot must be 'centroid' or 'origin', got {self.root_pivot!r}")
+        if self.robust not in ROBUST_MODES:
+            raise InputError(f"robust must be one of {ROBUST_MODES}, got {self.robust!r}")
+        if self.tolerance is not None and not self.tolerance > 0:
+            raise InputError(f"tolerance must be positive (world units), got {self.tolerance}")
+        if int(self.max_passes) < 1:
+            raise InputError(f"max_passes must be at least 1, got {self.max_passes}")
+        if self.robust_k is not None and not self.robust_k > 0:
+            raise InputError(f"robust_k must be positive, got {self.robust_k}")
+
+
+@dataclass
+class SolveResult:
+    """Output of :func:`solve_frame`.
+
+    Attributes
+    ----------
+    rotations : ndarray, shape (N, 4)
+        Solved joint rotations, quaternions (x, y, z, w), segment in parent.
+    root_translation : ndarray, shape (3,)
+        Solved root translation (added to the root's rest offset), world units.
+    residuals : ndarray, shape (P,)
+        Per point, distance on the plate between the target and its
+        projected anchor (world anchors moved by the world motion), world
+        units; computed for every point, pulling or not.
+    weights : ndarray, shape (P,)
+        Effective weights of the last pass (caller weight times robust weight).
+    passes : int
+        Passes over the hierarchy done.
+    converged : bool
+        Whether the last pass moved no anchor by more than the tolerance.
+    world_translation : ndarray, shape (2,) or None
+        Motion of the world segment (X, Y world units), None without world points.
+    world_rotation : float or None
+        Its rotation about world Z at the plate origin, radians. A world
+        anchor ``a`` is seen at ``R(world_rotation) a + world_translation``;
+        the camera moves by the inverse.
+    """
+
+    rotations: np.ndarray
+    root_translation: np.ndarray
+    residuals: np.ndarray
+    weights: np.ndarray
+    passes: int
+    converged: bool
+    world_translation: np.ndarray | None = None
+    world_rotation: float | None = None
+
+
+def robust_weights(residuals: np.ndarray, groups: np.ndarray, *, mode: str | None,
+                   k: float | None = None, min_scale: float = 0.0,
+                   min_points: int = 4) -> np.ndarray:
+    """Robust weights in [0, 1] of residuals (world units), scale per group.
+
+    See :class:`SolveOptions` for the definition; ``groups`` (P,) are the
+    anchor segments.
+    """
+    r = np.asarray(residuals, dtype=float)
+    if mode is None or len(r) == 0:
+        return np.ones_like(r)
+    k = _DEFAULT_K[mode] if k is None else k
+    groups = np.asarray(groups)
+    uniq, inv, counts = np.unique(groups, return_inverse=True, return_counts=True)
+    med_all = np.median(r)
+    # Per-group medians: sort by (group, residual) and pick the middle ones.
+    order = np.lexsort((r, inv))
+    rs = r[order]
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    lo = rs[starts + (counts - 1) // 2]
+    hi = rs[starts + counts // 2]
+    med = np.where(counts >= min_points, 0.5 * (lo + hi), med_all)
+    c = k * np.maximum(_MAD_TO_SIGMA * med, min_scale)[inv]
+    c = np.where(c > 0, c, np.inf)
+    u = r / c
+    if mode == "tukey":
+        return np.where(u < 1.0, (1.0 - u * u) ** 2, 0.0)
+    return np.where(u <= 1.0, 1.0, 1.0 / np.maximum(u, 1e-300))
+
+
+def fit_world_motion(anchors_xy: np.ndarray, targets_xy: np.ndarray, weights: np.ndarray, *,
+                     rotate: bool = True) -> tuple[np.ndarray, float]:
+    """Weighted 2D rigid motion taking world anchors to targets (section 3.6).
+
+    Closed form (weighted Procrustes): the angle about world Z at the plate
+    origin and the translation minimising ``sum w |R a + t - p|^2``.
+
+    Returns
+    -------
+    translation : ndarray, shape (2,)
+    angle : float
+        Radians (0 when ``rotate`` is False or fewer than 2 weighted points).
+    """
+    w = np.asarray(weights, dtype=float)
+    sw = w.sum()
+    if sw <= 0:
+        return np.zeros(2), 0.0
+    ca = (w[:, None] * anchors_xy).sum(0) / sw
+    cp = (w[:, None] * targets_xy).sum(0) / sw
+    ang = 0.0
+    if rotate:
+        a = anchors_xy - ca
+        p = targets_xy - cp
+        s = np.sum(w * (a[:, 0] * p[:, 1] - a[:, 1] * p[:, 0]))
+        c = np.sum(w * (a[:, 0] * p[:, 0] + a[:, 1] * p[:, 1]))
+        if abs(s) + abs(c) > 0:
+            ang = float(np.arctan2(s, c))
+    cs, sn = np.cos(ang), np.sin(ang)
+    t = cp - np.array([cs * ca[0] - sn * ca[1], sn * ca[0] + cs * ca[1]])
+    return t, ang
+
+
+def _rot2(points: np.ndarray, ang: float) -> np.ndarray:
+    c, s = np.cos(ang), np.sin(ang)
+    return np.column_stack([c * points[:, 0] - s * points[:, 1], s * points[:, 0] + c * points[:, 1]])
+
+
+def _axis_angle_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rotation matrix about a unit ``axis`` (Rodrigues)."""
+    x, y, z = axis
+    c, s = np.cos(angle), np.sin(angle)
+    C = 1.0 - c
+    return np.array([[c + x * x * C, x * y * C - z * s, x * z * C + y * s],
+                     [y * x * C + z * s, c + y * y * C, y * z * C - x * s],
+                     [z * x * C - y * s, z * y * C + x * s, c + z * z * C]])
+
+
+def _influence_sets(hierarchy: Hierarchy, seg: np.ndarray) -> tuple[list, list, list]:
+    """Per segment: influencing points, points it moves, segments it moves.
+
+    Influence follows ``hierarchy.influence`` (section 3.5): "own" points
+    anchored to the segment; "chain" points anchored to a segment of its
+    super-segment (:meth:`Hierarchy.chain_members`) at or below it; "distal"
+    points anchored to it or any descendant. A rotation of a segment only
+    moves anchors at or below it, so chain members above it never pull it.
+    """
+    n = len(hierarchy)
+    desc = [hierarchy.descendants(i) for i in range(n)]
+    in_desc = np.zeros((n, n), dtype=bool)
+    for i in range(n):
+        in_desc[i, desc[i]] = True
+    model = seg >= 0
+    seg_m = np.where(model, seg, 0)
+    infl, moved = [], []
+    for i in range(n):
+        mv = model & in_desc[i, seg_m]
+        mode = hierarchy.influence[i]
+        if mode == "own":
+            use = model & (seg == i)
+        elif mode == "chain":
+            chain = np.zeros(n, dtype=bool)
+            chain[hierarchy.chain_members(i)] = True
+            use = mv & chain[seg_m]
+        else:  # distal
+            use = mv
+        infl.append(np.flatnonzero(use))
+        moved.append(np.flatnonzero(mv))
+    return infl, moved, desc
+
+
+def _as_bool(x, p, name):
+    a = np.asarray(x)
+    if a.ndim == 0:
+        return np.full(p, bool(a))
+    if a.shape != (p,):
+        raise InputError(f"{name} must be a bool or shape ({p},), got shape {a.shape}")
+    return a.astype(bool)
+
+
+def solve_frame(hierarchy: Hierarchy, rotations: np.ndarray, root_translation: np.ndarray,
+                anchor_segments: np.ndarray, anchor_local: np.ndarray, targets_xy: np.ndarray,
+                *, translate=True, in_plane=True, out_of_plane=False, weights=None,
+                options: SolveOptions | None = None) -> SolveResult:
+    """Reposition the model so its anchors meet the contour points (3.5, 3.6).
+
+    Parameters
+    ----------
+    hierarchy : Hierarchy
+        Supplies the influence mode per segment and the joint limits.
+    rotations : ndarray, shape (N, 4)
+        Initial joint rotations (x, y, z, w), e.g. interpolated key poses or
+        the previous frame's solution.
+    root_translation : ndarray, shape (3,)
+        Initial root translation, world units (added to the root's rest
+        offset, as in :func:`fauna_usd.kinematics.forward_kinematics`).
+    anchor_segments : ndarray of int, shape (P,)
+        Anchor segment per point, :data:`fauna_usd.anchoring.WORLD` (-1) for
+        the world (camera) segment.
+    anchor_local : ndarray, shape (P, 3)
+        Anchors in their segment frames (world anchors: world position),
+        world units (:func:`fauna_usd.anchoring.make_anchors`).
+    targets_xy : ndarray, shape (P, 2)
+        Contour points of this frame on the plate, world units (X, Y).
+    translate, in_plane, out_of_plane : bool or ndarray of bool, shape (P,)
+        Which updates each point drives (its snake's choice, section 3.5):
+        root translation, image-plane rotation, out-of-plane rotation.
+        For world points, ``translate`` and ``in_plane`` select the world
+        motion's translation and rotation.
+    weights : ndarray, shape (P,), optional
+        Non-negative weights, or a bool visibility mask; points with weight
+        0 (occluded, section 3.6) do not pull. Default all 1.
+    options : SolveOptions, optional
+
+    Returns
+    -------
+    SolveResult
+
+    Notes
+    -----
+    Passes: translation of the root from the translate points, then for
+    each segment in hierarchy order (parents first, so root outward) the
+    in-plane rotation, clamped to the joint limits, then the out-of-plane
+    rotation, clamped; each update moves the segment's descendants and
+    their anchors at once. The out-of-plane update uses the paper's
+    first-order solution; its fixed point is the exact stationary point of
+    the squared error, so repeated passes converge to it. A segment whose
+    longitudinal axis points along world Z has no defined out-of-plane axis
+    and is not rotated out of plane. Rotations about the longitudinal axis
+    are never changed (paper section 5).
+    """
+    options = options or SolveOptions()
+    n = len(hierarchy)
+    q = np.array(rotations, dtype=float)
+    tr = np.array(root_translation, dtype=float).reshape(-1)
+    if q.shape != (n, 4) or tr.shape != (3,):
+        raise InputError(f"rotations must be ({n}, 4) and root_translation (3,), got "
+                         f"{q.shape} and {tr.shape}")
+    seg = np.asarray(anchor_segments).astype(int).reshape(-1)
+    p = len(seg)
+    loc = np.asarray(anchor_local, dtype=float)
+    tgt = np.asarray(targets_xy, dtype=float)
+    if loc.shape != (p, 3) or tgt.shape != (p, 2):
+        raise InputError(f"anchor_local must be ({p}, 3) and targets_xy ({p}, 2) for {p} "
+                         f"anchor segments, got {loc.shape} and {tgt.shape}")
+    if np.any((seg < WORLD) | (seg >= n)):
+        raise InputError(f"anchor segment {seg[(seg < WORLD) | (seg >= n)][0]} is not a "
+                         f"segment index in [0, {n}) or WORLD (-1)")
+    if not (np.all(np.isfinite(loc)) and np.all(np.isfinite(tgt)) and np.all(np.isfinite(q))
+            and np.all(np.isfinite(tr))):
+        raise SolveError("solve_frame received non-finite pose, anchors or targets")
+    f_t = _as_bool(translate, p, "translate")
+    f_in = _as_bool(in_plane, p, "in_plane")
+    f_out = _as_bool(out_of_plane, p, "out_of_plane")
+    if weights is None:
+        w_user = np.ones(p)
+    else:
+        w_user = np.asarray(weights, dtype=float).reshape(-1)
+        if w_user.shape != (p,) or np.any(w_user < 0) or not np.all(np.isfinite(w_user)):
+            raise InputError(f"weights must be finite, non-negative, shape ({p},)")
+    q = rot.normalize(q)
+    q_in = q.copy()
+    tol = options.tolerance
+    if tol is None:
+        tol = 1e-6 * max(float(np.sum(hierarchy.lengths)), 1e-12)
+    min_scale = 10.0 * tol if options.robust_min_scale is None else options.robust_min_scale
+    rkw = dict(mode=options.robust, k=options.robust_k, min_scale=min_scale,
+               min_points=options.robust_min_points)
+
+    # --- world (camera) segment, section 3.6 -------------------------------
+    world = seg == WORLD
+    w_t, w_ang = None, None
+    tgt_model = tgt
+    if np.any(world):
+        aw, pw = loc[world, :2], tgt[world]
+        ww = w_user[world]
+        use_t, use_r = bool(np.any(f_t[world] & (ww > 0))), bool(np.any(f_in[world] & (ww > 0)))
+        w_t, w_ang = np.zeros(2), 0.0
+        w_rob = np.ones(len(aw))
+        for _ in range(int(options.max_passes)):
+            t_new, a_new = fit_world_motion(aw, pw, ww * w_rob, rotate=use_r)
+            if not use_t:  # rotation only: about the plate origin
+                t_new = np.zeros(2)
+                if use_r:
+                    s = np.sum(ww * w_rob * (aw[:, 0] * pw[:, 1] - aw[:, 1] * pw[:, 0]))
+                    c = np.sum(ww * w_rob * np.sum(aw * pw, axis=1))
+                    a_new = float(np.arctan2(s, c))
+            moved = np.max(np.linalg.norm(_rot2(aw, a_new) + t_new - _rot2(aw, w_ang) - w_t,
+                                          axis=1))
+            w_t, w_ang = t_new, a_new
+            if moved <= tol:
+                break
+            res_w = np.linalg.norm(_rot2(aw, w_ang) + w_t - pw, axis=1)
+            w_rob = robust_weights(res_w, np.zeros(len(res_w), int), **rkw)
+        tgt_model = _rot2(tgt - w_t, -w_ang)
+
+    # --- model, section 3.5 -------------------------------------------------
+    model = ~world
+    seg_m = np.where(model, seg, 0)
+    q, tr, w_eff, passes, converged = _solve_model(
+        hierarchy, q, tr, seg, loc, tgt_model, f_t, f_in, f_out, w_user, options, tol, rkw)
+
+    q = np.where(np.sum(q * q_in, axis=1, keepdims=True) < 0, -q, q)
+    wr, wp = forward_kinematics(hierarchy, q, tr)
+    A = np.einsum("pij,pj->pi", wr[seg_m], loc) + wp[seg_m]
+    residuals = np.linalg.norm(A[:, :2] - tgt_model, axis=1)
+    if np.any(world):
+        residuals[world] = np.linalg.norm(_rot2(loc[world, :2], w_ang) + w_t - tgt[world], axis=1)
+        w_eff = w_eff.copy()
+        w_eff[world] = w_user[world] * robust_weights(residuals[world], np.zeros(world.sum(), int),
+                                                      **rkw)
+    return SolveResult(rotations=q, root_translation=tr, residuals=residuals, weights=w_eff,
+                       passes=passes, converged=converged,
+                       world_translation=None if w_t is None else np.asarray(w_t, float),
+                       world_rotation=w_ang)
+
+
+def _swing(l_from: np.ndarray, l_to: np.ndarray) -> np.ndarray | None:
+    """World rotation turning direction ``l_from`` into ``l_to`` by an image-plane turn
+    about Z, then an out-of-plane turn about (Z x projected axis); None if either
+    direction points along Z (no azimuth)."""
+    hf, ht = np.hypot(l_from[0], l_from[1]), np.hypot(l_to[0], l_to[1])
+    if hf < 1e-9 or ht < 1e-9:
+        return None
+    th = np.arctan2(l_to[1], l_to[0]) - np.arctan2(l_from[1], l_from[0])
+    phi = np.arctan2(l_from[2], hf) - np.arctan2(l_to[2], ht)
+    e = l_to[:2] / ht
+    return _axis_angle_matrix(np.array([-e[1], e[0], 0.0]), phi) @ _axis_angle_matrix(
+        np.array([0.0, 0.0, 1.0]), th)
+
+
+def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol, rkw):
+    """The passes of section 3.5 on the model (world points excluded).
+
+    State: local rotation matrices, world frames and world anchors, updated
+    in place by every rotation (descendants and their anchors follow).
+    Returns ``(rotations (N, 4), root_translation, weights, passes, converged)``.
+    """
+    n, p = len(h), len(seg)
+    model = seg >= 0
+    seg_m = np.where(model, seg, 0)
+    infl, moved_pts, desc = _influence_sets(h, seg)
+    idx_t = np.flatnonzero(model & f_t)
+    lim_on = h.limits_enabled & bool(options.joint_limits)
+    parents = h.parents
+    ez = np.array([0.0, 0.0, 1.0])
+    eye = np.eye(3)
+    local = rot.to_matrix(q)
+    local_init = local.copy()
+    touched = np.zeros(n, dtype=bool)
+    tr = tr.copy()
+    w_eff = np.where(model, w_user, 0.0)
+    if not np.any(model & (w_user > 0)):
+        return q, tr, w_eff, 0, True
+    wr, wp = forward_kinematics(h, q, tr)
+    A = np.einsum("pij,pj->pi", wr[seg_m], loc) + wp[seg_m]
+
+    def parent_rot(i):
+        return wr[parents[i]] if i > 0 else eye
+
+    def rotate(i, Rw, centre=None):
+        """Turn segment i by world rotation Rw about its joint (clamped), then, for the root,
+        shift the model so the turn is about ``centre``; descendants and anchors follow."""
+        new_local = parent_rot(i).T @ Rw @ wr[i]
+        if lim_on[i]:
+            qi = rot.from_matrix(new_local)
+            e = rot.to_euler_xyz(qi)
+            ec = np.clip(e, h.limits_min[i], h.limits_max[i])
+            if not np.array_equal(e, ec):
+                new_local = rot.to_matrix(rot.from_euler_xyz(ec))
+                Rw = parent_rot(i) @ new_local @ wr[i].T
+        local[i] = new_local
+        touched[i] = True
+        d, m = desc[i], moved_pts[i]
+        o = wp[i].copy()
+        wr[d] = Rw @ wr[d]
+        wp[d] = o + (wp[d] - o) @ Rw.T
+        A[m] = o + (A[m] - o) @ Rw.T
+        if centre is not None:  # (I - Rw)(c - O), parallel to the image plane
+            shift = (centre - o) - Rw @ (centre - o)
+            shift[2] = 0.0
+            tr[:] += shift
+            wp[:] += shift
+            A[model] += shift
+
+    passes, converged = 0, False
+    while passes < int(options.max_passes):
+        passes += 1
+        if passes > 1:  # fresh, orthonormal frames every pass (no drift)
+            q = rot.from_matrix(local)
+            local = rot.to_matrix(q)
+            wr, wp = forward_kinematics(h, q, tr)
+            A = np.einsum("pij,pj->pi", wr[seg_m], loc) + wp[seg_m]
+        A0 = A.copy()
+        res = np.linalg.norm(A[:, :2] - tgt, axis=1)
+        w_eff = np.where(model, w_user * robust_weights(res, seg, **rkw), 0.0)
+        # 3.5.1 translation of the root, parallel to the image plane.
+        wt = w_eff[idx_t]
+        if wt.sum() > 0:
+            F = (wt[:, None] * (tgt[idx_t] - A[idx_t, :2])).sum(0) / wt.sum()
+            tr[:2] += F
+            wp[:, :2] += F
+            A[model, :2] += F
+        for i in range(n):
+            if touched[i]:
+                _canonical_twist(i, h, wr, local_init, parent_rot, rotate)
+            ids = infl[i]
+            if len(ids) == 0:
+                continue
+            ctr, pivot = wp[i].copy(), None
+            if i == 0 and options.root_pivot == "centroid" and wt.sum() > 0:
+                pivot = (wt[:, None] * A[idx_t]).sum(0) / wt.sum()
+                ctr = pivot
+            # 3.5.2 image-plane rotation about world Z.
+            wi = w_eff[ids] * f_in[ids]
+            if np.any(wi > 0):
+                u = A[ids, :2] - ctr[:2]
+                v = tgt[ids] - ctr[:2]
+                theta = np.arctan2(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0], np.sum(u * v, axis=1))
+                r2 = wi * np.sum(u * u, axis=1)
+                sr = r2.sum()
+                if sr > 0:
+                    th = float(np.dot(r2, theta) / sr)
+                    if th != 0.0:
+                        rotate(i, _axis_angle_matrix(ez, th), pivot)
+            # 3.5.3 out-of-plane rotation about (world Z) x (projected axis).
+            wo = w_eff[ids] * f_out[ids]
+            if np.any(wo > 0):
+                L = wr[i] @ h.axes[i]
+                lp = np.hypot(L[0], L[1])
+                if lp < 1e-6:
+                    continue
+                e = L[:2] / lp
+                if pivot is None:
+                    ctr = wp[i]
+                a = A[ids] - ctr
+                ax = a[:, :2] @ e
+                az = a[:, 2]
+                px = (tgt[ids] - ctr[:2]) @ e
+                num = np.sum(wo * az * (px - ax))
+                den = np.sum(wo * (ax * (px - ax) + az * az))
+                if den > 0 and num != 0.0:
+                    phi = float(np.arctan(num / den))
+                    # The paper's phi approximately minimises E = sum (P_x - A_x(phi))^2;
+                    # halve it while it would increase E (far from the solution only).
+                    e0 = np.sum(wo * (px - ax) ** 2)
+                    for _ in range(8):
+                        e1 = np.sum(wo * (px - ax * np.cos(phi) - az * np.sin(phi)) ** 2)
+                        if e1 <= e0:
+                            break
+                        phi *= 0.5
+                    else:
+                        phi = 0.0
+                    if phi != 0.0:
+                        rotate(i, _axis_angle_matrix(np.array([-e[1], e[0], 0.0]), phi), pivot)
+        step = float(np.max(np.linalg.norm(A - A0, axis=1))) if p else 0.0
+        if step <= tol:
+            converged = True
+            break
+    for i in range(n):  # the returned pose carries the initial twist too
+        if touched[i]:
+            _canonical_twist(i, h, wr, local_init, parent_rot, rotate)
+    return rot.normalize(rot.from_matrix(local)), tr, w_eff, passes, converged
+
+
+def _canonical_twist(i, h, wr, local_init, parent_rot, rotate):
+    """Give segment i the longitudinal rotation of its initial pose (paper section 5).
+
+    The solver never rotates a segment about its own axis on purpose, but
+    successive turns about Z and about out-of-plane axes, interleaved with
+    its parent's, leave a path-dependent twist. Here the segment's frame is
+    reset to the initial local rotation carried by the current parent and
+    swung (azimuth, then elevation) onto the current axis direction: the
+    axis does not move, and the twist is the keyed one.
+    """
+    base = parent_rot(i) @ local_init[i]
+    D = _swing(base @ h.axes[i], wr[i] @ h.axes[i])
+    if D is None:
+        return
+    Rw = D @ base @ wr[i].T
+    if np.abs(Rw - np.eye(3)).max() > 1e-15:
+        rotate(i, Rw)

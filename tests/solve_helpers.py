@@ -1,0 +1,82 @@
+"""Shared helpers of the solver tests: known poses, synthetic contours, angle read-outs."""
+from __future__ import annotations
+
+import numpy as np
+
+from fauna_usd import rotations as rot
+from fauna_usd.anchoring import make_anchors
+from fauna_usd.kinematics import Hierarchy, forward_kinematics
+
+
+def figure1(influence=("own", "own", "own"), chains=("", "arm", "arm"), **kw) -> Hierarchy:
+    """A three-segment chain like the paper's Figure 1 (a root, b, c), metres."""
+    return Hierarchy(names=("a", "b", "c"), parents=(-1, 0, 1),
+                     rest_offsets=((0.0, 0.0, 0.0), (0.5, 0.0, 0.0), (0.4, 0.0, 0.0)),
+                     axes=((1, 0, 0), (1, 0, 0), (1, 0, 0)), lengths=(0.5, 0.4, 0.3),
+                     chains=chains, influence=influence, **kw)
+
+
+def axis_angles(hierarchy, rotations, translation):
+    """Per segment, in-plane direction and elevation (degrees) of the world longitudinal axis."""
+    wr, _ = forward_kinematics(hierarchy, rotations, translation)
+    L = np.einsum("nij,nj->ni", wr, hierarchy.axes)
+    inplane = np.degrees(np.arctan2(L[:, 1], L[:, 0]))
+    elev = np.degrees(np.arcsin(np.clip(L[:, 2], -1, 1)))
+    return inplane, elev
+
+
+def angle_diff(a, b):
+    """Wrapped difference of angles in degrees."""
+    return (np.asarray(a) - np.asarray(b) + 180.0) % 360.0 - 180.0
+
+
+def move_pose(hierarchy, rotations, translation, shift, theta_deg, phi_deg):
+    """A second pose: root shift, then per segment (root outward) an in-plane turn
+    about world Z through its joint, then an out-of-plane turn about the axis
+    perpendicular to the projected longitudinal axis and world Z (radians in, quats out)."""
+    q = np.array(rotations, float)
+    tr = np.asarray(translation, float) + np.asarray(shift, float)
+    for i in range(len(hierarchy)):
+        for kind, ang in (("in", theta_deg[i]), ("out", phi_deg[i])):
+            if ang == 0:
+                continue
+            wr, _ = forward_kinematics(hierarchy, q, tr)
+            if kind == "in":
+                axis = np.array([0.0, 0.0, 1.0])
+            else:
+                L = wr[i] @ hierarchy.axes[i]
+                e = L[:2] / np.hypot(L[0], L[1])
+                axis = np.array([-e[1], e[0], 0.0])
+            q[i] = rot.multiply(q[i], rot.from_axis_angle(wr[i].T @ axis, np.radians(ang)))
+    return q, tr
+
+
+def contour_points(hierarchy, rotations, translation, *, per_segment=6, half_width=0.05,
+                   segments=None, rng=None):
+    """Contour points on both sides of each segment's projected axis (world X, Y)."""
+    wr, wp = forward_kinematics(hierarchy, rotations, translation)
+    pts = []
+    segs = range(len(hierarchy)) if segments is None else segments
+    for s in segs:
+        if hierarchy.lengths[s] <= 0:
+            continue
+        L = wr[s] @ hierarchy.axes[s]
+        d = L[:2] * hierarchy.lengths[s]
+        nrm = np.hypot(*d)
+        if nrm < 1e-6:
+            continue
+        perp = np.array([-d[1], d[0]]) / nrm
+        t = np.linspace(0.25, 0.95, per_segment)
+        side = np.where(np.arange(per_segment) % 2 == 0, 1.0, -1.0)
+        pts.append(wp[s, :2] + t[:, None] * d + (side * half_width)[:, None] * perp)
+    return np.concatenate(pts)
+
+
+def anchored_problem(hierarchy, q1, t1, q2, t2, *, designated=None, **kw):
+    """Anchors made at pose 1 and their projections under pose 2 (exact targets)."""
+    wr1, wp1 = forward_kinematics(hierarchy, q1, t1)
+    pts = contour_points(hierarchy, q1, t1, **kw)
+    seg, loc = make_anchors(hierarchy, wr1, wp1, pts, designated=designated)
+    wr2, wp2 = forward_kinematics(hierarchy, q2, t2)
+    target = (np.einsum("pij,pj->pi", wr2[seg], loc) + wp2[seg])[:, :2]
+    return seg, loc, pts, target
