@@ -52,10 +52,10 @@ def move_pose(hierarchy, rotations, translation, shift, theta_deg, phi_deg):
 
 
 def contour_points(hierarchy, rotations, translation, *, per_segment=6, half_width=0.05,
-                   segments=None, rng=None):
+                   segments=None, return_owner=False):
     """Contour points on both sides of each segment's projected axis (world X, Y)."""
     wr, wp = forward_kinematics(hierarchy, rotations, translation)
-    pts = []
+    pts, owner = [], []
     segs = range(len(hierarchy)) if segments is None else segments
     for s in segs:
         if hierarchy.lengths[s] <= 0:
@@ -69,14 +69,63 @@ def contour_points(hierarchy, rotations, translation, *, per_segment=6, half_wid
         t = np.linspace(0.25, 0.95, per_segment)
         side = np.where(np.arange(per_segment) % 2 == 0, 1.0, -1.0)
         pts.append(wp[s, :2] + t[:, None] * d + (side * half_width)[:, None] * perp)
+        owner.append(np.full(per_segment, s))
+    if return_owner:
+        return np.concatenate(pts), np.concatenate(owner)
     return np.concatenate(pts)
 
 
 def anchored_problem(hierarchy, q1, t1, q2, t2, *, designated=None, **kw):
-    """Anchors made at pose 1 and their projections under pose 2 (exact targets)."""
+    """Anchors made at pose 1 and their projections under pose 2 (exact targets).
+
+    ``designated="owner"`` anchors each point to the segment it was drawn along."""
     wr1, wp1 = forward_kinematics(hierarchy, q1, t1)
-    pts = contour_points(hierarchy, q1, t1, **kw)
+    pts, owner = contour_points(hierarchy, q1, t1, return_owner=True, **kw)
+    if isinstance(designated, str) and designated == "owner":
+        designated = owner
     seg, loc = make_anchors(hierarchy, wr1, wp1, pts, designated=designated)
     wr2, wp2 = forward_kinematics(hierarchy, q2, t2)
     target = (np.einsum("pij,pj->pi", wr2[seg], loc) + wp2[seg])[:, :2]
     return seg, loc, pts, target
+
+
+def _turn(wr_i, axis_world, angle_deg):
+    """Local quaternion factor turning a segment with world frame wr_i about a world axis."""
+    return rot.from_axis_angle(wr_i.T @ axis_world, np.radians(angle_deg))
+
+
+def pose_from_directions(hierarchy, base_rotations, translation, azimuth, elevation):
+    """Pose whose segments' world longitudinal axes have the given azimuth (in-plane
+    direction) and elevation (out of the plate), degrees. Root outward, each segment
+    keeps its base local rotation carried by its parent, then is turned about world Z
+    to the azimuth and about Z x (projected axis) to the elevation."""
+    q = np.array(base_rotations, float)
+    ez = np.array([0.0, 0.0, 1.0])
+    for i in range(len(hierarchy)):
+        wr, _ = forward_kinematics(hierarchy, q, translation)
+        L = wr[i] @ hierarchy.axes[i]
+        az = np.degrees(np.arctan2(L[1], L[0]))
+        q[i] = rot.multiply(q[i], _turn(wr[i], ez, azimuth[i] - az))
+        wr, _ = forward_kinematics(hierarchy, q, translation)
+        L = wr[i] @ hierarchy.axes[i]
+        e = L[:2] / np.hypot(L[0], L[1])
+        el = np.degrees(np.arcsin(np.clip(L[2], -1, 1)))
+        q[i] = rot.multiply(q[i], _turn(wr[i], np.array([-e[1], e[0], 0.0]), el - elevation[i]))
+    return q
+
+
+def random_problem(hierarchy, rng, *, base=None, shift=0.1, max_in=30.0, max_out=20.0,
+                   elev=(30.0, 45.0)):
+    """Pose 1 with every segment 30-45 degrees out of the plate, pose 2 turned from it
+    by up to ``max_in`` degrees in the plate and ``max_out`` out of it, root shifted."""
+    n = len(hierarchy)
+    base = np.tile(rot.IDENTITY, (n, 1)) if base is None else base
+    t1 = np.zeros(3)
+    az1 = rng.uniform(-180, 180, n)
+    el1 = rng.choice([-1.0, 1.0], n) * rng.uniform(*elev, n)
+    q1 = pose_from_directions(hierarchy, base, t1, az1, el1)
+    az2 = az1 + rng.uniform(-max_in, max_in, n)
+    el2 = el1 + rng.uniform(-max_out, max_out, n)
+    t2 = t1 + np.append(rng.uniform(-shift, shift, 2), 0.0)
+    q2 = pose_from_directions(hierarchy, q1, t2, az2, el2)
+    return q1, t1, q2, t2
