@@ -406,36 +406,86 @@ def solve_frame(hierarchy: Hierarchy, rotations: np.ndarray, root_translation: n
                        world_rotation=w_ang)
 
 
-def _swing(l_from: np.ndarray, l_to: np.ndarray) -> np.ndarray | None:
-    """World rotation turning direction ``l_from`` into ``l_to`` by an image-plane turn
-    about Z, then an out-of-plane turn about (Z x projected axis); None if either
-    direction points along Z (no azimuth)."""
-    hf, ht = np.hypot(l_from[0], l_from[1]), np.hypot(l_to[0], l_to[1])
-    if hf < 1e-9 or ht < 1e-9:
-        return None
-    th = np.arctan2(l_to[1], l_to[0]) - np.arctan2(l_from[1], l_from[0])
-    phi = np.arctan2(l_from[2], hf) - np.arctan2(l_to[2], ht)
-    e = l_to[:2] / ht
-    return _axis_angle_matrix(np.array([-e[1], e[0], 0.0]), phi) @ _axis_angle_matrix(
-        np.array([0.0, 0.0, 1.0]), th)
+def _rodrigues(axes: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """Rotation matrices ``(k, 3, 3)`` about unit ``axes (k, 3)`` by ``angles (k,)``."""
+    x, y, z = axes[:, 0], axes[:, 1], axes[:, 2]
+    c, s = np.cos(angles), np.sin(angles)
+    C = 1.0 - c
+    m = np.empty((len(angles), 3, 3))
+    m[:, 0, 0] = c + x * x * C
+    m[:, 0, 1] = x * y * C - z * s
+    m[:, 0, 2] = x * z * C + y * s
+    m[:, 1, 0] = y * x * C + z * s
+    m[:, 1, 1] = c + y * y * C
+    m[:, 1, 2] = y * z * C - x * s
+    m[:, 2, 0] = z * x * C - y * s
+    m[:, 2, 1] = z * y * C + x * s
+    m[:, 2, 2] = c + z * z * C
+    return m
+
+
+def _rot_z(angles: np.ndarray) -> np.ndarray:
+    c, s = np.cos(angles), np.sin(angles)
+    m = np.zeros((len(angles), 3, 3))
+    m[:, 0, 0], m[:, 0, 1], m[:, 1, 0], m[:, 1, 1], m[:, 2, 2] = c, -s, s, c, 1.0
+    return m
+
+
+def _mv(m: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Batched matrix times vector, ``(k, 3, 3) @ (k, 3)``."""
+    return (m @ v[:, :, None])[:, :, 0]
+
+
+class _Level:
+    """Index tables of one depth of the hierarchy (siblings never move each other)."""
+
+    def __init__(self, h, segs, depth_anc, seg, infl, model):
+        n = len(h)
+        self.segs = segs
+        pos = np.full(n, -1)
+        pos[segs] = np.arange(len(segs))
+        anc = depth_anc  # (N,) ancestor of each segment at this depth, -1 if none
+        self.moved_segs = np.flatnonzero(anc >= 0)
+        self.moved_lab = pos[anc[self.moved_segs]]
+        seg_m = np.where(model, seg, 0)
+        mp = model & (anc[seg_m] >= 0)
+        self.moved_pts = np.flatnonzero(mp)
+        self.moved_pts_lab = pos[anc[seg_m[self.moved_pts]]]
+        ids = [infl[s] for s in segs]
+        self.infl = np.concatenate(ids) if ids else np.zeros(0, int)
+        self.infl_lab = np.concatenate([np.full(len(x), k) for k, x in enumerate(ids)]) \
+            if ids else np.zeros(0, int)
+        self.parents = h.parents[segs]
+        self.axes = h.axes[segs]
 
 
 def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol, rkw):
     """The passes of section 3.5 on the model (world points excluded).
 
     State: local rotation matrices, world frames and world anchors, updated
-    in place by every rotation (descendants and their anchors follow).
+    in place by every rotation (descendants and their anchors follow). The
+    segments of one depth are siblings or cousins: no update of one moves the
+    anchors of another, so each depth is updated at once (vectorised), depth
+    after depth from the root, which is the paper's root-outward order.
     Returns ``(rotations (N, 4), root_translation, weights, passes, converged)``.
     """
     n, p = len(h), len(seg)
     model = seg >= 0
     seg_m = np.where(model, seg, 0)
-    infl, moved_pts, desc = _influence_sets(h, seg)
+    infl, _, _ = _influence_sets(h, seg)
+    depth = np.zeros(n, dtype=int)
+    for i in range(1, n):
+        depth[i] = depth[h.parents[i]] + 1
+    anc_at = np.full((depth.max() + 1, n), -1)
+    for j in range(n):
+        k = j
+        while k >= 0:
+            anc_at[depth[k], j] = k
+            k = h.parents[k]
+    levels = [_Level(h, np.flatnonzero(depth == d), anc_at[d], seg, infl, model)
+              for d in range(depth.max() + 1)]
     idx_t = np.flatnonzero(model & f_t)
     lim_on = h.limits_enabled & bool(options.joint_limits)
-    parents = h.parents
-    ez = np.array([0.0, 0.0, 1.0])
-    eye = np.eye(3)
     local = rot.to_matrix(q)
     local_init = local.copy()
     touched = np.zeros(n, dtype=bool)
@@ -443,131 +493,197 @@ def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol
     w_eff = np.where(model, w_user, 0.0)
     if not np.any(model & (w_user > 0)):
         return q, tr, w_eff, 0, True
-    wr, wp = forward_kinematics(h, q, tr)
-    A = np.einsum("pij,pj->pi", wr[seg_m], loc) + wp[seg_m]
+    eye = np.eye(3)
 
-    def parent_rot(i):
-        return wr[parents[i]] if i > 0 else eye
+    def frames():
+        wr, wp = forward_kinematics(h, rot.from_matrix(local), tr)
+        return wr, wp, np.einsum("pij,pj->pi", wr[seg_m], loc) + wp[seg_m]
 
-    def rotate(i, Rw, centre=None):
-        """Turn segment i by world rotation Rw about its joint (clamped), then, for the root,
-        shift the model so the turn is about ``centre``; descendants and anchors follow."""
-        new_local = parent_rot(i).T @ Rw @ wr[i]
-        if lim_on[i]:
-            qi = rot.from_matrix(new_local)
-            e = rot.to_euler_xyz(qi)
-            ec = np.clip(e, h.limits_min[i], h.limits_max[i])
-            if not np.array_equal(e, ec):
-                new_local = rot.to_matrix(rot.from_euler_xyz(ec))
-                Rw = parent_rot(i) @ new_local @ wr[i].T
-        local[i] = new_local
-        touched[i] = True
-        d, m = desc[i], moved_pts[i]
-        o = wp[i].copy()
-        wr[d] = Rw @ wr[d]
-        wp[d] = o + (wp[d] - o) @ Rw.T
-        A[m] = o + (A[m] - o) @ Rw.T
-        if centre is not None:  # (I - Rw)(c - O), parallel to the image plane
-            shift = (centre - o) - Rw @ (centre - o)
-            shift[2] = 0.0
-            tr[:] += shift
-            wp[:] += shift
-            A[model] += shift
+    wr, wp, A = frames()
+
+    def parent_rots(lv, sel):
+        par = lv.parents[sel]
+        return np.where((par >= 0)[:, None, None], wr[np.maximum(par, 0)], eye)
+
+    def move(lv, R, t):
+        """Apply the level's world motions ``x -> R x + t`` (k of them) to each level
+        segment, its descendants and their anchors; clamp to the joint limits first."""
+        segs = lv.segs
+        sel = np.flatnonzero(np.abs(R - eye).max(axis=(1, 2)) > 0.0)
+        if len(sel) == 0:
+            return
+        Wp = parent_rots(lv, sel)
+        S = segs[sel]
+        new_local = np.swapaxes(Wp, 1, 2) @ R[sel] @ wr[S]
+        lim = lim_on[S]
+        if np.any(lim):
+            e = rot.to_euler_xyz(rot.from_matrix(new_local[lim]))
+            ec = np.clip(e, h.limits_min[S[lim]], h.limits_max[S[lim]])
+            hit = np.any(e != ec, axis=1)
+            if np.any(hit):
+                fixed = new_local[lim]
+                fixed[hit] = rot.to_matrix(rot.from_euler_xyz(ec[hit]))
+                new_local[lim] = fixed
+                O = wp[S]
+                moved_o = _mv(R[sel], O) + t[sel]  # the joint keeps its motion
+                R[sel] = Wp @ new_local @ np.swapaxes(wr[S], 1, 2)
+                t[sel] = moved_o - _mv(R[sel], O)
+        local[S] = new_local
+        touched[S] = True
+        ms, ml = lv.moved_segs, lv.moved_lab
+        if lv.segs[0] == 0:
+            tr[:] += R[0] @ wp[0] + t[0] - wp[0]
+        wr[ms] = R[ml] @ wr[ms]
+        wp[ms] = _mv(R[ml], wp[ms]) + t[ml]
+        mp, mpl = lv.moved_pts, lv.moved_pts_lab
+        A[mp] = _mv(R[mpl], A[mp]) + t[mpl]
 
     passes, converged = 0, False
     while passes < int(options.max_passes):
         passes += 1
-        if passes > 1:  # fresh, orthonormal frames every pass (no drift)
-            q = rot.from_matrix(local)
-            local = rot.to_matrix(q)
-            wr, wp = forward_kinematics(h, q, tr)
-            A = np.einsum("pij,pj->pi", wr[seg_m], loc) + wp[seg_m]
+        if passes % 8 == 0:  # fresh, orthonormal frames now and then (no drift)
+            local[:] = rot.to_matrix(rot.from_matrix(local))
+            wr, wp, A = frames()
         A0 = A.copy()
         res = np.linalg.norm(A[:, :2] - tgt, axis=1)
         w_eff = np.where(model, w_user * robust_weights(res, seg, **rkw), 0.0)
         # 3.5.1 translation of the root, parallel to the image plane.
         wt = w_eff[idx_t]
-        if wt.sum() > 0:
-            F = (wt[:, None] * (tgt[idx_t] - A[idx_t, :2])).sum(0) / wt.sum()
+        swt = wt.sum()
+        if swt > 0:
+            F = (wt[:, None] * (tgt[idx_t] - A[idx_t, :2])).sum(0) / swt
             tr[:2] += F
             wp[:, :2] += F
             A[model, :2] += F
-        for i in range(n):
-            if touched[i]:
-                _canonical_twist(i, h, wr, local_init, parent_rot, rotate)
-            ids = infl[i]
-            if len(ids) == 0:
-                continue
-            ctr, pivot = wp[i].copy(), None
-            if i == 0 and options.root_pivot == "centroid" and wt.sum() > 0:
-                pivot = (wt[:, None] * A[idx_t]).sum(0) / wt.sum()
-                ctr = pivot
-            # 3.5.2 image-plane rotation about world Z.
-            wi = w_eff[ids] * f_in[ids]
-            if np.any(wi > 0):
-                u = A[ids, :2] - ctr[:2]
-                v = tgt[ids] - ctr[:2]
-                theta = np.arctan2(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0], np.sum(u * v, axis=1))
-                r2 = wi * np.sum(u * u, axis=1)
-                sr = r2.sum()
-                if sr > 0:
-                    th = float(np.dot(r2, theta) / sr)
-                    if th != 0.0:
-                        rotate(i, _axis_angle_matrix(ez, th), pivot)
-            # 3.5.3 out-of-plane rotation about (world Z) x (projected axis).
-            wo = w_eff[ids] * f_out[ids]
-            if np.any(wo > 0):
-                L = wr[i] @ h.axes[i]
-                lp = np.hypot(L[0], L[1])
-                if lp < 1e-6:
-                    continue
-                e = L[:2] / lp
-                if pivot is None:
-                    ctr = wp[i]
-                a = A[ids] - ctr
-                ax = a[:, :2] @ e
-                az = a[:, 2]
-                px = (tgt[ids] - ctr[:2]) @ e
-                num = np.sum(wo * az * (px - ax))
-                den = np.sum(wo * (ax * (px - ax) + az * az))
-                if den > 0 and num != 0.0:
-                    phi = float(np.arctan(num / den))
-                    # The paper's phi approximately minimises E = sum (P_x - A_x(phi))^2;
-                    # halve it while it would increase E (far from the solution only).
-                    e0 = np.sum(wo * (px - ax) ** 2)
-                    for _ in range(8):
-                        e1 = np.sum(wo * (px - ax * np.cos(phi) - az * np.sin(phi)) ** 2)
-                        if e1 <= e0:
-                            break
-                        phi *= 0.5
-                    else:
-                        phi = 0.0
-                    if phi != 0.0:
-                        rotate(i, _axis_angle_matrix(np.array([-e[1], e[0], 0.0]), phi), pivot)
+        for lv in levels:
+            k = len(lv.segs)
+            O = wp[lv.segs].copy()
+            R = np.tile(eye, (k, 1, 1))
+            # Keep the initial twist (see _canonical_twist) of segments already turned.
+            sel = np.flatnonzero(touched[lv.segs])
+            if len(sel):
+                Rc, ok = _canonical_twist(lv, sel, wr, local_init, parent_rots(lv, sel))
+                R[sel[ok]] = Rc[ok]
+            t = O - _mv(R, O)
+            ids, lab = lv.infl, lv.infl_lab
+            if len(ids):
+                ctr = O.copy()
+                if lv.segs[0] == 0 and options.root_pivot == "centroid" and swt > 0:
+                    ctr[0] = (wt[:, None] * A[idx_t]).sum(0) / swt
+                Ai = _mv(R[lab], A[ids]) + t[lab]  # influence anchors after the twist
+                # 3.5.2 image-plane rotation about world Z: r^2-weighted mean angle.
+                wi = w_eff[ids] * f_in[ids]
+                if np.any(wi > 0):
+                    c = ctr[lab, :2]
+                    u = Ai[:, :2] - c
+                    v = tgt[ids] - c
+                    theta = np.arctan2(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0],
+                                       u[:, 0] * v[:, 0] + u[:, 1] * v[:, 1])
+                    r2 = wi * (u[:, 0] ** 2 + u[:, 1] ** 2)
+                    den = np.bincount(lab, r2, k)
+                    num = np.bincount(lab, r2 * theta, k)
+                    th = np.divide(num, den, out=np.zeros(k), where=den > 0)
+                    Rz = _rot_z(th)
+                    R = Rz @ R
+                    t = _mv(Rz, t - ctr) + ctr
+                    Ai = _mv(Rz[lab], Ai - ctr[lab]) + ctr[lab]
+                # 3.5.3 out-of-plane rotation about (world Z) x (projected axis).
+                wo = w_eff[ids] * f_out[ids]
+                if np.any(wo > 0):
+                    L = _mv(R @ wr[lv.segs], lv.axes)
+                    phi, axis = _out_of_plane(k, L, ids, lab, wo, ctr, Ai, tgt)
+                    Rn = _rodrigues(axis, phi)
+                    R = Rn @ R
+                    t = _mv(Rn, t - ctr) + ctr
+                if lv.segs[0] == 0:  # the root's joint keeps its depth (Z is not seen)
+                    t[0, 2] += O[0, 2] - (R[0] @ O[0] + t[0])[2]
+            move(lv, R, t)
         step = float(np.max(np.linalg.norm(A - A0, axis=1))) if p else 0.0
         if step <= tol:
             converged = True
             break
-    for i in range(n):  # the returned pose carries the initial twist too
-        if touched[i]:
-            _canonical_twist(i, h, wr, local_init, parent_rot, rotate)
+    for lv in levels:  # the returned pose carries the initial twist too
+        sel = np.flatnonzero(touched[lv.segs])
+        if len(sel):
+            Rc, ok = _canonical_twist(lv, sel, wr, local_init, parent_rots(lv, sel))
+            R = np.tile(eye, (len(lv.segs), 1, 1))
+            R[sel[ok]] = Rc[ok]
+            O = wp[lv.segs]
+            move(lv, R, O - _mv(R, O))
     return rot.normalize(rot.from_matrix(local)), tr, w_eff, passes, converged
 
 
-def _canonical_twist(i, h, wr, local_init, parent_rot, rotate):
-    """Give segment i the longitudinal rotation of its initial pose (paper section 5).
+def _out_of_plane(k, L, ids, lab, wo, ctr, A_ids, tgt):
+    """Angles ``phi (k,)`` and world axes ``(k, 3)`` of the out-of-plane turns (3.5.3).
 
-    The solver never rotates a segment about its own axis on purpose, but
-    successive turns about Z and about out-of-plane axes, interleaved with
-    its parent's, leave a path-dependent twist. Here the segment's frame is
-    reset to the initial local rotation carried by the current parent and
-    swung (azimuth, then elevation) onto the current axis direction: the
-    axis does not move, and the twist is the keyed one.
+    In the frame turned by alpha about Z that lays the projected axis on X,
+    the turn is about Y and the error of a point is its X difference; the
+    paper's first-order solution is
+    ``tan phi = sum A_z (P_x - A_x) / sum (A_x (P_x - A_x) + A_z^2)``.
+    Where that denominator is not positive (a turn large against the current
+    tilt) the ``A_x (P_x - A_x)`` term is dropped (Gauss-Newton). The angle
+    is halved while it would increase the squared error, and may at most
+    halve the axis' tilt out of the plate (the orthographic depth ambiguity:
+    the side of the plate the axis points to is the initial pose's).
     """
-    base = parent_rot(i) @ local_init[i]
-    D = _swing(base @ h.axes[i], wr[i] @ h.axes[i])
-    if D is None:
-        return
-    Rw = D @ base @ wr[i].T
-    if np.abs(Rw - np.eye(3)).max() > 1e-15:
-        rotate(i, Rw)
+    lp = np.hypot(L[:, 0], L[:, 1])
+    okax = lp > 1e-6
+    e = np.zeros((k, 2))
+    e[okax] = L[okax, :2] / lp[okax, None]
+    a = A_ids - ctr[lab]
+    el_ = e[lab]
+    ax = a[:, 0] * el_[:, 0] + a[:, 1] * el_[:, 1]
+    az = a[:, 2]
+    pr = tgt[ids] - ctr[lab, :2]
+    px = pr[:, 0] * el_[:, 0] + pr[:, 1] * el_[:, 1]
+    dx = px - ax
+    num = np.bincount(lab, wo * az * dx, k)
+    den = np.bincount(lab, wo * (ax * dx + az * az), k)
+    gn = np.bincount(lab, wo * az * az, k)
+    den = np.where(den > 0, den, gn)
+    ok = okax & (den > 0) & (num != 0.0)
+    phi = np.zeros(k)
+    phi[ok] = np.arctan(num[ok] / den[ok])
+    e0 = np.bincount(lab, wo * dx * dx, k)
+    for _ in range(8):
+        pl = phi[lab]
+        e1 = np.bincount(lab, wo * (px - ax * np.cos(pl) - az * np.sin(pl)) ** 2, k)
+        worse = e1 > e0
+        if not np.any(worse):
+            break
+        phi[worse] *= 0.5
+    else:
+        phi[worse] = 0.0
+    el = np.arctan2(L[:, 2], lp)
+    cross = (el != 0.0) & ((el - phi) / np.where(el != 0.0, el, 1.0) < 0.5)
+    phi = np.where(cross, 0.5 * el, phi)
+    phi[~ok] = 0.0
+    axis = np.column_stack([-e[:, 1], e[:, 0], np.zeros(k)])
+    return phi, axis
+
+
+def _canonical_twist(lv, sel, wr, local_init, parent_rot):
+    """World rotations giving segments the longitudinal rotation of their initial pose.
+
+    The solver never turns a segment about its own axis on purpose (paper
+    section 5: the keyed twist remains), but turns about Z and about
+    out-of-plane axes, interleaved with the parent's, leave a path-dependent
+    twist. The segment's frame is reset to its initial local rotation
+    carried by the current parent, swung onto the current axis direction by
+    a turn about Z then about (Z x projected axis): the axis does not move.
+    Returns ``(Rw (k, 3, 3), ok (k,))``; not ok where an axis points along Z.
+    """
+    segs = lv.segs[sel]
+    base = parent_rot @ local_init[segs]
+    lf = _mv(base, lv.axes[sel])
+    lt = _mv(wr[segs], lv.axes[sel])
+    hf, ht = np.hypot(lf[:, 0], lf[:, 1]), np.hypot(lt[:, 0], lt[:, 1])
+    ok = (hf > 1e-9) & (ht > 1e-9)
+    th = np.arctan2(lt[:, 1], lt[:, 0]) - np.arctan2(lf[:, 1], lf[:, 0])
+    phi = np.arctan2(lf[:, 2], hf) - np.arctan2(lt[:, 2], ht)
+    e = lt[:, :2] / np.where(ht > 1e-9, ht, 1.0)[:, None]
+    axis = np.column_stack([-e[:, 1], e[:, 0], np.zeros(len(segs))])
+    D = _rodrigues(axis, phi) @ _rot_z(th)
+    Rw = D @ base @ np.swapaxes(wr[segs], 1, 2)
+    ok &= np.abs(Rw - np.eye(3)).max(axis=(1, 2)) > 1e-14
+    return Rw, ok

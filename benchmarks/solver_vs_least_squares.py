@@ -1,0 +1,110 @@
+"""Closed-form repositioning (paper 3.5) against scipy.optimize.least_squares.
+
+The same problems for both: the built-in human (19 segments, 6 contour
+points a segment, anchored at a known pose 1), targets the projections of the
+anchors under a known pose 2 (root shift, in-plane turns up to 30 degrees,
+out-of-plane up to 20), exact or with 1 px of Gaussian noise, both solvers
+started at pose 1. The generic alternative minimises the same residuals
+(projected anchor minus contour point, every point) over the root's plate
+translation and a rotation vector per segment, with finite-difference
+Jacobians (its defaults). Prints accuracies and time per frame of each.
+
+Run: ``PYTHONPATH=. python benchmarks/solver_vs_least_squares.py [--frames 12]``
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import least_squares
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from solve_helpers import anchored_problem, angle_diff, axis_angles, random_problem  # noqa: E402
+
+from fauna_usd import rotations as rot  # noqa: E402
+from fauna_usd.kinematics import forward_kinematics  # noqa: E402
+from fauna_usd.models import builtin_model  # noqa: E402
+from fauna_usd.solve import solve_frame  # noqa: E402
+
+PX = 2.4 / 480  # world units a pixel: a 640 x 480 plate 2.4 m high
+
+
+def lsq_solve(h, q1, t1, seg, loc, tgt):
+    """Generic least squares over the same residuals."""
+    n = len(h)
+
+    def pose(x):
+        q = rot.multiply(q1, rot.from_rotvec(x[2:].reshape(n, 3)))
+        return q, t1 + np.array([x[0], x[1], 0.0])
+
+    def fun(x):
+        q, t = pose(x)
+        wr, wp = forward_kinematics(h, q, t)
+        a = np.einsum("pij,pj->pi", wr[seg], loc) + wp[seg]
+        return (a[:, :2] - tgt).ravel()
+
+    sol = least_squares(fun, np.zeros(2 + 3 * n))
+    q, t = pose(sol.x)
+    return q, t, np.linalg.norm(sol.fun.reshape(-1, 2), axis=1), sol.nfev
+
+
+def errors(h, q_true, t_true, q, t):
+    a2, ar = axis_angles(h, q_true, t_true), axis_angles(h, q, t)
+    return np.abs(angle_diff(a2[0], ar[0])), np.abs(a2[1] - ar[1])
+
+
+def run(frames: int, noise_px: float, influence: str | None):
+    h = builtin_model("human").hierarchy
+    if influence:
+        h = dataclasses.replace(h, influence=(influence,) * len(h), _index=None)
+    base = np.tile(rot.IDENTITY, (len(h), 1))
+    for f in ("footL", "footR"):
+        base[h.index(f)] = rot.from_axis_angle([1, 0, 0], np.radians(60))
+    out = {"closed": [[], [], [], []], "lsq": [[], [], [], []]}
+    for seed in range(frames):
+        rng = np.random.default_rng(seed)
+        q1, t1, q2, t2 = random_problem(h, rng, base=base)
+        seg, loc, pts, tgt = anchored_problem(h, q1, t1, q2, t2, designated="owner")
+        tgt = tgt + rng.normal(0.0, noise_px * PX, tgt.shape)
+        t0 = time.perf_counter()
+        r = solve_frame(h, q1, t1, seg, loc, tgt, translate=seg == 0, out_of_plane=True)
+        dt_c = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        ql, tl, res_l, _ = lsq_solve(h, q1, t1, seg, loc, tgt)
+        dt_l = time.perf_counter() - t0
+        for key, q, t, res, dt in (("closed", r.rotations, r.root_translation, r.residuals, dt_c),
+                                   ("lsq", ql, tl, res_l, dt_l)):
+            e_in, e_out = errors(h, q2, t2, q, t)
+            out[key][0].append(e_in)
+            out[key][1].append(e_out)
+            out[key][2].append(np.sqrt(np.mean(res ** 2)) / PX)
+            out[key][3].append(dt)
+    label = f"noise {noise_px:g} px, influence {influence or 'built-in'}"
+    print(f"\n{label}, {frames} frames")
+    print(f"{'solver':<22}{'in-plane med/p90/max deg':>28}{'out-of-plane med/p90/max':>28}"
+          f"{'rms px':>10}{'ms/frame':>10}")
+    for key, name in (("closed", "closed form (paper)"), ("lsq", "least_squares 2-point")):
+        e_in, e_out = np.concatenate(out[key][0]), np.concatenate(out[key][1])
+        f = lambda e: f"{np.median(e):7.3f} {np.percentile(e, 90):7.3f} {e.max():8.3f}"
+        print(f"{name:<22}{f(e_in):>28}{f(e_out):>28}{np.median(out[key][2]):10.3f}"
+              f"{1e3 * np.mean(out[key][3]):10.1f}")
+    ratio = np.mean(out["lsq"][3]) / np.mean(out["closed"][3])
+    print(f"time ratio least_squares / closed form: {ratio:.1f}x")
+    return ratio
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=12)
+    args = ap.parse_args(argv)
+    for noise in (0.0, 1.0):
+        for infl in ("own", None):
+            run(args.frames, noise, infl)
+
+
+if __name__ == "__main__":
+    main()
