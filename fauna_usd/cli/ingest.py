@@ -1,0 +1,31 @@
+"""Create a shot from a plate: an image sequence, a folder of frames or a video.
+
+  fauna-usd ingest plates/f.####.png --out shots/sh010 [--model human] [--fps 24]
+
+PLATES is a pattern (plates/f.####.png, f.%04d.exr), a folder of numbered
+frames, or a video file (decoded with OpenCV, frames written as PNG with
+OpenImageIO). The shot is the layer stack shot.usda > corrections.usda,
+solve.usda, setup.usda, with the frames under plates/.
+"""
+from __future__ import annotations
+
+from ..ingest import ingest
+from ._common import Progress, parser
+
+
+def main(argv=None) -> int:
+    p = parser(__name__, __doc__)
+    p.add_argument("plates", metavar="PLATES", help="image-sequence pattern, folder or video file")
+    p.add_argument("--out", required=True, metavar="SHOT_DIR", help="shot folder to create")
+    p.add_argument("--model", default="human",
+                   help="built-in model (human, quadruped) or path of a model asset (default human)")
+    p.add_argument("--fps", type=float, help="frame rate (default: the video's, or 24)")
+    p.add_argument("--units-per-pixel", type=float,
+                   help="world units (metres) per pixel (default: plate 2.4 m tall)")
+    p.add_argument("--force", action="store_true",
+                   help="rebuild an existing shot folder (its corrections.usda is kept)")
+    a = p.parse_args(argv)
+    root = ingest(a.plates, a.out, model=a.model, fps=a.fps, units_per_pixel=a.units_per_pixel,
+                  force=a.force, progress=Progress("ingest"))
+    print(f"wrote {root}")
+    return 0
