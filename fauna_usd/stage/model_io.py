@@ -204,3 +204,27 @@ def write_poses(layer: Sdf.Layer, paths: list, times: np.ndarray, root_translati
                 tp = p.AppendProperty("xformOp:translate")
                 for t, v in zip(times, root_translation):
                     layer.SetTimeSample(tp, float(t), Gf.Vec3d(*v))
+
+
+def read_poses(stage: Usd.Stage, paths: list, times, *, filtered: bool = False
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Read poses back: ``(root xformOp:translate (T, 3), rotations (T, N, 4))``.
+
+    With ``filtered``, the fauna:filtered:* curves written by ``fauna-usd
+    filter`` are read instead (a StageError when there are none).
+    """
+    times = [float(t) for t in times]
+    rot_name = "fauna:filtered:orient" if filtered else "xformOp:orient"
+    tr_name = "fauna:filtered:translate" if filtered else "xformOp:translate"
+    rots = np.empty((len(times), len(paths), 4))
+    trans = np.empty((len(times), 3))
+    for i, p in enumerate(paths):
+        attr = stage.GetPrimAtPath(p).GetAttribute(rot_name)
+        if filtered and not attr.HasAuthoredValue():
+            raise StageError(f"{p}.{rot_name} has no values: run fauna-usd filter first")
+        for k, t in enumerate(times):
+            rots[k, i] = _quat_array(attr.Get(t))
+    attr = stage.GetPrimAtPath(paths[0]).GetAttribute(tr_name)
+    for k, t in enumerate(times):
+        trans[k] = attr.Get(t)
+    return trans, rots
