@@ -1,0 +1,48 @@
+"""Hand the solved animation off to DCC tools: UsdSkel and BVH.
+
+  fauna-usd export SHOT --skel OUT.usda [--bvh OUT.bvh] [--filtered] [--bvh-scale S]
+
+The UsdSkel file holds one SkelRoot with a Skeleton (joint names are the
+segment names), its SkelAnimation and the ellipsoids as rigidly skinned
+meshes; Blender, Maya and Houdini import it with its animation. --filtered
+exports the curves written by fauna-usd filter.
+"""
+from __future__ import annotations
+
+from pxr import UsdGeom
+
+from ..errors import InputError
+from ..export.bvh import export_bvh
+from ..export.usdskel import export_usdskel
+from ..stage.filter_io import solved_frames
+from ..stage.model_io import read_poses
+from ..stage.shot import Shot
+from ._common import add_shot, parser
+
+
+def main(argv=None) -> int:
+    p = parser(__name__, __doc__)
+    add_shot(p)
+    p.add_argument("--skel", metavar="OUT.usda", help="UsdSkel file to write")
+    p.add_argument("--bvh", metavar="OUT.bvh", help="BVH file to write")
+    p.add_argument("--filtered", action="store_true", help="export the filtered curves")
+    p.add_argument("--bvh-scale", type=float, default=1.0,
+                   help="factor on BVH lengths (100 turns metres into centimetres; default 1)")
+    a = p.parse_args(argv)
+    if not a.skel and not a.bvh:
+        raise InputError("nothing to export: give --skel OUT.usda and/or --bvh OUT.bvh")
+    shot = Shot.open(a.shot)
+    frames = solved_frames(shot)
+    if not frames:
+        raise InputError(f"{shot.root_path}: no solved frames to export; run fauna-usd track first")
+    trans, rots = read_poses(shot.stage, shot.segment_paths, frames, filtered=a.filtered)
+    model = shot.model
+    if a.skel:
+        export_usdskel(model, frames, trans, rots, a.skel, fps=shot.fps,
+                       meters_per_unit=UsdGeom.GetStageMetersPerUnit(shot.stage),
+                       name=shot.model_prim.GetName())
+        print(f"wrote {a.skel} ({len(frames)} frames, {len(model.hierarchy)} joints)")
+    if a.bvh:
+        export_bvh(model, trans, rots, a.bvh, fps=shot.fps, scale=a.bvh_scale)
+        print(f"wrote {a.bvh}")
+    return 0

@@ -1,0 +1,69 @@
+"""Track a shot: every time code from the first to the last, results to solve.usda.
+
+  fauna-usd track SHOT [--frames A:B] [--resume] [--snakes-only]
+                      [--checkpoint-every N] [--occlusion egl|analytic|none]
+
+Reads the composed stage (corrections > solve > setup), writes only
+solve.usda (atomically, checkpointed every N frames). --resume continues an
+interrupted run from its last checkpoint. --snakes-only tracks the snakes
+with no model (a roto tool: no anchoring, occlusion or solve).
+"""
+from __future__ import annotations
+
+from ..errors import InputError
+from ..stage.shot import Shot
+from ..track import TrackOptions, track
+from ._common import Progress, add_shot, parser
+
+
+def parse_frames(text: str | None, shot: Shot) -> range | None:
+    """``"A:B"`` (inclusive) into a range checked against the shot."""
+    if not text:
+        return None
+    try:
+        a, b = (int(v) for v in text.split(":"))
+    except ValueError:
+        raise InputError(f"--frames {text!r}: expected A:B with integer frames") from None
+    if b < a:
+        raise InputError(f"--frames {text!r}: the last frame comes before the first")
+    shot.check_frame(a)
+    shot.check_frame(b)
+    return range(a, b + 1)
+
+
+def print_summary(summary, *, solved: bool) -> None:
+    if summary.resumed_from is not None:
+        print(f"resumed at frame {summary.resumed_from}")
+    n = len(summary.frames)
+    print(f"tracked {n} frames in {summary.wall:.1f} s ({summary.fps:.1f} fps), "
+          f"occlusion: {summary.occlusion_method}")
+    if solved and summary.mean_residual:
+        print(f"mean residual {summary.overall_residual():.3f} px; worst frames: "
+              + ", ".join(f"{f} ({r:.2f} px)" for f, r in summary.worst()))
+    if summary.timings:
+        total = sum(summary.timings.values()) or 1.0
+        print("time per stage: " + ", ".join(
+            f"{k} {1000 * v / max(n, 1):.1f} ms ({100 * v / total:.0f}%)"
+            for k, v in summary.timings.items()))
+
+
+def main(argv=None) -> int:
+    p = parser(__name__, __doc__)
+    add_shot(p)
+    p.add_argument("--frames", metavar="A:B", help="frame range, inclusive (default: the shot)")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted track")
+    p.add_argument("--snakes-only", action="store_true", help="track the snakes only, no model")
+    p.add_argument("--checkpoint-every", type=int, default=10, metavar="N",
+                   help="save solve.usda every N frames (default 10)")
+    p.add_argument("--occlusion", choices=("egl", "analytic", "none"), default="egl",
+                   help="visibility of anchors: pyrender render (default), analytic, or off")
+    a = p.parse_args(argv)
+    shot = Shot.open(a.shot)
+    if a.resume and a.frames:
+        raise InputError("--resume continues the interrupted range; do not pass --frames with it")
+    opts = TrackOptions(frames=parse_frames(a.frames, shot), snakes_only=a.snakes_only,
+                        resume=a.resume, checkpoint_every=a.checkpoint_every, occlusion=a.occlusion)
+    summary = track(shot, opts, progress=Progress("track"))
+    print_summary(summary, solved=not a.snakes_only)
+    print(f"wrote {shot.layer('solve').realPath}")
+    return 0

@@ -1,0 +1,177 @@
+"""The tracker's output layer, solve.usda: per-frame results in bulk through Sdf.
+
+Everything the tracker writes goes through :class:`SolveWriter`: segment
+xformOps (the solved pose), the world segment's motion, per-snake tracked
+points, visibility and residuals, the BasisCurves and anchor Points that
+show them in usdview, and the per-frame mean residual. Progress is recorded
+in the layer's customLayerData (``fauna:lastFrame`` ...) so an interrupted
+run can be resumed from the last checkpoint. Saves are atomic.
+"""
+from __future__ import annotations
+
+import numpy as np
+from pxr import Gf, Sdf, Vt
+
+from ..errors import StageError
+from .shot import Shot, save_layer_atomically
+
+T = Sdf.ValueTypeNames
+
+#: customLayerData key of the tracker's progress record.
+PROGRESS_KEY = "fauna"
+
+
+def _quatf(q) -> Gf.Quatf:
+    return Gf.Quatf(float(q[3]), float(q[0]), float(q[1]), float(q[2]))
+
+
+class SolveWriter:
+    """Writes one track's results into the shot's solve.usda.
+
+    Parameters
+    ----------
+    shot : Shot
+    snake_names : list of str
+        Snakes whose points are written (prims /Shot/Snakes/<name>).
+    snakes_only : bool
+        Write no pose (``track --snakes-only``).
+    """
+
+    def __init__(self, shot: Shot, snake_names: list, *, snakes_only: bool = False):
+        self.shot = shot
+        self.layer = shot.layer("solve")
+        self.snakes_only = snakes_only
+        self.snake_paths = {n: Sdf.Path(f"/Shot/Snakes/{n}") for n in snake_names}
+        self.segment_paths = [] if snakes_only else list(shot.segment_paths)
+        self.model_path = None if snakes_only else shot.model_prim.GetPath()
+        self._specs_made = False
+
+    # -- specs -------------------------------------------------------------
+    def _attr(self, prim_path: Sdf.Path, name: str, type_name) -> Sdf.Path:
+        spec = self.layer.GetPrimAtPath(prim_path) or Sdf.CreatePrimInLayer(self.layer, prim_path)
+        if name not in spec.attributes:
+            Sdf.AttributeSpec(spec, name, type_name)
+        return prim_path.AppendProperty(name)
+
+    def make_specs(self) -> None:
+        """Create every attribute spec the writer uses (outside any change block)."""
+        if self._specs_made:
+            return
+        for i, p in enumerate(self.segment_paths):
+            self._attr(p, "xformOp:orient", T.Quatf)
+            if i == 0:
+                self._attr(p, "xformOp:translate", T.Double3)
+        if self.model_path is not None:
+            self._attr(self.model_path, "fauna:world:translation", T.Float3)
+            self._attr(self.model_path, "fauna:world:rotation", T.Float)
+            self._attr(self.model_path, "fauna:meanResidual", T.Float)
+        for p in self.snake_paths.values():
+            for name, t in (("fauna:points", T.Float2Array), ("fauna:visible", T.BoolArray),
+                            ("fauna:residual", T.FloatArray), ("points", T.Point3fArray)):
+                self._attr(p, name, t)
+            if not self.snakes_only:
+                self._attr(p.AppendChild("Anchors"), "points", T.Point3fArray)
+        self._specs_made = True
+
+    # -- clearing ----------------------------------------------------------
+    def _all_attr_paths(self) -> list:
+        out = []
+
+        def visit(spec):
+            for a in spec.attributes:
+                out.append(a.path)
+            for c in spec.nameChildren:
+                visit(c)
+
+        for root in self.layer.rootPrims:
+            visit(root)
+        return out
+
+    def clear(self, frames: range | None = None) -> None:
+        """Remove the tracker's samples: all (``frames`` None) or those in ``frames``."""
+        if frames is None:
+            self.layer.Clear()
+            self.layer.documentation = ("Written only by fauna-usd track and filter: solved poses, "
+                                        "tracked points, visibility and residuals.")
+            self._specs_made = False
+            return
+        lo, hi = frames.start, frames.stop - 1
+        with Sdf.ChangeBlock():
+            for ap in self._all_attr_paths():
+                for t in self.layer.ListTimeSamplesForPath(ap):
+                    if lo <= t <= hi:
+                        self.layer.EraseTimeSample(ap, t)
+
+    # -- per frame -----------------------------------------------------------
+    def write_frame(self, frame: int, *, rotations=None, root_translate=None, world=None,
+                    snakes: dict, anchors_world: dict | None = None,
+                    mean_residual: float | None = None) -> None:
+        """Author one frame's results.
+
+        Parameters
+        ----------
+        frame : int
+        rotations : ndarray (N, 4), optional
+            Solved joint rotations (x, y, z, w).
+        root_translate : ndarray (3,), optional
+            Root xformOp:translate (world position of the root joint).
+        world : tuple (translation (2,), rotation radians), optional
+            The world segment's motion (section 3.6).
+        snakes : dict
+            ``{name: (points px (K, 2), visible (K,) bool or None, residual px (K,) or None)}``.
+        anchors_world : dict, optional
+            ``{name: anchor world positions (K, 3)}`` for the anchor Points.
+        mean_residual : float, optional
+            Pixels.
+        """
+        self.make_specs()
+        plane = self.shot.plane
+        t = float(frame)
+        lay = self.layer
+        with Sdf.ChangeBlock():
+            if rotations is not None:
+                for i, p in enumerate(self.segment_paths):
+                    lay.SetTimeSample(p.AppendProperty("xformOp:orient"), t, _quatf(rotations[i]))
+                lay.SetTimeSample(self.segment_paths[0].AppendProperty("xformOp:translate"), t,
+                                  Gf.Vec3d(*map(float, root_translate)))
+            if world is not None and self.model_path is not None:
+                tr, ang = world
+                lay.SetTimeSample(self.model_path.AppendProperty("fauna:world:translation"), t,
+                                  Gf.Vec3f(float(tr[0]), float(tr[1]), 0.0))
+                lay.SetTimeSample(self.model_path.AppendProperty("fauna:world:rotation"), t,
+                                  float(np.degrees(ang)))
+            if mean_residual is not None and self.model_path is not None:
+                lay.SetTimeSample(self.model_path.AppendProperty("fauna:meanResidual"), t,
+                                  float(mean_residual))
+            for name, (pts, vis, res) in snakes.items():
+                sp = self.snake_paths[name]
+                pts = np.asarray(pts, np.float32).reshape(-1, 2)
+                if not np.all(np.isfinite(pts)):
+                    raise StageError(f"{sp}: tracked points at frame {frame} hold NaN; not written")
+                lay.SetTimeSample(sp.AppendProperty("fauna:points"), t, Vt.Vec2fArray.FromNumpy(pts))
+                world_pts = plane.pixels_to_world(pts.astype(float), z=0.0).astype(np.float32)
+                lay.SetTimeSample(sp.AppendProperty("points"), t, Vt.Vec3fArray.FromNumpy(world_pts))
+                if vis is not None:
+                    lay.SetTimeSample(sp.AppendProperty("fauna:visible"), t,
+                                      Vt.BoolArray([bool(v) for v in vis]))
+                if res is not None:
+                    lay.SetTimeSample(sp.AppendProperty("fauna:residual"), t,
+                                      Vt.FloatArray.FromNumpy(np.asarray(res, np.float32)))
+            for name, aw in (anchors_world or {}).items():
+                ap = self.snake_paths[name].AppendChild("Anchors").AppendProperty("points")
+                lay.SetTimeSample(ap, t, Vt.Vec3fArray.FromNumpy(np.asarray(aw, np.float32)))
+
+    # -- progress ------------------------------------------------------------
+    def checkpoint(self, *, first: int, last: int, done: int, options: dict) -> None:
+        """Record progress (frames ``first..done`` of ``first..last`` finished) and save."""
+        data = dict(self.layer.customLayerData)
+        data[PROGRESS_KEY] = {"first": int(first), "last": int(last), "lastFrame": int(done),
+                              "complete": bool(done >= last), "options": options}
+        self.layer.customLayerData = data
+        save_layer_atomically(self.layer)
+
+
+def read_progress(shot: Shot) -> dict | None:
+    """The progress record of the last track, or None."""
+    rec = shot.layer("solve").customLayerData.get(PROGRESS_KEY)
+    return dict(rec) if rec else None
