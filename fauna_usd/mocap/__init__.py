@@ -9,6 +9,7 @@ joint positions by forward kinematics; :func:`model_from_motion` and
 from .motion import (Motion, axis_rotations, end_site_positions, guess_unit_scale,
                      joint_frames, joint_positions)
 from .bvh import read_bvh
+from .asf import read_asf_amc
 
 __all__ = ["Motion", "axis_rotations", "end_site_positions", "guess_unit_scale",
-           "joint_frames", "joint_positions", "read_bvh"]
+           "joint_frames", "joint_positions", "read_bvh", "read_asf_amc"]
