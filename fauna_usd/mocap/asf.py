@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import rotations as rot
 from ..errors import InputError
 from .motion import Motion, axis_rotations
 
@@ -296,6 +297,5 @@ def read_asf_amc(asf_path, amc_path, *, fps: float = 120.0) -> Motion:
 
 def _conjugated(c: np.ndarray, m: np.ndarray) -> np.ndarray:
     """``C M C^-1`` as quaternions (``c`` (4,), ``m`` (F, 4))."""
-    from .. import rotations as rot
     return rot.multiply(rot.multiply(np.broadcast_to(c, m.shape), m),
                         np.broadcast_to(rot.conjugate(c), m.shape))

@@ -251,6 +251,6 @@ def pose_from_motion(motion: Motion, frame, *, scale: float | None = None,
         if dev > tolerance:
             raise InputError(f"{motion.source}: non-root joints are translated by up to "
                              f"{dev:.4g} file units at frame {frame}; a rigid model cannot "
-                             "follow (tolerance {tolerance})")
+                             f"follow (tolerance {tolerance})")
     return ((motion.root_positions[f] - motion.offsets[0]) * s,
             motion.rotations[f].copy())
