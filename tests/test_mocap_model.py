@@ -131,6 +131,24 @@ def test_dog_deepmimic():
     assert {m.names[j] for j in js} >= {"left_toe", "right_finger", "head", "tail1"}
     model = model_from_motion(m, name="dog")
     assert {m.index("left_toe"), m.index("head")} <= set(model.anatomy.segments.tolist())
+    # The dog stands on its "arms": they are its front legs.
+    by = dict(zip(m.names, model.hierarchy.chains))
+    assert (by["left_forearm"], by["right_hand"], by["left_leg"], by["right_toe"]) == (
+        "legFL", "legFR", "legHL", "legHR")
+    assert by["tail0"] == "tail" and by["spine1"] == "spine"
+
+
+def test_animated_joint_translation_refused(tmp_path):
+    from test_mocap_bvh import HAND
+    p = tmp_path / "slide.bvh"
+    p.write_text(HAND)
+    m = load_motion(p, unit_scale=0.01)
+    with pytest.raises(InputError, match=r"slide\.bvh: non-root joints are translated by up "
+                                         r"to 6 file units"):
+        pose_from_motion(m, [0, 1])
+    # The humans keep arms and legs.
+    h = model_from_motion(load_motion(data_file("cmu/01_01.bvh")), name="h").hierarchy
+    assert {"armL", "armR", "legL", "legR"} <= set(h.chains)
 
 
 def test_bad_deepmimic(tmp_path):

@@ -116,6 +116,35 @@ def _chains(motion: Motion) -> list:
         chains.append(c)
     if motion.names and chains[0] == "spine":
         chains[0] = ""           # the root (pelvis) moves the whole body
+    return _quadruped_chains(motion, chains)
+
+
+def _quadruped_chains(motion: Motion, chains: list, *, reach: float = 0.25) -> list:
+    """Rename arm/leg chains to front/hind legs when the rest skeleton stands on its arms.
+
+    A creature is taken as a quadruped when every ``arm*`` chain reaches, at rest,
+    within ``reach`` times the rest height of the lowest leg point (a human's hands
+    hang at about half its height, a dog's front paws touch the ground).
+    """
+    arms = sorted({c for c in chains if c.startswith("arm")})
+    legs = sorted({c for c in chains if c.startswith("leg") and c[3:] in ("L", "R")})
+    if not arms or not legs:
+        return chains
+    n = len(motion)
+    pos = np.zeros((n, 3))
+    for i in range(n):
+        p = motion.parents[i]
+        pos[i] = motion.offsets[i] if p < 0 else pos[p] + motion.offsets[i]
+    has = ~np.isnan(motion.end_sites[:, 0])
+    tips = np.where(has[:, None], pos + np.nan_to_num(motion.end_sites), pos)
+    y = np.minimum(pos[:, 1], tips[:, 1])
+    height = np.ptp(np.concatenate([pos[:, 1], tips[has, 1]]))
+    low = {c: y[[i for i, ci in enumerate(chains) if ci == c]].min() for c in arms + legs}
+    ground = min(low[c] for c in legs)
+    if height > 0 and all(low[c] - ground < reach * height for c in arms):
+        rename = {c: "legF" + c[3:] for c in arms}
+        rename.update({c: "legH" + c[3:] for c in legs})
+        return [rename.get(c, c) for c in chains]
     return chains
 
 
@@ -163,7 +192,9 @@ def model_from_motion(motion: Motion, *, name: str, scale: float | None = None,
         ``(r, L / 2, r)`` with ``r = max(radius_fraction * L, min_radius)``.
         Chains by limb from the joint names (:func:`limb_chain`: ``armL``,
         ``legR``, ``legFL``, ``spine``, ``tail``), inherited by unnamed joints
-        below a limb; influence ``chain`` for spine and tail, else ``own``.
+        below a limb; when the rest skeleton stands on its ``arm`` chains (a
+        quadruped such as DeepMimic's dog) they become ``legFL``/``legFR`` and the
+        legs ``legHL``/``legHR``. Influence ``chain`` for spine and tail, else ``own``.
         No joint limits.
     """
     if not isinstance(motion, Motion):
