@@ -430,6 +430,10 @@ def _id_renderer_class(pyrender):
     return _IdRenderer
 
 
+#: ids of the open VisibilityRenderer objects (they share one EGL display).
+_OPEN_RENDERERS: set = set()
+
+
 class VisibilityRenderer(_VisibilityBase):
     """Rendered anchor visibility for one track (section 3.6), pyrender through EGL.
 
@@ -506,6 +510,7 @@ class VisibilityRenderer(_VisibilityBase):
         self._flags = pyrender.RenderFlags.SEG
         self._gl = pyrender.OffscreenRenderer(plane.width, plane.height)
         self._gl._renderer.__class__ = _id_renderer_class(pyrender)
+        _OPEN_RENDERERS.add(id(self))
         self._closed = False
         self._pose = np.tile(np.eye(4), (len(anatomy), 1, 1))
         self._camera_z = 0.0
@@ -596,11 +601,37 @@ class VisibilityRenderer(_VisibilityBase):
         return visible
 
     def close(self) -> None:
-        """Free the GL context and its buffers (idempotent)."""
-        if not self._closed and getattr(self, "_gl", None) is not None:
-            self._gl.delete()
-            self._gl = None
+        """Free the GL context and its buffers (idempotent).
+
+        pyrender's own ``OffscreenRenderer.delete`` calls ``eglTerminate`` on
+        the display every EGL context of the process shares, which breaks
+        every other live renderer; this destroys only its own context while
+        other :class:`VisibilityRenderer` objects are open.
+        """
+        gl = getattr(self, "_gl", None)
         self._closed = True
+        if gl is None:
+            return
+        self._gl = None
+        _OPEN_RENDERERS.discard(id(self))
+        platform = gl._platform
+        try:
+            platform.make_current()
+            gl._renderer.delete()
+        finally:
+            if _OPEN_RENDERERS:
+                from OpenGL.EGL import eglDestroyContext
+                eglDestroyContext(platform._egl_display, platform._egl_context)
+                platform._egl_context = platform._egl_display = None
+            else:
+                platform.delete_context()
+            gl._renderer = gl._platform = None     # its __del__ then has nothing to free
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass
 
 
 def make_visibility(model: Model, plane: ImagePlane, *, prefer: str = "egl", **options):
