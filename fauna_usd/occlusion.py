@@ -351,8 +351,13 @@ def _segment_colour(segment: int) -> tuple[int, int, int]:
 
 
 def _decode_colours(rgb: np.ndarray) -> np.ndarray:
-    """Segment index per pixel from ID colours (black, the background, is -1)."""
-    rgb = rgb.astype(np.int32)
+    """Segment index per pixel from ID colours ``(..., 3 or 4)`` uint8 (black, the
+    background, is -1)."""
+    rgb = np.asarray(rgb)
+    if rgb.shape[-1] == 4 and rgb.dtype == np.uint8 and rgb.flags.c_contiguous:
+        packed = rgb.view("<u4")[..., 0] & np.uint32(0xFFFFFF)    # alpha dropped
+        return packed.astype(np.int32) - 1
+    rgb = rgb[..., :3].astype(np.int32)
     return rgb[..., 0] + (rgb[..., 1] << 8) + (rgb[..., 2] << 16) - 1
 
 
@@ -547,9 +552,13 @@ class VisibilityRenderer(_VisibilityBase):
         return self._gl.render(self._scene, flags=self._flags, seg_node_map=self._seg_map)
 
     def _depth_to_z(self, depth: np.ndarray) -> np.ndarray:
-        d = depth.astype(float)
-        z = self._camera_z - (self._znear + d * (self._zfar - self._znear))
-        return np.where(d < 1.0, z, -np.inf)
+        """World Z from window depth (linear for an orthographic camera); -inf: none."""
+        z = depth.astype(float)
+        background = depth >= 1.0
+        z *= -(self._zfar - self._znear)
+        z += self._camera_z - self._znear
+        z[background] = -np.inf
+        return z
 
     def surface_image(self, world_rot, world_pos) -> tuple[np.ndarray, np.ndarray]:
         """Rendered segment-ID and front-Z images of the anatomy at a pose.
@@ -562,7 +571,7 @@ class VisibilityRenderer(_VisibilityBase):
             World Z of the front surface, ``-inf`` for none.
         """
         rgba, depth = self._render(world_rot, world_pos, None)
-        return _decode_colours(rgba[..., :3]), self._depth_to_z(depth)
+        return _decode_colours(np.ascontiguousarray(rgba)), self._depth_to_z(depth)
 
     def visibility(self, world_rot, world_pos, anchor_segments, anchor_world) -> np.ndarray:
         """Visibility of anchors at a pose, from the ID render (module definition).
@@ -595,7 +604,7 @@ class VisibilityRenderer(_VisibilityBase):
         rect = (int(x0), int(self.plane.height - y1), int(x1 - x0), int(y1 - y0))
         rgba, depth = self._render(world_rot, world_pos, rect)
         r, c = px[:, 1] - y0, px[:, 0] - x0
-        fs = _decode_colours(rgba[r, c, :3])
+        fs = _decode_colours(rgba[r, c])
         fz = self._depth_to_z(depth[r, c])
         visible[inside] = ~hidden_mask(fs, fz, seg[inside], pts[inside, 2])
         return visible
