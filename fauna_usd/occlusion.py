@@ -36,6 +36,13 @@ Coordinates: world X right, Y up, Z toward the viewer (plate normal); pixels
 x right, y down, origin at the top-left corner of the top-left pixel; image
 arrays are indexed ``[row (y), column (x)]``.
 
+pyrender is imported only when a renderer is made; if ``PYOPENGL_PLATFORM`` is
+unset then, it is set to ``egl`` (any other value makes :func:`make_visibility`
+fall back, with its warning). Note for anchor placement: an anchor inside its
+own ellipsoid (e.g. on the segment axis) is hidden wherever a neighbouring
+segment's ellipsoid overlaps in front of it (near joints); anchors on their
+own segment's front surface are not.
+
 Segment-ID images (:meth:`VisibilityRenderer.segment_image`,
 :func:`analytic_segment_image`) hold the segment index of the front surface
 per pixel and ``-1`` where no ellipsoid is hit (the world).
