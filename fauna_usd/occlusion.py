@@ -49,14 +49,13 @@ per pixel and ``-1`` where no ellipsoid is hit (the world).
 """
 from __future__ import annotations
 
-import os
-import sys
 import warnings
 
 import numpy as np
 
 from .errors import FaunaError, InputError
 from .kinematics import Model, ellipsoid_world
+from .gl import close_offscreen, import_pyrender, open_offscreen
 from .projection import ImagePlane
 
 __all__ = [
@@ -335,22 +334,6 @@ class AnalyticVisibility(_VisibilityBase):
 # --------------------------------------------------------------------------- rendering
 
 
-def _import_pyrender():
-    """Import pyrender for offscreen EGL rendering (sets PYOPENGL_PLATFORM=egl)."""
-    platform = os.environ.get("PYOPENGL_PLATFORM")
-    if platform is None:
-        if "OpenGL" in sys.modules:
-            raise RuntimeError("PyOpenGL was imported before fauna_usd.occlusion without "
-                               "PYOPENGL_PLATFORM=egl, so EGL can no longer be selected")
-        os.environ["PYOPENGL_PLATFORM"] = platform = "egl"
-    if platform != "egl":
-        raise RuntimeError(f"PYOPENGL_PLATFORM is {platform!r}, not 'egl'")
-    if not hasattr(np, "infty"):        # pyrender 0.1.45 still uses the numpy 1 name
-        np.infty = np.inf
-    import pyrender
-    return pyrender
-
-
 def _segment_colour(segment: int) -> tuple[int, int, int]:
     """RGB ID colour of a segment: ``segment + 1`` in base 256 (never black)."""
     i = int(segment) + 1
@@ -442,8 +425,6 @@ def _id_renderer_class(pyrender):
     return _IdRenderer
 
 
-#: ids of the open VisibilityRenderer objects (they share one EGL display).
-_OPEN_RENDERERS: set = set()
 
 
 class VisibilityRenderer(_VisibilityBase):
@@ -506,7 +487,7 @@ class VisibilityRenderer(_VisibilityBase):
         self.subdivisions = int(subdivisions)
         self.error_pixels = _unit_sphere_error(self.subdivisions) * r_max / plane.units_per_pixel
 
-        pyrender = _import_pyrender()
+        pyrender = import_pyrender()
         self._reach = self._model_reach(model)
         self._margin = 0.1 * self._reach + plane.units_per_pixel
         half_w, half_h = 0.5 * np.array(plane.world_size)
@@ -520,9 +501,8 @@ class VisibilityRenderer(_VisibilityBase):
                                              znear=self._znear, zfar=self._zfar)
         self._camera = self._scene.add(camera, pose=np.eye(4))
         self._flags = pyrender.RenderFlags.SEG
-        self._gl = pyrender.OffscreenRenderer(plane.width, plane.height)
+        self._gl = open_offscreen(self, plane.width, plane.height)
         self._gl._renderer.__class__ = _id_renderer_class(pyrender)
-        _OPEN_RENDERERS.add(id(self))
         self._closed = False
         self._pose = np.tile(np.eye(4), (len(anatomy), 1, 1))
         self._camera_z = 0.0
@@ -629,19 +609,7 @@ class VisibilityRenderer(_VisibilityBase):
         if gl is None:
             return
         self._gl = None
-        _OPEN_RENDERERS.discard(id(self))
-        platform = gl._platform
-        try:
-            platform.make_current()
-            gl._renderer.delete()
-        finally:
-            if _OPEN_RENDERERS:
-                from OpenGL.EGL import eglDestroyContext
-                eglDestroyContext(platform._egl_display, platform._egl_context)
-                platform._egl_context = platform._egl_display = None
-            else:
-                platform.delete_context()
-            gl._renderer = gl._platform = None     # its __del__ then has nothing to free
+        close_offscreen(self, gl)
 
     def __del__(self):
         try:
