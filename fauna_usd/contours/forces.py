@@ -1,0 +1,235 @@
+"""The fsnake forces of paper section 3.2, vectorised over every contour point
+of every snake of a frame.
+
+All positions and forces are image pixels, x right, y down, origin at the
+top-left corner of the top-left pixel; image arrays are indexed ``[y, x]``
+and pixel ``(col, row)`` has its centre at ``(col + 0.5, row + 0.5)``.
+
+Points of many snakes are concatenated into one ``(N, 2)`` array; ``edges``
+``(E, 2)`` and ``triplets`` ``(T, 3)`` index into it (see
+:func:`fauna_usd.contours.snap.pack`). Every function returns an ``(N, 2)``
+force (a displacement in pixels before weighting). Pure numpy.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def _cells(shape, xy):
+    """Top-left corner indices and fractions of the bilinear cell of each point."""
+    h, w = shape
+    u = xy[:, 0] - 0.5
+    v = xy[:, 1] - 0.5
+    c0 = np.clip(np.floor(u), 0, w - 2).astype(np.intp)
+    r0 = np.clip(np.floor(v), 0, h - 2).astype(np.intp)
+    fx = np.clip(u - c0, 0.0, 1.0)
+    fy = np.clip(v - r0, 0.0, 1.0)
+    return r0, c0, fx, fy
+
+
+def bilinear_gradient(image: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bilinear value and gradient of ``image`` at pixel positions ``xy`` (N, 2).
+
+    Section 3.2.1: with x, y the position inside the cell of the four pixel
+    centres around the point,
+    ``e(x, y) = (1 - y)((1 - x) e00 + x e10) + y((1 - x) e01 + x e11)``
+    and the force is its gradient. Outside the outermost pixel centres the
+    border cell is used with clamped fractions (the value is held).
+
+    Returns
+    -------
+    value : ndarray (N,)
+    gradient : ndarray (N, 2)
+        ``(de/dx, de/dy)``, image units per pixel.
+    """
+    r0, c0, fx, fy = _cells(image.shape, xy)
+    e00 = image[r0, c0]
+    e10 = image[r0, c0 + 1]
+    e01 = image[r0 + 1, c0]
+    e11 = image[r0 + 1, c0 + 1]
+    return _bilinear(e00, e10, e01, e11, fx, fy)
+
+
+def _bilinear(e00, e10, e01, e11, fx, fy):
+    value = (1 - fy) * ((1 - fx) * e00 + fx * e10) + fy * ((1 - fx) * e01 + fx * e11)
+    gx = (1 - fy) * (e10 - e00) + fy * (e11 - e01)
+    gy = (1 - fx) * (e01 - e00) + fx * (e11 - e10)
+    return value, np.stack([gx, gy], axis=-1).astype(float)
+
+
+def intensity_force(energy: np.ndarray, points: np.ndarray, edges: np.ndarray, *,
+                    samples_per_edge: int = 0) -> np.ndarray:
+    """The intensity force: the gradient of the bilinear edge energy (3.2.1).
+
+    Parameters
+    ----------
+    energy : ndarray (H, W)
+        The prepared edge energy (:attr:`fauna_usd.prep.Prepared.energy`).
+    points : ndarray (N, 2)
+    edges : ndarray (E, 2) int
+        Point indices of each polyline edge.
+    samples_per_edge : int, keyword-only
+        Section 3.2: "the intensity force may be calculated all along an
+        edge". With S > 0 the gradient is also taken at S evenly spaced
+        interior points of every edge and shared between its two end points
+        in proportion to their closeness (linear hat weights); each point's
+        force is then the weighted mean of its own gradient and its share of
+        the edge samples. 0 (default): at the points only.
+    """
+    _, force = bilinear_gradient(energy, points)
+    if samples_per_edge <= 0 or len(edges) == 0:
+        return force
+    s = int(samples_per_edge)
+    t = (np.arange(1, s + 1) / (s + 1))[None, :, None]  # (1, S, 1)
+    a = points[edges[:, 0]][:, None, :]
+    b = points[edges[:, 1]][:, None, :]
+    samples = (a + t * (b - a)).reshape(-1, 2)
+    _, g = bilinear_gradient(energy, samples)
+    g = g.reshape(len(edges), s, 2)
+    t2 = t[..., 0]  # (1, S)
+    n = len(points)
+    total = force.copy()
+    weight = np.ones(n)
+    wa = np.broadcast_to(1 - t2, (len(edges), s))
+    wb = np.broadcast_to(t2, (len(edges), s))
+    for col, w in ((0, wa), (1, wb)):
+        contrib = np.einsum("es,esk->ek", w, g)
+        np.add.at(total, edges[:, col], contrib)
+        np.add.at(weight, edges[:, col], w.sum(axis=1))
+    return total / weight[:, None]
+
+
+def circular_difference(a, b) -> np.ndarray:
+    """Unsigned circular difference of hues in degrees, 0..180."""
+    d = np.abs(np.mod(np.asarray(a, float) - np.asarray(b, float), 360.0))
+    return np.minimum(d, 360.0 - d)
+
+
+def hue_force(hue: np.ndarray, points: np.ndarray, initial_hues: np.ndarray) -> np.ndarray:
+    """The hue force (3.2.1): toward the hue each point had when created.
+
+    The four corner values of the bilinear function are the circular hue
+    differences ``|h_corner - h_initial|`` (degrees, divided by 180 so they
+    run 0..1); the force is the negative gradient, so it drives the point
+    toward the most similar hue.
+
+    Parameters
+    ----------
+    hue : ndarray (H, W)
+        Degrees 0..360 (:attr:`fauna_usd.prep.Prepared.hue`).
+    points : ndarray (N, 2)
+    initial_hues : ndarray (N,)
+        Degrees, from the reference (:class:`fauna_usd.contours.params.Reference`).
+    """
+    r0, c0, fx, fy = _cells(hue.shape, points)
+    h0 = np.asarray(initial_hues, float)
+    corners = [circular_difference(hue[r, c], h0) / 180.0
+               for r, c in ((r0, c0), (r0, c0 + 1), (r0 + 1, c0), (r0 + 1, c0 + 1))]
+    _, grad = _bilinear(*corners, fx, fy)
+    return -grad
+
+
+def gravity_force(n: int, direction) -> np.ndarray:
+    """The gravity force (3.2.1): the unit user direction at every point."""
+    d = np.asarray(direction, float)
+    norm = np.linalg.norm(d)
+    d = d / norm if norm > 0 else np.zeros(2)
+    return np.broadcast_to(d, (n, 2)).copy()
+
+
+def _perp(v):
+    """``[-v_y, v_x]``, the paper's perpendicular."""
+    return np.stack([-v[:, 1], v[:, 0]], axis=-1)
+
+
+def angle_force(points: np.ndarray, triplets: np.ndarray, ref_angles: np.ndarray,
+                triplet_weights=None) -> np.ndarray:
+    """The angle-preserving force of section 3.2.2, exactly as given.
+
+    For each interior point ``P_i`` with neighbours ``P_{i-1}``, ``P_{i+1}``
+    and ``alpha`` = reference angle - present angle (radians, signed turning
+    angle, see :func:`fauna_usd.contours.params.turning_angles`, wrapped to
+    -pi..pi):
+    ``F(P_{i-1}) = 0.25 alpha perp(P_i - P_{i-1})``,
+    ``F(P_{i+1}) = 0.25 alpha perp(P_{i+1} - P_i)``,
+    ``F(P_i) = -F(P_{i-1}) - F(P_{i+1})``, with ``perp(v) = [-v_y, v_x]``.
+    Forces of all triplets are summed per point. A zero-length edge gives
+    no angle (alpha = 0), so no NaN.
+    """
+    force = np.zeros((len(points), 2))
+    if len(triplets) == 0:
+        return force
+    p0 = points[triplets[:, 0]]
+    p1 = points[triplets[:, 1]]
+    p2 = points[triplets[:, 2]]
+    a = p1 - p0
+    b = p2 - p1
+    present = np.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], np.einsum("ij,ij->i", a, b))
+    alpha = np.mod(np.asarray(ref_angles, float) - present + np.pi, 2 * np.pi) - np.pi
+    degenerate = (np.einsum("ij,ij->i", a, a) == 0) | (np.einsum("ij,ij->i", b, b) == 0)
+    alpha = np.where(degenerate, 0.0, alpha)
+    if triplet_weights is not None:
+        alpha = alpha * np.asarray(triplet_weights, float)
+    fa = 0.25 * alpha[:, None] * _perp(a)
+    fb = 0.25 * alpha[:, None] * _perp(b)
+    np.add.at(force, triplets[:, 0], fa)
+    np.add.at(force, triplets[:, 2], fb)
+    np.add.at(force, triplets[:, 1], -fa - fb)
+    return force
+
+
+def length_force(points: np.ndarray, edges: np.ndarray, ref_lengths: np.ndarray, *,
+                 mode: str = "absolute", prev_edge=None, next_edge=None,
+                 edge_weights=None) -> np.ndarray:
+    """The length-preserving force of section 3.2.2.
+
+    For each edge from ``P_a`` to ``P_b`` with unit direction ``u`` the
+    difference ``d`` = target length - present length is applied in equal
+    and opposite directions: ``F(P_b) = d u``, ``F(P_a) = -d u`` (so weight
+    0.5 restores an isolated edge in one step).
+
+    ``mode="absolute"``: the target is the reference length.
+    ``mode="relative"``: the target keeps the edge's reference ratio to its
+    neighbouring edges, ``L0_k * (sum of neighbour lengths) / (sum of their
+    reference lengths)``; an edge with no neighbour (a two-point snake) gets
+    no force. A zero-length edge has no direction and gets no force (no NaN).
+
+    Parameters
+    ----------
+    prev_edge, next_edge : ndarray (E,) int, optional
+        Index of the neighbouring edge of the same snake, -1 for none
+        (needed for ``mode="relative"``).
+    edge_weights : ndarray (E,), optional
+        Per-edge weights (the snake's ``fauna:weight:length``).
+    """
+    force = np.zeros((len(points), 2))
+    if len(edges) == 0:
+        return force
+    v = points[edges[:, 1]] - points[edges[:, 0]]
+    length = np.linalg.norm(v, axis=1)
+    ref = np.asarray(ref_lengths, float)
+    if mode == "absolute":
+        target = ref
+        active = np.ones(len(edges), bool)
+    elif mode == "relative":
+        if prev_edge is None or next_edge is None:
+            raise ValueError("relative length mode needs prev_edge and next_edge")
+        cur_sum = np.zeros(len(edges))
+        ref_sum = np.zeros(len(edges))
+        for nb in (np.asarray(prev_edge), np.asarray(next_edge)):
+            has = nb >= 0
+            cur_sum[has] += length[nb[has]]
+            ref_sum[has] += ref[nb[has]]
+        active = ref_sum > 0
+        target = np.where(active, ref * cur_sum / np.where(active, ref_sum, 1.0), length)
+    else:
+        raise ValueError(f"length mode {mode!r}, expected 'absolute' or 'relative'")
+    safe = length > 0
+    u = np.where(safe[:, None], v / np.where(safe, length, 1.0)[:, None], 0.0)
+    d = np.where(active & safe, target - length, 0.0)
+    if edge_weights is not None:
+        d = d * np.asarray(edge_weights, float)
+    f = d[:, None] * u
+    np.add.at(force, edges[:, 1], f)
+    np.add.at(force, edges[:, 0], -f)
+    return force

@@ -1,0 +1,212 @@
+"""Snapping (paper section 3.2): contour points move under a weighted sum of
+internal (length, angle) and external (intensity, hue, gravity) forces, at
+most one pixel per iteration, the forces recomputed after every move.
+
+:func:`snap_frame` is the one per-frame entry point of the tracker: all
+points of all snakes of a frame are concatenated and moved together.
+Pixels, x right, y down, origin at the top-left corner of the top-left
+pixel. Deterministic (no randomness, fixed iteration order). Pure numpy.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+from . import forces as F
+from .params import Reference, SnakeParams, check_points
+
+
+@dataclass(frozen=True)
+class Packed:
+    """Topology of several open polylines concatenated into one point array.
+
+    Attributes
+    ----------
+    offsets : ndarray (S + 1,)
+        Snake s owns points ``offsets[s]:offsets[s + 1]``.
+    snake_of : ndarray (N,)
+        Snake index of each point.
+    edges : ndarray (E, 2)
+        Point indices of consecutive points of one snake.
+    edge_snake, prev_edge, next_edge : ndarray (E,)
+        Snake of each edge; neighbouring edge of the same snake or -1.
+    triplets : ndarray (T, 3)
+        ``(i - 1, i, i + 1)`` for every interior point.
+    triplet_snake : ndarray (T,)
+    """
+
+    offsets: np.ndarray
+    snake_of: np.ndarray
+    edges: np.ndarray
+    edge_snake: np.ndarray
+    prev_edge: np.ndarray
+    next_edge: np.ndarray
+    triplets: np.ndarray
+    triplet_snake: np.ndarray
+
+
+def pack(counts) -> Packed:
+    """Topology for snakes of ``counts`` points each (every count >= 2)."""
+    counts = np.asarray(counts, dtype=np.intp)
+    offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.intp)
+    n = int(offsets[-1])
+    snake_of = np.repeat(np.arange(len(counts)), counts)
+    starts = np.arange(n)
+    is_edge_start = np.ones(n, bool)
+    is_edge_start[offsets[1:] - 1] = False  # last point of each snake
+    ea = starts[is_edge_start]
+    edges = np.stack([ea, ea + 1], axis=1)
+    edge_snake = snake_of[ea]
+    e = np.arange(len(edges))
+    first_edge = np.zeros(len(edges), bool)
+    first_edge[np.searchsorted(ea, offsets[:-1][counts > 1])] = True
+    last_edge = np.roll(first_edge, -1)
+    if len(edges):
+        last_edge[-1] = True
+    prev_edge = np.where(first_edge, -1, e - 1)
+    next_edge = np.where(last_edge, -1, e + 1)
+    interior = ~first_edge  # an edge that is not first: its start point is interior
+    mid = ea[interior]
+    triplets = np.stack([mid - 1, mid, mid + 1], axis=1) if mid.size else np.zeros((0, 3), np.intp)
+    return Packed(offsets=offsets, snake_of=snake_of, edges=edges, edge_snake=edge_snake,
+                  prev_edge=prev_edge, next_edge=next_edge, triplets=triplets,
+                  triplet_snake=snake_of[mid] if mid.size else np.zeros(0, np.intp))
+
+
+def total_force(points: np.ndarray, packed: Packed, prepared, params_list, references,
+                visible: np.ndarray, *, samples_per_edge: int = 0) -> np.ndarray:
+    """Weighted sum of the five forces at every point (N, 2), pixels.
+
+    External forces (intensity, hue, gravity) are zero at points that are
+    not ``visible``; internal forces (length, angle) act everywhere, so an
+    occluded point is still "influenced by the neighboring points" (3.6).
+    """
+    so = packed.snake_of
+    w = {k: np.array([getattr(p, k) for p in params_list], float)
+         for k in ("intensity", "hue", "gravity", "length", "angle")}
+    total = np.zeros_like(points)
+    if np.any(w["intensity"]):
+        total += w["intensity"][so, None] * F.intensity_force(
+            prepared.energy, points, packed.edges, samples_per_edge=samples_per_edge)
+    if np.any(w["hue"]):
+        hues = np.concatenate([r.hues for r in references])
+        total += w["hue"][so, None] * F.hue_force(prepared.hue, points, hues)
+    if np.any(w["gravity"]):
+        dirs = np.stack([p.gravity_unit for p in params_list])
+        total += w["gravity"][so, None] * dirs[so]
+    total = np.where(visible[:, None], total, 0.0)
+    if np.any(w["angle"]) and len(packed.triplets):
+        ref_angles = np.concatenate([r.angles for r in references])
+        total += F.angle_force(points, packed.triplets, ref_angles,
+                               triplet_weights=w["angle"][packed.triplet_snake])
+    if np.any(w["length"]) and len(packed.edges):
+        ref_lengths = np.concatenate([r.lengths for r in references])
+        modes = np.array([p.length_mode == "relative" for p in params_list])
+        ew = w["length"][packed.edge_snake]
+        rel = modes[packed.edge_snake]
+        if np.any(~rel):
+            total += F.length_force(points, packed.edges, ref_lengths, mode="absolute",
+                                    edge_weights=np.where(rel, 0.0, ew))
+        if np.any(rel):
+            total += F.length_force(points, packed.edges, ref_lengths, mode="relative",
+                                    prev_edge=packed.prev_edge, next_edge=packed.next_edge,
+                                    edge_weights=np.where(rel, ew, 0.0))
+    return total
+
+
+def snap_frame(points_list, prepared, params_list, references, visible_list=None, *,
+               max_step: float = 1.0, tolerance: float = 0.01, samples_per_edge: int = 0,
+               max_iterations: int | None = None, return_iterations: bool = False):
+    """Snap every snake of one frame (section 3.2).
+
+    Each iteration computes all forces at the present positions, clips each
+    point's displacement to ``max_step`` pixels, moves the points and keeps
+    them on the plate. A snake stops when its largest displacement falls
+    below ``tolerance`` or after its ``snap_iterations``.
+
+    Parameters
+    ----------
+    points_list : list of ndarray (K_s, 2)
+        Initial points of each snake, pixels.
+    prepared : fauna_usd.prep.Prepared
+        The prepared frame (energy, hue).
+    params_list : list of SnakeParams
+    references : list of Reference
+        Reference shape of each snake (same point counts).
+    visible_list : list of ndarray (K_s,) bool, optional
+        False for occluded points: they get no external force. Default: all
+        visible.
+    max_step : float, keyword-only
+        Largest move of a point per iteration, pixels (paper: 1).
+    tolerance : float, keyword-only
+        Convergence threshold on the largest move of a snake, pixels (0.01).
+    samples_per_edge : int, keyword-only
+        Intensity samples inside every edge (0: at the points only), see
+        :func:`fauna_usd.contours.forces.intensity_force`.
+    max_iterations : int, optional
+        Overrides every snake's ``snap_iterations``.
+    return_iterations : bool, keyword-only
+        Also return the iteration count of each snake.
+
+    Returns
+    -------
+    list of ndarray (K_s, 2)
+        Snapped points (and, if asked, an int array of iteration counts).
+
+    Raises
+    ------
+    fauna_usd.errors.InputError
+        On mismatched lengths or point counts, or non-finite points.
+    """
+    s = len(points_list)
+    if len(params_list) != s or len(references) != s:
+        raise InputError(f"snap_frame: {s} snakes but {len(params_list)} parameter sets and "
+                         f"{len(references)} references")
+    if visible_list is None:
+        visible_list = [None] * s
+    if len(visible_list) != s:
+        raise InputError(f"snap_frame: {s} snakes but {len(visible_list)} visibility masks")
+    if not max_step > 0:
+        raise InputError(f"snap_frame: max_step must be > 0 pixels, got {max_step}")
+    if s == 0:
+        return ([], np.zeros(0, int)) if return_iterations else []
+    pts, vis = [], []
+    for k, (p, ref, v) in enumerate(zip(points_list, references, visible_list)):
+        p = check_points(p, what=f"snake {k} points")
+        if ref.n_points != len(p) or len(ref.lengths) != len(p) - 1:
+            raise InputError(f"snake {k}: {len(p)} points but its reference has {ref.n_points}")
+        if v is None:
+            v = np.ones(len(p), bool)
+        v = np.asarray(v, bool)
+        if v.shape != (len(p),):
+            raise InputError(f"snake {k}: visibility mask of shape {v.shape}, expected ({len(p)},)")
+        pts.append(p)
+        vis.append(v)
+    packed = pack([len(p) for p in pts])
+    points = np.concatenate(pts).astype(float)
+    visible = np.concatenate(vis)
+    h, w = prepared.energy.shape
+    limit = np.array([p.snap_iterations if max_iterations is None else max_iterations
+                      for p in params_list], int)
+    iterations = np.zeros(s, int)
+    active = limit > 0
+    while np.any(active):
+        step = total_force(points, packed, prepared, params_list, references, visible,
+                           samples_per_edge=samples_per_edge)
+        norm = np.linalg.norm(step, axis=1)
+        scale = np.where(norm > max_step, max_step / np.where(norm > 0, norm, 1.0), 1.0)
+        step = step * scale[:, None]
+        step[~active[packed.snake_of]] = 0.0
+        points = points + step
+        points[:, 0] = np.clip(points[:, 0], 0.0, w)
+        points[:, 1] = np.clip(points[:, 1], 0.0, h)
+        moved = np.zeros(s)
+        np.maximum.at(moved, packed.snake_of, np.minimum(norm, max_step))
+        iterations += active
+        active &= (iterations < limit) & (moved >= tolerance)
+    out = [points[packed.offsets[k]:packed.offsets[k + 1]].copy() for k in range(s)]
+    if not np.all(np.isfinite(points)):  # defensive: the forces guard every division
+        raise InputError("snapping produced non-finite points")
+    return (out, iterations) if return_iterations else out
