@@ -1,0 +1,196 @@
+"""Create, move, list, remove and export fauna snakes (fsnakes) of a shot.
+
+  fauna-usd snake add SHOT --name NAME --frame F --points "x,y x,y ..." [--rigid] [--segment SEG]
+  fauna-usd snake move SHOT --name NAME --frame F (--by dx,dy [--rotate DEG] | --point I --to x,y)
+  fauna-usd snake list SHOT
+  fauna-usd snake remove SHOT --name NAME
+  fauna-usd snake points SHOT [--name NAME] --json OUT
+
+Points are image pixels: x right, y down, origin at the top-left corner of
+the top-left pixel. add and move write one sparse fauna:userPoints sample
+(the frame's user points, which always win over tracked ones) to
+--layer setup (default) or corrections. --rotate is in degrees, positive
+from +x toward +y (clockwise on screen), about the snake's centroid.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ..contours.propagate import move_point, move_rigid
+from ..errors import FaunaError, InputError
+from ..stage import snakes as S
+
+
+def _open_shot(path):
+    from ..stage.shot import Shot
+
+    return Shot.open(path)
+
+
+def parse_points(text: str, *, what: str = "--points") -> np.ndarray:
+    """``"x,y x,y ..."`` -> (K, 2) float array; InputError on anything else."""
+    items = text.replace(";", " ").split()
+    out = []
+    for item in items:
+        parts = item.split(",")
+        if len(parts) != 2:
+            raise InputError(f"{what}: {item!r} is not a point; expected \"x,y x,y ...\"")
+        try:
+            xy = [float(v) for v in parts]
+        except ValueError:
+            raise InputError(f"{what}: {item!r} is not numeric; expected \"x,y x,y ...\"") from None
+        if not all(np.isfinite(xy)):
+            raise InputError(f"{what}: {item!r} is not finite")
+        out.append(xy)
+    if not out:
+        raise InputError(f"{what}: no points given; expected \"x,y x,y ...\"")
+    return np.array(out, dtype=float)
+
+
+def _plate(shot):
+    plane = shot.plane
+    return dict(plate_size=(plane.width, plane.height), frames=list(shot.frames),
+                units_per_pixel=plane.units_per_pixel)
+
+
+def _add(shot, a) -> int:
+    pts = parse_points(a.points)
+    layer = shot.layer(a.layer)
+    path = S.add_snake(shot.stage, layer, a.name, a.frame, pts, rigid=True if a.rigid else None,
+                       segment=a.segment, **_plate(shot))
+    shot.save(a.layer)
+    print(f"{path}: {len(pts)} user points at frame {a.frame} in {a.layer}.usda")
+    return 0
+
+
+def _move(shot, a) -> int:
+    prim = S.find_snake(shot.stage, a.name)
+    frames = list(shot.frames)
+    S._check_frame(frames, a.frame)
+    pts = S.current_points(prim, a.frame)
+    if pts is None:
+        raise InputError(f"snake {a.name} has no points at frame {a.frame} (neither user-placed "
+                         "nor tracked); add them with `snake add` or track first")
+    if a.by is not None:
+        by = parse_points(a.by, what="--by")
+        if len(by) != 1:
+            raise InputError("--by: expected one offset dx,dy")
+        new = move_rigid(pts, by[0], a.rotate)
+    else:
+        to = parse_points(a.to, what="--to")
+        if len(to) != 1:
+            raise InputError("--to: expected one position x,y")
+        new = move_point(pts, a.point, to[0])
+    S.set_user_points(shot.stage, shot.layer(a.layer), a.name, a.frame, new, **_plate(shot))
+    shot.save(a.layer)
+    print(f"{prim.GetPath()}: moved at frame {a.frame} in {a.layer}.usda")
+    return 0
+
+
+def _list(shot, a) -> int:
+    prims = S.snake_prims(shot.stage)
+    if not prims:
+        print("no snakes")
+    for prim in prims:
+        p = S.snake_params(prim)
+        user = sorted(S.user_points(prim))
+        tracked = S.tracked_points(prim)
+        seg = prim.GetAttribute("fauna:segment").Get() or "-"
+        print(f"{prim.GetName()}: {S.point_count(prim)} points, "
+              f"{'rigid' if p.rigid else 'non-rigid'}, propagation {p.propagation}, "
+              f"segment {seg}, user frames {user}, tracked frames {len(tracked)}")
+    return 0
+
+
+def _remove(shot, a) -> int:
+    names = [n for n in ("setup", "corrections", "solve")]
+    touched = S.remove_snake(shot.stage, [shot.layer(n) for n in names], a.name)
+    for n in names:
+        if any(shot.layer(n).identifier == t for t in touched):
+            shot.save(n)
+    print(f"removed snake {a.name} from {len(touched)} layer(s)")
+    return 0
+
+
+def _points(shot, a) -> int:
+    data = S.points_json(shot.stage, a.name)
+    out = Path(a.json)
+    out.write_text(json.dumps(data, indent=1))
+    print(f"{out}: {sum(len(v) for v in data.values())} snake frames")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="fauna-usd snake", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="action", required=True)
+
+    def common(p, layer=True):
+        p.add_argument("shot", help="shot folder or shot.usda")
+        if layer:
+            p.add_argument("--layer", choices=("setup", "corrections"), default="setup",
+                           help="layer the edit is written to (default setup)")
+
+    p = sub.add_parser("add", help="create a snake or add user points in one frame")
+    common(p)
+    p.add_argument("--name", required=True)
+    p.add_argument("--frame", type=int, required=True)
+    p.add_argument("--points", required=True, help='"x,y x,y ..." pixels')
+    p.add_argument("--rigid", action="store_true", help="carry it as one rotation + translation")
+    p.add_argument("--segment", default=None, help="segment to anchor to (empty: nearest)")
+    p.set_defaults(run=_add)
+
+    p = sub.add_parser("move", help="move a snake rigidly, or one point, in one frame")
+    common(p)
+    p.add_argument("--name", required=True)
+    p.add_argument("--frame", type=int, required=True)
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--by", help="dx,dy pixels (rigid move)")
+    g.add_argument("--point", type=int, help="index of the point to move")
+    p.add_argument("--rotate", type=float, default=0.0, help="degrees, with --by")
+    p.add_argument("--to", help="x,y pixels, with --point")
+    p.set_defaults(run=_move)
+
+    p = sub.add_parser("list", help="list the snakes")
+    common(p, layer=False)
+    p.set_defaults(run=_list)
+
+    p = sub.add_parser("remove", help="remove a snake from every layer")
+    common(p, layer=False)
+    p.add_argument("--name", required=True)
+    p.set_defaults(run=_remove)
+
+    p = sub.add_parser("points", help="write the points of every frame as JSON")
+    common(p, layer=False)
+    p.add_argument("--name", default=None)
+    p.add_argument("--json", required=True, help="output file")
+    p.set_defaults(run=_points)
+    return parser
+
+
+def main(argv=None) -> int:
+    """Run the ``snake`` verb; returns the exit code (FaunaError propagates to the dispatcher)."""
+    parser = build_parser()
+    a = parser.parse_args(argv)
+    if a.action == "move":
+        if a.point is not None and a.to is None:
+            parser.error("--point needs --to x,y")
+        if a.by is not None and a.to is not None:
+            parser.error("--to goes with --point, not --by")
+        if a.point is not None and a.rotate:
+            parser.error("--rotate goes with --by")
+    shot = _open_shot(a.shot)
+    return a.run(shot, a)
+
+
+if __name__ == "__main__":  # python -m fauna_usd.cli.snake, without the dispatcher
+    try:
+        sys.exit(main())
+    except FaunaError as exc:
+        print(f"fauna-usd snake: error: {exc}", file=sys.stderr)
+        sys.exit(1)

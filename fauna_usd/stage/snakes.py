@@ -1,0 +1,379 @@
+"""FaunaSnake prims <-> numpy: parameters, user points, tracked points.
+
+Thin USD layer of the contours room (paper section 3.2). Snake data are in
+image pixels (x right, y down, origin at the top-left corner of the top-left
+pixel); the BasisCurves ``points`` are world positions on the plate (world
+Y up, Z toward the viewer), slightly in front of it, for usdview.
+
+Layers (DESIGN.md): snakes and their user points are authored by the user in
+setup.usda or corrections.usda, sparse (one time sample per user frame,
+merged across layers by :func:`fauna_usd.stage.sparse.sparse_samples`);
+tracked points, visibility and the curves' points go to solve.usda only,
+written in bulk through Sdf inside one ``Sdf.ChangeBlock``.
+"""
+from __future__ import annotations
+
+import numpy as np
+from pxr import Sdf, Usd, UsdGeom, Vt
+
+from ..contours.params import SnakeParams, check_points
+from ..errors import InputError, StageError
+from ..prep import PrepSettings
+from .sparse import held_value, sparse_samples
+
+SNAKES_PATH = Sdf.Path("/Shot/Snakes")
+SNAKE_TYPE = "FaunaSnake"
+#: Width of the drawn curves, in plate pixels.
+CURVE_WIDTH_PIXELS = 1.5
+#: How far in front of the plate the drawn curves float, in plate pixels.
+FRONT_PIXELS = 2.0
+
+_PREP = {"color": "fauna:prep:color", "median": "fauna:prep:median",
+         "blur_sigma": "fauna:prep:blurSigma", "levels": "fauna:prep:levels",
+         "gamma": "fauna:prep:gamma", "edges": "fauna:prep:edges",
+         "canny_thresholds": "fauna:prep:cannyThresholds"}
+_PARAMS = {"intensity": "fauna:weight:intensity", "hue": "fauna:weight:hue",
+           "gravity": "fauna:weight:gravity", "gravity_direction": "fauna:gravityDirection",
+           "length": "fauna:weight:length", "length_mode": "fauna:lengthMode",
+           "angle": "fauna:weight:angle", "snap_iterations": "fauna:snapIterations",
+           "rigid": "fauna:rigid", "propagation": "fauna:propagation"}
+
+
+def _get(prim: Usd.Prim, name: str):
+    attr = prim.GetAttribute(name)
+    if not attr:
+        raise StageError(f"{prim.GetPath()}: no attribute {name}; is the fauna_usd schema "
+                         "registered (import fauna_usd before opening the stage)?")
+    return attr.Get()
+
+
+def prep_settings(plate_prim: Usd.Prim) -> PrepSettings:
+    """The :class:`~fauna_usd.prep.PrepSettings` of a FaunaImagePlane prim."""
+    values = {}
+    for field, name in _PREP.items():
+        v = _get(plate_prim, name)
+        values[field] = tuple(float(x) for x in v) if field in ("levels", "canny_thresholds") \
+            else (str(v) if isinstance(v, str) else v)
+    try:
+        return PrepSettings(**values)
+    except InputError as exc:
+        raise InputError(f"{plate_prim.GetPath()}: {exc}") from None
+
+
+def snake_params(prim: Usd.Prim) -> SnakeParams:
+    """The :class:`~fauna_usd.contours.SnakeParams` of a FaunaSnake prim."""
+    values = {}
+    for field, name in _PARAMS.items():
+        v = _get(prim, name)
+        if field == "gravity_direction":
+            v = (float(v[0]), float(v[1]))
+        elif isinstance(v, str):
+            v = str(v)
+        values[field] = v
+    try:
+        return SnakeParams(**values)
+    except InputError as exc:
+        raise InputError(f"{prim.GetPath()}: {exc}") from None
+
+
+def _frame_of(prim, t) -> int:
+    f = int(round(t))
+    if abs(f - t) > 1e-6:
+        raise StageError(f"{prim.GetPath()}: sample at time code {t}, expected whole frames")
+    return f
+
+
+def user_points(prim: Usd.Prim) -> dict[int, np.ndarray]:
+    """``{frame: (K, 2) pixels}`` of the user-placed points, merged across layers."""
+    out = {}
+    for t, v in sparse_samples(prim.GetAttribute("fauna:userPoints")).items():
+        out[_frame_of(prim, t)] = np.asarray(v, dtype=float).reshape(-1, 2)
+    return out
+
+
+def tracked_points(prim: Usd.Prim) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """``{frame: ((K, 2) pixels, (K,) visible)}`` written by the tracker."""
+    pts = prim.GetAttribute("fauna:points")
+    vis = prim.GetAttribute("fauna:visible")
+    out = {}
+    if not pts:
+        return out
+    for t in pts.GetTimeSamples():
+        p = np.asarray(pts.Get(t), dtype=float).reshape(-1, 2)
+        v = np.asarray(vis.Get(t), dtype=bool) if vis else np.ones(len(p), bool)
+        if v.shape != (len(p),):
+            v = np.ones(len(p), bool)
+        out[_frame_of(prim, t)] = (p, v)
+    return out
+
+
+def reference_frames(prim: Usd.Prim) -> list[int]:
+    """``fauna:referenceFrames`` as sorted ints (may be empty)."""
+    v = prim.GetAttribute("fauna:referenceFrames").Get()
+    return sorted(int(f) for f in (v or []))
+
+
+def enabled_samples(prim: Usd.Prim) -> dict:
+    """Sparse ``fauna:enabled`` samples merged across layers (held)."""
+    return sparse_samples(prim.GetAttribute("fauna:enabled"))
+
+
+def enabled_default(prim: Usd.Prim) -> bool:
+    """``fauna:enabled`` outside its time samples: its default value (true)."""
+    v = prim.GetAttribute("fauna:enabled").Get(Usd.TimeCode.Default())
+    return True if v is None else bool(v)
+
+
+def is_enabled(samples: dict, frame: int, default: bool) -> bool:
+    """Whether a snake acts at ``frame`` given its merged enable samples."""
+    return bool(held_value(samples, frame, default))
+
+
+def snake_prims(stage: Usd.Stage) -> list[Usd.Prim]:
+    """Defined FaunaSnake prims under /Shot/Snakes, in name order."""
+    parent = stage.GetPrimAtPath(SNAKES_PATH)
+    if not parent:
+        return []
+    return sorted((p for p in parent.GetChildren() if p.IsDefined()
+                   and p.GetTypeName() == SNAKE_TYPE), key=lambda p: p.GetName())
+
+
+def find_snake(stage: Usd.Stage, name: str) -> Usd.Prim:
+    """The FaunaSnake named ``name``; InputError listing the known names if none."""
+    prims = snake_prims(stage)
+    for p in prims:
+        if p.GetName() == name:
+            return p
+    known = ", ".join(p.GetName() for p in prims) or "none"
+    raise InputError(f"no snake named {name!r} under {SNAKES_PATH} (snakes: {known})")
+
+
+def point_count(prim: Usd.Prim) -> int | None:
+    """The snake's number of points, from its curveVertexCounts (None if unset)."""
+    counts = prim.GetAttribute("curveVertexCounts").Get()
+    return int(counts[0]) if counts else None
+
+
+def _ensure_prim(layer: Sdf.Layer, path: Sdf.Path, specifier, type_name: str = "") -> Sdf.PrimSpec:
+    spec = layer.GetPrimAtPath(path)
+    if spec is None:
+        spec = Sdf.CreatePrimInLayer(layer, path)
+        spec.specifier = specifier
+        if type_name:
+            spec.typeName = type_name
+    return spec
+
+
+def _set_attr(spec: Sdf.PrimSpec, name: str, type_name, value=None, *,
+              variability=Sdf.VariabilityVarying) -> Sdf.AttributeSpec:
+    attr = spec.attributes[name] if name in spec.attributes else None
+    if attr is None:
+        attr = Sdf.AttributeSpec(spec, name, type_name, variability)
+    if value is not None:
+        attr.default = value
+    return attr
+
+
+def _valid_name(name: str) -> str:
+    if not name or not Sdf.Path.IsValidIdentifier(name):
+        raise InputError(f"snake name {name!r} is not a valid USD prim name (letters, digits, "
+                         "underscores; not starting with a digit)")
+    return name
+
+
+def _check_frame(frames, frame: int) -> int:
+    if int(frame) != frame or frame not in frames:
+        raise InputError(f"frame {frame} is outside the plate's range "
+                         f"{frames[0]}..{frames[-1]}" if len(frames) else
+                         f"frame {frame}: the plate has no frames")
+    return int(frame)
+
+
+def add_snake(stage: Usd.Stage, layer: Sdf.Layer, name: str, frame: int, points, *,
+              plate_size: tuple[int, int], frames, units_per_pixel: float,
+              rigid: bool | None = None, segment: str | None = None) -> Sdf.Path:
+    """Create snake ``name`` (or add a user frame to it) in ``layer``.
+
+    A new snake is defined at /Shot/Snakes/<name> as a FaunaSnake whose
+    BasisCurves fields are authored (type linear, curveVertexCounts [K],
+    constant widths); its points at ``frame`` become one ``fauna:userPoints``
+    sample. For an existing snake only the sample (and the given flags) are
+    authored, as an ``over`` in ``layer`` if it is defined elsewhere.
+
+    Parameters
+    ----------
+    points : array (K, 2)
+        Pixels, every one on the plate, K >= 2 (and K equal to the snake's
+        point count if it exists).
+    plate_size : (width, height)
+        Plate pixels, to check the points.
+    frames : sequence of int
+        The plate's frames, to check ``frame``.
+
+    Raises
+    ------
+    fauna_usd.errors.InputError
+        Bad name, frame, points, or a point count differing from the snake's.
+    """
+    _valid_name(name)
+    frame = _check_frame(frames, frame)
+    p = check_points(points, what=f"snake {name} points", shape=plate_size)
+    path = SNAKES_PATH.AppendChild(name)
+    existing = stage.GetPrimAtPath(path)
+    exists = bool(existing) and existing.IsDefined()
+    if exists:
+        if existing.GetTypeName() != SNAKE_TYPE:
+            raise InputError(f"{path} exists and is a {existing.GetTypeName()}, not a {SNAKE_TYPE}")
+        k = point_count(existing)
+        if k is not None and k != len(p):
+            raise InputError(f"snake {name} has {k} points, got {len(p)} at frame {frame}")
+    with Sdf.ChangeBlock():
+        _ensure_prim(layer, Sdf.Path("/Shot"), Sdf.SpecifierOver)
+        scope = stage.GetPrimAtPath(SNAKES_PATH)
+        _ensure_prim(layer, SNAKES_PATH,
+                     Sdf.SpecifierOver if scope and scope.IsDefined() else Sdf.SpecifierDef,
+                     "" if scope and scope.IsDefined() else "Scope")
+        spec = _ensure_prim(layer, path, Sdf.SpecifierOver if exists else Sdf.SpecifierDef,
+                            "" if exists else SNAKE_TYPE)
+        if not exists:
+            _set_attr(spec, "type", Sdf.ValueTypeNames.Token, "linear",
+                      variability=Sdf.VariabilityUniform)
+            _set_attr(spec, "curveVertexCounts", Sdf.ValueTypeNames.IntArray, Vt.IntArray([len(p)]))
+            w = _set_attr(spec, "widths", Sdf.ValueTypeNames.FloatArray,
+                          Vt.FloatArray([CURVE_WIDTH_PIXELS * units_per_pixel]))
+            w.SetInfo("interpolation", UsdGeom.Tokens.constant)
+        if rigid is not None:
+            _set_attr(spec, "fauna:rigid", Sdf.ValueTypeNames.Bool, bool(rigid),
+                      variability=Sdf.VariabilityUniform)
+        if segment is not None:
+            _set_attr(spec, "fauna:segment", Sdf.ValueTypeNames.Token, str(segment),
+                      variability=Sdf.VariabilityUniform)
+        attr = _set_attr(spec, "fauna:userPoints", Sdf.ValueTypeNames.Float2Array)
+        layer.SetTimeSample(attr.path, float(frame), Vt.Vec2fArray.FromNumpy(p.astype(np.float32)))
+    return path
+
+
+def set_user_points(stage: Usd.Stage, layer: Sdf.Layer, name: str, frame: int, points, *,
+                    plate_size, frames, units_per_pixel: float) -> None:
+    """Author user points of an existing snake at ``frame`` in ``layer``."""
+    prim = find_snake(stage, name)
+    add_snake(stage, layer, prim.GetName(), frame, points, plate_size=plate_size, frames=frames,
+              units_per_pixel=units_per_pixel)
+
+
+def current_points(prim: Usd.Prim, frame: int) -> np.ndarray | None:
+    """The points of a snake at ``frame``: user points there, else tracked, else None."""
+    user = user_points(prim)
+    if frame in user:
+        return user[frame]
+    tracked = tracked_points(prim)
+    if frame in tracked:
+        return tracked[frame][0]
+    return None
+
+
+def remove_snake(stage: Usd.Stage, layers, name: str) -> list[str]:
+    """Remove snake ``name``'s specs from ``layers``; returns the layers it was in."""
+    prim = find_snake(stage, name)
+    path = prim.GetPath()
+    touched = []
+    for layer in layers:
+        spec = layer.GetPrimAtPath(path)
+        if spec is None:
+            continue
+        parent = layer.GetPrimAtPath(path.GetParentPath())
+        with Sdf.ChangeBlock():
+            del parent.nameChildren[name]
+        touched.append(layer.identifier)
+    return touched
+
+
+def resolved_points(prim: Usd.Prim) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """Every frame with points: user points win, tracked ones elsewhere.
+
+    Returns ``{frame: ((K, 2) pixels, (K,) visible)}``; user frames count as
+    visible unless the tracker recorded a visibility there.
+    """
+    out = dict(tracked_points(prim))
+    for f, p in user_points(prim).items():
+        vis = out[f][1] if f in out and len(out[f][1]) == len(p) else np.ones(len(p), bool)
+        out[f] = (p, vis)
+    return dict(sorted(out.items()))
+
+
+def points_json(stage: Usd.Stage, name: str | None = None) -> dict:
+    """``{name: {"<frame>": {"points": [[x, y], ...], "visible": [bool, ...]}}}``.
+
+    Pixels, x right, y down, origin at the top-left corner of the top-left
+    pixel; every frame that has points (see :func:`resolved_points`).
+    """
+    prims = [find_snake(stage, name)] if name is not None else snake_prims(stage)
+    out = {}
+    for prim in prims:
+        out[prim.GetName()] = {
+            str(f): {"points": [[float(x), float(y)] for x, y in p],
+                     "visible": [bool(v) for v in vis]}
+            for f, (p, vis) in resolved_points(prim).items()}
+    return out
+
+
+def write_tracked(layer: Sdf.Layer, results: dict, *, plane, depth: float,
+                  frames=None) -> None:
+    """Write tracked points to the solve layer in one ``Sdf.ChangeBlock``.
+
+    Parameters
+    ----------
+    layer : Sdf.Layer
+        solve.usda.
+    results : dict
+        ``{snake name: {frame: ((K, 2) pixels, (K,) bool visible)}}``.
+    plane : fauna_usd.projection.ImagePlane
+        Maps pixels to world for the BasisCurves ``points``.
+    depth : float
+        World Z of the plate (``fauna:depth``); the curves are drawn
+        ``FRONT_PIXELS`` pixels in front of it.
+    frames : iterable of int, optional
+        The tracked range: existing samples of these frames are removed
+        first, so a frame whose snake did not act keeps no stale points.
+
+    Raises
+    ------
+    fauna_usd.errors.StageError
+        If any point is not finite (never a silent NaN in the stage).
+    """
+    for name, per_frame in results.items():
+        for f, (p, v) in per_frame.items():
+            if not np.all(np.isfinite(p)):
+                raise StageError(f"snake {name}, frame {f}: tracked points are not finite; "
+                                 "nothing written")
+    z = depth + FRONT_PIXELS * plane.units_per_pixel
+    names = {"fauna:points": Sdf.ValueTypeNames.Float2Array,
+             "fauna:visible": Sdf.ValueTypeNames.BoolArray,
+             "points": Sdf.ValueTypeNames.Point3fArray,
+             "extent": Sdf.ValueTypeNames.Float3Array}
+    converted = {}
+    for name, per_frame in results.items():
+        rows = {}
+        for f, (p, v) in per_frame.items():
+            world = plane.pixels_to_world(p, z=z).astype(np.float32)
+            rows[f] = {"fauna:points": Vt.Vec2fArray.FromNumpy(np.asarray(p, np.float32)),
+                       "fauna:visible": Vt.BoolArray.FromNumpy(np.asarray(v, bool)),
+                       "points": Vt.Vec3fArray.FromNumpy(world),
+                       "extent": Vt.Vec3fArray.FromNumpy(
+                           np.stack([world.min(axis=0), world.max(axis=0)]))}
+        converted[name] = rows
+    frames = None if frames is None else [float(f) for f in frames]
+    with Sdf.ChangeBlock():
+        _ensure_prim(layer, Sdf.Path("/Shot"), Sdf.SpecifierOver)
+        _ensure_prim(layer, SNAKES_PATH, Sdf.SpecifierOver)
+        for name, rows in converted.items():
+            spec = _ensure_prim(layer, SNAKES_PATH.AppendChild(name), Sdf.SpecifierOver)
+            for attr_name, type_name in names.items():
+                attr = _set_attr(spec, attr_name, type_name)
+                if frames is not None:
+                    existing = set(layer.ListTimeSamplesForPath(attr.path))
+                    for t in frames:
+                        if t in existing:
+                            layer.EraseTimeSample(attr.path, t)
+                for f, row in rows.items():
+                    layer.SetTimeSample(attr.path, float(f), row[attr_name])

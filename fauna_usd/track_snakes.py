@@ -1,0 +1,149 @@
+"""Tracking fsnakes through a shot with no model (paper section 3.2 alone).
+
+A roto tool on its own: every snake is carried from frame to frame by its
+``fauna:propagation`` and snapped to the prepared image, with no anchoring
+and no solving. The tracked points go to solve.usda. The lead's ``track``
+verb calls :func:`track_snakes` for ``--snakes-only``.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from .contours import Reference, initial_points, snap_frame
+from .errors import InputError
+from .prep import FrameCache, prepare
+from .stage import snakes as S
+
+
+def _frame_list(shot, frames) -> list[int]:
+    plate = list(shot.frames)
+    if frames is None:
+        return plate
+    out = [int(f) for f in frames]
+    bad = [f for f in out if f not in plate]
+    if bad:
+        raise InputError(f"frames {bad[:5]} are outside the plate's range {plate[0]}..{plate[-1]}")
+    if out != sorted(set(out)):
+        raise InputError("frames must be increasing and distinct")
+    return out
+
+
+class _Snake:
+    """What the tracker needs of one FaunaSnake prim, read once."""
+
+    def __init__(self, prim, plate_frames):
+        self.name = prim.GetName()
+        self.params = S.snake_params(prim)
+        self.user = S.user_points(prim)
+        self.enabled = S.enabled_samples(prim)
+        self.enabled_default = S.enabled_default(prim)
+        refs = S.reference_frames(prim)
+        self.reference_frames = refs or ([min(self.user)] if self.user else [])
+        self.references: dict[int, Reference] = {}
+        self.count = S.point_count(prim)
+        for f, p in self.user.items():
+            if self.count is None:
+                self.count = len(p)
+            if len(p) != self.count or len(p) < 2:
+                raise InputError(f"{prim.GetPath()}: user points at frame {f} have {len(p)} "
+                                 f"points, expected {self.count} (at least 2)")
+        self.tracked = {f: p for f, (p, _) in S.tracked_points(prim).items()
+                        if len(p) == self.count}
+
+
+def track_snakes(shot, frames=None, progress: Callable | None = None, *,
+                 visibility: Callable | None = None, samples_per_edge: int = 0) -> dict:
+    """Track every snake of ``shot`` through ``frames`` and write solve.usda.
+
+    Parameters
+    ----------
+    shot : fauna_usd.stage.shot.Shot
+        The open shot (uses ``stage``, ``frames``, ``read_frame``,
+        ``plate_prim``, ``plane``, ``layer("solve")``, ``save("solve")``).
+    frames : iterable of int, optional
+        Increasing frames inside the plate's range (default: all).
+    progress : callable, optional
+        ``progress(frame, index, count)`` after each frame.
+    visibility : callable, keyword-only, optional
+        ``visibility(frame, names, points_list) -> list of (K,) bool`` masks:
+        False marks occluded points, which get no external force (3.6).
+        Default: every point visible (no model).
+    samples_per_edge : int, keyword-only
+        Intensity samples inside each edge (see
+        :func:`fauna_usd.contours.forces.intensity_force`); 0 by default.
+
+    Returns
+    -------
+    dict
+        ``{name: {frame: ((K, 2) pixels, (K,) visible)}}`` as written.
+
+    Notes
+    -----
+    Per frame, each enabled snake starts from :func:`initial_points` (user
+    points win and are kept as placed, not snapped); all others are snapped
+    together by :func:`snap_frame`. Frames before a snake's first user frame
+    and frames where ``fauna:enabled`` is false get no points. Points
+    tracked earlier (in solve.usda, before the range) seed the propagation.
+    A snake's reference shape (lengths, angles, hues) is taken at the latest
+    ``fauna:referenceFrames`` entry at or before the frame whose points are
+    known, else the first user frame.
+    """
+    frame_list = _frame_list(shot, frames)
+    settings = S.prep_settings(shot.plate_prim)
+    cache = FrameCache(lambda f: prepare(shot.read_frame(f), settings), capacity=4)
+    plate_frames = list(shot.frames)
+    snakes = [_Snake(p, plate_frames) for p in S.snake_prims(shot.stage)]
+    first = frame_list[0] if frame_list else None
+    for sn in snakes:  # only earlier frames seed this run
+        sn.tracked = {f: p for f, p in sn.tracked.items() if first is not None and f < first}
+    results = {sn.name: {} for sn in snakes}
+    for i, f in enumerate(frame_list):
+        prepared = cache(f)
+        prev = cache(f - 1).grey if (f - 1) in plate_frames else None
+        todo, starts = [], []
+        for sn in snakes:
+            if not S.is_enabled(sn.enabled, f, sn.enabled_default):
+                continue
+            p, source = initial_points(f, sn.params.propagation, tracked=sn.tracked,
+                                       user=sn.user, rigid=sn.params.rigid,
+                                       prev_grey=prev, cur_grey=prepared.grey)
+            if p is None:
+                continue
+            if source == "user":
+                sn.tracked[f] = p
+                results[sn.name][f] = (p, np.ones(len(p), bool))
+                continue
+            todo.append(sn)
+            starts.append(np.clip(p, 0, [prepared.shape[1], prepared.shape[0]]))
+        if todo:
+            masks = (visibility(f, [sn.name for sn in todo], starts) if visibility
+                     else [np.ones(len(p), bool) for p in starts])
+            refs = [_reference(sn, f, cache) for sn in todo]
+            snapped = snap_frame(starts, prepared, [sn.params for sn in todo], refs, masks,
+                                 samples_per_edge=samples_per_edge)
+            for sn, p, m in zip(todo, snapped, masks):
+                sn.tracked[f] = p
+                results[sn.name][f] = (p, np.asarray(m, bool))
+        if progress is not None:
+            progress(f, i, len(frame_list))
+    if snakes:
+        S.write_tracked(shot.layer("solve"), results, plane=shot.plane,
+                        depth=float(shot.plate_prim.GetAttribute("fauna:depth").Get()),
+                        frames=frame_list)
+        shot.save("solve")
+    return results
+
+
+def _reference(sn: _Snake, frame: int, cache) -> Reference:
+    known = dict(sn.tracked)
+    known.update(sn.user)
+    usable = [r for r in sn.reference_frames if r in known]
+    if not usable:
+        usable = [min(sn.user)]
+    at_or_before = [r for r in usable if r <= frame]
+    r = max(at_or_before) if at_or_before else min(usable)
+    if r not in sn.references:
+        sn.references[r] = Reference.from_points(known[r], cache(r), frame=r)
+    return sn.references[r]
