@@ -33,7 +33,7 @@ def _frame_list(shot, frames) -> list[int]:
 class _Snake:
     """What the tracker needs of one FaunaSnake prim, read once."""
 
-    def __init__(self, prim, plate_frames):
+    def __init__(self, prim):
         self.name = prim.GetName()
         self.params = S.snake_params(prim)
         self.user = S.user_points(prim)
@@ -94,14 +94,15 @@ def track_snakes(shot, frames=None, progress: Callable | None = None, *,
     settings = S.prep_settings(shot.plate_prim)
     cache = FrameCache(lambda f: prepare(shot.read_frame(f), settings), capacity=4)
     plate_frames = list(shot.frames)
-    snakes = [_Snake(p, plate_frames) for p in S.snake_prims(shot.stage)]
+    snakes = [_Snake(p) for p in S.snake_prims(shot.stage)]
     first = frame_list[0] if frame_list else None
     for sn in snakes:  # only earlier frames seed this run
         sn.tracked = {f: p for f, p in sn.tracked.items() if first is not None and f < first}
     results = {sn.name: {} for sn in snakes}
     for i, f in enumerate(frame_list):
         prepared = cache(f)
-        prev = cache(f - 1).grey if (f - 1) in plate_frames else None
+        wants_flow = any(sn.params.propagation == "flow" for sn in snakes)
+        prev = cache(f - 1).grey if wants_flow and (f - 1) in plate_frames else None
         todo, starts = [], []
         for sn in snakes:
             if not S.is_enabled(sn.enabled, f, sn.enabled_default):

@@ -22,10 +22,8 @@ def pts_arg(p):
 
 
 @pytest.fixture
-def shot_dir(tmp_path, monkeypatch):
-    folder = contours_shot.build_shot(tmp_path / "shot", n_frames=N, first=FIRST)
-    monkeypatch.setattr(cli, "_open_shot", contours_shot.open_shot)
-    return folder
+def shot_dir(tmp_path):
+    return contours_shot.build_shot(tmp_path / "shot", n_frames=N, first=FIRST)
 
 
 def seed(i=0, k=14):
@@ -204,6 +202,11 @@ def test_visibility_hook_and_disabled_frames(shot_dir):
 
 
 def test_non_finite_points_are_never_written(shot_dir):
+    # coincident user points (a degenerate edge) track to finite points
+    cli.main(["add", str(shot_dir), "--name", "d", "--frame", "1", "--points",
+              "40,40 40,40 60,50 60,50"])
+    res = track_snakes(contours_shot.open_shot(shot_dir), range(1, 4))["d"]
+    assert all(np.all(np.isfinite(p)) for p, _ in res.values())
     shot = contours_shot.open_shot(shot_dir)
     with pytest.raises(StageError, match="not finite"):
         S.write_tracked(shot.layer("solve"), {"x": {1: (np.array([[np.nan, 1.0], [2, 2]]),
@@ -223,3 +226,33 @@ def test_remove_deletes_the_snake_from_every_layer(shot_dir):
     shot = contours_shot.open_shot(shot_dir)
     assert [p.GetName() for p in S.snake_prims(shot.stage)] == ["b"]
     assert not shot.stage.GetPrimAtPath("/Shot/Snakes/a")
+
+
+def test_tracked_stage_validates(shot_dir):
+    from fauna_usd.stage.validate import validate_stage
+
+    cli.main(["add", str(shot_dir), "--name", "ring", "--frame", "1", "--points",
+              pts_arg(seed())])
+    track_snakes(contours_shot.open_shot(shot_dir), range(1, 5))
+    shot = contours_shot.open_shot(shot_dir)
+    findings = [f for f in validate_stage(shot.stage) if f.severity == "error"]
+    assert findings == [], "\n".join(map(str, findings))
+
+
+def test_snake_verb_as_a_subprocess(shot_dir, tmp_path):
+    from conftest import run_cli
+
+    ok = run_cli("snake", "add", shot_dir, "--name", "arm", "--frame", "2",
+                 "--points", "10,10 30,12 50,20")
+    assert ok.returncode == 0, ok.stderr
+    bad = run_cli("snake", "add", shot_dir, "--name", "leg", "--frame", "2",
+                  "--points", "10,10 300,12")
+    assert bad.returncode == 1
+    assert bad.stderr.strip().count("\n") == 0 and "outside the 160x120 plate" in bad.stderr
+    listing = run_cli("snake", "list", shot_dir)
+    assert "arm: 3 points" in listing.stdout and "leg" not in listing.stdout
+    out = tmp_path / "p.json"
+    assert run_cli("snake", "points", shot_dir, "--name", "arm", "--json", out).returncode == 0
+    assert json.loads(out.read_text()) == {
+        "arm": {"2": {"points": [[10, 10], [30, 12], [50, 20]], "visible": [True] * 3}}}
+    assert "points" in run_cli("snake", "--help").stdout

@@ -24,12 +24,8 @@ import numpy as np
 from ..contours.propagate import move_point, move_rigid
 from ..errors import FaunaError, InputError
 from ..stage import snakes as S
-
-
-def _open_shot(path):
-    from ..stage.shot import Shot
-
-    return Shot.open(path)
+from ..stage.shot import Shot
+from ._common import add_layer, add_shot
 
 
 def parse_points(text: str, *, what: str = "--points") -> np.ndarray:
@@ -70,8 +66,7 @@ def _add(shot, a) -> int:
 
 def _move(shot, a) -> int:
     prim = S.find_snake(shot.stage, a.name)
-    frames = list(shot.frames)
-    S._check_frame(frames, a.frame)
+    shot.check_frame(a.frame)
     pts = S.current_points(prim, a.frame)
     if pts is None:
         raise InputError(f"snake {a.name} has no points at frame {a.frame} (neither user-placed "
@@ -131,10 +126,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="action", required=True)
 
     def common(p, layer=True):
-        p.add_argument("shot", help="shot folder or shot.usda")
+        add_shot(p)
         if layer:
-            p.add_argument("--layer", choices=("setup", "corrections"), default="setup",
-                           help="layer the edit is written to (default setup)")
+            add_layer(p)
 
     p = sub.add_parser("add", help="create a snake or add user points in one frame")
     common(p)
@@ -184,7 +178,7 @@ def main(argv=None) -> int:
             parser.error("--to goes with --point, not --by")
         if a.point is not None and a.rotate:
             parser.error("--rotate goes with --by")
-    shot = _open_shot(a.shot)
+    shot = Shot.open(a.shot)
     return a.run(shot, a)
 
 
