@@ -121,6 +121,11 @@ class Prepared:
     grey: np.ndarray
 
     @property
+    def grey_u8(self) -> np.ndarray:
+        """Alias of :attr:`grey` (uint8 luma for optical flow)."""
+        return self.grey
+
+    @property
     def shape(self) -> tuple[int, int]:
         """``(height, width)`` in pixels."""
         return self.energy.shape

@@ -31,26 +31,16 @@ def _frame_list(shot, frames) -> list[int]:
 
 
 class _Snake:
-    """What the tracker needs of one FaunaSnake prim, read once."""
+    """A snake being tracked: its inputs, tracked points and reference shapes."""
 
     def __init__(self, prim):
-        self.name = prim.GetName()
-        self.params = S.snake_params(prim)
-        self.user = S.user_points(prim)
-        self.enabled = S.enabled_samples(prim)
-        self.enabled_default = S.enabled_default(prim)
-        refs = S.reference_frames(prim)
-        self.reference_frames = refs or ([min(self.user)] if self.user else [])
+        self.input = S.read_snake(prim)
+        self.name = self.input.name
+        self.params = self.input.params
+        self.user = self.input.user
         self.references: dict[int, Reference] = {}
-        self.count = S.point_count(prim)
-        for f, p in self.user.items():
-            if self.count is None:
-                self.count = len(p)
-            if len(p) != self.count or len(p) < 2:
-                raise InputError(f"{prim.GetPath()}: user points at frame {f} have {len(p)} "
-                                 f"points, expected {self.count} (at least 2)")
         self.tracked = {f: p for f, (p, _) in S.tracked_points(prim).items()
-                        if len(p) == self.count}
+                        if len(p) == self.input.count}
 
 
 def track_snakes(shot, frames=None, progress: Callable | None = None, *,
@@ -86,9 +76,8 @@ def track_snakes(shot, frames=None, progress: Callable | None = None, *,
     together by :func:`snap_frame`. Frames before a snake's first user frame
     and frames where ``fauna:enabled`` is false get no points. Points
     tracked earlier (in solve.usda, before the range) seed the propagation.
-    A snake's reference shape (lengths, angles, hues) is taken at the latest
-    ``fauna:referenceFrames`` entry at or before the frame whose points are
-    known, else the first user frame.
+    A snake's reference shape (lengths, angles, hues) is taken from the user
+    points of :meth:`fauna_usd.stage.snakes.SnakeInput.reference_frame`.
     """
     frame_list = _frame_list(shot, frames)
     settings = S.prep_settings(shot.plate_prim)
@@ -105,7 +94,7 @@ def track_snakes(shot, frames=None, progress: Callable | None = None, *,
         prev = cache(f - 1).grey if wants_flow and (f - 1) in plate_frames else None
         todo, starts = [], []
         for sn in snakes:
-            if not S.is_enabled(sn.enabled, f, sn.enabled_default):
+            if not sn.input.enabled_at(f):
                 continue
             p, source = initial_points(f, sn.params.propagation, tracked=sn.tracked,
                                        user=sn.user, rigid=sn.params.rigid,
@@ -138,13 +127,7 @@ def track_snakes(shot, frames=None, progress: Callable | None = None, *,
 
 
 def _reference(sn: _Snake, frame: int, cache) -> Reference:
-    known = dict(sn.tracked)
-    known.update(sn.user)
-    usable = [r for r in sn.reference_frames if r in known]
-    if not usable:
-        usable = [min(sn.user)]
-    at_or_before = [r for r in usable if r <= frame]
-    r = max(at_or_before) if at_or_before else min(usable)
+    r = sn.input.reference_frame(frame)
     if r not in sn.references:
-        sn.references[r] = Reference.from_points(known[r], cache(r), frame=r)
+        sn.references[r] = Reference.from_points(sn.user[r], cache(r), frame=r)
     return sn.references[r]

@@ -256,3 +256,42 @@ def test_snake_verb_as_a_subprocess(shot_dir, tmp_path):
     assert json.loads(out.read_text()) == {
         "arm": {"2": {"points": [[10, 10], [30, 12], [50, 20]], "visible": [True] * 3}}}
     assert "points" in run_cli("snake", "--help").stdout
+
+
+def test_read_snake_gives_the_tracker_its_inputs(shot_dir):
+    for f in (1, 5, 9):
+        cli.main(["add", str(shot_dir), "--name", "s", "--frame", str(f), "--points",
+                  f"{10 + f},10 30,12 50,20"])
+    shot = contours_shot.open_shot(shot_dir)
+    prim = S.find_snake(shot.stage, "s")
+    with shot.editing("setup"):
+        prim.GetAttribute("fauna:referenceFrames").Set([5, 7, 9])  # 7 has no user points
+        prim.GetAttribute("fauna:enabled").Set(False, 3)
+        prim.GetAttribute("fauna:enabled").Set(True, 4)
+        prim.GetAttribute("fauna:outOfPlane").Set(True)
+        prim.GetAttribute("fauna:weight:hue").Set(0.5)
+    inp = S.read_snake(prim)
+    assert inp.count == 3 and sorted(inp.user) == [1, 5, 9]
+    assert inp.reference_frames == [5, 9]
+    assert [inp.reference_frame(f) for f in (1, 4, 5, 8, 9, 12)] == [5, 5, 5, 5, 9, 9]
+    assert [inp.enabled_at(f) for f in (1, 2, 3, 4, 12)] == [True, True, False, True, True]
+    assert inp.out_of_plane and inp.translate and inp.in_plane and inp.params.hue == 0.5
+    assert [s.name for s in S.read_snake_inputs(shot.stage)] == ["s"]
+    with shot.editing("corrections"):  # a corrections frame with the wrong count
+        prim.GetAttribute("fauna:userPoints").Set([(1, 1), (2, 2)], 6)
+    with pytest.raises(StageError, match="point counts"):
+        S.read_snake(prim)
+    assert prep_is_read(shot)
+
+
+def prep_is_read(shot):
+    with shot.editing("setup"):
+        shot.plate_prim.GetAttribute("fauna:prep:median").Set(5)
+        shot.plate_prim.GetAttribute("fauna:prep:edges").Set("canny")
+    st = S.prep_settings(shot.plate_prim)
+    assert st.median == 5 and st.edges == "canny" and st.blur_sigma == 1.5
+    with shot.editing("setup"):
+        shot.plate_prim.GetAttribute("fauna:prep:median").Set(4)
+    with pytest.raises(InputError, match="/Shot/Plate: fauna:prep:median"):
+        S.prep_settings(shot.plate_prim)
+    return True

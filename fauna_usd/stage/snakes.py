@@ -13,6 +13,8 @@ written in bulk through Sdf inside one ``Sdf.ChangeBlock``.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 from pxr import Sdf, Usd, UsdGeom, Vt
 
@@ -127,6 +129,88 @@ def enabled_default(prim: Usd.Prim) -> bool:
 def is_enabled(samples: dict, frame: int, default: bool) -> bool:
     """Whether a snake acts at ``frame`` given its merged enable samples."""
     return bool(held_value(samples, frame, default))
+
+
+@dataclass
+class SnakeInput:
+    """Everything the tracker reads of one FaunaSnake, read once per track.
+
+    Attributes
+    ----------
+    name : str
+    path : Sdf.Path
+    params : SnakeParams
+    user : dict int -> ndarray (K, 2)
+        User points per frame, pixels, merged across layers.
+    count : int
+        Points per frame (K >= 2).
+    reference_frames : list of int
+        ``fauna:referenceFrames`` entries that have user points, sorted;
+        never empty (the first user frame when none is usable).
+    translate, in_plane, out_of_plane : bool
+        What the snake's points may do to the model (section 3.5).
+    segment : str
+        ``fauna:segment`` ("" nearest, "world", or a segment name).
+    """
+
+    name: str
+    path: Sdf.Path
+    params: SnakeParams
+    user: dict
+    count: int
+    reference_frames: list
+    translate: bool = True
+    in_plane: bool = True
+    out_of_plane: bool = False
+    segment: str = ""
+    enabled_samples: dict = field(default_factory=dict)
+    enabled_default: bool = True
+
+    def enabled_at(self, frame: int) -> bool:
+        """``fauna:enabled`` at ``frame`` (sparse, held, merged across layers)."""
+        return is_enabled(self.enabled_samples, frame, self.enabled_default)
+
+    def reference_frame(self, frame: int) -> int:
+        """The reference frame for ``frame``: the latest at or before it, else the first.
+
+        Always a frame with user points (entries of fauna:referenceFrames
+        without user points are ignored), so the shape is the user's.
+        """
+        before = [r for r in self.reference_frames if r <= frame]
+        return before[-1] if before else self.reference_frames[0]
+
+
+def read_snake(prim: Usd.Prim) -> SnakeInput:
+    """Read one FaunaSnake prim for the tracker.
+
+    Raises
+    ------
+    fauna_usd.errors.StageError
+        No user points at all, or user frames whose point counts differ from
+        each other or from curveVertexCounts.
+    """
+    user = user_points(prim)
+    if not user:
+        raise StageError(f"{prim.GetPath()}.fauna:userPoints: the snake has no user points; "
+                         "add them with fauna-usd snake add")
+    counts = {len(p) for p in user.values()}
+    k = point_count(prim)
+    if len(counts) != 1 or (k is not None and counts != {k}) or min(counts) < 2:
+        raise StageError(f"{prim.GetPath()}.fauna:userPoints: point counts {sorted(counts)} per "
+                         f"frame, expected one count >= 2 (curveVertexCounts {k})")
+    refs = [r for r in reference_frames(prim) if r in user] or [min(user)]
+    return SnakeInput(
+        name=prim.GetName(), path=prim.GetPath(), params=snake_params(prim), user=user,
+        count=counts.pop(), reference_frames=refs,
+        translate=bool(_get(prim, "fauna:translate")), in_plane=bool(_get(prim, "fauna:inPlane")),
+        out_of_plane=bool(_get(prim, "fauna:outOfPlane")),
+        segment=str(_get(prim, "fauna:segment") or ""),
+        enabled_samples=enabled_samples(prim), enabled_default=enabled_default(prim))
+
+
+def read_snake_inputs(stage: Usd.Stage) -> list[SnakeInput]:
+    """:func:`read_snake` of every FaunaSnake under /Shot/Snakes, by name."""
+    return [read_snake(p) for p in snake_prims(stage)]
 
 
 def snake_prims(stage: Usd.Stage) -> list[Usd.Prim]:
