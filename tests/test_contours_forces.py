@@ -7,7 +7,7 @@ from fauna_usd.contours import forces as F
 from fauna_usd.contours.params import edge_lengths
 from fauna_usd.contours.snap import pack
 from fauna_usd.errors import InputError
-from fauna_usd.prep import PrepSettings, Prepared, prepare
+from fauna_usd.prep import PrepSettings, prepare
 
 ONLY = dict(intensity=0.0, hue=0.0, gravity=0.0, length=0.0, angle=0.0)
 

@@ -1,5 +1,4 @@
 """Tests of fauna_usd.prep: the preprocessing chain on generated images."""
-import cv2
 import numpy as np
 import pytest
 

@@ -9,7 +9,8 @@
 Points are image pixels: x right, y down, origin at the top-left corner of
 the top-left pixel. add and move write one sparse fauna:userPoints sample
 (the frame's user points, which always win over tracked ones) to
---layer setup (default) or corrections. --rotate is in degrees, positive
+--layer setup (default) or corrections. remove deletes the snake from
+setup, corrections and (its stale tracked points) solve. --rotate is in degrees, positive
 from +x toward +y (clockwise on screen), about the snake's centroid.
 """
 from __future__ import annotations
@@ -103,10 +104,11 @@ def _list(shot, a) -> int:
 
 
 def _remove(shot, a) -> int:
-    names = [n for n in ("setup", "corrections", "solve")]
-    touched = S.remove_snake(shot.stage, [shot.layer(n) for n in names], a.name)
-    for n in names:
-        if any(shot.layer(n).identifier == t for t in touched):
+    names = ("setup", "corrections", "solve")
+    layers = {n: shot.layer(n) for n in names}
+    touched = S.remove_snake(shot.stage, list(layers.values()), a.name)
+    for n, layer in layers.items():
+        if layer.identifier in touched:
             shot.save(n)
     print(f"removed snake {a.name} from {len(touched)} layer(s)")
     return 0

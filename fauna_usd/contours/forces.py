@@ -74,7 +74,10 @@ def intensity_force(energy: np.ndarray, points: np.ndarray, edges: np.ndarray, *
         interior points of every edge and shared between its two end points
         in proportion to their closeness (linear hat weights); each point's
         force is then the weighted mean of its own gradient and its share of
-        the edge samples. 0 (default): at the points only.
+        the edge samples. 0 (default): at the points only. On a curved
+        contour the samples lie on the chords, inside the curve, so they pull
+        the points slightly inward (about 0.3 px more error on the test
+        ellipse with S = 3): use it for sparse points on straight-ish edges.
     """
     _, force = bilinear_gradient(energy, points)
     if samples_per_edge <= 0 or len(edges) == 0:
