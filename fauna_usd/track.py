@@ -276,7 +276,8 @@ class _State:
                 if pts is None:
                     continue
                 active.append(s)
-                starts.append(np.asarray(pts, float))
+                # Propagation (flow) may carry points off the plate: keep them on it.
+                starts.append(np.clip(np.asarray(pts, float), 0.0, [self.plane.width, self.plane.height]))
                 sources.append(source)
         # Pose prediction and occlusion.
         pose = None

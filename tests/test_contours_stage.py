@@ -11,10 +11,20 @@ import contours_synth as SY
 from fauna_usd.cli import snake as cli
 from fauna_usd.errors import InputError, StageError
 from fauna_usd.stage import snakes as S
-from fauna_usd.track_snakes import track_snakes
+from fauna_usd.track import TrackOptions, track
 
 N = 12
 FIRST = 1
+
+
+def track_snakes(shot, frames, progress=None):
+    """Run ``track --snakes-only`` over ``frames``; return what solve.usda holds,
+    ``{name: {frame: (points, visible)}}``, for the frames of the run."""
+    frames = range(frames.start, frames.stop)
+    track(shot, TrackOptions(frames=frames, snakes_only=True), progress=progress)
+    reread = contours_shot.open_shot(shot.dir)
+    return {p.GetName(): {f: v for f, v in S.tracked_points(p).items() if f in frames}
+            for p in S.snake_prims(reread.stage)}
 
 
 def pts_arg(p):
@@ -106,7 +116,7 @@ def test_track_snakes_follows_the_edge_and_writes_only_solve(shot_dir, capsys):
     before = {n: (shot_dir / f"{n}.usda").read_text() for n in ("setup", "corrections")}
     shot = contours_shot.open_shot(shot_dir)
     seen = []
-    results = track_snakes(shot, range(1, N + 1), progress=lambda f, i, n: seen.append(f))
+    results = track_snakes(shot, range(1, N + 1), progress=lambda done, total, extra: seen.append(done))
     assert seen == list(range(1, N + 1))
     for n in ("setup", "corrections"):
         assert (shot_dir / n).with_suffix(".usda").read_text() == before[n]
@@ -177,7 +187,7 @@ def test_partial_range_keeps_other_frames_and_seeds_from_them(shot_dir):
         track_snakes(shot, range(10, 20))
 
 
-def test_visibility_hook_and_disabled_frames(shot_dir):
+def test_disabled_frames_get_no_points(shot_dir):
     cli.main(["add", str(shot_dir), "--name", "ring", "--frame", "1", "--points",
               pts_arg(seed())])
     shot = contours_shot.open_shot(shot_dir)
@@ -186,19 +196,9 @@ def test_visibility_hook_and_disabled_frames(shot_dir):
         prim.GetAttribute("fauna:enabled").Set(False, 4)
         prim.GetAttribute("fauna:enabled").Set(True, 6)
     shot.save("setup")
-    calls = []
-
-    def hide_first(frame, names, points):
-        calls.append(frame)
-        return [np.arange(len(p)) > 0 for p in points]
-
-    res = track_snakes(shot, range(1, N + 1), visibility=hide_first)["ring"]
-    assert 4 not in res and 5 not in res and 6 in res
-    assert not res[3][1][0] and res[3][1][1:].all()
-    shot = contours_shot.open_shot(shot_dir)
-    vis = S.tracked_points(S.find_snake(shot.stage, "ring"))[3][1]
-    assert not vis[0] and vis[1:].all()
-    assert 1 not in calls  # the user frame is not snapped
+    res = track_snakes(shot, range(1, N + 1))["ring"]
+    assert 4 not in res and 5 not in res and 6 in res and 3 in res
+    assert res[3][1].all()
 
 
 def test_non_finite_points_are_never_written(shot_dir):
@@ -207,12 +207,16 @@ def test_non_finite_points_are_never_written(shot_dir):
               "40,40 40,40 60,50 60,50"])
     res = track_snakes(contours_shot.open_shot(shot_dir), range(1, 4))["d"]
     assert all(np.all(np.isfinite(p)) for p, _ in res.values())
+    from fauna_usd.stage.solve_io import SolveWriter
+
     shot = contours_shot.open_shot(shot_dir)
+    writer = SolveWriter(shot, ["d"], snakes_only=True)
+    before = np.array(shot.layer("solve").QueryTimeSample("/Shot/Snakes/d.fauna:points", 2.0))
     with pytest.raises(StageError, match="not finite"):
-        S.write_tracked(shot.layer("solve"), {"x": {1: (np.array([[np.nan, 1.0], [2, 2]]),
-                                                         np.ones(2, bool))}},
-                        plane=shot.plane, depth=-10.0)
-    assert shot.layer("solve").GetPrimAtPath("/Shot/Snakes/x") is None
+        writer.write_frame(2, snakes={"d": (np.array([[np.nan, 1.0], [2, 2], [3, 3], [4, 4]]),
+                                            None, None)})
+    after = np.array(shot.layer("solve").QueryTimeSample("/Shot/Snakes/d.fauna:points", 2.0))
+    np.testing.assert_array_equal(after, before)
 
 
 def test_remove_deletes_the_snake_from_every_layer(shot_dir):

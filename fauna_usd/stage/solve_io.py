@@ -14,6 +14,7 @@ from pxr import Gf, Sdf, Vt
 
 from ..errors import StageError
 from .shot import Shot, save_layer_atomically
+from .snakes import FRONT_PIXELS
 
 T = Sdf.ValueTypeNames
 
@@ -45,6 +46,9 @@ class SolveWriter:
         self.segment_paths = [] if snakes_only else list(shot.segment_paths)
         self.model_path = None if snakes_only else shot.model_prim.GetPath()
         self._specs_made = False
+        depth = float(shot.plate_prim.GetAttribute("fauna:depth").Get())
+        #: World Z of the drawn curves: FRONT_PIXELS in front of the plate.
+        self.curve_z = depth + FRONT_PIXELS * shot.plane.units_per_pixel
 
     # -- specs -------------------------------------------------------------
     def _attr(self, prim_path: Sdf.Path, name: str, type_name) -> Sdf.Path:
@@ -67,7 +71,8 @@ class SolveWriter:
             self._attr(self.model_path, "fauna:meanResidual", T.Float)
         for p in self.snake_paths.values():
             for name, t in (("fauna:points", T.Float2Array), ("fauna:visible", T.BoolArray),
-                            ("fauna:residual", T.FloatArray), ("points", T.Point3fArray)):
+                            ("fauna:residual", T.FloatArray), ("points", T.Point3fArray),
+                            ("extent", T.Float3Array)):
                 self._attr(p, name, t)
             if not self.snakes_only:
                 self._attr(p.AppendChild("Anchors"), "points", T.Point3fArray)
@@ -147,10 +152,12 @@ class SolveWriter:
                 sp = self.snake_paths[name]
                 pts = np.asarray(pts, np.float32).reshape(-1, 2)
                 if not np.all(np.isfinite(pts)):
-                    raise StageError(f"{sp}: tracked points at frame {frame} hold NaN; not written")
+                    raise StageError(f"{sp}: tracked points at frame {frame} are not finite; nothing written")
                 lay.SetTimeSample(sp.AppendProperty("fauna:points"), t, Vt.Vec2fArray.FromNumpy(pts))
-                world_pts = plane.pixels_to_world(pts.astype(float), z=0.0).astype(np.float32)
+                world_pts = plane.pixels_to_world(pts.astype(float), z=self.curve_z).astype(np.float32)
                 lay.SetTimeSample(sp.AppendProperty("points"), t, Vt.Vec3fArray.FromNumpy(world_pts))
+                lay.SetTimeSample(sp.AppendProperty("extent"), t, Vt.Vec3fArray.FromNumpy(
+                    np.stack([world_pts.min(axis=0), world_pts.max(axis=0)])))
                 if vis is not None:
                     lay.SetTimeSample(sp.AppendProperty("fauna:visible"), t,
                                       Vt.BoolArray([bool(v) for v in vis]))
