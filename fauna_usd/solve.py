@@ -456,6 +456,8 @@ class _Level:
         self.infl_lab = np.concatenate([np.full(len(x), k) for k, x in enumerate(ids)]) \
             if ids else np.zeros(0, int)
         self.parents = h.parents[segs]
+        self.is_root = bool(segs[0] == 0)
+        self.eyes = np.tile(np.eye(3), (len(segs), 1, 1))
         self.axes = h.axes[segs]
 
 
@@ -502,8 +504,9 @@ def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol
     wr, wp, A = frames()
 
     def parent_rots(lv, sel):
-        par = lv.parents[sel]
-        return np.where((par >= 0)[:, None, None], wr[np.maximum(par, 0)], eye)
+        if lv.is_root:
+            return lv.eyes[sel]
+        return wr[lv.parents[sel]]
 
     def move(lv, R, t):
         """Apply the level's world motions ``x -> R x + t`` (k of them) to each level
@@ -531,7 +534,7 @@ def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol
         local[S] = new_local
         touched[S] = True
         ms, ml = lv.moved_segs, lv.moved_lab
-        if lv.segs[0] == 0:
+        if lv.is_root:
             tr[:] += R[0] @ wp[0] + t[0] - wp[0]
         wr[ms] = R[ml] @ wr[ms]
         wp[ms] = _mv(R[ml], wp[ms]) + t[ml]
@@ -558,7 +561,7 @@ def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol
         for lv in levels:
             k = len(lv.segs)
             O = wp[lv.segs].copy()
-            R = np.tile(eye, (k, 1, 1))
+            R = lv.eyes.copy()
             # Keep the initial twist (see _canonical_twist) of segments already turned.
             sel = np.flatnonzero(touched[lv.segs])
             if len(sel):
@@ -568,7 +571,7 @@ def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol
             ids, lab = lv.infl, lv.infl_lab
             if len(ids):
                 ctr = O.copy()
-                if lv.segs[0] == 0 and options.root_pivot == "centroid" and swt > 0:
+                if lv.is_root and options.root_pivot == "centroid" and swt > 0:
                     ctr[0] = (wt[:, None] * A[idx_t]).sum(0) / swt
                 Ai = _mv(R[lab], A[ids]) + t[lab]  # influence anchors after the twist
                 # 3.5.2 image-plane rotation about world Z: r^2-weighted mean angle.
@@ -595,7 +598,7 @@ def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol
                     Rn = _rodrigues(axis, phi)
                     R = Rn @ R
                     t = _mv(Rn, t - ctr) + ctr
-                if lv.segs[0] == 0:  # the root's joint keeps its depth (Z is not seen)
+                if lv.is_root:  # the root's joint keeps its depth (Z is not seen)
                     t[0, 2] += O[0, 2] - (R[0] @ O[0] + t[0])[2]
             move(lv, R, t)
         step = float(np.max(np.linalg.norm(A - A0, axis=1))) if p else 0.0
@@ -606,7 +609,7 @@ def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol
         sel = np.flatnonzero(touched[lv.segs])
         if len(sel):
             Rc, ok = _canonical_twist(lv, sel, wr, local_init, parent_rots(lv, sel))
-            R = np.tile(eye, (len(lv.segs), 1, 1))
+            R = lv.eyes.copy()
             R[sel[ok]] = Rc[ok]
             O = wp[lv.segs]
             move(lv, R, O - _mv(R, O))
@@ -658,7 +661,8 @@ def _out_of_plane(k, L, ids, lab, wo, ctr, A_ids, tgt):
     cross = (el != 0.0) & ((el - phi) / np.where(el != 0.0, el, 1.0) < 0.5)
     phi = np.where(cross, 0.5 * el, phi)
     phi[~ok] = 0.0
-    axis = np.column_stack([-e[:, 1], e[:, 0], np.zeros(k)])
+    axis = np.zeros((k, 3))
+    axis[:, 0], axis[:, 1] = -e[:, 1], e[:, 0]
     return phi, axis
 
 
