@@ -1,0 +1,77 @@
+"""Anchor snakes' contour points to the model at an anchor frame (paper section 3.4).
+
+  fauna-usd anchor SHOT --frame F [--name SNAKE] [--layer setup|corrections]
+
+Each contour point of the snake at F (its user points there, else its
+tracked points) is anchored to the segment named by the snake's
+fauna:segment, or, when that is empty, to the segment whose projected
+longitudinal axis is nearest; "world" anchors it to the world (camera)
+segment. The model is taken at the pose the shot shows at F (solved if
+solve.usda has F, else the interpolated key poses): align it first. The
+anchors are written as one sample at F of <snake>/Anchors (FaunaAnchors) and
+hold until the next anchor frame. Without --name every snake with points at
+F is anchored.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..anchoring import WORLD, make_anchors
+from ..errors import InputError
+from ..kinematics import forward_kinematics
+from ..stage import anchors as AN
+from ..stage import snakes as S
+from ..stage.keys import current_pose
+from ..stage.shot import Shot
+from ._common import add_layer, add_shot, parser
+
+
+def designated_for(segment: str, hierarchy, count: int, where: str):
+    """The ``designated`` array of :func:`make_anchors` for a snake's fauna:segment."""
+    if not segment:
+        return None
+    if segment == AN.WORLD_NAME:
+        return np.full(count, WORLD)
+    try:
+        return np.full(count, hierarchy.index(segment))
+    except InputError as exc:
+        raise InputError(f"{where}.fauna:segment: {exc}") from None
+
+
+def main(argv=None) -> int:
+    p = parser(__name__, __doc__)
+    add_shot(p)
+    p.add_argument("--frame", type=int, required=True, help="the anchor frame")
+    p.add_argument("--name", help="the snake to anchor (default: every snake with points at F)")
+    add_layer(p)
+    a = p.parse_args(argv)
+    shot = Shot.open(a.shot)
+    f = shot.check_frame(a.frame)
+    h = shot.model.hierarchy
+    prims = [S.find_snake(shot.stage, a.name)] if a.name else S.snake_prims(shot.stage)
+    t, r, source = current_pose(shot, f)
+    wr, wp = forward_kinematics(h, r, t)
+    layer = shot.layer(a.layer)
+    done = 0
+    for prim in prims:
+        px = S.current_points(prim, f)
+        if px is None:
+            if a.name:
+                raise InputError(f"snake {a.name} has no points at frame {f} (neither "
+                                 "user-placed nor tracked)")
+            continue
+        xy = shot.plane.pixels_to_world(px)[:, :2]
+        seg_attr = prim.GetAttribute("fauna:segment")
+        segment = str(seg_attr.Get() or "") if seg_attr else ""
+        designated = designated_for(segment, h, len(xy), str(prim.GetPath()))
+        segs, local = make_anchors(h, wr, wp, xy, designated=designated)
+        path = AN.write_anchors(layer, prim.GetPath(), f, segs, local, h.names)
+        counts = np.unique(segs, return_counts=True)
+        where = ", ".join(f"{AN.WORLD_NAME if s == WORLD else h.names[s]} {c}"
+                          for s, c in zip(*counts))
+        print(f"{path}: {len(segs)} anchors at frame {f} ({where}); pose from {source}")
+        done += 1
+    if not done:
+        raise InputError(f"no snake has points at frame {f}; add them with `fauna-usd snake add`")
+    shot.save(a.layer)
+    return 0

@@ -1,0 +1,162 @@
+"""Author key poses (paper section 3.3): a whole pose, one segment, the root position.
+
+  fauna-usd key SHOT --frame F                               whole pose shown at F
+  fauna-usd key SHOT --frame F --segment SEG --rotate rx,ry,rz
+  fauna-usd key SHOT --frame F --translate x,y,z
+  fauna-usd key SHOT --frame F --from-bvh FILE --bvh-frame K
+  fauna-usd key SHOT --list
+
+Keys are sparse time samples of fauna:keyRotation / fauna:keyTranslation
+written to --layer setup (default) or corrections; frames between keys are
+interpolated (slerp, a smooth curve for the root). Without --segment,
+--rotate, --translate or --from-bvh, every segment and the root are keyed at
+the pose the shot shows at F (solved if solve.usda has F, else the
+interpolated keys). --rotate: Euler angles in degrees, R = Rz Ry Rx, of the
+segment frame in its parent's frame (absolute, not added). --translate: the
+root joint's world position, world units (its xformOp:translate value, rest
+offset included). --from-bvh takes the whole pose of frame K (0-based data
+line) of a BVH file whose skeleton matches the model (same joint names after
+fauna_usd.mocap.segment_names, same parents, offsets within 2 % of the largest
+offset); its unit is fitted to the model's offsets unless --bvh-unit (metres
+per file unit) is given.
+"""
+from __future__ import annotations
+
+import numpy as np
+from pxr import UsdGeom
+
+from .. import rotations as rot
+from ..errors import InputError
+from ..stage import keys as K
+from ..stage.shot import Shot
+from ._common import add_layer, add_shot, parser
+
+
+def _triple(text: str, what: str) -> np.ndarray:
+    parts = text.replace(" ", "").split(",")
+    try:
+        v = np.array([float(p) for p in parts])
+    except ValueError:
+        raise InputError(f"{what}: {text!r} is not numeric; expected three numbers a,b,c") from None
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise InputError(f"{what}: {text!r}: expected three finite numbers a,b,c")
+    return v
+
+
+def bvh_pose(path, bvh_frame: int, hierarchy, *, scale: float | None = None):
+    """Local rotations ``{index: quat}``, root xformOp:translate and scale of a BVH frame.
+
+    ``scale`` (world units per file unit) defaults to the least-squares fit of
+    the file's joint offsets to the model's, so the file's unit needs no
+    guessing. Raises InputError when the BVH skeleton does not match
+    ``hierarchy`` (names, parents, offsets within 2 % of the largest).
+    """
+    from ..mocap import joint_name_map, read_bvh
+
+    motion = read_bvh(path)
+    names = joint_name_map(motion)
+    seg_of = {names[j]: k for k, j in enumerate(motion.names)}
+    missing = [n for n in hierarchy.names if n not in seg_of]
+    extra = [n for n in seg_of if n not in hierarchy.names]
+    if missing or extra:
+        raise InputError(f"{path}: its skeleton does not match the model: model segments "
+                         f"missing from the file: {missing or 'none'}; joints the model lacks: "
+                         f"{extra or 'none'}")
+    idx = np.array([seg_of[n] for n in hierarchy.names])
+    par = np.array([-1 if motion.parents[j] < 0 else motion.parents[j] for j in idx])
+    want = np.array([-1 if p < 0 else idx[p] for p in hierarchy.parents])
+    if np.any(par != want):
+        bad = hierarchy.names[int(np.flatnonzero(par != want)[0])]
+        raise InputError(f"{path}: joint {bad} has a different parent in the file than in the model")
+    fo, mo = motion.offsets[idx][1:], hierarchy.rest_offsets[1:]
+    if scale is None:
+        den = float(np.sum(fo * fo))
+        scale = float(np.sum(fo * mo)) / den if den > 0 else 1.0
+    if not scale > 0:
+        raise InputError(f"{path}: its joint offsets do not fit the model's at any positive scale")
+    off = motion.offsets[idx] * scale
+    tol = 0.02 * max(float(np.linalg.norm(hierarchy.rest_offsets[1:], axis=1).max(initial=0.0)), 1e-9)
+    dev = np.linalg.norm(off[1:] - hierarchy.rest_offsets[1:], axis=1)
+    if len(dev) and dev.max() > tol:
+        bad = hierarchy.names[1 + int(np.argmax(dev))]
+        raise InputError(f"{path}: joint {bad}'s offset differs from the model's by "
+                         f"{dev.max():.4g} world units (tolerance {tol:.4g}); the skeleton "
+                         "does not match the model")
+    k = int(bvh_frame)
+    if not 0 <= k < motion.n_frames:
+        raise InputError(f"--bvh-frame {bvh_frame}: {path} has frames 0..{motion.n_frames - 1}")
+    rots = {i: rot.normalize(motion.rotations[k, j]) for i, j in enumerate(idx)}
+    return rots, motion.root_positions[k] * scale, scale
+
+
+def _list(shot) -> int:
+    h = shot.model.hierarchy
+    rk, tk = K.read_key_poses(shot.stage, shot.segment_paths)
+    if not rk and tk is None:
+        print("no key poses")
+        return 0
+    for i, (t, q) in sorted(rk.items()):
+        e = np.round(rot.to_euler_xyz(q), 1) + 0.0  # no "-0.0"
+        row = "  ".join(f"{int(f)}:({a:.1f},{b:.1f},{c:.1f})" for f, (a, b, c) in zip(t, e))
+        print(f"{h.names[i]:<12} rotation keys {row}")
+    if tk is not None:
+        row = "  ".join(f"{int(f)}:({x:.3f},{y:.3f},{z:.3f})" for f, (x, y, z) in zip(*tk))
+        print(f"{h.names[0]:<12} translation keys {row}")
+    return 0
+
+
+def main(argv=None) -> int:
+    p = parser(__name__, __doc__)
+    add_shot(p)
+    p.add_argument("--frame", type=int, help="frame (time code) of the key")
+    p.add_argument("--segment", help="segment to key (default: the whole pose)")
+    p.add_argument("--rotate", help="rx,ry,rz Euler XYZ degrees of the segment in its parent")
+    p.add_argument("--translate", help="x,y,z world position of the root joint")
+    p.add_argument("--from-bvh", dest="bvh", help="BVH file whose skeleton matches the model")
+    p.add_argument("--bvh-frame", type=int, default=0, help="0-based frame of --from-bvh")
+    p.add_argument("--bvh-unit", type=float, help="metres per BVH file unit (default: "
+                   "fitted to the model's offsets)")
+    p.add_argument("--list", action="store_true", help="print the key poses and exit")
+    add_layer(p)
+    a = p.parse_args(argv)
+    shot = Shot.open(a.shot)
+    if a.list:
+        return _list(shot)
+    if a.frame is None:
+        raise InputError("--frame is required (or --list)")
+    f = shot.check_frame(a.frame)
+    h = shot.model.hierarchy
+    rotations, translate, what = {}, None, ""
+    if a.bvh:
+        if a.segment or a.rotate or a.translate:
+            raise InputError("--from-bvh keys the whole pose; do not combine it with "
+                             "--segment, --rotate or --translate")
+        scale = None
+        if a.bvh_unit is not None:
+            scale = a.bvh_unit / UsdGeom.GetStageMetersPerUnit(shot.stage)
+        rotations, translate, scale = bvh_pose(a.bvh, a.bvh_frame, h, scale=scale)
+        what = f"whole pose from {a.bvh} frame {a.bvh_frame} ({scale:.6g} world units a file unit)"
+    elif a.rotate or a.translate:
+        if a.rotate:
+            if not a.segment:
+                raise InputError("--rotate needs --segment SEG")
+            rotations[h.index(a.segment)] = rot.from_euler_xyz(_triple(a.rotate, "--rotate"))
+            what = f"{a.segment} rotation"
+        if a.translate:
+            if a.segment and h.index(a.segment) != 0 and not a.rotate:
+                raise InputError(f"--translate: only the root ({h.names[0]}) translates, "
+                                 f"not {a.segment}")
+            translate = _triple(a.translate, "--translate")
+            what = (what + " and " if what else "") + f"{h.names[0]} position"
+    elif a.segment:
+        raise InputError("--segment needs --rotate (or give --translate for the root)")
+    else:
+        t, r, source = K.current_pose(shot, f)
+        rotations = {i: r[i] for i in range(len(h))}
+        translate = t + h.rest_offsets[0]
+        what = f"whole pose ({source})"
+    n = K.write_key(shot.layer(a.layer), shot.segment_paths, f, rotations=rotations,
+                    root_translate=translate)
+    shot.save(a.layer)
+    print(f"key at frame {f}: {what}, {n} samples in {a.layer}.usda")
+    return 0
