@@ -9,6 +9,12 @@ started at pose 1. The generic alternative minimises the same residuals
 translation and a rotation vector per segment, with finite-difference
 Jacobians (its defaults). Prints accuracies and time per frame of each.
 
+Two settings: "recovery", independent problems with large motion (the
+exact-recovery tests' generator); and "tracking", a 1 px-noise sequence of
+small frame-to-frame motion (up to 3 degrees in the plate, 2 out of it,
+1 cm) where each frame starts from the previous frame's solution, as the
+tracker does.
+
 Run: ``PYTHONPATH=. python benchmarks/solver_vs_least_squares.py [--frames 12]``
 """
 from __future__ import annotations
@@ -23,7 +29,8 @@ import numpy as np
 from scipy.optimize import least_squares
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from solve_helpers import anchored_problem, angle_diff, axis_angles, random_problem  # noqa: E402
+from solve_helpers import (anchored_problem, angle_diff, axis_angles,  # noqa: E402
+                           pose_from_directions, random_problem)
 
 from fauna_usd import rotations as rot  # noqa: E402
 from fauna_usd.kinematics import forward_kinematics  # noqa: E402
@@ -83,7 +90,55 @@ def run(frames: int, noise_px: float, influence: str | None):
             out[key][1].append(e_out)
             out[key][2].append(np.sqrt(np.mean(res ** 2)) / PX)
             out[key][3].append(dt)
-    label = f"noise {noise_px:g} px, influence {influence or 'built-in'}"
+    return _print(f"recovery, noise {noise_px:g} px, influence {influence or 'built-in'}",
+                  frames, out)
+
+
+def run_tracking(frames: int, noise_px: float, influence: str | None):
+    h = builtin_model("human").hierarchy
+    if influence:
+        h = dataclasses.replace(h, influence=(influence,) * len(h), _index=None)
+    n = len(h)
+    base = np.tile(rot.IDENTITY, (n, 1))
+    for f in ("footL", "footR"):
+        base[h.index(f)] = rot.from_axis_angle([1, 0, 0], np.radians(60))
+    rng = np.random.default_rng(11)
+    q0, t0_, _, _ = random_problem(h, rng, base=base)
+    seg, loc, pts, _ = anchored_problem(h, q0, t0_, q0, t0_, designated="owner")
+    truth_q, truth_t = q0, t0_
+    state = {"closed": (q0, t0_), "lsq": (q0, t0_)}
+    out = {"closed": [[], [], [], []], "lsq": [[], [], [], []]}
+    for k in range(frames):
+        az, el = axis_angles(h, truth_q, truth_t)
+        el_new = np.clip(el + rng.uniform(-2, 2, n), -60, 60)
+        el_new = np.where(np.abs(el_new) < 15, el, el_new)  # stay off the plate
+        truth_t = truth_t + np.append(rng.uniform(-0.01, 0.01, 2), 0.0)
+        truth_q = pose_from_directions(h, truth_q, truth_t, az + rng.uniform(-3, 3, n), el_new)
+        wr, wp = forward_kinematics(h, truth_q, truth_t)
+        tgt = (np.einsum("pij,pj->pi", wr[seg], loc) + wp[seg])[:, :2]
+        tgt = tgt + rng.normal(0.0, noise_px * PX, tgt.shape)
+        q, t = state["closed"]
+        t0 = time.perf_counter()
+        r = solve_frame(h, q, t, seg, loc, tgt, translate=seg == 0, out_of_plane=True)
+        dt_c = time.perf_counter() - t0
+        state["closed"] = (r.rotations, r.root_translation)
+        q, t = state["lsq"]
+        t0 = time.perf_counter()
+        ql, tl, res_l, _ = lsq_solve(h, q, t, seg, loc, tgt)
+        dt_l = time.perf_counter() - t0
+        state["lsq"] = (ql, tl)
+        for key, qq, tt, res, dt in (("closed", r.rotations, r.root_translation, r.residuals, dt_c),
+                                     ("lsq", ql, tl, res_l, dt_l)):
+            e_in, e_out = errors(h, truth_q, truth_t, qq, tt)
+            out[key][0].append(e_in)
+            out[key][1].append(e_out)
+            out[key][2].append(np.sqrt(np.mean(res ** 2)) / PX)
+            out[key][3].append(dt)
+    return _print(f"tracking, noise {noise_px:g} px, influence {influence or 'built-in'}",
+                  frames, out)
+
+
+def _print(label, frames, out):
     print(f"\n{label}, {frames} frames")
     print(f"{'solver':<22}{'in-plane med/p90/max deg':>28}{'out-of-plane med/p90/max':>28}"
           f"{'rms px':>10}{'ms/frame':>10}")
@@ -100,10 +155,13 @@ def run(frames: int, noise_px: float, influence: str | None):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=12)
+    ap.add_argument("--track-frames", type=int, default=30)
     args = ap.parse_args(argv)
     for noise in (0.0, 1.0):
         for infl in ("own", None):
             run(args.frames, noise, infl)
+    for infl in ("own", None):
+        run_tracking(args.track_frames, 1.0, infl)
 
 
 if __name__ == "__main__":
