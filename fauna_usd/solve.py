@@ -25,6 +25,23 @@ Beyond the paper (its section 5 open problems): joint limits clamp each
 update (Euler XYZ angles, :func:`fauna_usd.rotations.to_euler_xyz`), and
 robust (Tukey or Huber) weights, re-estimated every pass from the
 residuals, stop a single wild point from dragging a segment.
+
+Where this implementation departs from the paper's text, and why:
+
+- The root turns about the centroid of the translate anchors, not its
+  joint, while it also translates (:attr:`SolveOptions.root_pivot`): the
+  same motion, but the paper's pivot converges at a linear rate near 0.9.
+- Each segment keeps the longitudinal rotation (twist) of the initial
+  pose: after its parent moved, it is re-expressed as its initial local
+  rotation swung onto its current axis direction. Without this the twist
+  depends on the path of the passes and off-axis anchors never meet.
+- The out-of-plane ``tan(phi)`` solution falls back to its Gauss-Newton
+  form when its denominator is not positive (large turns against a small
+  tilt), is halved while it would increase the paper's error ``E``, and
+  may at most halve a segment's tilt out of the plate, so an update never
+  flips the segment to the mirrored depth (orthographic ambiguity).
+- Segments of one depth are updated together (they never move each
+  other's anchors); the order is still root outward.
 """
 from __future__ import annotations
 
