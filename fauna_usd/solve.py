@@ -234,18 +234,8 @@ def _rot2(points: np.ndarray, ang: float) -> np.ndarray:
     return np.column_stack([c * points[:, 0] - s * points[:, 1], s * points[:, 0] + c * points[:, 1]])
 
 
-def _axis_angle_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
-    """Rotation matrix about a unit ``axis`` (Rodrigues)."""
-    x, y, z = axis
-    c, s = np.cos(angle), np.sin(angle)
-    C = 1.0 - c
-    return np.array([[c + x * x * C, x * y * C - z * s, x * z * C + y * s],
-                     [y * x * C + z * s, c + y * y * C, y * z * C - x * s],
-                     [z * x * C - y * s, z * y * C + x * s, c + z * z * C]])
-
-
-def _influence_sets(hierarchy: Hierarchy, seg: np.ndarray) -> tuple[list, list, list]:
-    """Per segment: influencing points, points it moves, segments it moves.
+def _influence_sets(hierarchy: Hierarchy, seg: np.ndarray) -> list:
+    """Per segment, the indices of the points that pull on it.
 
     Influence follows ``hierarchy.influence`` (section 3.5): "own" points
     anchored to the segment; "chain" points anchored to a segment of its
@@ -254,27 +244,25 @@ def _influence_sets(hierarchy: Hierarchy, seg: np.ndarray) -> tuple[list, list, 
     moves anchors at or below it, so chain members above it never pull it.
     """
     n = len(hierarchy)
-    desc = [hierarchy.descendants(i) for i in range(n)]
     in_desc = np.zeros((n, n), dtype=bool)
     for i in range(n):
-        in_desc[i, desc[i]] = True
+        in_desc[i, hierarchy.descendants(i)] = True
     model = seg >= 0
     seg_m = np.where(model, seg, 0)
-    infl, moved = [], []
+    infl = []
     for i in range(n):
-        mv = model & in_desc[i, seg_m]
+        below = model & in_desc[i, seg_m]
         mode = hierarchy.influence[i]
         if mode == "own":
             use = model & (seg == i)
         elif mode == "chain":
             chain = np.zeros(n, dtype=bool)
             chain[hierarchy.chain_members(i)] = True
-            use = mv & chain[seg_m]
+            use = below & chain[seg_m]
         else:  # distal
-            use = mv
+            use = below
         infl.append(np.flatnonzero(use))
-        moved.append(np.flatnonzero(mv))
-    return infl, moved, desc
+    return infl
 
 
 def _as_bool(x, p, name):
@@ -327,10 +315,11 @@ def solve_frame(hierarchy: Hierarchy, rotations: np.ndarray, root_translation: n
     Notes
     -----
     Passes: translation of the root from the translate points, then for
-    each segment in hierarchy order (parents first, so root outward) the
-    in-plane rotation, clamped to the joint limits, then the out-of-plane
-    rotation, clamped; each update moves the segment's descendants and
-    their anchors at once. The out-of-plane update uses the paper's
+    each segment, root outward (depth after depth; segments of one depth
+    never move each other's anchors and are updated together), the
+    in-plane rotation then the out-of-plane rotation, clamped to the joint
+    limits; each update moves the segment's descendants and their anchors
+    at once. The out-of-plane update uses the paper's
     first-order solution; its fixed point is the exact stationary point of
     the squared error, so repeated passes converge to it. A segment whose
     longitudinal axis points along world Z has no defined out-of-plane axis
@@ -491,7 +480,7 @@ def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol
     n, p = len(h), len(seg)
     model = seg >= 0
     seg_m = np.where(model, seg, 0)
-    infl, _, _ = _influence_sets(h, seg)
+    infl = _influence_sets(h, seg)
     depth = np.zeros(n, dtype=int)
     for i in range(1, n):
         depth[i] = depth[h.parents[i]] + 1
