@@ -185,3 +185,28 @@ def test_cli_anchor_then_solve(shot_dir):
     assert r.residuals.max() < 0.05 * plane.units_per_pixel
     bad = run_cli("anchor", shot_dir, "--frame", 2, "--name", "armL")
     assert bad.returncode == 1 and "no points at frame 2" in bad.stderr
+
+
+def test_current_pose_prefers_keys_at_their_frame_over_the_solve(shot_dir):
+    shot = Shot.open(shot_dir)
+    h, paths = shot.model.hierarchy, shot.segment_paths
+    solve = shot.layer("solve")
+    arm, head = h.index("upperArmL"), h.index("head")
+    q_solved = rot.from_euler_xyz([0, 0, 10])
+    with Sdf.ChangeBlock():
+        for i, p in enumerate(paths):
+            spec = Sdf.CreatePrimInLayer(solve, p)
+            a = Sdf.AttributeSpec(spec, "xformOp:orient", Sdf.ValueTypeNames.Quatf)
+            solve.SetTimeSample(a.path, 2.0, K._quatf(q_solved))
+        a = Sdf.AttributeSpec(solve.GetPrimAtPath(paths[0]), "xformOp:translate",
+                              Sdf.ValueTypeNames.Double3)
+        solve.SetTimeSample(a.path, 2.0, tuple(h.rest_offsets[0] + [0.3, 0, 0]))
+    K.write_key(shot.layer("corrections"), paths, 2, rotations={arm: rot.IDENTITY})
+    K.write_key(shot.layer("setup"), paths, 4, rotations={head: rot.IDENTITY})
+    t, r, source = K.current_pose(shot, 2)
+    assert source == "solve+keys"
+    np.testing.assert_allclose(t, [0.3, 0, 0], atol=1e-6)
+    assert rot.angle_between(r[arm], rot.IDENTITY) < 1e-6
+    assert rot.angle_between(r[head], q_solved) < 1e-6  # keyed elsewhere: solved wins
+    t, r, source = K.current_pose(shot, 3)
+    assert source == "keys"

@@ -7,7 +7,8 @@ tracked points) is anchored to the segment named by the snake's
 fauna:segment, or, when that is empty, to the segment whose projected
 longitudinal axis is nearest; "world" anchors it to the world (camera)
 segment. The model is taken at the pose the shot shows at F (solved if
-solve.usda has F, else the interpolated key poses): align it first. The
+solve.usda has F, else the interpolated key poses; segments keyed exactly
+at F always take their key): align it first. The
 anchors are written as one sample at F of <snake>/Anchors (FaunaAnchors) and
 hold until the next anchor frame. Without --name every snake with points at
 F is anchored.

@@ -11,7 +11,7 @@ written to --layer setup (default) or corrections; frames between keys are
 interpolated (slerp, a smooth curve for the root). Without --segment,
 --rotate, --translate or --from-bvh, every segment and the root are keyed at
 the pose the shot shows at F (solved if solve.usda has F, else the
-interpolated keys). --rotate: Euler angles in degrees, R = Rz Ry Rx, of the
+interpolated keys; segments keyed exactly at F keep their key). --rotate: Euler angles in degrees, R = Rz Ry Rx, of the
 segment frame in its parent's frame (absolute, not added). --translate: the
 root joint's world position, world units (its xformOp:translate value, rest
 offset included). --from-bvh takes the whole pose of frame K (0-based data

@@ -163,13 +163,23 @@ def solved_pose(stage: Usd.Stage, solve_layer: Sdf.Layer, segment_paths: list,
 def current_pose(shot, frame: int) -> tuple[np.ndarray, np.ndarray, str]:
     """The pose the shot shows at ``frame``: solved if solve.usda has it, else the keys.
 
+    Segments keyed exactly at ``frame`` (and the root position, if keyed
+    there) take their key even over a solved pose: the user said so.
+
     Returns ``(root_translation (3,), rotations (N, 4), source)`` with
-    ``source`` "solve" or "keys".
+    ``source`` "solve", "solve+keys" or "keys".
     """
     h = shot.model.hierarchy
-    solved = solved_pose(shot.stage, shot.layer("solve"), shot.segment_paths, h, frame)
-    if solved is not None:
-        return solved[0], solved[1], "solve"
     rk, tk = read_key_poses(shot.stage, shot.segment_paths)
     t, r = key_pose(h, rk, tk, frame)
-    return t, r, "keys"
+    solved = solved_pose(shot.stage, shot.layer("solve"), shot.segment_paths, h, frame)
+    if solved is None:
+        return t, r, "keys"
+    st, sr = solved[0].copy(), solved[1].copy()
+    keyed = False
+    for i, (kt, _) in rk.items():
+        if np.any(np.asarray(kt) == frame):
+            sr[i], keyed = r[i], True
+    if tk is not None and np.any(np.asarray(tk[0]) == frame):
+        st, keyed = t, True
+    return st, sr, "solve+keys" if keyed else "solve"
