@@ -41,6 +41,20 @@ class TrackOptions:
     occlusion : {"egl", "analytic", "none"}
         Visibility method: pyrender render (falls back to analytic with a
         warning when no GL context can be made), analytic only, or off.
+    velocity : float
+        Factor on the extrapolated frame-to-frame velocity of the solve's
+        correction of the key poses in the pose prediction (0: hold the
+        previous correction; 1: constant velocity).
+    across_edges : bool
+        Contour points pull their anchors only across their snake (point-to-
+        edge fitting); False gives the paper's full point-to-anchor pull.
+    across_iterations : int
+        Largest number of re-projections of the across-edge targets per frame.
+    across_tolerance : float
+        Re-projection stops when no anchor moved by more than this, pixels.
+    subpixel : bool
+        Refine snapped points across their snake to the sub-pixel maximum of
+        the edge energy (:func:`fauna_usd.contours.snap.refine_across`).
     """
 
     frames: range | None = None
@@ -48,10 +62,18 @@ class TrackOptions:
     resume: bool = False
     checkpoint_every: int = 10
     occlusion: str = "egl"
+    velocity: float = 1.0
+    across_edges: bool = True
+    across_iterations: int = 10
+    across_tolerance: float = 0.01
+    subpixel: bool = True
 
     def record(self) -> dict:
         """The options that must match between a run and its resume."""
-        return {"snakesOnly": self.snakes_only, "occlusion": self.occlusion}
+        return {"snakesOnly": self.snakes_only, "occlusion": self.occlusion,
+                "velocity": self.velocity, "acrossEdges": self.across_edges,
+                "acrossIterations": self.across_iterations,
+                "acrossTolerance": self.across_tolerance, "subpixel": self.subpixel}
 
 
 @dataclass
@@ -187,7 +209,10 @@ class _State:
         self.tracked = {s.name: {} for s in inputs.snakes}
         self.prev_grey = None
         self.prev_frame = None
-        self.prev_pose = None  # (root translation (3,), rotations (N, 4)) relative to rest
+        self.prev_pose = None  # (root translation (3,), rotations (N, 4)) at prev_frame
+        self.prev2_pose = None  # the same at prev_frame - 1
+        #: Factor on the extrapolated velocity of the solve's correction (0: none).
+        self.velocity = options.velocity
         self.references = {}
         self.visibility = None
         if not options.snakes_only and options.occlusion != "none" and inputs.anchored_any:
@@ -221,6 +246,7 @@ class _State:
                 self.tracked[name][f - 1] = before
         if solved.pose is not None:
             self.prev_pose = solved.pose
+            self.prev2_pose = read_solved_frame(self.shot, self.inputs, f - 1).pose
         if got_any or solved.pose is not None:
             from .prep import prepare
 
@@ -228,21 +254,41 @@ class _State:
             self.prev_frame = f
 
     # -- one frame -----------------------------------------------------------
-    def predict(self, f: int):
-        """Predicted pose at ``f``: the previous solve moved by the keys' change."""
+    def _key_pose(self, f: int):
         inp = self.inputs
         h = inp.model.hierarchy
-        key_t, key_r = interpolate_pose(h, inp.rotation_keys, inp.translation_keys, [f])
-        key_t, key_r = key_t[0] - h.rest_offsets[0], key_r[0]
+        t, r = interpolate_pose(h, inp.rotation_keys, inp.translation_keys, [f])
+        return t[0] - h.rest_offsets[0], r[0]
+
+    def predict(self, f: int):
+        """Predicted pose at ``f`` from the keys and the previous solves.
+
+        The solve's correction of the key pose, ``c = key^-1 * solve`` per
+        joint (and ``solve - key`` for the root translation), is carried
+        from the previous frame to ``f`` and extrapolated with its velocity
+        over the last two frames (times ``velocity``): so a shot keyed once
+        follows its own motion, and longitudinal and out-of-plane turns come
+        from the keys as section 3.3 wants. Segments keyed exactly at ``f``
+        take their key.
+        """
+        inp = self.inputs
+        key_t, key_r = self._key_pose(f)
         if self.prev_pose is None or self.prev_frame != f - 1:
             return key_t, key_r
-        pk_t, pk_r = interpolate_pose(h, inp.rotation_keys, inp.translation_keys, [f - 1])
-        pk_t, pk_r = pk_t[0] - h.rest_offsets[0], pk_r[0]
-        prev_t, prev_r = self.prev_pose
-        delta = rot.multiply(rot.conjugate(pk_r), key_r)
-        pred_r = rot.normalize(rot.multiply(prev_r, delta))
-        pred_t = prev_t + (key_t - pk_t)
-        # Segments keyed exactly at f take their key: the user said so.
+        k1_t, k1_r = self._key_pose(f - 1)
+        p1_t, p1_r = self.prev_pose
+        c1_r = rot.multiply(rot.conjugate(k1_r), p1_r)
+        c1_t = p1_t - k1_t
+        c_r, c_t = c1_r, c1_t
+        if self.prev2_pose is not None and self.velocity > 0:
+            k2_t, k2_r = self._key_pose(f - 2)
+            p2_t, p2_r = self.prev2_pose
+            c2_r = rot.multiply(rot.conjugate(k2_r), p2_r)
+            vel = rot.to_rotvec(rot.multiply(rot.conjugate(c2_r), c1_r)) * self.velocity
+            c_r = rot.multiply(c1_r, rot.from_rotvec(vel))
+            c_t = c1_t + self.velocity * (c1_t - (p2_t - k2_t))
+        pred_r = rot.normalize(rot.multiply(key_r, c_r))
+        pred_t = key_t + c_t
         for i, (kt, kq) in inp.rotation_keys.items():
             if np.any(np.asarray(kt) == f):
                 pred_r[i] = key_r[i]
@@ -252,6 +298,7 @@ class _State:
 
     def step(self, f: int) -> None:
         from .contours import snap_frame
+        from .contours.snap import refine_across
         from .contours.propagate import initial_points
         from .prep import prepare
 
@@ -262,6 +309,9 @@ class _State:
         with tm("prepare"):
             prepared = prepare(rgb, inp.prep)
             grey = prepared.grey_u8
+        pose = None
+        if not self.options.snakes_only:
+            pose = self.predict(f)
         # Carry the snakes over.
         active, starts, sources = [], [], []
         with tm("propagate"):
@@ -275,16 +325,17 @@ class _State:
                     cur_grey=grey)
                 if pts is None:
                     continue
+                carried = self._carry_with_model(s, f, pose, pts if source == "flow" else None)
+                if carried is not None:
+                    pts, source = carried, "model"
                 active.append(s)
                 # Propagation (flow) may carry points off the plate: keep them on it.
                 starts.append(np.clip(np.asarray(pts, float), 0.0, [self.plane.width, self.plane.height]))
                 sources.append(source)
-        # Pose prediction and occlusion.
-        pose = None
+        # Occlusion at the predicted pose.
         anchors = {}
-        if not self.options.snakes_only:
-            pred_t, pred_r = self.predict(f)
-            pose = (pred_t, pred_r)
+        if pose is not None:
+            pred_t, pred_r = pose
             wr, wp = forward_kinematics(inp.model.hierarchy, pred_r, pred_t)
             for s, pts in zip(active, starts):
                 a = s.anchors_at(f)
@@ -309,9 +360,11 @@ class _State:
             idx = [i for i, src in enumerate(sources) if src != "user"]
             if idx:
                 refs = [self._reference(active[i], f, prepared) for i in idx]
+                masks = [vis.get(active[i].name) for i in idx]
                 snapped = snap_frame([starts[i] for i in idx], prepared,
-                                     [active[i].params for i in idx], refs,
-                                     [vis.get(active[i].name) for i in idx])
+                                     [active[i].params for i in idx], refs, masks)
+                if self.options.subpixel:
+                    snapped = refine_across(snapped, prepared.energy, masks)
                 for i, p in zip(idx, snapped):
                     starts[i] = p
             else:
@@ -343,6 +396,7 @@ class _State:
                 wr, wp = forward_kinematics(inp.model.hierarchy, r, t)
                 for n, (segs, local) in anchors.items():
                     anchors_world[n] = self._anchor_world(wr, wp, segs, local)
+                self.prev2_pose = self.prev_pose if self.prev_frame == f - 1 else None
                 self.prev_pose = (np.asarray(root_translate, float) - inp.model.hierarchy.rest_offsets[0], r)
             self.writer.write_frame(f, snakes=out, anchors_world=anchors_world, **kwargs)
         # Keep the last two frames only.
@@ -355,6 +409,45 @@ class _State:
         self.prev_grey = grey
         self.prev_frame = f
         self.summary.frames.append(f)
+
+    def _carry_with_model(self, snake, f: int, pose, flow_points):
+        """Points of ``snake`` at ``f`` for the propagation "model".
+
+        Optical flow is reliable only across an edge (the aperture problem):
+        along a smooth edge it lets points slide. So each point takes the
+        flow's motion along the snake's normal there and its anchor's image
+        motion (previous solve -> predicted pose) along the snake's tangent.
+        None when the snake does not use "model", has user points at ``f``,
+        or lacks anchors or a previous solve (flow is used alone then).
+
+        Parameters
+        ----------
+        flow_points : ndarray (K, 2) or None
+            The snake's points carried by optical flow (None: no flow; the
+            model's motion is used in both directions).
+        """
+        if (pose is None or snake.params.propagation != "model" or f in snake.user
+                or self.prev_pose is None or self.prev_frame != f - 1):
+            return None
+        prev = self.tracked[snake.name].get(f - 1)
+        a = snake.anchors_at(f)
+        if prev is None or a is None or len(a[0]) != len(prev):
+            return None
+        h = self.inputs.model.hierarchy
+        wr0, wp0 = forward_kinematics(h, self.prev_pose[1], self.prev_pose[0])
+        wr1, wp1 = forward_kinematics(h, pose[1], pose[0])
+        a0 = self.plane.world_to_pixels(self._anchor_world(wr0, wp0, *a))
+        a1 = self.plane.world_to_pixels(self._anchor_world(wr1, wp1, *a))
+        d_model = a1 - a0
+        if flow_points is None:
+            moved = prev + d_model
+        else:
+            normal = _polyline_normals(prev)
+            tangent = np.stack([normal[:, 1], -normal[:, 0]], axis=1)
+            d_flow = flow_points - prev
+            moved = (prev + np.sum(d_flow * normal, axis=1, keepdims=True) * normal
+                     + np.sum(d_model * tangent, axis=1, keepdims=True) * tangent)
+        return np.clip(moved, 0.0, [self.plane.width, self.plane.height])
 
     def _anchor_world(self, wr, wp, segs, local):
         """World positions of anchors; world-segment anchors sit on the plate."""
@@ -383,11 +476,22 @@ class _State:
         return ref
 
     def _solve(self, pose, anchors, points, vis):
+        """Solve the frame's pose from the anchored snakes (section 3.5).
+
+        With ``TrackOptions.across_edges`` (default), a contour point pulls
+        its anchor only across the snake (along the snake's normal there):
+        a point that slid along a smooth edge says where the edge is, not
+        where along it the anchor sits (the aperture problem the paper's
+        section 5 describes). The closed-form solve then runs on targets
+        ``A + ((P - A) . n) n``, re-projected a few times as the anchors move
+        (point-to-line fitting). World-segment points pull fully.
+        """
         from .solve import solve_frame
 
         inp = self.inputs
         if not anchors:
             return pose, {}, None
+        h = inp.model.hierarchy
         names = list(anchors)
         segs = np.concatenate([anchors[n][0] for n in names])
         local = np.concatenate([anchors[n][1] for n in names])
@@ -395,20 +499,54 @@ class _State:
         flags = {k: np.concatenate([np.full(len(anchors[n][0]), getattr(inp.snake(n), k))
                                     for n in names]) for k in ("translate", "in_plane", "out_of_plane")}
         weights = np.concatenate([vis[n] for n in names]).astype(float)
-        res = solve_frame(inp.model.hierarchy, pose[1], pose[0], segs, local, targets,
-                          translate=flags["translate"], in_plane=flags["in_plane"],
-                          out_of_plane=flags["out_of_plane"], weights=weights,
-                          options=inp.solve_options)
+        body = segs >= 0
+        across = self.options.across_edges and np.any(body)
+        if across:
+            normals = np.concatenate([_polyline_normals(points[n]) for n in names])
+            normals[:, 1] *= -1.0  # image y down -> world Y up
+        t, r = pose
+        goal = targets
+        for _ in range(self.options.across_iterations if across else 1):
+            if across:
+                wr, wp = forward_kinematics(h, r, t)
+                a_xy = self._anchor_world(wr, wp, segs, local)[:, :2]
+                goal = targets.copy()
+                d = np.sum((targets - a_xy) * normals, axis=1, keepdims=True)
+                goal[body] = a_xy[body] + (d * normals)[body]
+            res = solve_frame(h, r, t, segs, local, goal, translate=flags["translate"],
+                              in_plane=flags["in_plane"], out_of_plane=flags["out_of_plane"],
+                              weights=weights, options=inp.solve_options)
+            t, r = np.asarray(res.root_translation, float), np.asarray(res.rotations, float)
+            if across:
+                wr, wp = forward_kinematics(h, r, t)
+                moved = np.max(np.abs(self._anchor_world(wr, wp, segs, local)[:, :2] - a_xy))
+                if moved < self.options.across_tolerance * self.plane.units_per_pixel:
+                    break
         upp = self.plane.units_per_pixel
+        if across:
+            wr, wp = forward_kinematics(h, r, t)
+            a_xy = self._anchor_world(wr, wp, segs, local)[:, :2]
+            dist = np.linalg.norm(targets - a_xy, axis=1)
+            dist[body] = np.abs(np.sum((targets - a_xy) * normals, axis=1))[body]
+        else:
+            dist = np.asarray(res.residuals)
         residual_px, k = {}, 0
         for n in names:
             m = len(anchors[n][0])
-            residual_px[n] = np.asarray(res.residuals[k:k + m]) / upp
+            residual_px[n] = dist[k:k + m] / upp
             k += m
         world = None
-        if np.any(segs < 0) and res.world_translation is not None:
+        if np.any(~body) and res.world_translation is not None:
             world = (np.asarray(res.world_translation), float(res.world_rotation))
-        return (np.asarray(res.root_translation, float), np.asarray(res.rotations, float)), residual_px, world
+        return (t, r), residual_px, world
+
+
+def _polyline_normals(points: np.ndarray) -> np.ndarray:
+    """Unit normals ``(K, 2)`` of an open polyline at its points (pixels; central differences)."""
+    tangent = np.gradient(np.asarray(points, float), axis=0)
+    norm = np.linalg.norm(tangent, axis=1, keepdims=True)
+    tangent = np.where(norm > 1e-9, tangent / np.where(norm > 1e-9, norm, 1.0), 0.0)
+    return np.stack([-tangent[:, 1], tangent[:, 0]], axis=1)
 
 
 def _prepare_frame(shot, frame: int, settings):

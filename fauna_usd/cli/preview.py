@@ -18,7 +18,7 @@ from ..kinematics import forward_kinematics
 from ..preview import draw_overlay, ellipse_outlines, euler_curves, nearest_axis_points, plot_curves
 from ..stage.filter_io import solved_frames
 from ..stage.model_io import read_poses, segment_colors
-from ..stage.shot import Shot
+from ..stage.shot import Shot, anchors_path
 from ..stage.sparse import held_value, sparse_samples
 from ._common import Progress, add_shot, parser
 from .track import parse_frames
@@ -69,7 +69,7 @@ def main(argv=None) -> int:
                 continue
             vis = _array(s.GetAttribute("fauna:visible"), f)
             snake_draw[s.GetName()] = (pts, vis)
-            anc = s.GetChild("Anchors")
+            anc = shot.stage.GetPrimAtPath(anchors_path(s.GetName()))
             if outlines is not None and anc:
                 aw = _array(anc.GetAttribute("points"), f)
                 seg_names = held_value(sparse_samples(anc.GetAttribute("fauna:segments")), f)

@@ -57,12 +57,15 @@ def main(argv=None) -> int:
                    help="save solve.usda every N frames (default 10)")
     p.add_argument("--occlusion", choices=("egl", "analytic", "none"), default="egl",
                    help="visibility of anchors: pyrender render (default), analytic, or off")
+    p.add_argument("--velocity", type=float, default=1.0,
+                   help="factor on the extrapolated velocity in the pose prediction (default 1)")
     a = p.parse_args(argv)
     shot = Shot.open(a.shot)
     if a.resume and a.frames:
         raise InputError("--resume continues the interrupted range; do not pass --frames with it")
     opts = TrackOptions(frames=parse_frames(a.frames, shot), snakes_only=a.snakes_only,
-                        resume=a.resume, checkpoint_every=a.checkpoint_every, occlusion=a.occlusion)
+                        resume=a.resume, checkpoint_every=a.checkpoint_every, occlusion=a.occlusion,
+                        velocity=a.velocity)
     summary = track(shot, opts, progress=Progress("track"))
     print_summary(summary, solved=not a.snakes_only)
     print(f"wrote {shot.layer('solve').realPath}")

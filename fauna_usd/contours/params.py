@@ -14,7 +14,7 @@ import numpy as np
 
 from ..errors import InputError
 
-PROPAGATIONS = ("copy", "interpolate", "extrapolate", "flow")
+PROPAGATIONS = ("copy", "interpolate", "extrapolate", "flow", "model")
 LENGTH_MODES = ("absolute", "relative")
 
 

@@ -178,6 +178,8 @@ def initial_points(frame: int, mode: str, *, tracked: dict, user: dict, rigid: b
     """
     if mode not in PROPAGATIONS:
         raise InputError(f"propagation {mode!r}, expected one of {PROPAGATIONS}")
+    if mode == "model":  # carried by the model in a full track (fauna_usd.track); here: flow
+        mode = "flow"
     if frame in user:
         return check_points(user[frame], what=f"user points at frame {frame}").copy(), "user"
     known = dict(tracked)

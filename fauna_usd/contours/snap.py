@@ -210,3 +210,57 @@ def snap_frame(points_list, prepared, params_list, references, visible_list=None
     if not np.all(np.isfinite(points)):  # defensive: the forces guard every division
         raise InputError("snapping produced non-finite points")
     return (out, iterations) if return_iterations else out
+
+
+def refine_across(points_list, energy: np.ndarray, visible_list=None, *, reach: float = 1.5,
+                  step: float = 0.25) -> list:
+    """Sub-pixel refinement of snapped points across their snake (beyond the paper).
+
+    The bilinear energy of section 3.2.1 is piecewise bilinear, so its
+    maxima sit on the pixel grid and snapped points are quantised to about
+    half a pixel across the edge. Each point is moved along its snake's
+    normal to the maximum of the energy profile sampled there (every
+    ``step`` pixels within ``reach``), refined by a parabola through the
+    best sample and its neighbours. Hidden points do not move.
+
+    Parameters
+    ----------
+    points_list : list of ndarray (K_s, 2)
+        Snapped points, pixels.
+    energy : ndarray (H, W)
+        The edge energy the intensity force climbs (``Prepared.energy``).
+    visible_list : list of ndarray (K_s,) bool, optional
+    reach, step : float
+        Search half-width and sampling step along the normal, pixels.
+
+    Returns
+    -------
+    list of ndarray (K_s, 2)
+    """
+    from .forces import bilinear_gradient
+
+    offsets = np.arange(-reach, reach + 1e-9, step)
+    out = []
+    h, w = energy.shape
+    for k, pts in enumerate(points_list):
+        pts = np.asarray(pts, float)
+        tangent = np.gradient(pts, axis=0)
+        norm = np.linalg.norm(tangent, axis=1, keepdims=True)
+        ok = norm[:, 0] > 1e-9
+        normal = np.zeros_like(pts)
+        normal[ok] = np.stack([-tangent[ok, 1], tangent[ok, 0]], axis=1) / norm[ok]
+        samples = pts[:, None, :] + offsets[None, :, None] * normal[:, None, :]
+        vals = bilinear_gradient(energy, samples.reshape(-1, 2))[0].reshape(len(pts), len(offsets))
+        best = np.argmax(vals, axis=1)
+        inner = np.clip(best, 1, len(offsets) - 2)
+        rows = np.arange(len(pts))
+        y0, y1, y2 = vals[rows, inner - 1], vals[rows, inner], vals[rows, inner + 1]
+        denom = y0 - 2 * y1 + y2
+        frac = np.where(np.abs(denom) > 1e-12, 0.5 * (y0 - y2) / np.where(np.abs(denom) > 1e-12, denom, 1.0), 0.0)
+        shift = offsets[inner] + np.clip(frac, -0.5, 0.5) * step
+        shift = np.where((best == inner) & ok, shift, 0.0)
+        if visible_list is not None and visible_list[k] is not None:
+            shift = np.where(np.asarray(visible_list[k], bool), shift, 0.0)
+        moved = pts + shift[:, None] * normal
+        out.append(np.clip(moved, 0.0, [w, h]))
+    return out

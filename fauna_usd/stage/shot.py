@@ -12,7 +12,8 @@
 
 Prims: ``/Shot`` (defaultPrim), ``/Shot/Camera`` (orthographic, looking down
 -Z at the plate), ``/Shot/Plate`` (FaunaImagePlane), ``/Shot/Creature``
-(FaunaModel), ``/Shot/Snakes/<name>`` (FaunaSnake).
+(FaunaModel), ``/Shot/Snakes/<name>`` (FaunaSnake) and
+``/Shot/Anchors/<name>`` (FaunaAnchors of that snake; Gprims may not nest).
 """
 from __future__ import annotations
 
@@ -33,6 +34,12 @@ PLATE_PRIM = "/Shot/Plate"
 CAMERA_PRIM = "/Shot/Camera"
 CREATURE_PRIM = "/Shot/Creature"
 SNAKES_PRIM = "/Shot/Snakes"
+ANCHORS_PRIM = "/Shot/Anchors"
+
+
+def anchors_path(snake_name: str) -> Sdf.Path:
+    """Path of the FaunaAnchors prim of snake ``snake_name``."""
+    return Sdf.Path(ANCHORS_PRIM).AppendChild(snake_name)
 
 
 def save_layer_atomically(layer: Sdf.Layer, path: str | Path | None = None) -> None:

@@ -13,7 +13,7 @@ import numpy as np
 from pxr import Gf, Sdf, Vt
 
 from ..errors import StageError
-from .shot import Shot, save_layer_atomically
+from .shot import Shot, anchors_path, save_layer_atomically
 from .snakes import FRONT_PIXELS
 
 T = Sdf.ValueTypeNames
@@ -74,8 +74,9 @@ class SolveWriter:
                             ("fauna:residual", T.FloatArray), ("points", T.Point3fArray),
                             ("extent", T.Float3Array)):
                 self._attr(p, name, t)
-            if not self.snakes_only:
-                self._attr(p.AppendChild("Anchors"), "points", T.Point3fArray)
+        if not self.snakes_only:
+            for n in self.snake_paths:
+                self._attr(anchors_path(n), "points", T.Point3fArray)
         self._specs_made = True
 
     # -- clearing ----------------------------------------------------------
@@ -165,7 +166,7 @@ class SolveWriter:
                     lay.SetTimeSample(sp.AppendProperty("fauna:residual"), t,
                                       Vt.FloatArray.FromNumpy(np.asarray(res, np.float32)))
             for name, aw in (anchors_world or {}).items():
-                ap = self.snake_paths[name].AppendChild("Anchors").AppendProperty("points")
+                ap = anchors_path(name).AppendProperty("points")
                 lay.SetTimeSample(ap, t, Vt.Vec3fArray.FromNumpy(np.asarray(aw, np.float32)))
 
     # -- progress ------------------------------------------------------------

@@ -44,7 +44,7 @@ def read_key_poses(stage: Usd.Stage, segment_paths: list) -> tuple[dict, tuple |
     return rot_keys, trans
 
 
-def read_anchor_frames(snake_prim: Usd.Prim, segment_index: dict) -> dict:
+def read_anchor_frames(stage: Usd.Stage, snake_name: str, segment_index: dict) -> dict:
     """``{anchor frame: (segment indices (K,), positions (K, 3))}`` of a snake (-1: world).
 
     Raises
@@ -52,7 +52,9 @@ def read_anchor_frames(snake_prim: Usd.Prim, segment_index: dict) -> dict:
     StageError
         When an anchor names an unknown segment or the arrays disagree in length.
     """
-    anc = snake_prim.GetChild("Anchors")
+    from .shot import anchors_path
+
+    anc = stage.GetPrimAtPath(anchors_path(snake_name))
     if not anc:
         return {}
     segs = sparse_samples(anc.GetAttribute("fauna:segments"))
@@ -138,7 +140,7 @@ def read_track_inputs(shot, *, model: bool = True) -> TrackInputs:
 
         inputs.solve_options = SolveOptions()
         for s in inputs.snakes:
-            s.anchors = read_anchor_frames(shot.stage.GetPrimAtPath(s.path), seg_index)
+            s.anchors = read_anchor_frames(shot.stage, s.name, seg_index)
     return inputs
 
 
