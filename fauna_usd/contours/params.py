@@ -49,7 +49,7 @@ class SnakeParams:
     angle: float = 0.2
     snap_iterations: int = 30
     rigid: bool = False
-    propagation: str = "flow"
+    propagation: str = "model"
 
     def __post_init__(self):
         for name in ("intensity", "hue", "gravity", "length", "angle"):

@@ -205,7 +205,7 @@ class Shot:
 
     @classmethod
     def open(cls, path: str | Path) -> "Shot":
-        """Open a shot folder or ``shot.usda``.
+        """Open a shot folder or ``shot.usda``, as its files are on disk now.
 
         Raises
         ------
@@ -220,6 +220,12 @@ class Shot:
         for name in LAYER_NAMES:
             if not (root.parent / f"{name}.usda").is_file():
                 raise StageError(f"{root.parent}: layer {name}.usda is missing from the shot")
+        # A layer already open in this process (USD keeps a registry) may be older than
+        # its file (another process, e.g. a resumed track, rewrote it): read it again.
+        for name in ("shot",) + LAYER_NAMES:
+            known = Sdf.Layer.Find(str((root.parent / f"{name}.usda").resolve()))
+            if known is not None and not known.dirty:
+                known.Reload()
         stage = Usd.Stage.Open(str(root.resolve()))
         if stage is None:
             raise StageError(f"{root}: USD cannot open this layer")
