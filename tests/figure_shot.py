@@ -16,8 +16,7 @@ import numpy as np
 from pxr import Gf, Sdf, Usd, Vt
 
 from fauna_usd import rotations as rot
-from fauna_usd.contours import Reference, SnakeParams, snap_frame
-from fauna_usd.contours.snap import refine_across
+from fauna_usd.contours.snap import snap_to_edges
 from fauna_usd.prep import prepare
 from fauna_usd.stage.snakes import prep_settings
 from fauna_usd.images import write_image
@@ -118,9 +117,7 @@ def build(folder: Path, n: int = 24, *, seed: int = 0) -> Path:
             # The user places points on the outline and snaps them to the edge
             # (sub-pixel), as fauna-usd snake snap does.
             px = outline_points(model, wr, wp, plane, i, u)
-            prep = prepare(shot.read_frame(1), prep_settings(shot.plate_prim))
-            px = refine_across(snap_frame([px], prep, [SnakeParams()],
-                                          [Reference.from_points(px, prep)]), prep.energy)[0]
+            px = snap_to_edges(px, prepare(shot.read_frame(1), prep_settings(shot.plate_prim)))
             S.add_snake(stage, setup, sname, 1, px, plate_size=(W, H), frames=shot.frames,
                         units_per_pixel=UPP, segment=name)
             with shot.editing("setup"):  # only the root's snakes translate (paper 3.5.1)

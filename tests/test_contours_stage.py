@@ -299,3 +299,14 @@ def prep_is_read(shot):
     with pytest.raises(InputError, match="/Shot/Plate: fauna:prep:median"):
         S.prep_settings(shot.plate_prim)
     return True
+
+
+def test_snap_moves_rough_points_onto_the_edge(shot_dir):
+    rough = seed() + np.random.default_rng(4).normal(scale=1.2, size=seed().shape)
+    cli.main(["add", str(shot_dir), "--name", "ring", "--frame", "1", "--points", pts_arg(rough)])
+    assert cli.main(["snap", str(shot_dir), "--name", "ring", "--frame", "1"]) == 0
+    shot = contours_shot.open_shot(shot_dir)
+    snapped = S.user_points(S.find_snake(shot.stage, "ring"))[1]
+    before = SY.edge_distance(SY.ellipse_at(0, N), rough).mean()
+    after = SY.edge_distance(SY.ellipse_at(0, N), snapped).mean()
+    assert after < 0.5 and after < 0.5 * before

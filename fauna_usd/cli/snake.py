@@ -2,6 +2,7 @@
 
   fauna-usd snake add SHOT --name NAME --frame F --points "x,y x,y ..." [--rigid] [--segment SEG]
   fauna-usd snake move SHOT --name NAME --frame F (--by dx,dy [--rotate DEG] | --point I --to x,y)
+  fauna-usd snake snap SHOT --name NAME --frame F
   fauna-usd snake list SHOT
   fauna-usd snake remove SHOT --name NAME
   fauna-usd snake points SHOT [--name NAME] --json OUT
@@ -9,7 +10,9 @@
 Points are image pixels: x right, y down, origin at the top-left corner of
 the top-left pixel. add and move write one sparse fauna:userPoints sample
 (the frame's user points, which always win over tracked ones) to
---layer setup (default) or corrections. remove deletes the snake from
+--layer setup (default) or corrections. snap moves the frame's points onto
+the nearest image edges (the snake's own forces, then sub-pixel across the
+snake) and writes them back as user points: place roughly, then snap. remove deletes the snake from
 setup, corrections and (its stale tracked points) solve. --rotate is in degrees, positive
 from +x toward +y (clockwise on screen), about the snake's centroid.
 """
@@ -88,6 +91,25 @@ def _move(shot, a) -> int:
     return 0
 
 
+def _snap(shot, a) -> int:
+    from ..contours.snap import snap_to_edges
+    from ..prep import prepare
+
+    prim = S.find_snake(shot.stage, a.name)
+    shot.check_frame(a.frame)
+    pts = S.current_points(prim, a.frame)
+    if pts is None:
+        raise InputError(f"snake {a.name} has no points at frame {a.frame}; add them first")
+    prepared = prepare(shot.read_frame(a.frame), S.prep_settings(shot.plate_prim))
+    new = snap_to_edges(pts, prepared, S.snake_params(prim))
+    S.set_user_points(shot.stage, shot.layer(a.layer), a.name, a.frame, new, **_plate(shot))
+    shot.save(a.layer)
+    moved = np.linalg.norm(new - pts, axis=1)
+    print(f"{prim.GetPath()}: snapped {len(new)} points at frame {a.frame} (moved {moved.mean():.2f} px "
+          f"on average, at most {moved.max():.2f}) in {a.layer}.usda")
+    return 0
+
+
 def _list(shot, a) -> int:
     prims = S.snake_prims(shot.stage)
     if not prims:
@@ -151,6 +173,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rotate", type=float, default=0.0, help="degrees, with --by")
     p.add_argument("--to", help="x,y pixels, with --point")
     p.set_defaults(run=_move)
+
+    p = sub.add_parser("snap", help="snap a frame's points onto the image edges")
+    common(p)
+    p.add_argument("--name", required=True)
+    p.add_argument("--frame", type=int, required=True)
+    p.set_defaults(run=_snap)
 
     p = sub.add_parser("list", help="list the snakes")
     common(p, layer=False)

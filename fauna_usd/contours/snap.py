@@ -264,3 +264,24 @@ def refine_across(points_list, energy: np.ndarray, visible_list=None, *, reach: 
         moved = pts + shift[:, None] * normal
         out.append(np.clip(moved, 0.0, [w, h]))
     return out
+
+
+def snap_to_edges(points: np.ndarray, prepared, params=None) -> np.ndarray:
+    """Snap one snake's points to the edges of a frame, sub-pixel (``snake snap``).
+
+    The points are their own reference shape (the internal forces keep it);
+    :func:`snap_frame` then :func:`refine_across`.
+
+    Parameters
+    ----------
+    points : ndarray (K, 2)
+        Pixels.
+    prepared : fauna_usd.prep.Prepared
+    params : SnakeParams, optional
+        Weights (default :class:`SnakeParams`).
+    """
+
+    params = params or SnakeParams()
+    pts = check_points(points)
+    snapped = snap_frame([pts], prepared, [params], [Reference.from_points(pts, prepared)])
+    return refine_across(snapped, prepared.energy)[0]
