@@ -12,7 +12,8 @@
 
 Prims: ``/Shot`` (defaultPrim), ``/Shot/Camera`` (orthographic, looking down
 -Z at the plate), ``/Shot/Plate`` (FaunaImagePlane), ``/Shot/Creature``
-(FaunaModel), ``/Shot/Snakes/<name>`` (FaunaSnake).
+(FaunaModel), ``/Shot/Snakes/<name>`` (FaunaSnake) and
+``/Shot/Anchors/<name>`` (FaunaAnchors of that snake; Gprims may not nest).
 """
 from __future__ import annotations
 
@@ -33,6 +34,12 @@ PLATE_PRIM = "/Shot/Plate"
 CAMERA_PRIM = "/Shot/Camera"
 CREATURE_PRIM = "/Shot/Creature"
 SNAKES_PRIM = "/Shot/Snakes"
+ANCHORS_PRIM = "/Shot/Anchors"
+
+
+def anchors_path(snake_name: str) -> Sdf.Path:
+    """Path of the FaunaAnchors prim of snake ``snake_name``."""
+    return Sdf.Path(ANCHORS_PRIM).AppendChild(snake_name)
 
 
 def save_layer_atomically(layer: Sdf.Layer, path: str | Path | None = None) -> None:
@@ -198,7 +205,7 @@ class Shot:
 
     @classmethod
     def open(cls, path: str | Path) -> "Shot":
-        """Open a shot folder or ``shot.usda``.
+        """Open a shot folder or ``shot.usda``, as its files are on disk now.
 
         Raises
         ------
@@ -213,6 +220,12 @@ class Shot:
         for name in LAYER_NAMES:
             if not (root.parent / f"{name}.usda").is_file():
                 raise StageError(f"{root.parent}: layer {name}.usda is missing from the shot")
+        # A layer already open in this process (USD keeps a registry) may be older than
+        # its file (another process, e.g. a resumed track, rewrote it): read it again.
+        for name in ("shot",) + LAYER_NAMES:
+            known = Sdf.Layer.Find(str((root.parent / f"{name}.usda").resolve()))
+            if known is not None and not known.dirty:
+                known.Reload()
         stage = Usd.Stage.Open(str(root.resolve()))
         if stage is None:
             raise StageError(f"{root}: USD cannot open this layer")
