@@ -67,18 +67,19 @@ def test_anchors_round_trip_and_hold(shot_dir):
     wr, wp = forward_kinematics(h, *h.rest_pose()[::-1])
     pts = np.array([[0.3, 1.45], [-0.3, 1.46], [0.1, 0.6], [1.3, -0.2]])
     segs, local = make_anchors(h, wr, wp, pts, designated=[-2, -2, -2, WORLD])
-    snake = Sdf.Path("/Shot/Snakes/s1")
-    AN.write_anchors(shot.layer("setup"), snake, 2, segs, local, h.names)
+    AN.write_anchors(shot.layer("setup"), "s1", 2, segs, local, h.names)
     # re-anchored at frame 4 in corrections: frame 2 must survive
-    AN.write_anchors(shot.layer("corrections"), snake, 4, segs[:2], local[:2] * 0.5, h.names)
+    AN.write_anchors(shot.layer("corrections"), "s1", 4, segs[:2], local[:2] * 0.5, h.names)
     shot.save("setup")
     shot.save("corrections")
     shot = Shot.open(shot_dir)
     layer_text = shot.layer("setup").ExportToString()
-    assert 'def FaunaAnchors "Anchors"' in layer_text and '"world"' in layer_text
+    assert 'def FaunaAnchors "s1"' in layer_text and '"world"' in layer_text
     index = {n: i for i, n in enumerate(h.names)}
-    prim = shot.stage.GetPrimAtPath(snake)
-    frames = AN.read_anchor_frames(prim, index)
+    prim = shot.stage.GetPrimAtPath("/Shot/Anchors/s1")
+    assert prim.GetTypeName() == "FaunaAnchors"
+    assert prim.GetRelationship("fauna:snake").GetTargets() == [Sdf.Path("/Shot/Snakes/s1")]
+    frames = AN.read_anchor_frames(shot.stage, "s1", index)
     assert sorted(frames) == [2, 4]
     np.testing.assert_array_equal(frames[2][0], segs)
     np.testing.assert_allclose(frames[2][1], local, atol=1e-6)
@@ -92,12 +93,11 @@ def test_anchors_round_trip_and_hold(shot_dir):
 def test_unknown_anchor_segment_is_reported(shot_dir):
     shot = Shot.open(shot_dir)
     h = shot.model.hierarchy
-    snake = Sdf.Path("/Shot/Snakes/s1")
-    AN.write_anchors(shot.layer("setup"), snake, 1, np.array([0]), np.zeros((1, 3)), ["tail"])
+    AN.write_anchors(shot.layer("setup"), "s1", 1, np.array([0]), np.zeros((1, 3)), ["tail"])
     with pytest.raises(StageError, match="unknown segment 'tail'"):
-        AN.read_anchor_frames(shot.stage.GetPrimAtPath(snake), {n: i for i, n in enumerate(h.names)})
+        AN.read_anchor_frames(shot.stage, "s1", {n: i for i, n in enumerate(h.names)})
     with pytest.raises(InputError):
-        AN.write_anchors(shot.layer("setup"), snake, 1, np.array([3]), np.zeros((1, 3)), ["a"])
+        AN.write_anchors(shot.layer("setup"), "s1", 1, np.array([3]), np.zeros((1, 3)), ["a"])
 
 
 def test_cli_key_segment_root_whole_and_list(shot_dir):
@@ -171,10 +171,13 @@ def test_cli_anchor_then_solve(shot_dir):
     out = run_cli("anchor", shot_dir, "--frame", 1, check=True).stdout
     assert "upperArmL 5" in out
     shot = reopen(shot_dir)
-    prim = shot.stage.GetPrimAtPath("/Shot/Snakes/armL")
-    frames = AN.read_anchor_frames(prim, {n: i for i, n in enumerate(h.names)})
+    frames = AN.read_anchor_frames(shot.stage, "armL", {n: i for i, n in enumerate(h.names)})
     segs, local = frames[1]
     assert np.all(segs == arm)
+    from fauna_usd.stage.track_inputs import read_anchor_frames as tracker_reads
+    seen = tracker_reads(shot.stage, "armL", {n: i for i, n in enumerate(h.names)})
+    np.testing.assert_array_equal(seen[1][0], segs)  # the tracker reads what anchor wrote
+    np.testing.assert_allclose(seen[1][1], local)
     # The contour moves as the arm would under a second pose; the solver follows.
     q2 = q1.copy()
     q2[arm] = rot.multiply(q1[arm], rot.from_axis_angle(wr[arm].T @ [0, 0, 1], np.radians(25)))

@@ -66,7 +66,7 @@ def main(argv=None) -> int:
         segment = str(seg_attr.Get() or "") if seg_attr else ""
         designated = designated_for(segment, h, len(xy), str(prim.GetPath()))
         segs, local = make_anchors(h, wr, wp, xy, designated=designated)
-        path = AN.write_anchors(layer, prim.GetPath(), f, segs, local, h.names)
+        path = AN.write_anchors(layer, prim.GetName(), f, segs, local, h.names)
         counts = np.unique(segs, return_counts=True)
         where = ", ".join(f"{AN.WORLD_NAME if s == WORLD else h.names[s]} {c}"
                           for s, c in zip(*counts))

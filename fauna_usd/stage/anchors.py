@@ -1,7 +1,8 @@
-"""Anchors on the stage (paper section 3.4): the FaunaAnchors child of a snake.
+"""Anchors on the stage (paper section 3.4): the FaunaAnchors prim of a snake.
 
-``<snake>/Anchors`` (type FaunaAnchors, a Points prim) holds one time sample
-per anchor frame of ``fauna:segments`` (token[], the segment each contour
+``/Shot/Anchors/<snake name>`` (type FaunaAnchors, a Points prim beside the
+snakes, since Gprims may not nest; its ``fauna:snake`` relationship targets
+the snake) holds one time sample per anchor frame of ``fauna:segments`` (token[], the segment each contour
 point is anchored to, ``"world"`` for the world segment
 :data:`fauna_usd.anchoring.WORLD`) and ``fauna:positions`` (float3[], the
 anchors in their segment's frame, world units; world anchors: the world
@@ -15,20 +16,21 @@ from pxr import Sdf, Usd, Vt
 
 from ..anchoring import WORLD
 from ..errors import InputError, StageError
+from .shot import SNAKES_PRIM, anchors_path
 from .sparse import sparse_samples
 
 #: Segment name of the world (camera) segment in fauna:segments.
 WORLD_NAME = "world"
-ANCHORS = "Anchors"
 
 
-def read_anchor_frames(snake_prim: Usd.Prim, segment_index: dict) -> dict:
+def read_anchor_frames(stage: Usd.Stage, snake_name: str, segment_index: dict) -> dict:
     """``{anchor frame: (segment indices (P,), positions (P, 3))}`` merged across layers.
 
     Parameters
     ----------
-    snake_prim : Usd.Prim
-        A FaunaSnake.
+    stage : Usd.Stage
+    snake_name : str
+        The snake's prim name (its anchors are at ``/Shot/Anchors/<name>``).
     segment_index : dict
         ``{segment name: index}``; ``"world"`` maps to :data:`~fauna_usd.anchoring.WORLD`.
 
@@ -38,7 +40,7 @@ def read_anchor_frames(snake_prim: Usd.Prim, segment_index: dict) -> dict:
         An anchor frame names an unknown segment, or lacks positions, or the
         two arrays differ in length.
     """
-    anc = snake_prim.GetChild(ANCHORS)
+    anc = stage.GetPrimAtPath(anchors_path(snake_name))
     if not anc:
         return {}
     segs = sparse_samples(anc.GetAttribute("fauna:segments"))
@@ -78,7 +80,7 @@ def held_anchors(anchor_frames: dict, frame: int):
     return (a,) + tuple(anchor_frames[a])
 
 
-def write_anchors(layer: Sdf.Layer, snake_path, frame: int, segments: np.ndarray,
+def write_anchors(layer: Sdf.Layer, snake_name: str, frame: int, segments: np.ndarray,
                   positions: np.ndarray, segment_names) -> Sdf.Path:
     """Author the anchors of one anchor frame in ``layer`` (Sdf, one change block).
 
@@ -86,8 +88,8 @@ def write_anchors(layer: Sdf.Layer, snake_path, frame: int, segments: np.ndarray
     ----------
     layer : Sdf.Layer
         setup.usda or corrections.usda.
-    snake_path : Sdf.Path or str
-        The FaunaSnake prim.
+    snake_name : str
+        The snake's prim name (under /Shot/Snakes).
     frame : int
         The anchor frame.
     segments : ndarray of int, shape (P,)
@@ -111,12 +113,19 @@ def write_anchors(layer: Sdf.Layer, snake_path, frame: int, segments: np.ndarray
     if np.any((segments < WORLD) | (segments >= n)):
         raise InputError(f"anchor segment indices must be in -1..{n - 1}")
     names = [WORLD_NAME if s == WORLD else segment_names[s] for s in segments]
-    path = Sdf.Path(str(snake_path)).AppendChild(ANCHORS)
+    path = anchors_path(snake_name)
     spec = layer.GetPrimAtPath(path)
     if spec is None:
         spec = Sdf.CreatePrimInLayer(layer, path)
         spec.specifier = Sdf.SpecifierDef
         spec.typeName = "FaunaAnchors"
+        parent = layer.GetPrimAtPath(path.GetParentPath())
+        if parent.specifier != Sdf.SpecifierDef:  # /Shot/Anchors: a plain Scope
+            parent.specifier = Sdf.SpecifierDef
+            parent.typeName = "Scope"
+    if "fauna:snake" not in spec.relationships:
+        rel = Sdf.RelationshipSpec(spec, "fauna:snake", custom=False)
+        rel.targetPathList.explicitItems = [Sdf.Path(SNAKES_PRIM).AppendChild(snake_name)]
     for name, tn in (("fauna:segments", Sdf.ValueTypeNames.TokenArray),
                      ("fauna:positions", Sdf.ValueTypeNames.Float3Array)):
         if name not in spec.attributes:
