@@ -1,0 +1,406 @@
+"""Synthetic shots with known truth, from motion-capture clips (evaluation of sections 3-4).
+
+:func:`synth` renders the ellipsoid model of a motion (one segment per
+joint, :func:`fauna_usd.mocap.model_from_motion`) moving with the motion
+into a plate sequence (pyrender, shaded coloured ellipsoids over a
+cluttered, textured background, with a mild blur and noise), and sets the
+shot up the way a user would: key poses every ``keys_every`` frames taken
+from the motion, fsnakes placed automatically on visible segment edges
+(:mod:`fauna_usd.autosnakes`) in the "snake frames", anchored in the anchor
+frames (the key frames among them). The ground truth goes to
+``SHOT_DIR/truth.usda``, a stage of its own outside the shot's layer stack;
+the shot holds no trace of the motion file.
+
+Placement rule (documented, not tuned)
+--------------------------------------
+The camera looks down world -Z; world Y is up, as the motion's own Y. The
+motion is first turned about Y by the view angle (``front`` 0 deg: motion
++X right, motion +Z toward the camera; ``side`` 90 deg: motion +Z right;
+``auto``: of the two, the one with the smaller spread of the clip's joints
+along the viewing axis, i.e. the view in which the motion is most planar).
+The plate is then scaled so the clip's XY bounding box of all joints over
+all frames, padded by the largest ellipsoid radius, fills the plate less a
+``margin`` fraction on every side, and centred; world Z is shifted so the
+clip's mean root depth is 0. So, in metres::
+
+    truth_world = R_y(view) @ (motion_positions * scale) + offset
+
+with ``scale`` the motion's metres per file unit and ``offset`` recorded in
+``truth.usda``'s customLayerData (with the source file name, first motion
+frame, step, view angle).
+"""
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from . import rotations as rot
+from .errors import InputError
+from .kinematics import Model, forward_kinematics
+
+#: View angles (degrees about world Y) by name.
+VIEWS = {"front": 0.0, "side": 90.0}
+#: Default plate margin, fraction of the plate size on every side.
+DEFAULT_MARGIN = 0.08
+#: Default Gaussian blur of the plates, pixels (softens aliasing; keeps PNGs small).
+DEFAULT_BLUR = 0.7
+#: Default standard deviation of the added Gaussian noise, 0..1 intensity.
+DEFAULT_NOISE = 0.01
+
+
+def view_quaternion(angle_deg: float) -> np.ndarray:
+    """Rotation about world +Y by ``angle_deg`` degrees, (x, y, z, w)."""
+    return rot.from_axis_angle(np.array([0.0, 1.0, 0.0]), np.radians(angle_deg))
+
+
+def choose_view(positions_m: np.ndarray) -> str:
+    """``front`` or ``side``: the view whose depth axis has the smaller spread of
+    the joints ``(F, J, 3)`` (motion frame) over the clip."""
+    p = positions_m.reshape(-1, 3)
+    spread = {name: np.std(rot.rotate(view_quaternion(a), p)[:, 2]) for name, a in VIEWS.items()}
+    return min(spread, key=spread.get)
+
+
+def placement(positions_m: np.ndarray, width: int, height: int, *, pad: float = 0.0,
+              margin: float = DEFAULT_MARGIN) -> tuple[float, np.ndarray]:
+    """Units per pixel and world offset that fit joints ``(F, J, 3)`` (viewed frame) in the plate.
+
+    See the module notes. Returns ``(units_per_pixel, offset (3,))``.
+    """
+    if not 0.0 <= margin < 0.5:
+        raise InputError(f"margin must be a fraction in [0, 0.5), got {margin}")
+    p = positions_m.reshape(-1, 3)
+    lo, hi = p[:, :2].min(axis=0) - pad, p[:, :2].max(axis=0) + pad
+    span = np.maximum(hi - lo, 1e-6)
+    upp = float(max(span[0] / (width * (1 - 2 * margin)), span[1] / (height * (1 - 2 * margin))))
+    offset = np.zeros(3)
+    offset[:2] = -(lo + hi) / 2
+    offset[2] = -float(positions_m[:, 0, 2].mean())
+    return upp, offset
+
+
+def motion_poses(motion, model: Model, frames: np.ndarray, view_deg: float, offset: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """True poses of ``model`` at motion ``frames``, placed in the shot's world.
+
+    Returns ``(root xformOp:translate (T, 3), rotations (T, N, 4))``: the root's
+    world position (rest offset included) and local rotations, world units (metres).
+    """
+    from .mocap import pose_from_motion
+
+    tr, r = pose_from_motion(motion, np.asarray(frames, int))
+    q = view_quaternion(view_deg)
+    root = model.hierarchy.rest_offsets[0] + tr
+    root = rot.rotate(q, root) + offset
+    r = r.copy()
+    r[:, 0] = rot.multiply(np.broadcast_to(q, r[:, 0].shape), r[:, 0])
+    return root, r
+
+
+def fk_root(model: Model, root_xform: np.ndarray, rotations: np.ndarray):
+    """Forward kinematics from root xformOp:translate values (rest offset included)."""
+    return forward_kinematics(model.hierarchy, rotations,
+                              np.asarray(root_xform) - model.hierarchy.rest_offsets[0])
+
+
+def _source_names(source: str) -> str:
+    return " + ".join(Path(s.strip()).name for s in source.split(" + "))
+
+
+def synth(motion, out, *, start: int = 0, count: int | None = None, step: int = 1,
+          size: tuple = (320, 240), keys_every: int | None = None, snakes: str = "auto",
+          snake_segments=None, max_snakes: int | None = None, snake_every: int | None = None,
+          snake_settings: dict | None = None, view: str = "front",
+          margin: float = DEFAULT_MARGIN, blur: float = DEFAULT_BLUR,
+          noise: float = DEFAULT_NOISE, seed: int = 0, name: str = "creature",
+          model: Model | None = None, force: bool = False, progress=None) -> Path:
+    """Write a synthetic shot ``out`` from ``motion`` (a :class:`fauna_usd.mocap.Motion`).
+
+    Parameters
+    ----------
+    motion : Motion
+    out : path
+        Shot folder to create (refused if it exists, unless ``force``; an
+        existing ``corrections.usda`` is kept).
+    start, count, step : int
+        Motion frames ``start + k * step`` for ``k < count`` become shot frames
+        ``1 + k`` (default: every ``step``-th frame from ``start`` to the end).
+        The shot's rate is ``motion.fps / step``.
+    size : (int, int)
+        Plate width and height, pixels.
+    keys_every : int, optional
+        Key poses (all segments and the root) at frames ``1, 1 + M, 1 + 2M, ...``
+        (default: only frame 1).
+    snakes : "auto" or "none"
+        Place fsnakes automatically (:func:`fauna_usd.autosnakes.plan_snakes`).
+    snake_segments : sequence of str, optional
+        Segments that get a snake, in priority order (default: the automatic choice).
+    max_snakes : int, optional
+    snake_every : int, optional
+        Snake frames (user points) ``1, 1 + P, ...`` besides the key frames
+        (default: the key frames only). Points there come from the true pose
+        (the user draws on the visible edges); anchors are set in the key frames.
+    snake_settings : dict, optional
+        ``{segment name: {"translate": bool, "in_plane": bool, "out_of_plane": bool}}``.
+        Default: the snake on the most proximal segment translates, all rotate
+        in the image plane, none out of it.
+    view : "front", "side" or "auto"
+        See the module notes.
+    margin, blur, noise, seed
+        Placement margin (fraction), plate blur (pixels, 0: none), noise standard
+        deviation (0..1), random seed of background and noise.
+    name : str
+        Model name in the shot.
+    model : Model, optional
+        Use this model (its segments must be the motion's) instead of
+        ``model_from_motion(motion)``, e.g. with other influence settings.
+    progress : callable, optional
+        ``progress(done, total)`` while frames render.
+
+    Returns
+    -------
+    Path
+        The shot's ``shot.usda``.
+    """
+    from .mocap import joint_positions, model_from_motion
+
+    out = Path(out)
+    width, height = (int(v) for v in size)
+    if width < 16 or height < 16:
+        raise InputError(f"--size must be at least 16x16 pixels, got {width}x{height}")
+    if step < 1:
+        raise InputError(f"--step must be at least 1, got {step}")
+    if not 0 <= start < motion.n_frames:
+        raise InputError(f"--start {start} is outside the motion's frames 0..{motion.n_frames - 1}")
+    avail = (motion.n_frames - 1 - start) // step + 1
+    count = avail if count is None else int(count)
+    if not 1 <= count <= avail:
+        raise InputError(f"--count {count}: from frame {start} every {step} the motion has "
+                         f"{avail} frames")
+    if keys_every is not None and keys_every < 1:
+        raise InputError(f"--keys-every must be at least 1, got {keys_every}")
+    if snake_every is not None and snake_every < 1:
+        raise InputError(f"--snake-every must be at least 1, got {snake_every}")
+    if snakes not in ("auto", "none"):
+        raise InputError(f"--snakes must be 'auto' or 'none', got {snakes!r}")
+    if view not in ("auto",) + tuple(VIEWS):
+        raise InputError(f"--view must be one of front, side, auto; got {view!r}")
+    if blur < 0 or noise < 0:
+        raise InputError(f"blur and noise must not be negative, got {blur}, {noise}")
+    if out.exists() and not force:
+        raise InputError(f"{out}: shot folder already exists (use --force to rebuild it; "
+                         "its corrections.usda is kept)")
+
+    model = model or model_from_motion(motion, name=name)
+    if len(model.hierarchy) != len(motion):
+        raise InputError(f"model {model.name!r} has {len(model.hierarchy)} segments, the motion "
+                         f"{len(motion)} joints")
+    mframes = start + step * np.arange(count)
+    shot_frames = 1 + np.arange(count)
+    pos_m = joint_positions(motion, mframes, metres=True)
+    view_name = choose_view(pos_m) if view == "auto" else view
+    view_deg = VIEWS[view_name]
+    viewed = rot.rotate(view_quaternion(view_deg), pos_m)
+    pad = float(model.anatomy.radii.max()) if len(model.anatomy) else 0.0
+    upp, offset = placement(viewed, width, height, pad=pad, margin=margin)
+    root_x, rots = motion_poses(motion, model, mframes, view_deg, offset)
+
+    key_frames = shot_frames[::keys_every] if keys_every else shot_frames[:1]
+    snake_frames = sorted(set(key_frames.tolist()) | (
+        set(shot_frames[::snake_every].tolist()) if snake_every else set()))
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.synth-", dir=out.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o777 & ~umask)
+    try:
+        (tmp / "plates").mkdir()
+        names = _render_plates(model, root_x, rots, tmp, width, height, upp, blur=blur,
+                               noise=noise, seed=seed, progress=progress)
+        _write_shot(tmp, names, model, width=width, height=height, fps=motion.fps / step,
+                    upp=upp)
+        _write_truth(tmp / "truth.usda", model, shot_frames, root_x, rots, fps=motion.fps / step,
+                     info={"sourceFile": _source_names(motion.source), "start": int(start),
+                           "step": int(step), "count": int(count),
+                           "offset": [float(v) for v in offset],
+                           "scale": float(motion.unit_scale), "view": view_name,
+                           "viewAngleDegrees": float(view_deg)})
+        _setup_shot(tmp, model, shot_frames, root_x, rots, key_frames, snake_frames,
+                    snakes=snakes, snake_segments=snake_segments, max_snakes=max_snakes,
+                    snake_settings=snake_settings or {})
+        if out.exists():
+            old_corr = out / "corrections.usda"
+            if old_corr.is_file():
+                shutil.copyfile(old_corr, tmp / "corrections.usda")
+            trash = out.with_name(f".{out.name}.old-{os.getpid()}")
+            os.replace(out, trash)
+            os.replace(tmp, out)
+            shutil.rmtree(trash, ignore_errors=True)
+        else:
+            os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out / "shot.usda"
+
+
+def _render_plates(model, root_x, rots, folder, width, height, upp, *, blur, noise, seed,
+                   progress) -> list:
+    import cv2
+
+    from .images import write_image
+    from .projection import ImagePlane
+    from .render import ShadedRenderer, cluttered_background
+
+    plane = ImagePlane(width, height, upp)
+    bg = cluttered_background(width, height, seed=seed)
+    rng = np.random.default_rng(seed + 1)
+    wr, wp = fk_root(model, root_x, rots)
+    names = []
+    with ShadedRenderer(model, plane) as renderer:
+        for k in range(len(root_x)):
+            rgb, mask = renderer.render(wr[k], wp[k])
+            img = np.where(mask[..., None], rgb, bg)
+            if blur > 0:
+                img = cv2.GaussianBlur(img, (0, 0), blur)
+            if noise > 0:
+                img = img + rng.normal(0.0, noise, img.shape).astype(np.float32)
+            name = f"plates/f.{k + 1:04d}.png"
+            write_image(folder / name, np.clip(img, 0.0, 1.0))
+            names.append(name)
+            if progress:
+                progress(k + 1, len(root_x))
+    return names
+
+
+def _write_shot(folder: Path, names, model, *, width, height, fps, upp) -> None:
+    from .stage.model_io import write_model_asset
+    from .stage.shot import create_shot
+
+    with tempfile.TemporaryDirectory() as td:
+        asset = Path(td) / "model.usda"
+        write_model_asset(model, asset)
+        create_shot(folder, names, width=width, height=height, fps=fps, model_asset=asset,
+                    units_per_pixel=upp, first_frame=1, meters_per_unit=1.0)
+
+
+def _write_truth(path: Path, model, frames, root_x, rots, *, fps, info: dict) -> None:
+    from pxr import Usd, UsdGeom
+
+    from .stage.model_io import read_model, write_model, write_poses
+
+    stage = Usd.Stage.CreateNew(str(path))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+    stage.SetTimeCodesPerSecond(fps)
+    stage.SetFramesPerSecond(fps)
+    stage.SetStartTimeCode(int(frames[0]))
+    stage.SetEndTimeCode(int(frames[-1]))
+    prim = write_model(stage, model, "/Truth")
+    stage.SetDefaultPrim(prim)
+    paths = read_model(prim)[1]
+    layer = stage.GetRootLayer()
+    write_poses(layer, paths, frames, root_x, rots)
+    from pxr import Gf
+
+    info = dict(info, offset=Gf.Vec3d(*info["offset"]))
+    layer.customLayerData = {"fauna:truth": info}
+    layer.documentation = ("Ground truth of a synthetic fauna_usd shot (fauna-usd synth): the "
+                           "model's poses at every shot frame. Not part of the shot's layer stack.")
+    layer.Save()
+
+
+def read_truth_info(path) -> dict:
+    """The ``fauna:truth`` customLayerData of a truth.usda (source, start, step, offset, ...)."""
+    from pxr import Sdf
+
+    layer = Sdf.Layer.FindOrOpen(str(path))
+    if layer is None:
+        raise InputError(f"{path}: cannot open the truth layer")
+    info = dict(layer.customLayerData.get("fauna:truth", {}))
+    if "offset" in info:
+        info["offset"] = [float(v) for v in info["offset"]]
+    return info
+
+
+def _setup_shot(folder, model, frames, root_x, rots, key_frames, snake_frames, *, snakes,
+                snake_segments, max_snakes, snake_settings) -> None:
+    from .stage.shot import Shot
+    from .stage.synth_io import write_key_poses
+
+    shot = Shot.open(folder)
+    paths = shot.segment_paths
+    kidx = np.searchsorted(frames, key_frames)
+    with shot.editing("setup"):
+        write_key_poses(shot.stage, paths, key_frames, root_x[kidx], rots[kidx])
+        if snakes == "auto":
+            fidx = {int(f): k for k, f in enumerate(frames)}
+            wr, wp = fk_root(model, root_x, rots)
+            place_snakes(shot.stage, model, shot.plane,
+                         {f: (wr[fidx[f]], wp[fidx[f]]) for f in snake_frames},
+                         anchor_frames=[int(f) for f in key_frames if int(f) in snake_frames],
+                         segments=snake_segments, max_snakes=max_snakes,
+                         settings=snake_settings)
+    shot.save("setup")
+
+
+def place_snakes(stage, model, plane, poses: dict, *, anchor_frames, segments=None,
+                 max_snakes=None, settings=None) -> list:
+    """Plan snakes at the first anchor frame and author them on ``stage``'s edit target.
+
+    Parameters
+    ----------
+    poses : dict
+        ``{frame: (world_rot, world_pos)}`` of every frame that gets user points.
+    anchor_frames : list of int
+        Frames (among ``poses``) where the snakes are anchored; the first plans them.
+    settings : dict, optional
+        Per segment name fsnake switches (see :func:`synth`).
+
+    Returns
+    -------
+    list of str
+        Names of the snakes written.
+    """
+    from .autosnakes import designated_anchors, place_points, plan_snakes
+    from .occlusion import make_visibility
+    from .stage.synth_io import define_snake, set_anchors, set_user_points
+
+    settings = settings or {}
+    h = model.hierarchy
+    f0 = anchor_frames[0]
+    wr0, wp0 = poses[f0]
+    vis = make_visibility(model, plane)
+    try:
+        seg_img = vis.segment_image(wr0, wp0)
+        plans = plan_snakes(model, wr0, wp0, plane, seg_img, segments=segments,
+                            max_snakes=max_snakes)
+    finally:
+        vis.close()
+    depth = np.zeros(len(h), int)
+    for i in range(1, len(h)):
+        depth[i] = depth[h.parents[i]] + 1
+    proximal = min((p.segment for p, _ in plans), key=lambda s: depth[s], default=None)
+    written = []
+    for plan, pts0 in plans:
+        sname = h.names[plan.segment]
+        opts = {"translate": plan.segment == proximal, "in_plane": True, "out_of_plane": False}
+        opts.update(settings.get(sname, {}))
+        prim = define_snake(stage, sname, plane, segment=sname, points_xy=pts0, **opts)
+        for f, (wr, wp) in sorted(poses.items()):
+            pts = pts0 if f == f0 else place_points(model, wr, wp, plane, plan)
+            if not np.all(np.isfinite(pts)):
+                continue          # foreshortened here: a user would place no points
+            pts = np.clip(pts, 0.0, [plane.width, plane.height])
+            set_user_points(prim, f, pts)
+            if f in anchor_frames:
+                anc = designated_anchors(model, wr, wp, plane, pts, plan.segment)
+                set_anchors(prim, f, [sname] * len(pts), anc)
+        written.append(sname)
+    return written
