@@ -404,3 +404,42 @@ def place_snakes(stage, model, plane, poses: dict, *, anchor_frames, segments=No
                 set_anchors(prim, f, [sname] * len(pts), anc)
         written.append(sname)
     return written
+
+
+def keyed_pose(shot, frame: int):
+    """World frames ``(world_rot, world_pos)`` of the shot's key poses interpolated at ``frame``."""
+    from .kinematics import interpolate_pose
+    from .stage.synth_io import read_key_poses
+
+    model = shot.model
+    rk, tk = read_key_poses(shot.stage, shot.segment_paths)
+    if not rk and tk is None:
+        raise InputError(f"{shot.root_path}: the shot has no key poses; key a pose at frame "
+                         f"{frame} first (fauna-usd key)")
+    rest = model.hierarchy.rest_offsets[0]
+    tkeys = None if tk is None else (tk[0], tk[1] - rest)
+    trans, rots = interpolate_pose(model.hierarchy, rk, tkeys, [frame])
+    wr, wp = forward_kinematics(model.hierarchy, rots[0], trans[0])
+    return wr, wp
+
+
+def auto_snakes(shot_path, frame: int, *, segments=None, max_snakes: int | None = None,
+                layer: str = "setup") -> list:
+    """``fauna-usd snake-auto``: snakes on the visible edges of the keyed pose at ``frame``.
+
+    User points and anchors (designated segment = the snake's segment) are
+    written at ``frame`` into ``layer`` ("setup" or "corrections"); a snake
+    named after its segment is replaced there. Returns the snake names.
+    """
+    from .stage.shot import Shot
+
+    if layer not in ("setup", "corrections"):
+        raise InputError(f"--layer must be setup or corrections, got {layer!r}")
+    shot = Shot.open(shot_path)
+    f = shot.check_frame(frame)
+    wr, wp = keyed_pose(shot, f)
+    with shot.editing(layer):
+        names = place_snakes(shot.stage, shot.model, shot.plane, {f: (wr, wp)}, anchor_frames=[f],
+                             segments=segments, max_snakes=max_snakes)
+    shot.save(layer)
+    return names

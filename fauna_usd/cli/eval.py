@@ -1,0 +1,45 @@
+"""Measure a shot's solved motion against its ground truth (synthetic shots).
+
+  fauna-usd eval SHOT --truth SHOT/truth.usda [--json report.json] [--plot errors.png]
+
+Prints the mean per-joint position error (mm, from metersPerUnit), angle error
+(degrees, world orientation of each segment) and 2D joint error (pixels, on the
+plate), over the frames solve.usda holds, and the same for the poses
+interpolated from the key poses alone (the baseline). --json writes every
+figure (overall, maxima, per frame, per joint); --plot a PNG of the per-frame
+errors, track against keys.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from ._common import add_shot, parser
+
+
+def main(argv=None) -> int:
+    from ..evaluate import METRICS, plot_errors
+    from ..stage.eval_io import evaluate_shot
+
+    p = parser(__name__, __doc__)
+    add_shot(p)
+    p.add_argument("--truth", required=True, help="truth.usda written by fauna-usd synth")
+    p.add_argument("--json", metavar="OUT", help="write all figures as JSON")
+    p.add_argument("--plot", metavar="OUT.png", help="write a PNG of per-frame errors")
+    a = p.parse_args(argv)
+    report = evaluate_shot(a.shot, a.truth)
+    for label in ("track", "keys"):
+        part = report[label]
+        if part is None:
+            print(f"{label:6s} no {'solved frames (run fauna-usd track)' if label == 'track' else 'key poses'}")
+            continue
+        figs = "  ".join(f"{k.split('_')[0]} {part['overall'][k]:8.3f} {u} (max {part['max'][k]:.3g})"
+                         for k, u in METRICS.items())
+        print(f"{label:6s} {len(part['frames']):4d} frames  {figs}")
+    if a.json:
+        Path(a.json).write_text(json.dumps(report, indent=1))
+        print(f"wrote {a.json}")
+    if a.plot:
+        plot_errors(report, a.plot)
+        print(f"wrote {a.plot}")
+    return 0

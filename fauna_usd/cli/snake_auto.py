@@ -1,0 +1,30 @@
+"""Place fsnakes automatically on the visible segment edges of the keyed pose at a frame.
+
+  fauna-usd snake-auto SHOT --frame 1 [--segments lhumerus,lradius] [--max-snakes 6]
+                       [--layer setup|corrections]
+
+Key a pose at (or around) FRAME first: the pose there is interpolated from the
+key poses. One snake per segment (named after it), along the long side of its
+silhouette with more visible edge points, points about 10 px apart, each
+anchored at FRAME to that segment. Default segments: limb and trunk segments
+longer than 7% of the model height, longest first.
+"""
+from __future__ import annotations
+
+from ._common import add_layer, add_shot, parser
+
+
+def main(argv=None) -> int:
+    from ..synth import auto_snakes
+
+    p = parser(__name__, __doc__)
+    add_shot(p)
+    p.add_argument("--frame", type=int, required=True, help="anchor frame")
+    p.add_argument("--segments", help="comma-separated segment names (default: automatic)")
+    p.add_argument("--max-snakes", type=int, help="at most this many snakes")
+    add_layer(p)
+    a = p.parse_args(argv)
+    segs = [s.strip() for s in a.segments.split(",") if s.strip()] if a.segments else None
+    names = auto_snakes(a.shot, a.frame, segments=segs, max_snakes=a.max_snakes, layer=a.layer)
+    print(f"placed {len(names)} snakes at frame {a.frame}: {', '.join(names) or '(none)'}")
+    return 0

@@ -1,0 +1,72 @@
+"""Make a synthetic shot with known truth from a motion-capture clip.
+
+  fauna-usd synth --motion 01_01.bvh --out shots/syn01 [--start 0 --count 64 --step 2]
+                  [--size 320x240] [--keys-every 21] [--snakes auto] [--snake-every 10]
+  fauna-usd synth --motion 05_02.amc --skeleton 05.asf --out shots/dance
+
+Renders the motion's ellipsoid model (one segment per joint) over a cluttered
+background into plates/, sets up key poses every M frames from the motion and
+fsnakes placed automatically on visible segment edges, anchored in the key
+frames. The truth (poses at every frame) goes to SHOT_DIR/truth.usda, outside
+the shot's layer stack; compare a solve with `fauna-usd eval SHOT --truth`.
+Motion frame start + k*step is shot frame 1 + k; the view (front: motion X
+right; side: motion Z right; auto: the more planar of the two) and the plate
+scale follow the rule in fauna_usd/synth.py.
+"""
+from __future__ import annotations
+
+from ..errors import InputError
+from ._common import Progress, parser
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise InputError(f"--size must look like 320x240, got {text!r}") from None
+    return w, h
+
+
+def main(argv=None) -> int:
+    from ..mocap import load_motion
+    from ..synth import DEFAULT_BLUR, DEFAULT_MARGIN, DEFAULT_NOISE, synth
+
+    p = parser(__name__, __doc__)
+    p.add_argument("--motion", required=True, help="motion file: .bvh, .amc or DeepMimic .txt")
+    p.add_argument("--skeleton", help="ASF of an AMC, or DeepMimic character file")
+    p.add_argument("--out", required=True, metavar="SHOT_DIR", help="shot folder to create")
+    p.add_argument("--start", type=int, default=0, help="first motion frame, 0-based (default 0)")
+    p.add_argument("--count", type=int, help="number of shot frames (default: to the end)")
+    p.add_argument("--step", type=int, default=1, help="take every K-th motion frame (default 1)")
+    p.add_argument("--size", default="320x240", help="plate size WxH (default 320x240)")
+    p.add_argument("--keys-every", type=int, metavar="M",
+                   help="key poses at frames 1, 1+M, ... (default: frame 1 only)")
+    p.add_argument("--snakes", choices=("auto", "none"), default="auto",
+                   help="place fsnakes automatically (default auto)")
+    p.add_argument("--snake-segments", help="comma-separated segments that get a snake "
+                   "(default: limb and trunk segments longer than 7%% of the model height)")
+    p.add_argument("--max-snakes", type=int, help="at most this many snakes")
+    p.add_argument("--snake-every", type=int, metavar="P",
+                   help="user points also at frames 1, 1+P, ... (default: key frames only)")
+    p.add_argument("--view", choices=("front", "side", "auto"), default="front",
+                   help="camera view of the motion (default front)")
+    p.add_argument("--margin", type=float, default=DEFAULT_MARGIN,
+                   help=f"plate margin, fraction per side (default {DEFAULT_MARGIN})")
+    p.add_argument("--blur", type=float, default=DEFAULT_BLUR,
+                   help=f"plate blur sigma, pixels (default {DEFAULT_BLUR})")
+    p.add_argument("--noise", type=float, default=DEFAULT_NOISE,
+                   help=f"plate noise sigma, 0..1 (default {DEFAULT_NOISE})")
+    p.add_argument("--seed", type=int, default=0, help="background and noise seed (default 0)")
+    p.add_argument("--name", default="creature", help="model name in the shot (default creature)")
+    p.add_argument("--force", action="store_true",
+                   help="rebuild an existing shot folder (its corrections.usda is kept)")
+    a = p.parse_args(argv)
+    motion = load_motion(a.motion, a.skeleton)
+    segs = [s.strip() for s in a.snake_segments.split(",") if s.strip()] if a.snake_segments else None
+    root = synth(motion, a.out, start=a.start, count=a.count, step=a.step, size=_size(a.size),
+                 keys_every=a.keys_every, snakes=a.snakes, snake_segments=segs,
+                 max_snakes=a.max_snakes, snake_every=a.snake_every, view=a.view,
+                 margin=a.margin, blur=a.blur, noise=a.noise, seed=a.seed, name=a.name,
+                 force=a.force, progress=Progress("synth"))
+    print(f"wrote {root} (truth: {root.parent / 'truth.usda'})")
+    return 0

@@ -1,0 +1,65 @@
+"""Reading a shot's solve, its key poses and a truth.usda for :mod:`fauna_usd.evaluate`."""
+from __future__ import annotations
+
+import numpy as np
+from pxr import Usd, UsdGeom
+
+from ..errors import InputError, StageError
+from ..evaluate import pose_errors, summarize, world_frames
+from ..kinematics import interpolate_pose
+from .model_io import find_model_prim, read_model, read_poses
+from .shot import Shot
+from .synth_io import read_key_poses
+
+
+def solved_frames(shot: Shot) -> list:
+    """Frames that solve.usda holds a pose for (time samples of the root's translate)."""
+    layer = shot.layer("solve")
+    path = shot.segment_paths[0].AppendProperty("xformOp:translate")
+    return sorted(int(round(t)) for t in layer.ListTimeSamplesForPath(path))
+
+
+def evaluate_shot(shot_path, truth_path) -> dict:
+    """Errors of the tracked poses and of key interpolation against ``truth_path``.
+
+    Returns a dict with ``joints``, ``metersPerUnit``, ``track`` (None when
+    nothing is solved yet) and ``keys`` (None without key poses), each a
+    :func:`fauna_usd.evaluate.summarize` record over its frames.
+    """
+    shot = Shot.open(shot_path)
+    truth = Usd.Stage.Open(str(truth_path))
+    if truth is None:
+        raise InputError(f"{truth_path}: cannot open the truth stage")
+    tmodel, tpaths = read_model(find_model_prim(truth))
+    model, paths = shot.model, shot.segment_paths
+    names = [n for n in model.hierarchy.names if n in tmodel.hierarchy.names]
+    if not names:
+        raise StageError(f"{truth_path}: its model shares no segment name with the shot's")
+    si = np.array([model.hierarchy.index(n) for n in names])
+    ti = np.array([tmodel.hierarchy.index(n) for n in names])
+    mpu = float(UsdGeom.GetStageMetersPerUnit(shot.stage))
+    if abs(mpu - UsdGeom.GetStageMetersPerUnit(truth)) > 1e-9:
+        raise StageError(f"{truth_path}: metersPerUnit {UsdGeom.GetStageMetersPerUnit(truth)} "
+                         f"differs from the shot's {mpu}")
+    tstart, tend = int(truth.GetStartTimeCode()), int(truth.GetEndTimeCode())
+
+    def against_truth(frames, root_x, rots):
+        tr, tq = read_poses(truth, tpaths, frames)
+        twr, twp = world_frames(tmodel, tr, tq)
+        ewr, ewp = world_frames(model, root_x, rots)
+        e = pose_errors(ewr[:, si], ewp[:, si], twr[:, ti], twp[:, ti], shot.plane,
+                        meters_per_unit=mpu)
+        return summarize(e, frames, names)
+
+    report = {"joints": names, "metersPerUnit": mpu, "track": None, "keys": None}
+    solved = [f for f in solved_frames(shot) if tstart <= f <= tend]
+    if solved:
+        root_x, rots = read_poses(shot.stage, paths, solved)
+        report["track"] = against_truth(solved, root_x, rots)
+    rk, tk = read_key_poses(shot.stage, paths)
+    if rk or tk:
+        frames = solved or [f for f in shot.frames if tstart <= f <= tend]
+        tkeys = None if tk is None else (tk[0], tk[1] - model.hierarchy.rest_offsets[0])
+        trans, rots = interpolate_pose(model.hierarchy, rk, tkeys, frames)
+        report["keys"] = against_truth(frames, trans + model.hierarchy.rest_offsets[0], rots)
+    return report
