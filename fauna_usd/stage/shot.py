@@ -88,6 +88,10 @@ def create_shot(shot_dir: Path, frame_files: list, *, width: int, height: int, f
                            "snake points, anchors, enable flags). fauna-usd track reads it "
                            "and never writes it.",
         }[name]
+        # Without its own rate a sublayer's time codes are rescaled by USD
+        # (stage rate / 24), so frame 2 authored there would land on another frame.
+        layer.timeCodesPerSecond = fps
+        layer.framesPerSecond = fps
         layer.Save()
 
     setup = Usd.Stage.CreateNew(str(shot_dir / "setup.usda"))
