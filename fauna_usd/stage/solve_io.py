@@ -90,7 +90,12 @@ class SolveWriter:
     def clear(self, frames: range | None = None) -> None:
         """Remove the tracker's samples: all (``frames`` None) or those in ``frames``."""
         if frames is None:
+            # Keep the layer's own frame rate: without it USD rescales its time codes.
+            rates = {k: getattr(self.layer, k) for k in ("timeCodesPerSecond", "framesPerSecond")
+                     if getattr(self.layer, "Has" + k[0].upper() + k[1:])()}
             self.layer.Clear()
+            for k, v in rates.items():
+                setattr(self.layer, k, v)
             self.layer.documentation = ("Written only by fauna-usd track and filter: solved poses, "
                                         "tracked points, visibility and residuals.")
             self._specs_made = False
