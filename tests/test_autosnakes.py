@@ -81,9 +81,15 @@ def test_plan_drops_points_hidden_by_a_segment_in_front():
     pp = edge_points(model, wr, wp, PLANE, plus)
     assert np.all(PLANE.pixels_to_world(pp)[:, 0] > 0)
     vis = visible_on_edge(seg, plus, pp, model, wr, wp, PLANE)
-    yy = PLANE.pixels_to_world(pp)[:, 1]
-    hidden = (yy > 0.25) & (yy < 0.45)
-    assert hidden.any() and not vis[hidden].any() and vis[yy < 0.2].all()
+    xx, yy = PLANE.pixels_to_world(pp)[:, :2].T
+    # The blob's left boundary in world (centre (0.15, 0.35), radii 0.1 x 0.12); points
+    # more than 2 px inside it are hidden, points 2 px clear of it in y are visible.
+    inside_y = np.clip(1.0 - ((yy - 0.35) / 0.12) ** 2, 0.0, None)
+    blob_left = np.where(inside_y > 0, 0.15 - 0.1 * np.sqrt(inside_y), np.inf)
+    hidden = blob_left < xx - 0.02
+    clear = np.abs(yy - 0.35) > 0.12 + 0.02
+    assert hidden.any() and clear.any()
+    assert not vis[hidden].any() and vis[clear].all()
 
 
 def test_same_places_at_another_pose_and_anchors():
