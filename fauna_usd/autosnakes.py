@@ -171,8 +171,9 @@ def visible_on_edge(segment_image: np.ndarray, plan: SnakePlan, points: np.ndarr
                     probe: float = 1.5) -> np.ndarray:
     """Which points ``(P, 2)`` lie on a visible edge of their segment in ``segment_image``.
 
-    ``probe`` pixels inside along the walk the image must show the segment,
-    ``probe`` pixels outside anything else (background or another segment).
+    ``probe`` pixels inside along the walk (at most half the way back to the
+    axis, for thin segments) the image must show the segment, ``probe`` pixels
+    outside anything else (background or another segment).
     """
     seg = plan.segment
     _, _, p0, p1 = _axis_pixels(model, world_rot, world_pos, plane, seg)
@@ -188,8 +189,11 @@ def visible_on_edge(segment_image: np.ndarray, plan: SnakePlan, points: np.ndarr
         out[good] = segment_image[ij[good, 1], ij[good, 0]]
         return out, good
 
+    # Thin segments: probe inside no deeper than half the way back to the axis.
+    base = p0 + np.outer(plan.fractions, p1 - p0)
     with np.errstate(invalid="ignore"):
-        inner, g1 = sample(points - probe * n)
+        depth = np.clip(0.5 * ((points - base) @ n), 0.25, probe)
+        inner, g1 = sample(points - depth[:, None] * n)
         outer, g2 = sample(points + probe * n)
     return g1 & g2 & (inner == seg) & (outer != seg)
 
@@ -227,6 +231,8 @@ def plan_snakes(model: Model, world_rot: np.ndarray, world_pos: np.ndarray, plan
     Returns
     -------
     list of (SnakePlan, ndarray (P, 2))
+        Candidate points: ``max(2 * min_points - 1, round(L_px / spacing) + 1)``
+        evenly over ``span`` of the segment's projected length ``L_px``.
         Per kept snake its plan (only the visible points' fractions) and the
         points in pixels at this pose. Of the two long sides, the one with more
         visible edge points is taken (``+1`` on a tie).
@@ -253,7 +259,9 @@ def plan_snakes(model: Model, world_rot: np.ndarray, world_pos: np.ndarray, plan
             break
         _, _, p0, p1 = _axis_pixels(model, world_rot, world_pos, plane, s)
         plen = np.linalg.norm(p1 - p0) * (span[1] - span[0])
-        count = max(min_points, int(round(plen / spacing)) + 1)
+        # at least 2 * min_points - 1 candidates, so a snake on a short or partly
+        # hidden segment still keeps min_points
+        count = max(2 * min_points - 1, int(round(plen / spacing)) + 1)
         fr = np.linspace(span[0], span[1], count)
         best = None
         for side in (1, -1):

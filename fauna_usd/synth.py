@@ -15,7 +15,8 @@ Placement rule (documented, not tuned)
 --------------------------------------
 The camera looks down world -Z; world Y is up, as the motion's own Y. The
 motion is first turned about Y by the view angle (``front`` 0 deg: motion
-+X right, motion +Z toward the camera; ``side`` 90 deg: motion +Z right;
++X right, motion +Z toward the camera; ``side`` 90 deg: motion +Z right; any other angle
+in degrees;
 ``auto``: of the two, the one with the smaller spread of the clip's joints
 along the viewing axis, i.e. the view in which the motion is most planar).
 The plate is then scaled so the clip's XY bounding box of all joints over
@@ -43,7 +44,7 @@ from . import rotations as rot
 from .errors import InputError
 from .kinematics import Model, forward_kinematics
 
-#: View angles (degrees about world Y) by name.
+#: View angles (degrees about world Y) by name; any angle in degrees is accepted too.
 VIEWS = {"front": 0.0, "side": 90.0}
 #: Default plate margin, fraction of the plate size on every side.
 DEFAULT_MARGIN = 0.08
@@ -149,8 +150,9 @@ def synth(motion, out, *, start: int = 0, count: int | None = None, step: int = 
         ``{segment name: {"translate": bool, "in_plane": bool, "out_of_plane": bool}}``.
         Default: the snake on the most proximal segment translates, all rotate
         in the image plane, none out of it.
-    view : "front", "side" or "auto"
-        See the module notes.
+    view : "front", "side", "auto" or an angle (degrees, str or float)
+        See the module notes; an angle turns the motion about world Y by that
+        much (``-90``: motion +Z to the left, the other side of a subject seen).
     margin, blur, noise, seed
         Placement margin (fraction), plate blur (pixels, 0: none), noise standard
         deviation (0..1), random seed of background and noise.
@@ -189,7 +191,11 @@ def synth(motion, out, *, start: int = 0, count: int | None = None, step: int = 
     if snakes not in ("auto", "none"):
         raise InputError(f"--snakes must be 'auto' or 'none', got {snakes!r}")
     if view not in ("auto",) + tuple(VIEWS):
-        raise InputError(f"--view must be one of front, side, auto; got {view!r}")
+        try:
+            float(view)
+        except (TypeError, ValueError):
+            raise InputError(f"--view must be front, side, auto or an angle in degrees; "
+                             f"got {view!r}") from None
     if blur < 0 or noise < 0:
         raise InputError(f"blur and noise must not be negative, got {blur}, {noise}")
     if out.exists() and not force:
@@ -203,8 +209,8 @@ def synth(motion, out, *, start: int = 0, count: int | None = None, step: int = 
     mframes = start + step * np.arange(count)
     shot_frames = 1 + np.arange(count)
     pos_m = joint_positions(motion, mframes, metres=True)
-    view_name = choose_view(pos_m) if view == "auto" else view
-    view_deg = VIEWS[view_name]
+    view_name = choose_view(pos_m) if view == "auto" else str(view)
+    view_deg = VIEWS[view_name] if view_name in VIEWS else float(view_name)
     viewed = rot.rotate(view_quaternion(view_deg), pos_m)
     pad = float(model.anatomy.radii.max()) if len(model.anatomy) else 0.0
     upp, offset = placement(viewed, width, height, pad=pad, margin=margin)

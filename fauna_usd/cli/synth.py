@@ -48,8 +48,9 @@ def main(argv=None) -> int:
     p.add_argument("--max-snakes", type=int, help="at most this many snakes")
     p.add_argument("--snake-every", type=int, metavar="P",
                    help="user points also at frames 1, 1+P, ... (default: key frames only)")
-    p.add_argument("--view", choices=("front", "side", "auto"), default="front",
-                   help="camera view of the motion (default front)")
+    p.add_argument("--view", default="front",
+                   help="front, side (motion Z to the right), auto (the more planar of the "
+                        "two) or an angle about Y in degrees (default front)")
     p.add_argument("--margin", type=float, default=DEFAULT_MARGIN,
                    help=f"plate margin, fraction per side (default {DEFAULT_MARGIN})")
     p.add_argument("--blur", type=float, default=DEFAULT_BLUR,
