@@ -345,23 +345,24 @@ def _setup_shot(folder, model, frames, root_x, rots, key_frames, snake_frames, *
     kidx = np.searchsorted(frames, key_frames)
     with shot.editing("setup"):
         write_key_poses(shot.stage, paths, key_frames, root_x[kidx], rots[kidx])
-        if snakes == "auto":
-            fidx = {int(f): k for k, f in enumerate(frames)}
-            wr, wp = fk_root(model, root_x, rots)
-            place_snakes(shot.stage, model, shot.plane,
-                         {f: (wr[fidx[f]], wp[fidx[f]]) for f in snake_frames},
-                         anchor_frames=[int(f) for f in key_frames if int(f) in snake_frames],
-                         segments=snake_segments, max_snakes=max_snakes,
-                         settings=snake_settings)
+    if snakes == "auto":
+        fidx = {int(f): k for k, f in enumerate(frames)}
+        wr, wp = fk_root(model, root_x, rots)
+        place_snakes(shot, "setup", {f: (wr[fidx[f]], wp[fidx[f]]) for f in snake_frames},
+                     anchor_frames=[int(f) for f in key_frames if int(f) in snake_frames],
+                     segments=snake_segments, max_snakes=max_snakes, settings=snake_settings)
     shot.save("setup")
 
 
-def place_snakes(stage, model, plane, poses: dict, *, anchor_frames, segments=None,
+def place_snakes(shot, layer_name: str, poses: dict, *, anchor_frames, segments=None,
                  max_snakes=None, settings=None) -> list:
-    """Plan snakes at the first anchor frame and author them on ``stage``'s edit target.
+    """Plan snakes at the first anchor frame and author them in the shot's layer ``layer_name``.
 
     Parameters
     ----------
+    shot : fauna_usd.stage.shot.Shot
+    layer_name : str
+        "setup" or "corrections" (the caller saves it).
     poses : dict
         ``{frame: (world_rot, world_pos)}`` of every frame that gets user points.
     anchor_frames : list of int
@@ -372,13 +373,14 @@ def place_snakes(stage, model, plane, poses: dict, *, anchor_frames, segments=No
     Returns
     -------
     list of str
-        Names of the snakes written.
+        Names of the snakes written (one per segment, named after it).
     """
     from .autosnakes import designated_anchors, place_points, plan_snakes
     from .occlusion import make_visibility
-    from .stage.synth_io import define_snake, set_anchors, set_user_points
+    from .stage.synth_io import set_anchors, write_snake_frame
 
     settings = settings or {}
+    model, plane = shot.model, shot.plane
     h = model.hierarchy
     f0 = anchor_frames[0]
     wr0, wp0 = poses[f0]
@@ -393,29 +395,30 @@ def place_snakes(stage, model, plane, poses: dict, *, anchor_frames, segments=No
     for i in range(1, len(h)):
         depth[i] = depth[h.parents[i]] + 1
     proximal = min((p.segment for p, _ in plans), key=lambda s: depth[s], default=None)
+    layer = shot.layer(layer_name)
     written = []
-    for plan, pts0 in plans:
-        sname = h.names[plan.segment]
-        opts = {"translate": plan.segment == proximal, "in_plane": True, "out_of_plane": False}
-        opts.update(settings.get(sname, {}))
-        prim = define_snake(stage, sname, plane, segment=sname, points_xy=pts0, **opts)
-        for f, (wr, wp) in sorted(poses.items()):
-            pts = pts0 if f == f0 else place_points(model, wr, wp, plane, plan)
-            if not np.all(np.isfinite(pts)):
-                continue          # foreshortened here: a user would place no points
-            pts = np.clip(pts, 0.0, [plane.width, plane.height])
-            set_user_points(prim, f, pts)
-            if f in anchor_frames:
-                anc = designated_anchors(model, wr, wp, plane, pts, plan.segment)
-                set_anchors(prim, f, [sname] * len(pts), anc)
-        written.append(sname)
+    with shot.editing(layer_name):
+        for plan, pts0 in plans:
+            sname = h.names[plan.segment]
+            opts = {"translate": plan.segment == proximal, "in_plane": True, "out_of_plane": False}
+            opts.update(settings.get(sname, {}))
+            for f, (wr, wp) in sorted(poses.items()):
+                pts = pts0 if f == f0 else place_points(model, wr, wp, plane, plan)
+                if not np.all(np.isfinite(pts)):
+                    continue          # foreshortened here: a user would place no points
+                pts = np.clip(pts, 0.0, [plane.width, plane.height])
+                write_snake_frame(shot, layer, sname, f, pts, segment=sname, switches=opts)
+                if f in anchor_frames:
+                    anc = designated_anchors(model, wr, wp, plane, pts, plan.segment)
+                    set_anchors(shot.stage, sname, f, [sname] * len(pts), anc)
+            written.append(sname)
     return written
 
 
 def keyed_pose(shot, frame: int):
     """World frames ``(world_rot, world_pos)`` of the shot's key poses interpolated at ``frame``."""
     from .kinematics import interpolate_pose
-    from .stage.synth_io import read_key_poses
+    from .stage.track_inputs import read_key_poses
 
     model = shot.model
     rk, tk = read_key_poses(shot.stage, shot.segment_paths)
@@ -444,8 +447,7 @@ def auto_snakes(shot_path, frame: int, *, segments=None, max_snakes: int | None 
     shot = Shot.open(shot_path)
     f = shot.check_frame(frame)
     wr, wp = keyed_pose(shot, f)
-    with shot.editing(layer):
-        names = place_snakes(shot.stage, shot.model, shot.plane, {f: (wr, wp)}, anchor_frames=[f],
-                             segments=segments, max_snakes=max_snakes)
+    names = place_snakes(shot, layer, {f: (wr, wp)}, anchor_frames=[f], segments=segments,
+                         max_snakes=max_snakes)
     shot.save(layer)
     return names

@@ -12,7 +12,7 @@ from fauna_usd.kinematics import Anatomy, Hierarchy, Model, forward_kinematics, 
 from fauna_usd.mocap import load_motion
 from fauna_usd.occlusion import analytic_segment_image
 from fauna_usd.projection import ImagePlane
-from fauna_usd.stage.shot import Shot
+from fauna_usd.stage.shot import Shot, anchors_path
 from fauna_usd.stage.sparse import sparse_samples
 from fauna_usd.synth import synth
 
@@ -139,7 +139,7 @@ def test_snake_auto_verb_on_a_keyed_shot(tmp_path):
     assert list(user) == [2.0]
     pts = np.array(user[2.0])
     assert len(pts) >= 3 and np.all((pts >= 0) & (pts <= [160, 120]))
-    anchors = s.GetChild("Anchors")
+    anchors = shot.stage.GetPrimAtPath(anchors_path(s.GetName()))
     assert list(sparse_samples(anchors.GetAttribute("fauna:segments"))[2.0]) == ["LeftUpLeg"] * len(pts)
     # Written to corrections only; setup untouched.
     assert "LeftUpLeg" in (out / "corrections.usda").read_text()

@@ -13,7 +13,7 @@ from fauna_usd.errors import InputError
 from fauna_usd.images import read_image
 from fauna_usd.mocap import load_motion
 from fauna_usd.stage.model_io import find_model_prim, read_model, read_poses
-from fauna_usd.stage.shot import Shot
+from fauna_usd.stage.shot import Shot, anchors_path
 from fauna_usd.stage.sparse import sparse_samples
 from fauna_usd.stage.validate import validate_stage
 from fauna_usd.synth import fk_root, read_truth_info, synth, view_quaternion
@@ -21,15 +21,8 @@ from fauna_usd.synth import fk_root, read_truth_info, synth, view_quaternion
 from conftest import run_cli
 from mocap_data import bvhio_world_positions, data_file
 
-# The schema puts FaunaAnchors (a Points gprim) under its FaunaSnake (a BasisCurves
-# gprim); OpenUSD's InvalidNestedGprims validator flags every such pair. That is the
-# agreed schema layout, not something a synthetic shot can avoid: reported, filtered here.
-KNOWN_SCHEMA_FINDING = "usd:InvalidNestedGprims"
-
-
 def errors_of(stage) -> list:
-    return [f for f in validate_stage(stage) if f.severity == "error"
-            and not (f.rule == KNOWN_SCHEMA_FINDING and f.site.endswith("/Anchors"))]
+    return [f for f in validate_stage(stage) if f.severity == "error"]
 
 
 def truth_world(truth_path: Path):
@@ -91,7 +84,7 @@ def test_synth_bvh_truth_matches_bvhio(tmp_path):
         user = sparse_samples(s.GetAttribute("fauna:userPoints"))
         assert set(user) <= {1.0, 3.0, 5.0, 7.0, 9.0} and 1.0 in user
         assert len({len(v) for v in user.values()}) == 1           # same points every frame
-        anchors = s.GetChild("Anchors")
+        anchors = shot.stage.GetPrimAtPath(anchors_path(s.GetName()))
         assert sorted(sparse_samples(anchors.GetAttribute("fauna:positions"))) == [1.0, 5.0, 9.0]
         assert s.GetAttribute("fauna:segment").Get() == s.GetName()
     # No trace of the motion file in the shot's layers.

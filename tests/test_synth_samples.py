@@ -27,8 +27,7 @@ def test_samples_are_small():
 def test_sample_setup(name):
     frames, keys, n_snakes, n_user = EXPECTED[name]
     shot = Shot.open(SAMPLES / name)
-    errors = [f for f in validate_stage(shot.stage) if f.severity == "error"
-              and not (f.rule == "usd:InvalidNestedGprims" and f.site.endswith("/Anchors"))]
+    errors = [f for f in validate_stage(shot.stage) if f.severity == "error"]
     assert errors == []
     assert len(shot.frames) == frames
     root = shot.stage.GetPrimAtPath(shot.segment_paths[0])

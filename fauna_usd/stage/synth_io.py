@@ -1,20 +1,21 @@
 """USD writers for set-up inputs authored by ``fauna-usd synth`` and ``snake-auto``.
 
 Key poses (``fauna:keyRotation`` / ``fauna:keyTranslation`` on the segments),
-FaunaSnake prims with user points, and their FaunaAnchors, authored as sparse
-time samples on the edit target (the shot's setup or corrections layer).
+fsnakes (through :func:`fauna_usd.stage.snakes.add_snake`) with their fsnake
+switches, and their anchors (FaunaAnchors at ``/Shot/Anchors/<snake>``, beside
+the snakes), authored as sparse time samples on a layer of the shot.
 
-Interim: the shared writers (``fauna_usd/stage/keys.py``, ``snakes.py``,
-``anchors.py``) are being written by other rooms; these private writers
-follow the same schema and will be replaced by them.
+Interim: the key and anchor writers of the solver room (``stage/keys.py``,
+``stage/anchors.py``) are not on main yet; these follow the same schema and
+are to be replaced by them.
 """
 from __future__ import annotations
 
 import numpy as np
-from pxr import Gf, Usd, UsdGeom, Vt
+from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
-from ..projection import ImagePlane
-from .shot import SNAKES_PRIM
+from .shot import ANCHORS_PRIM, SNAKES_PRIM, Shot, anchors_path
+from .snakes import add_snake
 
 
 def _quatf(q) -> Gf.Quatf:
@@ -24,7 +25,7 @@ def _quatf(q) -> Gf.Quatf:
 
 def write_key_poses(stage: Usd.Stage, paths: list, times, root_positions: np.ndarray,
                     rotations: np.ndarray, segments=None) -> None:
-    """Author key poses on the edit target.
+    """Author key poses on the stage's edit target.
 
     Parameters
     ----------
@@ -50,71 +51,43 @@ def write_key_poses(stage: Usd.Stage, paths: list, times, root_positions: np.nda
         attr.Set(Gf.Vec3f(*(float(x) for x in v)), Usd.TimeCode(float(t)))
 
 
-def define_snake(stage: Usd.Stage, name: str, plane: ImagePlane, *, segment: str = "",
-                 translate: bool = True, in_plane: bool = True, out_of_plane: bool = False,
-                 points_xy: np.ndarray | None = None) -> Usd.Prim:
-    """Define ``/Shot/Snakes/<name>`` (FaunaSnake) with its fsnake settings.
+def write_snake_frame(shot: Shot, layer: Sdf.Layer, name: str, frame: int, points_xy, *,
+                      segment: str | None = None, switches: dict | None = None) -> None:
+    """User points of snake ``name`` at ``frame`` (creating the snake), pixels ``(P, 2)``.
 
-    ``points_xy`` (pixels) gives the default BasisCurves points that draw the
-    snake in usdview (on the plate, Z = 0).
+    ``switches`` sets ``fauna:translate`` / ``fauna:inPlane`` / ``fauna:outOfPlane``
+    from the keys ``translate``, ``in_plane``, ``out_of_plane``.
     """
-    prim = stage.DefinePrim(f"{SNAKES_PRIM}/{name}", "FaunaSnake")
-    curves = UsdGeom.BasisCurves(prim)
-    curves.CreateTypeAttr(UsdGeom.Tokens.linear)
-    prim.GetAttribute("fauna:segment").Set(segment)
-    prim.GetAttribute("fauna:translate").Set(bool(translate))
-    prim.GetAttribute("fauna:inPlane").Set(bool(in_plane))
-    prim.GetAttribute("fauna:outOfPlane").Set(bool(out_of_plane))
-    if points_xy is not None:
-        w = plane.pixels_to_world(np.asarray(points_xy, float)).astype(np.float32)
-        curves.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(w))
-        curves.CreateCurveVertexCountsAttr(Vt.IntArray([len(w)]))
-        lo, hi = w.min(axis=0), w.max(axis=0)
-        curves.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*map(float, lo)), Gf.Vec3f(*map(float, hi))]))
-        curves.CreateWidthsAttr(Vt.FloatArray([2.0 * plane.units_per_pixel]))
-        curves.SetWidthsInterpolation(UsdGeom.Tokens.constant)
-    return prim
+    add_snake(shot.stage, layer, name, frame, points_xy,
+              plate_size=(shot.plane.width, shot.plane.height), frames=list(shot.frames),
+              units_per_pixel=shot.plane.units_per_pixel, segment=segment)
+    if switches:
+        spec = layer.GetPrimAtPath(Sdf.Path(SNAKES_PRIM).AppendChild(name))
+        for key, attr in (("translate", "fauna:translate"), ("in_plane", "fauna:inPlane"),
+                          ("out_of_plane", "fauna:outOfPlane")):
+            if key in switches:
+                a = spec.attributes[attr] if attr in spec.attributes else Sdf.AttributeSpec(
+                    spec, attr, Sdf.ValueTypeNames.Bool, Sdf.VariabilityUniform)
+                a.default = bool(switches[key])
 
 
-def set_user_points(snake: Usd.Prim, frame: int, points_xy: np.ndarray) -> None:
-    """``fauna:userPoints`` at ``frame``, pixels ``(P, 2)``."""
-    a = np.asarray(points_xy, np.float32).reshape(-1, 2)
-    snake.GetAttribute("fauna:userPoints").Set(Vt.Vec2fArray.FromNumpy(a), Usd.TimeCode(float(frame)))
-
-
-def set_anchors(snake: Usd.Prim, frame: int, segment_names, positions: np.ndarray) -> Usd.Prim:
-    """The snake's ``Anchors`` child (FaunaAnchors) at anchor frame ``frame``.
+def set_anchors(stage: Usd.Stage, snake_name: str, frame: int, segment_names,
+                positions: np.ndarray) -> Usd.Prim:
+    """Anchors of ``snake_name`` at anchor frame ``frame`` on the stage's edit target.
 
     ``positions`` ``(P, 3)`` are in the named segments' frames, world units.
     """
-    path = snake.GetPath().AppendChild("Anchors")
-    stage = snake.GetStage()
+    scope = stage.GetPrimAtPath(ANCHORS_PRIM)
+    if not scope or not scope.IsDefined():
+        UsdGeom.Scope.Define(stage, ANCHORS_PRIM)
+    path = anchors_path(snake_name)
     prim = stage.GetPrimAtPath(path)
     if not prim or prim.GetTypeName() != "FaunaAnchors":
         prim = stage.DefinePrim(path, "FaunaAnchors")
+    prim.GetRelationship("fauna:snake").SetTargets(
+        [Sdf.Path(SNAKES_PRIM).AppendChild(snake_name)])
     t = Usd.TimeCode(float(frame))
     prim.GetAttribute("fauna:segments").Set(Vt.TokenArray(list(segment_names)), t)
     prim.GetAttribute("fauna:positions").Set(
         Vt.Vec3fArray.FromNumpy(np.asarray(positions, np.float32).reshape(-1, 3)), t)
     return prim
-
-
-def read_key_poses(stage: Usd.Stage, paths: list) -> tuple[dict, tuple | None]:
-    """Merged key poses: ``({segment index: (times, quats)}, (times, root positions) or None)``.
-
-    Root positions are ``fauna:keyTranslation`` values (xformOp:translate, rest offset included).
-    """
-    from .sparse import sparse_samples
-
-    rk = {}
-    for i, p in enumerate(paths):
-        s = sparse_samples(stage.GetPrimAtPath(p).GetAttribute("fauna:keyRotation"))
-        if s:
-            ts = np.array(list(s), float)
-            qs = np.array([[q.GetImaginary()[0], q.GetImaginary()[1], q.GetImaginary()[2], q.GetReal()]
-                           for q in s.values()], float)
-            rk[i] = (ts, qs)
-    s = sparse_samples(stage.GetPrimAtPath(paths[0]).GetAttribute("fauna:keyTranslation"))
-    tk = (np.array(list(s), float), np.array([tuple(v) for v in s.values()], float)) if s else None
-    return rk, tk
-
