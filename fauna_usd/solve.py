@@ -169,15 +169,25 @@ class SolveResult:
 
 def robust_weights(residuals: np.ndarray, groups: np.ndarray, *, mode: str | None,
                    k: float | None = None, min_scale: float = 0.0,
-                   min_points: int = 4) -> np.ndarray:
+                   min_points: int = 4, active: np.ndarray | None = None) -> np.ndarray:
     """Robust weights in [0, 1] of residuals (world units), scale per group.
 
     See :class:`SolveOptions` for the definition; ``groups`` (P,) are the
-    anchor segments.
+    anchor segments. Only ``active`` points (default all; pass the points
+    with a positive caller weight) enter the scale estimate, so a hidden
+    point cannot change how the visible ones are weighted; inactive points
+    get weight 1 (the caller's 0 keeps them out).
     """
     r = np.asarray(residuals, dtype=float)
     if mode is None or len(r) == 0:
         return np.ones_like(r)
+    if active is not None:
+        active = np.asarray(active, bool)
+        out = np.ones_like(r)
+        if np.any(active):
+            out[active] = robust_weights(r[active], np.asarray(groups)[active], mode=mode, k=k,
+                                         min_scale=min_scale, min_points=min_points)
+        return out
     k = _DEFAULT_K[mode] if k is None else k
     groups = np.asarray(groups)
     uniq, inv, counts = np.unique(groups, return_inverse=True, return_counts=True)
@@ -388,7 +398,7 @@ def solve_frame(hierarchy: Hierarchy, rotations: np.ndarray, root_translation: n
             if moved <= tol:
                 break
             res_w = np.linalg.norm(_rot2(aw, w_ang) + w_t - pw, axis=1)
-            w_rob = robust_weights(res_w, np.zeros(len(res_w), int), **rkw)
+            w_rob = robust_weights(res_w, np.zeros(len(res_w), int), active=ww > 0, **rkw)
         tgt_model = _rot2(tgt - w_t, -w_ang)
 
     # --- model, section 3.5 -------------------------------------------------
@@ -405,7 +415,7 @@ def solve_frame(hierarchy: Hierarchy, rotations: np.ndarray, root_translation: n
         residuals[world] = np.linalg.norm(_rot2(loc[world, :2], w_ang) + w_t - tgt[world], axis=1)
         w_eff = w_eff.copy()
         w_eff[world] = w_user[world] * robust_weights(residuals[world], np.zeros(world.sum(), int),
-                                                      **rkw)
+                                                      active=w_user[world] > 0, **rkw)
     return SolveResult(rotations=q, root_translation=tr, residuals=residuals, weights=w_eff,
                        passes=passes, converged=converged,
                        world_translation=None if w_t is None else np.asarray(w_t, float),
@@ -555,7 +565,8 @@ def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol
             wr, wp, A = frames()
         A0 = A.copy()
         res = np.linalg.norm(A[:, :2] - tgt, axis=1)
-        w_eff = np.where(model, w_user * robust_weights(res, seg, **rkw), 0.0)
+        w_eff = np.where(model, w_user * robust_weights(res, seg, active=model & (w_user > 0), **rkw),
+                         0.0)
         # 3.5.1 translation of the root, parallel to the image plane.
         wt = w_eff[idx_t]
         swt = wt.sum()

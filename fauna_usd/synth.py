@@ -343,8 +343,7 @@ def _setup_shot(folder, model, frames, root_x, rots, key_frames, snake_frames, *
     shot = Shot.open(folder)
     paths = shot.segment_paths
     kidx = np.searchsorted(frames, key_frames)
-    with shot.editing("setup"):
-        write_key_poses(shot.stage, paths, key_frames, root_x[kidx], rots[kidx])
+    write_key_poses(shot.layer("setup"), paths, key_frames, root_x[kidx], rots[kidx])
     if snakes == "auto":
         fidx = {int(f): k for k, f in enumerate(frames)}
         wr, wp = fk_root(model, root_x, rots)
@@ -410,7 +409,7 @@ def place_snakes(shot, layer_name: str, poses: dict, *, anchor_frames, segments=
                 write_snake_frame(shot, layer, sname, f, pts, segment=sname, switches=opts)
                 if f in anchor_frames:
                     anc = designated_anchors(model, wr, wp, plane, pts, plan.segment)
-                    set_anchors(shot.stage, sname, f, [sname] * len(pts), anc)
+                    set_anchors(layer, sname, f, np.full(len(pts), h.index(sname)), anc, h.names)
             written.append(sname)
     return written
 
@@ -418,7 +417,7 @@ def place_snakes(shot, layer_name: str, poses: dict, *, anchor_frames, segments=
 def keyed_pose(shot, frame: int):
     """World frames ``(world_rot, world_pos)`` of the shot's key poses interpolated at ``frame``."""
     from .kinematics import interpolate_pose
-    from .stage.track_inputs import read_key_poses
+    from .stage.keys import read_key_poses
 
     model = shot.model
     rk, tk = read_key_poses(shot.stage, shot.segment_paths)

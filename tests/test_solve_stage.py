@@ -174,10 +174,10 @@ def test_cli_anchor_then_solve(shot_dir):
     frames = AN.read_anchor_frames(shot.stage, "armL", {n: i for i, n in enumerate(h.names)})
     segs, local = frames[1]
     assert np.all(segs == arm)
-    from fauna_usd.stage.track_inputs import read_anchor_frames as tracker_reads
-    seen = tracker_reads(shot.stage, "armL", {n: i for i, n in enumerate(h.names)})
-    np.testing.assert_array_equal(seen[1][0], segs)  # the tracker reads what anchor wrote
-    np.testing.assert_allclose(seen[1][1], local)
+    from fauna_usd.stage.track_inputs import read_track_inputs
+    seen = read_track_inputs(shot).snake("armL").anchors_at(1)
+    np.testing.assert_array_equal(seen[0], segs)  # the tracker reads what anchor wrote
+    np.testing.assert_allclose(seen[1], local)
     # The contour moves as the arm would under a second pose; the solver follows.
     q2 = q1.copy()
     q2[arm] = rot.multiply(q1[arm], rot.from_axis_angle(wr[arm].T @ [0, 0, 1], np.radians(25)))

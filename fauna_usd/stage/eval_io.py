@@ -9,7 +9,7 @@ from ..evaluate import pose_errors, summarize, world_frames
 from ..kinematics import interpolate_pose
 from .model_io import find_model_prim, read_model, read_poses
 from .shot import Shot
-from .track_inputs import read_key_poses
+from .keys import read_key_poses
 
 
 def solved_frames(shot: Shot) -> list:

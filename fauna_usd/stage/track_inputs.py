@@ -9,74 +9,18 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from pxr import Usd
 
-from ..errors import StageError
+from .anchors import read_anchor_frames
+from .keys import read_key_poses
 from .snakes import SnakeInput, read_snake_inputs
-from .sparse import sparse_samples
 
-#: Segment name of the world (camera) segment in fauna:segments.
-WORLD_NAME = "world"
+__all__ = ["TrackSnake", "TrackInputs", "read_track_inputs", "SolvedFrame", "read_solved_frame",
+           "read_key_poses", "read_anchor_frames"]
 
 
 def _quat(q) -> np.ndarray:
     im = q.GetImaginary()
     return np.array([im[0], im[1], im[2], q.GetReal()], float)
-
-
-def read_key_poses(stage: Usd.Stage, segment_paths: list) -> tuple[dict, tuple | None]:
-    """Key poses in the format of :func:`fauna_usd.kinematics.interpolate_pose`.
-
-    Returns
-    -------
-    rotation_keys : dict
-        ``{segment index: (times (K,), quats (K, 4))}`` for segments with keys.
-    translation_keys : tuple or None
-        ``(times (K,), root xformOp:translate values (K, 3))`` of the root.
-    """
-    rot_keys = {}
-    for i, p in enumerate(segment_paths):
-        s = sparse_samples(stage.GetPrimAtPath(p).GetAttribute("fauna:keyRotation"))
-        if s:
-            rot_keys[i] = (np.array(list(s), float), np.array([_quat(q) for q in s.values()]))
-    s = sparse_samples(stage.GetPrimAtPath(segment_paths[0]).GetAttribute("fauna:keyTranslation"))
-    trans = (np.array(list(s), float), np.array([tuple(v) for v in s.values()], float)) if s else None
-    return rot_keys, trans
-
-
-def read_anchor_frames(stage: Usd.Stage, snake_name: str, segment_index: dict) -> dict:
-    """``{anchor frame: (segment indices (K,), positions (K, 3))}`` of a snake (-1: world).
-
-    Raises
-    ------
-    StageError
-        When an anchor names an unknown segment or the arrays disagree in length.
-    """
-    from .shot import anchors_path
-
-    anc = stage.GetPrimAtPath(anchors_path(snake_name))
-    if not anc:
-        return {}
-    segs = sparse_samples(anc.GetAttribute("fauna:segments"))
-    pos = sparse_samples(anc.GetAttribute("fauna:positions"))
-    out = {}
-    for t, names in segs.items():
-        if t not in pos:
-            raise StageError(f"{anc.GetPath()}: frame {t:g} has fauna:segments but no fauna:positions")
-        p = np.array(pos[t], float).reshape(-1, 3)
-        if len(p) != len(names):
-            raise StageError(f"{anc.GetPath()}: frame {t:g} has {len(names)} segments but {len(p)} positions")
-        idx = []
-        for n in names:
-            n = str(n)
-            if n == WORLD_NAME:
-                idx.append(-1)
-            elif n in segment_index:
-                idx.append(segment_index[n])
-            else:
-                raise StageError(f"{anc.GetPath()}.fauna:segments: unknown segment {n!r} at frame {t:g}")
-        out[int(t)] = (np.array(idx, int), p)
-    return out
 
 
 @dataclass
