@@ -14,6 +14,8 @@ from .errors import PlateError
 
 #: File suffixes treated as video containers (decoded with OpenCV).
 VIDEO_SUFFIXES = (".mp4", ".mov", ".avi", ".mkv", ".m4v", ".webm", ".mpg", ".mpeg")
+#: JPEG quality (0..100) of frames written as .jpg.
+JPEG_QUALITY = 92
 #: File suffixes treated as still frames (read with OpenImageIO).
 IMAGE_SUFFIXES = (".png", ".exr", ".jpg", ".jpeg", ".tif", ".tiff", ".dpx", ".tga", ".bmp", ".hdr")
 
@@ -92,6 +94,8 @@ def write_image(path: str | Path, image: np.ndarray) -> None:
     if out is None:
         raise PlateError(f"{path}: cannot write this format ({oiio.geterror().strip()})")
     spec = oiio.ImageSpec(img.shape[1], img.shape[0], img.shape[2], fmt)
+    if path.suffix.lower() in (".jpg", ".jpeg"):
+        spec.attribute("Compression", f"jpeg:{JPEG_QUALITY}")
     if not out.open(str(tmp), spec) or not out.write_image(np.ascontiguousarray(img)):
         msg = out.geterror()
         out.close()

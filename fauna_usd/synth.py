@@ -119,7 +119,8 @@ def synth(motion, out, *, start: int = 0, count: int | None = None, step: int = 
           snake_settings: dict | None = None, view: str = "front",
           margin: float = DEFAULT_MARGIN, blur: float = DEFAULT_BLUR,
           noise: float = DEFAULT_NOISE, seed: int = 0, name: str = "creature",
-          model: Model | None = None, force: bool = False, progress=None) -> Path:
+          model: Model | None = None, force: bool = False, progress=None,
+          plate_format: str = "png") -> Path:
     """Write a synthetic shot ``out`` from ``motion`` (a :class:`fauna_usd.mocap.Motion`).
 
     Parameters
@@ -153,6 +154,9 @@ def synth(motion, out, *, start: int = 0, count: int | None = None, step: int = 
     view : "front", "side", "auto" or an angle (degrees, str or float)
         See the module notes; an angle turns the motion about world Y by that
         much (``-90``: motion +Z to the left, the other side of a subject seen).
+    plate_format : {"png", "jpg", "exr"}
+        File format of the plates (jpg: quality :data:`fauna_usd.images.JPEG_QUALITY`,
+        like compressed footage; png and exr are lossless).
     margin, blur, noise, seed
         Placement margin (fraction), plate blur (pixels, 0: none), noise standard
         deviation (0..1), random seed of background and noise.
@@ -171,6 +175,8 @@ def synth(motion, out, *, start: int = 0, count: int | None = None, step: int = 
     """
     from .mocap import joint_positions, model_from_motion
 
+    if plate_format not in ("png", "jpg", "exr"):
+        raise InputError(f"plate format {plate_format!r}: expected png, jpg or exr")
     out = Path(out)
     width, height = (int(v) for v in size)
     if width < 16 or height < 16:
@@ -228,7 +234,7 @@ def synth(motion, out, *, start: int = 0, count: int | None = None, step: int = 
     try:
         (tmp / "plates").mkdir()
         names = _render_plates(model, root_x, rots, tmp, width, height, upp, blur=blur,
-                               noise=noise, seed=seed, progress=progress)
+                               noise=noise, seed=seed, progress=progress, ext=plate_format)
         _write_shot(tmp, names, model, width=width, height=height, fps=motion.fps / step,
                     upp=upp)
         _write_truth(tmp / "truth.usda", model, shot_frames, root_x, rots, fps=motion.fps / step,
@@ -257,7 +263,7 @@ def synth(motion, out, *, start: int = 0, count: int | None = None, step: int = 
 
 
 def _render_plates(model, root_x, rots, folder, width, height, upp, *, blur, noise, seed,
-                   progress) -> list:
+                   progress, ext: str = "png") -> list:
     import cv2
 
     from .images import write_image
@@ -277,7 +283,7 @@ def _render_plates(model, root_x, rots, folder, width, height, upp, *, blur, noi
                 img = cv2.GaussianBlur(img, (0, 0), blur)
             if noise > 0:
                 img = img + rng.normal(0.0, noise, img.shape).astype(np.float32)
-            name = f"plates/f.{k + 1:04d}.png"
+            name = f"plates/f.{k + 1:04d}.{ext}"
             write_image(folder / name, np.clip(img, 0.0, 1.0))
             names.append(name)
             if progress:

@@ -46,12 +46,21 @@ class TrackOptions:
         correction of the key poses in the pose prediction (0: hold the
         previous correction; 1: constant velocity).
     across_edges : bool
-        Contour points pull their anchors only across their snake (point-to-
-        edge fitting); False gives the paper's full point-to-anchor pull.
+        Contour points pull their anchors mostly across their snake (point-
+        to-edge fitting, see ``_State._solve``); False (default) gives the
+        paper's full point-to-anchor pull. Across-edge fitting wins where
+        snakes wrap the free ends of segments (the figure-1 test shot: joint
+        angle errors 0.2-1.0 degrees mean against 0.5-1.5 with the full pull)
+        and loses where short snakes run along one side of thin segments (the
+        dancer sample), where it also costs five times the solve time.
     across_iterations : int
         Largest number of re-projections of the across-edge targets per frame.
     across_tolerance : float
         Re-projection stops when no anchor moved by more than this, pixels.
+    tangent_weight : float
+        Weight (0..1) of the along-snake part of a point's pull with
+        ``across_edges``: 0 (default) is pure point-to-line, 1 the paper's
+        full pull. Above 0, a direction no edge constrains is held weakly.
     subpixel : bool
         Refine snapped points across their snake to the sub-pixel maximum of
         the edge energy (:func:`fauna_usd.contours.snap.refine_across`).
@@ -63,17 +72,31 @@ class TrackOptions:
     checkpoint_every: int = 10
     occlusion: str = "egl"
     velocity: float = 1.0
-    across_edges: bool = True
+    across_edges: bool = False
     across_iterations: int = 10
     across_tolerance: float = 0.01
+    tangent_weight: float = 0.0
     subpixel: bool = True
 
+    _RECORD = {"snakesOnly": "snakes_only", "occlusion": "occlusion", "velocity": "velocity",
+               "acrossEdges": "across_edges", "acrossIterations": "across_iterations",
+               "acrossTolerance": "across_tolerance", "tangentWeight": "tangent_weight",
+               "subpixel": "subpixel"}
+
+    def with_record(self, record: dict) -> "TrackOptions":
+        """These options with the result-shaping ones of ``record`` (a resumed run's)."""
+        import dataclasses
+
+        values = {self._RECORD[k]: v for k, v in record.items() if k in self._RECORD}
+        return dataclasses.replace(self, **values)
+
     def record(self) -> dict:
-        """The options that must match between a run and its resume."""
+        """The options that shape the result; a resume continues with the recorded ones."""
         return {"snakesOnly": self.snakes_only, "occlusion": self.occlusion,
                 "velocity": self.velocity, "acrossEdges": self.across_edges,
                 "acrossIterations": self.across_iterations,
-                "acrossTolerance": self.across_tolerance, "subpixel": self.subpixel}
+                "acrossTolerance": self.across_tolerance, "tangentWeight": self.tangent_weight,
+                "subpixel": self.subpixel}
 
 
 @dataclass
@@ -145,27 +168,25 @@ def track(shot, options: TrackOptions | None = None, progress=None) -> TrackSumm
         raise InputError(f"--checkpoint-every must be at least 1, got {options.checkpoint_every}")
     if options.occlusion not in ("egl", "analytic", "none"):
         raise InputError(f"occlusion {options.occlusion!r}: expected egl, analytic or none")
-    all_frames = shot.frames
-    frames = options.frames or all_frames
+    summary = TrackSummary()
+    frames = options.frames or shot.frames
     for f in (frames.start, frames.stop - 1):
         shot.check_frame(f)
-    inputs = read_track_inputs(shot, model=not options.snakes_only)
-    if not inputs.snakes:
-        raise StageError(f"{shot.root_path}: the shot has no snakes to track "
-                         "(add one with fauna-usd snake add)")
-    writer = SolveWriter(shot, [s.name for s in inputs.snakes], snakes_only=options.snakes_only)
-    summary = TrackSummary()
     start = frames.start
     if options.resume:
         prog = read_progress(shot)
         if prog is None:
             raise StageError(f"{shot.layer('solve').realPath}: no interrupted track to resume")
-        if dict(prog.get("options", {})) != options.record():
-            raise InputError(f"--resume: the interrupted track ran with {dict(prog['options'])}, "
-                             f"not {options.record()}")
+        options = options.with_record(dict(prog.get("options", {})))
         frames = range(int(prog["first"]), int(prog["last"]) + 1)
         start = int(prog["lastFrame"]) + 1
         summary.resumed_from = start
+    inputs = read_track_inputs(shot, model=not options.snakes_only)
+    if not inputs.snakes:
+        raise StageError(f"{shot.root_path}: the shot has no snakes to track "
+                         "(add one with fauna-usd snake add)")
+    writer = SolveWriter(shot, [s.name for s in inputs.snakes], snakes_only=options.snakes_only)
+    if options.resume:
         if start > frames.stop - 1:
             return summary
     elif options.frames is None:
@@ -479,12 +500,15 @@ class _State:
         """Solve the frame's pose from the anchored snakes (section 3.5).
 
         With ``TrackOptions.across_edges`` (default), a contour point pulls
-        its anchor only across the snake (along the snake's normal there):
-        a point that slid along a smooth edge says where the edge is, not
-        where along it the anchor sits (the aperture problem the paper's
-        section 5 describes). The closed-form solve then runs on targets
-        ``A + ((P - A) . n) n``, re-projected a few times as the anchors move
-        (point-to-line fitting). World-segment points pull fully.
+        its anchor across the snake (along the snake's normal there) fully
+        and along it only with ``tangent_weight``: a point that slid along a
+        smooth edge says where the edge is, much less where along it the
+        anchor sits (the aperture problem the paper's section 5 describes).
+        The closed-form solve runs on targets ``A + d_n + w (d - d_n)`` with
+        ``d = P - A`` and ``d_n`` its normal part, re-projected as the
+        anchors move; the fixed point is a weighted point-to-line plus
+        point-to-point fit, so a direction no edge constrains (a straight
+        snake's own direction) is still held, weakly. World points pull fully.
         """
         from .solve import solve_frame
 
@@ -511,8 +535,9 @@ class _State:
                 wr, wp = forward_kinematics(h, r, t)
                 a_xy = self._anchor_world(wr, wp, segs, local)[:, :2]
                 goal = targets.copy()
-                d = np.sum((targets - a_xy) * normals, axis=1, keepdims=True)
-                goal[body] = a_xy[body] + (d * normals)[body]
+                diff = targets - a_xy
+                d_n = np.sum(diff * normals, axis=1, keepdims=True) * normals
+                goal[body] = (a_xy + d_n + self.options.tangent_weight * (diff - d_n))[body]
             res = solve_frame(h, r, t, segs, local, goal, translate=flags["translate"],
                               in_plane=flags["in_plane"], out_of_plane=flags["out_of_plane"],
                               weights=weights, options=inp.solve_options)

@@ -44,7 +44,7 @@ def tracked(built, tmp_path_factory):
     """The shot tracked once, uninterrupted (read-only for the tests)."""
     folder = tmp_path_factory.mktemp("tracked")
     shutil.copytree(built / "shot", folder / "shot")
-    summary = track(Shot.open(folder / "shot"))
+    summary = track(Shot.open(folder / "shot"), TrackOptions(across_edges=True))
     return folder / "shot", summary
 
 
@@ -106,7 +106,7 @@ def test_one_frame_correction_changes_that_frame_and_after_and_hides_nothing(tra
     run_cli("snake", "add", shot_dir, "--name", "c_end", "--frame", "12", "--points", moved,
             "--layer", "corrections", check=True)
     setup_text = (shot_dir / "setup.usda").read_text()
-    track(Shot.open(shot_dir))
+    track(Shot.open(shot_dir), TrackOptions(across_edges=True))
     assert (shot_dir / "setup.usda").read_text() == setup_text
     shot = Shot.open(shot_dir)
     # Nothing hidden: setup's key poses and user points at frame 1 still count.
@@ -131,7 +131,8 @@ def _progress(solve_path):
 
 def test_killed_track_resumes_to_the_same_result(tracked, shot_dir):
     ref_dir, _ = tracked
-    cmd = [sys.executable, "-m", "fauna_usd", "track", str(shot_dir), "--checkpoint-every", "3"]
+    cmd = [sys.executable, "-m", "fauna_usd", "track", str(shot_dir), "--checkpoint-every", "3",
+           "--across-edges"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
     try:

@@ -30,8 +30,10 @@ Choices (from the paper's text, not tuned to any accuracy figure):
   (the dog trots along the image's X axis), keys at frames 1 and 17, the
   automatic snake choice (at most eight), user points every 8 frames.
 
-Plates: no added noise (PNG of noise does not compress; the background has
-its own fine texture), blur 1 px, so all samples stay well under 20 MB.
+Plates: JPEG (quality 92, like compressed footage) with mild noise for the
+dancer; PNG without added noise for the others; blur 1 px, so all samples
+stay well under 20 MB. The dancer's trunk, neck and head get adult widths
+(:data:`ADULT_WIDTHS`), as a user sizes the model to the image (paper 3.3).
 """
 from __future__ import annotations
 
@@ -58,17 +60,38 @@ def with_influence(model, chains: dict, chain_influence: set):
         h, chains=new_chains, influence=infl, _index=None))
 
 
+def with_widths(model, widths: dict):
+    """``model`` with the cross radii (metres) of the named segments' ellipsoids set, as a
+    user sizes the model to the figure in the image (paper 3.3): mocap skeletons give
+    bone lengths, not body widths, and a trunk sized from its short spine bones is a rod."""
+    import numpy as np
+
+    a, h = model.anatomy, model.hierarchy
+    radii = a.radii.copy()
+    for e, s in enumerate(a.segments):
+        name = h.names[s]
+        if name in widths:
+            radii[e, 0], radii[e, 2] = widths[name]
+    return dataclasses.replace(model, anatomy=dataclasses.replace(a, radii=np.asarray(radii)))
+
+
+#: Trunk, neck and head widths of an adult (cross radii, metres: across, depth).
+ADULT_WIDTHS = {"lowerback": (0.13, 0.10), "upperback": (0.14, 0.10), "thorax": (0.15, 0.11),
+                "lowerneck": (0.05, 0.05), "upperneck": (0.05, 0.05), "head": (0.085, 0.10)}
+
+
 def dancer(data: Path, out: Path) -> Path:
     m = load_motion(data / "mocap/cmu/05_02.amc", data / "mocap/cmu/05.asf")
-    model = with_influence(model_from_motion(m, name="dancer"),
+    model = with_influence(with_widths(model_from_motion(m, name="dancer"), ADULT_WIDTHS),
                            {"lowerneck": "neck", "upperneck": "neck"}, {"neck"})
     segs = ["lowerback", "lowerneck", "head", "lhumerus", "lradius", "rhumerus", "rradius",
             "lfemur", "ltibia", "rfemur", "rtibia",
             # spares in case one of the above shows no visible edge at frame 1
             "upperback", "thorax", "upperneck", "lfoot", "rfoot"]
-    return synth(m, out / "dancer", start=0, count=150, step=4, size=(256, 192),
+    return synth(m, out / "dancer", start=0, count=150, step=4, size=(384, 288),
                  keys_every=None, snake_segments=segs, max_snakes=11, snake_every=10,
-                 view="front", noise=0.0, blur=1.0, name="dancer", model=model, force=True)
+                 view="front", noise=0.01, blur=1.0, name="dancer", model=model, force=True,
+                 plate_format="jpg")
 
 
 def playground(data: Path, out: Path) -> Path:

@@ -59,13 +59,16 @@ def main(argv=None) -> int:
                    help="visibility of anchors: pyrender render (default), analytic, or off")
     p.add_argument("--velocity", type=float, default=1.0,
                    help="factor on the extrapolated velocity in the pose prediction (default 1)")
+    p.add_argument("--across-edges", action="store_true",
+                   help="points pull their anchors mostly across their snake (point-to-edge fit); "
+                        "best when snakes wrap the free ends of segments")
     a = p.parse_args(argv)
     shot = Shot.open(a.shot)
     if a.resume and a.frames:
         raise InputError("--resume continues the interrupted range; do not pass --frames with it")
     opts = TrackOptions(frames=parse_frames(a.frames, shot), snakes_only=a.snakes_only,
                         resume=a.resume, checkpoint_every=a.checkpoint_every, occlusion=a.occlusion,
-                        velocity=a.velocity)
+                        velocity=a.velocity, across_edges=a.across_edges)
     summary = track(shot, opts, progress=Progress("track"))
     print_summary(summary, solved=not a.snakes_only)
     print(f"wrote {shot.layer('solve').realPath}")
