@@ -43,8 +43,10 @@ class TrackOptions:
         warning when no GL context can be made), analytic only, or off.
     velocity : float
         Factor on the extrapolated frame-to-frame velocity of the solve's
-        correction of the key poses in the pose prediction (0: hold the
-        previous correction; 1: constant velocity).
+        correction of the key poses in the pose prediction (0, default: hold
+        the previous correction; 1: constant velocity). Constant velocity
+        helps smooth motion (the figure-1 test shot) and hurts where the
+        solve is noisy (the dancer sample: 25 against 166 mm over 40 frames).
     across_edges : bool
         Contour points pull their anchors mostly across their snake (point-
         to-edge fitting, see ``_State._solve``); False (default) gives the
@@ -71,7 +73,7 @@ class TrackOptions:
     resume: bool = False
     checkpoint_every: int = 10
     occlusion: str = "egl"
-    velocity: float = 1.0
+    velocity: float = 0.0
     across_edges: bool = False
     across_iterations: int = 10
     across_tolerance: float = 0.01

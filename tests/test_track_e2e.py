@@ -41,10 +41,14 @@ def shot_dir(built, tmp_path):
 
 @pytest.fixture(scope="module")
 def tracked(built, tmp_path_factory):
-    """The shot tracked once, uninterrupted (read-only for the tests)."""
+    """The shot tracked once, uninterrupted (read-only for the tests).
+
+    Its snakes wrap the free ends of the segments and the motion is smooth:
+    the settings for that are across-edge fitting and constant-velocity
+    prediction (both documented options of the tracker)."""
     folder = tmp_path_factory.mktemp("tracked")
     shutil.copytree(built / "shot", folder / "shot")
-    summary = track(Shot.open(folder / "shot"), TrackOptions(across_edges=True))
+    summary = track(Shot.open(folder / "shot"), TrackOptions(across_edges=True, velocity=1.0))
     return folder / "shot", summary
 
 
@@ -106,7 +110,7 @@ def test_one_frame_correction_changes_that_frame_and_after_and_hides_nothing(tra
     run_cli("snake", "add", shot_dir, "--name", "c_end", "--frame", "12", "--points", moved,
             "--layer", "corrections", check=True)
     setup_text = (shot_dir / "setup.usda").read_text()
-    track(Shot.open(shot_dir), TrackOptions(across_edges=True))
+    track(Shot.open(shot_dir), TrackOptions(across_edges=True, velocity=1.0))
     assert (shot_dir / "setup.usda").read_text() == setup_text
     shot = Shot.open(shot_dir)
     # Nothing hidden: setup's key poses and user points at frame 1 still count.
@@ -132,7 +136,7 @@ def _progress(solve_path):
 def test_killed_track_resumes_to_the_same_result(tracked, shot_dir):
     ref_dir, _ = tracked
     cmd = [sys.executable, "-m", "fauna_usd", "track", str(shot_dir), "--checkpoint-every", "3",
-           "--across-edges"]
+           "--across-edges", "--velocity", "1"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
     try:

@@ -1,13 +1,18 @@
 """Run the main job end to end on a bundled sample and print what it wrote.
 
-  fauna-usd demo [--sample figure1] [--out fauna_demo]
+  fauna-usd demo [--sample dancer] [--out fauna_demo] [--frames A:B]
 
-Ingests the sample's plates into a fresh shot under --out, validates it and
-prints its summary. (The tracker steps join this verb as they land.)
+Copies the sample shot (sample_stages/<sample>) to --out, then: validate,
+track (every frame, results to solve.usda), filter (Gaussian on the rotation
+group), export (UsdSkel + BVH for DCC tools), preview (overlays, an mp4,
+motion-curve plots) and eval (errors against the sample's ground truth,
+with key-pose interpolation alone as the baseline). Prints a summary and
+the paths of everything it wrote.
 """
 from __future__ import annotations
 
 import shutil
+import time
 from pathlib import Path
 
 from ..errors import InputError
@@ -17,28 +22,51 @@ SAMPLES = Path(__file__).resolve().parents[2] / "sample_stages"
 
 
 def main(argv=None) -> int:
-    from . import info, validate
-    from ..ingest import ingest
+    from . import eval as eval_verb
+    from . import export, filter, info, preview, track, validate
 
     p = parser(__name__, __doc__)
-    p.add_argument("--sample", default="figure1", help="sample under sample_stages/ (default figure1)")
+    p.add_argument("--sample", default="dancer", help="sample under sample_stages/ (default dancer)")
     p.add_argument("--out", default="fauna_demo", help="output folder (default ./fauna_demo)")
+    p.add_argument("--frames", metavar="A:B", help="track only these frames")
     a = p.parse_args(argv)
     sample = SAMPLES / a.sample
-    if not (sample / "plates").is_dir():
-        have = sorted(d.name for d in SAMPLES.iterdir() if (d / "plates").is_dir()) if SAMPLES.is_dir() else []
-        raise InputError(f"no sample {a.sample!r} with plates/ under {SAMPLES}; samples: {have}")
-    out = Path(a.out)
-    shot_dir = out / a.sample
-    if shot_dir.exists():
-        shutil.rmtree(shot_dir)
-    print(f"== ingest {sample / 'plates'}")
-    ingest(sample / "plates", shot_dir, model="human")
-    print("== validate")
-    rc = validate.main([str(shot_dir), "--quiet"])
-    print("== info")
-    info.main([str(shot_dir)])
-    print(f"\nwrote {shot_dir}/shot.usda (open it in usdview with "
-          f"PXR_PLUGINPATH_NAME set to the output of: python -c "
-          f"\"import fauna_usd.schema as s; print(s.plugin_path())\")")
-    return rc
+    if not (sample / "shot.usda").is_file():
+        have = sorted(d.name for d in SAMPLES.iterdir() if (d / "shot.usda").is_file()) \
+            if SAMPLES.is_dir() else []
+        raise InputError(f"no sample shot {a.sample!r} under {SAMPLES}; samples: {have}")
+    out = Path(a.out).resolve()
+    shot = out / a.sample
+    if shot.exists():
+        shutil.rmtree(shot)
+    out.mkdir(parents=True, exist_ok=True)
+    shutil.copytree(sample, shot)
+    t0 = time.perf_counter()
+    steps = [
+        ("validate", validate.main, [str(shot), "--quiet"]),
+        ("info", info.main, [str(shot)]),
+        ("track", track.main, [str(shot)] + (["--frames", a.frames] if a.frames else [])),
+        ("filter", filter.main, [str(shot), "--gaussian", "1.5"]),
+        ("export", export.main, [str(shot), "--skel", str(out / f"{a.sample}_skel.usda"),
+                                 "--bvh", str(out / f"{a.sample}.bvh"), "--filtered"]),
+        ("preview", preview.main, [str(shot), "--out", str(out / "preview")]
+         + (["--frames", a.frames] if a.frames else [])),
+    ]
+    if (shot / "truth.usda").is_file():
+        steps.append(("eval", eval_verb.main, [str(shot), "--truth", str(shot / "truth.usda"),
+                                               "--json", str(out / "eval.json"),
+                                               "--plot", str(out / "eval.png")]))
+    for name, fn, args in steps:
+        print(f"\n== {name}")
+        rc = fn(args)
+        if rc:
+            print(f"demo: {name} failed (exit {rc})")
+            return rc
+    print(f"\ndemo done in {time.perf_counter() - t0:.0f} s. Wrote:\n"
+          f"  {shot}/shot.usda   (open in usdview; solve.usda holds the track)\n"
+          f"  {out / (a.sample + '_skel.usda')}   (UsdSkel for Blender, Maya, Houdini)\n"
+          f"  {out / (a.sample + '.bvh')}\n"
+          f"  {out / 'preview'}/   (overlay.####.png, overlay.mp4, curves_*.png)\n"
+          + (f"  {out / 'eval.json'}, {out / 'eval.png'}   (accuracy against the truth)\n"
+             if (shot / "truth.usda").is_file() else ""))
+    return 0

@@ -57,8 +57,9 @@ def main(argv=None) -> int:
                    help="save solve.usda every N frames (default 10)")
     p.add_argument("--occlusion", choices=("egl", "analytic", "none"), default="egl",
                    help="visibility of anchors: pyrender render (default), analytic, or off")
-    p.add_argument("--velocity", type=float, default=1.0,
-                   help="factor on the extrapolated velocity in the pose prediction (default 1)")
+    p.add_argument("--velocity", type=float, default=0.0,
+                   help="factor on the extrapolated velocity of the solve's correction in the "
+                        "pose prediction (default 0: keys plus the last correction)")
     p.add_argument("--across-edges", action="store_true",
                    help="points pull their anchors mostly across their snake (point-to-edge fit); "
                         "best when snakes wrap the free ends of segments")
