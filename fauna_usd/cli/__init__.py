@@ -56,3 +56,5 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"fauna-usd {verb}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # output piped into head & co.
+        return 0

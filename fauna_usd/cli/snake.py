@@ -3,6 +3,7 @@
   fauna-usd snake add SHOT --name NAME --frame F --points "x,y x,y ..." [--rigid] [--segment SEG]
   fauna-usd snake move SHOT --name NAME --frame F (--by dx,dy [--rotate DEG] | --point I --to x,y)
   fauna-usd snake snap SHOT --name NAME --frame F
+  fauna-usd snake auto SHOT --frame F [--segments a,b] [--max-snakes N]   (see snake-auto)
   fauna-usd snake list SHOT
   fauna-usd snake remove SHOT --name NAME
   fauna-usd snake points SHOT [--name NAME] --json OUT
@@ -199,6 +200,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     """Run the ``snake`` verb; returns the exit code (FaunaError propagates to the dispatcher)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["auto"]:  # automatic placement lives in its own verb module
+        from . import snake_auto
+
+        return snake_auto.main(argv[1:])
     parser = build_parser()
     a = parser.parse_args(argv)
     if a.action == "move":
