@@ -6,6 +6,7 @@ existing ``corrections.usda`` is always carried over, never replaced.
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import shutil
@@ -109,6 +110,36 @@ def find_plates(plates: str | Path) -> PlateSequence:
     return PlateSequence(files=[numbered[n] for n in nums], first=nums[0])
 
 
+@contextlib.contextmanager
+def building_shot(out: Path, label: str):
+    """A temporary folder beside ``out`` to build a shot in, moved into place on success.
+
+    An existing ``out`` is replaced, its ``corrections.usda`` carried over; on
+    any failure the temporary folder is removed and ``out`` is left as it was.
+    """
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.{label}-", dir=out.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o777 & ~umask)
+    try:
+        yield tmp
+        if out.exists():
+            old_corr = out / "corrections.usda"
+            if old_corr.is_file():
+                shutil.copyfile(old_corr, tmp / "corrections.usda")
+            trash = out.with_name(f".{out.name}.old-{os.getpid()}")
+            os.replace(out, trash)
+            os.replace(tmp, out)
+            shutil.rmtree(trash, ignore_errors=True)
+        else:
+            os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
 def _check_frames(seq: PlateSequence) -> tuple[int, int]:
     """Read every frame fully once; return the common size."""
     size = None
@@ -160,12 +191,7 @@ def ingest(plates: str | Path, out: str | Path, *, model: str = "human", fps: fl
     if fps is not None and not fps > 0:
         raise InputError(f"--fps must be positive, got {fps}")
     seq = find_plates(plates)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.ingest-", dir=out.parent))
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o777 & ~umask)
-    try:
+    with building_shot(out, "ingest") as tmp:
         plates_dir = tmp / "plates"
         plates_dir.mkdir()
         names = []
@@ -203,17 +229,4 @@ def ingest(plates: str | Path, out: str | Path, *, model: str = "human", fps: fl
             raise InputError(f"--units-per-pixel must be positive, got {upp}")
         create_shot(tmp, names, width=w, height=h, fps=fps, model_asset=asset,
                     units_per_pixel=upp, first_frame=seq.first)
-        if out.exists():
-            old_corr = out / "corrections.usda"
-            if old_corr.is_file():
-                shutil.copyfile(old_corr, tmp / "corrections.usda")
-            trash = out.with_name(f".{out.name}.old-{os.getpid()}")
-            os.replace(out, trash)
-            os.replace(tmp, out)
-            shutil.rmtree(trash, ignore_errors=True)
-        else:
-            os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return out / "shot.usda"

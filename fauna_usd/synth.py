@@ -32,9 +32,6 @@ frame, step, view angle).
 """
 from __future__ import annotations
 
-import os
-import re
-import shutil
 import tempfile
 from pathlib import Path
 
@@ -226,12 +223,9 @@ def synth(motion, out, *, start: int = 0, count: int | None = None, step: int = 
     snake_frames = sorted(set(key_frames.tolist()) | (
         set(shot_frames[::snake_every].tolist()) if snake_every else set()))
 
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.synth-", dir=out.parent))
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o777 & ~umask)
-    try:
+    from .ingest import building_shot
+
+    with building_shot(out, "synth") as tmp:
         (tmp / "plates").mkdir()
         names = _render_plates(model, root_x, rots, tmp, width, height, upp, blur=blur,
                                noise=noise, seed=seed, progress=progress, ext=plate_format)
@@ -246,19 +240,6 @@ def synth(motion, out, *, start: int = 0, count: int | None = None, step: int = 
         _setup_shot(tmp, model, shot_frames, root_x, rots, key_frames, snake_frames,
                     snakes=snakes, snake_segments=snake_segments, max_snakes=max_snakes,
                     snake_settings=snake_settings or {})
-        if out.exists():
-            old_corr = out / "corrections.usda"
-            if old_corr.is_file():
-                shutil.copyfile(old_corr, tmp / "corrections.usda")
-            trash = out.with_name(f".{out.name}.old-{os.getpid()}")
-            os.replace(out, trash)
-            os.replace(tmp, out)
-            shutil.rmtree(trash, ignore_errors=True)
-        else:
-            os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return out / "shot.usda"
 
 

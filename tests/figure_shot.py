@@ -13,7 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from pxr import Gf, Sdf, Usd, Vt
+from pxr import Gf, Vt
 
 from fauna_usd import rotations as rot
 from fauna_usd.contours.snap import snap_to_edges

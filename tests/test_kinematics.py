@@ -1,7 +1,7 @@
 """Forward kinematics against UsdGeom.XformCache, quaternions, key interpolation."""
 import numpy as np
 import pytest
-from pxr import Sdf, Usd, UsdGeom
+from pxr import Usd, UsdGeom
 
 from fauna_usd import rotations as rot
 from fauna_usd.kinematics import (forward_kinematics, interpolate_pose, interpolate_rotation,

@@ -7,7 +7,7 @@ from fauna_usd.anchoring import WORLD, make_anchors
 from fauna_usd.errors import InputError
 from fauna_usd.kinematics import forward_kinematics
 from fauna_usd.solve import SolveOptions, fit_world_motion, solve_frame
-from solve_helpers import (anchored_problem, angle_diff, axis_angles, contour_points, figure1,
+from solve_helpers import (anchored_problem, angle_diff, axis_angles, figure1,
                            pose_from_directions, random_problem)
 
 PX = 0.005

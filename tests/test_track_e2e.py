@@ -1,7 +1,6 @@
 """The tracker end to end on a generated shot with known motion (paper Figure 1):
 accuracy against key interpolation, corrections as layers, kill and resume,
 filtering, hand-off and review."""
-import json
 import shutil
 import signal
 import subprocess
