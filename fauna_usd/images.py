@@ -56,19 +56,6 @@ def read_image(path: str | Path) -> np.ndarray:
     return img
 
 
-def image_size(path: str | Path) -> tuple[int, int]:
-    """``(width, height)`` of a still frame, read from its header only."""
-    import OpenImageIO as oiio
-
-    inp = oiio.ImageInput.open(str(path))
-    if inp is None:
-        raise PlateError(f"{path}: not a readable image "
-                         f"({' '.join(oiio.geterror().split()) or 'unknown format'})")
-    spec = inp.spec()
-    inp.close()
-    return spec.width, spec.height
-
-
 def write_image(path: str | Path, image: np.ndarray) -> None:
     """Write a float (0..1) or uint8 image ``(H, W[, C])`` with OpenImageIO.
 

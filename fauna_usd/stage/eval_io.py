@@ -8,15 +8,9 @@ from ..errors import InputError, StageError
 from ..evaluate import pose_errors, summarize, world_frames
 from ..kinematics import interpolate_pose
 from .model_io import find_model_prim, read_model, read_poses
+from .filter_io import solved_frames
 from .shot import Shot
 from .keys import read_key_poses
-
-
-def solved_frames(shot: Shot) -> list:
-    """Frames that solve.usda holds a pose for (time samples of the root's translate)."""
-    layer = shot.layer("solve")
-    path = shot.segment_paths[0].AppendProperty("xformOp:translate")
-    return sorted(int(round(t)) for t in layer.ListTimeSamplesForPath(path))
 
 
 def evaluate_shot(shot_path, truth_path) -> dict:

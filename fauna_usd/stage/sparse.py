@@ -53,14 +53,3 @@ def held_value(samples: dict, time: float, default=None):
         else:
             break
     return best
-
-
-def layer_of(stage: Usd.Stage, name: str) -> Sdf.Layer:
-    """The shot's sublayer whose file name is ``name`` (``setup.usda`` ...)."""
-    for layer in stage.GetLayerStack(includeSessionLayers=False):
-        if layer.identifier.replace("\\", "/").rsplit("/", 1)[-1] == name:
-            return layer
-    from ..errors import StageError
-
-    raise StageError(f"{stage.GetRootLayer().identifier}: no sublayer named {name} in the "
-                     "layer stack; expected corrections.usda, solve.usda and setup.usda")

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .anchors import read_anchor_frames
+from .anchors import held_anchors, read_anchor_frames
 from .keys import read_key_poses
 from .snakes import SnakeInput, read_snake_inputs
 
@@ -40,9 +40,9 @@ class TrackSnake:
         return self.input.reference_frame(f)
 
     def anchors_at(self, f: int):
-        """The anchors held at ``f`` (latest anchor frame <= f), or None."""
-        frames = [a for a in self.anchors if a <= f]
-        return self.anchors[max(frames)] if frames else None
+        """``(segments, positions)`` held at ``f`` (latest anchor frame <= f), or None."""
+        held = held_anchors(self.anchors, f)
+        return None if held is None else held[1:]
 
 
 @dataclass
