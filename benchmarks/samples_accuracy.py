@@ -24,6 +24,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ("dancer", "playground", "quadruped")
+#: Function evaluations allowed to least_squares per frame (its default, 100 per parameter,
+#: lets a frame run for minutes on a 31-segment model).
+MAX_NFEV = 50
 
 
 def machine() -> str:
@@ -38,15 +41,53 @@ def machine() -> str:
     return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
-def run(name: str, tmp: Path) -> dict:
+def least_squares_solver(hierarchy, rotations, root_translation, segments, local, targets, *,
+                         translate=True, in_plane=True, out_of_plane=False, weights=None,
+                         options=None):
+    """The generic alternative: ``scipy.optimize.least_squares`` over the same residuals
+    (projected anchor minus contour point, weighted like the closed form), every joint
+    with three rotation parameters and the root with an image-plane translation.
+    World-segment points are not handled (none of the samples has them)."""
+    from types import SimpleNamespace
+
+    import numpy as np
+    from scipy.optimize import least_squares
+
+    from fauna_usd import rotations as rot
+    from fauna_usd.kinematics import forward_kinematics
+
+    n = len(hierarchy)
+    w = np.sqrt(np.ones(len(segments)) if weights is None else np.asarray(weights, float))
+    q0, t0 = np.asarray(rotations, float), np.asarray(root_translation, float)
+    moves = np.any(np.asarray(translate, bool) & (w > 0))
+
+    def pose(x):
+        q = rot.multiply(q0, rot.from_rotvec(x[2:].reshape(n, 3)))
+        return q, t0 + (np.array([x[0], x[1], 0.0]) if moves else 0.0)
+
+    def fun(x):
+        q, t = pose(x)
+        wr, wp = forward_kinematics(hierarchy, q, t)
+        a = np.einsum("pij,pj->pi", wr[segments], local) + wp[segments]
+        return ((a[:, :2] - targets) * w[:, None]).ravel()
+
+    sol = least_squares(fun, np.zeros(2 + 3 * n), max_nfev=MAX_NFEV)
+    q, t = pose(sol.x)
+    wr, wp = forward_kinematics(hierarchy, q, t)
+    a = np.einsum("pij,pj->pi", wr[segments], local) + wp[segments]
+    return SimpleNamespace(rotations=q, root_translation=t, world_translation=None,
+                           world_rotation=None, residuals=np.linalg.norm(a[:, :2] - targets, axis=1))
+
+
+def run(name: str, tmp: Path, solver=None) -> dict:
     from fauna_usd.stage.eval_io import evaluate_shot
     from fauna_usd.stage.shot import Shot
-    from fauna_usd.track import track
+    from fauna_usd.track import TrackOptions, track
 
-    shot_dir = tmp / name
+    shot_dir = tmp / (name + ("_lsq" if solver else ""))
     shutil.copytree(ROOT / "sample_stages" / name, shot_dir)
     t0 = time.perf_counter()
-    summary = track(Shot.open(shot_dir))
+    summary = track(Shot.open(shot_dir), TrackOptions(solver=solver))
     wall = time.perf_counter() - t0
     report = evaluate_shot(shot_dir, shot_dir / "truth.usda")
     return {"summary": summary, "wall": wall, "report": report}
@@ -65,12 +106,15 @@ def main(argv=None) -> int:
             if a.only and name != a.only:
                 continue
             r = run(name, Path(tmp))
+            lsq = run(name, Path(tmp), solver=least_squares_solver)
             s, rep = r["summary"], r["report"]
             n = len(s.frames)
             tr, ky = rep["track"]["overall"], rep["keys"]["overall"]
+            lq = lsq["report"]["track"]["overall"]
             rows.append(f"| {name} | {n} | {tr['position_mm']:.0f} / {tr['angle_deg']:.1f} / "
-                        f"{tr['pixels']:.1f} | {ky['position_mm']:.0f} / {ky['angle_deg']:.1f} / "
-                        f"{ky['pixels']:.1f} | {n / r['wall']:.2f} |")
+                        f"{tr['pixels']:.1f} | {lq['position_mm']:.0f} / {lq['angle_deg']:.1f} / "
+                        f"{lq['pixels']:.1f} | {ky['position_mm']:.0f} / {ky['angle_deg']:.1f} / "
+                        f"{ky['pixels']:.1f} | {n / r['wall']:.2f} / {n / lsq['wall']:.2f} |")
             total = sum(s.timings.values()) or 1.0
             stages.append(f"| {name} | " + " | ".join(
                 f"{1000 * s.timings.get(k, 0.0) / n:.1f} ({100 * s.timings.get(k, 0.0) / total:.0f}%)"
@@ -83,12 +127,15 @@ def main(argv=None) -> int:
         f"Written by `python benchmarks/samples_accuracy.py` on {time.strftime('%Y-%m-%d')}; "
         f"machine: {machine()}; offscreen GL through EGL (Mesa llvmpipe).",
         "",
-        "## Accuracy: track (default options) against key-pose interpolation alone",
+        "## Accuracy: track (default options), the same track with a generic least-squares solve, "
+        "and key-pose interpolation alone",
         "",
         "Mean over joints and frames: 3D joint position (mm) / joint angle (degrees) / 2D joint position (pixels).",
+        "The least-squares track replaces only the solve (scipy.optimize.least_squares over the same",
+        "residuals); snakes, prediction and occlusion are the same.",
         "",
-        "| sample | frames | track | key interpolation | frames/s |",
-        "|---|---|---|---|---|",
+        "| sample | frames | track (closed form) | track (least squares) | key interpolation | frames/s (closed / lsq) |",
+        "|---|---|---|---|---|---|",
         *rows,
         "",
         "## Time per frame and stage (ms, share)",
@@ -97,8 +144,7 @@ def main(argv=None) -> int:
         "|---|---|---|---|---|---|---|---|",
         *stages,
         "",
-        "Generic least-squares fitting of the same snakes is compared per frame, on the solver's own",
-        "problems, by `benchmarks/solver_vs_least_squares.py` (not yet on these samples).",
+        "Per-frame solver comparisons on the solver's own problems: `benchmarks/solver_vs_least_squares.py`.",
         "",
     ])
     a.out.write_text(text)

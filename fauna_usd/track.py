@@ -66,6 +66,10 @@ class TrackOptions:
     subpixel : bool
         Refine snapped points across their snake to the sub-pixel maximum of
         the edge energy (:func:`fauna_usd.contours.snap.refine_across`).
+    solver : callable, optional
+        Replaces :func:`fauna_usd.solve.solve_frame` (same signature and
+        result fields), e.g. a generic least-squares fit for comparison
+        (``benchmarks/samples_accuracy.py``). Not recorded for ``--resume``.
     """
 
     frames: range | None = None
@@ -79,6 +83,7 @@ class TrackOptions:
     across_tolerance: float = 0.01
     tangent_weight: float = 0.0
     subpixel: bool = True
+    solver: object = None
 
     _RECORD = {"snakesOnly": "snakes_only", "occlusion": "occlusion", "velocity": "velocity",
                "acrossEdges": "across_edges", "acrossIterations": "across_iterations",
@@ -540,9 +545,10 @@ class _State:
                 diff = targets - a_xy
                 d_n = np.sum(diff * normals, axis=1, keepdims=True) * normals
                 goal[body] = (a_xy + d_n + self.options.tangent_weight * (diff - d_n))[body]
-            res = solve_frame(h, r, t, segs, local, goal, translate=flags["translate"],
-                              in_plane=flags["in_plane"], out_of_plane=flags["out_of_plane"],
-                              weights=weights, options=inp.solve_options)
+            res = (self.options.solver or solve_frame)(
+                h, r, t, segs, local, goal, translate=flags["translate"],
+                in_plane=flags["in_plane"], out_of_plane=flags["out_of_plane"],
+                weights=weights, options=inp.solve_options)
             t, r = np.asarray(res.root_translation, float), np.asarray(res.rotations, float)
             if across:
                 wr, wp = forward_kinematics(h, r, t)

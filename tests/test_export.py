@@ -56,6 +56,9 @@ def test_usdskel_joint_positions_match(tmp_path, motion):
         assert p.HasAPI(UsdSkel.BindingAPI)
         assert UsdSkel.BindingAPI(p).GetSkeletonRel().GetTargets() == [skel.GetPath()]
     assert skel.GetPrim().HasAPI(UsdSkel.BindingAPI)
+    from fauna_usd.stage.validate import usd_findings
+
+    assert [str(f) for f in usd_findings(stage) if f.severity == "error"] == []
 
 
 def test_usdskel_skinning_moves_meshes_rigidly(tmp_path, motion):
