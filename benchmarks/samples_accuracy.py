@@ -41,42 +41,12 @@ def machine() -> str:
     return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
-def least_squares_solver(hierarchy, rotations, root_translation, segments, local, targets, *,
-                         translate=True, in_plane=True, out_of_plane=False, weights=None,
-                         options=None):
-    """The generic alternative: ``scipy.optimize.least_squares`` over the same residuals
-    (projected anchor minus contour point, weighted like the closed form), every joint
-    with three rotation parameters and the root with an image-plane translation.
-    World-segment points are not handled (none of the samples has them)."""
-    from types import SimpleNamespace
+def least_squares_solver(*args, **kwargs):
+    """:func:`lsq.least_squares_solve` capped at :data:`MAX_NFEV` evaluations a frame."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from lsq import least_squares_solve
 
-    import numpy as np
-    from scipy.optimize import least_squares
-
-    from fauna_usd import rotations as rot
-    from fauna_usd.kinematics import forward_kinematics
-
-    n = len(hierarchy)
-    w = np.sqrt(np.ones(len(segments)) if weights is None else np.asarray(weights, float))
-    q0, t0 = np.asarray(rotations, float), np.asarray(root_translation, float)
-    moves = np.any(np.asarray(translate, bool) & (w > 0))
-
-    def pose(x):
-        q = rot.multiply(q0, rot.from_rotvec(x[2:].reshape(n, 3)))
-        return q, t0 + (np.array([x[0], x[1], 0.0]) if moves else 0.0)
-
-    def fun(x):
-        q, t = pose(x)
-        wr, wp = forward_kinematics(hierarchy, q, t)
-        a = np.einsum("pij,pj->pi", wr[segments], local) + wp[segments]
-        return ((a[:, :2] - targets) * w[:, None]).ravel()
-
-    sol = least_squares(fun, np.zeros(2 + 3 * n), max_nfev=MAX_NFEV)
-    q, t = pose(sol.x)
-    wr, wp = forward_kinematics(hierarchy, q, t)
-    a = np.einsum("pij,pj->pi", wr[segments], local) + wp[segments]
-    return SimpleNamespace(rotations=q, root_translation=t, world_translation=None,
-                           world_rotation=None, residuals=np.linalg.norm(a[:, :2] - targets, axis=1))
+    return least_squares_solve(*args, max_nfev=MAX_NFEV, **kwargs)
 
 
 def run(name: str, tmp: Path, solver=None) -> dict:

@@ -26,9 +26,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy.optimize import least_squares
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from lsq import least_squares_solve  # noqa: E402
 from solve_helpers import (anchored_problem, angle_diff, axis_angles,  # noqa: E402
                            pose_from_directions, random_problem)
 
@@ -41,22 +42,9 @@ PX = 2.4 / 480  # world units a pixel: a 640 x 480 plate 2.4 m high
 
 
 def lsq_solve(h, q1, t1, seg, loc, tgt):
-    """Generic least squares over the same residuals."""
-    n = len(h)
-
-    def pose(x):
-        q = rot.multiply(q1, rot.from_rotvec(x[2:].reshape(n, 3)))
-        return q, t1 + np.array([x[0], x[1], 0.0])
-
-    def fun(x):
-        q, t = pose(x)
-        wr, wp = forward_kinematics(h, q, t)
-        a = np.einsum("pij,pj->pi", wr[seg], loc) + wp[seg]
-        return (a[:, :2] - tgt).ravel()
-
-    sol = least_squares(fun, np.zeros(2 + 3 * n))
-    q, t = pose(sol.x)
-    return q, t, np.linalg.norm(sol.fun.reshape(-1, 2), axis=1), sol.nfev
+    """Generic least squares over the same residuals (:mod:`lsq`)."""
+    r = least_squares_solve(h, q1, t1, seg, loc, tgt)
+    return r.rotations, r.root_translation, r.residuals, r.nfev
 
 
 def errors(h, q_true, t_true, q, t):

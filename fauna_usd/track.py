@@ -337,9 +337,13 @@ class _State:
         with tm("prepare"):
             prepared = prepare(rgb, inp.prep)
             grey = prepared.grey_u8
-        pose = None
+        pose = pred_frames = prev_frames = None
         if not self.options.snakes_only:
             pose = self.predict(f)
+            h = inp.model.hierarchy
+            pred_frames = forward_kinematics(h, pose[1], pose[0])
+            if self.prev_pose is not None and self.prev_frame == f - 1:
+                prev_frames = forward_kinematics(h, self.prev_pose[1], self.prev_pose[0])
         # Carry the snakes over.
         active, starts, sources = [], [], []
         with tm("propagate"):
@@ -353,7 +357,8 @@ class _State:
                     cur_grey=grey)
                 if pts is None:
                     continue
-                carried = self._carry_with_model(s, f, pose, pts if source == "flow" else None)
+                carried = self._carry_with_model(s, f, prev_frames, pred_frames,
+                                                 pts if source == "flow" else None)
                 if carried is not None:
                     pts, source = carried, "model"
                 active.append(s)
@@ -363,8 +368,7 @@ class _State:
         # Occlusion at the predicted pose.
         anchors = {}
         if pose is not None:
-            pred_t, pred_r = pose
-            wr, wp = forward_kinematics(inp.model.hierarchy, pred_r, pred_t)
+            wr, wp = pred_frames
             for s, pts in zip(active, starts):
                 a = s.anchors_at(f)
                 if a is not None and len(a[0]) == len(pts):
@@ -438,7 +442,7 @@ class _State:
         self.prev_frame = f
         self.summary.frames.append(f)
 
-    def _carry_with_model(self, snake, f: int, pose, flow_points):
+    def _carry_with_model(self, snake, f: int, prev_frames, pred_frames, flow_points):
         """Points of ``snake`` at ``f`` for the propagation "model".
 
         Optical flow is reliable only across an edge (the aperture problem):
@@ -450,22 +454,22 @@ class _State:
 
         Parameters
         ----------
+        prev_frames, pred_frames : tuple or None
+            ``(world_rot, world_pos)`` of the solve at ``f - 1`` and of the
+            predicted pose at ``f`` (computed once per frame by the caller).
         flow_points : ndarray (K, 2) or None
             The snake's points carried by optical flow (None: no flow; the
             model's motion is used in both directions).
         """
-        if (pose is None or snake.params.propagation != "model" or f in snake.user
-                or self.prev_pose is None or self.prev_frame != f - 1):
+        if (pred_frames is None or prev_frames is None or snake.params.propagation != "model"
+                or f in snake.user):
             return None
         prev = self.tracked[snake.name].get(f - 1)
         a = snake.anchors_at(f)
         if prev is None or a is None or len(a[0]) != len(prev):
             return None
-        h = self.inputs.model.hierarchy
-        wr0, wp0 = forward_kinematics(h, self.prev_pose[1], self.prev_pose[0])
-        wr1, wp1 = forward_kinematics(h, pose[1], pose[0])
-        a0 = self.plane.world_to_pixels(self._anchor_world(wr0, wp0, *a))
-        a1 = self.plane.world_to_pixels(self._anchor_world(wr1, wp1, *a))
+        a0 = self.plane.world_to_pixels(self._anchor_world(*prev_frames, *a))
+        a1 = self.plane.world_to_pixels(self._anchor_world(*pred_frames, *a))
         d_model = a1 - a0
         if flow_points is None:
             moved = prev + d_model

@@ -12,6 +12,7 @@ from fauna_usd.export.bvh import export_bvh
 from fauna_usd.ingest import ingest
 from fauna_usd.kinematics import forward_kinematics
 from fauna_usd.solve import solve_frame
+from fauna_usd.stage.model_io import quatf
 from fauna_usd.stage import anchors as AN
 from fauna_usd.stage import keys as K
 from fauna_usd.stage.shot import Shot
@@ -200,7 +201,7 @@ def test_current_pose_prefers_keys_at_their_frame_over_the_solve(shot_dir):
         for i, p in enumerate(paths):
             spec = Sdf.CreatePrimInLayer(solve, p)
             a = Sdf.AttributeSpec(spec, "xformOp:orient", Sdf.ValueTypeNames.Quatf)
-            solve.SetTimeSample(a.path, 2.0, K._quatf(q_solved))
+            solve.SetTimeSample(a.path, 2.0, quatf(q_solved))
         a = Sdf.AttributeSpec(solve.GetPrimAtPath(paths[0]), "xformOp:translate",
                               Sdf.ValueTypeNames.Double3)
         solve.SetTimeSample(a.path, 2.0, tuple(h.rest_offsets[0] + [0.3, 0, 0]))

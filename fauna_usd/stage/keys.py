@@ -22,20 +22,11 @@ from pxr import Gf, Sdf, Usd
 from .. import rotations as rot
 from ..errors import InputError, StageError
 from ..kinematics import Hierarchy, interpolate_pose
+from .model_io import quat_array, quatf
 from .sparse import sparse_samples
 
 KEY_ROTATION = "fauna:keyRotation"
 KEY_TRANSLATION = "fauna:keyTranslation"
-
-
-def _quat(q) -> np.ndarray:
-    im = q.GetImaginary()
-    return np.array([im[0], im[1], im[2], q.GetReal()], float)
-
-
-def _quatf(q) -> Gf.Quatf:
-    x, y, z, w = (float(v) for v in rot.normalize(q))
-    return Gf.Quatf(w, x, y, z)
 
 
 def read_key_poses(stage: Usd.Stage, segment_paths: list) -> tuple[dict, tuple | None]:
@@ -62,7 +53,7 @@ def read_key_poses(stage: Usd.Stage, segment_paths: list) -> tuple[dict, tuple |
             raise StageError(f"{p}: segment prim missing on the stage")
         s = sparse_samples(prim.GetAttribute(KEY_ROTATION))
         if s:
-            rot_keys[i] = (np.array(list(s), float), np.array([_quat(q) for q in s.values()]))
+            rot_keys[i] = (np.array(list(s), float), np.array([quat_array(q) for q in s.values()]))
     s = sparse_samples(stage.GetPrimAtPath(segment_paths[0]).GetAttribute(KEY_TRANSLATION))
     trans = (np.array(list(s), float), np.array([tuple(v) for v in s.values()], float)) if s else None
     return rot_keys, trans
@@ -132,7 +123,7 @@ def write_key(layer: Sdf.Layer, segment_paths: list, frame: float, *,
              if root_translate is not None else None)
     with Sdf.ChangeBlock():
         for i, q in rotations.items():
-            layer.SetTimeSample(paths[i], float(frame), _quatf(q))
+            layer.SetTimeSample(paths[i], float(frame), quatf(rot.normalize(q)))
         if tpath is not None:
             layer.SetTimeSample(tpath, float(frame), Gf.Vec3f(*map(float, root_translate)))
     return len(rotations) + (tpath is not None)
@@ -152,7 +143,7 @@ def solved_pose(stage: Usd.Stage, solve_layer: Sdf.Layer, segment_paths: list,
     for p in segment_paths:
         path = p.AppendProperty("xformOp:orient")
         if float(frame) in set(solve_layer.ListTimeSamplesForPath(path)):
-            rots.append(_quat(solve_layer.QueryTimeSample(path, float(frame))))
+            rots.append(quat_array(solve_layer.QueryTimeSample(path, float(frame))))
         else:
             rots.append(rot.IDENTITY.copy())
     t = np.array(solve_layer.QueryTimeSample(segment_paths[0].AppendProperty("xformOp:translate"),

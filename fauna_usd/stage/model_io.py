@@ -17,12 +17,14 @@ from ..errors import StageError
 from ..kinematics import Anatomy, Hierarchy, Model
 
 
-def _quatf(q) -> Gf.Quatf:
+def quatf(q) -> Gf.Quatf:
+    """Gf.Quatf of a quaternion array laid out (x, y, z, w), as given (not renormalised,
+    so a value read back is exactly what was written)."""
     x, y, z, w = (float(v) for v in q)
     return Gf.Quatf(w, x, y, z)
 
 
-def _quat_array(q) -> np.ndarray:
+def quat_array(q) -> np.ndarray:
     """(x, y, z, w) array from a Gf.Quat."""
     im = q.GetImaginary()
     return np.array([im[0], im[1], im[2], q.GetReal()], float)
@@ -67,13 +69,13 @@ def write_model(stage: Usd.Stage, model: Model, path: str = None) -> Usd.Prim:
         prim = stage.DefinePrim(ep, "FaunaEllipsoid")
         prim.GetAttribute("fauna:center").Set(Gf.Vec3f(*a.centers[e]))
         prim.GetAttribute("fauna:radii").Set(Gf.Vec3f(*a.radii[e]))
-        prim.GetAttribute("fauna:orientation").Set(_quatf(a.orientations[e]))
+        prim.GetAttribute("fauna:orientation").Set(quatf(a.orientations[e]))
         sphere = UsdGeom.Sphere(prim)
         sphere.CreateRadiusAttr(1.0)
         sphere.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(-1, -1, -1), Gf.Vec3f(1, 1, 1)]))
         sphere.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(*colors[s])]))
         sphere.AddTranslateOp().Set(Gf.Vec3d(*a.centers[e]))
-        sphere.AddOrientOp().Set(_quatf(a.orientations[e]))
+        sphere.AddOrientOp().Set(quatf(a.orientations[e]))
         sphere.AddScaleOp().Set(Gf.Vec3f(*a.radii[e]))
     return root
 
@@ -156,7 +158,7 @@ def read_model(model_prim: Usd.Prim) -> tuple[Model, list]:
                 e_seg.append(i)
                 e_c.append(tuple(c.GetAttribute("fauna:center").Get()))
                 e_r.append(tuple(c.GetAttribute("fauna:radii").Get()))
-                e_o.append(_quat_array(c.GetAttribute("fauna:orientation").Get()))
+                e_o.append(quat_array(c.GetAttribute("fauna:orientation").Get()))
                 e_n.append(c.GetName())
     hier = Hierarchy(names=names, parents=parents, rest_offsets=offsets, axes=axes,
                      lengths=lengths, chains=chains, influence=infl,
@@ -199,7 +201,7 @@ def write_poses(layer: Sdf.Layer, paths: list, times: np.ndarray, root_translati
                                       else Sdf.ValueTypeNames.Double3)
             ap = p.AppendProperty("xformOp:orient")
             for t, q in zip(times, rotations[:, i]):
-                layer.SetTimeSample(ap, float(t), _quatf(q))
+                layer.SetTimeSample(ap, float(t), quatf(q))
             if i == 0:
                 tp = p.AppendProperty("xformOp:translate")
                 for t, v in zip(times, root_translation):
@@ -223,7 +225,7 @@ def read_poses(stage: Usd.Stage, paths: list, times, *, filtered: bool = False
         if filtered and not attr.HasAuthoredValue():
             raise StageError(f"{p}.{rot_name} has no values: run fauna-usd filter first")
         for k, t in enumerate(times):
-            rots[k, i] = _quat_array(attr.Get(t))
+            rots[k, i] = quat_array(attr.Get(t))
     attr = stage.GetPrimAtPath(paths[0]).GetAttribute(tr_name)
     for k, t in enumerate(times):
         trans[k] = attr.Get(t)

@@ -13,6 +13,7 @@ import numpy as np
 from pxr import Gf, Sdf, Vt
 
 from ..errors import StageError
+from .model_io import quatf
 from .shot import Shot, anchors_path, save_layer_atomically
 from .snakes import FRONT_PIXELS
 
@@ -20,10 +21,6 @@ T = Sdf.ValueTypeNames
 
 #: customLayerData key of the tracker's progress record.
 PROGRESS_KEY = "fauna"
-
-
-def _quatf(q) -> Gf.Quatf:
-    return Gf.Quatf(float(q[3]), float(q[0]), float(q[1]), float(q[2]))
 
 
 class SolveWriter:
@@ -142,7 +139,7 @@ class SolveWriter:
         with Sdf.ChangeBlock():
             if rotations is not None:
                 for i, p in enumerate(self.segment_paths):
-                    lay.SetTimeSample(p.AppendProperty("xformOp:orient"), t, _quatf(rotations[i]))
+                    lay.SetTimeSample(p.AppendProperty("xformOp:orient"), t, quatf(rotations[i]))
                 lay.SetTimeSample(self.segment_paths[0].AppendProperty("xformOp:translate"), t,
                                   Gf.Vec3d(*map(float, root_translate)))
             if world is not None and self.model_path is not None:

@@ -11,16 +11,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .anchors import held_anchors, read_anchor_frames
-from .keys import read_key_poses
+from .keys import read_key_poses, solved_pose
 from .snakes import SnakeInput, read_snake_inputs
 
 __all__ = ["TrackSnake", "TrackInputs", "read_track_inputs", "SolvedFrame", "read_solved_frame",
            "read_key_poses", "read_anchor_frames"]
-
-
-def _quat(q) -> np.ndarray:
-    im = q.GetImaginary()
-    return np.array([im[0], im[1], im[2], q.GetReal()], float)
 
 
 @dataclass
@@ -110,11 +105,5 @@ def read_solved_frame(shot, inputs: TrackInputs, frame: int) -> SolvedFrame:
                           if float(frame - 1) in times else None)
     pose = None
     if inputs.model is not None:
-        paths = shot.segment_paths
-        op = paths[0].AppendProperty("xformOp:orient")
-        if float(frame) in set(layer.ListTimeSamplesForPath(op)):
-            rots = np.array([_quat(layer.QueryTimeSample(p.AppendProperty("xformOp:orient"), float(frame)))
-                             for p in paths])
-            t = np.array(layer.QueryTimeSample(paths[0].AppendProperty("xformOp:translate"), float(frame)), float)
-            pose = (t - inputs.model.hierarchy.rest_offsets[0], rots)
+        pose = solved_pose(shot.stage, layer, shot.segment_paths, inputs.model.hierarchy, frame)
     return SolvedFrame(points=pts, points_before=before, pose=pose)
