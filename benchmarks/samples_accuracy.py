@@ -10,6 +10,14 @@ track with default options against key-pose interpolation alone (the
 baseline measured in the same run), as mean per-joint position error (mm),
 angle error (degrees) and 2D joint error (pixels), plus frames per second
 and milliseconds per stage. Prints the table and writes it as Markdown.
+
+A third track splits the error by cause: the same shot with its snakes'
+user points set on the true silhouette edges in *every* frame ("truth
+contours", the snakes re-placed from the truth pose exactly as the sample's
+own snake frames were), so no contour is ever tracked. What that track
+still gets wrong is what the anchored solve cannot observe or fit (twist,
+out-of-plane turns, depth under the orthographic plate, hidden anchors);
+the gap to the default track is what contour tracking costs.
 """
 from __future__ import annotations
 
@@ -49,13 +57,55 @@ def least_squares_solver(*args, **kwargs):
     return least_squares_solve(*args, max_nfev=MAX_NFEV, **kwargs)
 
 
-def run(name: str, tmp: Path, solver=None) -> dict:
+def truth_contours(shot_dir: Path) -> None:
+    """Author user points on the true silhouette edges at every frame (corrections.usda).
+
+    The snakes are planned again at the sample's first anchor frame from the
+    truth pose (:func:`fauna_usd.synth.place_snakes`, the same plan the sample
+    was made with: same pose, same segments, same switches) and their points
+    placed from the truth pose in every frame; anchors are made again at the
+    sample's own anchor frames. Everything else of the shot is unchanged.
+    """
+    from pxr import Usd
+
+    from fauna_usd.stage import snakes as S
+    from fauna_usd.stage.anchors import read_anchor_frames
+    from fauna_usd.stage.model_io import find_model_prim, read_model, read_poses
+    from fauna_usd.stage.shot import Shot
+    from fauna_usd.synth import fk_root, place_snakes
+
+    shot = Shot.open(shot_dir)
+    truth = Usd.Stage.Open(str(shot_dir / "truth.usda"))
+    tmodel, tpaths = read_model(find_model_prim(truth))
+    frames = list(shot.frames)
+    root_x, rots = read_poses(truth, tpaths, frames)
+    wr, wp = fk_root(tmodel, root_x, rots)
+    h = shot.model.hierarchy
+    index = {n: i for i, n in enumerate(h.names)}
+    names, settings, anchor_frames = [], {}, set()
+    for prim in S.snake_prims(shot.stage):
+        snake = S.read_snake(prim)
+        names.append(snake.segment or prim.GetName())
+        settings[prim.GetName()] = {"translate": snake.translate, "in_plane": snake.in_plane,
+                                    "out_of_plane": snake.out_of_plane}
+        anchor_frames |= set(read_anchor_frames(shot.stage, prim.GetName(), index))
+    poses = {f: (wr[k], wp[k]) for k, f in enumerate(frames)}
+    written = place_snakes(shot, "corrections", poses, anchor_frames=sorted(anchor_frames),
+                           segments=names, max_snakes=len(names), settings=settings)
+    if sorted(written) != sorted(names):
+        raise RuntimeError(f"{shot_dir}: re-planned snakes {written} differ from the sample's {names}")
+    shot.save("corrections")
+
+
+def run(name: str, tmp: Path, solver=None, oracle: bool = False) -> dict:
     from fauna_usd.stage.eval_io import evaluate_shot
     from fauna_usd.stage.shot import Shot
     from fauna_usd.track import TrackOptions, track
 
-    shot_dir = tmp / (name + ("_lsq" if solver else ""))
+    shot_dir = tmp / (name + ("_lsq" if solver else "") + ("_truth_contours" if oracle else ""))
     shutil.copytree(ROOT / "sample_stages" / name, shot_dir)
+    if oracle:
+        truth_contours(shot_dir)
     t0 = time.perf_counter()
     summary = track(Shot.open(shot_dir), TrackOptions(solver=solver))
     wall = time.perf_counter() - t0
@@ -77,14 +127,15 @@ def main(argv=None) -> int:
                 continue
             r = run(name, Path(tmp))
             lsq = run(name, Path(tmp), solver=least_squares_solver)
+            orc = run(name, Path(tmp), oracle=True)
             s, rep = r["summary"], r["report"]
             n = len(s.frames)
-            tr, ky = rep["track"]["overall"], rep["keys"]["overall"]
-            lq = lsq["report"]["track"]["overall"]
-            rows.append(f"| {name} | {n} | {tr['position_mm']:.0f} / {tr['angle_deg']:.1f} / "
-                        f"{tr['pixels']:.1f} | {lq['position_mm']:.0f} / {lq['angle_deg']:.1f} / "
-                        f"{lq['pixels']:.1f} | {ky['position_mm']:.0f} / {ky['angle_deg']:.1f} / "
-                        f"{ky['pixels']:.1f} | {n / r['wall']:.2f} / {n / lsq['wall']:.2f} |")
+            fig = lambda o: f"{o['position_mm']:.0f} / {o['angle_deg']:.1f} / {o['pixels']:.1f}"
+            rows.append(f"| {name} | {n} | {fig(rep['track']['overall'])} | "
+                        f"{fig(lsq['report']['track']['overall'])} | "
+                        f"{fig(orc['report']['track']['overall'])} | "
+                        f"{fig(rep['keys']['overall'])} | "
+                        f"{n / r['wall']:.2f} / {n / lsq['wall']:.2f} |")
             total = sum(s.timings.values()) or 1.0
             stages.append(f"| {name} | " + " | ".join(
                 f"{1000 * s.timings.get(k, 0.0) / n:.1f} ({100 * s.timings.get(k, 0.0) / total:.0f}%)"
@@ -102,10 +153,14 @@ def main(argv=None) -> int:
         "",
         "Mean over joints and frames: 3D joint position (mm) / joint angle (degrees) / 2D joint position (pixels).",
         "The least-squares track replaces only the solve (scipy.optimize.least_squares over the same",
-        "residuals); snakes, prediction and occlusion are the same.",
+        "residuals); snakes, prediction and occlusion are the same. The truth-contours track is the",
+        "closed-form track with every snake's points set on the true silhouette edges in every frame",
+        "(no contour tracking): its error is what the anchored solve cannot observe or fit; the gap",
+        "to the first column is what contour tracking costs.",
         "",
-        "| sample | frames | track (closed form) | track (least squares) | key interpolation | frames/s (closed / lsq) |",
-        "|---|---|---|---|---|---|",
+        "| sample | frames | track (closed form) | track (least squares) | track (truth contours) "
+        "| key interpolation | frames/s (closed / lsq) |",
+        "|---|---|---|---|---|---|---|",
         *rows,
         "",
         "## Time per frame and stage (ms, share)",

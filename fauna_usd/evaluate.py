@@ -78,7 +78,7 @@ def summarize(errors: dict, frames, joints) -> dict:
 
 
 def plot_errors(report: dict, path) -> None:
-    """PNG of per-frame errors (tracked vs key interpolation), one panel per figure."""
+    """PNG of per-frame errors (tracked, filtered, key interpolation), one panel per figure."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -86,7 +86,7 @@ def plot_errors(report: dict, path) -> None:
 
     fig, axes = plt.subplots(len(METRICS), 1, figsize=(8, 7), sharex=True)
     for ax, (k, unit) in zip(axes, METRICS.items()):
-        for label, style in (("keys", "--"), ("track", "-")):
+        for label, style in (("keys", "--"), ("track", "-"), ("filtered", ":")):
             part = report.get(label)
             if part:
                 ax.plot(part["frames"], part["per_frame"][k], style,

@@ -21,8 +21,22 @@ nearest the viewer (largest world Z; the camera looks down -Z) along the view
 ray through A's XY
 
 1. exists (the ray hits the anatomy at all),
-2. belongs to a segment other than ``s``, and
+2. belongs to a segment other than ``s`` (with ``adjacent_occlude=False``:
+   other than ``s``, its parent and its children), and
 3. lies in front of ``A`` (its Z > ``A``'s Z).
+
+Adjacent segments: the ellipsoids of a segment and of its parent overlap at
+their joint by construction, so an anchor on a segment's outline near a
+joint lies inside the neighbour's ellipsoid although the image shows that
+outline (the union's edge is there). ``adjacent_occlude=True`` (the plain
+rule, the default of the functions here) hides such anchors;
+``False`` (what the tracker uses, :class:`fauna_usd.track.TrackOptions`
+``adjacent_occlusion``) lets only non-adjacent segments hide an anchor. On the
+samples the plain rule removes true contour information at every joint: the
+dancer's mean joint error is 77 mm with it and 73 mm without, the quadruped's
+110 and 108 mm (``benchmarks/samples_accuracy.py``); the cost is that a
+parent which really hides its child (a forearm behind its own upper arm) is
+not seen.
 
 Pixel sampling: ``A`` is turned into the pixel that contains it,
 ``floor(ImagePlane.world_to_pixels(A))``; the render reads that pixel and the
@@ -187,14 +201,27 @@ def front_surface(model: Model, world_rot: np.ndarray, world_pos: np.ndarray,
 
 
 def hidden_mask(front_segment: np.ndarray, front_z: np.ndarray, anchor_segments: np.ndarray,
-                anchor_z: np.ndarray) -> np.ndarray:
+                anchor_z: np.ndarray, *, parents: np.ndarray | None = None) -> np.ndarray:
     """The hidden-anchor rule of this module, from the front surface at each anchor.
 
     Hidden iff a surface exists (``front_segment >= 0``), it belongs to another
     segment than the anchor's, and it lies in front (``front_z > anchor_z``).
+    With ``parents`` (the hierarchy's parent index per segment, -1 for the
+    root), the anchor segment's parent and children do not hide it either
+    (``adjacent_occlude=False`` in the module notes).
     """
-    return ((front_segment >= 0) & (front_segment != anchor_segments)
-            & (front_z > anchor_z))
+    front_segment = np.asarray(front_segment)
+    anchor_segments = np.asarray(anchor_segments)
+    hidden = ((front_segment >= 0) & (front_segment != anchor_segments)
+              & (front_z > anchor_z))
+    if parents is not None:
+        parents = np.asarray(parents)
+        body = (front_segment >= 0) & (anchor_segments >= 0)
+        fs = np.where(body, front_segment, 0)
+        sa = np.where(body, anchor_segments, 0)
+        adjacent = body & ((parents[sa] == fs) | (parents[fs] == sa))
+        hidden &= ~adjacent
+    return hidden
 
 
 def _pixel_centres(plane: ImagePlane, pixels: np.ndarray) -> np.ndarray:
@@ -203,7 +230,7 @@ def _pixel_centres(plane: ImagePlane, pixels: np.ndarray) -> np.ndarray:
 
 def analytic_visibility(model: Model, world_rot: np.ndarray, world_pos: np.ndarray,
                         plane: ImagePlane, anchor_segments: np.ndarray,
-                        anchor_world: np.ndarray) -> np.ndarray:
+                        anchor_world: np.ndarray, *, adjacent_occlude: bool = True) -> np.ndarray:
     """Visibility of anchors by ray/ellipsoid intersection (section 3.6), numpy only.
 
     Implements the module's definition: the ray runs through the centre of
@@ -219,6 +246,9 @@ def analytic_visibility(model: Model, world_rot: np.ndarray, world_pos: np.ndarr
         Anchor segment per point, -1 for the world segment.
     anchor_world : ndarray, shape (P, 3)
         Anchor positions in world, world units.
+    adjacent_occlude : bool, keyword-only
+        Whether a segment's parent and children may hide its anchors (module
+        notes; default True, the plain rule).
 
     Returns
     -------
@@ -231,7 +261,8 @@ def analytic_visibility(model: Model, world_rot: np.ndarray, world_pos: np.ndarr
     visible = np.ones(len(seg), dtype=bool)
     if np.any(inside):
         fs, fz = front_surface(model, wr, wp, _pixel_centres(plane, pixels[inside]))
-        visible[inside] = ~hidden_mask(fs, fz, seg[inside], pts[inside, 2])
+        parents = None if adjacent_occlude else model.hierarchy.parents
+        visible[inside] = ~hidden_mask(fs, fz, seg[inside], pts[inside, 2], parents=parents)
     return visible
 
 
@@ -278,14 +309,21 @@ class _VisibilityBase:
 
     method = ""
 
-    def __init__(self, model: Model, plane: ImagePlane):
+    def __init__(self, model: Model, plane: ImagePlane, *, adjacent_occlude: bool = True):
         if not isinstance(model, Model):
             raise InputError(f"expected a fauna_usd Model, got {type(model).__name__}")
         if not isinstance(plane, ImagePlane):
             raise InputError(f"expected an ImagePlane, got {type(plane).__name__}")
         self.model = model
         self.plane = plane
+        #: Whether a segment's parent and children may hide its anchors (module notes).
+        self.adjacent_occlude = bool(adjacent_occlude)
         self._closed = False
+
+    @property
+    def _parents(self):
+        """``parents`` argument of :func:`hidden_mask` for this visibility."""
+        return None if self.adjacent_occlude else self.model.hierarchy.parents
 
     def _check_open(self):
         if self._closed:
@@ -315,6 +353,8 @@ class AnalyticVisibility(_VisibilityBase):
     ----------
     model : Model
     plane : ImagePlane
+    adjacent_occlude : bool, optional
+        See :class:`VisibilityRenderer`.
     """
 
     method = "analytic"
@@ -323,7 +363,8 @@ class AnalyticVisibility(_VisibilityBase):
         """See :func:`analytic_visibility`."""
         self._check_open()
         return analytic_visibility(self.model, world_rot, world_pos, self.plane,
-                                   anchor_segments, anchor_world)
+                                   anchor_segments, anchor_world,
+                                   adjacent_occlude=self.adjacent_occlude)
 
     def surface_image(self, world_rot, world_pos) -> tuple[np.ndarray, np.ndarray]:
         """See :func:`analytic_surface_image`."""
@@ -457,6 +498,9 @@ class VisibilityRenderer(_VisibilityBase):
     max_error_pixels : float, optional
         Tessellation error allowed when ``subdivisions`` is None, pixels.
         Default 0.25.
+    adjacent_occlude : bool, optional
+        Whether a segment's parent and children may hide its anchors (module
+        notes). Default True, the plain rule.
 
     Raises
     ------
@@ -468,8 +512,8 @@ class VisibilityRenderer(_VisibilityBase):
     method = "egl"
 
     def __init__(self, model: Model, plane: ImagePlane, *, subdivisions: int | None = None,
-                 max_error_pixels: float = 0.25):
-        super().__init__(model, plane)
+                 max_error_pixels: float = 0.25, adjacent_occlude: bool = True):
+        super().__init__(model, plane, adjacent_occlude=adjacent_occlude)
         if subdivisions is not None and not (isinstance(subdivisions, (int, np.integer))
                                              and 1 <= subdivisions <= 5):
             raise InputError(f"subdivisions must be an integer in 1..5 or None, got {subdivisions!r}")
@@ -593,7 +637,7 @@ class VisibilityRenderer(_VisibilityBase):
         r, c = px[:, 1] - y0, px[:, 0] - x0
         fs = _decode_colours(rgba[r, c])
         fz = self._depth_to_z(depth[r, c])
-        visible[inside] = ~hidden_mask(fs, fz, seg[inside], pts[inside, 2])
+        visible[inside] = ~hidden_mask(fs, fz, seg[inside], pts[inside, 2], parents=self._parents)
         return visible
 
     def close(self) -> None:
@@ -632,7 +676,8 @@ def make_visibility(model: Model, plane: ImagePlane, *, prefer: str = "egl", **o
         "analytic" returns :class:`AnalyticVisibility` without trying GL.
     **options
         Keyword options of :class:`VisibilityRenderer` (``subdivisions``,
-        ``max_error_pixels``).
+        ``max_error_pixels``, ``adjacent_occlude``; the analytic fallback
+        keeps ``adjacent_occlude``).
 
     Returns
     -------
@@ -654,4 +699,5 @@ def make_visibility(model: Model, plane: ImagePlane, *, prefer: str = "egl", **o
                 f"ray/ellipsoid visibility instead. For rendered visibility install "
                 f"{EGL_PACKAGES} (apt-get install) and set PYOPENGL_PLATFORM=egl.",
                 OcclusionFallbackWarning, stacklevel=2)
-    return AnalyticVisibility(model, plane)
+    return AnalyticVisibility(model, plane,
+                              adjacent_occlude=options.get("adjacent_occlude", True))

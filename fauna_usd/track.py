@@ -66,6 +66,12 @@ class TrackOptions:
     subpixel : bool
         Refine snapped points across their snake to the sub-pixel maximum of
         the edge energy (:func:`fauna_usd.contours.snap.refine_across`).
+    adjacent_occlusion : bool
+        Whether a segment's parent and children may hide its anchors. False
+        (default): their ellipsoids overlap at every joint by construction,
+        and an outline point there is seen in the image (the edge of the
+        union), so only other segments hide it; True: the plain rule of
+        :mod:`fauna_usd.occlusion` (any other segment in front hides).
     solver : callable, optional
         Replaces :func:`fauna_usd.solve.solve_frame` (same signature and
         result fields), e.g. a generic least-squares fit for comparison
@@ -83,12 +89,13 @@ class TrackOptions:
     across_tolerance: float = 0.01
     tangent_weight: float = 0.0
     subpixel: bool = True
+    adjacent_occlusion: bool = False
     solver: object = None
 
     _RECORD = {"snakesOnly": "snakes_only", "occlusion": "occlusion", "velocity": "velocity",
                "acrossEdges": "across_edges", "acrossIterations": "across_iterations",
                "acrossTolerance": "across_tolerance", "tangentWeight": "tangent_weight",
-               "subpixel": "subpixel"}
+               "subpixel": "subpixel", "adjacentOcclusion": "adjacent_occlusion"}
 
     def with_record(self, record: dict) -> "TrackOptions":
         """These options with the result-shaping ones of ``record`` (a resumed run's)."""
@@ -103,7 +110,7 @@ class TrackOptions:
                 "velocity": self.velocity, "acrossEdges": self.across_edges,
                 "acrossIterations": self.across_iterations,
                 "acrossTolerance": self.across_tolerance, "tangentWeight": self.tangent_weight,
-                "subpixel": self.subpixel}
+                "subpixel": self.subpixel, "adjacentOcclusion": self.adjacent_occlusion}
 
 
 @dataclass
@@ -246,7 +253,8 @@ class _State:
         if not options.snakes_only and options.occlusion != "none" and inputs.anchored_any:
             from .occlusion import make_visibility
 
-            self.visibility = make_visibility(inputs.model, self.plane, prefer=options.occlusion)
+            self.visibility = make_visibility(inputs.model, self.plane, prefer=options.occlusion,
+                                              adjacent_occlude=options.adjacent_occlusion)
             summary.occlusion_method = self.visibility.method
         else:
             summary.occlusion_method = "none"

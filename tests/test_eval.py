@@ -102,3 +102,27 @@ def test_pose_errors_units():
     assert e["position_mm"][1, 2] == pytest.approx(5.0)              # 0.5 cm
     assert e["pixels"][1, 2] == pytest.approx(25.0)                  # 0.5 / 0.02
     assert e["position_mm"].sum() == pytest.approx(5.0)
+
+
+def test_eval_reports_filtered_curves(shot_dir, tmp_path):
+    """After fauna-usd filter, eval measures the filtered curves too (what export --filtered hands off)."""
+    tr, q = truth_poses(shot_dir)
+    frames = np.arange(1, 11)
+    jitter = np.where(frames % 2 == 0, 1.0, -1.0)[:, None] * np.array([0.05, 0.0, 0.0])  # +-50 mm
+    write_solve(shot_dir, frames, tr + jitter, q)
+    out = tmp_path / "r.json"
+    proc = run_cli("eval", shot_dir, "--truth", shot_dir / "truth.usda", "--json", out, check=True)
+    r = json.loads(out.read_text())
+    lines = lambda text: [ln.split()[0] for ln in text.splitlines() if ln.strip()]
+    assert r["filtered"] is None and "filtered" not in lines(proc.stdout)
+    assert r["track"]["overall"]["position_mm"] == pytest.approx(50.0, abs=1e-3)
+    run_cli("filter", shot_dir, "--mean", "3", check=True)
+    proc = run_cli("eval", shot_dir, "--truth", shot_dir / "truth.usda", "--json", out, check=True)
+    r = json.loads(out.read_text())
+    assert "filtered" in lines(proc.stdout) and "mean" in r["filter"]
+    # The raw curves still jitter by 50 mm; the 3-frame mean leaves a third of it in the
+    # interior frames (plus what it smooths off the true motion).
+    assert r["track"]["overall"]["position_mm"] == pytest.approx(50.0, abs=1e-3)
+    inner = r["filtered"]["per_frame"]["position_mm"][1:-1]
+    assert max(inner) < 0.5 * 50.0
+    assert r["filtered"]["frames"] == frames.tolist()

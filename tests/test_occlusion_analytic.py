@@ -56,3 +56,33 @@ def test_hidden_rule_and_pixel_sampling():
     assert vis.tolist() == [True, False, True, False, True, True]
     with occ.VisibilityRenderer(model, plane) as r:       # the render answers the same question
         assert r.visibility(wr, wp, seg, pts).tolist() == vis.tolist()
+
+
+def test_adjacent_segments_do_not_hide_when_asked():
+    """adjacent_occlude=False: a parent's (or child's) surface no longer hides an anchor,
+    a sibling's still does, and so does the anatomy in front of a world anchor."""
+    model = two_segment_model()                       # the sphere's segment a is b's parent
+    wr, wp = forward_kinematics(model.hierarchy, np.tile(rot.IDENTITY, (2, 1)), np.zeros(3))
+    cases = [  # plate, anchor segment, anchor
+        (ImagePlane(10, 10, 1.0), 1, [0.99, 0.01, 0.5]),    # b's anchor under a's sphere
+        (ImagePlane(20, 20, 0.5), 0, [1.6, 0.1, -0.5]),     # a's anchor under b (pixel centre
+                                                            # (1.75, 0.25): inside b only)
+        (ImagePlane(10, 10, 1.0), -1, [0.2, 0.7, -5.0]),    # world anchor behind the sphere
+    ]
+    for plane, s, p in cases:
+        seg, pts = np.array([s]), np.array([p])
+        assert occ.analytic_visibility(model, wr, wp, plane, seg, pts).tolist() == [False]
+        vis = occ.analytic_visibility(model, wr, wp, plane, seg, pts, adjacent_occlude=False)
+        assert vis.tolist() == [s != -1]            # only the world anchor stays hidden
+        with occ.VisibilityRenderer(model, plane, adjacent_occlude=False) as r:
+            assert r.visibility(wr, wp, seg, pts).tolist() == vis.tolist()
+    # The same geometry with the sphere on a sibling of b: it hides b's anchor again.
+    hier = Hierarchy(names=["root", "b", "c"], parents=[-1, 0, 0],
+                     rest_offsets=[[0, 0, 0]] * 3, axes=[[0, 1, 0]] * 3, lengths=[1.0] * 3)
+    siblings = Model("siblings", hier, Anatomy(segments=[2, 1], centers=model.anatomy.centers,
+                                               radii=model.anatomy.radii,
+                                               orientations=model.anatomy.orientations))
+    wr3, wp3 = forward_kinematics(hier, np.tile(rot.IDENTITY, (3, 1)), np.zeros(3))
+    got = occ.analytic_visibility(siblings, wr3, wp3, cases[0][0], np.array([1]),
+                                  np.array([cases[0][2]]), adjacent_occlude=False)
+    assert got.tolist() == [False]

@@ -5,7 +5,8 @@
 Prints the mean per-joint position error (mm, from metersPerUnit), angle error
 (degrees, world orientation of each segment) and 2D joint error (pixels, on the
 plate), over the frames solve.usda holds, and the same for the poses
-interpolated from the key poses alone (the baseline). --json writes every
+interpolated from the key poses alone (the baseline); after fauna-usd filter,
+also for the filtered curves (what export --filtered hands off). --json writes every
 figure (overall, maxima, per frame, per joint); --plot a PNG of the per-frame
 errors, track against keys.
 """
@@ -28,14 +29,17 @@ def main(argv=None) -> int:
     p.add_argument("--plot", metavar="OUT.png", help="write a PNG of per-frame errors")
     a = p.parse_args(argv)
     report = evaluate_shot(a.shot, a.truth)
-    for label in ("track", "keys"):
+    for label in ("track", "filtered", "keys"):
         part = report[label]
         if part is None:
-            print(f"{label:6s} no {'solved frames (run fauna-usd track)' if label == 'track' else 'key poses'}")
+            if label != "filtered":
+                print(f"{label:8s} no "
+                      f"{'solved frames (run fauna-usd track)' if label == 'track' else 'key poses'}")
             continue
         figs = "  ".join(f"{k.split('_')[0]} {part['overall'][k]:8.3f} {u} (max {part['max'][k]:.3g})"
                          for k, u in METRICS.items())
-        print(f"{label:6s} {len(part['frames']):4d} frames  {figs}")
+        extra = f"  ({report['filter']})" if label == "filtered" else ""
+        print(f"{label:8s} {len(part['frames']):4d} frames  {figs}{extra}")
     if a.json:
         Path(a.json).write_text(json.dumps(report, indent=1))
         print(f"wrote {a.json}")

@@ -63,13 +63,17 @@ def main(argv=None) -> int:
     p.add_argument("--across-edges", action="store_true",
                    help="points pull their anchors mostly across their snake (point-to-edge fit); "
                         "best when snakes wrap the free ends of segments")
+    p.add_argument("--adjacent-occlusion", action="store_true",
+                   help="a segment's parent and children may hide its anchors too (the plain "
+                        "rule; by default their overlap at the joint does not)")
     a = p.parse_args(argv)
     shot = Shot.open(a.shot)
     if a.resume and a.frames:
         raise InputError("--resume continues the interrupted range; do not pass --frames with it")
     opts = TrackOptions(frames=parse_frames(a.frames, shot), snakes_only=a.snakes_only,
                         resume=a.resume, checkpoint_every=a.checkpoint_every, occlusion=a.occlusion,
-                        velocity=a.velocity, across_edges=a.across_edges)
+                        velocity=a.velocity, across_edges=a.across_edges,
+                        adjacent_occlusion=a.adjacent_occlusion)
     summary = track(shot, opts, progress=Progress("track"))
     print_summary(summary, solved=not a.snakes_only)
     print(f"wrote {shot.layer('solve').realPath}")

@@ -17,8 +17,11 @@ def evaluate_shot(shot_path, truth_path) -> dict:
     """Errors of the tracked poses and of key interpolation against ``truth_path``.
 
     Returns a dict with ``joints``, ``metersPerUnit``, ``track`` (None when
-    nothing is solved yet) and ``keys`` (None without key poses), each a
-    :func:`fauna_usd.evaluate.summarize` record over its frames.
+    nothing is solved yet), ``filtered`` (the curves ``fauna-usd filter``
+    wrote beside the raw solve, None when there are none; the model's
+    ``fauna:filter`` says which filter in ``filter``) and ``keys`` (None
+    without key poses), each a :func:`fauna_usd.evaluate.summarize` record
+    over the solved frames.
     """
     shot = Shot.open(shot_path)
     truth = Usd.Stage.Open(str(truth_path))
@@ -45,11 +48,17 @@ def evaluate_shot(shot_path, truth_path) -> dict:
                         meters_per_unit=mpu)
         return summarize(e, frames, names)
 
-    report = {"joints": names, "metersPerUnit": mpu, "track": None, "keys": None}
+    report = {"joints": names, "metersPerUnit": mpu, "track": None, "filtered": None,
+              "filter": None, "keys": None}
     solved = [f for f in solved_frames(shot) if tstart <= f <= tend]
     if solved:
         root_x, rots = read_poses(shot.stage, paths, solved)
         report["track"] = against_truth(solved, root_x, rots)
+        filt = shot.model_prim.GetAttribute("fauna:filter")
+        if filt and filt.HasAuthoredValue():
+            root_x, rots = read_poses(shot.stage, paths, solved, filtered=True)
+            report["filtered"] = against_truth(solved, root_x, rots)
+            report["filter"] = str(filt.Get())
     rk, tk = read_key_poses(shot.stage, paths)
     if rk or tk:
         frames = solved or [f for f in shot.frames if tstart <= f <= tend]
