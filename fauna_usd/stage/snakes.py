@@ -52,9 +52,9 @@ def _get(prim: Usd.Prim, name: str):
 def prep_settings(plate_prim: Usd.Prim) -> PrepSettings:
     """The :class:`~fauna_usd.prep.PrepSettings` of a FaunaImagePlane prim."""
     values = {}
-    for field, name in _PREP.items():
+    for key, name in _PREP.items():
         v = _get(plate_prim, name)
-        values[field] = tuple(float(x) for x in v) if field in ("levels", "canny_thresholds") \
+        values[key] = tuple(float(x) for x in v) if key in ("levels", "canny_thresholds") \
             else (str(v) if isinstance(v, str) else v)
     try:
         return PrepSettings(**values)
@@ -65,13 +65,13 @@ def prep_settings(plate_prim: Usd.Prim) -> PrepSettings:
 def snake_params(prim: Usd.Prim) -> SnakeParams:
     """The :class:`~fauna_usd.contours.SnakeParams` of a FaunaSnake prim."""
     values = {}
-    for field, name in _PARAMS.items():
+    for key, name in _PARAMS.items():
         v = _get(prim, name)
-        if field == "gravity_direction":
+        if key == "gravity_direction":
             v = (float(v[0]), float(v[1]))
         elif isinstance(v, str):
             v = str(v)
-        values[field] = v
+        values[key] = v
     try:
         return SnakeParams(**values)
     except InputError as exc:
