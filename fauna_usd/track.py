@@ -72,6 +72,13 @@ class TrackOptions:
         and an outline point there is seen in the image (the edge of the
         union), so only other segments hide it; True: the plain rule of
         :mod:`fauna_usd.occlusion` (any other segment in front hides).
+    both_ways : bool
+        Two-way track: after the forward pass, a backward pass from the last
+        reset frame (key pose or user points, :func:`reset_frames`) to the
+        first, blended frame by frame with weights that fall linearly from
+        each reset to the next (:func:`forward_weights`), so neither pass's
+        drift reaches the far end of an interval. Costs a second pass.
+        Default False.
     solver : callable, optional
         Replaces :func:`fauna_usd.solve.solve_frame` (same signature and
         result fields), e.g. a generic least-squares fit for comparison
@@ -90,12 +97,14 @@ class TrackOptions:
     tangent_weight: float = 0.0
     subpixel: bool = True
     adjacent_occlusion: bool = False
+    both_ways: bool = False
     solver: object = None
 
     _RECORD = {"snakesOnly": "snakes_only", "occlusion": "occlusion", "velocity": "velocity",
                "acrossEdges": "across_edges", "acrossIterations": "across_iterations",
                "acrossTolerance": "across_tolerance", "tangentWeight": "tangent_weight",
-               "subpixel": "subpixel", "adjacentOcclusion": "adjacent_occlusion"}
+               "subpixel": "subpixel", "adjacentOcclusion": "adjacent_occlusion",
+               "bothWays": "both_ways"}
 
     def with_record(self, record: dict) -> "TrackOptions":
         """These options with the result-shaping ones of ``record`` (a resumed run's)."""
@@ -110,7 +119,8 @@ class TrackOptions:
                 "velocity": self.velocity, "acrossEdges": self.across_edges,
                 "acrossIterations": self.across_iterations,
                 "acrossTolerance": self.across_tolerance, "tangentWeight": self.tangent_weight,
-                "subpixel": self.subpixel, "adjacentOcclusion": self.adjacent_occlusion}
+                "subpixel": self.subpixel, "adjacentOcclusion": self.adjacent_occlusion,
+                "bothWays": self.both_ways}
 
 
 @dataclass
@@ -123,6 +133,8 @@ class TrackSummary:
     wall: float = 0.0
     occlusion_method: str = ""
     resumed_from: int | None = None
+    #: Frames of the backward pass of a two-way track (``TrackOptions.both_ways``).
+    backward_frames: int = 0
 
     @property
     def fps(self) -> float:
@@ -200,8 +212,9 @@ def track(shot, options: TrackOptions | None = None, progress=None) -> TrackSumm
         raise StageError(f"{shot.root_path}: the shot has no snakes to track "
                          "(add one with fauna-usd snake add)")
     writer = SolveWriter(shot, [s.name for s in inputs.snakes], snakes_only=options.snakes_only)
+    two_way = options.both_ways and not options.snakes_only
     if options.resume:
-        if start > frames.stop - 1:
+        if start > frames.stop - 1 and (prog.get("complete", True) or not two_way):
             return summary
     elif options.frames is None:
         writer.clear()
@@ -209,31 +222,189 @@ def track(shot, options: TrackOptions | None = None, progress=None) -> TrackSumm
         writer.clear(frames)
     writer.make_specs()
 
-    state = _State(inputs, shot, options, writer, summary)
-    state.restore(start)
     todo = range(start, frames.stop)
+    resets = reset_frames(inputs, frames) if two_way else np.zeros(0, int)
+    back = range(int(resets[-1]) - 1, frames.start - 1, -1) if len(resets) else range(0)
+    total = len(todo) + len(back)
     t_wall = time.perf_counter()
+    state = _State(inputs, shot, options, writer, summary)
     try:
+        state.restore(start)
         for k, f in enumerate(todo):
             state.step(f)
             done_all = f == frames.stop - 1
             if (k + 1) % options.checkpoint_every == 0 or done_all:
                 with state.timer("author"):
                     writer.checkpoint(first=frames.start, last=frames.stop - 1, done=f,
-                                      options=options.record())
+                                      options=options.record(),
+                                      complete=False if two_way else None)
             if progress:
                 r = summary.mean_residual.get(f)
-                progress(k + 1, len(todo), "" if r is None else f"residual {r:5.2f}px")
+                progress(k + 1, total, "" if r is None else f"residual {r:5.2f}px")
     finally:
         state.close()
-        summary.wall = time.perf_counter() - t_wall
+    if two_way:
+        _track_backward(shot, inputs, options, writer, summary, frames, resets, back,
+                        progress=None if progress is None else
+                        (lambda k: progress(len(todo) + k, total, "backward")))
+        with _Timer(summary.timings)("author"):
+            writer.checkpoint(first=frames.start, last=frames.stop - 1, done=frames.stop - 1,
+                              options=options.record(), complete=True)
+    summary.wall = time.perf_counter() - t_wall
     return summary
+
+
+def reset_frames(inputs, frames: range) -> np.ndarray:
+    """Frames in ``frames`` where the user gave the track fresh information.
+
+    Key poses (of any segment, or the root translation) and user points (of
+    any snake): the frames a forward or backward pass starts afresh from.
+    Sorted, unique, int.
+    """
+    fs = set()
+    for kt, _ in inputs.rotation_keys.values():
+        fs.update(int(t) for t in np.asarray(kt).reshape(-1))
+    if inputs.translation_keys is not None:
+        fs.update(int(t) for t in np.asarray(inputs.translation_keys[0]).reshape(-1))
+    for s in inputs.snakes:
+        fs.update(int(u) for u in s.user)
+    return np.array(sorted(f for f in fs if frames.start <= f < frames.stop), dtype=int)
+
+
+def forward_weights(frames: np.ndarray, resets: np.ndarray) -> np.ndarray:
+    """Weight of the forward pass per frame in a two-way track (the backward pass: ``1 - w``).
+
+    Each pass drifts from the last frame where it started afresh (a reset
+    frame, :func:`reset_frames`): the forward pass from the latest reset at or
+    before ``f`` (``a = f - r0``), the backward pass from the earliest at or
+    after it (``b = r1 - f``). The weight of the forward pass is
+    ``b / (a + b)``: 1 at a reset frame, falling linearly to 0 at the next
+    one; 1 after the last reset (no backward pass there) and 0 before the first.
+
+    Parameters
+    ----------
+    frames : ndarray of int, shape (F,)
+    resets : ndarray of int, shape (R,), sorted
+
+    Returns
+    -------
+    ndarray, shape (F,), values in [0, 1]
+    """
+    frames = np.asarray(frames, dtype=int)
+    resets = np.asarray(resets, dtype=int)
+    if len(resets) == 0:
+        return np.ones(len(frames))
+    i = np.searchsorted(resets, frames, side="right")          # resets[i - 1] <= f < resets[i]
+    a = np.where(i > 0, frames - resets[np.maximum(i - 1, 0)], np.inf)
+    j = np.searchsorted(resets, frames, side="left")           # resets[j] >= f
+    b = np.where(j < len(resets), resets[np.minimum(j, len(resets) - 1)] - frames, np.inf)
+    w = np.ones(len(frames))
+    both = np.isfinite(a) & np.isfinite(b) & (a + b > 0)
+    w[both] = b[both] / (a[both] + b[both])
+    w[np.isinf(a) & np.isfinite(b)] = 0.0
+    return w
+
+
+class _Collector:
+    """Stands in for the :class:`SolveWriter` in the backward pass: keeps each frame's results."""
+
+    def __init__(self):
+        self.frames = {}
+
+    def write_frame(self, frame: int, **results) -> None:
+        self.frames[int(frame)] = results
+
+
+def _track_backward(shot, inputs, options, writer, summary, frames, resets, back, progress):
+    """The backward pass of a two-way track, blended into solve.usda (``TrackOptions.both_ways``).
+
+    The pass starts from the forward result at the last reset frame and runs
+    to the first frame with the frame order reversed (flow from the next
+    frame, the pose predicted from the next frame's correction, the snakes
+    carried from the later user points). Each frame's pose, world motion
+    and snake points are then the weighted mean of both passes
+    (:func:`forward_weights`; rotations by normalised linear interpolation of
+    quaternions on one hemisphere), with residuals measured again against the
+    blended pose (across the snake with ``across_edges``, as the solve
+    measures them); visibility is the dominant pass's.
+    """
+    if not len(back):
+        return
+    part = TrackSummary(timings=summary.timings)
+    collector = _Collector()
+    state = _State(inputs, shot, options, collector, part, direction=-1)
+    try:
+        state.restore_after(int(resets[-1]), writer)
+        for k, f in enumerate(back):
+            state.step(f)
+            summary.backward_frames += 1
+            if progress:
+                progress(k + 1)
+    finally:
+        state.close()
+    fr = np.array(sorted(collector.frames), dtype=int)
+    weights = dict(zip(fr.tolist(), forward_weights(fr, resets)))
+    h = inputs.model.hierarchy
+    with _Timer(summary.timings)("author"):
+        for f in fr:
+            w = float(weights[int(f)])
+            fwd, bwd = writer.read_frame(int(f)), collector.frames[int(f)]
+            if fwd is None or w >= 1.0:
+                continue
+            if "rotations" not in bwd:
+                continue
+            q_f, q_b = fwd["rotations"], np.asarray(bwd["rotations"], float)
+            q_b = np.where(np.sum(q_f * q_b, axis=1, keepdims=True) < 0, -q_b, q_b)
+            rots = rot.normalize(w * q_f + (1.0 - w) * q_b)
+            root = w * fwd["root_translate"] + (1.0 - w) * np.asarray(bwd["root_translate"], float)
+            world = None
+            if fwd["world"] is not None and bwd.get("world") is not None:
+                world = (w * fwd["world"][0] + (1.0 - w) * np.asarray(bwd["world"][0], float),
+                         w * fwd["world"][1] + (1.0 - w) * float(bwd["world"][1]))
+            wr, wp = forward_kinematics(h, rots, root - h.rest_offsets[0])
+            snakes, anchors_world, res_all = {}, {}, []
+            for name, (p_f, v_f, _) in fwd["snakes"].items():
+                got = bwd["snakes"].get(name)
+                if got is None or len(got[0]) != len(p_f):
+                    snakes[name] = fwd["snakes"][name]
+                    continue
+                pts = w * p_f + (1.0 - w) * np.asarray(got[0], float)
+                vis = v_f if w >= 0.5 else got[1]
+                res = None
+                a = inputs.snake(name).anchors_at(int(f))
+                if a is not None and len(a[0]) == len(pts):
+                    aw = state._anchor_world(wr, wp, *a)
+                    anchors_world[name] = aw
+                    diff = pts - state.plane.world_to_pixels(aw)
+                    if options.across_edges:   # the across-edge residual, as the solve reports it
+                        res = np.abs(np.sum(diff * _polyline_normals(pts), axis=1))
+                    else:
+                        res = np.linalg.norm(diff, axis=1)
+                    if world is not None:   # world anchors are seen moved by the world motion
+                        body = np.asarray(a[0]) >= 0
+                        c, s_ = np.cos(world[1]), np.sin(world[1])
+                        xy = aw[~body, :2]
+                        seen = np.column_stack([c * xy[:, 0] - s_ * xy[:, 1],
+                                                s_ * xy[:, 0] + c * xy[:, 1]]) + world[0]
+                        res[~body] = np.linalg.norm(state.plane.world_to_pixels(seen) - pts[~body],
+                                                    axis=1)
+                    res_all.append(res if vis is None else res[np.asarray(vis, bool)])
+                snakes[name] = (pts, vis, res)
+            mean_res = float(np.concatenate(res_all).mean()) if res_all and \
+                sum(len(r) for r in res_all) else None
+            writer.write_frame(int(f), rotations=_f32(rots), root_translate=root, world=world,
+                               snakes=snakes, anchors_world=anchors_world, mean_residual=mean_res)
+            if mean_res is not None:
+                summary.mean_residual[int(f)] = mean_res
 
 
 class _State:
     """What carries from one frame to the next (bounded: the last two frames)."""
 
-    def __init__(self, inputs, shot, options, writer, summary):
+    def __init__(self, inputs, shot, options, writer, summary, direction: int = 1):
+        #: +1: frames in increasing order (the track); -1: the backward pass of
+        #: ``TrackOptions.both_ways`` ("previous" is then the next frame).
+        self.direction = int(direction)
         self.inputs = inputs
         self.shot = shot
         self.options = options
@@ -289,6 +460,33 @@ class _State:
             self.prev_grey = prepare(self.shot.read_frame(f), self.inputs.prep).grey_u8
             self.prev_frame = f
 
+    def restore_after(self, f: int, writer) -> None:
+        """Start the backward pass after frame ``f`` from the forward results written there."""
+        from .prep import prepare
+
+        got = writer.read_frame(f)
+        if got is None:
+            return
+        h = self.inputs.model.hierarchy
+        self.prev_pose = (got["root_translate"] - h.rest_offsets[0], got["rotations"])
+        keyed = any(np.any(np.asarray(kt) == f) for kt, _ in self.inputs.rotation_keys.values())
+        wr, wp = forward_kinematics(h, self.prev_pose[1], self.prev_pose[0])
+        for name, (pts, _, _) in got["snakes"].items():
+            snake = self.inputs.snake(name)
+            a = snake.anchors_at(f)
+            if keyed and f not in snake.user and a is not None and len(a[0]) == len(pts):
+                # A key frame the snake has no user points in: its points start where the
+                # keyed pose puts its anchors (P = A, as in an anchor frame), not where the
+                # forward pass's contour has drifted to by then.
+                pts = np.clip(self.plane.world_to_pixels(self._anchor_world(wr, wp, *a)),
+                              0.0, [self.plane.width, self.plane.height])
+            self.tracked[name][f] = pts
+        nxt = writer.read_frame(f + 1)
+        self.prev2_pose = None if nxt is None else (nxt["root_translate"] - h.rest_offsets[0],
+                                                    nxt["rotations"])
+        self.prev_grey = prepare(self.shot.read_frame(f), self.inputs.prep).grey_u8
+        self.prev_frame = f
+
     # -- one frame -----------------------------------------------------------
     def _key_pose(self, f: int):
         inp = self.inputs
@@ -309,15 +507,16 @@ class _State:
         """
         inp = self.inputs
         key_t, key_r = self._key_pose(f)
-        if self.prev_pose is None or self.prev_frame != f - 1:
+        d = self.direction
+        if self.prev_pose is None or self.prev_frame != f - d:
             return key_t, key_r
-        k1_t, k1_r = self._key_pose(f - 1)
+        k1_t, k1_r = self._key_pose(f - d)
         p1_t, p1_r = self.prev_pose
         c1_r = rot.multiply(rot.conjugate(k1_r), p1_r)
         c1_t = p1_t - k1_t
         c_r, c_t = c1_r, c1_t
         if self.prev2_pose is not None and self.velocity > 0:
-            k2_t, k2_r = self._key_pose(f - 2)
+            k2_t, k2_r = self._key_pose(f - 2 * d)
             p2_t, p2_r = self.prev2_pose
             c2_r = rot.multiply(rot.conjugate(k2_r), p2_r)
             vel = rot.to_rotvec(rot.multiply(rot.conjugate(c2_r), c1_r)) * self.velocity
@@ -340,6 +539,7 @@ class _State:
 
         inp = self.inputs
         tm = self.timer
+        d = self.direction
         with tm("decode"):
             rgb = self.shot.read_frame(f)
         with tm("prepare"):
@@ -350,7 +550,7 @@ class _State:
             pose = self.predict(f)
             h = inp.model.hierarchy
             pred_frames = forward_kinematics(h, pose[1], pose[0])
-            if self.prev_pose is not None and self.prev_frame == f - 1:
+            if self.prev_pose is not None and self.prev_frame == f - d:
                 prev_frames = forward_kinematics(h, self.prev_pose[1], self.prev_pose[0])
         # Carry the snakes over.
         active, starts, sources = [], [], []
@@ -358,11 +558,20 @@ class _State:
             for s in inp.snakes:
                 if not s.enabled_at(f):
                     continue
-                prev_ok = self.prev_frame == f - 1
-                pts, source = initial_points(
-                    f, s.params.propagation, tracked=self.tracked[s.name], user=s.user,
-                    rigid=s.params.rigid, prev_grey=self.prev_grey if prev_ok else None,
-                    cur_grey=grey)
+                prev_ok = self.prev_frame == f - d
+                if d > 0:
+                    pts, source = initial_points(
+                        f, s.params.propagation, tracked=self.tracked[s.name], user=s.user,
+                        rigid=s.params.rigid, prev_grey=self.prev_grey if prev_ok else None,
+                        cur_grey=grey)
+                elif not any(u <= f for u in s.user):
+                    continue      # the forward track has no points here either
+                else:             # time mirrored: "earlier" frames are the later ones
+                    pts, source = initial_points(
+                        -f, s.params.propagation,
+                        tracked={-k: v for k, v in self.tracked[s.name].items()},
+                        user={-k: v for k, v in s.user.items()}, rigid=s.params.rigid,
+                        prev_grey=self.prev_grey if prev_ok else None, cur_grey=grey)
                 if pts is None:
                     continue
                 carried = self._carry_with_model(s, f, prev_frames, pred_frames,
@@ -436,7 +645,7 @@ class _State:
                 wr, wp = forward_kinematics(inp.model.hierarchy, r, t)
                 for n, (segs, local) in anchors.items():
                     anchors_world[n] = self._anchor_world(wr, wp, segs, local)
-                self.prev2_pose = self.prev_pose if self.prev_frame == f - 1 else None
+                self.prev2_pose = self.prev_pose if self.prev_frame == f - d else None
                 self.prev_pose = (np.asarray(root_translate, float) - inp.model.hierarchy.rest_offsets[0], r)
             self.writer.write_frame(f, snakes=out, anchors_world=anchors_world, **kwargs)
         # Keep the last two frames only.
@@ -444,7 +653,7 @@ class _State:
             tr = self.tracked[s.name]
             if s.name in points:
                 tr[f] = points[s.name]
-            for old in [k for k in tr if k < f - 1]:
+            for old in [k for k in tr if (k - f) * d < -1]:
                 del tr[old]
         self.prev_grey = grey
         self.prev_frame = f
@@ -472,7 +681,7 @@ class _State:
         if (pred_frames is None or prev_frames is None or snake.params.propagation != "model"
                 or f in snake.user):
             return None
-        prev = self.tracked[snake.name].get(f - 1)
+        prev = self.tracked[snake.name].get(f - self.direction)
         a = snake.anchors_at(f)
         if prev is None or a is None or len(a[0]) != len(prev):
             return None

@@ -1,12 +1,14 @@
 """Track a shot: every time code from the first to the last, results to solve.usda.
 
-  fauna-usd track SHOT [--frames A:B] [--resume] [--snakes-only]
+  fauna-usd track SHOT [--frames A:B] [--resume] [--snakes-only] [--both-ways]
                       [--checkpoint-every N] [--occlusion egl|analytic|none]
 
 Reads the composed stage (corrections > solve > setup), writes only
 solve.usda (atomically, checkpointed every N frames). --resume continues an
 interrupted run from its last checkpoint. --snakes-only tracks the snakes
-with no model (a roto tool: no anchoring, occlusion or solve).
+with no model (a roto tool: no anchoring, occlusion or solve). --both-ways
+adds a backward pass from every key-pose or user-point frame, blended with
+the forward pass (weights falling linearly from each such frame to the next).
 """
 from __future__ import annotations
 
@@ -35,8 +37,10 @@ def print_summary(summary, *, solved: bool) -> None:
     if summary.resumed_from is not None:
         print(f"resumed at frame {summary.resumed_from}")
     n = len(summary.frames)
+    two_way = f", two-way ({summary.backward_frames} frames tracked backward)" \
+        if summary.backward_frames else ""
     print(f"tracked {n} frames in {summary.wall:.1f} s ({summary.fps:.1f} fps), "
-          f"occlusion: {summary.occlusion_method}")
+          f"occlusion: {summary.occlusion_method}{two_way}")
     if solved and summary.mean_residual:
         print(f"mean residual {summary.overall_residual():.3f} px; worst frames: "
               + ", ".join(f"{f} ({r:.2f} px)" for f, r in summary.worst()))
@@ -66,6 +70,9 @@ def main(argv=None) -> int:
     p.add_argument("--adjacent-occlusion", action="store_true",
                    help="a segment's parent and children may hide its anchors too (the plain "
                         "rule; by default their overlap at the joint does not)")
+    p.add_argument("--both-ways", action="store_true",
+                   help="two-way track: a backward pass from each key or user-point frame, blended "
+                        "with the forward one so neither drifts far (twice the time)")
     a = p.parse_args(argv)
     shot = Shot.open(a.shot)
     if a.resume and a.frames:
@@ -73,7 +80,7 @@ def main(argv=None) -> int:
     opts = TrackOptions(frames=parse_frames(a.frames, shot), snakes_only=a.snakes_only,
                         resume=a.resume, checkpoint_every=a.checkpoint_every, occlusion=a.occlusion,
                         velocity=a.velocity, across_edges=a.across_edges,
-                        adjacent_occlusion=a.adjacent_occlusion)
+                        adjacent_occlusion=a.adjacent_occlusion, both_ways=a.both_ways)
     summary = track(shot, opts, progress=Progress("track"))
     print_summary(summary, solved=not a.snakes_only)
     print(f"wrote {shot.layer('solve').realPath}")

@@ -171,12 +171,58 @@ class SolveWriter:
                 ap = anchors_path(name).AppendProperty("points")
                 lay.SetTimeSample(ap, t, Vt.Vec3fArray.FromNumpy(np.asarray(aw, np.float32)))
 
+    def read_frame(self, frame: int) -> dict | None:
+        """What :meth:`write_frame` authored at ``frame``, as its keyword arguments.
+
+        Returns ``{"rotations", "root_translate", "world", "snakes",
+        "mean_residual"}`` (``world`` and ``mean_residual`` None when not
+        written; ``snakes`` holds the snakes with points at ``frame``), or None
+        when the frame has no solved pose.
+        """
+        lay, t = self.layer, float(frame)
+
+        def sample(path):
+            return lay.QueryTimeSample(path, t) if t in lay.ListTimeSamplesForPath(path) else None
+
+        if not self.segment_paths:
+            return None
+        orients = [sample(p.AppendProperty("xformOp:orient")) for p in self.segment_paths]
+        if any(q is None for q in orients):
+            return None
+        from .model_io import quat_array
+
+        out = {"rotations": np.array([quat_array(q) for q in orients]),
+               "root_translate": np.array(sample(
+                   self.segment_paths[0].AppendProperty("xformOp:translate")), float),
+               "world": None, "mean_residual": None, "snakes": {}}
+        wt = sample(self.model_path.AppendProperty("fauna:world:translation"))
+        if wt is not None:
+            ang = sample(self.model_path.AppendProperty("fauna:world:rotation"))
+            out["world"] = (np.array(wt, float)[:2], float(np.radians(ang)))
+        out["mean_residual"] = sample(self.model_path.AppendProperty("fauna:meanResidual"))
+        for name, sp in self.snake_paths.items():
+            pts = sample(sp.AppendProperty("fauna:points"))
+            if pts is None:
+                continue
+            vis = sample(sp.AppendProperty("fauna:visible"))
+            res = sample(sp.AppendProperty("fauna:residual"))
+            out["snakes"][name] = (np.array(pts, float).reshape(-1, 2),
+                                   None if vis is None else np.array(vis, bool),
+                                   None if res is None else np.array(res, float))
+        return out
+
     # -- progress ------------------------------------------------------------
-    def checkpoint(self, *, first: int, last: int, done: int, options: dict) -> None:
-        """Record progress (frames ``first..done`` of ``first..last`` finished) and save."""
+    def checkpoint(self, *, first: int, last: int, done: int, options: dict,
+                   complete: bool | None = None) -> None:
+        """Record progress (frames ``first..done`` of ``first..last`` finished) and save.
+
+        ``complete`` (default: ``done >= last``) says whether the whole track
+        is finished; a two-way track is not until its backward pass is blended in.
+        """
         data = dict(self.layer.customLayerData)
+        complete = bool(done >= last) if complete is None else bool(complete)
         data[PROGRESS_KEY] = {"first": int(first), "last": int(last), "lastFrame": int(done),
-                              "complete": bool(done >= last), "options": options}
+                              "complete": complete, "options": options}
         self.layer.customLayerData = data
         save_layer_atomically(self.layer)
 

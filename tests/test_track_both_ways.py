@@ -1,0 +1,97 @@
+"""Two-way tracking (TrackOptions.both_ways): a backward pass blended into the forward one."""
+import shutil
+
+import numpy as np
+import pytest
+from pxr import Sdf
+
+import figure_shot
+from conftest import run_cli
+from fauna_usd import rotations as rot
+from fauna_usd.stage.model_io import read_poses
+from fauna_usd.stage.shot import Shot
+from fauna_usd.stage.track_inputs import read_track_inputs
+from fauna_usd.track import TrackOptions, forward_weights, reset_frames, track
+
+N = 24
+#: The figure shot's settings (see test_track_e2e.tracked).
+FIGURE = dict(across_edges=True, velocity=1.0)
+
+
+def test_forward_weights_fall_linearly_between_resets():
+    w = forward_weights(np.arange(1, 11), np.array([1, 5, 8]))
+    np.testing.assert_allclose(w, [1, 3 / 4, 2 / 4, 1 / 4, 1, 2 / 3, 1 / 3, 1, 1, 1])
+    # Before the first reset only the backward pass has started afresh.
+    np.testing.assert_allclose(forward_weights(np.arange(1, 8), np.array([3, 6])),
+                               [0, 0, 1, 2 / 3, 1 / 3, 1, 1])
+    assert forward_weights(np.arange(3), np.zeros(0, int)).tolist() == [1, 1, 1]
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("figure2")
+    figure_shot.build(folder, n=N)
+    return folder
+
+
+def _tracked(built, tmp_path, name, **options):
+    shot_dir = tmp_path / name
+    shutil.copytree(built / "shot", shot_dir)
+    summary = track(Shot.open(shot_dir), TrackOptions(**options))
+    return shot_dir, summary
+
+
+def _angle_errors(built, shot_dir):
+    truth = np.load(built / "truth.npz")
+    shot = Shot.open(shot_dir)
+    _, rots = read_poses(shot.stage, shot.segment_paths, range(1, N + 1))
+    return np.abs(np.degrees(rot.to_rotvec(rots)[..., 2]) - truth["angles"]), rots
+
+
+def test_two_way_track_is_at_least_as_good_and_consistent(built, tmp_path):
+    shot = Shot.open(built / "shot")
+    resets = reset_frames(read_track_inputs(shot), shot.frames)
+    assert resets.tolist() == [1, N]               # keys at the first and last frame
+    one_dir, one = _tracked(built, tmp_path, "one", **FIGURE)
+    two_dir, two = _tracked(built, tmp_path, "two", both_ways=True, **FIGURE)
+    e1, r1 = _angle_errors(built, one_dir)
+    e2, r2 = _angle_errors(built, two_dir)
+    print(f"\nfigure shot: one-way mean {e1.mean(0).round(2)} max {e1.max(0).round(2)}; "
+          f"two-way mean {e2.mean(0).round(2)} max {e2.max(0).round(2)} deg; residual "
+          f"{one.overall_residual():.3f} / {two.overall_residual():.3f} px")
+    assert e2.mean() <= 1.05 * e1.mean() and e2.max() < 3.0
+    # The backward pass changed the frames between the resets, not the resets themselves
+    # (frame 1 is keyed and has user points; frame 24 is keyed).
+    d = np.degrees(rot.angle_between(r1, r2))
+    assert d[0].max() < 1e-3 and d[-1].max() < 1e-3 and d[1:-1].max() > 0.05
+    # What was written agrees with itself: the blended points sit on the blended model.
+    assert two.overall_residual() < 0.5
+    assert sorted(two.mean_residual) == list(range(1, N + 1))
+    for name in ("setup", "corrections"):
+        assert (two_dir / f"{name}.usda").read_text() == (built / "shot" / f"{name}.usda").read_text()
+
+
+def test_two_way_track_interrupted_in_the_backward_pass_resumes_to_the_same_result(built, tmp_path):
+    ref_dir, _ = _tracked(built, tmp_path, "ref", both_ways=True, **FIGURE)
+    shot_dir = tmp_path / "cut"
+    shutil.copytree(built / "shot", shot_dir)
+
+    def stop_in_backward(done, total, extra=""):
+        if extra == "backward":
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        track(Shot.open(shot_dir), TrackOptions(both_ways=True, **FIGURE), progress=stop_in_backward)
+    rec = dict(Sdf.Layer.OpenAsAnonymous(str(shot_dir / "solve.usda")).customLayerData["fauna"])
+    assert rec["lastFrame"] == N and not rec["complete"] and rec["options"]["bothWays"]
+    run_cli("track", shot_dir, "--resume", check=True)
+    rec = dict(Sdf.Layer.OpenAsAnonymous(str(shot_dir / "solve.usda")).customLayerData["fauna"])
+    assert rec["complete"]
+    a, b = Shot.open(shot_dir), Shot.open(ref_dir)
+    t_a, r_a = read_poses(a.stage, a.segment_paths, range(1, N + 1))
+    t_b, r_b = read_poses(b.stage, b.segment_paths, range(1, N + 1))
+    np.testing.assert_allclose(r_a * np.sign(np.sum(r_a * r_b, -1, keepdims=True)), r_b, atol=1e-6)
+    np.testing.assert_allclose(t_a, t_b, atol=1e-6)
+    # A finished two-way track is not run again by --resume.
+    out = run_cli("track", shot_dir, "--resume", check=True)
+    assert "tracked 0 frames" in out.stdout or "nothing" in out.stdout.lower()
