@@ -5,16 +5,17 @@ Usage::
 
     python benchmarks/samples_accuracy.py [--out benchmarks/BENCHMARKS.md] [--only dancer]
 
-For each sample of ``sample_stages/`` (tracked in a temporary copy): the
-track with default options against key-pose interpolation alone (the
-baseline measured in the same run), as mean per-joint position error (mm),
-angle error (degrees) and 2D joint error (pixels), plus frames per second
-and milliseconds per stage. Prints the table and writes it as Markdown.
+For each sample of ``sample_stages/`` (tracked in temporary copies): the
+tracks of :data:`VARIANTS` (default options, two-way, a least-squares solve,
+truth contours) against key-pose interpolation alone (the baseline measured
+in the same run), as mean per-joint position error (mm), angle error
+(degrees) and 2D joint error (pixels), plus frames per second and
+milliseconds per stage. Prints the figures and writes them as Markdown.
 
-A third track splits the error by cause: the same shot with its snakes'
-user points set on the true silhouette edges in *every* frame ("truth
-contours", the snakes re-placed from the truth pose exactly as the sample's
-own snake frames were), so no contour is ever tracked. What that track
+The "truth contours" track splits the error by cause: the same shot with
+its snakes' user points set on the true silhouette edges in *every* frame
+(the snakes re-placed from the truth pose exactly as the sample's own snake
+frames were), so no contour is ever tracked. What that track
 still gets wrong is what the anchored solve cannot observe or fit (twist,
 out-of-plane turns, depth under the orthographic plate, hidden anchors);
 the gap to the default track is what contour tracking costs.
@@ -97,20 +98,39 @@ def truth_contours(shot_dir: Path) -> None:
     shot.save("corrections")
 
 
-def run(name: str, tmp: Path, solver=None, oracle: bool = False) -> dict:
+#: The tracks measured per sample: label -> (run keyword arguments, description).
+VARIANTS = {
+    "track": ({}, "`fauna-usd track` with its default options (closed-form solve, one way)"),
+    "two-way": ({"both_ways": True}, "`track --both-ways`: a backward pass blended in"),
+    "least squares": ({"solver": "lsq"}, "the default track with scipy.optimize.least_squares "
+                      "over the same residuals in place of the closed-form solve"),
+    "truth contours": ({"oracle": True}, "the default track with every snake's points on the "
+                       "true silhouette edges in every frame (no contour tracking)"),
+}
+
+
+def run(name: str, tmp: Path, solver=None, oracle: bool = False, both_ways: bool = False) -> dict:
     from fauna_usd.stage.eval_io import evaluate_shot
     from fauna_usd.stage.shot import Shot
     from fauna_usd.track import TrackOptions, track
 
-    shot_dir = tmp / (name + ("_lsq" if solver else "") + ("_truth_contours" if oracle else ""))
+    if solver == "lsq":
+        solver = least_squares_solver
+    tag = ("_lsq" if solver else "") + ("_truth_contours" if oracle else "") + \
+        ("_two_way" if both_ways else "")
+    shot_dir = tmp / (name + tag)
     shutil.copytree(ROOT / "sample_stages" / name, shot_dir)
     if oracle:
         truth_contours(shot_dir)
     t0 = time.perf_counter()
-    summary = track(Shot.open(shot_dir), TrackOptions(solver=solver))
+    summary = track(Shot.open(shot_dir), TrackOptions(solver=solver, both_ways=both_ways))
     wall = time.perf_counter() - t0
     report = evaluate_shot(shot_dir, shot_dir / "truth.usda")
     return {"summary": summary, "wall": wall, "report": report}
+
+
+def _figures(o: dict) -> str:
+    return f"{o['position_mm']:.0f} / {o['angle_deg']:.1f} / {o['pixels']:.1f}"
 
 
 def main(argv=None) -> int:
@@ -120,56 +140,65 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     import fauna_usd  # noqa: F401  (schemas)
 
-    rows, stages = [], []
+    names = [n for n in SAMPLES if not a.only or n == a.only]
+    acc = {label: [] for label in list(VARIANTS) + ["key interpolation"]}
+    fps = {label: [] for label in VARIANTS}
+    stages, frames = [], []
     with tempfile.TemporaryDirectory() as tmp:
-        for name in SAMPLES:
-            if a.only and name != a.only:
-                continue
-            r = run(name, Path(tmp))
-            lsq = run(name, Path(tmp), solver=least_squares_solver)
-            orc = run(name, Path(tmp), oracle=True)
-            s, rep = r["summary"], r["report"]
-            n = len(s.frames)
-            fig = lambda o: f"{o['position_mm']:.0f} / {o['angle_deg']:.1f} / {o['pixels']:.1f}"
-            rows.append(f"| {name} | {n} | {fig(rep['track']['overall'])} | "
-                        f"{fig(lsq['report']['track']['overall'])} | "
-                        f"{fig(orc['report']['track']['overall'])} | "
-                        f"{fig(rep['keys']['overall'])} | "
-                        f"{n / r['wall']:.2f} / {n / lsq['wall']:.2f} |")
-            total = sum(s.timings.values()) or 1.0
-            stages.append(f"| {name} | " + " | ".join(
-                f"{1000 * s.timings.get(k, 0.0) / n:.1f} ({100 * s.timings.get(k, 0.0) / total:.0f}%)"
-                for k in ("decode", "prepare", "propagate", "occlusion", "snap", "solve", "author"))
-                + " |")
-            print(rows[-1])
+        for name in names:
+            for label, (kwargs, _) in VARIANTS.items():
+                r = run(name, Path(tmp), **kwargs)
+                n = len(r["summary"].frames)
+                acc[label].append(_figures(r["report"]["track"]["overall"]))
+                fps[label].append(f"{n / r['wall']:.2f}")
+                print(f"{name:10s} {label:15s} {acc[label][-1]}  {fps[label][-1]} frames/s",
+                      flush=True)
+                if label == "track":
+                    frames.append(n)
+                    acc["key interpolation"].append(_figures(r["report"]["keys"]["overall"]))
+                    s = r["summary"]
+                    total = sum(s.timings.values()) or 1.0
+                    stages.append(f"| {name} | " + " | ".join(
+                        f"{1000 * s.timings.get(k, 0.0) / n:.1f} "
+                        f"({100 * s.timings.get(k, 0.0) / total:.0f}%)"
+                        for k in ("decode", "prepare", "propagate", "occlusion", "snap", "solve",
+                                  "author")) + " |")
+    head = "| | " + " | ".join(f"{n} ({f} frames)" for n, f in zip(names, frames)) + " |"
+    rule = "|---|" + "---|" * len(names)
     text = "\n".join([
         "# Benchmarks",
         "",
         f"Written by `python benchmarks/samples_accuracy.py` on {time.strftime('%Y-%m-%d')}; "
         f"machine: {machine()}; offscreen GL through EGL (Mesa llvmpipe).",
         "",
-        "## Accuracy: track (default options), the same track with a generic least-squares solve, "
-        "and key-pose interpolation alone",
+        "## Accuracy on the samples",
         "",
-        "Mean over joints and frames: 3D joint position (mm) / joint angle (degrees) / 2D joint position (pixels).",
-        "The least-squares track replaces only the solve (scipy.optimize.least_squares over the same",
-        "residuals); snakes, prediction and occlusion are the same. The truth-contours track is the",
-        "closed-form track with every snake's points set on the true silhouette edges in every frame",
-        "(no contour tracking): its error is what the anchored solve cannot observe or fit; the gap",
-        "to the first column is what contour tracking costs.",
+        "Mean over joints and frames: 3D joint position (mm) / joint angle (degrees) / 2D joint "
+        "position (pixels), against the sample's truth.usda (`fauna-usd eval`).",
         "",
-        "| sample | frames | track (closed form) | track (least squares) | track (truth contours) "
-        "| key interpolation | frames/s (closed / lsq) |",
-        "|---|---|---|---|---|---|---|",
-        *rows,
+        *[f"- **{label}**: {desc}" for label, (_, desc) in VARIANTS.items()],
+        "- **key interpolation**: the key poses alone (the baseline)",
         "",
-        "## Time per frame and stage (ms, share)",
+        "The truth-contours error is what the anchored solve cannot observe or fit (twist, "
+        "out-of-plane turns, depth under the orthographic plate, hidden anchors); its gap to "
+        "the default track is what contour tracking costs.",
+        "",
+        head, rule,
+        *[f"| {label} | " + " | ".join(v) + " |" for label, v in acc.items()],
+        "",
+        "## Speed (frames per second, the whole track)",
+        "",
+        head, rule,
+        *[f"| {label} | " + " | ".join(v) + " |" for label, v in fps.items()],
+        "",
+        "## Time per frame and stage of the default track (ms, share)",
         "",
         "| sample | decode | prepare | propagate | occlusion | snap | solve | author |",
         "|---|---|---|---|---|---|---|---|",
         *stages,
         "",
-        "Per-frame solver comparisons on the solver's own problems: `benchmarks/solver_vs_least_squares.py`.",
+        "Per-frame solver comparisons on the solver's own problems: "
+        "`benchmarks/solver_vs_least_squares.py`.",
         "",
     ])
     a.out.write_text(text)
