@@ -40,6 +40,12 @@ Where this implementation departs from the paper's text, and why:
   tilt), is halved while it would increase the paper's error ``E``, and
   may at most halve a segment's tilt out of the plate, so an update never
   flips the segment to the mirrored depth (orthographic ambiguity).
+- A segment turned out of plane is held on the side of the plate its
+  axis started on also against its parents' turns: one that a parent's
+  update carried through the plate is mirrored back about the plate (its
+  projected axis unchanged) before its own update. Its own update never
+  crosses, so without this a chain that overshoots in a pass leaves the
+  child in the mirrored depth, a local minimum it cannot leave.
 - Segments of one depth are updated together (they never move each
   other's anchors); the order is still root outward.
 """
@@ -518,6 +524,12 @@ def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol
         return wr, wp, np.einsum("pij,pj->pi", wr[seg_m], loc) + wp[seg_m]
 
     wr, wp, A = frames()
+    Lw0 = np.einsum("nij,nj->ni", wr, h.axes)
+    side0 = np.sign(Lw0[:, 2])
+    for lv in levels:
+        lv.oop = np.bincount(lv.infl_lab, (w_user[lv.infl] > 0) & f_out[lv.infl], len(lv.segs)) > 0 \
+            if len(lv.infl) else np.zeros(len(lv.segs), bool)
+        lv.oop_any = bool(np.any(lv.oop))
 
     def parent_rots(lv, sel):
         if lv.is_root:
@@ -584,6 +596,16 @@ def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol
             if len(sel):
                 Rc, ok = _canonical_twist(lv, sel, wr, local_init, parent_rots(lv, sel))
                 R[sel[ok]] = Rc[ok]
+            if lv.oop_any:
+                L = _mv(R @ wr[lv.segs], lv.axes)
+                lp = np.hypot(L[:, 0], L[:, 1])
+                el = np.arctan2(L[:, 2], lp)
+                flip = lv.oop & (el * side0[lv.segs] < 0) & (lp > 1e-9)
+                if np.any(flip):
+                    e = L[:, :2] / np.where(lp > 1e-9, lp, 1.0)[:, None]
+                    ax = np.column_stack([-e[:, 1], e[:, 0], np.zeros(k)])
+                    Rm = _rodrigues(ax, np.where(flip, 2 * el, 0.0))
+                    R = Rm @ R
             t = O - _mv(R, O)
             ids, lab = lv.infl, lv.infl_lab
             if len(ids):

@@ -73,11 +73,12 @@ def test_human_exact_own_influence(seed):
     assert r.residuals.max() < 0.05 * PX
 
 
-@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("seed", range(8))
 def test_human_builtin_influence_exact(seed):
-    """The built-in human (spine as an IK chain). Seed 5 of this generator is a
-    known failure with out-of-plane turns: the chain overshoots in its first
-    pass and carries the neck through the plate into the mirrored depth."""
+    """The built-in human (spine as an IK chain). In seed 5 the chain overshoots in
+    its first pass and carries the neck (which has its own out-of-plane points)
+    through the plate; it must be brought back to its initial side, not left in
+    the mirrored depth."""
     h, base = human()
     rng = np.random.default_rng(seed)
     q1, t1, q2, t2 = random_problem(h, rng, base=base)
