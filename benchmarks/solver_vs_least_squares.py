@@ -126,18 +126,55 @@ def run_tracking(frames: int, noise_px: float, influence: str | None):
                   frames, out)
 
 
+#: Accuracy floors (degrees) below which errors count as equal: the exact-recovery
+#: tolerances (tests/test_solve_recovery.py), in-plane and out-of-plane.
+FLOORS = (0.1, 1.0)
+#: Closed-form p90 and max errors within this factor of least_squares' count as comparable.
+COMPARABLE = 2.0
+
+
+def _stats(e):
+    return np.median(e), np.percentile(e, 90), e.max()
+
+
 def _print(label, frames, out):
     print(f"\n{label}, {frames} frames")
     print(f"{'solver':<22}{'in-plane med/p90/max deg':>28}{'out-of-plane med/p90/max':>28}"
           f"{'rms px':>10}{'ms/frame':>10}")
+    stats = {}
     for key, name in (("closed", "closed form (paper)"), ("lsq", "least_squares 2-point")):
         e_in, e_out = np.concatenate(out[key][0]), np.concatenate(out[key][1])
-        f = lambda e: f"{np.median(e):7.3f} {np.percentile(e, 90):7.3f} {e.max():8.3f}"
+        stats[key] = (_stats(e_in), _stats(e_out), 1e3 * np.mean(out[key][3]))
+        f = lambda e: "{:7.3f} {:7.3f} {:8.3f}".format(*_stats(e))
         print(f"{name:<22}{f(e_in):>28}{f(e_out):>28}{np.median(out[key][2]):10.3f}"
               f"{1e3 * np.mean(out[key][3]):10.1f}")
     ratio = np.mean(out["lsq"][3]) / np.mean(out["closed"][3])
     print(f"time ratio least_squares / closed form: {ratio:.1f}x")
-    return ratio
+    return label, ratio, stats
+
+
+def comparable(stats) -> bool:
+    """Closed-form p90 and max errors, in- and out-of-plane, at most COMPARABLE times
+    least_squares' (or under the exact-recovery floors)."""
+    for axis, floor in enumerate(FLOORS):
+        for q in (1, 2):  # p90, max
+            c, ls = stats["closed"][axis][q], stats["lsq"][axis][q]
+            if c > max(COMPARABLE * ls, floor):
+                return False
+    return True
+
+
+def summary(rows):
+    print(f"\nsummary (comparable: closed-form p90 and max errors within {COMPARABLE:g}x of "
+          f"least_squares', or under {FLOORS[0]:g} / {FLOORS[1]:g} deg)")
+    for label, ratio, stats in rows:
+        c, ls = stats["closed"], stats["lsq"]
+        ok = comparable(stats)
+        print(f"{label}: closed {c[2]:.1f} ms, least_squares {ls[2]:.1f} ms, {ratio:.1f}x faster; "
+              f"p90/max in-plane {c[0][1]:.2f}/{c[0][2]:.2f} vs {ls[0][1]:.2f}/{ls[0][2]:.2f}, "
+              f"out-of-plane {c[1][1]:.2f}/{c[1][2]:.2f} vs {ls[1][1]:.2f}/{ls[1][2]:.2f} deg; "
+              f"accuracy {'comparable' if ok else 'NOT comparable'}; "
+              f"target (>= 10x, comparable) {'met' if ok and ratio >= 10 else 'NOT met'}")
 
 
 def main(argv=None):
@@ -145,11 +182,13 @@ def main(argv=None):
     ap.add_argument("--frames", type=int, default=12)
     ap.add_argument("--track-frames", type=int, default=30)
     args = ap.parse_args(argv)
+    rows = []
     for noise in (0.0, 1.0):
         for infl in ("own", None):
-            run(args.frames, noise, infl)
+            rows.append(run(args.frames, noise, infl))
     for infl in ("own", None):
-        run_tracking(args.track_frames, 1.0, infl)
+        rows.append(run_tracking(args.track_frames, 1.0, infl))
+    summary(rows)
 
 
 if __name__ == "__main__":

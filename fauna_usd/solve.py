@@ -61,6 +61,10 @@ from .errors import InputError, SolveError
 from .kinematics import Hierarchy, forward_kinematics
 
 ROBUST_MODES = (None, "tukey", "huber")
+ACCELERATIONS = ("anderson", None)
+#: Anderson safeguard: the history restarts when a pass's residual (the change
+#: it made to the pose parameters) grows by more than this factor over the last.
+_SAFEGUARD_GROWTH = 2.0
 #: Default cut-off multiples of the robust sigma (95 % Gaussian efficiency).
 _DEFAULT_K = {"tukey": 4.685, "huber": 1.345}
 #: Median absolute residual to Gaussian sigma.
@@ -111,6 +115,17 @@ class SolveOptions:
         the same rotation about the joint followed by a translation parallel
         to the image plane, so the model's degrees of freedom are unchanged.
         Without translate points the root turns about its joint either way.
+    acceleration : {"anderson", None}
+        "anderson" (default): between passes, the pose is extrapolated from
+        the last passes (Anderson acceleration on the root translation and
+        the joint rotation vectors); a pass from an extrapolated pose that
+        moves the anchors more than the pass before it did is discarded and
+        the solve goes on from that earlier pass. Every update is still the
+        paper's closed form and the fixed point is the same; the passes'
+        linear convergence (slow for inverse-kinematic chains) becomes much
+        faster. None: the paper's plain passes.
+    acceleration_memory : int
+        Number of previous passes the extrapolation combines (default 5).
     """
 
     tolerance: float | None = None
@@ -121,8 +136,16 @@ class SolveOptions:
     robust_min_points: int = 4
     joint_limits: bool = True
     root_pivot: str = "centroid"
+    acceleration: str | None = "anderson"
+    acceleration_memory: int = 5
 
     def __post_init__(self):
+        if self.acceleration not in ACCELERATIONS:
+            raise InputError(f"acceleration must be one of {ACCELERATIONS}, got "
+                             f"{self.acceleration!r}")
+        if int(self.acceleration_memory) < 1:
+            raise InputError(f"acceleration_memory must be at least 1, got "
+                             f"{self.acceleration_memory}")
         if self.root_pivot not in ("centroid", "origin"):
             raise InputError(f"root_pivot must be 'centroid' or 'origin', got {self.root_pivot!r}")
         if self.robust not in ROBUST_MODES:
@@ -410,8 +433,12 @@ def solve_frame(hierarchy: Hierarchy, rotations: np.ndarray, root_translation: n
     # --- model, section 3.5 -------------------------------------------------
     model = ~world
     seg_m = np.where(model, seg, 0)
-    q, tr, w_eff, passes, converged = _solve_model(
-        hierarchy, q, tr, seg, loc, tgt_model, f_t, f_in, f_out, w_user, options, tol, rkw)
+    m = np.flatnonzero(model)
+    q, tr, w_model, passes, converged = _solve_model(
+        hierarchy, q, tr, seg[m], loc[m], tgt_model[m], f_t[m], f_in[m], f_out[m], w_user[m],
+        options, tol, rkw)
+    w_eff = np.zeros(p)
+    w_eff[m] = w_model
 
     q = np.where(np.sum(q * q_in, axis=1, keepdims=True) < 0, -q, q)
     wr, wp = forward_kinematics(hierarchy, q, tr)
@@ -446,6 +473,13 @@ def _rodrigues(axes: np.ndarray, angles: np.ndarray) -> np.ndarray:
     return m
 
 
+def _rotvec_matrices(rv: np.ndarray) -> np.ndarray:
+    """Rotation matrices ``(k, 3, 3)`` of rotation vectors ``(k, 3)`` (radians)."""
+    ang = np.sqrt(np.sum(rv * rv, axis=1))
+    axes = rv / np.where(ang > 0, ang, 1.0)[:, None]
+    return _rodrigues(axes, ang)
+
+
 def _rot_z(angles: np.ndarray) -> np.ndarray:
     c, s = np.cos(angles), np.sin(angles)
     m = np.zeros((len(angles), 3, 3))
@@ -455,48 +489,104 @@ def _rot_z(angles: np.ndarray) -> np.ndarray:
 
 def _mv(m: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Batched matrix times vector, ``(k, 3, 3) @ (k, 3)``."""
-    return (m @ v[:, :, None])[:, :, 0]
+    return np.einsum("kij,kj->ki", m, v)
+
+
+def _elevation(L: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Elevation out of the plate (radians) and projected length of world axes ``(k, 3)``."""
+    lp = np.hypot(L[:, 0], L[:, 1])
+    return np.arctan2(L[:, 2], lp), lp
+
+
+class _GroupedScale:
+    """Per-group medians of residuals for the robust scale, index tables built once.
+
+    Same definition as :func:`robust_weights` (``active`` points only, groups of
+    fewer than ``min_points`` use the median of all active points), without a
+    sort of every point by group on every pass: the residuals are gathered into
+    a padded ``(groups, largest group)`` table and sorted along its rows.
+    """
+
+    def __init__(self, groups: np.ndarray, active: np.ndarray, min_points: int):
+        self.idx = np.flatnonzero(active)
+        _, inv, counts = np.unique(groups[self.idx], return_inverse=True, return_counts=True)
+        self.inv = inv.reshape(-1)
+        order = np.argsort(self.inv, kind="stable")
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        col = np.empty(len(order), dtype=int)
+        col[order] = np.arange(len(order)) - starts[self.inv[order]]
+        self.table = np.full((len(counts), counts.max() if len(counts) else 0), len(self.idx))
+        self.table[self.inv, col] = np.arange(len(self.idx))
+        rows = np.arange(len(counts))
+        self.lo = (rows, (counts - 1) // 2)
+        self.hi = (rows, counts // 2)
+        self.small = counts < min_points
+
+    def weights(self, r: np.ndarray, *, mode: str, k: float | None, min_scale: float) -> np.ndarray:
+        """Robust weights of residuals ``r (P,)``: 1 for inactive points."""
+        out = np.ones(len(r))
+        if mode is None or len(self.idx) == 0:
+            return out
+        ra = r[self.idx]
+        vals = np.append(ra, np.inf)[self.table]
+        vals.sort(axis=1)
+        med = 0.5 * (vals[self.lo] + vals[self.hi])
+        if np.any(self.small):
+            med[self.small] = np.median(ra)
+        k = _DEFAULT_K[mode] if k is None else k
+        c = k * np.maximum(_MAD_TO_SIGMA * med, min_scale)[self.inv]
+        u = ra / np.where(c > 0, c, np.inf)
+        if mode == "tukey":
+            out[self.idx] = np.where(u < 1.0, (1.0 - u * u) ** 2, 0.0)
+        else:
+            out[self.idx] = np.where(u <= 1.0, 1.0, 1.0 / np.maximum(u, 1e-300))
+        return out
 
 
 class _Level:
-    """Index tables of one depth of the hierarchy (siblings never move each other)."""
+    """Index tables of one depth of the hierarchy (siblings never move each other).
 
-    def __init__(self, h, segs, depth_anc, seg, infl, model):
+    Built once per solve. ``segs`` are the level's segments; ``infl`` /
+    ``infl_lab`` the points pulling on them and the level position of the
+    segment each pulls; ``moved_*`` the segments and points each level
+    segment carries (itself and below, with the level position of the
+    carrier); ``in_any`` / ``out_any`` whether any pulling point drives an
+    in-plane / out-of-plane update; ``oop`` per segment whether it is turned
+    out of plane by any point.
+    """
+
+    def __init__(self, h, segs, depth_anc, seg, infl, pull, f_in, f_out, lim_on):
         n = len(h)
         self.segs = segs
+        self.k = len(segs)
         pos = np.full(n, -1)
         pos[segs] = np.arange(len(segs))
         anc = depth_anc  # (N,) ancestor of each segment at this depth, -1 if none
         self.moved_segs = np.flatnonzero(anc >= 0)
         self.moved_lab = pos[anc[self.moved_segs]]
-        seg_m = np.where(model, seg, 0)
-        mp = model & (anc[seg_m] >= 0)
-        self.moved_pts = np.flatnonzero(mp)
-        self.moved_pts_lab = pos[anc[seg_m[self.moved_pts]]]
-        ids = [infl[s] for s in segs]
-        self.infl = np.concatenate(ids) if ids else np.zeros(0, int)
-        self.infl_lab = np.concatenate([np.full(len(x), k) for k, x in enumerate(ids)]) \
+        self.moved_pts = np.flatnonzero(anc[seg] >= 0)
+        self.moved_pts_lab = pos[anc[seg[self.moved_pts]]]
+        ids = [infl[s][pull[infl[s]]] for s in segs]  # weight-0 points never pull
+        self.infl = np.concatenate(ids).astype(int) if ids else np.zeros(0, int)
+        self.infl_lab = np.concatenate([np.full(len(x), j) for j, x in enumerate(ids)]) \
             if ids else np.zeros(0, int)
+        self.f_in = f_in[self.infl].astype(float)
+        self.f_out = f_out[self.infl].astype(float)
+        self.in_any = bool(np.any(self.f_in > 0))
+        self.out_any = bool(np.any(self.f_out > 0))
+        self.oop = np.bincount(self.infl_lab, self.f_out, self.k) > 0
         self.parents = h.parents[segs]
         self.is_root = bool(segs[0] == 0)
-        self.eyes = np.tile(np.eye(3), (len(segs), 1, 1))
+        self.eyes = np.tile(np.eye(3), (self.k, 1, 1))
         self.axes = h.axes[segs]
+        self.offsets = h.rest_offsets[segs]
+        self.lim = lim_on[segs]
+        self.lim_any = bool(np.any(self.lim))
 
 
-def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol, rkw):
-    """The passes of section 3.5 on the model (world points excluded).
-
-    State: local rotation matrices, world frames and world anchors, updated
-    in place by every rotation (descendants and their anchors follow). The
-    segments of one depth are siblings or cousins: no update of one moves the
-    anchors of another, so each depth is updated at once (vectorised), depth
-    after depth from the root, which is the paper's root-outward order.
-    Returns ``(rotations (N, 4), root_translation, weights, passes, converged)``.
-    """
-    n, p = len(h), len(seg)
-    model = seg >= 0
-    seg_m = np.where(model, seg, 0)
-    infl = _influence_sets(h, seg)
+def _depth_tables(h: Hierarchy) -> tuple[np.ndarray, np.ndarray]:
+    """Depth of each segment ``(N,)`` and its ancestor at every depth ``(D, N)`` (-1: none)."""
+    n = len(h)
     depth = np.zeros(n, dtype=int)
     for i in range(1, n):
         depth[i] = depth[h.parents[i]] + 1
@@ -506,153 +596,294 @@ def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol
         while k >= 0:
             anc_at[depth[k], j] = k
             k = h.parents[k]
-    levels = [_Level(h, np.flatnonzero(depth == d), anc_at[d], seg, infl, model)
-              for d in range(depth.max() + 1)]
-    idx_t = np.flatnonzero(model & f_t)
-    lim_on = h.limits_enabled & bool(options.joint_limits)
-    local = rot.to_matrix(q)
-    local_init = local.copy()
-    touched = np.zeros(n, dtype=bool)
-    tr = tr.copy()
-    w_eff = np.where(model, w_user, 0.0)
-    if not np.any(model & (w_user > 0)):
-        return q, tr, w_eff, 0, True
-    eye = np.eye(3)
+    return depth, anc_at
 
-    def frames():
-        wr, wp = forward_kinematics(h, rot.from_matrix(local), tr)
-        return wr, wp, np.einsum("pij,pj->pi", wr[seg_m], loc) + wp[seg_m]
 
-    wr, wp, A = frames()
-    Lw0 = np.einsum("nij,nj->ni", wr, h.axes)
-    side0 = np.sign(Lw0[:, 2])
-    for lv in levels:
-        lv.oop = np.bincount(lv.infl_lab, (w_user[lv.infl] > 0) & f_out[lv.infl], len(lv.segs)) > 0 \
-            if len(lv.infl) else np.zeros(len(lv.segs), bool)
-        lv.oop_any = bool(np.any(lv.oop))
+class _ModelSolver:
+    """The passes of section 3.5 on the model's points (world points excluded).
 
-    def parent_rots(lv, sel):
+    State: local rotation matrices ``local (N, 3, 3)``, world frames ``wr, wp``
+    and world anchors ``A (P, 3)``, updated in place by every rotation
+    (descendants and their anchors follow). The segments of one depth are
+    siblings or cousins: no update of one moves the anchors of another, so
+    each depth is updated at once (vectorised), depth after depth from the
+    root, which is the paper's root-outward order. Everything that does not
+    change between passes (levels, influence sets, robust groups) is built
+    here once.
+    """
+
+    def __init__(self, h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol, rkw):
+        self.h, self.seg, self.loc, self.tgt = h, seg, loc, tgt
+        self.w_user, self.options, self.tol = w_user, options, tol
+        self.rkw = {key: v for key, v in rkw.items() if key != "min_points"}
+        pull = w_user > 0
+        infl = _influence_sets(h, seg)
+        depth, anc_at = _depth_tables(h)
+        lim_on = h.limits_enabled & bool(options.joint_limits)
+        self.levels = [_Level(h, np.flatnonzero(depth == d), anc_at[d], seg, infl, pull,
+                              f_in, f_out, lim_on) for d in range(depth.max() + 1)]
+        self.idx_t = np.flatnonzero(f_t & pull)
+        self.scale = _GroupedScale(seg, pull, options.robust_min_points)
+        self.any_out = any(lv.out_any for lv in self.levels)
+        # Only out-of-plane turns and joint-limit clamps leave a path-dependent twist.
+        self.keep_twist = self.any_out or bool(np.any(lim_on))
+        self.local = rot.to_matrix(q)
+        self.local_init = self.local.copy()
+        self.touched = np.zeros(len(h), dtype=bool)
+        self.tr = np.array(tr, dtype=float)
+        self.wr = np.empty((len(h), 3, 3))
+        self.wp = np.empty((len(h), 3))
+        self.frames()
+        L0 = _mv(self.wr, h.axes)
+        self.side0 = np.sign(L0[:, 2])  # side of the plate each axis points to, initially
+        # Scale of each segment's rotation parameters (turn times length: world units).
+        self.reach = np.maximum(h.lengths, 0.1 * max(float(np.mean(h.lengths)), 1e-12))
+
+    # --- state ------------------------------------------------------------------
+    def frames(self):
+        """World frames and anchors from ``local`` and ``tr`` (forward kinematics by depth)."""
+        wr, wp = self.wr, self.wp
+        for lv in self.levels:
+            if lv.is_root:
+                wr[0] = self.local[0]
+                wp[0] = self.h.rest_offsets[0] + self.tr
+            else:
+                P = wr[lv.parents]
+                wr[lv.segs] = P @ self.local[lv.segs]
+                wp[lv.segs] = wp[lv.parents] + _mv(P, lv.offsets)
+        self.A = _mv(wr[self.seg], self.loc) + wp[self.seg]
+
+    def params(self) -> np.ndarray:
+        """Pose as one vector: root translation, then per segment the rotation
+        vector of its local rotation relative to the initial one times its reach
+        (world units throughout, so no parameter dominates the acceleration)."""
+        rel = np.swapaxes(self.local_init, 1, 2) @ self.local
+        rv = rot.to_rotvec(rot.from_matrix(rel)) * self.reach[:, None]
+        return np.concatenate([self.tr, rv.reshape(-1)])
+
+    def set_params(self, x: np.ndarray):
+        self.tr = x[:3].copy()
+        rv = x[3:].reshape(-1, 3) / self.reach[:, None]
+        self.local = self.local_init @ _rotvec_matrices(rv)
+        self.frames()
+
+    # --- one pass -----------------------------------------------------------------
+    def weights(self) -> np.ndarray:
+        """Caller weight times robust weight, from the current residuals."""
+        res = np.sqrt(np.sum((self.A[:, :2] - self.tgt) ** 2, axis=1))
+        return self.w_user * self.scale.weights(res, **self.rkw)
+
+    def sweep(self) -> tuple[float, np.ndarray]:
+        """One pass: root translation, then each depth root outward.
+        Returns the largest anchor displacement (world units) and the weights."""
+        A0 = self.A.copy()
+        w = self.weights()
+        idx_t = self.idx_t
+        wt = w[idx_t]
+        swt = wt.sum()
+        centroid = None
+        if swt > 0:  # 3.5.1 translation of the root, parallel to the image plane.
+            F = (wt[:, None] * (self.tgt[idx_t] - self.A[idx_t, :2])).sum(0) / swt
+            self.tr[:2] += F
+            self.wp[:, :2] += F
+            self.A[:, :2] += F
+            if self.options.root_pivot == "centroid":
+                centroid = (wt[:, None] * self.A[idx_t]).sum(0) / swt
+        for lv in self.levels:
+            self.update_level(lv, w, centroid if lv.is_root else None)
+        step = float(np.sqrt(np.max(np.sum((self.A - A0) ** 2, axis=1)))) if len(A0) else 0.0
+        return step, w
+
+    def update_level(self, lv, w, centroid):
+        """In-plane then out-of-plane update of every segment of one depth (3.5.2, 3.5.3)."""
+        segs, k = lv.segs, lv.k
+        O = self.wp[segs].copy()
+        R = None
+        if self.keep_twist:  # keep the initial twist of segments already turned
+            sel = np.flatnonzero(self.touched[segs])
+            if len(sel):
+                Rc, ok = _canonical_twist(lv, sel, self.wr, self.local_init, self.parent_rots(lv, sel))
+                if np.any(ok):
+                    R = lv.eyes.copy()
+                    R[sel[ok]] = Rc[ok]
+        if lv.out_any:
+            R = self.hold_side(lv, R)
+        ids, lab = lv.infl, lv.infl_lab
+        if R is None and len(ids) == 0:
+            return
+        R = lv.eyes.copy() if R is None else R
+        t = O - _mv(R, O)
+        if len(ids):
+            ctr = O.copy()
+            if centroid is not None:
+                ctr[0] = centroid
+            Ai = _mv(R[lab], self.A[ids]) + t[lab]
+            tgt = self.tgt[ids]
+            if lv.in_any:  # 3.5.2 image-plane rotation about world Z: r^2-weighted mean angle
+                wi = w[ids] * lv.f_in
+                c = ctr[lab, :2]
+                u = Ai[:, :2] - c
+                v = tgt - c
+                theta = np.arctan2(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0],
+                                   u[:, 0] * v[:, 0] + u[:, 1] * v[:, 1])
+                r2 = wi * (u[:, 0] ** 2 + u[:, 1] ** 2)
+                den = np.bincount(lab, r2, k)
+                num = np.bincount(lab, r2 * theta, k)
+                th = np.divide(num, den, out=np.zeros(k), where=den > 0)
+                Rz = _rot_z(th)
+                R = Rz @ R
+                t = _mv(Rz, t - ctr) + ctr
+                Ai = _mv(Rz[lab], Ai - ctr[lab]) + ctr[lab]
+            if lv.out_any:  # 3.5.3 out-of-plane rotation about (world Z) x (projected axis)
+                wo = w[ids] * lv.f_out
+                L = _mv(R @ self.wr[segs], lv.axes)
+                phi, axis = _out_of_plane(k, L, ids, lab, wo, ctr, Ai, self.tgt)
+                Rn = _rodrigues(axis, phi)
+                R = Rn @ R
+                t = _mv(Rn, t - ctr) + ctr
+            if lv.is_root:  # the root's joint keeps its depth (Z is not seen)
+                t[0, 2] += O[0, 2] - (R[0] @ O[0] + t[0])[2]
+        self.move(lv, R, t)
+
+    def hold_side(self, lv, R):
+        """Bring back segments a parent's turn carried through the plate.
+
+        A segment turned out of plane keeps its axis on the side of the plate
+        it started on (the orthographic depth ambiguity, 3.5.3); its own update
+        never crosses, but its parent's turns carry it. One that crossed is
+        mirrored back about the plate (a turn by twice its elevation about
+        ``Z x`` its projected axis, through its joint), which keeps the
+        projection of its axis. Returns the level's rotations (or None).
+        """
+        segs = lv.segs
+        Wl = self.wr[segs] if R is None else R @ self.wr[segs]
+        el, lp = _elevation(_mv(Wl, lv.axes))
+        flip = lv.oop & (el * self.side0[segs] < 0) & (lp > 1e-9)
+        if not np.any(flip):
+            return R
+        L = _mv(Wl, lv.axes)
+        e = L[:, :2] / np.where(lp > 1e-9, lp, 1.0)[:, None]
+        axis = np.column_stack([-e[:, 1], e[:, 0], np.zeros(lv.k)])
+        Rm = _rodrigues(axis, np.where(flip, 2.0 * el, 0.0))
+        return Rm if R is None else Rm @ R
+
+    def parent_rots(self, lv, sel):
         if lv.is_root:
             return lv.eyes[sel]
-        return wr[lv.parents[sel]]
+        return self.wr[lv.parents[sel]]
 
-    def move(lv, R, t):
-        """Apply the level's world motions ``x -> R x + t`` (k of them) to each level
-        segment, its descendants and their anchors; clamp to the joint limits first."""
-        segs = lv.segs
-        sel = np.flatnonzero(np.abs(R - eye).max(axis=(1, 2)) > 0.0)
-        if len(sel) == 0:
-            return
-        Wp = parent_rots(lv, sel)
-        S = segs[sel]
-        new_local = np.swapaxes(Wp, 1, 2) @ R[sel] @ wr[S]
-        lim = lim_on[S]
-        if np.any(lim):
-            e = rot.to_euler_xyz(rot.from_matrix(new_local[lim]))
-            ec = np.clip(e, h.limits_min[S[lim]], h.limits_max[S[lim]])
-            hit = np.any(e != ec, axis=1)
-            if np.any(hit):
-                fixed = new_local[lim]
-                fixed[hit] = rot.to_matrix(rot.from_euler_xyz(ec[hit]))
-                new_local[lim] = fixed
-                O = wp[S]
-                moved_o = _mv(R[sel], O) + t[sel]  # the joint keeps its motion
-                R[sel] = Wp @ new_local @ np.swapaxes(wr[S], 1, 2)
-                t[sel] = moved_o - _mv(R[sel], O)
-        local[S] = new_local
-        touched[S] = True
+    def move(self, lv, R, t):
+        """Apply the level's world motions ``x -> R x + t`` to each level segment,
+        its descendants and their anchors; clamp to the joint limits first."""
+        segs, wr, wp = lv.segs, self.wr, self.wp
+        Wp = self.parent_rots(lv, slice(None))
+        new_local = np.swapaxes(Wp, 1, 2) @ R @ wr[segs]
+        if lv.lim_any:
+            R, t = self.clamp(lv, R, t, Wp, new_local)
+        self.local[segs] = new_local
+        self.touched[segs] = True
         ms, ml = lv.moved_segs, lv.moved_lab
         if lv.is_root:
-            tr[:] += R[0] @ wp[0] + t[0] - wp[0]
+            self.tr += R[0] @ wp[0] + t[0] - wp[0]
         wr[ms] = R[ml] @ wr[ms]
         wp[ms] = _mv(R[ml], wp[ms]) + t[ml]
         mp, mpl = lv.moved_pts, lv.moved_pts_lab
-        A[mp] = _mv(R[mpl], A[mp]) + t[mpl]
+        self.A[mp] = _mv(R[mpl], self.A[mp]) + t[mpl]
 
-    passes, converged = 0, False
-    while passes < int(options.max_passes):
-        passes += 1
-        if passes % 8 == 0:  # fresh, orthonormal frames now and then (no drift)
-            local[:] = rot.to_matrix(rot.from_matrix(local))
-            wr, wp, A = frames()
-        A0 = A.copy()
-        res = np.linalg.norm(A[:, :2] - tgt, axis=1)
-        w_eff = np.where(model, w_user * robust_weights(res, seg, active=model & (w_user > 0), **rkw),
-                         0.0)
-        # 3.5.1 translation of the root, parallel to the image plane.
-        wt = w_eff[idx_t]
-        swt = wt.sum()
-        if swt > 0:
-            F = (wt[:, None] * (tgt[idx_t] - A[idx_t, :2])).sum(0) / swt
-            tr[:2] += F
-            wp[:, :2] += F
-            A[model, :2] += F
-        for lv in levels:
-            k = len(lv.segs)
-            O = wp[lv.segs].copy()
-            R = lv.eyes.copy()
-            # Keep the initial twist (see _canonical_twist) of segments already turned.
-            sel = np.flatnonzero(touched[lv.segs])
+    def clamp(self, lv, R, t, Wp, new_local):
+        """Joint limits: clamp ``new_local`` in place (Euler XYZ) and return the
+        world motions that realise the clamped rotations (the joint keeps its motion)."""
+        h, lim = self.h, lv.lim
+        S = lv.segs[lim]
+        e = rot.to_euler_xyz(rot.from_matrix(new_local[lim]))
+        ec = np.clip(e, h.limits_min[S], h.limits_max[S])
+        hit = np.any(e != ec, axis=1)
+        if not np.any(hit):
+            return R, t
+        fixed = new_local[lim]
+        fixed[hit] = rot.to_matrix(rot.from_euler_xyz(ec[hit]))
+        new_local[lim] = fixed
+        R, t = R.copy(), t.copy()
+        O = self.wp[lv.segs]
+        moved_o = _mv(R, O) + t
+        R[lim] = Wp[lim] @ new_local[lim] @ np.swapaxes(self.wr[S], 1, 2)
+        t[lim] = moved_o[lim] - _mv(R[lim], O[lim])
+        return R, t
+
+    def finish(self):
+        """Give the returned pose the initial twist too (see :func:`_canonical_twist`)."""
+        if not self.keep_twist:
+            return
+        for lv in self.levels:
+            sel = np.flatnonzero(self.touched[lv.segs])
             if len(sel):
-                Rc, ok = _canonical_twist(lv, sel, wr, local_init, parent_rots(lv, sel))
+                Rc, ok = _canonical_twist(lv, sel, self.wr, self.local_init, self.parent_rots(lv, sel))
+                R = lv.eyes.copy()
                 R[sel[ok]] = Rc[ok]
-            if lv.oop_any:
-                L = _mv(R @ wr[lv.segs], lv.axes)
-                lp = np.hypot(L[:, 0], L[:, 1])
-                el = np.arctan2(L[:, 2], lp)
-                flip = lv.oop & (el * side0[lv.segs] < 0) & (lp > 1e-9)
-                if np.any(flip):
-                    e = L[:, :2] / np.where(lp > 1e-9, lp, 1.0)[:, None]
-                    ax = np.column_stack([-e[:, 1], e[:, 0], np.zeros(k)])
-                    Rm = _rodrigues(ax, np.where(flip, 2 * el, 0.0))
-                    R = Rm @ R
-            t = O - _mv(R, O)
-            ids, lab = lv.infl, lv.infl_lab
-            if len(ids):
-                ctr = O.copy()
-                if lv.is_root and options.root_pivot == "centroid" and swt > 0:
-                    ctr[0] = (wt[:, None] * A[idx_t]).sum(0) / swt
-                Ai = _mv(R[lab], A[ids]) + t[lab]  # influence anchors after the twist
-                # 3.5.2 image-plane rotation about world Z: r^2-weighted mean angle.
-                wi = w_eff[ids] * f_in[ids]
-                if np.any(wi > 0):
-                    c = ctr[lab, :2]
-                    u = Ai[:, :2] - c
-                    v = tgt[ids] - c
-                    theta = np.arctan2(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0],
-                                       u[:, 0] * v[:, 0] + u[:, 1] * v[:, 1])
-                    r2 = wi * (u[:, 0] ** 2 + u[:, 1] ** 2)
-                    den = np.bincount(lab, r2, k)
-                    num = np.bincount(lab, r2 * theta, k)
-                    th = np.divide(num, den, out=np.zeros(k), where=den > 0)
-                    Rz = _rot_z(th)
-                    R = Rz @ R
-                    t = _mv(Rz, t - ctr) + ctr
-                    Ai = _mv(Rz[lab], Ai - ctr[lab]) + ctr[lab]
-                # 3.5.3 out-of-plane rotation about (world Z) x (projected axis).
-                wo = w_eff[ids] * f_out[ids]
-                if np.any(wo > 0):
-                    L = _mv(R @ wr[lv.segs], lv.axes)
-                    phi, axis = _out_of_plane(k, L, ids, lab, wo, ctr, Ai, tgt)
-                    Rn = _rodrigues(axis, phi)
-                    R = Rn @ R
-                    t = _mv(Rn, t - ctr) + ctr
-                if lv.is_root:  # the root's joint keeps its depth (Z is not seen)
-                    t[0, 2] += O[0, 2] - (R[0] @ O[0] + t[0])[2]
-            move(lv, R, t)
-        step = float(np.max(np.linalg.norm(A - A0, axis=1))) if p else 0.0
+                O = self.wp[lv.segs]
+                self.move(lv, R, O - _mv(R, O))
+
+
+def _anderson_step(xs: list, fs: list) -> np.ndarray:
+    """Anderson (type II) extrapolation from iterates ``xs`` and pass residuals ``fs``.
+
+    ``f = G(x) - x`` with ``G`` one pass; the next iterate combines the last
+    passes' results with the weights that best cancel their residuals
+    (least squares over the residual differences).
+    """
+    X, F = np.array(xs), np.array(fs)
+    dX, dF = np.diff(X, axis=0), np.diff(F, axis=0)
+    gamma = np.linalg.lstsq(dF.T, F[-1], rcond=1e-10)[0]
+    return X[-1] + F[-1] - (dX + dF).T @ gamma
+
+
+def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol, rkw):
+    """Passes of section 3.5 until no anchor moves by more than ``tol``.
+
+    With ``options.acceleration == "anderson"`` each pass is the paper's pass;
+    between passes the pose is extrapolated from the last passes (Anderson
+    acceleration, :func:`_anderson_step`). Safeguard: when the pass from an
+    extrapolated pose changes the pose by more than ``_SAFEGUARD_GROWTH``
+    times what the pass before it did, the history is dropped and the solve
+    goes on from that pass's (plain) result. The converged and the returned
+    poses are always the result of a plain pass.
+    Returns ``(rotations (N, 4), root_translation, weights, passes, converged)``.
+    """
+    if not np.any(w_user > 0):
+        return q, np.array(tr, float), np.zeros(len(seg)), 0, True
+    s = _ModelSolver(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol, rkw)
+    accel = options.acceleration == "anderson"
+    memory = int(options.acceleration_memory)
+    xs, fs = [], []
+    passes, converged = 0, False
+    last_merit = np.inf
+    w = w_user
+    while passes < int(options.max_passes):
+        x = s.params() if accel else None
+        step, w = s.sweep()
+        passes += 1
         if step <= tol:
             converged = True
             break
-    for lv in levels:  # the returned pose carries the initial twist too
-        sel = np.flatnonzero(touched[lv.segs])
-        if len(sel):
-            Rc, ok = _canonical_twist(lv, sel, wr, local_init, parent_rots(lv, sel))
-            R = lv.eyes.copy()
-            R[sel[ok]] = Rc[ok]
-            O = wp[lv.segs]
-            move(lv, R, O - _mv(R, O))
-    return rot.normalize(rot.from_matrix(local)), tr, w_eff, passes, converged
+        if not accel:
+            if passes % 8 == 0:  # fresh, orthonormal frames now and then (no drift)
+                s.local = rot.to_matrix(rot.from_matrix(s.local))
+                s.frames()
+            continue
+        if passes >= int(options.max_passes):
+            break
+        f = s.params() - x
+        merit = float(np.linalg.norm(f))
+        if xs and merit > _SAFEGUARD_GROWTH * last_merit:
+            xs, fs = [], []  # the extrapolation did not help: restart from this plain pass
+        xs.append(x)
+        fs.append(f)
+        del xs[:-(memory + 1)], fs[:-(memory + 1)]
+        last_merit = merit
+        if len(xs) > 1:
+            s.set_params(_anderson_step(xs, fs))
+    s.finish()
+    return rot.normalize(rot.from_matrix(s.local)), s.tr, w, passes, converged
 
 
 def _out_of_plane(k, L, ids, lab, wo, ctr, A_ids, tgt):

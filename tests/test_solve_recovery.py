@@ -139,15 +139,23 @@ def test_noise_human_out_of_plane():
 
 
 def test_paper_pivot_converges_slower():
-    """The root turning about its own joint (the paper) while it also translates
-    converges linearly; the centroid pivot (default) recovers the same pose at once."""
+    """The root turning about its own joint (the paper) while it also translates:
+    the paper's plain passes converge linearly; the centroid pivot (default)
+    recovers the same pose at once; Anderson acceleration (default) makes the
+    paper's pivot converge in a fraction of the plain passes, to the same pose."""
     h = figure1()
     rng = np.random.default_rng(3)
     q1, t1, q2, t2 = random_problem(h, rng, max_out=0.0)
     seg, loc, pts, tgt = anchored_problem(h, q1, t1, q2, t2)
-    fast = solve(h, q1, t1, seg, loc, tgt, oop=False)
+    plain = dict(acceleration=None, max_passes=400)
+    fast = solve(h, q1, t1, seg, loc, tgt, oop=False, options=SolveOptions(**plain))
     slow = solve(h, q1, t1, seg, loc, tgt, oop=False,
-                 options=SolveOptions(root_pivot="origin", max_passes=400))
+                 options=SolveOptions(root_pivot="origin", **plain))
     assert fast.passes <= 3 and fast.residuals.max() < 1e-9
     assert slow.passes > 10 * fast.passes
     assert slow.residuals.max() < 0.05 * PX
+    acc = solve(h, q1, t1, seg, loc, tgt, oop=False,
+                options=SolveOptions(root_pivot="origin", max_passes=400))
+    assert acc.converged and acc.passes < slow.passes / 3
+    assert acc.residuals.max() < 0.05 * PX
+    np.testing.assert_allclose(acc.root_translation, slow.root_translation, atol=1e-4)
