@@ -11,8 +11,8 @@ paper's closed-form updates, applied from the root outward:
    through the segment origin, the ``r^2``-weighted mean of the angles
    between ``A^pw - O^pw`` and ``P^pw - O^pw`` (3.5.2), carried into the
    segment's frame; then an out-of-plane rotation about the axis
-   perpendicular to the segment's longitudinal axis and to world Z, with
-   the paper's ``tan(phi)`` solution (3.5.3).
+   perpendicular to the segment's longitudinal axis and to world Z that
+   minimises the paper's error ``E`` (3.5.3).
 
 Passes repeat until no anchor moves by more than a tolerance. Points
 anchored to the world segment (:data:`fauna_usd.anchoring.WORLD`) first
@@ -35,17 +35,32 @@ Where this implementation departs from the paper's text, and why:
   pose: after its parent moved, it is re-expressed as its initial local
   rotation swung onto its current axis direction. Without this the twist
   depends on the path of the passes and off-axis anchors never meet.
-- The out-of-plane ``tan(phi)`` solution falls back to its Gauss-Newton
-  form when its denominator is not positive (large turns against a small
-  tilt), is halved while it would increase the paper's error ``E``, and
-  may at most halve a segment's tilt out of the plate, so an update never
-  flips the segment to the mirrored depth (orthographic ambiguity).
+- The out-of-plane angle is the exact minimiser of the paper's error ``E``
+  (a trigonometric polynomial of degree 2 in ``phi``, searched on a grid
+  and polished by Newton steps, :func:`_out_of_plane`) over the turns that
+  keep the segment on its side of the plate, not the paper's first-order
+  ``tan(phi)``. The first-order step, limited so that it cannot cross the
+  plate, drove segments whose fit was briefly best near the plate (early
+  passes, a parent not yet in place) into it, where ``E`` is even in the
+  elevation and the first-order step is zero: they stayed in the plate
+  for good. The exact minimum also converges in fewer passes (5 instead
+  of 9 on the noise-free recovery problems).
+  A segment whose best fit is in the plate stays ``_MIN_TILT`` (1e-9 rad)
+  off it on its own side, so the side is still known in the next frame.
 - A segment turned out of plane is held on the side of the plate its
   axis started on also against its parents' turns: one that a parent's
   update carried through the plate is mirrored back about the plate (its
   projected axis unchanged) before its own update. Its own update never
   crosses, so without this a chain that overshoots in a pass leaves the
-  child in the mirrored depth, a local minimum it cannot leave.
+  child in the mirrored depth, a local minimum it cannot leave (recovery
+  seed 5 of the tests, built-in influence: the neck, 66 degrees off).
+- Passes are accelerated (:attr:`SolveOptions.acceleration`, Anderson
+  mixing of the pose parameters over the last passes, safeguarded): the
+  paper's passes converge linearly, at rates near 0.95 for chains
+  (inverse-kinematic influence) and with robust re-weighting, so a solve
+  took 76 passes on average (often the 100 allowed) on the dancer sample.
+  Every pass is still the paper's closed-form updates, and a solve ends
+  on a plain pass; ``acceleration=None`` gives the plain passes.
 - Segments of one depth are updated together (they never move each
   other's anchors); the order is still root outward.
 """
@@ -62,9 +77,12 @@ from .kinematics import Hierarchy, forward_kinematics
 
 ROBUST_MODES = (None, "tukey", "huber")
 ACCELERATIONS = ("anderson", None)
-#: Anderson safeguard: the history restarts when a pass's residual (the change
-#: it made to the pose parameters) grows by more than this factor over the last.
-_SAFEGUARD_GROWTH = 2.0
+#: Anderson safeguard: the history restarts when a pass's residual (the change it
+#: made to the pose parameters, world units) grows over the last pass's.
+_SAFEGUARD_GROWTH = 1.0
+#: Anderson trust region: an extrapolation moves the pose at most this many
+#: times as far as the plain pass it starts from.
+_TRUST = 10.0
 #: Default cut-off multiples of the robust sigma (95 % Gaussian efficiency).
 _DEFAULT_K = {"tukey": 4.685, "huber": 1.345}
 #: Median absolute residual to Gaussian sigma.
@@ -358,9 +376,9 @@ def solve_frame(hierarchy: Hierarchy, rotations: np.ndarray, root_translation: n
     never move each other's anchors and are updated together), the
     in-plane rotation then the out-of-plane rotation, clamped to the joint
     limits; each update moves the segment's descendants and their anchors
-    at once. The out-of-plane update uses the paper's
-    first-order solution; its fixed point is the exact stationary point of
-    the squared error, so repeated passes converge to it. A segment whose
+    at once. The out-of-plane update minimises the paper's error over the
+    segment's side of the plate. Between passes the pose is extrapolated
+    (:attr:`SolveOptions.acceleration`); the result is a plain pass's. A segment whose
     longitudinal axis points along world Z has no defined out-of-plane axis
     and is not rotated out of plane. Rotations about the longitudinal axis
     are never changed (paper section 5).
@@ -490,12 +508,6 @@ def _rot_z(angles: np.ndarray) -> np.ndarray:
 def _mv(m: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Batched matrix times vector, ``(k, 3, 3) @ (k, 3)``."""
     return np.einsum("kij,kj->ki", m, v)
-
-
-def _elevation(L: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Elevation out of the plate (radians) and projected length of world axes ``(k, 3)``."""
-    lp = np.hypot(L[:, 0], L[:, 1])
-    return np.arctan2(L[:, 2], lp), lp
 
 
 class _GroupedScale:
@@ -629,7 +641,6 @@ class _ModelSolver:
         self.keep_twist = self.any_out or bool(np.any(lim_on))
         self.local = rot.to_matrix(q)
         self.local_init = self.local.copy()
-        self.touched = np.zeros(len(h), dtype=bool)
         self.tr = np.array(tr, dtype=float)
         self.wr = np.empty((len(h), 3, 3))
         self.wp = np.empty((len(h), 3))
@@ -697,47 +708,36 @@ class _ModelSolver:
     def update_level(self, lv, w, centroid):
         """In-plane then out-of-plane update of every segment of one depth (3.5.2, 3.5.3)."""
         segs, k = lv.segs, lv.k
-        O = self.wp[segs].copy()
-        R = None
-        if self.keep_twist:  # keep the initial twist of segments already turned
-            sel = np.flatnonzero(self.touched[segs])
-            if len(sel):
-                Rc, ok = _canonical_twist(lv, sel, self.wr, self.local_init, self.parent_rots(lv, sel))
-                if np.any(ok):
-                    R = lv.eyes.copy()
-                    R[sel[ok]] = Rc[ok]
-        if lv.out_any:
-            R = self.hold_side(lv, R)
         ids, lab = lv.infl, lv.infl_lab
-        if R is None and len(ids) == 0:
+        R = L = None
+        if self.keep_twist:  # the initial twist, and the initial side of the plate
+            flip = np.where(lv.oop, self.side0[segs], 0.0) if lv.out_any else None
+            R, L = _canonical_frames(lv, self.wr, self.local_init, self.parent_rots(lv), flip)
+        elif len(ids) == 0:
             return
-        R = lv.eyes.copy() if R is None else R
-        t = O - _mv(R, O)
+        O = self.wp[segs]
+        if R is None:
+            R = lv.eyes.copy()
+            t = np.zeros((k, 3))
+            Ai = self.A[ids]
+        else:
+            t = O - _mv(R, O)
+            Ai = _mv(R[lab], self.A[ids]) + t[lab]
         if len(ids):
             ctr = O.copy()
             if centroid is not None:
                 ctr[0] = centroid
-            Ai = _mv(R[lab], self.A[ids]) + t[lab]
-            tgt = self.tgt[ids]
             if lv.in_any:  # 3.5.2 image-plane rotation about world Z: r^2-weighted mean angle
-                wi = w[ids] * lv.f_in
-                c = ctr[lab, :2]
-                u = Ai[:, :2] - c
-                v = tgt - c
-                theta = np.arctan2(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0],
-                                   u[:, 0] * v[:, 0] + u[:, 1] * v[:, 1])
-                r2 = wi * (u[:, 0] ** 2 + u[:, 1] ** 2)
-                den = np.bincount(lab, r2, k)
-                num = np.bincount(lab, r2 * theta, k)
-                th = np.divide(num, den, out=np.zeros(k), where=den > 0)
+                th = _in_plane_angles(k, lab, w[ids] * lv.f_in, ctr[lab, :2], Ai, self.tgt[ids])
                 Rz = _rot_z(th)
                 R = Rz @ R
                 t = _mv(Rz, t - ctr) + ctr
                 Ai = _mv(Rz[lab], Ai - ctr[lab]) + ctr[lab]
+                if L is not None:
+                    L = _mv(Rz, L)
             if lv.out_any:  # 3.5.3 out-of-plane rotation about (world Z) x (projected axis)
-                wo = w[ids] * lv.f_out
-                L = _mv(R @ self.wr[segs], lv.axes)
-                phi, axis = _out_of_plane(k, L, ids, lab, wo, ctr, Ai, self.tgt)
+                phi, axis = _out_of_plane(k, L, ids, lab, w[ids] * lv.f_out, ctr, Ai, self.tgt,
+                                          self.side0[segs])
                 Rn = _rodrigues(axis, phi)
                 R = Rn @ R
                 t = _mv(Rn, t - ctr) + ctr
@@ -745,43 +745,21 @@ class _ModelSolver:
                 t[0, 2] += O[0, 2] - (R[0] @ O[0] + t[0])[2]
         self.move(lv, R, t)
 
-    def hold_side(self, lv, R):
-        """Bring back segments a parent's turn carried through the plate.
-
-        A segment turned out of plane keeps its axis on the side of the plate
-        it started on (the orthographic depth ambiguity, 3.5.3); its own update
-        never crosses, but its parent's turns carry it. One that crossed is
-        mirrored back about the plate (a turn by twice its elevation about
-        ``Z x`` its projected axis, through its joint), which keeps the
-        projection of its axis. Returns the level's rotations (or None).
-        """
-        segs = lv.segs
-        Wl = self.wr[segs] if R is None else R @ self.wr[segs]
-        el, lp = _elevation(_mv(Wl, lv.axes))
-        flip = lv.oop & (el * self.side0[segs] < 0) & (lp > 1e-9)
-        if not np.any(flip):
-            return R
-        L = _mv(Wl, lv.axes)
-        e = L[:, :2] / np.where(lp > 1e-9, lp, 1.0)[:, None]
-        axis = np.column_stack([-e[:, 1], e[:, 0], np.zeros(lv.k)])
-        Rm = _rodrigues(axis, np.where(flip, 2.0 * el, 0.0))
-        return Rm if R is None else Rm @ R
-
-    def parent_rots(self, lv, sel):
+    def parent_rots(self, lv):
+        """World rotations ``(k, 3, 3)`` of the level segments' parents (identity for the root)."""
         if lv.is_root:
-            return lv.eyes[sel]
-        return self.wr[lv.parents[sel]]
+            return lv.eyes
+        return self.wr[lv.parents]
 
     def move(self, lv, R, t):
         """Apply the level's world motions ``x -> R x + t`` to each level segment,
         its descendants and their anchors; clamp to the joint limits first."""
         segs, wr, wp = lv.segs, self.wr, self.wp
-        Wp = self.parent_rots(lv, slice(None))
+        Wp = self.parent_rots(lv)
         new_local = np.swapaxes(Wp, 1, 2) @ R @ wr[segs]
         if lv.lim_any:
             R, t = self.clamp(lv, R, t, Wp, new_local)
         self.local[segs] = new_local
-        self.touched[segs] = True
         ms, ml = lv.moved_segs, lv.moved_lab
         if lv.is_root:
             self.tr += R[0] @ wp[0] + t[0] - wp[0]
@@ -811,17 +789,13 @@ class _ModelSolver:
         return R, t
 
     def finish(self):
-        """Give the returned pose the initial twist too (see :func:`_canonical_twist`)."""
+        """Give the returned pose the initial twist too (see :func:`_canonical_frames`)."""
         if not self.keep_twist:
             return
         for lv in self.levels:
-            sel = np.flatnonzero(self.touched[lv.segs])
-            if len(sel):
-                Rc, ok = _canonical_twist(lv, sel, self.wr, self.local_init, self.parent_rots(lv, sel))
-                R = lv.eyes.copy()
-                R[sel[ok]] = Rc[ok]
-                O = self.wp[lv.segs]
-                self.move(lv, R, O - _mv(R, O))
+            R, _ = _canonical_frames(lv, self.wr, self.local_init, self.parent_rots(lv), None)
+            O = self.wp[lv.segs]
+            self.move(lv, R, O - _mv(R, O))
 
 
 def _anderson_step(xs: list, fs: list) -> np.ndarray:
@@ -842,11 +816,11 @@ def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol
 
     With ``options.acceleration == "anderson"`` each pass is the paper's pass;
     between passes the pose is extrapolated from the last passes (Anderson
-    acceleration, :func:`_anderson_step`). Safeguard: when the pass from an
-    extrapolated pose changes the pose by more than ``_SAFEGUARD_GROWTH``
-    times what the pass before it did, the history is dropped and the solve
-    goes on from that pass's (plain) result. The converged and the returned
-    poses are always the result of a plain pass.
+    acceleration, :func:`_anderson_step`), at most ``_TRUST`` times as far as
+    the pass moved it. Safeguard: when the pass from an extrapolated pose
+    changes the pose more than the pass before it did, the history is dropped
+    and the solve goes on from that pass's (plain) result. The converged and
+    the returned poses are always the result of a plain pass.
     Returns ``(rotations (N, 4), root_translation, weights, passes, converged)``.
     """
     if not np.any(w_user > 0):
@@ -872,7 +846,8 @@ def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol
             continue
         if passes >= int(options.max_passes):
             break
-        f = s.params() - x
+        g = s.params()
+        f = g - x
         merit = float(np.linalg.norm(f))
         if xs and merit > _SAFEGUARD_GROWTH * last_merit:
             xs, fs = [], []  # the extrapolation did not help: restart from this plain pass
@@ -881,83 +856,123 @@ def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol
         del xs[:-(memory + 1)], fs[:-(memory + 1)]
         last_merit = merit
         if len(xs) > 1:
-            s.set_params(_anderson_step(xs, fs))
+            xa = _anderson_step(xs, fs)
+            d = xa - g
+            nd = float(np.linalg.norm(d))
+            if nd > _TRUST * merit:  # no longer jump than TRUST plain passes
+                xa = g + d * (_TRUST * merit / nd)
+            s.set_params(xa)
     s.finish()
     return rot.normalize(rot.from_matrix(s.local)), s.tr, w, passes, converged
 
 
-def _out_of_plane(k, L, ids, lab, wo, ctr, A_ids, tgt):
+#: Grid of the out-of-plane search over a quarter turn (then Newton polish), points.
+_OOP_GRID = 33
+#: Smallest tilt (radians) an out-of-plane update leaves a segment with: a segment
+#: whose best fit lies in the plate stays this close to it on its own side, so
+#: the side is still known in the next frame (any tiny positive value does).
+_MIN_TILT = 1e-9
+
+
+def _out_of_plane(k, L, ids, lab, wo, ctr, A_ids, tgt, side):
     """Angles ``phi (k,)`` and world axes ``(k, 3)`` of the out-of-plane turns (3.5.3).
 
     In the frame turned by alpha about Z that lays the projected axis on X,
-    the turn is about Y and the error of a point is its X difference; the
-    paper's first-order solution is
-    ``tan phi = sum A_z (P_x - A_x) / sum (A_x (P_x - A_x) + A_z^2)``.
-    Where that denominator is not positive (a turn large against the current
-    tilt) the ``A_x (P_x - A_x)`` term is dropped (Gauss-Newton). The angle
-    is halved while it would increase the squared error, and may at most
-    halve the axis' tilt out of the plate (the orthographic depth ambiguity:
-    the side of the plate the axis points to is the initial pose's).
+    the turn is about Y by ``phi`` and the error of a point is its X
+    difference: the paper's ``E = sum (P_x - A_x cos phi - A_z sin phi)^2``
+    (weighted). ``E`` is a trigonometric polynomial of degree 2 in ``phi``;
+    its minimum is found over the turns that keep the axis on its side of the
+    plate, elevation ``el - phi`` between ``_MIN_TILT`` and 90 degrees on the
+    side of ``el`` (``side`` where ``el`` is 0; both sides where ``side`` is 0),
+    on a grid polished by Newton steps, and never increases ``E``. The paper
+    takes the first-order solution
+    ``tan phi = sum A_z (P_x - A_x) / sum (A_x (P_x - A_x) + A_z^2)`` instead.
     """
     lp = np.hypot(L[:, 0], L[:, 1])
     okax = lp > 1e-6
-    e = np.zeros((k, 2))
-    e[okax] = L[okax, :2] / lp[okax, None]
+    e = L[:, :2] / np.where(okax, lp, 1.0)[:, None]
     a = A_ids - ctr[lab]
     el_ = e[lab]
     ax = a[:, 0] * el_[:, 0] + a[:, 1] * el_[:, 1]
     az = a[:, 2]
     pr = tgt[ids] - ctr[lab, :2]
     px = pr[:, 0] * el_[:, 0] + pr[:, 1] * el_[:, 1]
-    dx = px - ax
-    num = np.bincount(lab, wo * az * dx, k)
-    den = np.bincount(lab, wo * (ax * dx + az * az), k)
-    gn = np.bincount(lab, wo * az * az, k)
-    den = np.where(den > 0, den, gn)
-    ok = okax & (den > 0) & (num != 0.0)
-    phi = np.zeros(k)
-    phi[ok] = np.arctan(num[ok] / den[ok])
-    e0 = np.bincount(lab, wo * dx * dx, k)
-    for _ in range(8):
-        pl = phi[lab]
-        e1 = np.bincount(lab, wo * (px - ax * np.cos(pl) - az * np.sin(pl)) ** 2, k)
-        worse = e1 > e0
-        if not np.any(worse):
-            break
-        phi[worse] *= 0.5
-    else:
-        phi[worse] = 0.0
+    # E(phi) - const = c1 cos + s1 sin + c2 cos 2phi + s2 sin 2phi
+    c1 = -2.0 * np.bincount(lab, wo * px * ax, k)
+    s1 = -2.0 * np.bincount(lab, wo * px * az, k)
+    c2 = 0.5 * np.bincount(lab, wo * (ax * ax - az * az), k)
+    s2 = np.bincount(lab, wo * ax * az, k)
     el = np.arctan2(L[:, 2], lp)
-    cross = (el != 0.0) & ((el - phi) / np.where(el != 0.0, el, 1.0) < 0.5)
-    phi = np.where(cross, 0.5 * el, phi)
-    phi[~ok] = 0.0
+    sgn = np.where(el != 0.0, np.sign(el), side)
+    half = 0.5 * np.pi
+    lo = np.where(sgn < 0, el + _MIN_TILT, el - half)
+    hi = np.where(sgn > 0, el - _MIN_TILT, el + half)
+
+    def energy(p):
+        return (c1[:, None] * np.cos(p) + s1[:, None] * np.sin(p)
+                + c2[:, None] * np.cos(2 * p) + s2[:, None] * np.sin(2 * p))
+
+    grid = lo[:, None] + (hi - lo)[:, None] * np.linspace(0.0, 1.0, _OOP_GRID)[None, :]
+    phi = grid[np.arange(k), np.argmin(energy(grid), axis=1)]
+    for _ in range(3):  # Newton polish of the best grid point
+        c, s, c2p, s2p = np.cos(phi), np.sin(phi), np.cos(2 * phi), np.sin(2 * phi)
+        d1 = -c1 * s + s1 * c - 2 * c2 * s2p + 2 * s2 * c2p
+        d2 = -c1 * c - s1 * s - 4 * c2 * c2p - 4 * s2 * s2p
+        phi = np.clip(phi - np.where(d2 > 0, d1 / np.where(d2 > 0, d2, 1.0), 0.0), lo, hi)
+    worse = energy(phi[:, None])[:, 0] >= energy(np.zeros((k, 1)))[:, 0]
+    phi = np.where(okax & ~worse & (np.bincount(lab, wo, k) > 0), phi, 0.0)
     axis = np.zeros((k, 3))
     axis[:, 0], axis[:, 1] = -e[:, 1], e[:, 0]
     return phi, axis
 
 
-def _canonical_twist(lv, sel, wr, local_init, parent_rot):
-    """World rotations giving segments the longitudinal rotation of their initial pose.
+def _in_plane_angles(k, lab, wi, c, Ai, tgt):
+    """Per level segment, the ``r^2``-weighted mean angle (radians) from the
+    projected anchors ``Ai`` to the targets about the centres ``c`` (3.5.2)."""
+    u = Ai[:, :2] - c
+    v = tgt - c
+    theta = np.arctan2(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0], u[:, 0] * v[:, 0] + u[:, 1] * v[:, 1])
+    r2 = wi * (u[:, 0] ** 2 + u[:, 1] ** 2)
+    den = np.bincount(lab, r2, k)
+    return np.divide(np.bincount(lab, r2 * theta, k), den, out=np.zeros(k), where=den > 0)
 
-    The solver never turns a segment about its own axis on purpose (paper
-    section 5: the keyed twist remains), but turns about Z and about
+
+def _canonical_frames(lv, wr, local_init, parent_rot, flip):
+    """World motions giving a level's segments their canonical frames, and their axes.
+
+    Twist: the solver never turns a segment about its own axis on purpose
+    (paper section 5: the keyed twist remains), but turns about Z and about
     out-of-plane axes, interleaved with the parent's, leave a path-dependent
     twist. The segment's frame is reset to its initial local rotation
     carried by the current parent, swung onto the current axis direction by
     a turn about Z then about (Z x projected axis): the axis does not move.
-    Returns ``(Rw (k, 3, 3), ok (k,))``; not ok where an axis points along Z.
+
+    Side: where ``flip (k,)`` is given, it holds per segment the side of the
+    plate (+1, -1, 0 for none) its axis must point to; an axis found on the
+    other side (a parent's turn carried it through the plate; the segment's
+    own update never crosses) is mirrored about the plate, which keeps its
+    projection (the orthographic depth ambiguity, 3.5.3).
+
+    Returns ``(R (k, 3, 3), axes (k, 3))``: world rotations about the joints
+    taking the current frames to the canonical ones (identity where an axis
+    points along Z), and the world longitudinal axes after them.
     """
-    segs = lv.segs[sel]
-    base = parent_rot @ local_init[segs]
-    lf = _mv(base, lv.axes[sel])
-    lt = _mv(wr[segs], lv.axes[sel])
+    base = parent_rot @ local_init[lv.segs]
+    cur = wr[lv.segs]
+    lf = _mv(base, lv.axes)
+    lt = _mv(cur, lv.axes)
     hf, ht = np.hypot(lf[:, 0], lf[:, 1]), np.hypot(lt[:, 0], lt[:, 1])
     ok = (hf > 1e-9) & (ht > 1e-9)
+    if flip is not None:
+        mirror = ok & (lt[:, 2] * flip < 0)
+        if np.any(mirror):
+            lt = lt.copy()
+            lt[mirror, 2] *= -1.0
     th = np.arctan2(lt[:, 1], lt[:, 0]) - np.arctan2(lf[:, 1], lf[:, 0])
     phi = np.arctan2(lf[:, 2], hf) - np.arctan2(lt[:, 2], ht)
     e = lt[:, :2] / np.where(ht > 1e-9, ht, 1.0)[:, None]
-    axis = np.column_stack([-e[:, 1], e[:, 0], np.zeros(len(segs))])
-    D = _rodrigues(axis, phi) @ _rot_z(th)
-    Rw = D @ base @ np.swapaxes(wr[segs], 1, 2)
-    ok &= np.abs(Rw - np.eye(3)).max(axis=(1, 2)) > 1e-14
-    return Rw, ok
+    axis = np.column_stack([-e[:, 1], e[:, 0], np.zeros(lv.k)])
+    D = _rodrigues(axis, np.where(ok, phi, 0.0)) @ _rot_z(np.where(ok, th, 0.0))
+    R = D @ base @ np.swapaxes(cur, 1, 2)
+    R[~ok] = np.eye(3)
+    return R, np.where(ok[:, None], lt, _mv(cur, lv.axes))

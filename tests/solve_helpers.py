@@ -129,3 +129,29 @@ def random_problem(hierarchy, rng, *, base=None, shift=0.1, max_in=30.0, max_out
     t2 = t1 + np.append(rng.uniform(-shift, shift, 2), 0.0)
     q2 = pose_from_directions(hierarchy, q1, t2, az2, el2)
     return q1, t1, q2, t2
+
+
+def tracking_sequence(hierarchy, rng, frames, *, base=None, noise=0.0, step_in=3.0,
+                      step_out=2.0, shift=0.01, min_elev=15.0):
+    """A tracked shot: anchors made at a random first pose, then ``frames`` frames of
+    small motion (per segment up to ``step_in`` degrees in the plate and ``step_out``
+    out of it, the root up to ``shift`` world units), segments kept at least
+    ``min_elev`` degrees off the plate (elevations within +-60).
+
+    Returns ``(seg, loc, q0, t0, frames)`` with ``frames`` a list of
+    ``(q_true, t_true, targets)``, targets with Gaussian noise of ``noise`` world units.
+    """
+    n = len(hierarchy)
+    q0, t0, _, _ = random_problem(hierarchy, rng, base=base)
+    seg, loc, _, _ = anchored_problem(hierarchy, q0, t0, q0, t0, designated="owner")
+    q, t, out = q0, t0, []
+    for _ in range(frames):
+        az, el = axis_angles(hierarchy, q, t)
+        el_new = np.clip(el + rng.uniform(-step_out, step_out, n), -60, 60)
+        el_new = np.where(np.abs(el_new) < min_elev, el, el_new)  # stay off the plate
+        t = t + np.append(rng.uniform(-shift, shift, 2), 0.0)
+        q = pose_from_directions(hierarchy, q, t, az + rng.uniform(-step_in, step_in, n), el_new)
+        wr, wp = forward_kinematics(hierarchy, q, t)
+        tgt = (np.einsum("pij,pj->pi", wr[seg], loc) + wp[seg])[:, :2]
+        out.append((q, t, tgt + rng.normal(0.0, noise, tgt.shape)))
+    return seg, loc, q0, t0, out

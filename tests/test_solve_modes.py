@@ -231,3 +231,7 @@ def test_bad_inputs():
         SolveOptions(robust="cauchy")
     with pytest.raises(InputError, match="tolerance"):
         SolveOptions(tolerance=0)
+    with pytest.raises(InputError, match="acceleration must be one of"):
+        SolveOptions(acceleration="aitken")
+    with pytest.raises(InputError, match="acceleration_memory"):
+        SolveOptions(acceleration_memory=0)

@@ -1,0 +1,119 @@
+"""The closed-form solver over a tracked sequence, and its acceleration (paper 3.5).
+
+Each frame starts from the previous frame's solution, as the tracker does;
+contour points are the projections of the anchors under a known moving pose
+plus 1 px of noise (the benchmark's tracking setting,
+``benchmarks/solver_vs_least_squares.py``).
+"""
+import dataclasses
+
+import numpy as np
+import pytest
+
+from fauna_usd import rotations as rot
+from fauna_usd.models import builtin_model
+from fauna_usd.solve import SolveOptions, _GroupedScale, robust_weights, solve_frame
+from solve_helpers import (anchored_problem, angle_diff, axis_angles, random_problem,
+                           tracking_sequence)
+
+PX = 2.4 / 480  # 640 x 480 plate, 2.4 m high
+
+
+def human(influence=None):
+    h = builtin_model("human").hierarchy
+    if influence:
+        h = dataclasses.replace(h, influence=(influence,) * len(h), _index=None)
+    base = np.tile(rot.IDENTITY, (len(h), 1))
+    for f in ("footL", "footR"):
+        base[h.index(f)] = rot.from_axis_angle([1, 0, 0], np.radians(60))
+    return h, base
+
+
+def track(h, base, frames, **kw):
+    """Errors (degrees) per frame and segment: in-plane, out-of-plane, and the
+    solved and true elevations."""
+    seg, loc, q, t, seq = tracking_sequence(h, np.random.default_rng(11), frames, base=base,
+                                            noise=PX)
+    e_in, e_out, el_true, el_got = [], [], [], []
+    for q_true, t_true, tgt in seq:
+        r = solve_frame(h, q, t, seg, loc, tgt, translate=seg == 0, out_of_plane=True, **kw)
+        q, t = r.rotations, r.root_translation
+        a2, ar = axis_angles(h, q_true, t_true), axis_angles(h, q, t)
+        e_in.append(np.abs(angle_diff(a2[0], ar[0])))
+        e_out.append(np.abs(a2[1] - ar[1]))
+        el_true.append(a2[1])
+        el_got.append(ar[1])
+    return np.array(e_in), np.array(e_out), np.array(el_true), np.array(el_got)
+
+
+@pytest.mark.parametrize("influence", ["own", None])
+def test_tracking_with_out_of_plane_stays_on_its_side(influence):
+    """30 frames, every segment 15-60 degrees out of the plate. No segment may end on
+    the mirrored side of the plate (before: the neck, chest and a clavicle did, with
+    out-of-plane errors up to 126 degrees and in-plane half turns, 178 degrees).
+    Measured: in-plane p90 8.2 / 8.9, max 49 / 34 degrees; out-of-plane p90
+    17.6 / 17.6, max 58 / 52 degrees (own / built-in influence; least_squares over
+    the same residuals: in-plane p90 2.7, max 7.9; out-of-plane p90 4.7, max 21)."""
+    h, base = human(influence)
+    e_in, e_out, el_true, el_got = track(h, base, 30)
+    assert np.all(np.sign(el_got) == np.sign(el_true))
+    assert np.percentile(e_in, 90) < 10.0 and e_in.max() < 60.0
+    assert np.percentile(e_out, 90) < 20.0 and e_out.max() < 65.0
+
+
+def test_segment_does_not_settle_in_the_plate():
+    """First frame of the tracking sequence, built-in influence: the neck (true
+    elevation 33 degrees) is pulled towards the plate in the first passes, while
+    the spine below it is still off. It used to end in the plate (elevation 0.00005
+    degrees, where the paper's error is even in the elevation and the first-order
+    step is zero); the exact minimum over its side brings it back (24 degrees)."""
+    h, base = human()
+    neck = h.index("neck")
+    e_in, e_out, el_true, el_got = track(h, base, 1)
+    assert el_true[0, neck] > 30.0
+    assert el_got[0, neck] > 15.0 and e_out[0, neck] < 15.0
+
+
+@pytest.mark.parametrize("influence", ["own", None])
+def test_acceleration_reaches_the_plain_passes_fixed_point(influence):
+    """Anderson acceleration changes how fast the passes get there, not where:
+    the same pose as the paper's plain passes, in fewer passes (noisy recovery
+    problems, robust weights on)."""
+    h, base = human(influence)
+    n_plain, n_acc = 0, 0
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        q1, t1, q2, t2 = random_problem(h, rng, base=base)
+        seg, loc, pts, tgt = anchored_problem(h, q1, t1, q2, t2, designated="owner")
+        tgt = tgt + rng.normal(0.0, PX, tgt.shape)
+        kw = dict(translate=seg == 0, out_of_plane=True)
+        plain = solve_frame(h, q1, t1, seg, loc, tgt, **kw,
+                            options=SolveOptions(acceleration=None, max_passes=1000))
+        acc = solve_frame(h, q1, t1, seg, loc, tgt, **kw)
+        assert plain.converged and acc.converged
+        a_p = axis_angles(h, plain.rotations, plain.root_translation)
+        a_a = axis_angles(h, acc.rotations, acc.root_translation)
+        assert np.abs(angle_diff(a_p[0], a_a[0])).max() < 0.01
+        assert np.abs(a_p[1] - a_a[1]).max() < 0.01
+        # the plain passes stop within about tolerance / (1 - rate) of the fixed point
+        np.testing.assert_allclose(acc.residuals, plain.residuals, atol=0.01 * PX)
+        n_plain += plain.passes
+        n_acc += acc.passes
+    assert n_acc < n_plain
+
+
+def test_grouped_scale_matches_robust_weights():
+    """The solver's per-pass robust weights (index tables built once) are those of
+    :func:`robust_weights`: groups of 1 to 9 points, some under ``min_points``,
+    hidden points left out of the scale."""
+    rng = np.random.default_rng(5)
+    groups = np.repeat(np.arange(9), np.arange(1, 10))
+    rng.shuffle(groups)
+    active = rng.uniform(size=len(groups)) > 0.2
+    scale = _GroupedScale(groups, active, 4)
+    for mode in ("tukey", "huber"):
+        for _ in range(5):
+            r = np.abs(rng.normal(0.0, 1.0, len(groups))) * rng.choice([0.01, 1.0, 5.0], len(groups))
+            ref = robust_weights(r, groups, mode=mode, min_scale=0.05, min_points=4, active=active)
+            got = scale.weights(r, mode=mode, k=None, min_scale=0.05)
+            np.testing.assert_allclose(got, ref, rtol=0, atol=1e-14)
