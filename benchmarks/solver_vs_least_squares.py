@@ -7,7 +7,12 @@ out-of-plane up to 20), exact or with 1 px of Gaussian noise, both solvers
 started at pose 1. The generic alternative minimises the same residuals
 (projected anchor minus contour point, every point) over the root's plate
 translation and a rotation vector per segment, with finite-difference
-Jacobians (its defaults). Prints accuracies and time per frame of each.
+Jacobians (its defaults); it is told which points translate the root, like
+the closed form. Prints accuracies and time per frame of each (the best of
+``--repeats`` runs of every solve, so other load on the machine counts less),
+then a summary line per setting: the time ratio, whether the accuracy is
+comparable (see :func:`comparable`) and whether the issue's target (at least
+10x faster at comparable accuracy) is met.
 
 Two settings: "recovery", independent problems with large motion (the
 exact-recovery tests' generator); and "tracking", a 1 px-noise sequence of
@@ -31,20 +36,38 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from lsq import least_squares_solve  # noqa: E402
 from solve_helpers import (anchored_problem, angle_diff, axis_angles,  # noqa: E402
-                           pose_from_directions, random_problem)
+                           random_problem, tracking_sequence)
 
 from fauna_usd import rotations as rot  # noqa: E402
-from fauna_usd.kinematics import forward_kinematics  # noqa: E402
 from fauna_usd.models import builtin_model  # noqa: E402
 from fauna_usd.solve import solve_frame  # noqa: E402
 
 PX = 2.4 / 480  # world units a pixel: a 640 x 480 plate 2.4 m high
 
 
-def lsq_solve(h, q1, t1, seg, loc, tgt):
-    """Generic least squares over the same residuals (:mod:`lsq`)."""
-    r = least_squares_solve(h, q1, t1, seg, loc, tgt)
-    return r.rotations, r.root_translation, r.residuals, r.nfev
+def closed_solve(h, q, t, seg, loc, tgt):
+    """The closed form (paper 3.5), default options."""
+    r = solve_frame(h, q, t, seg, loc, tgt, translate=seg == 0, out_of_plane=True)
+    return r.rotations, r.root_translation, r.residuals
+
+
+def lsq_solve(h, q, t, seg, loc, tgt):
+    """Generic least squares over the same residuals (:mod:`lsq`), its defaults."""
+    r = least_squares_solve(h, q, t, seg, loc, tgt, translate=seg == 0)
+    return r.rotations, r.root_translation, r.residuals
+
+
+SOLVERS = {"closed": closed_solve, "lsq": lsq_solve}
+
+
+def timed(solver, repeats, *args):
+    """Result of ``solver(*args)`` and its best wall time over ``repeats`` runs (s)."""
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = solver(*args)
+        best = min(best, time.perf_counter() - t0)
+    return out, best
 
 
 def errors(h, q_true, t_true, q, t):
@@ -52,76 +75,50 @@ def errors(h, q_true, t_true, q, t):
     return np.abs(angle_diff(a2[0], ar[0])), np.abs(a2[1] - ar[1])
 
 
-def run(frames: int, noise_px: float, influence: str | None):
+def human(influence):
     h = builtin_model("human").hierarchy
     if influence:
         h = dataclasses.replace(h, influence=(influence,) * len(h), _index=None)
     base = np.tile(rot.IDENTITY, (len(h), 1))
-    for f in ("footL", "footR"):
+    for f in ("footL", "footR"):  # feet point along +Z at rest: key them 60 degrees down
         base[h.index(f)] = rot.from_axis_angle([1, 0, 0], np.radians(60))
-    out = {"closed": [[], [], [], []], "lsq": [[], [], [], []]}
+    return h, base
+
+
+def record(out, key, h, q_true, t_true, q, t, res, dt):
+    e_in, e_out = errors(h, q_true, t_true, q, t)
+    out[key][0].append(e_in)
+    out[key][1].append(e_out)
+    out[key][2].append(np.sqrt(np.mean(res ** 2)) / PX)
+    out[key][3].append(dt)
+
+
+def run(frames: int, noise_px: float, influence: str | None, repeats: int):
+    h, base = human(influence)
+    out = {key: [[], [], [], []] for key in SOLVERS}
     for seed in range(frames):
         rng = np.random.default_rng(seed)
         q1, t1, q2, t2 = random_problem(h, rng, base=base)
         seg, loc, pts, tgt = anchored_problem(h, q1, t1, q2, t2, designated="owner")
         tgt = tgt + rng.normal(0.0, noise_px * PX, tgt.shape)
-        t0 = time.perf_counter()
-        r = solve_frame(h, q1, t1, seg, loc, tgt, translate=seg == 0, out_of_plane=True)
-        dt_c = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        ql, tl, res_l, _ = lsq_solve(h, q1, t1, seg, loc, tgt)
-        dt_l = time.perf_counter() - t0
-        for key, q, t, res, dt in (("closed", r.rotations, r.root_translation, r.residuals, dt_c),
-                                   ("lsq", ql, tl, res_l, dt_l)):
-            e_in, e_out = errors(h, q2, t2, q, t)
-            out[key][0].append(e_in)
-            out[key][1].append(e_out)
-            out[key][2].append(np.sqrt(np.mean(res ** 2)) / PX)
-            out[key][3].append(dt)
+        for key, solver in SOLVERS.items():
+            (q, t, res), dt = timed(solver, repeats, h, q1, t1, seg, loc, tgt)
+            record(out, key, h, q2, t2, q, t, res, dt)
     return _print(f"recovery, noise {noise_px:g} px, influence {influence or 'built-in'}",
                   frames, out)
 
 
-def run_tracking(frames: int, noise_px: float, influence: str | None):
-    h = builtin_model("human").hierarchy
-    if influence:
-        h = dataclasses.replace(h, influence=(influence,) * len(h), _index=None)
-    n = len(h)
-    base = np.tile(rot.IDENTITY, (n, 1))
-    for f in ("footL", "footR"):
-        base[h.index(f)] = rot.from_axis_angle([1, 0, 0], np.radians(60))
-    rng = np.random.default_rng(11)
-    q0, t0_, _, _ = random_problem(h, rng, base=base)
-    seg, loc, pts, _ = anchored_problem(h, q0, t0_, q0, t0_, designated="owner")
-    truth_q, truth_t = q0, t0_
-    state = {"closed": (q0, t0_), "lsq": (q0, t0_)}
-    out = {"closed": [[], [], [], []], "lsq": [[], [], [], []]}
-    for k in range(frames):
-        az, el = axis_angles(h, truth_q, truth_t)
-        el_new = np.clip(el + rng.uniform(-2, 2, n), -60, 60)
-        el_new = np.where(np.abs(el_new) < 15, el, el_new)  # stay off the plate
-        truth_t = truth_t + np.append(rng.uniform(-0.01, 0.01, 2), 0.0)
-        truth_q = pose_from_directions(h, truth_q, truth_t, az + rng.uniform(-3, 3, n), el_new)
-        wr, wp = forward_kinematics(h, truth_q, truth_t)
-        tgt = (np.einsum("pij,pj->pi", wr[seg], loc) + wp[seg])[:, :2]
-        tgt = tgt + rng.normal(0.0, noise_px * PX, tgt.shape)
-        q, t = state["closed"]
-        t0 = time.perf_counter()
-        r = solve_frame(h, q, t, seg, loc, tgt, translate=seg == 0, out_of_plane=True)
-        dt_c = time.perf_counter() - t0
-        state["closed"] = (r.rotations, r.root_translation)
-        q, t = state["lsq"]
-        t0 = time.perf_counter()
-        ql, tl, res_l, _ = lsq_solve(h, q, t, seg, loc, tgt)
-        dt_l = time.perf_counter() - t0
-        state["lsq"] = (ql, tl)
-        for key, qq, tt, res, dt in (("closed", r.rotations, r.root_translation, r.residuals, dt_c),
-                                     ("lsq", ql, tl, res_l, dt_l)):
-            e_in, e_out = errors(h, truth_q, truth_t, qq, tt)
-            out[key][0].append(e_in)
-            out[key][1].append(e_out)
-            out[key][2].append(np.sqrt(np.mean(res ** 2)) / PX)
-            out[key][3].append(dt)
+def run_tracking(frames: int, noise_px: float, influence: str | None, repeats: int):
+    h, base = human(influence)
+    seg, loc, q0, t0, seq = tracking_sequence(h, np.random.default_rng(11), frames, base=base,
+                                              noise=noise_px * PX)
+    state = {key: (q0, t0) for key in SOLVERS}
+    out = {key: [[], [], [], []] for key in SOLVERS}
+    for q_true, t_true, tgt in seq:
+        for key, solver in SOLVERS.items():
+            (q, t, res), dt = timed(solver, repeats, h, *state[key], seg, loc, tgt)
+            state[key] = (q, t)
+            record(out, key, h, q_true, t_true, q, t, res, dt)
     return _print(f"tracking, noise {noise_px:g} px, influence {influence or 'built-in'}",
                   frames, out)
 
@@ -181,13 +178,15 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=12)
     ap.add_argument("--track-frames", type=int, default=30)
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="time of a solve: the best of this many runs (default 3)")
     args = ap.parse_args(argv)
     rows = []
     for noise in (0.0, 1.0):
         for infl in ("own", None):
-            rows.append(run(args.frames, noise, infl))
+            rows.append(run(args.frames, noise, infl, args.repeats))
     for infl in ("own", None):
-        rows.append(run_tracking(args.track_frames, 1.0, infl))
+        rows.append(run_tracking(args.track_frames, 1.0, infl, args.repeats))
     summary(rows)
 
 

@@ -498,6 +498,15 @@ def _rotvec_matrices(rv: np.ndarray) -> np.ndarray:
     return _rodrigues(axes, ang)
 
 
+def _matrix_rotvecs(m: np.ndarray) -> np.ndarray:
+    """Rotation vectors ``(k, 3)`` (radians) of rotation matrices ``(k, 3, 3)``, angles below pi."""
+    v = 0.5 * np.stack([m[:, 2, 1] - m[:, 1, 2], m[:, 0, 2] - m[:, 2, 0],
+                        m[:, 1, 0] - m[:, 0, 1]], axis=1)  # sin(angle) * axis
+    s = np.sqrt(np.sum(v * v, axis=1))
+    ang = np.arctan2(s, 0.5 * (m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2] - 1.0))
+    return v * np.where(s > 1e-300, ang / np.where(s > 1e-300, s, 1.0), 1.0)[:, None]
+
+
 def _rot_z(angles: np.ndarray) -> np.ndarray:
     c, s = np.cos(angles), np.sin(angles)
     m = np.zeros((len(angles), 3, 3))
@@ -669,7 +678,7 @@ class _ModelSolver:
         vector of its local rotation relative to the initial one times its reach
         (world units throughout, so no parameter dominates the acceleration)."""
         rel = np.swapaxes(self.local_init, 1, 2) @ self.local
-        rv = rot.to_rotvec(rot.from_matrix(rel)) * self.reach[:, None]
+        rv = _matrix_rotvecs(rel) * self.reach[:, None]
         return np.concatenate([self.tr, rv.reshape(-1)])
 
     def set_params(self, x: np.ndarray):
@@ -832,8 +841,8 @@ def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol
     passes, converged = 0, False
     last_merit = np.inf
     w = w_user
+    x = s.params() if accel else None
     while passes < int(options.max_passes):
-        x = s.params() if accel else None
         step, w = s.sweep()
         passes += 1
         if step <= tol:
@@ -855,19 +864,22 @@ def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol
         fs.append(f)
         del xs[:-(memory + 1)], fs[:-(memory + 1)]
         last_merit = merit
-        if len(xs) > 1:
+        x = g  # the next pass starts from this pass's result ...
+        if len(xs) > 1:  # ... or from the extrapolation
             xa = _anderson_step(xs, fs)
             d = xa - g
             nd = float(np.linalg.norm(d))
             if nd > _TRUST * merit:  # no longer jump than TRUST plain passes
                 xa = g + d * (_TRUST * merit / nd)
             s.set_params(xa)
+            x = xa
     s.finish()
     return rot.normalize(rot.from_matrix(s.local)), s.tr, w, passes, converged
 
 
-#: Grid of the out-of-plane search over a quarter turn (then Newton polish), points.
-_OOP_GRID = 33
+#: Grid of the out-of-plane search over a quarter turn (then Newton polish), as
+#: fractions of it; 17 points, 5.6 degrees apart (``E`` has at most two minima a turn).
+_OOP_STEPS = np.linspace(0.0, 1.0, 17)
 #: Smallest tilt (radians) an out-of-plane update leaves a segment with: a segment
 #: whose best fit lies in the plate stays this close to it on its own side, so
 #: the side is still known in the next frame (any tiny positive value does).
@@ -884,8 +896,8 @@ def _out_of_plane(k, L, ids, lab, wo, ctr, A_ids, tgt, side):
     its minimum is found over the turns that keep the axis on its side of the
     plate, elevation ``el - phi`` between ``_MIN_TILT`` and 90 degrees on the
     side of ``el`` (``side`` where ``el`` is 0; both sides where ``side`` is 0),
-    on a grid polished by Newton steps, and never increases ``E``. The paper
-    takes the first-order solution
+    on a grid (and no turn) polished by Newton steps; it never increases
+    ``E``. The paper takes the first-order solution
     ``tan phi = sum A_z (P_x - A_x) / sum (A_x (P_x - A_x) + A_z^2)`` instead.
     """
     lp = np.hypot(L[:, 0], L[:, 1])
@@ -908,18 +920,22 @@ def _out_of_plane(k, L, ids, lab, wo, ctr, A_ids, tgt, side):
     lo = np.where(sgn < 0, el + _MIN_TILT, el - half)
     hi = np.where(sgn > 0, el - _MIN_TILT, el + half)
 
-    def energy(p):
-        return (c1[:, None] * np.cos(p) + s1[:, None] * np.sin(p)
-                + c2[:, None] * np.cos(2 * p) + s2[:, None] * np.sin(2 * p))
+    def energy(c, s):  # of the angles with cosines c and sines s
+        return c1 * c + s1 * s + c2 * (2.0 * c * c - 1.0) + s2 * (2.0 * s * c)
 
-    grid = lo[:, None] + (hi - lo)[:, None] * np.linspace(0.0, 1.0, _OOP_GRID)[None, :]
-    phi = grid[np.arange(k), np.argmin(energy(grid), axis=1)]
-    for _ in range(3):  # Newton polish of the best grid point
-        c, s, c2p, s2p = np.cos(phi), np.sin(phi), np.cos(2 * phi), np.sin(2 * phi)
+    grid = np.concatenate([np.clip(0.0, lo, hi)[:, None],  # no turn: where passes end
+                           lo[:, None] + (hi - lo)[:, None] * _OOP_STEPS[None, :]], axis=1)
+    cg, sg = np.cos(grid), np.sin(grid)
+    e_grid = (c1[:, None] * cg + s1[:, None] * sg + c2[:, None] * (2.0 * cg * cg - 1.0)
+              + s2[:, None] * (2.0 * sg * cg))
+    phi = grid[np.arange(k), np.argmin(e_grid, axis=1)]
+    for _ in range(2):  # Newton polish of the best grid point
+        c, s = np.cos(phi), np.sin(phi)
+        c2p, s2p = 2.0 * c * c - 1.0, 2.0 * s * c
         d1 = -c1 * s + s1 * c - 2 * c2 * s2p + 2 * s2 * c2p
         d2 = -c1 * c - s1 * s - 4 * c2 * c2p - 4 * s2 * s2p
         phi = np.clip(phi - np.where(d2 > 0, d1 / np.where(d2 > 0, d2, 1.0), 0.0), lo, hi)
-    worse = energy(phi[:, None])[:, 0] >= energy(np.zeros((k, 1)))[:, 0]
+    worse = energy(np.cos(phi), np.sin(phi)) >= energy(1.0, 0.0)
     phi = np.where(okax & ~worse & (np.bincount(lab, wo, k) > 0), phi, 0.0)
     axis = np.zeros((k, 3))
     axis[:, 0], axis[:, 1] = -e[:, 1], e[:, 0]

@@ -113,7 +113,8 @@ def test_grouped_scale_matches_robust_weights():
     scale = _GroupedScale(groups, active, 4)
     for mode in ("tukey", "huber"):
         for _ in range(5):
-            r = np.abs(rng.normal(0.0, 1.0, len(groups))) * rng.choice([0.01, 1.0, 5.0], len(groups))
+            size = rng.choice([0.01, 1.0, 5.0], len(groups))
+            r = np.abs(rng.normal(0.0, 1.0, len(groups))) * size
             ref = robust_weights(r, groups, mode=mode, min_scale=0.05, min_points=4, active=active)
             got = scale.weights(r, mode=mode, k=None, min_scale=0.05)
             np.testing.assert_allclose(got, ref, rtol=0, atol=1e-14)
