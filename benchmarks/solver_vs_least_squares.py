@@ -26,11 +26,18 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
+# One BLAS thread for both solvers (set before numpy loads): the problems are far
+# too small for threads to help (least_squares takes the same time either way on an
+# idle machine), and threads waiting on a busy one made its times vary 5-fold.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))

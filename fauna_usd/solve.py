@@ -633,9 +633,9 @@ class _ModelSolver:
     here once.
     """
 
-    def __init__(self, h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol, rkw):
+    def __init__(self, h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, rkw):
         self.h, self.seg, self.loc, self.tgt = h, seg, loc, tgt
-        self.w_user, self.options, self.tol = w_user, options, tol
+        self.w_user, self.options = w_user, options
         self.rkw = {key: v for key, v in rkw.items() if key != "min_points"}
         pull = w_user > 0
         infl = _influence_sets(h, seg)
@@ -680,6 +680,11 @@ class _ModelSolver:
         rel = np.swapaxes(self.local_init, 1, 2) @ self.local
         rv = _matrix_rotvecs(rel) * self.reach[:, None]
         return np.concatenate([self.tr, rv.reshape(-1)])
+
+    def refresh(self):
+        """Orthonormal local rotations and fresh frames (rounding drift of the passes)."""
+        self.local = rot.to_matrix(rot.from_matrix(self.local))
+        self.frames()
 
     def set_params(self, x: np.ndarray):
         self.tr = x[:3].copy()
@@ -834,7 +839,7 @@ def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol
     """
     if not np.any(w_user > 0):
         return q, np.array(tr, float), np.zeros(len(seg)), 0, True
-    s = _ModelSolver(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol, rkw)
+    s = _ModelSolver(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, rkw)
     accel = options.acceleration == "anderson"
     memory = int(options.acceleration_memory)
     xs, fs = [], []
@@ -848,13 +853,10 @@ def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol
         if step <= tol:
             converged = True
             break
-        if not accel:
-            if passes % 8 == 0:  # fresh, orthonormal frames now and then (no drift)
-                s.local = rot.to_matrix(rot.from_matrix(s.local))
-                s.frames()
+        if not accel or passes >= int(options.max_passes):
+            if passes % 8 == 0:
+                s.refresh()
             continue
-        if passes >= int(options.max_passes):
-            break
         g = s.params()
         f = g - x
         merit = float(np.linalg.norm(f))
@@ -873,6 +875,8 @@ def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol
                 xa = g + d * (_TRUST * merit / nd)
             s.set_params(xa)
             x = xa
+        elif passes % 8 == 0:
+            s.refresh()
     s.finish()
     return rot.normalize(rot.from_matrix(s.local)), s.tr, w, passes, converged
 
