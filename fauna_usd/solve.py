@@ -44,7 +44,7 @@ Where this implementation departs from the paper's text, and why:
   passes, a parent not yet in place) into it, where ``E`` is even in the
   elevation and the first-order step is zero: they stayed in the plate
   for good. The exact minimum also converges in fewer passes (5 instead
-  of 9 on the noise-free recovery problems).
+  of 9 on the noise-free recovery problems with "own" influence).
   A segment whose best fit is in the plate stays ``_MIN_TILT`` (1e-9 rad)
   off it on its own side, so the side is still known in the next frame.
 - A segment turned out of plane is held on the side of the plate its
