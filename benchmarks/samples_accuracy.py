@@ -103,7 +103,8 @@ VARIANTS = {
     "track": ({}, "`fauna-usd track` with its default options (closed-form solve, one way)"),
     "two-way": ({"both_ways": True}, "`track --both-ways`: a backward pass blended in"),
     "least squares": ({"solver": "lsq"}, "the default track with scipy.optimize.least_squares "
-                      "over the same residuals in place of the closed-form solve"),
+                      "over the same residuals in place of the closed-form solve (at most "
+                      f"{MAX_NFEV} evaluations a frame, Jacobians by finite differences)"),
     "truth contours": ({"oracle": True}, "the default track with every snake's points on the "
                        "true silhouette edges in every frame (no contour tracking)"),
 }
@@ -143,6 +144,7 @@ def main(argv=None) -> int:
     names = [n for n in SAMPLES if not a.only or n == a.only]
     acc = {label: [] for label in list(VARIANTS) + ["key interpolation"]}
     fps = {label: [] for label in VARIANTS}
+    solve_ms = {label: [] for label in VARIANTS}
     stages, frames = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for name in names:
@@ -151,8 +153,10 @@ def main(argv=None) -> int:
                 n = len(r["summary"].frames)
                 acc[label].append(_figures(r["report"]["track"]["overall"]))
                 fps[label].append(f"{n / r['wall']:.2f}")
-                print(f"{name:10s} {label:15s} {acc[label][-1]}  {fps[label][-1]} frames/s",
-                      flush=True)
+                solve_ms[label].append(
+                    f"{1000 * r['summary'].timings.get('solve', 0.0) / max(n, 1):.1f}")
+                print(f"{name:10s} {label:15s} {acc[label][-1]}  {fps[label][-1]} frames/s, "
+                      f"solve {solve_ms[label][-1]} ms/frame", flush=True)
                 if label == "track":
                     frames.append(n)
                     acc["key interpolation"].append(_figures(r["report"]["keys"]["overall"]))
@@ -190,6 +194,11 @@ def main(argv=None) -> int:
         "",
         head, rule,
         *[f"| {label} | " + " | ".join(v) + " |" for label, v in fps.items()],
+        "",
+        "## Solve time (ms per frame; the two-way track solves every frame twice)",
+        "",
+        head, rule,
+        *[f"| {label} | " + " | ".join(v) + " |" for label, v in solve_ms.items()],
         "",
         "## Time per frame and stage of the default track (ms, share)",
         "",

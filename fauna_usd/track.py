@@ -10,6 +10,12 @@ the last two frames of state are kept. Progress is checkpointed every N
 frames with atomic saves, so ``--resume`` continues a killed run and ends
 with the same result as an uninterrupted one.
 
+A two-way track (``TrackOptions.both_ways``) then runs the same steps with
+the frame order reversed, from the last key or user-point frame back to the
+first frame, keeping its results in memory, and blends them into solve.usda
+frame by frame (:func:`forward_weights`). A run killed during the backward
+pass resumes it from the start of that pass.
+
 This is the only module that sequences the rooms; it holds no algorithm.
 """
 from __future__ import annotations
