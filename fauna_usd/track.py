@@ -363,19 +363,21 @@ def _track_backward(shot, inputs, options, writer, summary, frames, resets, back
             q_b = np.where(np.sum(q_f * q_b, axis=1, keepdims=True) < 0, -q_b, q_b)
             rots = rot.normalize(w * q_f + (1.0 - w) * q_b)
             root = w * fwd["root_translate"] + (1.0 - w) * np.asarray(bwd["root_translate"], float)
-            world = None
-            if fwd["world"] is not None and bwd.get("world") is not None:
-                world = (w * fwd["world"][0] + (1.0 - w) * np.asarray(bwd["world"][0], float),
-                         w * fwd["world"][1] + (1.0 - w) * float(bwd["world"][1]))
+            world = fwd["world"]
+            if world is not None and bwd.get("world") is not None:
+                turn = float(bwd["world"][1]) - world[1]
+                turn = (turn + np.pi) % (2.0 * np.pi) - np.pi      # the shorter way round
+                world = (w * world[0] + (1.0 - w) * np.asarray(bwd["world"][0], float),
+                         world[1] + (1.0 - w) * turn)
             wr, wp = forward_kinematics(h, rots, root - h.rest_offsets[0])
             snakes, anchors_world, res_all = {}, {}, []
             for name, (p_f, v_f, _) in fwd["snakes"].items():
                 got = bwd["snakes"].get(name)
                 if got is None or len(got[0]) != len(p_f):
-                    snakes[name] = fwd["snakes"][name]
-                    continue
-                pts = w * p_f + (1.0 - w) * np.asarray(got[0], float)
-                vis = v_f if w >= 0.5 else got[1]
+                    pts, vis = p_f, v_f          # only the forward pass tracked it here
+                else:
+                    pts = w * p_f + (1.0 - w) * np.asarray(got[0], float)
+                    vis = v_f if w >= 0.5 else got[1]
                 res = None
                 a = inputs.snake(name).anchors_at(int(f))
                 if a is not None and len(a[0]) == len(pts):
