@@ -94,4 +94,4 @@ def test_two_way_track_interrupted_in_the_backward_pass_resumes_to_the_same_resu
     np.testing.assert_allclose(t_a, t_b, atol=1e-6)
     # A finished two-way track is not run again by --resume.
     out = run_cli("track", shot_dir, "--resume", check=True)
-    assert "tracked 0 frames" in out.stdout or "nothing" in out.stdout.lower()
+    assert "nothing to resume" in out.stdout and "wrote" not in out.stdout

@@ -34,6 +34,9 @@ def parse_frames(text: str | None, shot: Shot) -> range | None:
 
 
 def print_summary(summary, *, solved: bool) -> None:
+    if summary.resumed_from is not None and not summary.frames and not summary.backward_frames:
+        print("nothing to resume: the last track finished")
+        return
     if summary.resumed_from is not None:
         print(f"resumed at frame {summary.resumed_from}")
     n = len(summary.frames)
@@ -83,5 +86,6 @@ def main(argv=None) -> int:
                         adjacent_occlusion=a.adjacent_occlusion, both_ways=a.both_ways)
     summary = track(shot, opts, progress=Progress("track"))
     print_summary(summary, solved=not a.snakes_only)
-    print(f"wrote {shot.layer('solve').realPath}")
+    if summary.frames or summary.backward_frames:
+        print(f"wrote {shot.layer('solve').realPath}")
     return 0
