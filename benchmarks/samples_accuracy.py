@@ -195,7 +195,8 @@ def main(argv=None) -> int:
         head, rule,
         *[f"| {label} | " + " | ".join(v) + " |" for label, v in fps.items()],
         "",
-        "## Solve time (ms per frame; the two-way track solves every frame twice)",
+        "## Solve time (ms per frame; the two-way track solves the frames before the last key "
+        "or user-point frame twice)",
         "",
         head, rule,
         *[f"| {label} | " + " | ".join(v) + " |" for label, v in solve_ms.items()],

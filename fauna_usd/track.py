@@ -21,6 +21,7 @@ This is the only module that sequences the rooms; it holds no algorithm.
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -229,8 +230,15 @@ def track(shot, options: TrackOptions | None = None, progress=None) -> TrackSumm
     writer.make_specs()
 
     todo = range(start, frames.stop)
-    resets = reset_frames(inputs, frames) if two_way else np.zeros(0, int)
-    back = range(int(resets[-1]) - 1, frames.start - 1, -1) if len(resets) else range(0)
+    # Resets of the whole shot weigh the passes (a sub-range's forward pass carries on from
+    # the solve before it); the backward pass starts at the last reset inside the range.
+    resets = reset_frames(inputs, shot.frames) if two_way else np.zeros(0, int)
+    inside = resets[(resets >= frames.start) & (resets < frames.stop)]
+    back = range(int(inside[-1]) - 1, frames.start - 1, -1) if len(inside) else range(0)
+    if two_way and not len(back):
+        warnings.warn(f"--both-ways: no key-pose or user-point frame after frame {frames.start} "
+                      f"in {frames.start}..{frames.stop - 1}; nothing to track backward",
+                      stacklevel=2)
     total = len(todo) + len(back)
     t_wall = time.perf_counter()
     state = _State(inputs, shot, options, writer, summary)
@@ -340,7 +348,7 @@ def _track_backward(shot, inputs, options, writer, summary, frames, resets, back
     collector = _Collector()
     state = _State(inputs, shot, options, collector, part, direction=-1)
     try:
-        state.restore_after(int(resets[-1]), writer)
+        state.restore_after(int(back.start) + 1, writer, frames.stop - 1)
         for k, f in enumerate(back):
             state.step(f)
             summary.backward_frames += 1
@@ -468,8 +476,9 @@ class _State:
             self.prev_grey = prepare(self.shot.read_frame(f), self.inputs.prep).grey_u8
             self.prev_frame = f
 
-    def restore_after(self, f: int, writer) -> None:
-        """Start the backward pass after frame ``f`` from the forward results written there."""
+    def restore_after(self, f: int, writer, last: int) -> None:
+        """Start the backward pass after frame ``f`` from the forward results written there
+        (``last``: the last frame of the track; later frames are not this track's)."""
         from .prep import prepare
 
         got = writer.read_frame(f)
@@ -477,7 +486,7 @@ class _State:
             return
         h = self.inputs.model.hierarchy
         self.prev_pose = (got["root_translate"] - h.rest_offsets[0], got["rotations"])
-        keyed = any(np.any(np.asarray(kt) == f) for kt, _ in self.inputs.rotation_keys.values())
+        keyed = self._pins(f) is not None   # the forward pass wrote the keyed pose there
         wr, wp = forward_kinematics(h, self.prev_pose[1], self.prev_pose[0])
         for name, (pts, _, _) in got["snakes"].items():
             snake = self.inputs.snake(name)
@@ -489,7 +498,7 @@ class _State:
                 pts = np.clip(self.plane.world_to_pixels(self._anchor_world(wr, wp, *a)),
                               0.0, [self.plane.width, self.plane.height])
             self.tracked[name][f] = pts
-        nxt = writer.read_frame(f + 1)
+        nxt = writer.read_frame(f + 1) if f + 1 <= last else None
         self.prev2_pose = None if nxt is None else (nxt["root_translate"] - h.rest_offsets[0],
                                                     nxt["rotations"])
         self.prev_grey = prepare(self.shot.read_frame(f), self.inputs.prep).grey_u8
@@ -634,7 +643,8 @@ class _State:
         mean_res = None
         if pose is not None:
             with tm("solve"):
-                pose, residual_px, world = self._solve(pose, anchors, points, vis)
+                pose, residual_px, world = self._solve(pose, anchors, points, vis,
+                                                       pins=self._pins(f))
             if residual_px:
                 allv = np.concatenate([residual_px[n][vis[n]] for n in residual_px])
                 mean_res = float(allv.mean()) if len(allv) else float("nan")
@@ -732,7 +742,25 @@ class _State:
         self.references[snake.name] = (rf, ref)
         return ref
 
-    def _solve(self, pose, anchors, points, vis):
+    def _pins(self, f: int):
+        """What the user keyed at ``f``: ``(segment indices, their key rotations, root
+        translation key or None)``, or None when nothing is keyed there.
+
+        A keyed pose holds at its key frame: the solve may move the other
+        segments there, not these (paper 3.3: the user positions the model in
+        key frames; the automatic repositioning is for the frames between).
+        """
+        inp = self.inputs
+        idx = [i for i, (kt, _) in inp.rotation_keys.items() if np.any(np.asarray(kt) == f)]
+        t_keyed = inp.translation_keys is not None and bool(
+            np.any(np.asarray(inp.translation_keys[0]) == f))
+        if not idx and not t_keyed:
+            return None
+        key_t, key_r = self._key_pose(f)
+        idx = np.array(sorted(idx), dtype=int)
+        return idx, key_r[idx], (key_t if t_keyed else None)
+
+    def _solve(self, pose, anchors, points, vis, pins=None):
         """Solve the frame's pose from the anchored snakes (section 3.5).
 
         With ``TrackOptions.across_edges`` (default), a contour point pulls
@@ -784,6 +812,12 @@ class _State:
                 moved = np.max(np.abs(self._anchor_world(wr, wp, segs, local)[:, :2] - a_xy))
                 if moved < self.options.across_tolerance * self.plane.units_per_pixel:
                     break
+        if pins is not None:  # keyed segments keep their keys at their key frame
+            idx, key_r, key_t = pins
+            r = r.copy()
+            r[idx] = np.where(np.sum(r[idx] * key_r, axis=1, keepdims=True) < 0, -key_r, key_r)
+            if key_t is not None:
+                t = np.asarray(key_t, float)
         upp = self.plane.units_per_pixel
         if across:
             wr, wp = forward_kinematics(h, r, t)
@@ -791,7 +825,11 @@ class _State:
             dist = np.linalg.norm(targets - a_xy, axis=1)
             dist[body] = np.abs(np.sum((targets - a_xy) * normals, axis=1))[body]
         else:
-            dist = np.asarray(res.residuals)
+            dist = np.array(res.residuals, dtype=float)
+            if pins is not None and np.any(body):
+                wr, wp = forward_kinematics(h, r, t)
+                a_xy = self._anchor_world(wr, wp, segs, local)[:, :2]
+                dist[body] = np.linalg.norm(targets - a_xy, axis=1)[body]
         residual_px, k = {}, 0
         for n in names:
             m = len(anchors[n][0])

@@ -126,3 +126,13 @@ def test_eval_reports_filtered_curves(shot_dir, tmp_path):
     inner = r["filtered"]["per_frame"]["position_mm"][1:-1]
     assert max(inner) < 0.5 * 50.0
     assert r["filtered"]["frames"] == frames.tolist()
+    # Frames tracked again after the filter (track --frames clears their filtered samples):
+    # the filtered curves no longer cover the solve, and eval says so instead of measuring them.
+    shot = Shot.open(shot_dir)
+    layer = shot.layer("solve")
+    for p in shot.segment_paths:
+        layer.EraseTimeSample(p.AppendProperty("fauna:filtered:orient"), 5.0)
+    shot.save("solve")
+    proc = run_cli("eval", shot_dir, "--truth", shot_dir / "truth.usda", "--json", out, check=True)
+    r = json.loads(out.read_text())
+    assert r["filtered"] is None and r["filter"] == "stale" and "stale" in proc.stdout

@@ -64,6 +64,13 @@ def test_two_way_track_is_at_least_as_good_and_consistent(built, tmp_path):
     # (frame 1 is keyed and has user points; frame 24 is keyed).
     d = np.degrees(rot.angle_between(r1, r2))
     assert d[0].max() < 1e-3 and d[-1].max() < 1e-3 and d[1:-1].max() > 0.05
+    # A keyed pose holds at its key frame, whatever the drifted contours pull.
+    from fauna_usd.kinematics import interpolate_pose
+    from fauna_usd.stage.keys import read_key_poses
+
+    rk, tk = read_key_poses(shot.stage, shot.segment_paths)
+    _, key_r = interpolate_pose(shot.model.hierarchy, rk, None, [N])
+    assert np.degrees(rot.angle_between(r1[-1], key_r[0])).max() < 1e-3
     # What was written agrees with itself: the blended points sit on the blended model.
     assert two.overall_residual() < 0.5
     assert sorted(two.mean_residual) == list(range(1, N + 1))
@@ -95,3 +102,23 @@ def test_two_way_track_interrupted_in_the_backward_pass_resumes_to_the_same_resu
     # A finished two-way track is not run again by --resume.
     out = run_cli("track", shot_dir, "--resume", check=True)
     assert "nothing to resume" in out.stdout and "wrote" not in out.stdout
+
+
+def test_two_way_track_starts_backward_from_the_key_not_the_drift(tmp_path):
+    """A short shot whose forward contours drift by its last key frame (12 frames): the
+    backward pass starts from the key there, so the two-way track is the better one."""
+    folder = tmp_path / "short"
+    figure_shot.build(folder, n=12)
+    truth = np.load(folder / "truth.npz")
+    errors = []
+    for name, extra in (("one", {}), ("two", {"both_ways": True})):
+        shot_dir = tmp_path / name
+        shutil.copytree(folder / "shot", shot_dir)
+        track(Shot.open(shot_dir), TrackOptions(**FIGURE, **extra))
+        shot = Shot.open(shot_dir)
+        _, rots = read_poses(shot.stage, shot.segment_paths, range(1, 13))
+        errors.append(np.abs(np.degrees(rot.to_rotvec(rots)[..., 2]) - truth["angles"]))
+    one, two = errors
+    print(f"\n12-frame figure shot: one-way mean {one.mean(0).round(2)} max {one.max(0).round(2)}; "
+          f"two-way mean {two.mean(0).round(2)} max {two.max(0).round(2)} deg")
+    assert two.mean() < 0.75 * one.mean() and two.max() < one.max()

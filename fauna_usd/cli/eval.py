@@ -32,7 +32,10 @@ def main(argv=None) -> int:
     for label in ("track", "filtered", "keys"):
         part = report[label]
         if part is None:
-            if label != "filtered":
+            if label == "filtered" and report.get("filter") == "stale":
+                print("filtered stale: frames were tracked again after fauna-usd filter; "
+                      "run it again to measure the filtered curves")
+            elif label != "filtered":
                 print(f"{label:8s} no "
                       f"{'solved frames (run fauna-usd track)' if label == 'track' else 'key poses'}")
             continue

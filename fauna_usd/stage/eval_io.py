@@ -19,7 +19,8 @@ def evaluate_shot(shot_path, truth_path) -> dict:
     Returns a dict with ``joints``, ``metersPerUnit``, ``track`` (None when
     nothing is solved yet), ``filtered`` (the curves ``fauna-usd filter``
     wrote beside the raw solve, None when there are none; the model's
-    ``fauna:filter`` says which filter in ``filter``) and ``keys`` (None
+    ``fauna:filter`` says which filter in ``filter``; None and ``filter``
+    "stale" when a later track re-solved frames the filter has not seen) and ``keys`` (None
     without key poses), each a :func:`fauna_usd.evaluate.summarize` record
     over the solved frames.
     """
@@ -56,9 +57,14 @@ def evaluate_shot(shot_path, truth_path) -> dict:
         report["track"] = against_truth(solved, root_x, rots)
         filt = shot.model_prim.GetAttribute("fauna:filter")
         if filt and filt.HasAuthoredValue():
-            root_x, rots = read_poses(shot.stage, paths, solved, filtered=True)
-            report["filtered"] = against_truth(solved, root_x, rots)
-            report["filter"] = str(filt.Get())
+            have = shot.stage.GetPrimAtPath(paths[0]).GetAttribute("fauna:filtered:orient")
+            have = {int(t) for t in have.GetTimeSamples()} if have else set()
+            if set(solved) <= have:
+                root_x, rots = read_poses(shot.stage, paths, solved, filtered=True)
+                report["filtered"] = against_truth(solved, root_x, rots)
+                report["filter"] = str(filt.Get())
+            else:   # a later track re-solved frames the filter has not seen
+                report["filter"] = "stale"
     rk, tk = read_key_poses(shot.stage, paths)
     if rk or tk:
         frames = solved or [f for f in shot.frames if tstart <= f <= tend]
