@@ -335,7 +335,9 @@ def _track_backward(shot, inputs, options, writer, summary, frames, resets, back
     The pass starts from the forward result at the last reset frame and runs
     to the first frame with the frame order reversed (flow from the next
     frame, the pose predicted from the next frame's correction, the snakes
-    carried from the later user points). Each frame's pose, world motion
+    carried from the later user points, pulling with the anchors and the
+    reference shape of the next anchor and reference frame, where those
+    points came from). Each frame's pose, world motion
     and snake points are then the weighted mean of both passes
     (:func:`forward_weights`; rotations by normalised linear interpolation of
     quaternions on one hemisphere), with residuals measured again against the
@@ -490,7 +492,7 @@ class _State:
         wr, wp = forward_kinematics(h, self.prev_pose[1], self.prev_pose[0])
         for name, (pts, _, _) in got["snakes"].items():
             snake = self.inputs.snake(name)
-            a = snake.anchors_at(f)
+            a = snake.anchors_at(f, later=True)
             if keyed and f not in snake.user and a is not None and len(a[0]) == len(pts):
                 # A key frame the snake has no user points in: its points start where the
                 # keyed pose puts its anchors (P = A, as in an anchor frame), not where the
@@ -604,7 +606,7 @@ class _State:
         if pose is not None:
             wr, wp = pred_frames
             for s, pts in zip(active, starts):
-                a = s.anchors_at(f)
+                a = s.anchors_at(f, later=self.direction < 0)
                 if a is not None and len(a[0]) == len(pts):
                     anchors[s.name] = a
             if anchors and self.visibility is not None:
@@ -700,7 +702,7 @@ class _State:
                 or f in snake.user):
             return None
         prev = self.tracked[snake.name].get(f - self.direction)
-        a = snake.anchors_at(f)
+        a = snake.anchors_at(f, later=self.direction < 0)
         if prev is None or a is None or len(a[0]) != len(prev):
             return None
         a0 = self.plane.world_to_pixels(self._anchor_world(*prev_frames, *a))
@@ -730,7 +732,7 @@ class _State:
         """The snake's reference shape for frame ``f`` (latest reference frame <= f)."""
         from .contours import Reference
 
-        rf = snake.reference_frame(f)
+        rf = snake.reference_frame(f, later=self.direction < 0)
         cached = self.references.get(snake.name)
         if cached is not None and cached[0] == rf:
             return cached[1]

@@ -27,6 +27,18 @@ def test_forward_weights_fall_linearly_between_resets():
     assert forward_weights(np.arange(3), np.zeros(0, int)).tolist() == [1, 1, 1]
 
 
+def test_backward_pass_holds_the_later_anchors():
+    from fauna_usd.stage.track_inputs import TrackSnake
+
+    a1 = (np.array([0, 1]), np.zeros((2, 3)))
+    a10 = (np.array([1, 1]), np.ones((2, 3)))
+    snake = TrackSnake(input=None, anchors={1: a1, 10: a10})
+    assert snake.anchors_at(0) is None and snake.anchors_at(5)[1][0, 0] == 0.0
+    assert snake.anchors_at(5, later=True)[1][0, 0] == 1.0       # the next anchor frame
+    assert snake.anchors_at(12, later=True)[1][0, 0] == 1.0      # none later: the held ones
+    assert snake.anchors_at(0, later=True)[1][0, 0] == 0.0
+
+
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
     folder = tmp_path_factory.mktemp("figure2")

@@ -170,12 +170,16 @@ class SnakeInput:
         """``fauna:enabled`` at ``frame`` (sparse, held, merged across layers)."""
         return is_enabled(self.enabled_samples, frame, self.enabled_default)
 
-    def reference_frame(self, frame: int) -> int:
+    def reference_frame(self, frame: int, *, later: bool = False) -> int:
         """The reference frame for ``frame``: the latest at or before it, else the first.
 
         Always a frame with user points (entries of fauna:referenceFrames
-        without user points are ignored), so the shape is the user's.
+        without user points are ignored), so the shape is the user's. With
+        ``later`` (a backward pass), the earliest at or after it, else the last.
         """
+        if later:
+            after = [r for r in self.reference_frames if r >= frame]
+            return after[0] if after else self.reference_frames[-1]
         before = [r for r in self.reference_frames if r <= frame]
         return before[-1] if before else self.reference_frames[0]
 

@@ -31,11 +31,19 @@ class TrackSnake:
     def enabled_at(self, f: int) -> bool:
         return self.input.enabled_at(f)
 
-    def reference_frame(self, f: int) -> int:
-        return self.input.reference_frame(f)
+    def reference_frame(self, f: int, *, later: bool = False) -> int:
+        return self.input.reference_frame(f, later=later)
 
-    def anchors_at(self, f: int):
-        """``(segments, positions)`` held at ``f`` (latest anchor frame <= f), or None."""
+    def anchors_at(self, f: int, *, later: bool = False):
+        """``(segments, positions)`` held at ``f`` (latest anchor frame <= f), or None.
+
+        With ``later`` (a backward pass, which carries points from later
+        frames), those of the earliest anchor frame >= f when there is one.
+        """
+        if later:
+            after = [a for a in self.anchors if a >= f]
+            if after:
+                return tuple(self.anchors[min(after)])
         held = held_anchors(self.anchors, f)
         return None if held is None else held[1:]
 
