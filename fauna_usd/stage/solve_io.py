@@ -181,8 +181,8 @@ class SolveWriter:
         """
         lay, t = self.layer, float(frame)
 
-        def sample(path):
-            return lay.QueryTimeSample(path, t) if t in lay.ListTimeSamplesForPath(path) else None
+        def sample(path):   # None where the frame has no sample (no listing: linear in frames)
+            return lay.QueryTimeSample(path, t)
 
         if not self.segment_paths:
             return None
