@@ -824,7 +824,7 @@ class _State:
         if across:
             wr, wp = forward_kinematics(h, r, t)
             a_xy = self._anchor_world(wr, wp, segs, local)[:, :2]
-            dist = np.linalg.norm(targets - a_xy, axis=1)
+            dist = np.array(res.residuals, dtype=float)   # world points: seen moved by the world
             dist[body] = np.abs(np.sum((targets - a_xy) * normals, axis=1))[body]
         else:
             dist = np.array(res.residuals, dtype=float)
