@@ -25,7 +25,6 @@ Run: ``PYTHONPATH=. python benchmarks/solver_vs_least_squares.py [--frames 12]``
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
 import sys
 import time
@@ -42,11 +41,9 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from lsq import least_squares_solve  # noqa: E402
-from solve_helpers import (anchored_problem, angle_diff, axis_angles,  # noqa: E402
+from solve_helpers import (anchored_problem, angle_diff, axis_angles, human,  # noqa: E402
                            random_problem, tracking_sequence)
 
-from fauna_usd import rotations as rot  # noqa: E402
-from fauna_usd.models import builtin_model  # noqa: E402
 from fauna_usd.solve import solve_frame  # noqa: E402
 
 PX = 2.4 / 480  # world units a pixel: a 640 x 480 plate 2.4 m high
@@ -80,16 +77,6 @@ def timed(solver, repeats, *args):
 def errors(h, q_true, t_true, q, t):
     a2, ar = axis_angles(h, q_true, t_true), axis_angles(h, q, t)
     return np.abs(angle_diff(a2[0], ar[0])), np.abs(a2[1] - ar[1])
-
-
-def human(influence):
-    h = builtin_model("human").hierarchy
-    if influence:
-        h = dataclasses.replace(h, influence=(influence,) * len(h), _index=None)
-    base = np.tile(rot.IDENTITY, (len(h), 1))
-    for f in ("footL", "footR"):  # feet point along +Z at rest: key them 60 degrees down
-        base[h.index(f)] = rot.from_axis_angle([1, 0, 0], np.radians(60))
-    return h, base
 
 
 def record(out, key, h, q_true, t_true, q, t, res, dt):

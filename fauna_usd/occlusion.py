@@ -34,7 +34,8 @@ rule, the default of the functions here) hides such anchors;
 ``adjacent_occlusion``) lets only non-adjacent segments hide an anchor. On the
 samples the plain rule removes true contour information at every joint: the
 dancer's mean joint error is 77 mm with it and 73 mm without, the quadruped's
-110 and 108 mm (``benchmarks/samples_accuracy.py``); the cost is that a
+110 and 108 mm (the default track of each sample with only the rule switched,
+before the solver's acceleration); the cost is that a
 parent which really hides its child (a forearm behind its own upper arm) is
 not seen.
 

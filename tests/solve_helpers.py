@@ -16,6 +16,23 @@ def figure1(influence=("own", "own", "own"), chains=("", "arm", "arm"), **kw) ->
                      chains=chains, influence=influence, **kw)
 
 
+def human(influence=None):
+    """The built-in human's hierarchy (every segment's influence set to ``influence`` when
+    given) and its base pose: the feet point along +Z at rest (no projected axis), so
+    they are keyed 60 degrees down. Returns ``(hierarchy, base rotations (N, 4))``."""
+    import dataclasses
+
+    from fauna_usd.models import builtin_model
+
+    h = builtin_model("human").hierarchy
+    if influence:
+        h = dataclasses.replace(h, influence=(influence,) * len(h), _index=None)
+    base = np.tile(rot.IDENTITY, (len(h), 1))
+    for f in ("footL", "footR"):
+        base[h.index(f)] = rot.from_axis_angle([1, 0, 0], np.radians(60))
+    return h, base
+
+
 def axis_angles(hierarchy, rotations, translation):
     """Per segment, in-plane direction and elevation (degrees) of the world longitudinal axis."""
     wr, _ = forward_kinematics(hierarchy, rotations, translation)

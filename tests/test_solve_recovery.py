@@ -7,31 +7,18 @@ chains); the solver, started at pose 1, must find pose 2. Angles compared
 are those of each segment's world longitudinal axis: its direction in the
 plate (in-plane) and its elevation out of it.
 """
-import dataclasses
 
 import numpy as np
 import pytest
 
-from fauna_usd import rotations as rot
-from fauna_usd.models import builtin_model
 from fauna_usd.projection import ImagePlane
 from fauna_usd.solve import SolveOptions, solve_frame
-from solve_helpers import anchored_problem, angle_diff, axis_angles, figure1, random_problem
+from solve_helpers import (anchored_problem, angle_diff, axis_angles, figure1, human,
+                           random_problem)
 
 #: 640 x 480 plate, 2.4 m high: 200 px a metre (a 1.8 m human is 360 px tall).
 PLANE = ImagePlane(640, 480, 2.4 / 480)
 PX = PLANE.units_per_pixel
-
-
-def human(influence=None):
-    h = builtin_model("human").hierarchy
-    if influence:
-        h = dataclasses.replace(h, influence=(influence,) * len(h), _index=None)
-    # Feet point along +Z at rest (no projected axis); key them 60 degrees down.
-    base = np.tile(rot.IDENTITY, (len(h), 1))
-    for f in ("footL", "footR"):
-        base[h.index(f)] = rot.from_axis_angle([1, 0, 0], np.radians(60))
-    return h, base
 
 
 def errors(h, q_true, t_true, result):
@@ -59,9 +46,14 @@ def test_figure1_chain_exact(seed):
     np.testing.assert_allclose(r.root_translation[:2], t2[:2], atol=0.05 * PX)
 
 
-@pytest.mark.parametrize("seed", range(6))
-def test_human_exact_own_influence(seed):
-    h, base = human("own")
+@pytest.mark.parametrize("influence, seed", [("own", s) for s in range(6)]
+                         + [(None, s) for s in range(8)])
+def test_human_exact(influence, seed):
+    """Every segment with its own points ("own"), and the built-in human (spine as an IK
+    chain, influence None). In built-in seed 5 the chain overshoots in its first pass and
+    carries the neck (which has its own out-of-plane points) through the plate; it must
+    be brought back to its initial side, not left in the mirrored depth."""
+    h, base = human(influence)
     rng = np.random.default_rng(seed)
     q1, t1, q2, t2 = random_problem(h, rng, base=base)
     seg, loc, pts, tgt = anchored_problem(h, q1, t1, q2, t2, designated="owner")
@@ -70,23 +62,6 @@ def test_human_exact_own_influence(seed):
     assert r.converged
     assert e_in.max() < 0.1, e_in
     assert e_out.max() < 1.0, e_out
-    assert r.residuals.max() < 0.05 * PX
-
-
-@pytest.mark.parametrize("seed", range(8))
-def test_human_builtin_influence_exact(seed):
-    """The built-in human (spine as an IK chain). In seed 5 the chain overshoots in
-    its first pass and carries the neck (which has its own out-of-plane points)
-    through the plate; it must be brought back to its initial side, not left in
-    the mirrored depth."""
-    h, base = human()
-    rng = np.random.default_rng(seed)
-    q1, t1, q2, t2 = random_problem(h, rng, base=base)
-    seg, loc, pts, tgt = anchored_problem(h, q1, t1, q2, t2, designated="owner")
-    r = solve(h, q1, t1, seg, loc, tgt)
-    e_in, e_out = errors(h, q2, t2, r)
-    assert r.converged
-    assert e_in.max() < 0.1 and e_out.max() < 1.0
     assert r.residuals.max() < 0.05 * PX
 
 

@@ -5,28 +5,15 @@ contour points are the projections of the anchors under a known moving pose
 plus 1 px of noise (the benchmark's tracking setting,
 ``benchmarks/solver_vs_least_squares.py``).
 """
-import dataclasses
 
 import numpy as np
 import pytest
 
-from fauna_usd import rotations as rot
-from fauna_usd.models import builtin_model
 from fauna_usd.solve import SolveOptions, _GroupedScale, robust_weights, solve_frame
-from solve_helpers import (anchored_problem, angle_diff, axis_angles, random_problem,
+from solve_helpers import (anchored_problem, angle_diff, axis_angles, human, random_problem,
                            tracking_sequence)
 
 PX = 2.4 / 480  # 640 x 480 plate, 2.4 m high
-
-
-def human(influence=None):
-    h = builtin_model("human").hierarchy
-    if influence:
-        h = dataclasses.replace(h, influence=(influence,) * len(h), _index=None)
-    base = np.tile(rot.IDENTITY, (len(h), 1))
-    for f in ("footL", "footR"):
-        base[h.index(f)] = rot.from_axis_angle([1, 0, 0], np.radians(60))
-    return h, base
 
 
 def track(h, base, frames, **kw):
