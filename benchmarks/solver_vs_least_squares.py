@@ -14,7 +14,8 @@ then a summary line per setting: the time ratio, whether the accuracy is
 comparable (see :func:`comparable`) and whether the issue's target (at least
 10x faster at comparable accuracy) is met.
 
-Two settings: "recovery", independent problems with large motion (the
+Three influences (each segment by its own points, by its distal points, the
+built-in model's settings) in two settings: "recovery", independent problems with large motion (the
 exact-recovery tests' generator); and "tracking", a 1 px-noise sequence of
 small frame-to-frame motion (up to 3 degrees in the plate, 2 out of it,
 1 cm) where each frame starts from the previous frame's solution, as the
@@ -44,14 +45,18 @@ from lsq import least_squares_solve  # noqa: E402
 from solve_helpers import (anchored_problem, angle_diff, axis_angles, human,  # noqa: E402
                            random_problem, tracking_sequence)
 
-from fauna_usd.solve import solve_frame  # noqa: E402
+from fauna_usd.solve import SolveOptions, solve_frame  # noqa: E402
+from fauna_usd.track import TrackOptions  # noqa: E402
 
 PX = 2.4 / 480  # world units a pixel: a 640 x 480 plate 2.4 m high
+#: The closed form's stop, as the tracker sets it: no anchor moved by more than this.
+CLOSED_OPTIONS = SolveOptions(tolerance=TrackOptions.solve_tolerance * PX)
 
 
 def closed_solve(h, q, t, seg, loc, tgt):
-    """The closed form (paper 3.5), default options."""
-    r = solve_frame(h, q, t, seg, loc, tgt, translate=seg == 0, out_of_plane=True)
+    """The closed form (paper 3.5), default options but the tracker's tolerance in pixels."""
+    r = solve_frame(h, q, t, seg, loc, tgt, translate=seg == 0, out_of_plane=True,
+                    options=CLOSED_OPTIONS)
     return r.rotations, r.root_translation, r.residuals
 
 
@@ -168,6 +173,11 @@ def summary(rows):
               f"target (>= 10x, comparable) {'met' if ok and ratio >= 10 else 'NOT met'}")
 
 
+#: Influence of every segment: its own points, the paper's "any distal points" (the
+#: segment and everything below it), and the built-in model's own settings (None).
+INFLUENCES = ("own", "distal", None)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=12)
@@ -177,9 +187,9 @@ def main(argv=None):
     args = ap.parse_args(argv)
     rows = []
     for noise in (0.0, 1.0):
-        for infl in ("own", None):
+        for infl in INFLUENCES:
             rows.append(run(args.frames, noise, infl, args.repeats))
-    for infl in ("own", None):
+    for infl in INFLUENCES:
         rows.append(run_tracking(args.track_frames, 1.0, infl, args.repeats))
     summary(rows)
 

@@ -491,6 +491,31 @@ def _rodrigues(axes: np.ndarray, angles: np.ndarray) -> np.ndarray:
     return m
 
 
+def _rot_about_xy(nx: np.ndarray, ny: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Rotation matrices ``(k, 3, 3)`` about unit axes ``(nx, ny, 0)`` in the plate,
+    angles given by their cosines ``c`` and sines ``s`` (Rodrigues with ``z = 0``)."""
+    C = 1.0 - c
+    nxy = nx * ny * C
+    m = np.empty((len(c), 3, 3))
+    m[:, 0, 0] = c + nx * nx * C
+    m[:, 0, 1] = nxy
+    m[:, 0, 2] = ny * s
+    m[:, 1, 0] = nxy
+    m[:, 1, 1] = c + ny * ny * C
+    m[:, 1, 2] = -nx * s
+    m[:, 2, 0] = -ny * s
+    m[:, 2, 1] = nx * s
+    m[:, 2, 2] = c
+    return m
+
+
+def _rot_z_cs(c: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Rotation matrices ``(k, 3, 3)`` about world Z with cosines ``c`` and sines ``s``."""
+    m = np.zeros((len(c), 3, 3))
+    m[:, 0, 0], m[:, 0, 1], m[:, 1, 0], m[:, 1, 1], m[:, 2, 2] = c, -s, s, c, 1.0
+    return m
+
+
 def _rotvec_matrices(rv: np.ndarray) -> np.ndarray:
     """Rotation matrices ``(k, 3, 3)`` of rotation vectors ``(k, 3)`` (radians)."""
     ang = np.sqrt(np.sum(rv * rv, axis=1))
@@ -516,7 +541,7 @@ def _rot_z(angles: np.ndarray) -> np.ndarray:
 
 def _mv(m: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Batched matrix times vector, ``(k, 3, 3) @ (k, 3)``."""
-    return np.einsum("kij,kj->ki", m, v)
+    return (m @ v[..., None])[..., 0]
 
 
 class _GroupedScale:
@@ -552,7 +577,7 @@ class _GroupedScale:
         vals = np.append(ra, np.inf)[self.table]
         vals.sort(axis=1)
         med = 0.5 * (vals[self.lo] + vals[self.hi])
-        if np.any(self.small):
+        if self.small.any():
             med[self.small] = np.median(ra)
         k = _DEFAULT_K[mode] if k is None else k
         c = k * np.maximum(_MAD_TO_SIGMA * med, min_scale)[self.inv]
@@ -596,6 +621,8 @@ class _Level:
         self.in_any = bool(np.any(self.f_in > 0))
         self.out_any = bool(np.any(self.f_out > 0))
         self.oop = np.bincount(self.infl_lab, self.f_out, self.k) > 0
+        # Per-segment sums over the pulling points as one product: (k, n) indicators.
+        self.group = (self.infl_lab[None, :] == np.arange(self.k)[:, None]).astype(float)
         self.parents = h.parents[segs]
         self.is_root = bool(segs[0] == 0)
         self.eyes = np.tile(np.eye(3), (self.k, 1, 1))
@@ -650,6 +677,8 @@ class _ModelSolver:
         self.keep_twist = self.any_out or bool(np.any(lim_on))
         self.local = rot.to_matrix(q)
         self.local_init = self.local.copy()
+        for lv in self.levels:
+            lv.init = self.local_init[lv.segs]
         self.tr = np.array(tr, dtype=float)
         self.wr = np.empty((len(h), 3, 3))
         self.wp = np.empty((len(h), 3))
@@ -750,9 +779,9 @@ class _ModelSolver:
                 if L is not None:
                     L = _mv(Rz, L)
             if lv.out_any:  # 3.5.3 out-of-plane rotation about (world Z) x (projected axis)
-                phi, axis = _out_of_plane(k, L, ids, lab, w[ids] * lv.f_out, ctr, Ai, self.tgt,
+                phi, axis = _out_of_plane(lv.group, L, ids, lab, w[ids] * lv.f_out, ctr, Ai, self.tgt,
                                           self.side0[segs])
-                Rn = _rodrigues(axis, phi)
+                Rn = _rot_about_xy(axis[:, 0], axis[:, 1], np.cos(phi), np.sin(phi))
                 R = Rn @ R
                 t = _mv(Rn, t - ctr) + ctr
             if lv.is_root:  # the root's joint keeps its depth (Z is not seen)
@@ -790,7 +819,7 @@ class _ModelSolver:
         e = rot.to_euler_xyz(rot.from_matrix(new_local[lim]))
         ec = np.clip(e, h.limits_min[S], h.limits_max[S])
         hit = np.any(e != ec, axis=1)
-        if not np.any(hit):
+        if not hit.any():
             return R, t
         fixed = new_local[lim]
         fixed[hit] = rot.to_matrix(rot.from_euler_xyz(ec[hit]))
@@ -881,16 +910,13 @@ def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol
     return rot.normalize(rot.from_matrix(s.local)), s.tr, w, passes, converged
 
 
-#: Grid of the out-of-plane search over a quarter turn (then Newton polish), as
-#: fractions of it; 17 points, 5.6 degrees apart (``E`` has at most two minima a turn).
-_OOP_STEPS = np.linspace(0.0, 1.0, 17)
 #: Smallest tilt (radians) an out-of-plane update leaves a segment with: a segment
 #: whose best fit lies in the plate stays this close to it on its own side, so
 #: the side is still known in the next frame (any tiny positive value does).
 _MIN_TILT = 1e-9
 
 
-def _out_of_plane(k, L, ids, lab, wo, ctr, A_ids, tgt, side):
+def _out_of_plane(group, L, ids, lab, wo, ctr, A_ids, tgt, side):
     """Angles ``phi (k,)`` and world axes ``(k, 3)`` of the out-of-plane turns (3.5.3).
 
     In the frame turned by alpha about Z that lays the projected axis on X,
@@ -903,47 +929,64 @@ def _out_of_plane(k, L, ids, lab, wo, ctr, A_ids, tgt, side):
     on a grid (and no turn) polished by Newton steps; it never increases
     ``E``. The paper takes the first-order solution
     ``tan phi = sum A_z (P_x - A_x) / sum (A_x (P_x - A_x) + A_z^2)`` instead.
+    ``group (k, n)`` holds 1 where point ``j`` pulls segment ``i`` (``lab``).
     """
     lp = np.hypot(L[:, 0], L[:, 1])
     okax = lp > 1e-6
-    e = L[:, :2] / np.where(okax, lp, 1.0)[:, None]
-    a = A_ids - ctr[lab]
-    el_ = e[lab]
-    ax = a[:, 0] * el_[:, 0] + a[:, 1] * el_[:, 1]
+    inv = 1.0 / np.where(okax, lp, 1.0)
+    ex, ey = L[:, 0] * inv, L[:, 1] * inv
+    c = ctr[lab]
+    exl, eyl = ex[lab], ey[lab]
+    a = A_ids - c
+    ax = a[:, 0] * exl + a[:, 1] * eyl
     az = a[:, 2]
-    pr = tgt[ids] - ctr[lab, :2]
-    px = pr[:, 0] * el_[:, 0] + pr[:, 1] * el_[:, 1]
-    # E(phi) - const = c1 cos + s1 sin + c2 cos 2phi + s2 sin 2phi
-    c1 = -2.0 * np.bincount(lab, wo * px * ax, k)
-    s1 = -2.0 * np.bincount(lab, wo * px * az, k)
-    c2 = 0.5 * np.bincount(lab, wo * (ax * ax - az * az), k)
-    s2 = np.bincount(lab, wo * ax * az, k)
+    pt = tgt[ids]
+    wpx = wo * ((pt[:, 0] - c[:, 0]) * exl + (pt[:, 1] - c[:, 1]) * eyl)
+    wax, waz = wo * ax, wo * az
+    # E(phi) - const = k . (cos phi, cos 2phi, sin phi, sin 2phi), coefficients k (k, 4)
+    sums = group @ np.stack([wpx * ax, wax * ax - waz * az, wpx * az, wax * az, wo], axis=1)
+    coef = sums[:, :4] * _OOP_COEF
     el = np.arctan2(L[:, 2], lp)
     sgn = np.where(el != 0.0, np.sign(el), side)
-    half = 0.5 * np.pi
-    lo = np.where(sgn < 0, el + _MIN_TILT, el - half)
-    hi = np.where(sgn > 0, el - _MIN_TILT, el + half)
-
-    def energy(c, s):  # of the angles with cosines c and sines s
-        return c1 * c + s1 * s + c2 * (2.0 * c * c - 1.0) + s2 * (2.0 * s * c)
-
-    grid = np.concatenate([np.clip(0.0, lo, hi)[:, None],  # no turn: where passes end
-                           lo[:, None] + (hi - lo)[:, None] * _OOP_STEPS[None, :]], axis=1)
-    cg, sg = np.cos(grid), np.sin(grid)
-    e_grid = (c1[:, None] * cg + s1[:, None] * sg + c2[:, None] * (2.0 * cg * cg - 1.0)
-              + s2[:, None] * (2.0 * sg * cg))
-    phi = grid[np.arange(k), np.argmin(e_grid, axis=1)]
+    lo = np.where(sgn < 0, el + _MIN_TILT, el - _HALF_TURN)
+    hi = np.where(sgn > 0, el - _MIN_TILT, el + _HALF_TURN)
+    grid = lo[:, None] + (hi - lo)[:, None] * _OOP_STEPS
+    grid[:, 0] = np.minimum(np.maximum(0.0, lo), hi)  # no turn: where passes end
+    phi = grid[np.arange(len(lo)), np.argmin(_trig_basis(grid) @ coef[:, :, None], axis=1)[:, 0]]
+    # first and second derivatives of E as coefficients of the same basis
+    dk = np.stack([coef @ _OOP_D1, coef @ _OOP_D2], axis=1)  # (k, 2, 4)
     for _ in range(2):  # Newton polish of the best grid point
-        c, s = np.cos(phi), np.sin(phi)
-        c2p, s2p = 2.0 * c * c - 1.0, 2.0 * s * c
-        d1 = -c1 * s + s1 * c - 2 * c2 * s2p + 2 * s2 * c2p
-        d2 = -c1 * c - s1 * s - 4 * c2 * c2p - 4 * s2 * s2p
-        phi = np.clip(phi - np.where(d2 > 0, d1 / np.where(d2 > 0, d2, 1.0), 0.0), lo, hi)
-    worse = energy(np.cos(phi), np.sin(phi)) >= energy(1.0, 0.0)
-    phi = np.where(okax & ~worse & (np.bincount(lab, wo, k) > 0), phi, 0.0)
-    axis = np.zeros((k, 3))
-    axis[:, 0], axis[:, 1] = -e[:, 1], e[:, 0]
+        d = dk @ _trig_basis(phi[:, None])[:, 0, :, None]
+        d1, d2 = d[:, 0, 0], d[:, 1, 0]
+        step = np.where(d2 > 0, d1 / np.where(d2 > 0, d2, 1.0), 0.0)
+        phi = np.minimum(np.maximum(phi - step, lo), hi)
+    worse = (_trig_basis(phi[:, None])[:, 0] * coef).sum(axis=1) >= coef[:, 0] + coef[:, 1]
+    phi = np.where(okax & ~worse & (sums[:, 4] > 0), phi, 0.0)
+    axis = np.zeros((len(lo), 3))
+    axis[:, 0], axis[:, 1] = -ey, ex
     return phi, axis
+
+
+#: Factors turning the grouped sums (px ax, ax^2 - az^2, px az, ax az) into the
+#: coefficients of cos phi, cos 2phi, sin phi, sin 2phi in ``E`` (3.5.3).
+_OOP_COEF = np.array([-2.0, 0.5, -2.0, 1.0])
+#: ``coef @ _OOP_D1`` / ``_OOP_D2``: the first / second derivative of ``E`` in the same basis.
+_OOP_D1 = np.array([[0, 0, -1, 0], [0, 0, 0, -2], [1, 0, 0, 0], [0, 2, 0, 0]], float)
+_OOP_D2 = np.array([[-1, 0, 0, 0], [0, -4, 0, 0], [0, 0, -1, 0], [0, 0, 0, -4]], float)
+_HALF_TURN = 0.5 * np.pi
+#: Grid of the out-of-plane search over a quarter turn (then Newton polish), as
+#: fractions of it: 17 points 5.6 degrees apart (``E`` has at most two minima a
+#: turn) after a first column that :func:`_out_of_plane` sets to "no turn".
+_OOP_STEPS = np.concatenate([[0.0], np.linspace(0.0, 1.0, 17)])
+
+
+def _trig_basis(phi: np.ndarray) -> np.ndarray:
+    """``(cos phi, cos 2phi, sin phi, sin 2phi)`` of angles ``(k, m)`` as ``(k, m, 4)``."""
+    a = phi[..., None] * _ONE_TWO
+    return np.concatenate([np.cos(a), np.sin(a)], axis=-1)
+
+
+_ONE_TWO = np.array([1.0, 2.0])
 
 
 def _in_plane_angles(k, lab, wi, c, Ai, tgt):
@@ -977,7 +1020,7 @@ def _canonical_frames(lv, wr, local_init, parent_rot, flip):
     taking the current frames to the canonical ones (identity where an axis
     points along Z), and the world longitudinal axes after them.
     """
-    base = parent_rot @ local_init[lv.segs]
+    base = parent_rot @ lv.init
     cur = wr[lv.segs]
     lf = _mv(base, lv.axes)
     lt = _mv(cur, lv.axes)
@@ -985,14 +1028,18 @@ def _canonical_frames(lv, wr, local_init, parent_rot, flip):
     ok = (hf > 1e-9) & (ht > 1e-9)
     if flip is not None:
         mirror = ok & (lt[:, 2] * flip < 0)
-        if np.any(mirror):
+        if mirror.any():
             lt = lt.copy()
             lt[mirror, 2] *= -1.0
-    th = np.arctan2(lt[:, 1], lt[:, 0]) - np.arctan2(lf[:, 1], lf[:, 0])
-    phi = np.arctan2(lf[:, 2], hf) - np.arctan2(lt[:, 2], ht)
-    e = lt[:, :2] / np.where(ht > 1e-9, ht, 1.0)[:, None]
-    axis = np.column_stack([-e[:, 1], e[:, 0], np.zeros(lv.k)])
-    D = _rodrigues(axis, np.where(ok, phi, 0.0)) @ _rot_z(np.where(ok, th, 0.0))
+    # Turn about Z taking the projected axis direction uf to ut, then about
+    # Z x ut by the difference of elevations (cosines and sines from the unit axes).
+    hf_, ht_ = np.where(ok, hf, 1.0), np.where(ok, ht, 1.0)
+    ufx, ufy = lf[:, 0] / hf_, lf[:, 1] / hf_
+    utx, uty = lt[:, 0] / ht_, lt[:, 1] / ht_
+    cz, sz = ufx * utx + ufy * uty, ufx * uty - ufy * utx
+    cp, sp = hf * ht + lf[:, 2] * lt[:, 2], lf[:, 2] * ht - hf * lt[:, 2]
+    D = _rot_about_xy(-uty, utx, cp, sp) @ _rot_z_cs(cz, sz)
     R = D @ base @ np.swapaxes(cur, 1, 2)
-    R[~ok] = np.eye(3)
+    if not ok.all():
+        R[~ok] = np.eye(3)
     return R, np.where(ok[:, None], lt, _mv(cur, lv.axes))

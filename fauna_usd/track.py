@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import time
 import warnings
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -79,6 +80,12 @@ class TrackOptions:
         and an outline point there is seen in the image (the edge of the
         union), so only other segments hide it; True: the plain rule of
         :mod:`fauna_usd.occlusion` (any other segment in front hides).
+    solve_tolerance : float
+        Convergence threshold of each frame's solve, pixels (default 0.01):
+        its passes stop when no anchor moved by more than this on the plate.
+        Contour points are found to a few tenths of a pixel, so passes below
+        a hundredth of one change nothing a user sees. Used when the shot's
+        solver options leave the tolerance unset (world units there).
     both_ways : bool
         Two-way track: after the forward pass, a backward pass from the last
         reset frame (key pose or user points, :func:`reset_frames`) to the
@@ -104,6 +111,7 @@ class TrackOptions:
     tangent_weight: float = 0.0
     subpixel: bool = True
     adjacent_occlusion: bool = False
+    solve_tolerance: float = 0.01
     both_ways: bool = False
     solver: object = None
 
@@ -111,7 +119,7 @@ class TrackOptions:
                "acrossEdges": "across_edges", "acrossIterations": "across_iterations",
                "acrossTolerance": "across_tolerance", "tangentWeight": "tangent_weight",
                "subpixel": "subpixel", "adjacentOcclusion": "adjacent_occlusion",
-               "bothWays": "both_ways"}
+               "solveTolerance": "solve_tolerance", "bothWays": "both_ways"}
 
     def with_record(self, record: dict) -> "TrackOptions":
         """These options with the result-shaping ones of ``record`` (a resumed run's)."""
@@ -127,7 +135,7 @@ class TrackOptions:
                 "acrossIterations": self.across_iterations,
                 "acrossTolerance": self.across_tolerance, "tangentWeight": self.tangent_weight,
                 "subpixel": self.subpixel, "adjacentOcclusion": self.adjacent_occlusion,
-                "bothWays": self.both_ways}
+                "solveTolerance": self.solve_tolerance, "bothWays": self.both_ways}
 
 
 @dataclass
@@ -199,6 +207,8 @@ def track(shot, options: TrackOptions | None = None, progress=None) -> TrackSumm
     options = options or TrackOptions()
     if options.checkpoint_every < 1:
         raise InputError(f"--checkpoint-every must be at least 1, got {options.checkpoint_every}")
+    if not options.solve_tolerance > 0:
+        raise InputError(f"--solve-tolerance must be positive (pixels), got {options.solve_tolerance}")
     if options.occlusion not in ("egl", "analytic", "none"):
         raise InputError(f"occlusion {options.occlusion!r}: expected egl, analytic or none")
     summary = TrackSummary()
@@ -796,6 +806,10 @@ class _State:
             normals[:, 1] *= -1.0  # image y down -> world Y up
         t, r = pose
         goal = targets
+        solve_options = inp.solve_options
+        if solve_options is not None and solve_options.tolerance is None:
+            solve_options = dataclasses.replace(
+                solve_options, tolerance=self.options.solve_tolerance * self.plane.units_per_pixel)
         for _ in range(self.options.across_iterations if across else 1):
             if across:
                 wr, wp = forward_kinematics(h, r, t)
@@ -807,7 +821,7 @@ class _State:
             res = (self.options.solver or solve_frame)(
                 h, r, t, segs, local, goal, translate=flags["translate"],
                 in_plane=flags["in_plane"], out_of_plane=flags["out_of_plane"],
-                weights=weights, options=inp.solve_options)
+                weights=weights, options=solve_options)
             t, r = np.asarray(res.root_translation, float), np.asarray(res.rotations, float)
             if across:
                 wr, wp = forward_kinematics(h, r, t)

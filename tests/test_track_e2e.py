@@ -210,3 +210,27 @@ def test_track_cli_summary_and_bad_input(shot_dir):
     assert bad.returncode == 1 and "no interrupted track to resume" in bad.stderr
     ok = run_cli("track", shot_dir, "--frames", "1:6", "--occlusion", "analytic", check=True)
     assert "tracked 6 frames" in ok.stdout and "mean residual" in ok.stdout and "solve" in ok.stdout
+
+
+def test_solve_tolerance_is_pixels_on_the_plate(shot_dir):
+    """--solve-tolerance (pixels) reaches each frame's solve in world units; a loose one
+    stops the passes earlier; a non-positive one is refused with the option named."""
+    from fauna_usd.solve import solve_frame
+
+    upp = Shot.open(shot_dir).plane.units_per_pixel
+    passes = {}
+    for px in (0.001, 0.5):
+        calls = passes[px] = []
+
+        def recording(*args, options=None, **kw):
+            res = solve_frame(*args, options=options, **kw)
+            calls.append((options.tolerance, res.passes))
+            return res
+
+        track(Shot.open(shot_dir), TrackOptions(frames=range(1, 7), occlusion="analytic",
+                                                solve_tolerance=px, solver=recording))
+        assert calls and all(tol == pytest.approx(px * upp) for tol, _ in calls)
+    assert len(passes[0.001]) == len(passes[0.5])
+    assert sum(n for _, n in passes[0.5]) < sum(n for _, n in passes[0.001])
+    bad = run_cli("track", shot_dir, "--solve-tolerance", "0")
+    assert bad.returncode == 1 and "--solve-tolerance must be positive" in bad.stderr

@@ -76,6 +76,9 @@ def main(argv=None) -> int:
     p.add_argument("--both-ways", action="store_true",
                    help="two-way track: a backward pass from each key or user-point frame, blended "
                         "with the forward one so neither drifts far (twice the time)")
+    p.add_argument("--solve-tolerance", type=float, default=0.01, metavar="PX",
+                   help="each frame's solve stops when no anchor moves by more than this, pixels "
+                        "(default 0.01)")
     a = p.parse_args(argv)
     shot = Shot.open(a.shot)
     if a.resume and a.frames:
@@ -83,7 +86,8 @@ def main(argv=None) -> int:
     opts = TrackOptions(frames=parse_frames(a.frames, shot), snakes_only=a.snakes_only,
                         resume=a.resume, checkpoint_every=a.checkpoint_every, occlusion=a.occlusion,
                         velocity=a.velocity, across_edges=a.across_edges,
-                        adjacent_occlusion=a.adjacent_occlusion, both_ways=a.both_ways)
+                        adjacent_occlusion=a.adjacent_occlusion, both_ways=a.both_ways,
+                        solve_tolerance=a.solve_tolerance)
     summary = track(shot, opts, progress=Progress("track"))
     print_summary(summary, solved=not a.snakes_only)
     if summary.frames or summary.backward_frames:
