@@ -45,7 +45,7 @@ Where this implementation departs from the paper's text, and why:
   elevation and the first-order step is zero: they stayed in the plate
   for good. The exact minimum also converges in fewer passes (5 instead
   of 9 on the noise-free recovery problems with "own" influence).
-  A segment whose best fit is in the plate stays ``_MIN_TILT`` (1e-9 rad)
+  A segment whose best fit is in the plate stays ``_MIN_TILT`` (1e-5 rad)
   off it on its own side, so the side is still known in the next frame.
 - A segment turned out of plane is held on the side of the plate its
   axis started on also against its parents' turns: one that a parent's
@@ -60,7 +60,11 @@ Where this implementation departs from the paper's text, and why:
   (inverse-kinematic influence) and with robust re-weighting, so a solve
   took 76 passes on average (often the 100 allowed) on the dancer sample.
   Every pass is still the paper's closed-form updates, and a solve ends
-  on a plain pass; ``acceleration=None`` gives the plain passes.
+  on a plain pass; ``acceleration=None`` gives the plain passes. Where
+  points of several segments pull one segment ("chain", "distal"),
+  Anderson mixing still needed 14-28 passes a tracked frame; there a
+  Newton step on the fixed-point equations after each pass
+  (:class:`_NewtonStep`) takes it to about 5.
 - Segments of one depth are updated together (they never move each
   other's anchors); the order is still root outward.
 """
@@ -76,7 +80,7 @@ from .errors import InputError, SolveError
 from .kinematics import Hierarchy, forward_kinematics
 
 ROBUST_MODES = (None, "tukey", "huber")
-ACCELERATIONS = ("anderson", None)
+ACCELERATIONS = ("auto", "anderson", "newton", None)
 #: Anderson safeguard: the history restarts when a pass's residual (the change it
 #: made to the pose parameters, world units) grows over the last pass's.
 _SAFEGUARD_GROWTH = 1.0
@@ -133,15 +137,24 @@ class SolveOptions:
         the same rotation about the joint followed by a translation parallel
         to the image plane, so the model's degrees of freedom are unchanged.
         Without translate points the root turns about its joint either way.
-    acceleration : {"anderson", None}
-        "anderson" (default): between passes, the pose is extrapolated from
-        the last passes (Anderson acceleration on the root translation and
-        the joint rotation vectors); a pass from an extrapolated pose that
-        moves the anchors more than the pass before it did is discarded and
-        the solve goes on from that earlier pass. Every update is still the
-        paper's closed form and the fixed point is the same; the passes'
-        linear convergence (slow for inverse-kinematic chains) becomes much
-        faster. None: the paper's plain passes.
+    acceleration : {"auto", "anderson", "newton", None}
+        How the passes are sped up; every update is still the paper's closed
+        form, the fixed point is the same and a solve ends on a plain pass.
+        "anderson": between passes, the pose is extrapolated from the last
+        passes (Anderson acceleration on the root translation and the joint
+        rotation vectors); a pass from an extrapolated pose that moves the
+        anchors more than the pass before it did is discarded and the solve
+        goes on from that earlier pass. "newton": after each pass, a Newton
+        step on the equations the passes' fixed point satisfies
+        (:class:`_NewtonStep`); it stops for the solve when the next pass
+        moves the anchors more than the one before. "auto" (default):
+        "newton" where some segment's influence is "chain" or "distal"
+        (points of several segments pull it, so the passes converge slowly:
+        distal influence over a tracked sequence took 14-28 passes a frame
+        with Anderson, 5 with Newton), "anderson" where every influence is
+        "own" (each pass already solves the root-outward system almost
+        exactly; Newton steps there cost more than they save).
+        None: the paper's plain passes.
     acceleration_memory : int
         Number of previous passes the extrapolation combines (default 5).
     """
@@ -154,7 +167,7 @@ class SolveOptions:
     robust_min_points: int = 4
     joint_limits: bool = True
     root_pivot: str = "centroid"
-    acceleration: str | None = "anderson"
+    acceleration: str | None = "auto"
     acceleration_memory: int = 5
 
     def __post_init__(self):
@@ -841,6 +854,141 @@ class _ModelSolver:
             self.move(lv, R, O - _mv(R, O))
 
 
+class _NewtonStep:
+    """Newton steps towards the fixed point of the passes (acceleration "newton").
+
+    The passes stop where every update they make is zero: the mean
+    translate-point difference (3.5.1); per segment, the ``r^2``-weighted
+    mean in-plane angle over its influence points (3.5.2); and the
+    derivative of its out-of-plane error ``E`` (3.5.3, an interior minimum).
+    Those are ``D`` equations in the ``D`` quantities the passes move (root
+    translation on the plate, a turn about world Z and one about
+    Z x (projected axis) per segment that has points for them). A Newton
+    step solves their linearisation: the derivative of a point's projected
+    anchor with respect to a turn through joint ``j`` is
+    ``e x (A - O_j)`` for the turn's axis ``e``, and the in-plane equation
+    is linearised as its least-squares counterpart ``sum w (z x u) . r``,
+    which it equals to first order (so the step's limit is still the
+    passes' own fixed point). Influence decides which points enter each
+    equation, as in the passes, so the system is the passes' for any mix of
+    "own", "chain" and "distal". The tables are built once per solve.
+    """
+
+    def __init__(self, s: "_ModelSolver", f_t, f_in, f_out):
+        h, seg = s.h, s.seg
+        n, p = len(h), len(seg)
+        _, anc_at = _depth_tables(h)
+        self.anc = np.zeros((p, n), dtype=bool)  # segment j is seg(p) or above it
+        for d in range(anc_at.shape[0]):
+            a = anc_at[d, seg]
+            ok = a >= 0
+            self.anc[np.flatnonzero(ok), a[ok]] = True
+        drive_in = np.zeros((n, p))
+        drive_out = np.zeros((n, p))
+        for lv in s.levels:
+            np.add.at(drive_in, (lv.segs[lv.infl_lab], lv.infl), lv.f_in)
+            np.add.at(drive_out, (lv.segs[lv.infl_lab], lv.infl), lv.f_out)
+        self.j_in = np.flatnonzero(drive_in.sum(axis=1) > 0)
+        self.j_out = np.flatnonzero(drive_out.sum(axis=1) > 0)
+        self.drive_in = drive_in[self.j_in].T      # (P, n_in)
+        self.drive_out = drive_out[self.j_out].T   # (P, n_out)
+        self.drive_t = np.zeros(p)
+        self.drive_t[s.idx_t] = 1.0
+        self.n_t = 2 if len(s.idx_t) else 0
+        self.dof = self.n_t + len(self.j_in) + len(self.j_out)
+
+    def pivots(self, s, w):
+        """Joint positions ``(N, 3)``, the root's replaced by the passes' pivot."""
+        piv = s.wp.copy()
+        if s.options.root_pivot == "centroid" and self.n_t:
+            wt = w[s.idx_t]
+            if wt.sum() > 0:
+                piv[0] = (wt[:, None] * s.A[s.idx_t]).sum(0) / wt.sum()
+        return piv
+
+    def step(self, s, w) -> np.ndarray | None:
+        """The Newton step ``(D,)``: translation, in-plane, out-of-plane turns; None if singular."""
+        if self.dof == 0:
+            return None
+        A, tgt = s.A, s.tgt
+        piv = self.pivots(s, w)
+        r = A[:, :2] - tgt                                   # (P, 2)
+        cols, drive = [], []
+        if self.n_t:
+            cols.append(np.broadcast_to(np.eye(2), (len(A), 2, 2)))
+            drive.append(np.repeat(self.drive_t[:, None], 2, axis=1))
+        b_in = None
+        if len(self.j_in):
+            a = A[:, None, :2] - piv[None, self.j_in, :2]     # (P, n_in, 2)
+            m = self.anc[:, self.j_in]
+            cols.append(np.stack([-a[..., 1] * m, a[..., 0] * m], axis=1))
+            drive.append(self.drive_in)
+            # the passes' own in-plane equation: sum w r^2 theta (3.5.2)
+            v = tgt[:, None, :] - piv[None, self.j_in, :2]
+            theta = np.arctan2(a[..., 0] * v[..., 1] - a[..., 1] * v[..., 0],
+                               a[..., 0] * v[..., 0] + a[..., 1] * v[..., 1])
+            wd = w[:, None] * self.drive_in
+            b_in = -(wd * (a[..., 0] ** 2 + a[..., 1] ** 2) * theta).sum(axis=0)
+        if len(self.j_out):
+            L = _mv(s.wr[self.j_out], s.h.axes[self.j_out])
+            lp = np.hypot(L[:, 0], L[:, 1])
+            u = L[:, :2] / np.where(lp > 1e-6, lp, 1.0)[:, None]
+            az = (A[:, None, 2] - piv[None, self.j_out, 2]) * self.anc[:, self.j_out]
+            cols.append(u.T[None, :, :] * az[:, None, :])
+            drive.append(self.drive_out * (lp > 1e-6))
+        J = np.concatenate(cols, axis=2)                     # (P, 2, D)
+        Wd = w[:, None] * np.concatenate(drive, axis=1)      # (P, D)
+        Jw = (J * Wd[:, None, :]).reshape(-1, self.dof)
+        M = Jw.T @ J.reshape(-1, self.dof)
+        b = Jw.T @ r.reshape(-1)
+        if b_in is not None:
+            b[self.n_t:self.n_t + len(self.j_in)] = b_in
+        try:
+            return np.linalg.solve(M, -b)
+        except np.linalg.LinAlgError:
+            return None
+
+    def apply(self, s, w, delta):
+        """Move the model by ``delta``: the root's plate translation and, per segment, a
+        turn about Z then one about Z x (its projected axis) through its pivot, each
+        carried by its ancestors' turns (all from the axes before the step, which the
+        linearisation assumes too). Out-of-plane turns keep each axis on its side of
+        the plate, as in the passes; the next pass applies the joint limits."""
+        h = s.h
+        n = len(h)
+        th = np.zeros(n)
+        th[self.j_in] = delta[self.n_t:self.n_t + len(self.j_in)]
+        ph = np.zeros(n)
+        ph[self.j_out] = delta[self.n_t + len(self.j_in):]
+        piv = self.pivots(s, w)
+        L = _mv(s.wr, h.axes)
+        lp = np.hypot(L[:, 0], L[:, 1])
+        e = L[:, :2] / np.where(lp > 1e-6, lp, 1.0)[:, None]
+        el = np.arctan2(L[:, 2], lp)
+        sgn = np.where(el != 0.0, np.sign(el), s.side0)
+        lo = np.where(sgn < 0, el + _MIN_TILT, el - _HALF_TURN)
+        hi = np.where(sgn > 0, el - _MIN_TILT, el + _HALF_TURN)
+        ph = np.where(lp > 1e-6, np.minimum(np.maximum(ph, lo), hi), 0.0)
+        Q = _rot_about_xy(-e[:, 1], e[:, 0], np.cos(ph), np.sin(ph)) @ _rot_z(th)
+        C = np.empty_like(Q)  # accumulated turns: C_j = Q_j C_parent
+        for lv in s.levels:
+            C[lv.segs] = Q[lv.segs] if lv.is_root else Q[lv.segs] @ C[lv.parents]
+        # new local rotation: W_p^T C_p^T C_j W_j (the root: C_0 W_0)
+        new_world = C @ s.wr
+        local = np.empty_like(s.local)
+        local[0] = new_world[0]
+        par = h.parents[1:]
+        local[1:] = np.swapaxes(new_world[par], 1, 2) @ new_world[1:]
+        s.local = local
+        root = s.wp[0]
+        moved = Q[0] @ (root - piv[0]) + piv[0]
+        moved[2] = root[2]  # the root's joint keeps its depth, as in the passes
+        if self.n_t:
+            moved[:2] += delta[:2]
+        s.tr = s.tr + (moved - root)
+        s.frames()
+
+
 def _anderson_step(xs: list, fs: list) -> np.ndarray:
     """Anderson (type II) extrapolation from iterates ``xs`` and pass residuals ``fs``.
 
@@ -869,7 +1017,12 @@ def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol
     if not np.any(w_user > 0):
         return q, np.array(tr, float), np.zeros(len(seg)), 0, True
     s = _ModelSolver(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, rkw)
-    accel = options.acceleration == "anderson"
+    mode = options.acceleration
+    if mode == "auto":
+        mode = "anderson" if all(i == "own" for i in h.influence) else "newton"
+    if mode == "newton":
+        return _solve_newton(s, _NewtonStep(s, f_t, f_in, f_out), options, tol)
+    accel = mode == "anderson"
     memory = int(options.acceleration_memory)
     xs, fs = [], []
     passes, converged = 0, False
@@ -910,10 +1063,52 @@ def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol
     return rot.normalize(rot.from_matrix(s.local)), s.tr, w, passes, converged
 
 
+#: Largest turn (radians) of one Newton step; a longer step is scaled down.
+_NEWTON_MAX_TURN = 0.3
+NEWTON_PER_PASS = 1
+
+
+def _solve_newton(s: "_ModelSolver", newton: _NewtonStep, options, tol):
+    """Passes with a Newton step (:class:`_NewtonStep`) after each one.
+
+    Safeguard: when the pass after a Newton step moves the anchors more than
+    the pass before it did, Newton steps stop for this solve and the plain
+    passes go on from there. The converged and returned poses are the
+    result of a plain pass, as with Anderson acceleration.
+    """
+    passes, converged, use, last = 0, False, True, np.inf
+    w = s.w_user
+    while passes < int(options.max_passes):
+        step, w = s.sweep()
+        passes += 1
+        if step <= tol:
+            converged = True
+            break
+        if step > last:
+            use = False
+        last = step
+        for _ in range(NEWTON_PER_PASS if use and passes < int(options.max_passes) else 0):
+            delta = newton.step(s, w)
+            if delta is None or not np.all(np.isfinite(delta)):
+                use = False
+                break
+            turns = np.abs(delta[newton.n_t:])
+            big = float(turns.max()) if len(turns) else 0.0
+            if big > _NEWTON_MAX_TURN:
+                delta = delta * (_NEWTON_MAX_TURN / big)
+            newton.apply(s, w, delta)
+        if passes % 8 == 0:
+            s.refresh()
+    s.finish()
+    return rot.normalize(rot.from_matrix(s.local)), s.tr, w, passes, converged
+
+
 #: Smallest tilt (radians) an out-of-plane update leaves a segment with: a segment
 #: whose best fit lies in the plate stays this close to it on its own side, so
-#: the side is still known in the next frame (any tiny positive value does).
-_MIN_TILT = 1e-9
+#: the side is still known in the next frame. 1e-9 did not survive the end of a
+#: solve (quaternion round trip, float32 on the stage): a hand left in the plate
+#: came out at -5e-6 degrees, on the other side, and stayed there in the frames after.
+_MIN_TILT = 1e-5
 
 
 def _out_of_plane(group, L, ids, lab, wo, ctr, A_ids, tgt, side):

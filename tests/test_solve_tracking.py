@@ -61,11 +61,12 @@ def test_segment_does_not_settle_in_the_plate():
     assert el_got[0, neck] > 15.0 and e_out[0, neck] < 15.0
 
 
+@pytest.mark.parametrize("acceleration", ["anderson", "newton"])
 @pytest.mark.parametrize("influence", ["own", None])
-def test_acceleration_reaches_the_plain_passes_fixed_point(influence):
-    """Anderson acceleration changes how fast the passes get there, not where:
-    the same pose as the paper's plain passes, in fewer passes (noisy recovery
-    problems, robust weights on)."""
+def test_acceleration_reaches_the_plain_passes_fixed_point(influence, acceleration):
+    """Anderson and Newton acceleration change how fast the passes get there, not
+    where: the same pose as the paper's plain passes, in fewer passes (noisy
+    recovery problems, robust weights on)."""
     h, base = human(influence)
     n_plain, n_acc = 0, 0
     for seed in range(3):
@@ -76,7 +77,8 @@ def test_acceleration_reaches_the_plain_passes_fixed_point(influence):
         kw = dict(translate=seg == 0, out_of_plane=True)
         plain = solve_frame(h, q1, t1, seg, loc, tgt, **kw,
                             options=SolveOptions(acceleration=None, max_passes=1000))
-        acc = solve_frame(h, q1, t1, seg, loc, tgt, **kw)
+        acc = solve_frame(h, q1, t1, seg, loc, tgt, **kw,
+                          options=SolveOptions(acceleration=acceleration))
         assert plain.converged and acc.converged
         a_p = axis_angles(h, plain.rotations, plain.root_translation)
         a_a = axis_angles(h, acc.rotations, acc.root_translation)
@@ -86,7 +88,33 @@ def test_acceleration_reaches_the_plain_passes_fixed_point(influence):
         np.testing.assert_allclose(acc.residuals, plain.residuals, atol=0.01 * PX)
         n_plain += plain.passes
         n_acc += acc.passes
-    assert n_acc < n_plain
+    # With "own" influence a pass already nearly solves the root-outward system and
+    # Newton steps cost passes (measured 25 against 23): "auto" uses Anderson there.
+    if not (influence == "own" and acceleration == "newton"):
+        assert n_acc < n_plain
+
+
+def test_newton_reaches_the_distal_fixed_point_in_few_passes():
+    """Distal influence (every segment pulled by all points at or below it), a
+    tracked frame: the passes with Newton steps ("auto" picks them for it) stop
+    after a few passes where the plain passes arrive after thousands (measured:
+    6 passes; plain passes 538 to a 0.001 px step, still 0.47 degrees away, and
+    3773 to a 1e-5 px step, 0.003 degrees away)."""
+    h, base = human("distal")
+    seg, loc, q, t, seq = tracking_sequence(h, np.random.default_rng(11), 1, base=base,
+                                            noise=PX)
+    tgt = seq[0][2]
+    kw = dict(translate=seg == 0, out_of_plane=True)
+    plain = solve_frame(h, q, t, seg, loc, tgt, **kw, options=SolveOptions(
+        acceleration=None, max_passes=6000, tolerance=1e-5 * PX))
+    fast = solve_frame(h, q, t, seg, loc, tgt, **kw, options=SolveOptions(tolerance=1e-3 * PX))
+    assert plain.converged and fast.converged
+    assert fast.passes <= 12 and plain.passes > 1000
+    a_p = axis_angles(h, plain.rotations, plain.root_translation)
+    a_f = axis_angles(h, fast.rotations, fast.root_translation)
+    assert np.abs(angle_diff(a_p[0], a_f[0])).max() < 0.02
+    assert np.abs(a_p[1] - a_f[1]).max() < 0.02
+    np.testing.assert_allclose(fast.residuals, plain.residuals, atol=0.005 * PX)
 
 
 def test_grouped_scale_matches_robust_weights():
