@@ -1065,7 +1065,6 @@ def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol
 
 #: Largest turn (radians) of one Newton step; a longer step is scaled down.
 _NEWTON_MAX_TURN = 0.3
-NEWTON_PER_PASS = 1
 
 
 def _solve_newton(s: "_ModelSolver", newton: _NewtonStep, options, tol):
@@ -1087,16 +1086,15 @@ def _solve_newton(s: "_ModelSolver", newton: _NewtonStep, options, tol):
         if step > last:
             use = False
         last = step
-        for _ in range(NEWTON_PER_PASS if use and passes < int(options.max_passes) else 0):
-            delta = newton.step(s, w)
-            if delta is None or not np.all(np.isfinite(delta)):
-                use = False
-                break
+        delta = newton.step(s, w) if use and passes < int(options.max_passes) else None
+        if delta is not None and np.all(np.isfinite(delta)):
             turns = np.abs(delta[newton.n_t:])
             big = float(turns.max()) if len(turns) else 0.0
             if big > _NEWTON_MAX_TURN:
                 delta = delta * (_NEWTON_MAX_TURN / big)
             newton.apply(s, w, delta)
+        else:
+            use = False
         if passes % 8 == 0:
             s.refresh()
     s.finish()
