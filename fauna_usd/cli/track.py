@@ -2,6 +2,7 @@
 
   fauna-usd track SHOT [--frames A:B] [--resume] [--snakes-only] [--both-ways]
                       [--checkpoint-every N] [--occlusion egl|analytic|none]
+                      [--solve-tolerance PX]
 
 Reads the composed stage (corrections > solve > setup), writes only
 solve.usda (atomically, checkpointed every N frames). --resume continues an
@@ -9,6 +10,8 @@ interrupted run from its last checkpoint. --snakes-only tracks the snakes
 with no model (a roto tool: no anchoring, occlusion or solve). --both-ways
 adds a backward pass from every key-pose or user-point frame, blended with
 the forward pass (weights falling linearly from each such frame to the next).
+--solve-tolerance: each frame's solve stops when no anchor moves by more than
+this many pixels in a pass (default 0.01).
 """
 from __future__ import annotations
 
