@@ -139,15 +139,19 @@ class SolveOptions:
         Without translate points the root turns about its joint either way.
     acceleration : {"auto", "anderson", "newton", None}
         How the passes are sped up; every update is still the paper's closed
-        form, the fixed point is the same and a solve ends on a plain pass.
+        form, the solve ends on a plain pass, at a fixed point of the passes
+        (where the passes have several, not always the one plain passes
+        reach from the same start).
         "anderson": between passes, the pose is extrapolated from the last
         passes (Anderson acceleration on the root translation and the joint
         rotation vectors); a pass from an extrapolated pose that moves the
         anchors more than the pass before it did is discarded and the solve
         goes on from that earlier pass. "newton": after each pass, a Newton
         step on the equations the passes' fixed point satisfies
-        (:class:`_NewtonStep`); it stops for the solve when the next pass
-        moves the anchors more than the one before. "auto" (default):
+        (:class:`_NewtonStep`); a step after which the next pass moves the
+        anchors more than the one before is undone and the solve goes on
+        with "anderson" (so it does where no step can be solved for).
+        Segments clamped to a joint limit are held in the step. "auto" (default):
         "newton" where some segment's influence is "chain" or "distal"
         (points of several segments pull it, so the passes converge slowly:
         distal influence over a tracked sequence took 14-28 passes a frame
@@ -700,6 +704,8 @@ class _ModelSolver:
         self.side0 = np.sign(L0[:, 2])  # side of the plate each axis points to, initially
         # Scale of each segment's rotation parameters (turn times length: world units).
         self.reach = np.maximum(h.lengths, 0.1 * max(float(np.mean(h.lengths)), 1e-12))
+        #: Segments the last pass clamped to a joint limit.
+        self.clamped = np.zeros(len(h), dtype=bool)
 
     # --- state ------------------------------------------------------------------
     def frames(self):
@@ -744,6 +750,7 @@ class _ModelSolver:
         """One pass: root translation, then each depth root outward.
         Returns the largest anchor displacement (world units) and the weights."""
         A0 = self.A.copy()
+        self.clamped[:] = False
         w = self.weights()
         idx_t = self.idx_t
         wt = w[idx_t]
@@ -834,6 +841,7 @@ class _ModelSolver:
         hit = np.any(e != ec, axis=1)
         if not hit.any():
             return R, t
+        self.clamped[S[hit]] = True
         fixed = new_local[lim]
         fixed[hit] = rot.to_matrix(rot.from_euler_xyz(ec[hit]))
         new_local[lim] = fixed
@@ -864,17 +872,18 @@ class _NewtonStep:
     Those are ``D`` equations in the ``D`` quantities the passes move (root
     translation on the plate, a turn about world Z and one about
     Z x (projected axis) per segment that has points for them). A Newton
-    step solves their linearisation: the derivative of a point's projected
-    anchor with respect to a turn through joint ``j`` is
-    ``e x (A - O_j)`` for the turn's axis ``e``, and the in-plane equation
-    is linearised as its least-squares counterpart ``sum w (z x u) . r``,
-    which it equals to first order (so the step's limit is still the
-    passes' own fixed point). Influence decides which points enter each
+    step solves their linearisation, Gauss-Newton style: the derivative of
+    a point's projected anchor with respect to a turn through joint ``j`` is
+    ``e x (A - O_j)`` for the turn's axis ``e`` (the terms proportional to
+    the residuals dropped, so the matrix is not symmetric where influence
+    sets differ), and the in-plane equation is linearised as its
+    least-squares counterpart ``sum w (z x u) . r``, which it equals to
+    first order (so the step's limit is still a fixed point of the passes). Influence decides which points enter each
     equation, as in the passes, so the system is the passes' for any mix of
     "own", "chain" and "distal". The tables are built once per solve.
     """
 
-    def __init__(self, s: "_ModelSolver", f_t, f_in, f_out):
+    def __init__(self, s: "_ModelSolver"):
         h, seg = s.h, s.seg
         n, p = len(h), len(seg)
         _, anc_at = _depth_tables(h)
@@ -896,6 +905,8 @@ class _NewtonStep:
         self.drive_t[s.idx_t] = 1.0
         self.n_t = 2 if len(s.idx_t) else 0
         self.dof = self.n_t + len(self.j_in) + len(self.j_out)
+        #: Segment of each degree of freedom (-1: the root's translation).
+        self.dof_seg = np.concatenate([np.full(self.n_t, -1), self.j_in, self.j_out])
 
     def pivots(self, s, w):
         """Joint positions ``(N, 3)``, the root's replaced by the passes' pivot."""
@@ -907,7 +918,13 @@ class _NewtonStep:
         return piv
 
     def step(self, s, w) -> np.ndarray | None:
-        """The Newton step ``(D,)``: translation, in-plane, out-of-plane turns; None if singular."""
+        """The step ``(D,)``: translation, in-plane, out-of-plane turns; None if singular.
+
+        Degrees of freedom that no weighted point drives (an axis along Z,
+        every point of a segment weighted 0) and the turns of segments that
+        the last pass clamped to a joint limit are left out of the system
+        (their step is 0): the limit holds those segments, the others are
+        solved with them held."""
         if self.dof == 0:
             return None
         A, tgt = s.A, s.tgt
@@ -943,17 +960,26 @@ class _NewtonStep:
         b = Jw.T @ r.reshape(-1)
         if b_in is not None:
             b[self.n_t:self.n_t + len(self.j_in)] = b_in
+        diag = np.abs(np.diagonal(M))
+        act = diag > 1e-12 * max(float(diag.max()), 1e-300)
+        seg_of = self.dof_seg
+        act &= ~((seg_of >= 0) & s.clamped[np.maximum(seg_of, 0)])
+        delta = np.zeros(self.dof)
+        if not act.any():
+            return None
         try:
-            return np.linalg.solve(M, -b)
+            delta[act] = np.linalg.solve(M[np.ix_(act, act)], -b[act])
         except np.linalg.LinAlgError:
             return None
+        return delta if np.all(np.isfinite(delta)) else None
 
     def apply(self, s, w, delta):
         """Move the model by ``delta``: the root's plate translation and, per segment, a
         turn about Z then one about Z x (its projected axis) through its pivot, each
         carried by its ancestors' turns (all from the axes before the step, which the
         linearisation assumes too). Out-of-plane turns keep each axis on its side of
-        the plate, as in the passes; the next pass applies the joint limits."""
+        the plate and off the view direction, as in the passes; the next pass
+        applies the joint limits."""
         h = s.h
         n = len(h)
         th = np.zeros(n)
@@ -966,8 +992,8 @@ class _NewtonStep:
         e = L[:, :2] / np.where(lp > 1e-6, lp, 1.0)[:, None]
         el = np.arctan2(L[:, 2], lp)
         sgn = np.where(el != 0.0, np.sign(el), s.side0)
-        lo = np.where(sgn < 0, el + _MIN_TILT, el - _HALF_TURN)
-        hi = np.where(sgn > 0, el - _MIN_TILT, el + _HALF_TURN)
+        lo = np.where(sgn < 0, el + _MIN_TILT, el - _MAX_TURN)
+        hi = np.where(sgn > 0, el - _MIN_TILT, el + _MAX_TURN)
         ph = np.where(lp > 1e-6, np.minimum(np.maximum(ph, lo), hi), 0.0)
         Q = _rot_about_xy(-e[:, 1], e[:, 0], np.cos(ph), np.sin(ph)) @ _rot_z(th)
         C = np.empty_like(Q)  # accumulated turns: C_j = Q_j C_parent
@@ -1021,13 +1047,18 @@ def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol
     if mode == "auto":
         mode = "anderson" if all(i == "own" for i in h.influence) else "newton"
     if mode == "newton":
-        return _solve_newton(s, _NewtonStep(s, f_t, f_in, f_out), options, tol)
-    accel = mode == "anderson"
+        return _solve_newton(s, _NewtonStep(s), options, tol)
+    return _solve_passes(s, options, tol, accel=mode == "anderson")
+
+
+def _solve_passes(s: "_ModelSolver", options, tol, *, accel: bool, passes: int = 0, w=None):
+    """Plain or Anderson-accelerated passes (see :func:`_solve_model`) from the
+    solver's current state, ``passes`` of ``options.max_passes`` already spent."""
     memory = int(options.acceleration_memory)
     xs, fs = [], []
-    passes, converged = 0, False
+    converged = False
     last_merit = np.inf
-    w = w_user
+    w = s.w_user if w is None else w
     x = s.params() if accel else None
     while passes < int(options.max_passes):
         step, w = s.sweep()
@@ -1071,32 +1102,39 @@ def _solve_newton(s: "_ModelSolver", newton: _NewtonStep, options, tol):
     """Passes with a Newton step (:class:`_NewtonStep`) after each one.
 
     Safeguard: when the pass after a Newton step moves the anchors more than
-    the pass before it did, Newton steps stop for this solve and the plain
-    passes go on from there. The converged and returned poses are the
-    result of a plain pass, as with Anderson acceleration.
+    the pass before it did, the step is undone (the pose goes back to that
+    earlier pass's result) and the solve goes on with Anderson-accelerated
+    passes from there; so it does where no step can be solved for (every
+    degree of freedom held or undriven, a singular system). The converged
+    and returned poses are the result of a plain pass, as with Anderson
+    acceleration.
     """
-    passes, converged, use, last = 0, False, True, np.inf
+    passes, converged = 0, False
     w = s.w_user
+    before = None  # (local rotations, root translation, pass step, weights) before a Newton step
     while passes < int(options.max_passes):
         step, w = s.sweep()
         passes += 1
         if step <= tol:
             converged = True
             break
-        if step > last:
-            use = False
-        last = step
-        delta = newton.step(s, w) if use and passes < int(options.max_passes) else None
-        if delta is not None and np.all(np.isfinite(delta)):
-            turns = np.abs(delta[newton.n_t:])
-            big = float(turns.max()) if len(turns) else 0.0
-            if big > _NEWTON_MAX_TURN:
-                delta = delta * (_NEWTON_MAX_TURN / big)
-            newton.apply(s, w, delta)
-        else:
-            use = False
+        if before is not None and step > before[2]:
+            s.local, s.tr, _, w = before
+            s.frames()
+            return _solve_passes(s, options, tol, accel=True, passes=passes, w=w)
+        if passes >= int(options.max_passes):
+            break
+        delta = newton.step(s, w)
+        if delta is None:
+            return _solve_passes(s, options, tol, accel=True, passes=passes, w=w)
+        turns = np.abs(delta[newton.n_t:])
+        big = float(turns.max()) if len(turns) else 0.0
+        if big > _NEWTON_MAX_TURN:
+            delta = delta * (_NEWTON_MAX_TURN / big)
         if passes % 8 == 0:
             s.refresh()
+        before = (s.local.copy(), s.tr.copy(), step, w)
+        newton.apply(s, w, delta)
     s.finish()
     return rot.normalize(rot.from_matrix(s.local)), s.tr, w, passes, converged
 
@@ -1117,7 +1155,8 @@ def _out_of_plane(group, L, ids, lab, wo, ctr, A_ids, tgt, side):
     difference: the paper's ``E = sum (P_x - A_x cos phi - A_z sin phi)^2``
     (weighted). ``E`` is a trigonometric polynomial of degree 2 in ``phi``;
     its minimum is found over the turns that keep the axis on its side of the
-    plate, elevation ``el - phi`` between ``_MIN_TILT`` and 90 degrees on the
+    plate, elevation ``el - phi`` between ``_MIN_TILT`` and 90 degrees less
+    ``_MIN_TILT`` on the
     side of ``el`` (``side`` where ``el`` is 0; both sides where ``side`` is 0),
     on a grid (and no turn) polished by Newton steps; it never increases
     ``E``. The paper takes the first-order solution
@@ -1141,8 +1180,8 @@ def _out_of_plane(group, L, ids, lab, wo, ctr, A_ids, tgt, side):
     coef = sums[:, :4] * _OOP_COEF
     el = np.arctan2(L[:, 2], lp)
     sgn = np.where(el != 0.0, np.sign(el), side)
-    lo = np.where(sgn < 0, el + _MIN_TILT, el - _HALF_TURN)
-    hi = np.where(sgn > 0, el - _MIN_TILT, el + _HALF_TURN)
+    lo = np.where(sgn < 0, el + _MIN_TILT, el - _MAX_TURN)
+    hi = np.where(sgn > 0, el - _MIN_TILT, el + _MAX_TURN)
     grid = lo[:, None] + (hi - lo)[:, None] * _OOP_STEPS
     grid[:, 0] = np.minimum(np.maximum(0.0, lo), hi)  # no turn: where passes end
     phi = grid[np.arange(len(lo)), np.argmin(_trig_basis(grid) @ coef[:, :, None], axis=1)[:, 0]]
@@ -1166,7 +1205,9 @@ _OOP_COEF = np.array([-2.0, 0.5, -2.0, 1.0])
 #: ``coef @ _OOP_D1`` / ``_OOP_D2``: the first / second derivative of ``E`` in the same basis.
 _OOP_D1 = np.array([[0, 0, -1, 0], [0, 0, 0, -2], [1, 0, 0, 0], [0, 2, 0, 0]], float)
 _OOP_D2 = np.array([[-1, 0, 0, 0], [0, -4, 0, 0], [0, 0, -1, 0], [0, 0, 0, -4]], float)
-_HALF_TURN = 0.5 * np.pi
+#: Largest elevation change towards the view direction: an axis ends at least
+#: ``_MIN_TILT`` off Z, where it would have no projected direction to turn about.
+_MAX_TURN = 0.5 * np.pi - _MIN_TILT
 #: Grid of the out-of-plane search over a quarter turn (then Newton polish), as
 #: fractions of it: 17 points 5.6 degrees apart (``E`` has at most two minima a
 #: turn) after a first column that :func:`_out_of_plane` sets to "no turn".
@@ -1231,6 +1272,9 @@ def _canonical_frames(lv, wr, local_init, parent_rot, flip):
     utx, uty = lt[:, 0] / ht_, lt[:, 1] / ht_
     cz, sz = ufx * utx + ufy * uty, ufx * uty - ufy * utx
     cp, sp = hf * ht + lf[:, 2] * lt[:, 2], lf[:, 2] * ht - hf * lt[:, 2]
+    n = np.hypot(cp, sp)  # 1 up to the rounding drift of the axes
+    n = np.where(n > 0, n, 1.0)
+    cp, sp = cp / n, sp / n
     D = _rot_about_xy(-uty, utx, cp, sp) @ _rot_z_cs(cz, sz)
     R = D @ base @ np.swapaxes(cur, 1, 2)
     if not ok.all():

@@ -20,6 +20,7 @@ This is the only module that sequences the rooms; it holds no algorithm.
 """
 from __future__ import annotations
 
+import math
 import time
 import warnings
 import dataclasses
@@ -30,6 +31,14 @@ import numpy as np
 from . import rotations as rot
 from .errors import InputError, StageError
 from .kinematics import forward_kinematics, interpolate_pose, to_world
+
+
+#: Floor of the robust weights' noise scale, pixels (``robust_min_scale`` of
+#: :class:`fauna_usd.solve.SolveOptions`): points within about this of their
+#: anchors are never down-weighted, so converged, clean snakes keep full weight.
+#: A tenth of a pixel, below what contour points are found to; fixed, so the
+#: solve tolerance does not change which points count as outliers.
+ROBUST_FLOOR_PX = 0.1
 
 
 @dataclass
@@ -80,12 +89,15 @@ class TrackOptions:
         and an outline point there is seen in the image (the edge of the
         union), so only other segments hide it; True: the plain rule of
         :mod:`fauna_usd.occlusion` (any other segment in front hides).
-    solve_tolerance : float
+    solve_tolerance : float or None
         Convergence threshold of each frame's solve, pixels (default 0.01):
         its passes stop when no anchor moved by more than this on the plate.
         Contour points are found to a few tenths of a pixel, so passes below
-        a hundredth of one change nothing a user sees. Used when the shot's
-        solver options leave the tolerance unset (world units there).
+        a hundredth of one change nothing a user sees. The robust weights'
+        noise floor is set apart from it (:data:`ROBUST_FLOOR_PX`). None: the
+        solver's own defaults (:class:`fauna_usd.solve.SolveOptions`: 1e-6 of
+        the model's size), what tracks recorded before this option existed
+        resume with.
     both_ways : bool
         Two-way track: after the forward pass, a backward pass from the last
         reset frame (key pose or user points, :func:`reset_frames`) to the
@@ -111,7 +123,7 @@ class TrackOptions:
     tangent_weight: float = 0.0
     subpixel: bool = True
     adjacent_occlusion: bool = False
-    solve_tolerance: float = 0.01
+    solve_tolerance: float | None = 0.01
     both_ways: bool = False
     solver: object = None
 
@@ -126,16 +138,22 @@ class TrackOptions:
         import dataclasses
 
         values = {self._RECORD[k]: v for k, v in record.items() if k in self._RECORD}
+        if "solveTolerance" not in record:
+            values["solve_tolerance"] = None  # recorded before the option: the solver's default
         return dataclasses.replace(self, **values)
 
     def record(self) -> dict:
-        """The options that shape the result; a resume continues with the recorded ones."""
-        return {"snakesOnly": self.snakes_only, "occlusion": self.occlusion,
-                "velocity": self.velocity, "acrossEdges": self.across_edges,
-                "acrossIterations": self.across_iterations,
-                "acrossTolerance": self.across_tolerance, "tangentWeight": self.tangent_weight,
-                "subpixel": self.subpixel, "adjacentOcclusion": self.adjacent_occlusion,
-                "solveTolerance": self.solve_tolerance, "bothWays": self.both_ways}
+        """The options that shape the result; a resume continues with the recorded ones
+        (no solveTolerance where it is None, as in records made before it existed)."""
+        rec = {"snakesOnly": self.snakes_only, "occlusion": self.occlusion,
+               "velocity": self.velocity, "acrossEdges": self.across_edges,
+               "acrossIterations": self.across_iterations,
+               "acrossTolerance": self.across_tolerance, "tangentWeight": self.tangent_weight,
+               "subpixel": self.subpixel, "adjacentOcclusion": self.adjacent_occlusion,
+               "solveTolerance": self.solve_tolerance, "bothWays": self.both_ways}
+        if self.solve_tolerance is None:
+            del rec["solveTolerance"]
+        return rec
 
 
 @dataclass
@@ -207,8 +225,6 @@ def track(shot, options: TrackOptions | None = None, progress=None) -> TrackSumm
     options = options or TrackOptions()
     if options.checkpoint_every < 1:
         raise InputError(f"--checkpoint-every must be at least 1, got {options.checkpoint_every}")
-    if not options.solve_tolerance > 0:
-        raise InputError(f"--solve-tolerance must be positive (pixels), got {options.solve_tolerance}")
     if options.occlusion not in ("egl", "analytic", "none"):
         raise InputError(f"occlusion {options.occlusion!r}: expected egl, analytic or none")
     summary = TrackSummary()
@@ -224,6 +240,9 @@ def track(shot, options: TrackOptions | None = None, progress=None) -> TrackSumm
         frames = range(int(prog["first"]), int(prog["last"]) + 1)
         start = int(prog["lastFrame"]) + 1
         summary.resumed_from = start
+    tol = options.solve_tolerance
+    if tol is not None and not (math.isfinite(tol) and tol > 0):
+        raise InputError(f"--solve-tolerance must be a positive number of pixels, got {tol}")
     inputs = read_track_inputs(shot, model=not options.snakes_only)
     if not inputs.snakes:
         raise StageError(f"{shot.root_path}: the shot has no snakes to track "
@@ -807,9 +826,11 @@ class _State:
         t, r = pose
         goal = targets
         solve_options = inp.solve_options
-        if solve_options is not None and solve_options.tolerance is None:
+        if solve_options is not None and self.options.solve_tolerance is not None:
+            upp = self.plane.units_per_pixel
             solve_options = dataclasses.replace(
-                solve_options, tolerance=self.options.solve_tolerance * self.plane.units_per_pixel)
+                solve_options, tolerance=self.options.solve_tolerance * upp,
+                robust_min_scale=ROBUST_FLOOR_PX * upp)
         for _ in range(self.options.across_iterations if across else 1):
             if across:
                 wr, wp = forward_kinematics(h, r, t)

@@ -117,6 +117,100 @@ def test_newton_reaches_the_distal_fixed_point_in_few_passes():
     np.testing.assert_allclose(fast.residuals, plain.residuals, atol=0.005 * PX)
 
 
+@pytest.mark.parametrize("seed", [5, 19])
+def test_newton_step_that_makes_things_worse_is_undone(seed):
+    """Large-motion recovery with "chain" influence (1 px noise) where Newton steps
+    overshoot: the pass after one moves the anchors more than the pass before. The
+    step is undone and the solve goes on with Anderson passes, to the plain passes'
+    fixed point (measured: 107 / 87 passes to a 1e-5 px step, 0.0001 / 0.0002 degrees
+    from it; plain passes 903 / 694. Before, Newton was only switched off, the
+    overshoot kept: 400 passes unconverged, 0.14 / 0.08 degrees away)."""
+    h, base = human("chain")
+    rng = np.random.default_rng(100 + seed)
+    q1, t1, q2, t2 = random_problem(h, rng, base=base)
+    seg, loc, _, tgt = anchored_problem(h, q1, t1, q2, t2, designated="owner")
+    tgt = tgt + rng.normal(0.0, PX, tgt.shape)
+    kw = dict(translate=seg == 0, out_of_plane=True)
+    plain = solve_frame(h, q1, t1, seg, loc, tgt, **kw, options=SolveOptions(
+        acceleration=None, tolerance=1e-5 * PX, max_passes=5000))
+    newton = solve_frame(h, q1, t1, seg, loc, tgt, **kw, options=SolveOptions(
+        acceleration="newton", tolerance=1e-5 * PX, max_passes=400))
+    assert plain.converged and newton.converged
+    assert newton.passes < plain.passes / 4
+    a_p = axis_angles(h, plain.rotations, plain.root_translation)
+    a_n = axis_angles(h, newton.rotations, newton.root_translation)
+    assert np.abs(angle_diff(a_p[0], a_n[0])).max() < 0.005
+    assert np.abs(a_p[1] - a_n[1]).max() < 0.005
+
+
+def test_newton_leaves_out_segments_no_point_pulls():
+    """A hand with three contour points, all 40 px off (a snake latched onto another
+    edge): the robust weights drop all three, so nothing drives the hand's turns.
+    Those are left out of the Newton system (before, the singular system switched
+    Newton off: 55 passes), and the solve is the one with the three points weighted
+    0 by the user."""
+    h, base = human("distal")
+    seg, loc, q, t, seq = tracking_sequence(h, np.random.default_rng(11), 1, base=base,
+                                            noise=PX)
+    tgt = seq[0][2].copy()
+    hand = np.flatnonzero(seg == h.index("handL"))
+    keep = np.ones(len(seg), bool)
+    keep[hand[3:]] = False
+    seg, loc, tgt = seg[keep], loc[keep], tgt[keep]
+    wild = seg == h.index("handL")
+    tgt[wild] += 40 * PX
+    kw = dict(translate=seg == 0, out_of_plane=True)
+    opts = SolveOptions(acceleration="newton", tolerance=0.01 * PX)
+    r = solve_frame(h, q, t, seg, loc, tgt, **kw, options=opts)
+    assert r.converged and r.passes <= 10
+    assert np.all(r.weights[wild] == 0.0)
+    ref = solve_frame(h, q, t, seg, loc, tgt, **kw, weights=(~wild).astype(float), options=opts)
+    a_r, a_ref = axis_angles(h, r.rotations, r.root_translation), axis_angles(h, ref.rotations,
+                                                                             ref.root_translation)
+    assert np.abs(angle_diff(a_r[0], a_ref[0])).max() < 0.05
+    assert np.abs(a_r[1] - a_ref[1]).max() < 0.05
+
+
+@pytest.mark.parametrize("seed", [2, 3])
+def test_newton_holds_segments_at_their_joint_limits(seed):
+    """Distal influence, a tracked frame, every joint below the root boxed to +-1
+    degree (Euler XYZ) about its start: a dozen segments end at a limit. Segments
+    the last pass clamped are held in the Newton step (before, the step kept
+    pushing them past their limits: up to 49 passes, 100 unconverged on another
+    frame); the solve stays inside the limits, converges in fewer passes than
+    Anderson's and at the plain passes' fixed point."""
+    import dataclasses
+
+    from fauna_usd import rotations as rot
+
+    h0, base = human("distal")
+    seg, loc, q, t, seq = tracking_sequence(h0, np.random.default_rng(seed), 1, base=base,
+                                            noise=PX)
+    tgt = seq[0][2]
+    e0 = rot.to_euler_xyz(rot.normalize(q))
+    lim = np.ones(len(h0), bool)
+    lim[0] = False
+    h = dataclasses.replace(h0, limits_enabled=lim, limits_min=e0 - 1.0, limits_max=e0 + 1.0,
+                            _index=None)
+    kw = dict(translate=seg == 0, out_of_plane=True)
+    plain = solve_frame(h, q, t, seg, loc, tgt, **kw, options=SolveOptions(
+        acceleration=None, max_passes=2000, tolerance=1e-5 * PX))
+    newton = solve_frame(h, q, t, seg, loc, tgt, **kw, options=SolveOptions(
+        acceleration="newton", tolerance=0.01 * PX))
+    anderson = solve_frame(h, q, t, seg, loc, tgt, **kw, options=SolveOptions(
+        acceleration="anderson", tolerance=0.01 * PX))
+    assert plain.converged and newton.converged and anderson.converged
+    e = rot.to_euler_xyz(newton.rotations)
+    assert np.all(e[1:] >= e0[1:] - 1.0 - 1e-3) and np.all(e[1:] <= e0[1:] + 1.0 + 1e-3)
+    at_limit = np.any(np.abs(np.abs(e[1:] - e0[1:]) - 1.0) < 1e-3, axis=1)
+    assert at_limit.sum() >= 8
+    assert newton.passes < anderson.passes
+    a_p = axis_angles(h, plain.rotations, plain.root_translation)
+    a_n = axis_angles(h, newton.rotations, newton.root_translation)
+    assert np.abs(angle_diff(a_p[0], a_n[0])).max() < 0.15
+    assert np.abs(a_p[1] - a_n[1]).max() < 0.15
+
+
 def test_grouped_scale_matches_robust_weights():
     """The solver's per-pass robust weights (index tables built once) are those of
     :func:`robust_weights`: groups of 1 to 9 points, some under ``min_points``,

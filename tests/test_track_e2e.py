@@ -214,8 +214,13 @@ def test_track_cli_summary_and_bad_input(shot_dir):
 
 def test_solve_tolerance_is_pixels_on_the_plate(shot_dir):
     """--solve-tolerance (pixels) reaches each frame's solve in world units; a loose one
-    stops the passes earlier; a non-positive one is refused with the option named."""
+    stops the passes earlier; the robust noise floor stays ROBUST_FLOOR_PX whatever
+    the tolerance (so it does not change which points are outliers); the CLI value is
+    recorded for --resume; a non-positive or infinite one is refused with the option
+    named."""
     from fauna_usd.solve import solve_frame
+    from fauna_usd.stage.solve_io import read_progress
+    from fauna_usd.track import ROBUST_FLOOR_PX
 
     upp = Shot.open(shot_dir).plane.units_per_pixel
     passes = {}
@@ -224,13 +229,42 @@ def test_solve_tolerance_is_pixels_on_the_plate(shot_dir):
 
         def recording(*args, options=None, **kw):
             res = solve_frame(*args, options=options, **kw)
-            calls.append((options.tolerance, res.passes))
+            calls.append((options.tolerance, options.robust_min_scale, res.passes))
             return res
 
         track(Shot.open(shot_dir), TrackOptions(frames=range(1, 7), occlusion="analytic",
                                                 solve_tolerance=px, solver=recording))
-        assert calls and all(tol == pytest.approx(px * upp) for tol, _ in calls)
+        assert calls and all(tol == pytest.approx(px * upp) for tol, _, _ in calls)
+        assert all(floor == pytest.approx(ROBUST_FLOOR_PX * upp) for _, floor, _ in calls)
     assert len(passes[0.001]) == len(passes[0.5])
-    assert sum(n for _, n in passes[0.5]) < sum(n for _, n in passes[0.001])
-    bad = run_cli("track", shot_dir, "--solve-tolerance", "0")
-    assert bad.returncode == 1 and "--solve-tolerance must be positive" in bad.stderr
+    assert sum(n for _, _, n in passes[0.5]) < sum(n for _, _, n in passes[0.001])
+    run_cli("track", shot_dir, "--frames", "1:3", "--occlusion", "analytic",
+            "--solve-tolerance", "0.25", check=True)
+    assert read_progress(Shot.open(shot_dir))["options"]["solveTolerance"] == 0.25
+    for value in ("0", "inf"):
+        bad = run_cli("track", shot_dir, "--solve-tolerance", value)
+        assert bad.returncode == 1 and "--solve-tolerance must be a positive number" in bad.stderr
+
+
+def test_resume_of_a_track_recorded_before_the_solve_tolerance(shot_dir):
+    """A progress record without solveTolerance (tracks made before the option)
+    resumes with the solver's own tolerance, as those frames were solved, not
+    with --solve-tolerance; a recorded one wins over the value given now."""
+    from fauna_usd.solve import solve_frame
+    from fauna_usd.stage.solve_io import read_progress
+
+    old = TrackOptions(solve_tolerance=0.3).with_record({"occlusion": "analytic"})
+    assert old.solve_tolerance is None and "solveTolerance" not in old.record()
+    assert TrackOptions(solve_tolerance=0.3).with_record(
+        {"solveTolerance": 0.02}).solve_tolerance == 0.02
+    tolerances = []
+
+    def recording(*args, options=None, **kw):
+        tolerances.append((options.tolerance, options.robust_min_scale))
+        return solve_frame(*args, options=options, **kw)
+
+    shot = Shot.open(shot_dir)
+    track(shot, TrackOptions(frames=range(1, 4), occlusion="analytic", solve_tolerance=None,
+                             solver=recording))
+    assert tolerances and all(t == (None, None) for t in tolerances)
+    assert "solveTolerance" not in read_progress(Shot.open(shot_dir))["options"]
