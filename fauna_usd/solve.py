@@ -149,8 +149,9 @@ class SolveOptions:
         goes on from that earlier pass. "newton": after each pass, a Newton
         step on the equations the passes' fixed point satisfies
         (:class:`_NewtonStep`); a step after which the next pass moves the
-        anchors more than the one before is undone and the solve goes on
-        with "anderson" (so it does where no step can be solved for).
+        anchors more than the one before is undone and the steps after it
+        are shorter (a trust region); the solve goes on with "anderson"
+        once they are tiny or where no step can be solved for.
         Segments clamped to a joint limit are held in the step. "auto" (default):
         "newton" where some segment's influence is "chain" or "distal"
         (points of several segments pull it, so the passes converge slowly:
@@ -1096,21 +1097,27 @@ def _solve_passes(s: "_ModelSolver", options, tol, *, accel: bool, passes: int =
 
 #: Largest turn (radians) of one Newton step; a longer step is scaled down.
 _NEWTON_MAX_TURN = 0.3
+#: Factor on that limit after a step that had to be undone.
+_NEWTON_SHRINK = 0.25
+#: Below this limit (radians) Newton steps give way to Anderson passes.
+_NEWTON_MIN_TURN = 1e-4
 
 
 def _solve_newton(s: "_ModelSolver", newton: _NewtonStep, options, tol):
     """Passes with a Newton step (:class:`_NewtonStep`) after each one.
 
-    Safeguard: when the pass after a Newton step moves the anchors more than
-    the pass before it did, the step is undone (the pose goes back to that
-    earlier pass's result) and the solve goes on with Anderson-accelerated
-    passes from there; so it does where no step can be solved for (every
-    degree of freedom held or undriven, a singular system). The converged
-    and returned poses are the result of a plain pass, as with Anderson
-    acceleration.
+    Safeguard (a trust region on the step): when the pass after a Newton
+    step moves the anchors more than the pass before it did, the step is
+    undone (the pose goes back to that earlier pass's result) and the
+    largest turn a step may make shrinks by ``_NEWTON_SHRINK``. Once it is
+    under ``_NEWTON_MIN_TURN``, or where no step can be solved for (every
+    degree of freedom held or undriven, a singular system), the solve goes on
+    with Anderson-accelerated passes. The converged and returned poses are
+    the result of a plain pass, as with Anderson acceleration.
     """
     passes, converged = 0, False
     w = s.w_user
+    limit = _NEWTON_MAX_TURN
     before = None  # (local rotations, root translation, pass step, weights) before a Newton step
     while passes < int(options.max_passes):
         step, w = s.sweep()
@@ -1119,18 +1126,19 @@ def _solve_newton(s: "_ModelSolver", newton: _NewtonStep, options, tol):
             converged = True
             break
         if before is not None and step > before[2]:
-            s.local, s.tr, _, w = before
+            s.local, s.tr, step, w = before  # undo the step; the pass from here is known
             s.frames()
-            return _solve_passes(s, options, tol, accel=True, passes=passes, w=w)
+            limit *= _NEWTON_SHRINK
+        before = None
         if passes >= int(options.max_passes):
             break
-        delta = newton.step(s, w)
+        delta = newton.step(s, w) if limit >= _NEWTON_MIN_TURN else None
         if delta is None:
             return _solve_passes(s, options, tol, accel=True, passes=passes, w=w)
         turns = np.abs(delta[newton.n_t:])
         big = float(turns.max()) if len(turns) else 0.0
-        if big > _NEWTON_MAX_TURN:
-            delta = delta * (_NEWTON_MAX_TURN / big)
+        if big > limit:
+            delta = delta * (limit / big)
         if passes % 8 == 0:
             s.refresh()
         before = (s.local.copy(), s.tr.copy(), step, w)
