@@ -150,8 +150,8 @@ class SolveOptions:
         step on the equations the passes' fixed point satisfies
         (:class:`_NewtonStep`); a step after which the next pass moves the
         anchors more than the one before is undone and the steps after it
-        are shorter (a trust region); the solve goes on with "anderson"
-        once they are tiny or where no step can be solved for.
+        are shorter; after a second such step, and where no step can be
+        solved for, the solve goes on with "anderson".
         Segments clamped to a joint limit are held in the step. "auto" (default):
         "newton" where some segment's influence is "chain" or "distal"
         (points of several segments pull it, so the passes converge slowly:
@@ -1097,27 +1097,29 @@ def _solve_passes(s: "_ModelSolver", options, tol, *, accel: bool, passes: int =
 
 #: Largest turn (radians) of one Newton step; a longer step is scaled down.
 _NEWTON_MAX_TURN = 0.3
-#: Factor on that limit after a step that had to be undone.
+#: Factor on that limit after the first step that had to be undone.
 _NEWTON_SHRINK = 0.25
-#: Below this limit (radians) Newton steps give way to Anderson passes.
-_NEWTON_MIN_TURN = 1e-4
 
 
 def _solve_newton(s: "_ModelSolver", newton: _NewtonStep, options, tol):
     """Passes with a Newton step (:class:`_NewtonStep`) after each one.
 
-    Safeguard (a trust region on the step): when the pass after a Newton
-    step moves the anchors more than the pass before it did, the step is
-    undone (the pose goes back to that earlier pass's result) and the
-    largest turn a step may make shrinks by ``_NEWTON_SHRINK``. Once it is
-    under ``_NEWTON_MIN_TURN``, or where no step can be solved for (every
-    degree of freedom held or undriven, a singular system), the solve goes on
-    with Anderson-accelerated passes. The converged and returned poses are
-    the result of a plain pass, as with Anderson acceleration.
+    Safeguard: when the pass after a Newton step moves the anchors more
+    than the pass before it did, the step is undone (the pose goes back to
+    that earlier pass's result). After the first such step the largest turn
+    a step may make shrinks by ``_NEWTON_SHRINK``; after the second, and
+    where no step can be solved for (every degree of freedom held or
+    undriven, a singular system), the solve goes on with Anderson-accelerated
+    passes. (Shrinking further cost passes: on the benchmark's tracked
+    sequence with the built-in influences, up to 83 a frame, against 43 with
+    this rule and 21 with Anderson at the first undo, which in turn left
+    twice as many large-motion problems unconverged.) The converged and
+    returned poses are the result of a plain pass, as with Anderson
+    acceleration.
     """
     passes, converged = 0, False
     w = s.w_user
-    limit = _NEWTON_MAX_TURN
+    limit, undone = _NEWTON_MAX_TURN, 0
     before = None  # (local rotations, root translation, pass step, weights) before a Newton step
     while passes < int(options.max_passes):
         step, w = s.sweep()
@@ -1129,10 +1131,11 @@ def _solve_newton(s: "_ModelSolver", newton: _NewtonStep, options, tol):
             s.local, s.tr, step, w = before  # undo the step; the pass from here is known
             s.frames()
             limit *= _NEWTON_SHRINK
+            undone += 1
         before = None
         if passes >= int(options.max_passes):
             break
-        delta = newton.step(s, w) if limit >= _NEWTON_MIN_TURN else None
+        delta = newton.step(s, w) if undone < 2 else None
         if delta is None:
             return _solve_passes(s, options, tol, accel=True, passes=passes, w=w)
         turns = np.abs(delta[newton.n_t:])

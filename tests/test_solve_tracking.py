@@ -121,9 +121,10 @@ def test_newton_reaches_the_distal_fixed_point_in_few_passes():
 def test_newton_step_that_makes_things_worse_is_undone(seed):
     """Large-motion recovery with "chain" influence (1 px noise) where Newton steps
     overshoot: the pass after one moves the anchors more than the pass before. The
-    step is undone and the next ones are shorter (a trust region), and the solve
-    reaches the plain passes' fixed point (measured: 113 / 91 passes to a 1e-5 px
-    step, 0.0001 / 0.0005 degrees from it; plain passes 903 / 694. Before, Newton was
+    step is undone, the next ones are shorter, Anderson passes take over after a
+    second undone step, and the solve reaches the plain passes' fixed point
+    (measured: 100 / 87 passes to a 1e-5 px step, 0.0002 / 0.0005 degrees from it;
+    plain passes 903 / 694. Before, Newton was
     only switched off, the overshoot kept: 400 passes unconverged, 0.14 / 0.08
     degrees away)."""
     h, base = human("chain")
@@ -179,7 +180,7 @@ def test_newton_holds_segments_at_their_joint_limits(seed):
     the last pass clamped are held in the Newton step (before, the step kept
     pushing them past their limits: up to 49 passes, 100 unconverged on another
     frame); the solve stays inside the limits and converges at the plain passes'
-    fixed point in under half their passes (measured: 24 / 18 passes, plain 82 /
+    fixed point in under half their passes (measured: 20 / 13 passes, plain 82 /
     75, Anderson 21 / 12)."""
     import dataclasses
 
