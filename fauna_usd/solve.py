@@ -139,9 +139,9 @@ class SolveOptions:
         Without translate points the root turns about its joint either way.
     acceleration : {"auto", "anderson", "newton", None}
         How the passes are sped up; every update is still the paper's closed
-        form, the solve ends on a plain pass, at a fixed point of the passes
-        (where the passes have several, not always the one plain passes
-        reach from the same start).
+        form, the solve ends on a plain pass and, when it converges, at a
+        fixed point of the passes (where they have several, not always the
+        one plain passes reach from the same start).
         "anderson": between passes, the pose is extrapolated from the last
         passes (Anderson acceleration on the root translation and the joint
         rotation vectors); a pass from an extrapolated pose that moves the
@@ -1106,21 +1106,21 @@ def _solve_newton(s: "_ModelSolver", newton: _NewtonStep, options, tol):
 
     Safeguard: when the pass after a Newton step moves the anchors more
     than the pass before it did, the step is undone (the pose goes back to
-    that earlier pass's result). After the first such step the largest turn
-    a step may make shrinks by ``_NEWTON_SHRINK``; after the second, and
-    where no step can be solved for (every degree of freedom held or
-    undriven, a singular system), the solve goes on with Anderson-accelerated
-    passes. (Shrinking further cost passes: on the benchmark's tracked
-    sequence with the built-in influences, up to 83 a frame, against 43 with
-    this rule and 21 with Anderson at the first undo, which in turn left
-    twice as many large-motion problems unconverged.) The converged and
+    that earlier pass's result, clamp flags included). After the first such
+    step the next may turn at most ``_NEWTON_SHRINK`` times as far as it did;
+    after the second, and where no step can be solved for (every degree of
+    freedom held or undriven, a singular system), the solve goes on with
+    Anderson-accelerated passes. (Shrinking on and on cost passes: on the
+    benchmark's tracked sequence with the built-in influences, up to 83 a
+    frame, against 63 with this rule and 21 with Anderson at the first undo,
+    which in turn left twice as many large-motion problems unconverged.) The converged and
     returned poses are the result of a plain pass, as with Anderson
     acceleration.
     """
     passes, converged = 0, False
     w = s.w_user
     limit, undone = _NEWTON_MAX_TURN, 0
-    before = None  # (local rotations, root translation, pass step, weights) before a Newton step
+    before = None  # the state a Newton step started from, and its largest turn
     while passes < int(options.max_passes):
         step, w = s.sweep()
         passes += 1
@@ -1128,9 +1128,11 @@ def _solve_newton(s: "_ModelSolver", newton: _NewtonStep, options, tol):
             converged = True
             break
         if before is not None and step > before[2]:
-            s.local, s.tr, step, w = before  # undo the step; the pass from here is known
+            # undo the step: the pass before it is known, so go on from its result
+            s.local, s.tr, step, w, clamped, turned = before
+            s.clamped[:] = clamped
             s.frames()
-            limit *= _NEWTON_SHRINK
+            limit = _NEWTON_SHRINK * turned
             undone += 1
         before = None
         if passes >= int(options.max_passes):
@@ -1144,7 +1146,7 @@ def _solve_newton(s: "_ModelSolver", newton: _NewtonStep, options, tol):
             delta = delta * (limit / big)
         if passes % 8 == 0:
             s.refresh()
-        before = (s.local.copy(), s.tr.copy(), step, w)
+        before = (s.local.copy(), s.tr.copy(), step, w, s.clamped.copy(), min(big, limit))
         newton.apply(s, w, delta)
     s.finish()
     return rot.normalize(rot.from_matrix(s.local)), s.tr, w, passes, converged
@@ -1216,7 +1218,7 @@ _OOP_COEF = np.array([-2.0, 0.5, -2.0, 1.0])
 #: ``coef @ _OOP_D1`` / ``_OOP_D2``: the first / second derivative of ``E`` in the same basis.
 _OOP_D1 = np.array([[0, 0, -1, 0], [0, 0, 0, -2], [1, 0, 0, 0], [0, 2, 0, 0]], float)
 _OOP_D2 = np.array([[-1, 0, 0, 0], [0, -4, 0, 0], [0, 0, -1, 0], [0, 0, 0, -4]], float)
-#: Largest elevation change towards the view direction: an axis ends at least
+#: Largest elevation (radians, either side) an update leaves an axis at: at least
 #: ``_MIN_TILT`` off Z, where it would have no projected direction to turn about.
 _MAX_TURN = 0.5 * np.pi - _MIN_TILT
 #: Grid of the out-of-plane search over a quarter turn (then Newton polish), as

@@ -242,7 +242,9 @@ def track(shot, options: TrackOptions | None = None, progress=None) -> TrackSumm
         summary.resumed_from = start
     tol = options.solve_tolerance
     if tol is not None and not (math.isfinite(tol) and tol > 0):
-        raise InputError(f"--solve-tolerance must be a positive number of pixels, got {tol}")
+        where = ("the interrupted track's recorded solveTolerance" if options.resume
+                 else "--solve-tolerance")
+        raise InputError(f"{where} must be a positive number of pixels, got {tol}")
     inputs = read_track_inputs(shot, model=not options.snakes_only)
     if not inputs.snakes:
         raise StageError(f"{shot.root_path}: the shot has no snakes to track "

@@ -180,7 +180,7 @@ def test_newton_holds_segments_at_their_joint_limits(seed):
     the last pass clamped are held in the Newton step (before, the step kept
     pushing them past their limits: up to 49 passes, 100 unconverged on another
     frame); the solve stays inside the limits and converges at the plain passes'
-    fixed point in under half their passes (measured: 20 / 13 passes, plain 82 /
+    fixed point in under half their passes (measured: 20 / 15 passes, plain 82 /
     75, Anderson 21 / 12)."""
     import dataclasses
 

@@ -14,6 +14,7 @@ from pxr import Sdf, Usd, UsdGeom, UsdSkel
 import figure_shot
 from conftest import run_cli
 from fauna_usd import rotations as rot
+from fauna_usd.errors import InputError
 from fauna_usd.kinematics import forward_kinematics, interpolate_pose
 from fauna_usd.stage.model_io import read_poses
 from fauna_usd.stage.shot import Shot
@@ -246,25 +247,48 @@ def test_solve_tolerance_is_pixels_on_the_plate(shot_dir):
         assert bad.returncode == 1 and "--solve-tolerance must be a positive number" in bad.stderr
 
 
+def _interrupt(shot_dir, last_frame, edit_options):
+    """Make the solve layer's progress record say the track stopped after
+    ``last_frame``, its options changed by ``edit_options(dict)``."""
+    layer = Sdf.Layer.FindOrOpen(str(shot_dir / "solve.usda"))
+    data = dict(layer.customLayerData)
+    rec = dict(data["fauna"])
+    options = dict(rec["options"])
+    edit_options(options)
+    rec.update(lastFrame=last_frame, complete=False, options=options)
+    data["fauna"] = rec
+    layer.customLayerData = data
+    layer.Save()
+
+
 def test_resume_of_a_track_recorded_before_the_solve_tolerance(shot_dir):
     """A progress record without solveTolerance (tracks made before the option)
     resumes with the solver's own tolerance, as those frames were solved, not
-    with --solve-tolerance; a recorded one wins over the value given now."""
+    with the --solve-tolerance given now; a recorded one wins over the value given
+    now, and a bad recorded one is refused as the record's."""
     from fauna_usd.solve import solve_frame
     from fauna_usd.stage.solve_io import read_progress
 
-    old = TrackOptions(solve_tolerance=0.3).with_record({"occlusion": "analytic"})
-    assert old.solve_tolerance is None and "solveTolerance" not in old.record()
-    assert TrackOptions(solve_tolerance=0.3).with_record(
-        {"solveTolerance": 0.02}).solve_tolerance == 0.02
-    tolerances = []
+    seen = []
 
     def recording(*args, options=None, **kw):
-        tolerances.append((options.tolerance, options.robust_min_scale))
+        seen.append((options.tolerance, options.robust_min_scale))
         return solve_frame(*args, options=options, **kw)
 
-    shot = Shot.open(shot_dir)
-    track(shot, TrackOptions(frames=range(1, 4), occlusion="analytic", solve_tolerance=None,
-                             solver=recording))
-    assert tolerances and all(t == (None, None) for t in tolerances)
+    track(Shot.open(shot_dir), TrackOptions(frames=range(1, 7), occlusion="analytic"))
+    _interrupt(shot_dir, 3, lambda o: o.pop("solveTolerance"))
+    summary = track(Shot.open(shot_dir), TrackOptions(resume=True, solve_tolerance=0.3,
+                                                      solver=recording))
+    assert summary.resumed_from == 4 and len(seen) == 3
+    assert all(t == (None, None) for t in seen)
     assert "solveTolerance" not in read_progress(Shot.open(shot_dir))["options"]
+
+    upp = Shot.open(shot_dir).plane.units_per_pixel
+    seen.clear()
+    _interrupt(shot_dir, 3, lambda o: o.update(solveTolerance=0.02))
+    track(Shot.open(shot_dir), TrackOptions(resume=True, solve_tolerance=0.3, solver=recording))
+    assert len(seen) == 3 and all(t == pytest.approx(0.02 * upp) for t, _ in seen)
+
+    _interrupt(shot_dir, 3, lambda o: o.update(solveTolerance=0.0))
+    with pytest.raises(InputError, match="recorded solveTolerance must be a positive number of pixels"):
+        track(Shot.open(shot_dir), TrackOptions(resume=True))
