@@ -151,8 +151,8 @@ class SolveOptions:
         (:class:`_NewtonStep`); a step after which the next pass moves the
         anchors more than the one before is undone and the steps after it
         are shorter; after a second such step, and where no step can be
-        solved for, the solve goes on with "anderson".
-        Segments clamped to a joint limit are held in the step. "auto" (default):
+        solved for, the solve goes on with "anderson"; segments clamped to
+        a joint limit are held in the step. "auto" (default):
         "newton" where some segment's influence is "chain" or "distal"
         (points of several segments pull it, so the passes converge slowly:
         distal influence over a tracked sequence took 14-28 passes a frame
@@ -879,9 +879,10 @@ class _NewtonStep:
     the residuals dropped, so the matrix is not symmetric where influence
     sets differ), and the in-plane equation is linearised as its
     least-squares counterpart ``sum w (z x u) . r``, which it equals to
-    first order (so the step's limit is still a fixed point of the passes). Influence decides which points enter each
-    equation, as in the passes, so the system is the passes' for any mix of
-    "own", "chain" and "distal". The tables are built once per solve.
+    first order (so the step's limit is still a fixed point of the passes).
+    Influence decides which points enter each equation, as in the passes,
+    so the system is the passes' for any mix of "own", "chain" and
+    "distal". The tables are built once per solve.
     """
 
     def __init__(self, s: "_ModelSolver"):
@@ -993,8 +994,8 @@ class _NewtonStep:
         e = L[:, :2] / np.where(lp > 1e-6, lp, 1.0)[:, None]
         el = np.arctan2(L[:, 2], lp)
         sgn = np.where(el != 0.0, np.sign(el), s.side0)
-        lo = np.where(sgn < 0, el + _MIN_TILT, el - _MAX_TURN)
-        hi = np.where(sgn > 0, el - _MIN_TILT, el + _MAX_TURN)
+        lo = np.where(sgn < 0, el + _MIN_TILT, el - _MAX_TILT)
+        hi = np.where(sgn > 0, el - _MIN_TILT, el + _MAX_TILT)
         ph = np.where(lp > 1e-6, np.minimum(np.maximum(ph, lo), hi), 0.0)
         Q = _rot_about_xy(-e[:, 1], e[:, 0], np.cos(ph), np.sin(ph)) @ _rot_z(th)
         C = np.empty_like(Q)  # accumulated turns: C_j = Q_j C_parent
@@ -1113,9 +1114,9 @@ def _solve_newton(s: "_ModelSolver", newton: _NewtonStep, options, tol):
     Anderson-accelerated passes. (Shrinking on and on cost passes: on the
     benchmark's tracked sequence with the built-in influences, up to 83 a
     frame, against 63 with this rule and 21 with Anderson at the first undo,
-    which in turn left twice as many large-motion problems unconverged.) The converged and
-    returned poses are the result of a plain pass, as with Anderson
-    acceleration.
+    which in turn left twice as many large-motion problems unconverged.)
+    The converged and returned poses are the result of a plain pass, as
+    with Anderson acceleration.
     """
     passes, converged = 0, False
     w = s.w_user
@@ -1168,11 +1169,10 @@ def _out_of_plane(group, L, ids, lab, wo, ctr, A_ids, tgt, side):
     difference: the paper's ``E = sum (P_x - A_x cos phi - A_z sin phi)^2``
     (weighted). ``E`` is a trigonometric polynomial of degree 2 in ``phi``;
     its minimum is found over the turns that keep the axis on its side of the
-    plate, elevation ``el - phi`` between ``_MIN_TILT`` and 90 degrees less
-    ``_MIN_TILT`` on the
-    side of ``el`` (``side`` where ``el`` is 0; both sides where ``side`` is 0),
-    on a grid (and no turn) polished by Newton steps; it never increases
-    ``E``. The paper takes the first-order solution
+    plate, elevation ``el - phi`` between ``_MIN_TILT`` and ``_MAX_TILT``
+    (90 degrees less ``_MIN_TILT``) on the side of ``el`` (``side`` where
+    ``el`` is 0; both sides where ``side`` is 0), on a grid (and no turn)
+    polished by Newton steps; it never increases ``E``. The paper takes the first-order solution
     ``tan phi = sum A_z (P_x - A_x) / sum (A_x (P_x - A_x) + A_z^2)`` instead.
     ``group (k, n)`` holds 1 where point ``j`` pulls segment ``i`` (``lab``).
     """
@@ -1193,8 +1193,8 @@ def _out_of_plane(group, L, ids, lab, wo, ctr, A_ids, tgt, side):
     coef = sums[:, :4] * _OOP_COEF
     el = np.arctan2(L[:, 2], lp)
     sgn = np.where(el != 0.0, np.sign(el), side)
-    lo = np.where(sgn < 0, el + _MIN_TILT, el - _MAX_TURN)
-    hi = np.where(sgn > 0, el - _MIN_TILT, el + _MAX_TURN)
+    lo = np.where(sgn < 0, el + _MIN_TILT, el - _MAX_TILT)
+    hi = np.where(sgn > 0, el - _MIN_TILT, el + _MAX_TILT)
     grid = lo[:, None] + (hi - lo)[:, None] * _OOP_STEPS
     grid[:, 0] = np.minimum(np.maximum(0.0, lo), hi)  # no turn: where passes end
     phi = grid[np.arange(len(lo)), np.argmin(_trig_basis(grid) @ coef[:, :, None], axis=1)[:, 0]]
@@ -1220,7 +1220,7 @@ _OOP_D1 = np.array([[0, 0, -1, 0], [0, 0, 0, -2], [1, 0, 0, 0], [0, 2, 0, 0]], f
 _OOP_D2 = np.array([[-1, 0, 0, 0], [0, -4, 0, 0], [0, 0, -1, 0], [0, 0, 0, -4]], float)
 #: Largest elevation (radians, either side) an update leaves an axis at: at least
 #: ``_MIN_TILT`` off Z, where it would have no projected direction to turn about.
-_MAX_TURN = 0.5 * np.pi - _MIN_TILT
+_MAX_TILT = 0.5 * np.pi - _MIN_TILT
 #: Grid of the out-of-plane search over a quarter turn (then Newton polish), as
 #: fractions of it: 17 points 5.6 degrees apart (``E`` has at most two minima a
 #: turn) after a first column that :func:`_out_of_plane` sets to "no turn".
