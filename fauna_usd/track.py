@@ -461,6 +461,13 @@ class _State:
         self.summary = summary
         self.timer = _Timer(summary.timings)
         self.plane = shot.plane
+        #: The solver's options with the tolerance and robust floor in world units.
+        self.solve_options = inputs.solve_options
+        if self.solve_options is not None and options.solve_tolerance is not None:
+            upp = self.plane.units_per_pixel
+            self.solve_options = dataclasses.replace(
+                self.solve_options, tolerance=options.solve_tolerance * upp,
+                robust_min_scale=ROBUST_FLOOR_PX * upp)
         self.tracked = {s.name: {} for s in inputs.snakes}
         self.prev_grey = None
         self.prev_frame = None
@@ -827,12 +834,6 @@ class _State:
             normals[:, 1] *= -1.0  # image y down -> world Y up
         t, r = pose
         goal = targets
-        solve_options = inp.solve_options
-        if solve_options is not None and self.options.solve_tolerance is not None:
-            upp = self.plane.units_per_pixel
-            solve_options = dataclasses.replace(
-                solve_options, tolerance=self.options.solve_tolerance * upp,
-                robust_min_scale=ROBUST_FLOOR_PX * upp)
         for _ in range(self.options.across_iterations if across else 1):
             if across:
                 wr, wp = forward_kinematics(h, r, t)
@@ -844,7 +845,7 @@ class _State:
             res = (self.options.solver or solve_frame)(
                 h, r, t, segs, local, goal, translate=flags["translate"],
                 in_plane=flags["in_plane"], out_of_plane=flags["out_of_plane"],
-                weights=weights, options=solve_options)
+                weights=weights, options=self.solve_options)
             t, r = np.asarray(res.root_translation, float), np.asarray(res.rotations, float)
             if across:
                 wr, wp = forward_kinematics(h, r, t)

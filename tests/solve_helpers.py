@@ -47,6 +47,14 @@ def angle_diff(a, b):
     return (np.asarray(a) - np.asarray(b) + 180.0) % 360.0 - 180.0
 
 
+def direction_gap(hierarchy, a, b):
+    """Largest differences (degrees) between two solves' axis directions over the
+    segments: ``(in-plane, out-of-plane)``; ``a`` and ``b`` are SolveResults."""
+    az_a, el_a = axis_angles(hierarchy, a.rotations, a.root_translation)
+    az_b, el_b = axis_angles(hierarchy, b.rotations, b.root_translation)
+    return float(np.abs(angle_diff(az_a, az_b)).max()), float(np.abs(el_a - el_b).max())
+
+
 def move_pose(hierarchy, rotations, translation, shift, theta_deg, phi_deg):
     """A second pose: root shift, then per segment (root outward) an in-plane turn
     about world Z through its joint, then an out-of-plane turn about the axis

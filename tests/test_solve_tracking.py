@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from fauna_usd.solve import SolveOptions, _GroupedScale, robust_weights, solve_frame
-from solve_helpers import (anchored_problem, angle_diff, axis_angles, human, random_problem,
-                           tracking_sequence)
+from solve_helpers import (anchored_problem, angle_diff, axis_angles, direction_gap, human,
+                           random_problem, tracking_sequence)
 
 PX = 2.4 / 480  # 640 x 480 plate, 2.4 m high
 
@@ -80,10 +80,8 @@ def test_acceleration_reaches_the_plain_passes_fixed_point(influence, accelerati
         acc = solve_frame(h, q1, t1, seg, loc, tgt, **kw,
                           options=SolveOptions(acceleration=acceleration))
         assert plain.converged and acc.converged
-        a_p = axis_angles(h, plain.rotations, plain.root_translation)
-        a_a = axis_angles(h, acc.rotations, acc.root_translation)
-        assert np.abs(angle_diff(a_p[0], a_a[0])).max() < 0.01
-        assert np.abs(a_p[1] - a_a[1]).max() < 0.01
+        gap_in, gap_out = direction_gap(h, plain, acc)
+        assert gap_in < 0.01 and gap_out < 0.01
         # the plain passes stop within about tolerance / (1 - rate) of the fixed point
         np.testing.assert_allclose(acc.residuals, plain.residuals, atol=0.01 * PX)
         n_plain += plain.passes
@@ -110,10 +108,8 @@ def test_newton_reaches_the_distal_fixed_point_in_few_passes():
     fast = solve_frame(h, q, t, seg, loc, tgt, **kw, options=SolveOptions(tolerance=1e-3 * PX))
     assert plain.converged and fast.converged
     assert fast.passes <= 12 and plain.passes > 1000
-    a_p = axis_angles(h, plain.rotations, plain.root_translation)
-    a_f = axis_angles(h, fast.rotations, fast.root_translation)
-    assert np.abs(angle_diff(a_p[0], a_f[0])).max() < 0.02
-    assert np.abs(a_p[1] - a_f[1]).max() < 0.02
+    gap_in, gap_out = direction_gap(h, plain, fast)
+    assert gap_in < 0.02 and gap_out < 0.02
     np.testing.assert_allclose(fast.residuals, plain.residuals, atol=0.005 * PX)
 
 
@@ -124,9 +120,8 @@ def test_newton_step_that_makes_things_worse_is_undone(seed):
     step is undone, the next ones are shorter, Anderson passes take over after a
     second undone step, and the solve reaches the plain passes' fixed point
     (measured: 100 / 87 passes to a 1e-5 px step, 0.0002 / 0.0005 degrees from it;
-    plain passes 903 / 694. Before, Newton was
-    only switched off, the overshoot kept: 400 passes unconverged, 0.14 / 0.08
-    degrees away)."""
+    plain passes 903 / 694. Before, Newton was only switched off, the overshoot
+    kept: 400 passes unconverged, 0.14 / 0.08 degrees away)."""
     h, base = human("chain")
     rng = np.random.default_rng(100 + seed)
     q1, t1, q2, t2 = random_problem(h, rng, base=base)
@@ -139,10 +134,8 @@ def test_newton_step_that_makes_things_worse_is_undone(seed):
         acceleration="newton", tolerance=1e-5 * PX, max_passes=400))
     assert plain.converged and newton.converged
     assert newton.passes < plain.passes / 4
-    a_p = axis_angles(h, plain.rotations, plain.root_translation)
-    a_n = axis_angles(h, newton.rotations, newton.root_translation)
-    assert np.abs(angle_diff(a_p[0], a_n[0])).max() < 0.005
-    assert np.abs(a_p[1] - a_n[1]).max() < 0.005
+    gap_in, gap_out = direction_gap(h, plain, newton)
+    assert gap_in < 0.005 and gap_out < 0.005
 
 
 def test_newton_leaves_out_segments_no_point_pulls():
@@ -167,10 +160,8 @@ def test_newton_leaves_out_segments_no_point_pulls():
     assert r.converged and r.passes <= 10
     assert np.all(r.weights[wild] == 0.0)
     ref = solve_frame(h, q, t, seg, loc, tgt, **kw, weights=(~wild).astype(float), options=opts)
-    a_r, a_ref = axis_angles(h, r.rotations, r.root_translation), axis_angles(h, ref.rotations,
-                                                                             ref.root_translation)
-    assert np.abs(angle_diff(a_r[0], a_ref[0])).max() < 0.05
-    assert np.abs(a_r[1] - a_ref[1]).max() < 0.05
+    gap_in, gap_out = direction_gap(h, r, ref)
+    assert gap_in < 0.05 and gap_out < 0.05
 
 
 @pytest.mark.parametrize("seed", [2, 3])
@@ -206,10 +197,8 @@ def test_newton_holds_segments_at_their_joint_limits(seed):
     at_limit = np.any(np.abs(np.abs(e[1:] - e0[1:]) - 1.0) < 1e-3, axis=1)
     assert at_limit.sum() >= 8
     assert newton.passes < plain.passes / 2
-    a_p = axis_angles(h, plain.rotations, plain.root_translation)
-    a_n = axis_angles(h, newton.rotations, newton.root_translation)
-    assert np.abs(angle_diff(a_p[0], a_n[0])).max() < 0.15
-    assert np.abs(a_p[1] - a_n[1]).max() < 0.15
+    gap_in, gap_out = direction_gap(h, plain, newton)
+    assert gap_in < 0.15 and gap_out < 0.15
 
 
 def test_grouped_scale_matches_robust_weights():
