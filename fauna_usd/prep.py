@@ -25,9 +25,7 @@ Pure numpy + OpenCV, no USD.
 """
 from __future__ import annotations
 
-from collections import OrderedDict
 from dataclasses import dataclass
-from typing import Callable, Hashable
 
 import cv2
 import numpy as np
@@ -211,38 +209,3 @@ def prepare(rgb: np.ndarray, settings: PrepSettings = PrepSettings()) -> Prepare
     grey = np.round(grey_f * 255.0).astype(np.uint8)
     return Prepared(intensity=img, energy=energy, hue=hue,
                     saturation=hsv[..., 1].astype(np.float32), grey=grey)
-
-
-class FrameCache:
-    """A small least-recently-used cache of prepared frames.
-
-    Parameters
-    ----------
-    loader : callable
-        ``loader(key) -> Prepared`` called on a miss (key is usually the frame).
-    capacity : int, keyword-only
-        How many prepared frames to keep (default 4: the tracker needs the
-        previous and current frame plus the reference frames).
-    """
-
-    def __init__(self, loader: Callable[[Hashable], Prepared], *, capacity: int = 4):
-        if capacity < 1:
-            raise InputError(f"cache capacity must be >= 1, got {capacity}")
-        self._loader = loader
-        self._capacity = int(capacity)
-        self._items: OrderedDict = OrderedDict()
-        self.misses = 0
-
-    def __call__(self, key: Hashable) -> Prepared:
-        if key in self._items:
-            self._items.move_to_end(key)
-            return self._items[key]
-        self.misses += 1
-        value = self._loader(key)
-        self._items[key] = value
-        if len(self._items) > self._capacity:
-            self._items.popitem(last=False)
-        return value
-
-    def __len__(self) -> int:
-        return len(self._items)

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from fauna_usd.errors import InputError
-from fauna_usd.prep import FrameCache, PrepSettings, prepare
+from fauna_usd.prep import PrepSettings, prepare
 
 
 def step_image(x_edge=40, w=80, h=40, lo=0.2, hi=0.8):
@@ -102,22 +102,3 @@ def test_settings_are_validated():
 def test_flat_image_gives_zero_energy_not_nan():
     p = prepare(np.full((10, 10, 3), 0.4, np.float32))
     assert np.all(np.isfinite(p.energy)) and p.energy.max() < 1e-3
-
-
-def test_frame_cache_is_lru():
-    calls = []
-
-    def load(f):
-        calls.append(f)
-        return prepare(step_image(x_edge=10 + f), PrepSettings())
-
-    cache = FrameCache(load, capacity=2)
-    a = cache(1)
-    assert cache(1) is a
-    cache(2)
-    cache(1)  # 1 becomes most recent
-    cache(3)  # evicts 2
-    cache(1)
-    cache(2)
-    assert calls == [1, 2, 3, 2]
-    assert len(cache) == 2

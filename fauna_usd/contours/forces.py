@@ -132,14 +132,6 @@ def hue_force(hue: np.ndarray, points: np.ndarray, initial_hues: np.ndarray) -> 
     return -grad
 
 
-def gravity_force(n: int, direction) -> np.ndarray:
-    """The gravity force (3.2.1): the unit user direction at every point."""
-    d = np.asarray(direction, float)
-    norm = np.linalg.norm(d)
-    d = d / norm if norm > 0 else np.zeros(2)
-    return np.broadcast_to(d, (n, 2)).copy()
-
-
 def _perp(v):
     """``[-v_y, v_x]``, the paper's perpendicular."""
     return np.stack([-v[:, 1], v[:, 0]], axis=-1)

@@ -9,7 +9,7 @@ time codes. Layer offsets of sublayers and references are applied.
 """
 from __future__ import annotations
 
-from pxr import Sdf, Usd
+from pxr import Usd
 
 
 def sparse_samples(attr: Usd.Attribute) -> dict:
@@ -28,10 +28,7 @@ def sparse_samples(attr: Usd.Attribute) -> dict:
     if not attr or not attr.IsValid():
         return {}
     merged: dict = {}
-    try:
-        stack = attr.GetPropertyStackWithLayerOffsets(Usd.TimeCode.Default())
-    except AttributeError:  # older USD: no layer offsets
-        stack = [(spec, Sdf.LayerOffset()) for spec in attr.GetPropertyStack(Usd.TimeCode.Default())]
+    stack = attr.GetPropertyStackWithLayerOffsets(Usd.TimeCode.Default())
     for spec, offset in stack:  # strongest first
         layer = spec.layer
         for t in layer.ListTimeSamplesForPath(spec.path):
