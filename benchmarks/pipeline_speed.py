@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    import fauna_usd  # noqa: F401
+    import fauna_usd.stage  # noqa: F401  (registers the schemas)
     from fauna_usd.images import read_image
     from fauna_usd.stage.shot import Shot
     from fauna_usd.track import track

@@ -139,7 +139,7 @@ def main(argv=None) -> int:
     p.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "BENCHMARKS.md")
     p.add_argument("--only", choices=SAMPLES)
     a = p.parse_args(argv)
-    import fauna_usd  # noqa: F401  (schemas)
+    import fauna_usd.stage  # noqa: F401  (registers the schemas)
 
     names = [n for n in SAMPLES if not a.only or n == a.only]
     acc = {label: [] for label in list(VARIANTS) + ["key interpolation"]}

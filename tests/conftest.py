@@ -11,7 +11,7 @@ import pytest
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
-import fauna_usd  # noqa: E402,F401  (registers the schemas before any stage opens)
+import fauna_usd.stage  # noqa: E402,F401  (registers the schemas before any stage opens)
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED_DATA = REPO.parent / "shared" / "data"

@@ -14,7 +14,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-import fauna_usd  # noqa: F401  (registers the schemas)
+import fauna_usd.stage  # noqa: F401  (registers the schemas)
 from fauna_usd.models import ASSET_DIR, BUILTIN, builtin_model
 from fauna_usd.stage.model_io import write_model_asset
 

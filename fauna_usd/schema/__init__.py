@@ -1,9 +1,11 @@
 """Registration of fauna_usd's codeless USD schemas.
 
 The schema files in ``resources/`` are generated from ``schemas/schema.usda``
-by ``tools/generate_schema.py``. They must be registered before the first
-stage is opened: importing :mod:`fauna_usd` does it. For usdview or a DCC,
-add :func:`plugin_path` to ``PXR_PLUGINPATH_NAME`` instead.
+by ``tools/generate_schema.py``. They must be registered before USD builds
+its schema registry, which it does once per process, the first time a stage
+with typed prims is opened (or ``Usd.SchemaRegistry()`` is used): importing
+:mod:`fauna_usd.stage` registers them. For usdview or a DCC, add
+:func:`plugin_path` to ``PXR_PLUGINPATH_NAME`` instead.
 """
 from __future__ import annotations
 
@@ -24,12 +26,17 @@ def plugin_path() -> Path:
 def register() -> None:
     """Register the schema plugin with USD's plugin registry (idempotent).
 
+    Called by :mod:`fauna_usd.stage` on import. Registering works as long as
+    USD has not built its schema registry yet; an empty or untyped stage
+    opened earlier does not build it, a stage with typed prims does (then the
+    plugin's types exist but have no prim definitions, and USD offers no way
+    to rebuild the registry in the same process).
+
     Raises
     ------
     fauna_usd.errors.SchemaError
-        When the plugin cannot be registered or its types are unknown
-        afterwards (for example when a stage was opened before import and
-        USD's schema registry is already frozen).
+        When the fauna types have no prim definitions after registering,
+        naming the plugin folder and the two ways out.
     """
     global _REGISTERED
     if _REGISTERED:
@@ -43,7 +50,10 @@ def register() -> None:
     missing = [t for t in TYPE_NAMES if reg.FindConcretePrimDefinition(t) is None]
     if missing:
         raise SchemaError(
-            f"fauna_usd schema types {missing} are not registered from {plugin_path()}: "
-            "import fauna_usd before opening any stage, or set "
-            f"PXR_PLUGINPATH_NAME={plugin_path()}")
+            f"fauna_usd schema types {', '.join(missing)} have no prim definitions after "
+            f"registering {plugin_path()}: USD built its schema registry before (a stage "
+            "with typed prims was opened, or Usd.SchemaRegistry() used, before "
+            "fauna_usd.stage was imported) and never rebuilds it; import fauna_usd.stage "
+            "before opening stages, or set "
+            f"PXR_PLUGINPATH_NAME={plugin_path()} in the environment before starting Python")
     _REGISTERED = True

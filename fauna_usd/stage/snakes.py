@@ -45,7 +45,7 @@ def _get(prim: Usd.Prim, name: str):
     attr = prim.GetAttribute(name)
     if not attr:
         raise StageError(f"{prim.GetPath()}: no attribute {name}; is the fauna_usd schema "
-                         "registered (import fauna_usd before opening the stage)?")
+                         "registered (import fauna_usd.stage before opening the stage)?")
     return attr.Get()
 
 
