@@ -20,15 +20,13 @@ import numpy as np
 from ..anchoring import WORLD, make_anchors
 from ..errors import InputError
 from ..kinematics import forward_kinematics
-from ..stage import anchors as AN
-from ..stage import snakes as S
-from ..stage.keys import current_pose
-from ..stage.shot import Shot
 from ._common import add_layer, add_shot, parser
 
 
 def designated_for(segment: str, hierarchy, count: int, where: str):
     """The ``designated`` array of :func:`make_anchors` for a snake's fauna:segment."""
+    from ..stage import anchors as AN
+
     if not segment:
         return None
     if segment == AN.WORLD_NAME:
@@ -40,6 +38,11 @@ def designated_for(segment: str, hierarchy, count: int, where: str):
 
 
 def main(argv=None) -> int:
+    from ..stage import anchors as AN
+    from ..stage import snakes as S
+    from ..stage.keys import current_pose
+    from ..stage.shot import Shot
+
     p = parser(__name__, __doc__)
     add_shot(p)
     p.add_argument("--frame", type=int, required=True, help="the anchor frame")

@@ -9,18 +9,18 @@ exports the curves written by fauna-usd filter.
 """
 from __future__ import annotations
 
-from pxr import UsdGeom
-
 from ..errors import InputError
-from ..export.bvh import export_bvh
-from ..export.usdskel import export_usdskel
-from ..stage.filter_io import solved_frames
-from ..stage.model_io import read_poses
-from ..stage.shot import Shot
 from ._common import add_shot, parser
 
 
 def main(argv=None) -> int:
+    from ..export.bvh import export_bvh
+    from ..export.usdskel import export_usdskel
+    from ..stage.filter_io import solved_frames
+    from ..stage.metadata import meters_per_unit
+    from ..stage.model_io import read_poses
+    from ..stage.shot import Shot
+
     p = parser(__name__, __doc__)
     add_shot(p)
     p.add_argument("--skel", metavar="OUT.usda", help="UsdSkel file to write")
@@ -39,7 +39,7 @@ def main(argv=None) -> int:
     model = shot.model
     if a.skel:
         export_usdskel(model, frames, trans, rots, a.skel, fps=shot.fps,
-                       meters_per_unit=UsdGeom.GetStageMetersPerUnit(shot.stage),
+                       meters_per_unit=meters_per_unit(shot.stage),
                        name=shot.model_prim.GetName())
         print(f"wrote {a.skel} ({len(frames)} frames, {len(model.hierarchy)} joints)")
     if a.bvh:

@@ -13,12 +13,13 @@ from __future__ import annotations
 
 from ..errors import InputError
 from ..filters import make_weights
-from ..stage.filter_io import write_filtered
-from ..stage.shot import Shot
 from ._common import add_shot, parser
 
 
 def main(argv=None) -> int:
+    from ..stage.filter_io import write_filtered
+    from ..stage.shot import Shot
+
     p = parser(__name__, __doc__)
     add_shot(p)
     g = p.add_mutually_exclusive_group(required=True)

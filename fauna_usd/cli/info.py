@@ -5,14 +5,18 @@
 from __future__ import annotations
 
 import json
+from typing import TYPE_CHECKING
 
-from ..stage.shot import Shot
-from ..stage.sparse import sparse_samples
 from ._common import add_shot, parser
+
+if TYPE_CHECKING:
+    from ..stage.shot import Shot
 
 
 def summary(shot: Shot) -> dict:
     """The facts ``info`` prints, as a dict."""
+    from ..stage.sparse import sparse_samples
+
     model = shot.model
     key_frames = set()
     for p in shot.segment_paths:
@@ -45,6 +49,8 @@ def summary(shot: Shot) -> dict:
 
 
 def main(argv=None) -> int:
+    from ..stage.shot import Shot
+
     p = parser(__name__, __doc__)
     add_shot(p)
     p.add_argument("--json", action="store_true", help="print the summary as JSON")

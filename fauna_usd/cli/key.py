@@ -23,12 +23,9 @@ per file unit) is given.
 from __future__ import annotations
 
 import numpy as np
-from pxr import UsdGeom
 
 from .. import rotations as rot
 from ..errors import InputError
-from ..stage import keys as K
-from ..stage.shot import Shot
 from ._common import add_layer, add_shot, parser
 
 
@@ -90,6 +87,8 @@ def bvh_pose(path, bvh_frame: int, hierarchy, *, scale: float | None = None):
 
 
 def _list(shot) -> int:
+    from ..stage import keys as K
+
     h = shot.model.hierarchy
     rk, tk = K.read_key_poses(shot.stage, shot.segment_paths)
     if not rk and tk is None:
@@ -106,6 +105,10 @@ def _list(shot) -> int:
 
 
 def main(argv=None) -> int:
+    from ..stage import keys as K
+    from ..stage.metadata import meters_per_unit
+    from ..stage.shot import Shot
+
     p = parser(__name__, __doc__)
     add_shot(p)
     p.add_argument("--frame", type=int, help="frame (time code) of the key")
@@ -133,7 +136,7 @@ def main(argv=None) -> int:
                              "--segment, --rotate or --translate")
         scale = None
         if a.bvh_unit is not None:
-            scale = a.bvh_unit / UsdGeom.GetStageMetersPerUnit(shot.stage)
+            scale = a.bvh_unit / meters_per_unit(shot.stage)
         rotations, translate, scale = bvh_pose(a.bvh, a.bvh_frame, h, scale=scale)
         what = f"whole pose from {a.bvh} frame {a.bvh_frame} ({scale:.6g} world units a file unit)"
     elif a.rotate or a.translate:

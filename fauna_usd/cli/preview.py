@@ -16,10 +16,6 @@ import numpy as np
 from ..images import write_image
 from ..kinematics import forward_kinematics
 from ..preview import draw_overlay, ellipse_outlines, euler_curves, nearest_axis_points, plot_curves
-from ..stage.filter_io import solved_frames
-from ..stage.model_io import read_poses, segment_colors
-from ..stage.shot import Shot, anchors_path
-from ..stage.sparse import held_value, sparse_samples
 from ._common import Progress, add_shot, parser
 from .track import parse_frames
 
@@ -31,6 +27,11 @@ def _array(attr, t):
 
 def main(argv=None) -> int:
     import cv2
+
+    from ..stage.filter_io import solved_frames
+    from ..stage.model_io import read_poses, segment_colors
+    from ..stage.shot import Shot, anchors_path
+    from ..stage.sparse import held_value, sparse_samples
 
     p = parser(__name__, __doc__)
     add_shot(p)

@@ -28,8 +28,6 @@ import numpy as np
 
 from ..contours.propagate import move_point, move_rigid
 from ..errors import FaunaError, InputError
-from ..stage import snakes as S
-from ..stage.shot import Shot
 from ._common import add_layer, add_shot
 
 
@@ -60,6 +58,8 @@ def _plate(shot):
 
 
 def _add(shot, a) -> int:
+    from ..stage import snakes as S
+
     pts = parse_points(a.points)
     layer = shot.layer(a.layer)
     path = S.add_snake(shot.stage, layer, a.name, a.frame, pts, rigid=True if a.rigid else None,
@@ -70,6 +70,8 @@ def _add(shot, a) -> int:
 
 
 def _move(shot, a) -> int:
+    from ..stage import snakes as S
+
     prim = S.find_snake(shot.stage, a.name)
     shot.check_frame(a.frame)
     pts = S.current_points(prim, a.frame)
@@ -95,6 +97,7 @@ def _move(shot, a) -> int:
 def _snap(shot, a) -> int:
     from ..contours.snap import snap_to_edges
     from ..prep import prepare
+    from ..stage import snakes as S
 
     prim = S.find_snake(shot.stage, a.name)
     shot.check_frame(a.frame)
@@ -112,6 +115,8 @@ def _snap(shot, a) -> int:
 
 
 def _list(shot, a) -> int:
+    from ..stage import snakes as S
+
     prims = S.snake_prims(shot.stage)
     if not prims:
         print("no snakes")
@@ -127,6 +132,8 @@ def _list(shot, a) -> int:
 
 
 def _remove(shot, a) -> int:
+    from ..stage import snakes as S
+
     names = ("setup", "corrections", "solve")
     layers = {n: shot.layer(n) for n in names}
     touched = S.remove_snake(shot.stage, list(layers.values()), a.name)
@@ -138,6 +145,8 @@ def _remove(shot, a) -> int:
 
 
 def _points(shot, a) -> int:
+    from ..stage import snakes as S
+
     data = S.points_json(shot.stage, a.name)
     out = Path(a.json)
     out.write_text(json.dumps(data, indent=1))
@@ -214,6 +223,8 @@ def main(argv=None) -> int:
             parser.error("--to goes with --point, not --by")
         if a.point is not None and a.rotate:
             parser.error("--rotate goes with --by")
+    from ..stage.shot import Shot
+
     shot = Shot.open(a.shot)
     return a.run(shot, a)
 

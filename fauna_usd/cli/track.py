@@ -15,10 +15,14 @@ this many pixels in a pass (default 0.01).
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from ..errors import InputError
-from ..stage.shot import Shot
 from ..track import TrackOptions, track
 from ._common import Progress, add_shot, parser
+
+if TYPE_CHECKING:
+    from ..stage.shot import Shot
 
 
 def parse_frames(text: str | None, shot: Shot) -> range | None:
@@ -58,6 +62,8 @@ def print_summary(summary, *, solved: bool) -> None:
 
 
 def main(argv=None) -> int:
+    from ..stage.shot import Shot
+
     p = parser(__name__, __doc__)
     add_shot(p)
     p.add_argument("--frames", metavar="A:B", help="frame range, inclusive (default: the shot)")

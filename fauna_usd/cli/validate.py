@@ -6,12 +6,13 @@ Prints one line per finding; exits 1 when any is an error.
 """
 from __future__ import annotations
 
-from ..stage.shot import Shot
-from ..stage.validate import validate_stage
 from ._common import add_shot, parser
 
 
 def main(argv=None) -> int:
+    from ..stage.shot import Shot
+    from ..stage.validate import validate_stage
+
     p = parser(__name__, __doc__)
     add_shot(p)
     p.add_argument("--quiet", action="store_true", help="print errors only")
