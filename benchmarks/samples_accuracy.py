@@ -62,18 +62,19 @@ def truth_contours(shot_dir: Path) -> None:
     """Author user points on the true silhouette edges at every frame (corrections.usda).
 
     The snakes are planned again at the sample's first anchor frame from the
-    truth pose (:func:`fauna_usd.synth.place_snakes`, the same plan the sample
+    truth pose (:func:`fauna_usd.autosnakes.place_snakes`, the same plan the sample
     was made with: same pose, same segments, same switches) and their points
     placed from the truth pose in every frame; anchors are made again at the
     sample's own anchor frames. Everything else of the shot is unchanged.
     """
     from pxr import Usd
 
+    from fauna_usd.autosnakes import place_snakes
     from fauna_usd.stage import snakes as S
     from fauna_usd.stage.anchors import read_anchor_frames
     from fauna_usd.stage.model_io import find_model_prim, read_model, read_poses
     from fauna_usd.stage.shot import Shot
-    from fauna_usd.synth import fk_root, place_snakes
+    from fauna_usd.synth import fk_root
 
     shot = Shot.open(shot_dir)
     truth = Usd.Stage.Open(str(shot_dir / "truth.usda"))

@@ -28,7 +28,10 @@ The same :class:`SnakePlan` (segment, side, fractions) gives the same
 physical places at other poses (:func:`place_points`), so point ``i`` of a
 snake means the same spot on the body in every user frame.
 
-Pure numpy.
+Planning is pure numpy. :func:`place_snakes` authors plans in a shot and
+:func:`auto_snakes` is ``fauna-usd snake-auto``; they reach the stage layer
+(:mod:`fauna_usd.stage`) and the visibility (:mod:`fauna_usd.occlusion`)
+through imports inside them, so importing this module loads neither.
 """
 from __future__ import annotations
 
@@ -37,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError
-from .kinematics import Model, to_local
+from .kinematics import Model, forward_kinematics, interpolate_pose, to_local
 from .projection import ImagePlane
 
 #: Default spacing of snake points along the segment, pixels (8-15 px keeps a
@@ -303,3 +306,104 @@ def designated_anchors(model: Model, world_rot: np.ndarray, world_pos: np.ndarra
     t = np.zeros(len(p)) if dd < 1e-18 else np.clip(((p[:, :2] - o[:2]) @ d[:2]) / dd, 0.0, 1.0)
     p[:, 2] = o[2] + t * d[2]
     return to_local(world_rot, world_pos, np.full(len(p), segment), p)
+
+
+def place_snakes(shot, layer_name: str, poses: dict, *, anchor_frames, segments=None,
+                 max_snakes=None, settings=None) -> list:
+    """Plan snakes at the first anchor frame and author them in the shot's layer ``layer_name``.
+
+    Parameters
+    ----------
+    shot : fauna_usd.stage.shot.Shot
+    layer_name : str
+        "setup" or "corrections" (the caller saves it).
+    poses : dict
+        ``{frame: (world_rot (N, 3, 3), world_pos (N, 3))}``, segment frames in
+        world (world units), of every frame that gets user points.
+    anchor_frames : list of int
+        Frames (among ``poses``) where the snakes are anchored; the first plans them.
+    settings : dict, optional
+        Per segment name fsnake switches ``{"translate": bool, "in_plane": bool,
+        "out_of_plane": bool}``; default: the snake on the most proximal
+        segment (fewest joints from the root) translates, all rotate in the
+        image plane, none out of it.
+
+    Returns
+    -------
+    list of str
+        Names of the snakes written (one per segment, named after it).
+    """
+    from .occlusion import make_visibility
+    from .stage.synth_io import set_anchors, write_snake_frame
+
+    settings = settings or {}
+    model, plane = shot.model, shot.plane
+    h = model.hierarchy
+    f0 = anchor_frames[0]
+    wr0, wp0 = poses[f0]
+    vis = make_visibility(model, plane)
+    try:
+        seg_img = vis.segment_image(wr0, wp0)
+        plans = plan_snakes(model, wr0, wp0, plane, seg_img, segments=segments,
+                            max_snakes=max_snakes)
+    finally:
+        vis.close()
+    depth = np.zeros(len(h), int)
+    for i in range(1, len(h)):
+        depth[i] = depth[h.parents[i]] + 1
+    proximal = min((p.segment for p, _ in plans), key=lambda s: depth[s], default=None)
+    layer = shot.layer(layer_name)
+    written = []
+    with shot.editing(layer_name):
+        for plan, pts0 in plans:
+            sname = h.names[plan.segment]
+            opts = {"translate": plan.segment == proximal, "in_plane": True, "out_of_plane": False}
+            opts.update(settings.get(sname, {}))
+            for f, (wr, wp) in sorted(poses.items()):
+                pts = pts0 if f == f0 else place_points(model, wr, wp, plane, plan)
+                if not np.all(np.isfinite(pts)):
+                    continue          # foreshortened here: a user would place no points
+                pts = np.clip(pts, 0.0, [plane.width, plane.height])
+                write_snake_frame(shot, layer, sname, f, pts, segment=sname, switches=opts)
+                if f in anchor_frames:
+                    anc = designated_anchors(model, wr, wp, plane, pts, plan.segment)
+                    set_anchors(layer, sname, f, np.full(len(pts), h.index(sname)), anc, h.names)
+            written.append(sname)
+    return written
+
+
+def keyed_pose(shot, frame: int):
+    """World frames ``(world_rot, world_pos)`` of the shot's key poses interpolated at ``frame``."""
+    from .stage.keys import read_key_poses
+
+    model = shot.model
+    rk, tk = read_key_poses(shot.stage, shot.segment_paths)
+    if not rk and tk is None:
+        raise InputError(f"{shot.root_path}: the shot has no key poses; key a pose at frame "
+                         f"{frame} first (fauna-usd key)")
+    rest = model.hierarchy.rest_offsets[0]
+    tkeys = None if tk is None else (tk[0], tk[1] - rest)
+    trans, rots = interpolate_pose(model.hierarchy, rk, tkeys, [frame])
+    wr, wp = forward_kinematics(model.hierarchy, rots[0], trans[0])
+    return wr, wp
+
+
+def auto_snakes(shot_path, frame: int, *, segments=None, max_snakes: int | None = None,
+                layer: str = "setup") -> list:
+    """``fauna-usd snake-auto``: snakes on the visible edges of the keyed pose at ``frame``.
+
+    User points and anchors (designated segment = the snake's segment) are
+    written at ``frame`` into ``layer`` ("setup" or "corrections"); a snake
+    named after its segment is replaced there. Returns the snake names.
+    """
+    from .stage.shot import Shot
+
+    if layer not in ("setup", "corrections"):
+        raise InputError(f"--layer must be setup or corrections, got {layer!r}")
+    shot = Shot.open(shot_path)
+    f = shot.check_frame(frame)
+    wr, wp = keyed_pose(shot, f)
+    names = place_snakes(shot, layer, {f: (wr, wp)}, anchor_frames=[f], segments=segments,
+                         max_snakes=max_snakes)
+    shot.save(layer)
+    return names

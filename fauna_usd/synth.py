@@ -6,10 +6,12 @@ into a plate sequence (pyrender, shaded coloured ellipsoids over a
 cluttered, textured background, with a mild blur and noise), and sets the
 shot up the way a user would: key poses every ``keys_every`` frames taken
 from the motion, fsnakes placed automatically on visible segment edges
-(:mod:`fauna_usd.autosnakes`) in the "snake frames", anchored in the anchor
-frames (the key frames among them). The ground truth goes to
-``SHOT_DIR/truth.usda``, a stage of its own outside the shot's layer stack;
-the shot holds no trace of the motion file.
+(:func:`fauna_usd.autosnakes.place_snakes`) in the "snake frames", anchored in
+the anchor frames (the key frames among them). The ground truth goes to
+``SHOT_DIR/truth.usda`` (:func:`fauna_usd.stage.synth_io.write_truth`), a stage
+of its own outside the shot's layer stack; the shot holds no trace of the
+motion file. Rendering goes through :mod:`fauna_usd.render`, every USD write
+through :mod:`fauna_usd.stage`; this module imports no ``pxr``.
 
 Placement rule (documented, not tuned)
 --------------------------------------
@@ -224,6 +226,7 @@ def synth(motion, out, *, start: int = 0, count: int | None = None, step: int = 
         set(shot_frames[::snake_every].tolist()) if snake_every else set()))
 
     from .ingest import building_shot
+    from .stage.synth_io import write_truth
 
     with building_shot(out, "synth") as tmp:
         (tmp / "plates").mkdir()
@@ -231,8 +234,8 @@ def synth(motion, out, *, start: int = 0, count: int | None = None, step: int = 
                                noise=noise, seed=seed, progress=progress, ext=plate_format)
         _write_shot(tmp, names, model, width=width, height=height, fps=motion.fps / step,
                     upp=upp)
-        _write_truth(tmp / "truth.usda", model, shot_frames, root_x, rots, fps=motion.fps / step,
-                     info={"sourceFile": _source_names(motion.source), "start": int(start),
+        write_truth(tmp / "truth.usda", model, shot_frames, root_x, rots, fps=motion.fps / step,
+                    info={"sourceFile": _source_names(motion.source), "start": int(start),
                            "step": int(step), "count": int(count),
                            "offset": [float(v) for v in offset],
                            "scale": float(motion.unit_scale), "view": view_name,
@@ -283,47 +286,9 @@ def _write_shot(folder: Path, names, model, *, width, height, fps, upp) -> None:
                     units_per_pixel=upp, first_frame=1, meters_per_unit=1.0)
 
 
-def _write_truth(path: Path, model, frames, root_x, rots, *, fps, info: dict) -> None:
-    from pxr import Usd, UsdGeom
-
-    from .stage.model_io import read_model, write_model, write_poses
-
-    stage = Usd.Stage.CreateNew(str(path))
-    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
-    UsdGeom.SetStageMetersPerUnit(stage, 1.0)
-    stage.SetTimeCodesPerSecond(fps)
-    stage.SetFramesPerSecond(fps)
-    stage.SetStartTimeCode(int(frames[0]))
-    stage.SetEndTimeCode(int(frames[-1]))
-    prim = write_model(stage, model, "/Truth")
-    stage.SetDefaultPrim(prim)
-    paths = read_model(prim)[1]
-    layer = stage.GetRootLayer()
-    write_poses(layer, paths, frames, root_x, rots)
-    from pxr import Gf
-
-    info = dict(info, offset=Gf.Vec3d(*info["offset"]))
-    layer.customLayerData = {"fauna:truth": info}
-    layer.documentation = ("Ground truth of a synthetic fauna_usd shot (fauna-usd synth): the "
-                           "model's poses at every shot frame. Not part of the shot's layer stack.")
-    layer.Save()
-
-
-def read_truth_info(path) -> dict:
-    """The ``fauna:truth`` customLayerData of a truth.usda (source, start, step, offset, ...)."""
-    from pxr import Sdf
-
-    layer = Sdf.Layer.FindOrOpen(str(path))
-    if layer is None:
-        raise InputError(f"{path}: cannot open the truth layer")
-    info = dict(layer.customLayerData.get("fauna:truth", {}))
-    if "offset" in info:
-        info["offset"] = [float(v) for v in info["offset"]]
-    return info
-
-
 def _setup_shot(folder, model, frames, root_x, rots, key_frames, snake_frames, *, snakes,
                 snake_segments, max_snakes, snake_settings) -> None:
+    from .autosnakes import place_snakes
     from .stage.shot import Shot
     from .stage.synth_io import write_key_poses
 
@@ -338,102 +303,3 @@ def _setup_shot(folder, model, frames, root_x, rots, key_frames, snake_frames, *
                      anchor_frames=[int(f) for f in key_frames if int(f) in snake_frames],
                      segments=snake_segments, max_snakes=max_snakes, settings=snake_settings)
     shot.save("setup")
-
-
-def place_snakes(shot, layer_name: str, poses: dict, *, anchor_frames, segments=None,
-                 max_snakes=None, settings=None) -> list:
-    """Plan snakes at the first anchor frame and author them in the shot's layer ``layer_name``.
-
-    Parameters
-    ----------
-    shot : fauna_usd.stage.shot.Shot
-    layer_name : str
-        "setup" or "corrections" (the caller saves it).
-    poses : dict
-        ``{frame: (world_rot, world_pos)}`` of every frame that gets user points.
-    anchor_frames : list of int
-        Frames (among ``poses``) where the snakes are anchored; the first plans them.
-    settings : dict, optional
-        Per segment name fsnake switches (see :func:`synth`).
-
-    Returns
-    -------
-    list of str
-        Names of the snakes written (one per segment, named after it).
-    """
-    from .autosnakes import designated_anchors, place_points, plan_snakes
-    from .occlusion import make_visibility
-    from .stage.synth_io import set_anchors, write_snake_frame
-
-    settings = settings or {}
-    model, plane = shot.model, shot.plane
-    h = model.hierarchy
-    f0 = anchor_frames[0]
-    wr0, wp0 = poses[f0]
-    vis = make_visibility(model, plane)
-    try:
-        seg_img = vis.segment_image(wr0, wp0)
-        plans = plan_snakes(model, wr0, wp0, plane, seg_img, segments=segments,
-                            max_snakes=max_snakes)
-    finally:
-        vis.close()
-    depth = np.zeros(len(h), int)
-    for i in range(1, len(h)):
-        depth[i] = depth[h.parents[i]] + 1
-    proximal = min((p.segment for p, _ in plans), key=lambda s: depth[s], default=None)
-    layer = shot.layer(layer_name)
-    written = []
-    with shot.editing(layer_name):
-        for plan, pts0 in plans:
-            sname = h.names[plan.segment]
-            opts = {"translate": plan.segment == proximal, "in_plane": True, "out_of_plane": False}
-            opts.update(settings.get(sname, {}))
-            for f, (wr, wp) in sorted(poses.items()):
-                pts = pts0 if f == f0 else place_points(model, wr, wp, plane, plan)
-                if not np.all(np.isfinite(pts)):
-                    continue          # foreshortened here: a user would place no points
-                pts = np.clip(pts, 0.0, [plane.width, plane.height])
-                write_snake_frame(shot, layer, sname, f, pts, segment=sname, switches=opts)
-                if f in anchor_frames:
-                    anc = designated_anchors(model, wr, wp, plane, pts, plan.segment)
-                    set_anchors(layer, sname, f, np.full(len(pts), h.index(sname)), anc, h.names)
-            written.append(sname)
-    return written
-
-
-def keyed_pose(shot, frame: int):
-    """World frames ``(world_rot, world_pos)`` of the shot's key poses interpolated at ``frame``."""
-    from .kinematics import interpolate_pose
-    from .stage.keys import read_key_poses
-
-    model = shot.model
-    rk, tk = read_key_poses(shot.stage, shot.segment_paths)
-    if not rk and tk is None:
-        raise InputError(f"{shot.root_path}: the shot has no key poses; key a pose at frame "
-                         f"{frame} first (fauna-usd key)")
-    rest = model.hierarchy.rest_offsets[0]
-    tkeys = None if tk is None else (tk[0], tk[1] - rest)
-    trans, rots = interpolate_pose(model.hierarchy, rk, tkeys, [frame])
-    wr, wp = forward_kinematics(model.hierarchy, rots[0], trans[0])
-    return wr, wp
-
-
-def auto_snakes(shot_path, frame: int, *, segments=None, max_snakes: int | None = None,
-                layer: str = "setup") -> list:
-    """``fauna-usd snake-auto``: snakes on the visible edges of the keyed pose at ``frame``.
-
-    User points and anchors (designated segment = the snake's segment) are
-    written at ``frame`` into ``layer`` ("setup" or "corrections"); a snake
-    named after its segment is replaced there. Returns the snake names.
-    """
-    from .stage.shot import Shot
-
-    if layer not in ("setup", "corrections"):
-        raise InputError(f"--layer must be setup or corrections, got {layer!r}")
-    shot = Shot.open(shot_path)
-    f = shot.check_frame(frame)
-    wr, wp = keyed_pose(shot, f)
-    names = place_snakes(shot, layer, {f: (wr, wp)}, anchor_frames=[f], segments=segments,
-                         max_snakes=max_snakes)
-    shot.save(layer)
-    return names

@@ -15,8 +15,9 @@ from fauna_usd.mocap import load_motion
 from fauna_usd.stage.model_io import find_model_prim, read_model, read_poses
 from fauna_usd.stage.shot import Shot, anchors_path
 from fauna_usd.stage.sparse import sparse_samples
+from fauna_usd.stage.synth_io import read_truth_info
 from fauna_usd.stage.validate import validate_stage
-from fauna_usd.synth import fk_root, read_truth_info, synth, view_quaternion
+from fauna_usd.synth import fk_root, synth, view_quaternion
 
 from conftest import run_cli
 from mocap_data import bvhio_world_positions, data_file

@@ -15,7 +15,7 @@ from ._common import add_layer, add_shot, parser
 
 
 def main(argv=None) -> int:
-    from ..synth import auto_snakes
+    from ..autosnakes import auto_snakes
 
     p = parser(__name__, __doc__)
     add_shot(p)

@@ -1,17 +1,22 @@
-"""Set-up inputs authored by ``fauna-usd synth`` and ``snake-auto``, in bulk.
+"""USD side of ``fauna-usd synth`` and ``snake-auto``: set-up inputs in bulk, the truth stage.
 
 Thin wrappers over the one writer of each input: whole key poses through
 :func:`fauna_usd.stage.keys.write_key`, fsnakes with their switches through
 :func:`fauna_usd.stage.snakes.add_snake`, anchors through
-:func:`fauna_usd.stage.anchors.write_anchors`.
+:func:`fauna_usd.stage.anchors.write_anchors`. :func:`write_truth` and
+:func:`read_truth_info` write and read a synthetic shot's ``truth.usda``.
 """
 from __future__ import annotations
 
-import numpy as np
-from pxr import Sdf
+from pathlib import Path
 
+import numpy as np
+from pxr import Gf, Sdf, Usd, UsdGeom
+
+from ..errors import InputError
 from .anchors import write_anchors
 from .keys import write_key
+from .model_io import read_model, write_model, write_poses
 from .shot import SNAKES_PRIM, Shot
 from .snakes import add_snake
 
@@ -54,3 +59,56 @@ def set_anchors(layer: Sdf.Layer, snake_name: str, frame: int, segments, positio
     """Anchors of ``snake_name`` at anchor frame ``frame`` in ``layer``
     (:func:`fauna_usd.stage.anchors.write_anchors`)."""
     return write_anchors(layer, snake_name, frame, segments, positions, segment_names)
+
+
+def write_truth(path: Path, model, frames, root_x, rots, *, fps, info: dict) -> None:
+    """Write the ground-truth stage ``path`` of a synthetic shot (a stage of its own).
+
+    Parameters
+    ----------
+    path : Path
+        The ``truth.usda`` to create.
+    model : fauna_usd.kinematics.Model
+        Authored as ``/Truth`` (the defaultPrim).
+    frames : ndarray of int, shape (T,)
+        Shot frames (time codes) of the poses.
+    root_x, rots : ndarray, shapes (T, 3) and (T, N, 4)
+        Root xformOp:translate values (world units, metres: ``metersPerUnit = 1``)
+        and local rotations (x, y, z, w) at ``frames``.
+    fps : float
+        Frame rate, frames per second (time codes per second alike).
+    info : dict
+        The ``fauna:truth`` customLayerData (:func:`read_truth_info`); its
+        ``offset`` is a sequence of 3 floats, stored as a ``Gf.Vec3d``.
+    """
+    stage = Usd.Stage.CreateNew(str(path))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+    stage.SetTimeCodesPerSecond(fps)
+    stage.SetFramesPerSecond(fps)
+    stage.SetStartTimeCode(int(frames[0]))
+    stage.SetEndTimeCode(int(frames[-1]))
+    prim = write_model(stage, model, "/Truth")
+    stage.SetDefaultPrim(prim)
+    paths = read_model(prim)[1]
+    layer = stage.GetRootLayer()
+    write_poses(layer, paths, frames, root_x, rots)
+    info = dict(info, offset=Gf.Vec3d(*info["offset"]))
+    layer.customLayerData = {"fauna:truth": info}
+    layer.documentation = ("Ground truth of a synthetic fauna_usd shot (fauna-usd synth): the "
+                           "model's poses at every shot frame. Not part of the shot's layer stack.")
+    layer.Save()
+
+
+def read_truth_info(path) -> dict:
+    """The ``fauna:truth`` customLayerData of a truth.usda (source, start, step, offset, ...).
+
+    ``offset`` comes back as a list of 3 floats, world units (metres).
+    """
+    layer = Sdf.Layer.FindOrOpen(str(path))
+    if layer is None:
+        raise InputError(f"{path}: cannot open the truth layer")
+    info = dict(layer.customLayerData.get("fauna:truth", {}))
+    if "offset" in info:
+        info["offset"] = [float(v) for v in info["offset"]]
+    return info
