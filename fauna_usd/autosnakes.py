@@ -102,10 +102,16 @@ def default_segments(model: Model, *, min_length_fraction: float = DEFAULT_MIN_L
     return sorted(idx, key=lambda i: -h.lengths[i])
 
 
-def _axis_pixels(model, world_rot, world_pos, plane, seg):
+def _axis_ends(model, world_rot, world_pos, seg):
+    """World joint ``O`` and tip ``O + R axis L`` (3,) of segment ``seg``'s axis, world units."""
     h = model.hierarchy
     o = world_pos[seg]
     tip = o + world_rot[seg] @ (h.axes[seg] * h.lengths[seg])
+    return o, tip
+
+
+def _axis_pixels(model, world_rot, world_pos, plane, seg):
+    o, tip = _axis_ends(model, world_rot, world_pos, seg)
     p0, p1 = plane.world_to_pixels(np.stack([o, tip]))
     return o, tip, p0, p1
 
@@ -297,9 +303,7 @@ def designated_anchors(model: Model, world_rot: np.ndarray, world_pos: np.ndarra
     location (in the image plane) on the segment's longitudinal axis; it is
     returned in the segment's frame, world units, shape ``(P, 3)``.
     """
-    h = model.hierarchy
-    o = world_pos[segment]
-    tip = o + world_rot[segment] @ (h.axes[segment] * h.lengths[segment])
+    o, tip = _axis_ends(model, world_rot, world_pos, segment)
     p = plane.pixels_to_world(np.asarray(points_xy, float))
     d = tip - o
     dd = d[0] ** 2 + d[1] ** 2
