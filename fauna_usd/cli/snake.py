@@ -30,7 +30,7 @@ from ..contours.propagate import move_point, move_rigid
 from ..errors import FaunaError, InputError
 from ..stage import snakes as S
 from ..stage.shot import Shot
-from ._common import add_layer, add_shot
+from ._common import ArgumentParser, add_layer, add_shot
 
 
 def parse_points(text: str, *, what: str = "--points") -> np.ndarray:
@@ -96,18 +96,28 @@ def _snap(shot, a) -> int:
     from ..contours.snap import snap_to_edges
     from ..prep import prepare
 
-    prim = S.find_snake(shot.stage, a.name)
     shot.check_frame(a.frame)
-    pts = S.current_points(prim, a.frame)
-    if pts is None:
-        raise InputError(f"snake {a.name} has no points at frame {a.frame}; add them first")
+    if a.all:
+        todo = [(p, S.current_points(p, a.frame)) for p in S.snake_prims(shot.stage)]
+        todo = [(p, pts) for p, pts in todo if pts is not None]
+        if not todo:
+            raise InputError(f"no snake has points at frame {a.frame}; add them with "
+                             "`fauna-usd snake add` first")
+    else:
+        prim = S.find_snake(shot.stage, a.name)
+        pts = S.current_points(prim, a.frame)
+        if pts is None:
+            raise InputError(f"snake {a.name} has no points at frame {a.frame}; add them first")
+        todo = [(prim, pts)]
     prepared = prepare(shot.read_frame(a.frame), S.prep_settings(shot.plate_prim))
-    new = snap_to_edges(pts, prepared, S.snake_params(prim))
-    S.set_user_points(shot.stage, shot.layer(a.layer), a.name, a.frame, new, **_plate(shot))
+    layer = shot.layer(a.layer)
+    for prim, pts in todo:
+        new = snap_to_edges(pts, prepared, S.snake_params(prim))
+        S.set_user_points(shot.stage, layer, prim.GetName(), a.frame, new, **_plate(shot))
+        moved = np.linalg.norm(new - pts, axis=1)
+        print(f"{prim.GetPath()}: snapped {len(new)} points at frame {a.frame} (moved "
+              f"{moved.mean():.2f} px on average, at most {moved.max():.2f}) in {a.layer}.usda")
     shot.save(a.layer)
-    moved = np.linalg.norm(new - pts, axis=1)
-    print(f"{prim.GetPath()}: snapped {len(new)} points at frame {a.frame} (moved {moved.mean():.2f} px "
-          f"on average, at most {moved.max():.2f}) in {a.layer}.usda")
     return 0
 
 
@@ -146,7 +156,7 @@ def _points(shot, a) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="fauna-usd snake", description=__doc__,
+    parser = ArgumentParser(prog="fauna-usd snake", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="action", required=True)
 
@@ -177,7 +187,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("snap", help="snap a frame's points onto the image edges")
     common(p)
-    p.add_argument("--name", required=True)
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--name", help="the snake to snap")
+    g.add_argument("--all", action="store_true", help="every snake with points at the frame")
     p.add_argument("--frame", type=int, required=True)
     p.set_defaults(run=_snap)
 
