@@ -91,8 +91,13 @@ def write_image(path: str | Path, image: np.ndarray) -> None:
     os.replace(tmp, path)
 
 
-def iter_video(path: str | Path):
+def iter_video(path: str | Path, *, start: int = 0, stop: int | None = None):
     """Yield the frames of a video file as float32 RGB ``(H, W, 3)`` in 0..1.
+
+    ``start`` and ``stop`` are 0-based decode positions (``stop`` exclusive,
+    None: to the end). Frames before ``start`` are only grabbed (demuxed and
+    decoded, no colour conversion: OpenCV's seeking is not frame-accurate for
+    every codec), and nothing after ``stop`` is read.
 
     Raises
     ------
@@ -106,7 +111,11 @@ def iter_video(path: str | Path):
         raise PlateError(f"{path}: OpenCV cannot open this video (unknown container or codec)")
     count = 0
     try:
-        while True:
+        while count < start:
+            if not cap.grab():
+                break
+            count += 1
+        while stop is None or count < stop:
             ok, bgr = cap.read()
             if not ok:
                 break

@@ -1,5 +1,11 @@
 """Ingest: turn a plate (image sequence, folder of frames or video) into a shot.
 
+Frame numbers (one rule, :data:`FRAME_NUMBERING`): an image sequence, given
+as a pattern or a folder, keeps its file numbers (``f.1001.exr`` is frame
+1001, ``f.0000.jpg`` frame 0); a video starts at frame 1 (its first decoded
+frame), and so does a single image. A frame range ``A:B`` is inclusive and
+read in these numbers, and the shot keeps them.
+
 The shot is built in a temporary folder beside ``SHOT_DIR`` and moved into
 place only when complete, so a failure leaves nothing half-written. An
 existing ``corrections.usda`` is always carried over, never replaced.
@@ -20,17 +26,57 @@ from .images import IMAGE_SUFFIXES, VIDEO_SUFFIXES, iter_video, read_image, writ
 #: Default plate height in world units when --units-per-pixel is not given.
 DEFAULT_PLATE_HEIGHT = 2.4
 
+#: The frame-numbering rule, as ``ingest --help`` and the README state it.
+FRAME_NUMBERING = ("an image sequence (pattern or folder) keeps its file numbers (f.1001.exr is "
+                   "frame 1001); a video, and a single image, starts at frame 1")
+
 _HASHES = re.compile(r"#+")
 _PRINTF = re.compile(r"%0?(\d*)d")
 
 
 @dataclass
 class PlateSequence:
-    """Frames found for a plate: ``files[k]`` is frame ``first + k``."""
+    """Frames found for a plate: ``files[k]`` is frame ``first + k``.
+
+    For a video ``files`` is empty and its frames are ``first`` .. ``last``
+    (``last`` None: to the end of the file), frame 1 being the first decoded.
+    """
 
     files: list
     first: int
     video: Path | None = None
+    last: int | None = None
+
+
+def parse_frame_range(text: str) -> tuple[int, int]:
+    """``"A:B"`` -> ``(A, B)``, inclusive, ``A <= B``; InputError on anything else."""
+    try:
+        a, b = (int(v) for v in str(text).split(":"))
+    except ValueError:
+        raise InputError(f"--frames {text!r}: expected A:B with integer frames") from None
+    if b < a:
+        raise InputError(f"--frames {text!r}: the last frame comes before the first")
+    return a, b
+
+
+def select_frames(seq: PlateSequence, frames: tuple[int, int]) -> PlateSequence:
+    """The frames ``A..B`` (inclusive, in the plate's own numbering) of ``seq``.
+
+    Raises
+    ------
+    InputError
+        When the range is not inside the plate's frames (a video's end is
+        checked while it is decoded).
+    """
+    a, b = frames
+    if seq.video is not None:
+        if a < 1:
+            raise InputError(f"--frames {a}:{b}: a video's frames start at 1 ({seq.video})")
+        return PlateSequence(files=[], first=a, video=seq.video, last=b)
+    last = seq.first + len(seq.files) - 1
+    if a < seq.first or b > last:
+        raise InputError(f"--frames {a}:{b}: the plate has frames {seq.first}..{last}")
+    return PlateSequence(files=seq.files[a - seq.first:b - seq.first + 1], first=a)
 
 
 def _pattern_regex(name: str) -> re.Pattern:
@@ -155,8 +201,11 @@ def _check_frames(seq: PlateSequence) -> tuple[int, int]:
 
 
 def ingest(plates: str | Path, out: str | Path, *, model: str = "human", fps: float | None = None,
-           units_per_pixel: float | None = None, force: bool = False, progress=None) -> Path:
+           units_per_pixel: float | None = None, frames: tuple[int, int] | None = None,
+           force: bool = False, progress=None) -> Path:
     """Create the shot ``out`` from ``plates``.
+
+    Frame numbers follow :data:`FRAME_NUMBERING`.
 
     Parameters
     ----------
@@ -170,6 +219,9 @@ def ingest(plates: str | Path, out: str | Path, *, model: str = "human", fps: fl
         Frame rate; default the video's own rate, or 24 for image sequences.
     units_per_pixel : float, optional
         World units per pixel; default makes the plate :data:`DEFAULT_PLATE_HEIGHT` tall.
+    frames : (int, int), optional
+        Only the frames ``A..B`` (inclusive, in the plate's numbering); a video
+        is decoded up to ``B`` and no further.
     force : bool
         Replace an existing shot folder (its corrections.usda is kept).
     progress : callable, optional
@@ -191,6 +243,8 @@ def ingest(plates: str | Path, out: str | Path, *, model: str = "human", fps: fl
     if fps is not None and not fps > 0:
         raise InputError(f"--fps must be positive, got {fps}")
     seq = find_plates(plates)
+    if frames is not None:
+        seq = select_frames(seq, frames)
     with building_shot(out, "ingest") as tmp:
         plates_dir = tmp / "plates"
         plates_dir.mkdir()
@@ -201,14 +255,22 @@ def ingest(plates: str | Path, out: str | Path, *, model: str = "human", fps: fl
             vfps = video_fps(seq.video)
             fps = fps or (vfps if vfps > 0 else 24.0)
             size = None
-            for k, frame in enumerate(iter_video(seq.video)):
+            total = None if seq.last is None else seq.last - seq.first + 1
+            for k, frame in enumerate(iter_video(seq.video, start=seq.first - 1,
+                                                 stop=seq.last)):
                 s = (frame.shape[1], frame.shape[0])
                 size = size or s
-                name = f"plates/{seq.video.stem}.{k + 1:04d}.png"
+                name = f"plates/{seq.video.stem}.{seq.first + k:04d}.png"
                 write_image(tmp / name, frame)
                 names.append(name)
                 if progress:
-                    progress(k + 1, None)
+                    progress(k + 1, total)
+            if total is not None and len(names) < total:
+                end = seq.first + len(names) - 1
+                raise InputError(f"--frames {seq.first}:{seq.last}: {seq.video} ends at frame "
+                                 f"{end}" if names else
+                                 f"--frames {seq.first}:{seq.last}: {seq.video} has fewer than "
+                                 f"{seq.first} frames")
         else:
             fps = fps or 24.0
             size = _check_frames(seq)

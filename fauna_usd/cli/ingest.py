@@ -1,15 +1,24 @@
 """Create a shot from a plate: an image sequence, a folder of frames or a video.
 
-  fauna-usd ingest plates/f.####.png --out shots/sh010 [--model human] [--fps 24]
+  fauna-usd ingest plates/f.####.png --out shots/sh010 --model human --fps 24
+  fauna-usd ingest plates/ --out shots/sh010_cut --frames 3:10
+  fauna-usd ingest clip.mp4 --out shots/clip --frames 5:12
 
 PLATES is a pattern (plates/f.####.png, f.%04d.exr), a folder of numbered
 frames, or a video file (decoded with OpenCV, frames written as PNG with
 OpenImageIO). The shot is the layer stack shot.usda > corrections.usda,
 solve.usda, setup.usda, with the frames under plates/.
+
+Frame numbers: an image sequence (pattern or folder) keeps its file numbers
+(f.1001.exr is frame 1001, f.0000.jpg frame 0); a video starts at frame 1
+(its first decoded frame), and so does a single image. --frames A:B is
+inclusive in these numbers, like track --frames, and the shot keeps them
+(a video's --frames 5:12 gives shot frames 5..12). Frames after B are
+never read; a video's frames before A are decoded but not converted or written.
 """
 from __future__ import annotations
 
-from ..ingest import ingest
+from ..ingest import ingest, parse_frame_range
 from ._common import Progress, parser
 
 
@@ -22,10 +31,13 @@ def main(argv=None) -> int:
     p.add_argument("--fps", type=float, help="frame rate (default: the video's, or 24)")
     p.add_argument("--units-per-pixel", type=float,
                    help="world units (metres) per pixel (default: plate 2.4 m tall)")
+    p.add_argument("--frames", metavar="A:B",
+                   help="only frames A..B, inclusive, in the plate's numbering (default: all)")
     p.add_argument("--force", action="store_true",
                    help="rebuild an existing shot folder (its corrections.usda is kept)")
     a = p.parse_args(argv)
+    frames = parse_frame_range(a.frames) if a.frames else None
     root = ingest(a.plates, a.out, model=a.model, fps=a.fps, units_per_pixel=a.units_per_pixel,
-                  force=a.force, progress=Progress("ingest"))
+                  frames=frames, force=a.force, progress=Progress("ingest"))
     print(f"wrote {root}")
     return 0
