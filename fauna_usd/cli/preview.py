@@ -4,6 +4,9 @@
 
 DIR/overlay.####.png: the plate with the model's ellipsoid outlines, the
 snakes, anchors with lines to their segment axes, hidden points crossed.
+The outlines are the solved pose where solve.usda has the frame (labelled
+"solved"), else the pose interpolated from the key poses (labelled "keys"),
+so a key pose can be checked before any snake or track exists.
 DIR/overlay.mp4: the same as a video (mp4v). DIR/curves_<segment>.png: joint
 angles (raw, and filtered when fauna-usd filter has run); DIR/root.png.
 """
@@ -16,6 +19,7 @@ import numpy as np
 from ..images import write_image
 from ..kinematics import forward_kinematics
 from ..preview import draw_overlay, ellipse_outlines, euler_curves, nearest_axis_points, plot_curves
+from ..stage import keys as K
 from ..stage.filter_io import solved_frames
 from ..stage.model_io import read_poses, segment_colors
 from ..stage.shot import Shot, anchors_path
@@ -51,13 +55,22 @@ def main(argv=None) -> int:
     writer = None
     prog = Progress("preview")
     seg_index = {n: i for i, n in enumerate(h.names)}
+    rkeys, tkeys = K.read_key_poses(shot.stage, shot.segment_paths)
+    has_keys = bool(rkeys) or tkeys is not None
     for k, f in enumerate(frames):
         img = shot.read_frame(f)
         outlines = None
         anchors = {}
+        source = ""
         if f in solved:
             tr, rots = read_poses(shot.stage, shot.segment_paths, [f])
             wr, wp = forward_kinematics(h, rots[0], tr[0] - h.rest_offsets[0])
+            source = "solved"
+        elif has_keys:  # no solve here: the key-interpolated pose
+            t, r = K.key_pose(h, rkeys, tkeys, f)
+            wr, wp = forward_kinematics(h, r, t)
+            source = "keys"
+        if source:
             outlines = ellipse_outlines(model, wr, wp, plane)
         snake_draw = {}
         for s in snakes:
@@ -78,7 +91,8 @@ def main(argv=None) -> int:
                     near = nearest_axis_points(wr, wp, h, segs, aw)
                     anchors[s.GetName()] = (plane.world_to_pixels(aw), plane.world_to_pixels(near))
         over = draw_overlay(img, plane=plane, outlines=outlines, outline_colors=colors,
-                            snakes=snake_draw, anchors=anchors, label=f"frame {f}")
+                            snakes=snake_draw, anchors=anchors,
+                            label=f"frame {f} {source}".strip())
         write_image(out / f"overlay.{f:04d}.png", over)
         if not a.no_video:
             if writer is None:
