@@ -66,7 +66,7 @@ def parser(module_name: str, doc: str) -> ArgumentParser:
     lines = (doc or "").strip().splitlines()
     return ArgumentParser(
         prog=f"fauna-usd {verb}", description=lines[0] if lines else None,
-        epilog="\n".join(lines[1:]).strip() or None,
+        epilog="\n".join(lines[1:]).strip("\n").rstrip() or None,
         formatter_class=argparse.RawDescriptionHelpFormatter)
 
 

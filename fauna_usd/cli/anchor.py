@@ -1,6 +1,7 @@
 """Anchor snakes' contour points to the model at an anchor frame (paper section 3.4).
 
-  fauna-usd anchor SHOT --frame F [--name SNAKE] [--layer setup|corrections]
+  fauna-usd anchor shots/sh010 --frame 1                    # every snake with points at 1
+  fauna-usd anchor shots/sh010 --frame 1 --name armL --layer corrections
 
 Each contour point of the snake at F (its user points there, else its
 tracked points) is anchored to the segment named by the snake's

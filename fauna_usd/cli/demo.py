@@ -1,7 +1,8 @@
 """Run the main job end to end on a bundled sample and print what it wrote.
 
-  fauna-usd demo [--sample dancer] [--out fauna_demo] [--frames A:B]
+  fauna-usd demo --sample quadruped --out fauna_demo --frames 1:4
 
+Without options: the dancer, every frame, into ./fauna_demo (about 35 s).
 Copies the sample shot (sample_stages/<sample>) to --out, then: validate,
 track (every frame, results to solve.usda), filter (Gaussian on the rotation
 group), export (UsdSkel + BVH for DCC tools), preview (overlays, an mp4,

@@ -1,6 +1,7 @@
 """Measure a shot's solved motion against its ground truth (synthetic shots).
 
-  fauna-usd eval SHOT --truth SHOT/truth.usda [--json report.json] [--plot errors.png]
+  fauna-usd eval shots/syn01 --truth shots/syn01/truth.usda
+  fauna-usd eval shots/syn01 --truth shots/syn01/truth.usda --json report.json --plot errors.png
 
 Prints the mean per-joint position error (mm, from metersPerUnit), angle error
 (degrees, world orientation of each segment) and 2D joint error (pixels, on the

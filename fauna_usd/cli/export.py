@@ -1,6 +1,7 @@
 """Hand the solved animation off to DCC tools: UsdSkel and BVH.
 
-  fauna-usd export SHOT --skel OUT.usda [--bvh OUT.bvh] [--filtered] [--bvh-scale S]
+  fauna-usd export shots/sh010 --skel sh010_skel.usda --bvh sh010.bvh --filtered
+  fauna-usd export shots/sh010 --bvh sh010_cm.bvh --bvh-scale 100    # centimetres
 
 The UsdSkel file holds one SkelRoot with a Skeleton (joint names are the
 segment names), its SkelAnimation and the ellipsoids as rigidly skinned

@@ -1,8 +1,10 @@
 """Filter the solved motion curves; the filtered curves are kept beside the raw ones.
 
-  fauna-usd filter SHOT --mean K            # the paper's mean filter, K frames (odd)
-  fauna-usd filter SHOT --gaussian SIGMA    # Gaussian on the rotation group, SIGMA frames
-  fauna-usd filter SHOT --savgol W,P        # Savitzky-Golay, window W, order P
+  fauna-usd filter shots/sh010 --mean 3         # the paper's mean filter, K frames (odd)
+  fauna-usd filter shots/sh010 --savgol 5,2      # Savitzky-Golay, window W, order P
+  fauna-usd filter shots/sh010 --gaussian 1.5    # Gaussian on the rotation group, SIGMA frames
+
+Each run replaces the filtered curves of the previous one.
 
 Rotations are filtered on the rotation group (tangent-space average of
 sign-continuous quaternions), translations per component. Results go to

@@ -1,6 +1,7 @@
 """Print a summary of a shot: frames, plate size, rate, model, snakes and keys.
 
-  fauna-usd info SHOT [--json]
+  fauna-usd info shots/sh010
+  fauna-usd info shots/sh010 --json
 """
 from __future__ import annotations
 

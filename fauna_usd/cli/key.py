@@ -1,24 +1,39 @@
 """Author key poses (paper section 3.3): a whole pose, one segment, the root position.
 
-  fauna-usd key SHOT --frame F                               whole pose shown at F
-  fauna-usd key SHOT --frame F --segment SEG --rotate rx,ry,rz
-  fauna-usd key SHOT --frame F --translate x,y,z
-  fauna-usd key SHOT --frame F --from-bvh FILE --bvh-frame K
-  fauna-usd key SHOT --list
+  fauna-usd key shots/sh010 --frame 1                     # whole pose the shot shows at 1
+  fauna-usd key shots/sh010 --frame 1 --segment upperArmL --rotate 0,0,-40
+  fauna-usd key shots/sh010 --frame 1 --translate -0.38,0,0
+  fauna-usd key shots/sh010 --frame 12 --from-bvh take.bvh --bvh-frame 3
+  fauna-usd key shots/sh010 --list
 
 Keys are sparse time samples of fauna:keyRotation / fauna:keyTranslation
 written to --layer setup (default) or corrections; frames between keys are
 interpolated (slerp, a smooth curve for the root). Without --segment,
 --rotate, --translate or --from-bvh, every segment and the root are keyed at
 the pose the shot shows at F (solved if solve.usda has F, else the
-interpolated keys; segments keyed exactly at F keep their key). --rotate: Euler angles in degrees, R = Rz Ry Rx, of the
-segment frame in its parent's frame (absolute, not added). --translate: the
-root joint's world position, world units (its xformOp:translate value, rest
-offset included). --from-bvh takes the whole pose of frame K (0-based data
-line) of a BVH file whose skeleton matches the model (same joint names after
-fauna_usd.mocap.segment_names, same parents, offsets within 2 % of the largest
-offset); its unit is fitted to the model's offsets unless --bvh-unit (metres
-per file unit) is given.
+interpolated keys; segments keyed exactly at F keep their key).
+
+--rotate: Euler angles in degrees, R = Rz Ry Rx, of the segment frame in its
+parent's frame (absolute, not added). --translate: the root joint's world
+position, world units (its xformOp:translate value, rest offset included).
+Values may start with a minus sign as typed (--translate -0.38,0,0).
+
+World frame: the origin is the centre of the plate, on the camera's Z axis;
+X right, Y up, Z toward the viewer (out of the plate; the orthographic
+camera looks down -Z, so Z never shows on the plate). One world unit is one
+metre (ingest authors metersPerUnit 1). A pixel is fauna:unitsPerPixel world units
+(`fauna-usd info` prints it; ingest's default makes the plate 2.4 m tall, so
+on a 480-pixel-high plate a pixel is 5 mm). Image pixel (x, y) (x right,
+y down, origin at the plate's top-left corner) is world
+X = (x - W/2) * unitsPerPixel, Y = (H/2 - y) * unitsPerPixel for a W x H
+plate: the root at 0,0,0 stands at the plate centre, and --translate 0.1,0,0
+moves it 0.1 / unitsPerPixel pixels to the right.
+
+--from-bvh takes the whole pose of frame K (0-based data line) of a BVH file
+whose skeleton matches the model (same joint names after
+fauna_usd.mocap.segment_names, same parents, offsets within 2 % of the
+largest offset); its unit is fitted to the model's offsets unless --bvh-unit
+(metres per file unit) is given.
 """
 from __future__ import annotations
 
@@ -110,8 +125,11 @@ def main(argv=None) -> int:
     add_shot(p)
     p.add_argument("--frame", type=int, help="frame (time code) of the key")
     p.add_argument("--segment", help="segment to key (default: the whole pose)")
-    p.add_argument("--rotate", help="rx,ry,rz Euler XYZ degrees of the segment in its parent")
-    p.add_argument("--translate", help="x,y,z world position of the root joint")
+    p.add_argument("--rotate", metavar="RX,RY,RZ",
+                   help="Euler XYZ degrees of the segment in its parent (R = Rz Ry Rx)")
+    p.add_argument("--translate", metavar="X,Y,Z",
+                   help="world position of the root joint, metres from the plate centre "
+                        "(X right, Y up, Z toward the viewer)")
     p.add_argument("--from-bvh", dest="bvh", help="BVH file whose skeleton matches the model")
     p.add_argument("--bvh-frame", type=int, default=0, help="0-based frame of --from-bvh")
     p.add_argument("--bvh-unit", type=float, help="metres per BVH file unit (default: "

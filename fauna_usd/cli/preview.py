@@ -1,6 +1,7 @@
 """Write review material: overlay frames like the paper's Figure 3, an mp4, curve plots.
 
-  fauna-usd preview SHOT --out DIR [--frames A:B] [--no-video]
+  fauna-usd preview shots/sh010 --out review
+  fauna-usd preview shots/sh010 --out review_keys --frames 1:4 --no-video
 
 DIR/overlay.####.png: the plate with the model's ellipsoid outlines, the
 snakes, anchors with lines to their segment axes, hidden points crossed.
@@ -39,7 +40,7 @@ def main(argv=None) -> int:
     p = parser(__name__, __doc__)
     add_shot(p)
     p.add_argument("--out", required=True, metavar="DIR")
-    p.add_argument("--frames", metavar="A:B")
+    p.add_argument("--frames", metavar="A:B", help="frame range, inclusive (default: the shot)")
     p.add_argument("--no-video", action="store_true", help="skip the mp4")
     a = p.parse_args(argv)
     shot = Shot.open(a.shot)

@@ -1,21 +1,32 @@
 """Create, move, list, remove and export fauna snakes (fsnakes) of a shot.
 
-  fauna-usd snake add SHOT --name NAME --frame F --points "x,y x,y ..." [--rigid] [--segment SEG]
-  fauna-usd snake move SHOT --name NAME --frame F (--by dx,dy [--rotate DEG] | --point I --to x,y)
-  fauna-usd snake snap SHOT --name NAME --frame F
-  fauna-usd snake auto SHOT --frame F [--segments a,b] [--max-snakes N]   (see snake-auto)
-  fauna-usd snake list SHOT
-  fauna-usd snake remove SHOT --name NAME
-  fauna-usd snake points SHOT [--name NAME] --json OUT
+  fauna-usd snake add shots/sh010 --name armL --frame 1 --points "210,118 232,121 255,126" --segment upperArmL
+  fauna-usd snake add shots/sh010 --name box --frame 1 --points "40,40 80,40 80,80" --rigid
+  fauna-usd snake move shots/sh010 --name armL --frame 1 --by -2,1 --rotate -5
+  fauna-usd snake move shots/sh010 --name armL --frame 1 --point 0 --to 208,117
+  fauna-usd snake snap shots/sh010 --name armL --frame 1
+  fauna-usd snake snap shots/sh010 --all --frame 1          # every snake with points at 1
+  fauna-usd snake auto shots/sh010 --frame 1 --segments thighL,shinL   # see snake-auto
+  fauna-usd snake list shots/sh010
+  fauna-usd snake points shots/sh010 --name armL --json armL.json
+  fauna-usd snake remove shots/sh010 --name box
+
+Actions: add SHOT --name NAME --frame F --points "x,y x,y ..." [--rigid]
+[--segment SEG]; move SHOT --name NAME --frame F (--by dx,dy [--rotate DEG] |
+--point I --to x,y); snap SHOT (--name NAME | --all) --frame F; auto (the
+verb snake-auto); list SHOT; remove SHOT --name NAME; points SHOT [--name
+NAME] --json OUT. `fauna-usd snake ACTION --help` lists each one's options.
 
 Points are image pixels: x right, y down, origin at the top-left corner of
 the top-left pixel. add and move write one sparse fauna:userPoints sample
 (the frame's user points, which always win over tracked ones) to
 --layer setup (default) or corrections. snap moves the frame's points onto
 the nearest image edges (the snake's own forces, then sub-pixel across the
-snake) and writes them back as user points: place roughly, then snap. remove deletes the snake from
-setup, corrections and (its stale tracked points) solve. --rotate is in degrees, positive
-from +x toward +y (clockwise on screen), about the snake's centroid.
+snake) and writes them back as user points: place roughly, then snap; --all
+snaps every snake that has points at F. remove deletes the snake from setup,
+corrections and (its stale tracked points) solve. --rotate is in degrees,
+positive from +x toward +y (clockwise on screen), about the snake's centroid.
+Values may start with a minus sign as typed (--by -2,1).
 """
 from __future__ import annotations
 

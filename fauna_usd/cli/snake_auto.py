@@ -1,7 +1,12 @@
 """Place fsnakes automatically on the visible segment edges of the keyed pose at a frame.
 
-  fauna-usd snake-auto SHOT --frame 1 [--segments lhumerus,lradius] [--max-snakes 6]
-                       [--layer setup|corrections]
+  fauna-usd snake-auto shots/sh010 --frame 1 --segments upperArmL,lowerArmL
+  fauna-usd snake-auto shots/sh010 --frame 1 --max-snakes 6 --layer corrections
+
+--segments takes the model's segment names (the built-in human's: pelvis,
+abdomen, chest, neck, head, clavicleL, upperArmL, lowerArmL, handL, thighL,
+shinL, footL and the same ending in R; `fauna-usd key SHOT --list` prints a
+shot's). A snake that exists already is placed again.
 
 Key a pose at (or around) FRAME first: the pose there is interpolated from the
 key poses. One snake per segment (named after it), along the long side of its

@@ -1,8 +1,10 @@
 """Make a synthetic shot with known truth from a motion-capture clip.
 
-  fauna-usd synth --motion 01_01.bvh --out shots/syn01 [--start 0 --count 64 --step 2]
-                  [--size 320x240] [--keys-every 21] [--snakes auto] [--snake-every 10]
-  fauna-usd synth --motion 05_02.amc --skeleton 05.asf --out shots/dance
+  fauna-usd synth --motion take.bvh --out shots/syn01 --count 8 --step 2 --size 160x120 --keys-every 4
+  fauna-usd track shots/syn01 --occlusion analytic     # then measure it with fauna-usd eval
+
+An AMC clip takes its ASF with --skeleton (--motion 05_02.amc --skeleton 05.asf),
+a DeepMimic motion its character file.
 
 Renders the motion's ellipsoid model (one segment per joint) over a cluttered
 background into plates/, sets up key poses every M frames from the motion and

@@ -1,6 +1,7 @@
 """Check a shot: OpenUSD's validators (pxr.UsdValidation) and fauna_usd's rules.
 
-  fauna-usd validate SHOT
+  fauna-usd validate shots/sh010
+  fauna-usd validate shots/sh010 --quiet      # errors only
 
 Prints one line per finding; exits 1 when any is an error.
 """
