@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import itertools
 import re
 import shlex
 import time
@@ -142,7 +143,7 @@ def test_examples_name_real_segments(verb):
     text = help_text(verb)
     used = set()
     for args in examples(text):
-        for opt, val in zip(args, args[1:]):
+        for opt, val in itertools.pairwise(args):
             if opt == "--segment":
                 used.add(val)
             elif opt == "--segments":

@@ -44,7 +44,7 @@ def test_sequence_keeps_its_numbers_and_range_is_inclusive(tmp_path, plates12):
 def test_folder_numbered_from_zero_starts_at_zero(tmp_path):
     write_plates(tmp_path / "jpg", 6, pattern="img{:05d}.png", first=0)
     ingest(tmp_path / "jpg", tmp_path / "all")
-    assert _frames(tmp_path / "all")[0] == list(range(0, 6))
+    assert _frames(tmp_path / "all")[0] == list(range(6))
     ingest(tmp_path / "jpg", tmp_path / "cut", frames=(0, 2))
     assert _frames(tmp_path / "cut")[0] == [0, 1, 2]
 
