@@ -1,10 +1,10 @@
 """Ingest: turn a plate (image sequence, folder of frames or video) into a shot.
 
-Frame numbers (one rule, :data:`FRAME_NUMBERING`): an image sequence, given
-as a pattern or a folder, keeps its file numbers (``f.1001.exr`` is frame
-1001, ``f.0000.jpg`` frame 0); a video starts at frame 1 (its first decoded
-frame), and so does a single image. A frame range ``A:B`` is inclusive and
-read in these numbers, and the shot keeps them.
+Frame numbers, one rule (stated also in ``ingest --help`` and the README):
+an image sequence, given as a pattern or a folder, keeps its file numbers
+(``f.1001.exr`` is frame 1001, ``f.0000.jpg`` frame 0); a video starts at
+frame 1 (its first decoded frame), and so does a single image. A frame
+range ``A:B`` is inclusive and read in these numbers, and the shot keeps them.
 
 The shot is built in a temporary folder beside ``SHOT_DIR`` and moved into
 place only when complete, so a failure leaves nothing half-written. An
@@ -25,10 +25,6 @@ from .images import IMAGE_SUFFIXES, VIDEO_SUFFIXES, iter_video, read_image, writ
 
 #: Default plate height in world units when --units-per-pixel is not given.
 DEFAULT_PLATE_HEIGHT = 2.4
-
-#: The frame-numbering rule, as ``ingest --help`` and the README state it.
-FRAME_NUMBERING = ("an image sequence (pattern or folder) keeps its file numbers (f.1001.exr is "
-                   "frame 1001); a video, and a single image, starts at frame 1")
 
 _HASHES = re.compile(r"#+")
 _PRINTF = re.compile(r"%0?(\d*)d")
@@ -205,7 +201,8 @@ def ingest(plates: str | Path, out: str | Path, *, model: str = "human", fps: fl
            force: bool = False, progress=None) -> Path:
     """Create the shot ``out`` from ``plates``.
 
-    Frame numbers follow :data:`FRAME_NUMBERING`.
+    Frame numbers follow the module's rule: a sequence keeps its file
+    numbers, a video (or a single image) starts at 1.
 
     Parameters
     ----------
