@@ -1,21 +1,32 @@
 """Create, move, list, remove and export fauna snakes (fsnakes) of a shot.
 
-  fauna-usd snake add SHOT --name NAME --frame F --points "x,y x,y ..." [--rigid] [--segment SEG]
-  fauna-usd snake move SHOT --name NAME --frame F (--by dx,dy [--rotate DEG] | --point I --to x,y)
-  fauna-usd snake snap SHOT --name NAME --frame F
-  fauna-usd snake auto SHOT --frame F [--segments a,b] [--max-snakes N]   (see snake-auto)
-  fauna-usd snake list SHOT
-  fauna-usd snake remove SHOT --name NAME
-  fauna-usd snake points SHOT [--name NAME] --json OUT
+  fauna-usd snake add shots/sh010 --name armL --frame 1 --points "210,118 232,121 255,126" --segment upperArmL
+  fauna-usd snake add shots/sh010 --name box --frame 1 --points "40,40 80,40 80,80" --rigid
+  fauna-usd snake move shots/sh010 --name armL --frame 1 --by -2,1 --rotate -5
+  fauna-usd snake move shots/sh010 --name armL --frame 1 --point 0 --to 208,117
+  fauna-usd snake snap shots/sh010 --name armL --frame 1
+  fauna-usd snake snap shots/sh010 --all --frame 1          # every snake with points at 1
+  fauna-usd snake auto shots/sh010 --frame 1 --segments thighL,shinL   # see snake-auto
+  fauna-usd snake list shots/sh010
+  fauna-usd snake points shots/sh010 --name armL --json armL.json
+  fauna-usd snake remove shots/sh010 --name box
+
+Actions: add SHOT --name NAME --frame F --points "x,y x,y ..." [--rigid]
+[--segment SEG]; move SHOT --name NAME --frame F (--by dx,dy [--rotate DEG] |
+--point I --to x,y); snap SHOT (--name NAME | --all) --frame F; auto (the
+verb snake-auto); list SHOT; remove SHOT --name NAME; points SHOT [--name
+NAME] --json OUT. `fauna-usd snake ACTION --help` lists each one's options.
 
 Points are image pixels: x right, y down, origin at the top-left corner of
 the top-left pixel. add and move write one sparse fauna:userPoints sample
 (the frame's user points, which always win over tracked ones) to
 --layer setup (default) or corrections. snap moves the frame's points onto
 the nearest image edges (the snake's own forces, then sub-pixel across the
-snake) and writes them back as user points: place roughly, then snap. remove deletes the snake from
-setup, corrections and (its stale tracked points) solve. --rotate is in degrees, positive
-from +x toward +y (clockwise on screen), about the snake's centroid.
+snake) and writes them back as user points: place roughly, then snap; --all
+snaps every snake that has points at F. remove deletes the snake from setup,
+corrections and (its stale tracked points) solve. --rotate is in degrees,
+positive from +x toward +y (clockwise on screen), about the snake's centroid.
+Values may start with a minus sign as typed (--by -2,1).
 """
 from __future__ import annotations
 
@@ -28,7 +39,7 @@ import numpy as np
 
 from ..contours.propagate import move_point, move_rigid
 from ..errors import FaunaError, InputError
-from ._common import add_layer, add_shot
+from ._common import ArgumentParser, add_layer, add_shot
 
 
 def parse_points(text: str, *, what: str = "--points") -> np.ndarray:
@@ -99,18 +110,28 @@ def _snap(shot, a) -> int:
     from ..prep import prepare
     from ..stage import snakes as S
 
-    prim = S.find_snake(shot.stage, a.name)
     shot.check_frame(a.frame)
-    pts = S.current_points(prim, a.frame)
-    if pts is None:
-        raise InputError(f"snake {a.name} has no points at frame {a.frame}; add them first")
+    if a.all:
+        todo = [(p, S.current_points(p, a.frame)) for p in S.snake_prims(shot.stage)]
+        todo = [(p, pts) for p, pts in todo if pts is not None]
+        if not todo:
+            raise InputError(f"no snake has points at frame {a.frame}; add them with "
+                             "`fauna-usd snake add` first")
+    else:
+        prim = S.find_snake(shot.stage, a.name)
+        pts = S.current_points(prim, a.frame)
+        if pts is None:
+            raise InputError(f"snake {a.name} has no points at frame {a.frame}; add them first")
+        todo = [(prim, pts)]
     prepared = prepare(shot.read_frame(a.frame), S.prep_settings(shot.plate_prim))
-    new = snap_to_edges(pts, prepared, S.snake_params(prim))
-    S.set_user_points(shot.stage, shot.layer(a.layer), a.name, a.frame, new, **_plate(shot))
+    layer = shot.layer(a.layer)
+    for prim, pts in todo:
+        new = snap_to_edges(pts, prepared, S.snake_params(prim))
+        S.set_user_points(shot.stage, layer, prim.GetName(), a.frame, new, **_plate(shot))
+        moved = np.linalg.norm(new - pts, axis=1)
+        print(f"{prim.GetPath()}: snapped {len(new)} points at frame {a.frame} (moved "
+              f"{moved.mean():.2f} px on average, at most {moved.max():.2f}) in {a.layer}.usda")
     shot.save(a.layer)
-    moved = np.linalg.norm(new - pts, axis=1)
-    print(f"{prim.GetPath()}: snapped {len(new)} points at frame {a.frame} (moved {moved.mean():.2f} px "
-          f"on average, at most {moved.max():.2f}) in {a.layer}.usda")
     return 0
 
 
@@ -155,7 +176,7 @@ def _points(shot, a) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="fauna-usd snake", description=__doc__,
+    parser = ArgumentParser(prog="fauna-usd snake", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="action", required=True)
 
@@ -186,7 +207,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("snap", help="snap a frame's points onto the image edges")
     common(p)
-    p.add_argument("--name", required=True)
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--name", help="the snake to snap")
+    g.add_argument("--all", action="store_true", help="every snake with points at the frame")
     p.add_argument("--frame", type=int, required=True)
     p.set_defaults(run=_snap)
 
