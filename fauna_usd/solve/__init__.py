@@ -74,10 +74,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import rotations as rot
-from .anchoring import WORLD
-from .errors import InputError, SolveError
-from .kinematics import Hierarchy, forward_kinematics
+from .. import rotations as rot
+from ..anchoring import WORLD
+from ..errors import InputError, SolveError
+from ..kinematics import Hierarchy, forward_kinematics
 
 ROBUST_MODES = (None, "tukey", "huber")
 ACCELERATIONS = ("auto", "anderson", "newton", None)
