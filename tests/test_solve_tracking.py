@@ -9,7 +9,8 @@ plus 1 px of noise (the benchmark's tracking setting,
 import numpy as np
 import pytest
 
-from fauna_usd.solve import SolveOptions, _GroupedScale, robust_weights, solve_frame
+from fauna_usd.solve import SolveOptions, robust_weights, solve_frame
+from fauna_usd.solve._robust import _GroupedScale
 from solve_helpers import (anchored_problem, angle_diff, axis_angles, direction_gap, human,
                            random_problem, tracking_sequence)
 

@@ -1,0 +1,324 @@
+"""The model's state and one pass of the paper's updates over it (3.5).
+
+World frame: X right, Y up, Z the plate normal toward the viewer, world
+units. A pass translates the root (3.5.1), then updates the segments depth
+after depth from the root (3.5.2 in-plane, then 3.5.3 out-of-plane), each
+update carrying the segment's descendants and their anchors.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .. import rotations as rot
+from ..kinematics import Hierarchy
+from ._matrices import _matrix_rotvecs, _mv, _rot_about_xy, _rot_z, _rotvec_matrices
+from ._robust import _GroupedScale
+from ._updates import _canonical_frames, _in_plane_angles, _out_of_plane, _translation
+
+
+def _influence_sets(hierarchy: Hierarchy, seg: np.ndarray) -> list:
+    """Per segment, the indices of the points that pull on it.
+
+    Influence follows ``hierarchy.influence`` (section 3.5): "own" points
+    anchored to the segment; "chain" points anchored to a segment of its
+    super-segment (:meth:`Hierarchy.chain_members`) at or below it; "distal"
+    points anchored to it or any descendant. A rotation of a segment only
+    moves anchors at or below it, so chain members above it never pull it.
+    """
+    n = len(hierarchy)
+    in_desc = np.zeros((n, n), dtype=bool)
+    for i in range(n):
+        in_desc[i, hierarchy.descendants(i)] = True
+    model = seg >= 0
+    seg_m = np.where(model, seg, 0)
+    infl = []
+    for i in range(n):
+        below = model & in_desc[i, seg_m]
+        mode = hierarchy.influence[i]
+        if mode == "own":
+            use = model & (seg == i)
+        elif mode == "chain":
+            chain = np.zeros(n, dtype=bool)
+            chain[hierarchy.chain_members(i)] = True
+            use = below & chain[seg_m]
+        else:  # distal
+            use = below
+        infl.append(np.flatnonzero(use))
+    return infl
+
+
+
+class _Level:
+    """Index tables of one depth of the hierarchy (siblings never move each other).
+
+    Built once per solve. ``segs`` are the level's segments; ``infl`` /
+    ``infl_lab`` the points pulling on them and the level position of the
+    segment each pulls; ``moved_*`` the segments and points each level
+    segment carries (itself and below, with the level position of the
+    carrier); ``in_any`` / ``out_any`` whether any pulling point drives an
+    in-plane / out-of-plane update; ``oop`` per segment whether it is turned
+    out of plane by any point.
+    """
+
+    def __init__(self, h, segs, depth_anc, seg, infl, pull, f_in, f_out, lim_on):
+        n = len(h)
+        self.segs = segs
+        self.k = len(segs)
+        pos = np.full(n, -1)
+        pos[segs] = np.arange(len(segs))
+        anc = depth_anc  # (N,) ancestor of each segment at this depth, -1 if none
+        self.moved_segs = np.flatnonzero(anc >= 0)
+        self.moved_lab = pos[anc[self.moved_segs]]
+        self.moved_pts = np.flatnonzero(anc[seg] >= 0)
+        self.moved_pts_lab = pos[anc[seg[self.moved_pts]]]
+        ids = [infl[s][pull[infl[s]]] for s in segs]  # weight-0 points never pull
+        self.infl = np.concatenate(ids).astype(int) if ids else np.zeros(0, int)
+        self.infl_lab = np.concatenate([np.full(len(x), j) for j, x in enumerate(ids)]) \
+            if ids else np.zeros(0, int)
+        self.f_in = f_in[self.infl].astype(float)
+        self.f_out = f_out[self.infl].astype(float)
+        self.in_any = bool(np.any(self.f_in > 0))
+        self.out_any = bool(np.any(self.f_out > 0))
+        self.oop = np.bincount(self.infl_lab, self.f_out, self.k) > 0
+        # Per-segment sums over the pulling points as one product: (k, n) indicators.
+        self.group = (self.infl_lab[None, :] == np.arange(self.k)[:, None]).astype(float)
+        self.parents = h.parents[segs]
+        self.is_root = bool(segs[0] == 0)
+        self.eyes = np.tile(np.eye(3), (self.k, 1, 1))
+        self.axes = h.axes[segs]
+        self.offsets = h.rest_offsets[segs]
+        self.lim = lim_on[segs]
+        self.lim_any = bool(np.any(self.lim))
+
+
+def _depth_tables(h: Hierarchy) -> tuple[np.ndarray, np.ndarray]:
+    """Depth of each segment ``(N,)`` and its ancestor at every depth ``(D, N)`` (-1: none)."""
+    n = len(h)
+    depth = np.zeros(n, dtype=int)
+    for i in range(1, n):
+        depth[i] = depth[h.parents[i]] + 1
+    anc_at = np.full((depth.max() + 1, n), -1)
+    for j in range(n):
+        k = j
+        while k >= 0:
+            anc_at[depth[k], j] = k
+            k = h.parents[k]
+    return depth, anc_at
+
+
+class _ModelSolver:
+    """The passes of section 3.5 on the model's points (world points excluded).
+
+    State: local rotation matrices ``local (N, 3, 3)``, world frames ``wr, wp``
+    and world anchors ``A (P, 3)``, updated in place by every rotation
+    (descendants and their anchors follow). The segments of one depth are
+    siblings or cousins: no update of one moves the anchors of another, so
+    each depth is updated at once (vectorised), depth after depth from the
+    root, which is the paper's root-outward order. Everything that does not
+    change between passes (levels, influence sets, robust groups) is built
+    here once.
+
+    Parameters
+    ----------
+    h : Hierarchy
+    q : ndarray, shape (N, 4)
+        Initial joint rotations (x, y, z, w), normalised.
+    tr : ndarray, shape (3,)
+        Initial root translation, world units.
+    seg, loc, tgt : ndarray, shapes (P,), (P, 3), (P, 2)
+        The model points' anchor segments, anchors in their segment frames
+        and targets on the plate (world motion removed), world units.
+    f_t, f_in, f_out : ndarray of bool, shape (P,)
+        Which updates each point drives (translation, in-plane, out-of-plane).
+    w_user : ndarray, shape (P,)
+        Caller weights; points with weight 0 never pull.
+    options : SolveOptions
+    rkw : dict
+        Robust-weight keywords (``mode``, ``k``, ``min_scale``, ``min_points``).
+    """
+
+    def __init__(self, h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, rkw):
+        self.h, self.seg, self.loc, self.tgt = h, seg, loc, tgt
+        self.w_user, self.options = w_user, options
+        self.rkw = {key: v for key, v in rkw.items() if key != "min_points"}
+        pull = w_user > 0
+        infl = _influence_sets(h, seg)
+        depth, anc_at = _depth_tables(h)
+        lim_on = h.limits_enabled & bool(options.joint_limits)
+        self.levels = [_Level(h, np.flatnonzero(depth == d), anc_at[d], seg, infl, pull,
+                              f_in, f_out, lim_on) for d in range(depth.max() + 1)]
+        self.idx_t = np.flatnonzero(f_t & pull)
+        self.scale = _GroupedScale(seg, pull, options.robust_min_points)
+        self.any_out = any(lv.out_any for lv in self.levels)
+        # Only out-of-plane turns and joint-limit clamps leave a path-dependent twist.
+        self.keep_twist = self.any_out or bool(np.any(lim_on))
+        self.local = rot.to_matrix(q)
+        self.local_init = self.local.copy()
+        for lv in self.levels:
+            lv.init = self.local_init[lv.segs]
+        self.tr = np.array(tr, dtype=float)
+        self.wr = np.empty((len(h), 3, 3))
+        self.wp = np.empty((len(h), 3))
+        self.frames()
+        L0 = _mv(self.wr, h.axes)
+        self.side0 = np.sign(L0[:, 2])  # side of the plate each axis points to, initially
+        # Scale of each segment's rotation parameters (turn times length: world units).
+        self.reach = np.maximum(h.lengths, 0.1 * max(float(np.mean(h.lengths)), 1e-12))
+        #: Segments the last pass clamped to a joint limit.
+        self.clamped = np.zeros(len(h), dtype=bool)
+
+    # --- state ------------------------------------------------------------------
+    def frames(self):
+        """World frames and anchors from ``local`` and ``tr`` (forward kinematics by depth)."""
+        wr, wp = self.wr, self.wp
+        for lv in self.levels:
+            if lv.is_root:
+                wr[0] = self.local[0]
+                wp[0] = self.h.rest_offsets[0] + self.tr
+            else:
+                P = wr[lv.parents]
+                wr[lv.segs] = P @ self.local[lv.segs]
+                wp[lv.segs] = wp[lv.parents] + _mv(P, lv.offsets)
+        self.A = _mv(wr[self.seg], self.loc) + wp[self.seg]
+
+    def params(self) -> np.ndarray:
+        """Pose as one vector: root translation, then per segment the rotation
+        vector of its local rotation relative to the initial one times its reach
+        (world units throughout, so no parameter dominates the acceleration)."""
+        rel = np.swapaxes(self.local_init, 1, 2) @ self.local
+        rv = _matrix_rotvecs(rel) * self.reach[:, None]
+        return np.concatenate([self.tr, rv.reshape(-1)])
+
+    def refresh(self):
+        """Orthonormal local rotations and fresh frames (rounding drift of the passes)."""
+        self.local = rot.to_matrix(rot.from_matrix(self.local))
+        self.frames()
+
+    def set_params(self, x: np.ndarray):
+        self.tr = x[:3].copy()
+        rv = x[3:].reshape(-1, 3) / self.reach[:, None]
+        self.local = self.local_init @ _rotvec_matrices(rv)
+        self.frames()
+
+    # --- one pass -----------------------------------------------------------------
+    def weights(self) -> np.ndarray:
+        """Caller weight times robust weight, from the current residuals."""
+        res = np.sqrt(np.sum((self.A[:, :2] - self.tgt) ** 2, axis=1))
+        return self.w_user * self.scale.weights(res, **self.rkw)
+
+    def sweep(self) -> tuple[float, np.ndarray]:
+        """One pass: root translation, then each depth root outward.
+        Returns the largest anchor displacement (world units) and the weights."""
+        A0 = self.A.copy()
+        self.clamped[:] = False
+        w = self.weights()
+        idx_t = self.idx_t
+        wt = w[idx_t]
+        swt = wt.sum()
+        centroid = None
+        if swt > 0:  # 3.5.1 translation of the root, parallel to the image plane.
+            F = _translation(wt, self.tgt[idx_t], self.A[idx_t])
+            self.tr[:2] += F
+            self.wp[:, :2] += F
+            self.A[:, :2] += F
+            if self.options.root_pivot == "centroid":
+                centroid = (wt[:, None] * self.A[idx_t]).sum(0) / swt
+        for lv in self.levels:
+            self.update_level(lv, w, centroid if lv.is_root else None)
+        step = float(np.sqrt(np.max(np.sum((self.A - A0) ** 2, axis=1)))) if len(A0) else 0.0
+        return step, w
+
+    def update_level(self, lv, w, centroid):
+        """In-plane then out-of-plane update of every segment of one depth (3.5.2, 3.5.3)."""
+        segs, k = lv.segs, lv.k
+        ids, lab = lv.infl, lv.infl_lab
+        R = L = None
+        if self.keep_twist:  # the initial twist, and the initial side of the plate
+            flip = np.where(lv.oop, self.side0[segs], 0.0) if lv.out_any else None
+            R, L = _canonical_frames(lv, self.wr, self.parent_rots(lv), flip)
+        elif len(ids) == 0:
+            return
+        O = self.wp[segs]
+        if R is None:
+            R = lv.eyes.copy()
+            t = np.zeros((k, 3))
+            Ai = self.A[ids]
+        else:
+            t = O - _mv(R, O)
+            Ai = _mv(R[lab], self.A[ids]) + t[lab]
+        if len(ids):
+            ctr = O.copy()
+            if centroid is not None:
+                ctr[0] = centroid
+            if lv.in_any:  # 3.5.2 image-plane rotation about world Z: r^2-weighted mean angle
+                th = _in_plane_angles(k, lab, w[ids] * lv.f_in, ctr[lab, :2], Ai, self.tgt[ids])
+                Rz = _rot_z(th)
+                R = Rz @ R
+                t = _mv(Rz, t - ctr) + ctr
+                Ai = _mv(Rz[lab], Ai - ctr[lab]) + ctr[lab]
+                if L is not None:
+                    L = _mv(Rz, L)
+            if lv.out_any:  # 3.5.3 out-of-plane rotation about (world Z) x (projected axis)
+                phi, axis = _out_of_plane(lv.group, L, ids, lab, w[ids] * lv.f_out, ctr, Ai, self.tgt,
+                                          self.side0[segs])
+                Rn = _rot_about_xy(axis[:, 0], axis[:, 1], np.cos(phi), np.sin(phi))
+                R = Rn @ R
+                t = _mv(Rn, t - ctr) + ctr
+            if lv.is_root:  # the root's joint keeps its depth (Z is not seen)
+                t[0, 2] += O[0, 2] - (R[0] @ O[0] + t[0])[2]
+        self.move(lv, R, t)
+
+    def parent_rots(self, lv):
+        """World rotations ``(k, 3, 3)`` of the level segments' parents (identity for the root)."""
+        if lv.is_root:
+            return lv.eyes
+        return self.wr[lv.parents]
+
+    def move(self, lv, R, t):
+        """Apply the level's world motions ``x -> R x + t`` to each level segment,
+        its descendants and their anchors; clamp to the joint limits first."""
+        segs, wr, wp = lv.segs, self.wr, self.wp
+        Wp = self.parent_rots(lv)
+        new_local = np.swapaxes(Wp, 1, 2) @ R @ wr[segs]
+        if lv.lim_any:
+            R, t = self.clamp(lv, R, t, Wp, new_local)
+        self.local[segs] = new_local
+        ms, ml = lv.moved_segs, lv.moved_lab
+        if lv.is_root:
+            self.tr += R[0] @ wp[0] + t[0] - wp[0]
+        wr[ms] = R[ml] @ wr[ms]
+        wp[ms] = _mv(R[ml], wp[ms]) + t[ml]
+        mp, mpl = lv.moved_pts, lv.moved_pts_lab
+        self.A[mp] = _mv(R[mpl], self.A[mp]) + t[mpl]
+
+    def clamp(self, lv, R, t, Wp, new_local):
+        """Joint limits: clamp ``new_local`` in place (Euler XYZ) and return the
+        world motions that realise the clamped rotations (the joint keeps its motion)."""
+        h, lim = self.h, lv.lim
+        S = lv.segs[lim]
+        e = rot.to_euler_xyz(rot.from_matrix(new_local[lim]))
+        ec = np.clip(e, h.limits_min[S], h.limits_max[S])
+        hit = np.any(e != ec, axis=1)
+        if not hit.any():
+            return R, t
+        self.clamped[S[hit]] = True
+        fixed = new_local[lim]
+        fixed[hit] = rot.to_matrix(rot.from_euler_xyz(ec[hit]))
+        new_local[lim] = fixed
+        R, t = R.copy(), t.copy()
+        O = self.wp[lv.segs]
+        moved_o = _mv(R, O) + t
+        R[lim] = Wp[lim] @ new_local[lim] @ np.swapaxes(self.wr[S], 1, 2)
+        t[lim] = moved_o[lim] - _mv(R[lim], O[lim])
+        return R, t
+
+    def finish(self):
+        """Give the returned pose the initial twist too (see :func:`_canonical_frames`)."""
+        if not self.keep_twist:
+            return
+        for lv in self.levels:
+            R, _ = _canonical_frames(lv, self.wr, self.parent_rots(lv), None)
+            O = self.wp[lv.segs]
+            self.move(lv, R, O - _mv(R, O))
+
+
