@@ -6,7 +6,7 @@ import numpy as np
 from .. import rotations as rot
 from ..anchoring import WORLD
 from ..errors import InputError, SolveError
-from ..kinematics import Hierarchy, forward_kinematics
+from ..kinematics import Hierarchy, forward_kinematics, to_world
 from ._matrices import _rot2
 from ._options import SolveOptions, SolveResult
 from ._passes import _solve_model
@@ -150,7 +150,7 @@ def solve_frame(hierarchy: Hierarchy, rotations: np.ndarray, root_translation: n
 
     q = np.where(np.sum(q * q_in, axis=1, keepdims=True) < 0, -q, q)
     wr, wp = forward_kinematics(hierarchy, q, tr)
-    A = np.einsum("pij,pj->pi", wr[seg_m], loc) + wp[seg_m]
+    A = to_world(wr, wp, seg_m, loc)
     residuals = np.linalg.norm(A[:, :2] - tgt_model, axis=1)
     if np.any(world):
         residuals[world] = np.linalg.norm(_rot2(loc[world, :2], w_ang) + w_t - tgt[world], axis=1)

@@ -57,7 +57,9 @@ class _Level:
     segment carries (itself and below, with the level position of the
     carrier); ``in_any`` / ``out_any`` whether any pulling point drives an
     in-plane / out-of-plane update; ``oop`` per segment whether it is turned
-    out of plane by any point.
+    out of plane by any point; ``group`` ``(k, n)`` 1 where point ``j`` pulls
+    level segment ``i``; ``lim`` the segments with joint limits on; ``init``
+    (set by :class:`_ModelSolver`) their initial local rotations ``(k, 3, 3)``.
     """
 
     def __init__(self, h, segs, depth_anc, seg, infl, pull, f_in, f_out, lim_on):
