@@ -125,6 +125,30 @@ def turning_angles(points: np.ndarray) -> np.ndarray:
     return np.arctan2(cross, dot)  # atan2(0, 0) = 0: degenerate -> no angle
 
 
+def polyline_normals(points: np.ndarray) -> np.ndarray:
+    """Unit normals of an open polyline at its points.
+
+    The tangent at each point is the central difference of its neighbours
+    (one-sided at the ends, :func:`numpy.gradient`); the normal is the tangent
+    turned by ``[-t_y, t_x]``, the paper's perpendicular (section 3.2.2).
+
+    Parameters
+    ----------
+    points : ndarray, shape (K, 2)
+        Pixels (x right, y down), K >= 2.
+
+    Returns
+    -------
+    ndarray, shape (K, 2)
+        Unit vectors in pixels; zero rows where the tangent has no length
+        (below 1e-9 pixels).
+    """
+    tangent = np.gradient(np.asarray(points, float), axis=0)
+    norm = np.linalg.norm(tangent, axis=1, keepdims=True)
+    tangent = np.where(norm > 1e-9, tangent / np.where(norm > 1e-9, norm, 1.0), 0.0)
+    return np.stack([-tangent[:, 1], tangent[:, 0]], axis=1)
+
+
 @dataclass(frozen=True)
 class Reference:
     """The stored shape of a snake at its reference frame (section 3.2).

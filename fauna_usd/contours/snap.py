@@ -15,7 +15,7 @@ import numpy as np
 
 from ..errors import InputError
 from . import forces as F
-from .params import Reference, SnakeParams, check_points
+from .params import Reference, SnakeParams, check_points, polyline_normals
 
 
 @dataclass(frozen=True)
@@ -244,11 +244,8 @@ def refine_across(points_list, energy: np.ndarray, visible_list=None, *, reach: 
     h, w = energy.shape
     for k, pts in enumerate(points_list):
         pts = np.asarray(pts, float)
-        tangent = np.gradient(pts, axis=0)
-        norm = np.linalg.norm(tangent, axis=1, keepdims=True)
-        ok = norm[:, 0] > 1e-9
-        normal = np.zeros_like(pts)
-        normal[ok] = np.stack([-tangent[ok, 1], tangent[ok, 0]], axis=1) / norm[ok]
+        normal = polyline_normals(pts)
+        ok = np.any(normal != 0.0, axis=1)
         samples = pts[:, None, :] + offsets[None, :, None] * normal[:, None, :]
         vals = bilinear_gradient(energy, samples.reshape(-1, 2))[0].reshape(len(pts), len(offsets))
         best = np.argmax(vals, axis=1)
