@@ -207,14 +207,15 @@ def test_non_finite_points_are_never_written(shot_dir):
               "40,40 40,40 60,50 60,50"])
     res = track_snakes(contours_shot.open_shot(shot_dir), range(1, 4))["d"]
     assert all(np.all(np.isfinite(p)) for p, _ in res.values())
+    from fauna_usd.results import FrameResult, SnakeResult
     from fauna_usd.stage.solve_io import SolveWriter
 
     shot = contours_shot.open_shot(shot_dir)
     writer = SolveWriter(shot, ["d"], snakes_only=True)
     before = np.array(shot.layer("solve").QueryTimeSample("/Shot/Snakes/d.fauna:points", 2.0))
     with pytest.raises(StageError, match="not finite"):
-        writer.write_frame(2, snakes={"d": (np.array([[np.nan, 1.0], [2, 2], [3, 3], [4, 4]]),
-                                            None, None)})
+        writer.write_frame(2, FrameResult(snakes={"d": SnakeResult(
+            np.array([[np.nan, 1.0], [2, 2], [3, 3], [4, 4]]))}))
     after = np.array(shot.layer("solve").QueryTimeSample("/Shot/Snakes/d.fauna:points", 2.0))
     np.testing.assert_array_equal(after, before)
 

@@ -11,7 +11,8 @@ from fauna_usd import rotations as rot
 from fauna_usd.stage.model_io import read_poses
 from fauna_usd.stage.shot import Shot
 from fauna_usd.stage.track_inputs import read_track_inputs
-from fauna_usd.track import TrackOptions, forward_weights, reset_frames, track
+from fauna_usd.track import TrackOptions, track
+from fauna_usd.two_way import forward_weights, reset_frames
 
 N = 24
 #: The figure shot's settings (see test_track_e2e.tracked).

@@ -13,6 +13,7 @@ import numpy as np
 from pxr import Gf, Sdf, Vt
 
 from ..errors import StageError
+from ..results import FrameResult, SnakeResult, WorldMotion
 from .model_io import quatf
 from .shot import Shot, anchors_path, save_layer_atomically
 from .snakes import FRONT_PIXELS
@@ -111,49 +112,41 @@ class SolveWriter:
                         self.layer.EraseTimeSample(ap, t)
 
     # -- per frame -----------------------------------------------------------
-    def write_frame(self, frame: int, *, rotations=None, root_translate=None, world=None,
-                    snakes: dict, anchors_world: dict | None = None,
-                    mean_residual: float | None = None) -> None:
-        """Author one frame's results.
+    def write_frame(self, frame: int, result: FrameResult) -> None:
+        """Author one frame's results (:class:`fauna_usd.results.FrameResult`).
 
-        Parameters
-        ----------
-        frame : int
-        rotations : ndarray (N, 4), optional
-            Solved joint rotations (x, y, z, w).
-        root_translate : ndarray (3,), optional
-            Root xformOp:translate (world position of the root joint).
-        world : tuple (translation (2,), rotation radians), optional
-            The world segment's motion (section 3.6).
-        snakes : dict
-            ``{name: (points px (K, 2), visible (K,) bool or None, residual px (K,) or None)}``.
-        anchors_world : dict, optional
-            ``{name: anchor world positions (K, 3)}`` for the anchor Points.
-        mean_residual : float, optional
-            Pixels.
+        The pose (when ``result.rotations`` is set) to the segments'
+        ``xformOp:orient`` and the root's ``xformOp:translate``; the world
+        motion to the model's ``fauna:world:translation`` (world units) and
+        ``fauna:world:rotation`` (degrees); each snake's points, visibility
+        and residuals to ``fauna:points``, ``fauna:visible``,
+        ``fauna:residual`` (pixels) and its curve ``points`` (world units,
+        :attr:`curve_z`); anchors to the anchor Points (world units).
         """
         self.make_specs()
         plane = self.shot.plane
         t = float(frame)
         lay = self.layer
         with Sdf.ChangeBlock():
-            if rotations is not None:
+            if result.rotations is not None:
                 for i, p in enumerate(self.segment_paths):
-                    lay.SetTimeSample(p.AppendProperty("xformOp:orient"), t, quatf(rotations[i]))
+                    lay.SetTimeSample(p.AppendProperty("xformOp:orient"), t,
+                                      quatf(result.rotations[i]))
                 lay.SetTimeSample(self.segment_paths[0].AppendProperty("xformOp:translate"), t,
-                                  Gf.Vec3d(*map(float, root_translate)))
-            if world is not None and self.model_path is not None:
-                tr, ang = world
+                                  Gf.Vec3d(*map(float, result.root_translate)))
+            if result.world is not None and self.model_path is not None:
+                tr, ang = result.world.translation, result.world.rotation
                 lay.SetTimeSample(self.model_path.AppendProperty("fauna:world:translation"), t,
                                   Gf.Vec3f(float(tr[0]), float(tr[1]), 0.0))
                 lay.SetTimeSample(self.model_path.AppendProperty("fauna:world:rotation"), t,
                                   float(np.degrees(ang)))
-            if mean_residual is not None and self.model_path is not None:
+            if result.mean_residual is not None and self.model_path is not None:
                 lay.SetTimeSample(self.model_path.AppendProperty("fauna:meanResidual"), t,
-                                  float(mean_residual))
-            for name, (pts, vis, res) in snakes.items():
+                                  float(result.mean_residual))
+            for name, sr in result.snakes.items():
                 sp = self.snake_paths[name]
-                pts = np.asarray(pts, np.float32).reshape(-1, 2)
+                pts = np.asarray(sr.points, np.float32).reshape(-1, 2)
+                vis, res = sr.visible, sr.residual
                 if not np.all(np.isfinite(pts)):
                     raise StageError(f"{sp}: tracked points at frame {frame} are not finite; nothing written")
                 lay.SetTimeSample(sp.AppendProperty("fauna:points"), t, Vt.Vec2fArray.FromNumpy(pts))
@@ -167,17 +160,15 @@ class SolveWriter:
                 if res is not None:
                     lay.SetTimeSample(sp.AppendProperty("fauna:residual"), t,
                                       Vt.FloatArray.FromNumpy(np.asarray(res, np.float32)))
-            for name, aw in (anchors_world or {}).items():
+            for name, aw in result.anchors_world.items():
                 ap = anchors_path(name).AppendProperty("points")
                 lay.SetTimeSample(ap, t, Vt.Vec3fArray.FromNumpy(np.asarray(aw, np.float32)))
 
-    def read_frame(self, frame: int) -> dict | None:
-        """What :meth:`write_frame` authored at ``frame``, as its keyword arguments.
+    def read_frame(self, frame: int) -> FrameResult | None:
+        """What :meth:`write_frame` authored at ``frame``, or None when it has no solved pose.
 
-        Returns ``{"rotations", "root_translate", "world", "snakes",
-        "mean_residual"}`` (``world`` and ``mean_residual`` None when not
-        written; ``snakes`` holds the snakes with points at ``frame``), or None
-        when the frame has no solved pose.
+        ``world`` and ``mean_residual`` are None when not written; ``snakes``
+        holds the snakes with points at ``frame``; ``anchors_world`` is empty.
         """
         lay, t = self.layer, float(frame)
 
@@ -191,24 +182,23 @@ class SolveWriter:
             return None
         from .model_io import quat_array
 
-        out = {"rotations": np.array([quat_array(q) for q in orients]),
-               "root_translate": np.array(sample(
-                   self.segment_paths[0].AppendProperty("xformOp:translate")), float),
-               "world": None, "mean_residual": None, "snakes": {}}
+        out = FrameResult(rotations=np.array([quat_array(q) for q in orients]),
+                          root_translate=np.array(sample(
+                              self.segment_paths[0].AppendProperty("xformOp:translate")), float))
         wt = sample(self.model_path.AppendProperty("fauna:world:translation"))
         if wt is not None:
             ang = sample(self.model_path.AppendProperty("fauna:world:rotation"))
-            out["world"] = (np.array(wt, float)[:2], float(np.radians(ang)))
-        out["mean_residual"] = sample(self.model_path.AppendProperty("fauna:meanResidual"))
+            out.world = WorldMotion(np.array(wt, float)[:2], float(np.radians(ang)))
+        out.mean_residual = sample(self.model_path.AppendProperty("fauna:meanResidual"))
         for name, sp in self.snake_paths.items():
             pts = sample(sp.AppendProperty("fauna:points"))
             if pts is None:
                 continue
             vis = sample(sp.AppendProperty("fauna:visible"))
             res = sample(sp.AppendProperty("fauna:residual"))
-            out["snakes"][name] = (np.array(pts, float).reshape(-1, 2),
-                                   None if vis is None else np.array(vis, bool),
-                                   None if res is None else np.array(res, float))
+            out.snakes[name] = SnakeResult(np.array(pts, float).reshape(-1, 2),
+                                           None if vis is None else np.array(vis, bool),
+                                           None if res is None else np.array(res, float))
         return out
 
     # -- progress ------------------------------------------------------------

@@ -7,6 +7,7 @@ frame until the next one.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -14,16 +15,31 @@ from .anchors import held_anchors, read_anchor_frames
 from .keys import read_key_poses, solved_pose
 from .snakes import SnakeInput, read_snake_inputs
 
-__all__ = ["TrackSnake", "TrackInputs", "read_track_inputs", "SolvedFrame", "read_solved_frame",
-           "read_key_poses", "read_anchor_frames"]
+if TYPE_CHECKING:
+    from ..kinematics import Model
+    from ..prep import PrepSettings
+    from ..solve import SolveOptions
+
+__all__ = ["SolvedFrame", "TrackInputs", "TrackSnake", "read_anchor_frames", "read_key_poses",
+           "read_solved_frame", "read_track_inputs"]
 
 
 @dataclass
 class TrackSnake:
-    """A snake as the tracker uses it: its inputs and its anchors."""
+    """A snake as the tracker uses it: its inputs and its anchors.
+
+    Attributes
+    ----------
+    input : SnakeInput
+        Name, prim path, params, user points, freedoms, enable flags.
+    anchors : dict of int to tuple
+        ``{anchor frame: (segments (K,) int, local positions (K, 3))}``
+        (:func:`fauna_usd.stage.anchors.read_anchor_frames`; world units,
+        segment -1 the world segment).
+    """
 
     input: SnakeInput
-    anchors: dict = field(default_factory=dict)
+    anchors: dict[int, tuple] = field(default_factory=dict)
 
     def __getattr__(self, name):  # name, path, params, user, translate, ... from the input
         return getattr(self.input, name)
@@ -50,15 +66,31 @@ class TrackSnake:
 
 @dataclass
 class TrackInputs:
-    """The tracker's inputs: model, keys, snakes, preprocessing, solver options."""
+    """The tracker's inputs: model, keys, snakes, preprocessing, solver options.
 
-    snakes: list
-    prep: object
+    Attributes
+    ----------
+    snakes : list of TrackSnake
+    prep : fauna_usd.prep.PrepSettings
+        The plate's preprocessing settings.
+    plate_depth : float
+        World Z of the plate (``fauna:depth``), world units.
+    model : fauna_usd.kinematics.Model or None
+        None in a snakes-only track (and then no keys or solver options).
+    rotation_keys : dict of int to tuple
+        ``{segment index: (key frames (K,), quaternions (K, 4) x, y, z, w)}``.
+    translation_keys : tuple or None
+        ``(key frames (K,), root xformOp:translate (K, 3) world units)``, or None.
+    solve_options : fauna_usd.solve.SolveOptions or None
+    """
+
+    snakes: list[TrackSnake]
+    prep: PrepSettings
     plate_depth: float
-    model: object = None
-    rotation_keys: dict = field(default_factory=dict)
-    translation_keys: tuple | None = None
-    solve_options: object = None
+    model: Model | None = None
+    rotation_keys: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    translation_keys: tuple[np.ndarray, np.ndarray] | None = None
+    solve_options: SolveOptions | None = None
 
     @property
     def anchored_any(self) -> bool:
@@ -93,11 +125,19 @@ def read_track_inputs(shot, *, model: bool = True) -> TrackInputs:
 
 @dataclass
 class SolvedFrame:
-    """What solve.usda holds of one frame, for resuming."""
+    """What solve.usda holds of one frame, for resuming.
 
-    points: dict
-    points_before: dict
-    pose: tuple | None
+    Attributes
+    ----------
+    points, points_before : dict of str to ndarray (K, 2) or None
+        Each snake's tracked points at the frame and the frame before, pixels.
+    pose : tuple (root translation (3,), rotations (N, 4)) or None
+        The solved pose at the frame (root translation relative to its rest offset).
+    """
+
+    points: dict[str, np.ndarray | None]
+    points_before: dict[str, np.ndarray | None]
+    pose: tuple[np.ndarray, np.ndarray] | None
 
 
 def read_solved_frame(shot, inputs: TrackInputs, frame: int) -> SolvedFrame:

@@ -1,0 +1,147 @@
+"""Pose prediction from the user's key poses and the previous solves (paper section 3.3).
+
+Pure numpy. A pose is ``(root_translation (3,), rotations (N, 4))``: the root
+translation relative to the root's rest offset, world units, and local joint
+rotations as quaternions (x, y, z, w) in hierarchy order
+(:mod:`fauna_usd.kinematics`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+
+from . import rotations as rot
+from .kinematics import Hierarchy, interpolate_pose
+
+__all__ = ["KeyPoses", "Pins", "predict_pose"]
+
+
+class Pins(NamedTuple):
+    """What the user keyed at one frame, held by the solve there.
+
+    Attributes
+    ----------
+    segments : ndarray of int, shape (M,)
+        Keyed segments, sorted.
+    rotations : ndarray, shape (M, 4)
+        Their key rotations, quaternions (x, y, z, w).
+    root_translation : ndarray, shape (3,), or None
+        The keyed root translation (relative to the root's rest offset, world
+        units), or None when the root translation is not keyed at the frame.
+    """
+
+    segments: np.ndarray
+    rotations: np.ndarray
+    root_translation: np.ndarray | None
+
+
+@dataclass
+class KeyPoses:
+    """The user's key poses of a shot, interpolated between the keys (section 3.3).
+
+    Attributes
+    ----------
+    hierarchy : fauna_usd.kinematics.Hierarchy
+    rotation_keys : dict of int to tuple
+        ``{segment index: (key frames (K,), quaternions (K, 4))}``.
+    translation_keys : tuple or None
+        ``(key frames (K,), root translations (K, 3))``: the root's
+        ``xformOp:translate`` keys, world units; None when not keyed.
+    """
+
+    hierarchy: Hierarchy
+    rotation_keys: dict = field(default_factory=dict)
+    translation_keys: tuple | None = None
+
+    def pose(self, f: int) -> tuple[np.ndarray, np.ndarray]:
+        """The key-interpolated pose at frame ``f``: ``(root translation (3,), rotations (N, 4))``."""
+        h = self.hierarchy
+        t, r = interpolate_pose(h, self.rotation_keys, self.translation_keys, [f])
+        return t[0] - h.rest_offsets[0], r[0]
+
+    def rotation_keyed_at(self, f: int) -> list:
+        """Indices of the segments with a rotation key at frame ``f``."""
+        return [i for i, (kt, _) in self.rotation_keys.items() if np.any(np.asarray(kt) == f)]
+
+    def translation_keyed_at(self, f: int) -> bool:
+        """Whether the root translation has a key at frame ``f``."""
+        return self.translation_keys is not None and bool(
+            np.any(np.asarray(self.translation_keys[0]) == f))
+
+    def pins(self, f: int) -> Pins | None:
+        """What the user keyed at ``f``, or None when nothing is keyed there.
+
+        A keyed pose holds at its key frame: the solve may move the other
+        segments there, not these (paper section 3.3: the user positions the
+        model in key frames; the automatic repositioning is for the frames
+        between).
+        """
+        idx = self.rotation_keyed_at(f)
+        t_keyed = self.translation_keyed_at(f)
+        if not idx and not t_keyed:
+            return None
+        key_t, key_r = self.pose(f)
+        idx = np.array(sorted(idx), dtype=int)
+        return Pins(idx, key_r[idx], key_t if t_keyed else None)
+
+
+def predict_pose(keys: KeyPoses, f: int, prev_pose: tuple | None = None,
+                 prev2_pose: tuple | None = None, *, direction: int = 1,
+                 velocity: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Predicted pose at frame ``f`` from the keys and the previous solves.
+
+    The solve's correction of the key pose, ``c = key^-1 * solve`` per joint
+    (and ``solve - key`` for the root translation), is carried from the
+    previous frame to ``f`` and extrapolated with its velocity over the last
+    two frames (times ``velocity``): so a shot keyed once follows its own
+    motion, and longitudinal and out-of-plane turns come from the keys as
+    section 3.3 wants. Segments (and the root translation) keyed exactly at
+    ``f`` take their key.
+
+    Parameters
+    ----------
+    keys : KeyPoses
+    f : int
+        The frame predicted.
+    prev_pose : tuple or None
+        The solved pose at ``f - direction``; None: no solve there (the key
+        pose is returned).
+    prev2_pose : tuple or None
+        The solved pose at ``f - 2 * direction`` (velocity only).
+    direction : {1, -1}
+        +1: frames tracked in increasing order; -1: a backward pass, where the
+        previous frame is the next one.
+    velocity : float
+        Factor on the extrapolated velocity of the correction (0: hold the
+        previous correction; 1: constant velocity).
+
+    Returns
+    -------
+    root_translation : ndarray, shape (3,)
+    rotations : ndarray, shape (N, 4)
+    """
+    key_t, key_r = keys.pose(f)
+    d = direction
+    if prev_pose is None:
+        return key_t, key_r
+    k1_t, k1_r = keys.pose(f - d)
+    p1_t, p1_r = prev_pose
+    c1_r = rot.multiply(rot.conjugate(k1_r), p1_r)
+    c1_t = p1_t - k1_t
+    c_r, c_t = c1_r, c1_t
+    if prev2_pose is not None and velocity > 0:
+        k2_t, k2_r = keys.pose(f - 2 * d)
+        p2_t, p2_r = prev2_pose
+        c2_r = rot.multiply(rot.conjugate(k2_r), p2_r)
+        vel = rot.to_rotvec(rot.multiply(rot.conjugate(c2_r), c1_r)) * velocity
+        c_r = rot.multiply(c1_r, rot.from_rotvec(vel))
+        c_t = c1_t + velocity * (c1_t - (p2_t - k2_t))
+    pred_r = rot.normalize(rot.multiply(key_r, c_r))
+    pred_t = key_t + c_t
+    for i in keys.rotation_keyed_at(f):
+        pred_r[i] = key_r[i]
+    if keys.translation_keyed_at(f):
+        pred_t = key_t
+    return pred_t, pred_r

@@ -1,0 +1,186 @@
+"""One frame's pose from its anchored snakes, optionally fitted across the snakes' edges.
+
+Pure numpy, on :func:`fauna_usd.solve.solve_frame` (paper section 3.5). The
+snakes of a frame are given per name; contour points are image pixels (x
+right, y down, origin at the top-left corner of the top-left pixel), anchors
+and poses world units (X right, Y up, Z toward the viewer).
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .contours.carry import anchor_world
+from .contours.params import polyline_normals
+from .kinematics import forward_kinematics
+from .results import WorldMotion
+from .solve import SolveOptions, solve_frame
+
+if TYPE_CHECKING:
+    from .kinematics import Hierarchy
+    from .prediction import Pins
+    from .projection import ImagePlane
+
+__all__ = ["AcrossEdgeOptions", "FrameSolve", "solve_snakes"]
+
+
+@dataclass(frozen=True)
+class AcrossEdgeOptions:
+    """How contour points pull their anchors.
+
+    Attributes
+    ----------
+    enabled : bool
+        Across-edge fitting: a point pulls its anchor across its snake (along
+        the snake's normal there) fully and along it with ``tangent_weight``.
+        False (default): the paper's full point-to-anchor pull.
+    iterations : int
+        Largest number of re-projections of the across-edge targets.
+    tolerance : float
+        Re-projection stops when no anchor moved by more than this, pixels.
+    tangent_weight : float
+        Weight (0..1) of the along-snake part of a point's pull: 0 is pure
+        point-to-line, 1 the full pull.
+    """
+
+    enabled: bool = False
+    iterations: int = 10
+    tolerance: float = 0.01
+    tangent_weight: float = 0.0
+
+
+@dataclass
+class FrameSolve:
+    """The solved pose of one frame and how well it fits.
+
+    Attributes
+    ----------
+    root_translation : ndarray, shape (3,)
+        Relative to the root's rest offset, world units.
+    rotations : ndarray, shape (N, 4)
+        Local joint rotations, quaternions (x, y, z, w).
+    residuals : dict of str to ndarray, shape (K,)
+        Per snake, each point's distance from its anchor at the solved pose,
+        pixels (across the snake when fitted across edges; world points:
+        from their anchor moved by the world motion).
+    world : WorldMotion or None
+        The world segment's motion, where world-anchored points were solved.
+    """
+
+    root_translation: np.ndarray
+    rotations: np.ndarray
+    residuals: dict
+    world: WorldMotion | None = None
+
+
+def solve_snakes(hierarchy: Hierarchy, pose: tuple, anchors: dict, points: dict, visible: dict,
+                 freedoms: dict, plane: ImagePlane, *, plate_depth: float,
+                 across: AcrossEdgeOptions = AcrossEdgeOptions(),
+                 solve_options: SolveOptions | None = None, pins: Pins | None = None,
+                 solver: Callable | None = None) -> FrameSolve:
+    """Solve a frame's pose from its anchored snakes (paper section 3.5).
+
+    With ``across.enabled`` a point that slid along a smooth edge says where
+    the edge is, much less where along it the anchor sits (the aperture
+    problem of the paper's section 5): the closed-form solve runs on targets
+    ``A + d_n + w (d - d_n)`` with ``d = P - A``, ``d_n`` its part along the
+    snake's normal at ``P`` and ``w = across.tangent_weight``, re-projected as
+    the anchors move; the fixed point is a weighted point-to-line plus
+    point-to-point fit. World-segment points pull fully.
+
+    Parameters
+    ----------
+    hierarchy : fauna_usd.kinematics.Hierarchy
+    pose : tuple (root_translation (3,), rotations (N, 4))
+        Initial pose (the prediction), world units and quaternions (x, y, z, w).
+    anchors : dict of str to tuple (segments (K,) int, local (K, 3))
+        Each snake's anchors (:func:`fauna_usd.contours.carry.anchor_world`);
+        the snakes solved, in this order.
+    points : dict of str to ndarray, shape (K, 2)
+        Each snake's contour points this frame, pixels.
+    visible : dict of str to ndarray of bool, shape (K,)
+        Which points pull (hidden anchors do not, section 3.6).
+    freedoms : dict of str to tuple (translate, in_plane, out_of_plane) of bool
+        Which updates each snake's points drive (its ``fauna:translate``,
+        ``fauna:inPlane``, ``fauna:outOfPlane``).
+    plane : fauna_usd.projection.ImagePlane
+    plate_depth : float
+        World Z of the plate (world-segment anchors).
+    across : AcrossEdgeOptions
+    solve_options : fauna_usd.solve.SolveOptions, optional
+        In world units.
+    pins : fauna_usd.prediction.Pins, optional
+        What is keyed at this frame: those segments (and root translation)
+        end at their keys, whatever the solve found.
+    solver : callable, optional
+        Replaces :func:`fauna_usd.solve.solve_frame` (same signature and result).
+
+    Returns
+    -------
+    FrameSolve
+        The initial pose unchanged, no residuals, when no snake is anchored.
+    """
+    if not anchors:
+        return FrameSolve(pose[0], pose[1], {}, None)
+    h = hierarchy
+    names = list(anchors)
+    segs = np.concatenate([anchors[n][0] for n in names])
+    local = np.concatenate([anchors[n][1] for n in names])
+    targets = np.concatenate([plane.pixels_to_world(points[n])[:, :2] for n in names])
+    flags = {k: np.concatenate([np.full(len(anchors[n][0]), freedoms[n][j]) for n in names])
+             for j, k in enumerate(("translate", "in_plane", "out_of_plane"))}
+    weights = np.concatenate([visible[n] for n in names]).astype(float)
+    body = segs >= 0
+    fit_across = across.enabled and np.any(body)
+    if fit_across:
+        normals = np.concatenate([polyline_normals(points[n]) for n in names])
+        normals[:, 1] *= -1.0  # image y down -> world Y up
+
+    def anchors_xy(r, t):
+        wr, wp = forward_kinematics(h, r, t)
+        return anchor_world(wr, wp, segs, local, plate_depth=plate_depth)[:, :2]
+
+    t, r = pose
+    goal = targets
+    for _ in range(across.iterations if fit_across else 1):
+        if fit_across:
+            a_xy = anchors_xy(r, t)
+            goal = targets.copy()
+            diff = targets - a_xy
+            d_n = np.sum(diff * normals, axis=1, keepdims=True) * normals
+            goal[body] = (a_xy + d_n + across.tangent_weight * (diff - d_n))[body]
+        res = (solver or solve_frame)(
+            h, r, t, segs, local, goal, translate=flags["translate"],
+            in_plane=flags["in_plane"], out_of_plane=flags["out_of_plane"],
+            weights=weights, options=solve_options)
+        t, r = np.asarray(res.root_translation, float), np.asarray(res.rotations, float)
+        if fit_across:
+            moved = np.max(np.abs(anchors_xy(r, t) - a_xy))
+            if moved < across.tolerance * plane.units_per_pixel:
+                break
+    if pins is not None:  # keyed segments keep their keys at their key frame
+        idx, key_r, key_t = pins
+        r = r.copy()
+        r[idx] = np.where(np.sum(r[idx] * key_r, axis=1, keepdims=True) < 0, -key_r, key_r)
+        if key_t is not None:
+            t = np.asarray(key_t, float)
+    upp = plane.units_per_pixel
+    dist = np.array(res.residuals, dtype=float)  # world points: seen moved by the world
+    if fit_across:
+        a_xy = anchors_xy(r, t)
+        dist[body] = np.abs(np.sum((targets - a_xy) * normals, axis=1))[body]
+    elif pins is not None and np.any(body):
+        a_xy = anchors_xy(r, t)
+        dist[body] = np.linalg.norm(targets - a_xy, axis=1)[body]
+    residual_px, k = {}, 0
+    for n in names:
+        m = len(anchors[n][0])
+        residual_px[n] = dist[k:k + m] / upp
+        k += m
+    world = None
+    if np.any(~body) and res.world_translation is not None:
+        world = WorldMotion(np.asarray(res.world_translation), float(res.world_rotation))
+    return FrameSolve(t, r, residual_px, world)

@@ -1,0 +1,149 @@
+"""What a track is asked to do (:class:`TrackOptions`) and what it did (:class:`TrackSummary`).
+
+Pure Python; :func:`fauna_usd.track.track` takes the one and returns the other.
+The options that shape the result are recorded in solve.usda
+(:meth:`TrackOptions.record`), so ``--resume`` continues with them.
+"""
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+import numpy as np
+
+__all__ = ["ROBUST_FLOOR_PX", "TrackOptions", "TrackSummary"]
+
+
+#: Floor of the robust weights' noise scale, pixels (``robust_min_scale`` of
+#: :class:`fauna_usd.solve.SolveOptions`): points within about this of their
+#: anchors are never down-weighted. Independent of ``TrackOptions.solve_tolerance``.
+ROBUST_FLOOR_PX = 0.1
+
+
+@dataclass
+class TrackOptions:
+    """Options of one track.
+
+    Attributes
+    ----------
+    frames : range or None
+        Frames to track (default: the whole shot).
+    snakes_only : bool
+        Track the snakes with no model (no anchoring, occlusion or solve).
+    resume : bool
+        Continue an interrupted run from its last checkpoint.
+    checkpoint_every : int
+        Save solve.usda every this many frames (and at the end).
+    occlusion : {"egl", "analytic", "none"}
+        Visibility method: pyrender render (falls back to analytic with a
+        warning when no GL context can be made), analytic only, or off.
+    velocity : float
+        Factor on the extrapolated frame-to-frame velocity of the solve's
+        correction of the key poses in the pose prediction (0, default: hold
+        the previous correction; 1: constant velocity;
+        :func:`fauna_usd.prediction.predict_pose`).
+    across_edges : bool
+        Contour points pull their anchors mostly across their snake (point-
+        to-edge fitting, :func:`fauna_usd.solve_across_edges.solve_snakes`);
+        False (default) gives the paper's full point-to-anchor pull.
+    across_iterations : int
+        Largest number of re-projections of the across-edge targets per frame.
+    across_tolerance : float
+        Re-projection stops when no anchor moved by more than this, pixels.
+    tangent_weight : float
+        Weight (0..1) of the along-snake part of a point's pull with
+        ``across_edges``: 0 (default) is pure point-to-line, 1 the paper's
+        full pull. Above 0, a direction no edge constrains is held weakly.
+    subpixel : bool
+        Refine snapped points across their snake to the sub-pixel maximum of
+        the edge energy (:func:`fauna_usd.contours.snap.refine_across`).
+    adjacent_occlusion : bool
+        Whether a segment's parent and children may hide its anchors. False
+        (default): their ellipsoids overlap at every joint by construction,
+        and an outline point there is seen in the image (the edge of the
+        union), so only other segments hide it; True: the plain rule of
+        :mod:`fauna_usd.occlusion` (any other segment in front hides).
+    solve_tolerance : float or None
+        Convergence threshold of each frame's solve, pixels (default 0.01):
+        its passes stop when no anchor moved by more than this on the plate.
+        The robust weights' noise floor is apart from it
+        (:data:`ROBUST_FLOOR_PX`). None: the solver's own defaults
+        (:class:`fauna_usd.solve.SolveOptions`), which a resumed track
+        recorded without ``solveTolerance`` uses.
+    both_ways : bool
+        Two-way track: after the forward pass, a backward pass from the last
+        reset frame (key pose or user points, :func:`reset_frames`) to the
+        first, blended frame by frame with weights that fall linearly from
+        each reset to the next (:func:`fauna_usd.two_way.forward_weights`).
+        Default False.
+    solver : callable, optional
+        Replaces :func:`fauna_usd.solve.solve_frame` (same signature and
+        result fields), e.g. a generic least-squares fit for comparison
+        (``benchmarks/samples_accuracy.py``). Not recorded for ``--resume``.
+    """
+
+    frames: range | None = None
+    snakes_only: bool = False
+    resume: bool = False
+    checkpoint_every: int = 10
+    occlusion: str = "egl"
+    velocity: float = 0.0
+    across_edges: bool = False
+    across_iterations: int = 10
+    across_tolerance: float = 0.01
+    tangent_weight: float = 0.0
+    subpixel: bool = True
+    adjacent_occlusion: bool = False
+    solve_tolerance: float | None = 0.01
+    both_ways: bool = False
+    solver: Callable | None = None
+
+    _RECORD: ClassVar[dict] = {"snakesOnly": "snakes_only", "occlusion": "occlusion", "velocity": "velocity",
+               "acrossEdges": "across_edges", "acrossIterations": "across_iterations",
+               "acrossTolerance": "across_tolerance", "tangentWeight": "tangent_weight",
+               "subpixel": "subpixel", "adjacentOcclusion": "adjacent_occlusion",
+               "solveTolerance": "solve_tolerance", "bothWays": "both_ways"}
+
+    def with_record(self, record: dict) -> TrackOptions:
+        """These options with the result-shaping ones of ``record`` (a resumed run's)."""
+        values = {self._RECORD[k]: v for k, v in record.items() if k in self._RECORD}
+        if "solveTolerance" not in record:
+            values["solve_tolerance"] = None  # recorded before the option: the solver's default
+        return dataclasses.replace(self, **values)
+
+    def record(self) -> dict:
+        """The options that shape the result; a resume continues with the recorded ones
+        (no solveTolerance where it is None, as in records made before it existed)."""
+        rec = {k: getattr(self, name) for k, name in self._RECORD.items()}
+        if self.solve_tolerance is None:
+            del rec["solveTolerance"]
+        return rec
+
+
+@dataclass
+class TrackSummary:
+    """What a track did: frames, residuals per frame (px), time per stage (s)."""
+
+    frames: list = field(default_factory=list)
+    mean_residual: dict = field(default_factory=dict)
+    timings: dict = field(default_factory=dict)
+    wall: float = 0.0
+    occlusion_method: str = ""
+    resumed_from: int | None = None
+    #: Frames of the backward pass of a two-way track (``TrackOptions.both_ways``).
+    backward_frames: int = 0
+
+    @property
+    def fps(self) -> float:
+        return len(self.frames) / self.wall if self.wall > 0 else 0.0
+
+    def worst(self, k: int = 5) -> list:
+        """The ``k`` frames with the largest mean residual, ``[(frame, px), ...]``."""
+        items = [(f, r) for f, r in self.mean_residual.items() if np.isfinite(r)]
+        return sorted(items, key=lambda x: -x[1])[:k]
+
+    def overall_residual(self) -> float:
+        vals = [r for r in self.mean_residual.values() if np.isfinite(r)]
+        return float(np.mean(vals)) if vals else float("nan")

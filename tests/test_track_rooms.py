@@ -1,0 +1,93 @@
+"""The pure rooms the tracker sequences: known answers on small hand-made inputs."""
+import numpy as np
+import pytest
+
+from fauna_usd import rotations as rot
+from fauna_usd.contours import polyline_normals
+from fauna_usd.contours.carry import anchor_world, carry_with_model
+from fauna_usd.kinematics import Hierarchy, forward_kinematics
+from fauna_usd.prediction import KeyPoses, predict_pose
+from fauna_usd.projection import ImagePlane
+from fauna_usd.results import FrameResult, SnakeResult
+from fauna_usd.solve_across_edges import solve_snakes
+
+
+def _chain():
+    return Hierarchy(names=("root", "arm"), parents=np.array([-1, 0]),
+                     rest_offsets=np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]),
+                     axes=np.array([[1.0, 0.0, 0.0]] * 2), lengths=np.ones(2))
+
+
+def test_polyline_normals_of_a_horizontal_line_point_down_the_image():
+    n = polyline_normals(np.array([[0.0, 5.0], [1.0, 5.0], [3.0, 5.0]]))
+    np.testing.assert_allclose(n, [[0.0, 1.0]] * 3)
+    assert np.all(polyline_normals(np.array([[2.0, 2.0], [2.0, 2.0]])) == 0.0)
+
+
+def test_anchor_world_puts_world_anchors_on_the_plate():
+    wr, wp = forward_kinematics(_chain(), np.tile(rot.IDENTITY, (2, 1)), np.zeros(3))
+    aw = anchor_world(wr, wp, np.array([1, -1]), np.array([[0.5, 0.0, 0.0], [2.0, 3.0, 9.0]]),
+                      plate_depth=-4.0)
+    np.testing.assert_allclose(aw, [[1.5, 0.0, 0.0], [2.0, 3.0, -4.0]])
+
+
+def test_carry_with_model_moves_points_with_their_anchors():
+    h = _chain()
+    plane = ImagePlane(100, 80, 0.1)
+    ident = np.tile(rot.IDENTITY, (2, 1))
+    prev = forward_kinematics(h, ident, np.zeros(3))
+    pred = forward_kinematics(h, ident, np.array([0.2, 0.0, 0.0]))   # 2 px to the right
+    pts = np.array([[40.0, 30.0], [45.0, 30.0]])
+    anchors = (np.array([0, 1]), np.zeros((2, 3)))
+    got = carry_with_model(pts, anchors, prev, pred, plane, plate_depth=0.0)
+    np.testing.assert_allclose(got, pts + [2.0, 0.0])
+    # With flow: across the (horizontal) snake the flow's motion, along it the model's.
+    flow = pts + [5.0, 1.0]
+    got = carry_with_model(pts, anchors, prev, pred, plane, plate_depth=0.0, flow_points=flow)
+    np.testing.assert_allclose(got, pts + [2.0, 1.0])
+
+
+def test_prediction_is_the_key_pose_without_a_previous_solve_and_holds_keys():
+    h = _chain()
+    q = rot.from_axis_angle([0, 0, 1], 0.3)
+    keys = KeyPoses(h, {1: (np.array([1, 11]), np.stack([rot.IDENTITY, q]))}, None)
+    _, r = predict_pose(keys, 6)
+    np.testing.assert_allclose(r, keys.pose(6)[1])
+    # A previous solve's correction (root turned) carries over; the keyed segment takes its key.
+    turned = np.stack([rot.from_axis_angle([0, 0, 1], 0.1), keys.pose(10)[1][1]])
+    _, r = predict_pose(keys, 11, (np.zeros(3), turned))
+    np.testing.assert_allclose(r[1], q)
+    np.testing.assert_allclose(r[0], turned[0], atol=1e-12)
+    assert keys.pins(6) is None
+    pins = keys.pins(11)
+    assert pins.segments.tolist() == [1] and pins.root_translation is None
+
+
+def test_solve_snakes_without_anchors_keeps_the_prediction():
+    pose = (np.zeros(3), np.tile(rot.IDENTITY, (2, 1)))
+    fit = solve_snakes(_chain(), pose, {}, {}, {}, {}, ImagePlane(10, 10, 1.0), plate_depth=0.0)
+    assert fit.root_translation is pose[0] and fit.residuals == {} and fit.world is None
+
+
+def test_frame_result_round_trips_through_solve_usda(tmp_path):
+    """write_frame -> read_frame gives the record back, at float32 precision."""
+    import contours_shot
+
+    from fauna_usd.stage.solve_io import SolveWriter
+
+    shot_dir = contours_shot.build_shot(tmp_path / "shot", n_frames=3)
+    from fauna_usd.cli import snake as cli
+
+    cli.main(["add", str(shot_dir), "--name", "a", "--frame", "1", "--points", "10,10 20,20 30,25"])
+    shot = contours_shot.open_shot(shot_dir)
+    writer = SolveWriter(shot, ["a"], snakes_only=True)
+    pts = np.array([[10.25, 10.5], [20.0, 20.0], [30.0, 25.125]])
+    writer.write_frame(2, FrameResult(snakes={"a": SnakeResult(pts, np.array([True, False, True]),
+                                                               np.array([0.5, 1.0, 0.25]))}))
+    layer = shot.layer("solve")
+    np.testing.assert_array_equal(np.array(layer.QueryTimeSample("/Shot/Snakes/a.fauna:points", 2.0)),
+                                  pts)
+    assert list(layer.QueryTimeSample("/Shot/Snakes/a.fauna:visible", 2.0)) == [True, False, True]
+    assert writer.read_frame(2) is None   # snakes only: no solved pose
+    with pytest.raises(Exception, match="not finite"):
+        writer.write_frame(3, FrameResult(snakes={"a": SnakeResult(pts * np.nan)}))
