@@ -1,11 +1,11 @@
 """The tracker: the steps of the paper's method in order, one time code after another.
 
-Per frame: read the plate, prepare it (:mod:`fauna_usd.prep`), carry every
-snake over (:func:`fauna_usd.contours.initial_points`, with the model:
-:mod:`fauna_usd.contours.carry`), predict the pose
-(:mod:`fauna_usd.prediction`), find which anchors the anatomy hides
-(:mod:`fauna_usd.occlusion`), snap the contour points
-(:func:`fauna_usd.contours.snap_frame`), solve the pose
+Per frame (:class:`fauna_usd.track_state.TrackState`): read the plate, prepare
+it (:mod:`fauna_usd.prep`), carry every snake over
+(:func:`fauna_usd.contours.initial_points`, with the model:
+:mod:`fauna_usd.contours.carry`), predict the pose (:mod:`fauna_usd.prediction`),
+find which anchors the anatomy hides (:mod:`fauna_usd.occlusion`), snap the
+contour points (:func:`fauna_usd.contours.snap_frame`), solve the pose
 (:mod:`fauna_usd.solve_across_edges` on :mod:`fauna_usd.solve`), and author the
 frame's :class:`fauna_usd.results.FrameResult` to solve.usda
 (:mod:`fauna_usd.stage.solve_io`). Frames stream: only the last two frames of
@@ -21,7 +21,6 @@ from the start of that pass.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 import warnings
@@ -29,40 +28,19 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import rotations as rot
-from .contours.carry import anchor_world, carry_with_model
 from .errors import InputError, StageError
-from .kinematics import forward_kinematics
-from .prediction import KeyPoses, predict_pose
-from .results import FrameResult, SnakeResult, as_stored
-from .solve_across_edges import AcrossEdgeOptions, solve_snakes
+from .results import FrameResult
 from .track_options import ROBUST_FLOOR_PX, TrackOptions, TrackSummary
+from .track_state import Timer, TrackState
 from .two_way import blend_frame, forward_weights, reset_frames
 
 if TYPE_CHECKING:
     from .stage.shot import Shot
     from .stage.solve_io import SolveWriter
-    from .stage.track_inputs import TrackInputs, TrackSnake
+    from .stage.track_inputs import TrackInputs
 
 __all__ = ["ROBUST_FLOOR_PX", "TrackOptions", "TrackSummary", "forward_weights", "reset_frames",
            "track"]
-
-
-class _Timer:
-    def __init__(self, table: dict):
-        self.table = table
-
-    def __call__(self, name: str):
-        timer = self
-
-        class _Ctx:
-            def __enter__(self):
-                self.t0 = time.perf_counter()
-
-            def __exit__(self, *exc):
-                timer.table[name] = timer.table.get(name, 0.0) + time.perf_counter() - self.t0
-
-        return _Ctx()
 
 
 def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> TrackSummary:
@@ -132,7 +110,7 @@ def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> Tra
                       stacklevel=2)
     total = len(todo) + len(back)
     t_wall = time.perf_counter()
-    state = _State(inputs, shot, options, writer, summary)
+    state = TrackState(inputs, shot, options, writer, summary)
     try:
         state.restore(start)
         for k, f in enumerate(todo):
@@ -152,7 +130,7 @@ def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> Tra
         _track_backward(shot, inputs, options, writer, summary, frames, resets, back,
                         progress=None if progress is None else
                         (lambda k: progress(len(todo) + k, total, "backward")))
-        with _Timer(summary.timings)("author"):
+        with Timer(summary.timings)("author"):
             writer.checkpoint(first=frames.start, last=frames.stop - 1, done=frames.stop - 1,
                               options=options.record(), complete=True)
     summary.wall = time.perf_counter() - t_wall
@@ -177,7 +155,7 @@ def _track_backward(shot: Shot, inputs: TrackInputs, options: TrackOptions, writ
     """The backward pass of a two-way track, blended into solve.usda (``TrackOptions.both_ways``).
 
     The pass starts from the forward result at the last reset frame and runs
-    to the first frame with the frame order reversed (``_State`` with
+    to the first frame with the frame order reversed (``TrackState`` with
     ``direction=-1``); each frame the forward pass did not fully weigh is then
     :func:`fauna_usd.two_way.blend_frame` of both passes.
     """
@@ -185,7 +163,7 @@ def _track_backward(shot: Shot, inputs: TrackInputs, options: TrackOptions, writ
         return
     part = TrackSummary(timings=summary.timings)
     collector = _Collector()
-    state = _State(inputs, shot, options, collector, part, direction=-1)
+    state = TrackState(inputs, shot, options, collector, part, direction=-1)
     try:
         state.restore_after(int(back.start) + 1, writer, frames.stop - 1)
         for k, f in enumerate(back):
@@ -197,7 +175,7 @@ def _track_backward(shot: Shot, inputs: TrackInputs, options: TrackOptions, writ
         state.close()
     fr = np.array(sorted(collector.frames), dtype=int)
     weights = dict(zip(fr.tolist(), forward_weights(fr, resets)))
-    with _Timer(summary.timings)("author"):
+    with Timer(summary.timings)("author"):
         for f in fr:
             w = float(weights[int(f)])
             fwd, bwd = writer.read_frame(int(f)), collector.frames[int(f)]
@@ -210,285 +188,3 @@ def _track_backward(shot: Shot, inputs: TrackInputs, options: TrackOptions, writ
             writer.write_frame(int(f), blended)
             if blended.mean_residual is not None:
                 summary.mean_residual[int(f)] = blended.mean_residual
-
-
-class _State:
-    """What carries from one frame to the next (bounded: the last two frames), and one frame's steps."""
-
-    def __init__(self, inputs: TrackInputs, shot: Shot, options: TrackOptions, writer,
-                 summary: TrackSummary, direction: int = 1):
-        #: +1: frames in increasing order (the track); -1: the backward pass of
-        #: ``TrackOptions.both_ways`` ("previous" is then the next frame).
-        self.direction = int(direction)
-        self.inputs = inputs
-        self.shot = shot
-        self.options = options
-        self.writer = writer
-        self.summary = summary
-        self.timer = _Timer(summary.timings)
-        self.plane = shot.plane
-        self.keys = None if inputs.model is None else KeyPoses(
-            inputs.model.hierarchy, inputs.rotation_keys, inputs.translation_keys)
-        self.across = AcrossEdgeOptions(enabled=options.across_edges,
-                                        iterations=options.across_iterations,
-                                        tolerance=options.across_tolerance,
-                                        tangent_weight=options.tangent_weight)
-        #: The solver's options with the tolerance and robust floor in world units.
-        self.solve_options = inputs.solve_options
-        if self.solve_options is not None and options.solve_tolerance is not None:
-            upp = self.plane.units_per_pixel
-            self.solve_options = dataclasses.replace(
-                self.solve_options, tolerance=options.solve_tolerance * upp,
-                robust_min_scale=ROBUST_FLOOR_PX * upp)
-        self.tracked = {s.name: {} for s in inputs.snakes}
-        self.prev_grey = None
-        self.prev_frame = None
-        self.prev_pose = None  # (root translation (3,), rotations (N, 4)) at prev_frame
-        self.prev2_pose = None  # the same at prev_frame - 1
-        self.references = {}
-        self.visibility = None
-        if not options.snakes_only and options.occlusion != "none" and inputs.anchored_any:
-            from .occlusion import make_visibility
-
-            self.visibility = make_visibility(inputs.model, self.plane, prefer=options.occlusion,
-                                              adjacent_occlude=options.adjacent_occlusion)
-            summary.occlusion_method = self.visibility.method
-        else:
-            summary.occlusion_method = "none"
-
-    def close(self):
-        if self.visibility is not None:
-            self.visibility.close()
-
-    def _anchor_world(self, wr, wp, segs, local) -> np.ndarray:
-        return anchor_world(wr, wp, segs, local, plate_depth=self.inputs.plate_depth)
-
-    # -- resume ------------------------------------------------------------
-    def restore(self, start: int) -> None:
-        """Load the state a run would have had after frame ``start - 1``."""
-        f = start - 1
-        if f < self.shot.frames.start:
-            return
-        from .stage.track_inputs import read_solved_frame
-
-        solved = read_solved_frame(self.shot, self.inputs, f)
-        got_any = False
-        for name, pts in solved.points.items():
-            if pts is not None:
-                self.tracked[name][f] = pts
-                got_any = True
-            before = solved.points_before.get(name)
-            if before is not None:
-                self.tracked[name][f - 1] = before
-        if solved.pose is not None:
-            self.prev_pose = solved.pose
-            self.prev2_pose = read_solved_frame(self.shot, self.inputs, f - 1).pose
-        if got_any or solved.pose is not None:
-            from .prep import prepare
-
-            self.prev_grey = prepare(self.shot.read_frame(f), self.inputs.prep).grey_u8
-            self.prev_frame = f
-
-    def restore_after(self, f: int, writer: SolveWriter, last: int) -> None:
-        """Start the backward pass after frame ``f`` from the forward results written there
-        (``last``: the last frame of the track; later frames are not this track's)."""
-        from .prep import prepare
-
-        got = writer.read_frame(f)
-        if got is None:
-            return
-        h = self.inputs.model.hierarchy
-        self.prev_pose = (got.root_translate - h.rest_offsets[0], got.rotations)
-        keyed = self.keys.pins(f) is not None   # the forward pass wrote the keyed pose there
-        wr, wp = forward_kinematics(h, self.prev_pose[1], self.prev_pose[0])
-        for name, result in got.snakes.items():
-            pts = result.points
-            snake = self.inputs.snake(name)
-            a = snake.anchors_at(f, later=True)
-            if keyed and f not in snake.user and a is not None and len(a[0]) == len(pts):
-                # A key frame the snake has no user points in: its points start where the
-                # keyed pose puts its anchors (P = A, as in an anchor frame), not where the
-                # forward pass's contour has drifted to by then.
-                pts = np.clip(self.plane.world_to_pixels(self._anchor_world(wr, wp, *a)),
-                              0.0, [self.plane.width, self.plane.height])
-            self.tracked[name][f] = pts
-        nxt = writer.read_frame(f + 1) if f + 1 <= last else None
-        self.prev2_pose = None if nxt is None else (nxt.root_translate - h.rest_offsets[0],
-                                                    nxt.rotations)
-        self.prev_grey = prepare(self.shot.read_frame(f), self.inputs.prep).grey_u8
-        self.prev_frame = f
-
-    # -- one frame -----------------------------------------------------------
-    def step(self, f: int) -> None:
-        from .contours import snap_frame
-        from .contours.propagate import initial_points
-        from .contours.snap import refine_across
-        from .prep import prepare
-
-        inp = self.inputs
-        tm = self.timer
-        d = self.direction
-        with tm("decode"):
-            rgb = self.shot.read_frame(f)
-        with tm("prepare"):
-            prepared = prepare(rgb, inp.prep)
-            grey = prepared.grey_u8
-        pose = pred_frames = prev_frames = None
-        if not self.options.snakes_only:
-            pose = predict_pose(self.keys, f,
-                                self.prev_pose if self.prev_frame == f - d else None,
-                                self.prev2_pose, direction=d, velocity=self.options.velocity)
-            h = inp.model.hierarchy
-            pred_frames = forward_kinematics(h, pose[1], pose[0])
-            if self.prev_pose is not None and self.prev_frame == f - d:
-                prev_frames = forward_kinematics(h, self.prev_pose[1], self.prev_pose[0])
-        # Carry the snakes over.
-        active, starts, sources = [], [], []
-        with tm("propagate"):
-            for s in inp.snakes:
-                if not s.enabled_at(f):
-                    continue
-                prev_ok = self.prev_frame == f - d
-                if d > 0:
-                    pts, source = initial_points(
-                        f, s.params.propagation, tracked=self.tracked[s.name], user=s.user,
-                        rigid=s.params.rigid, prev_grey=self.prev_grey if prev_ok else None,
-                        cur_grey=grey)
-                elif not any(u <= f for u in s.user):
-                    continue      # the forward track has no points here either
-                else:             # time mirrored: "earlier" frames are the later ones
-                    pts, source = initial_points(
-                        -f, s.params.propagation,
-                        tracked={-k: v for k, v in self.tracked[s.name].items()},
-                        user={-k: v for k, v in s.user.items()}, rigid=s.params.rigid,
-                        prev_grey=self.prev_grey if prev_ok else None, cur_grey=grey)
-                if pts is None:
-                    continue
-                carried = self._carry(s, f, prev_frames, pred_frames,
-                                      pts if source == "flow" else None)
-                if carried is not None:
-                    pts, source = carried, "model"
-                active.append(s)
-                # Propagation (flow) may carry points off the plate: keep them on it.
-                starts.append(np.clip(np.asarray(pts, float), 0.0, [self.plane.width, self.plane.height]))
-                sources.append(source)
-        # Occlusion at the predicted pose.
-        anchors = {}
-        if pose is not None:
-            wr, wp = pred_frames
-            for s, pts in zip(active, starts):
-                a = s.anchors_at(f, later=self.direction < 0)
-                if a is not None and len(a[0]) == len(pts):
-                    anchors[s.name] = a
-            if anchors and self.visibility is not None:
-                with tm("occlusion"):
-                    segs = np.concatenate([anchors[n][0] for n in anchors])
-                    aw = self._anchor_world(wr, wp, segs, np.concatenate([anchors[n][1] for n in anchors]))
-                    vis_all = self.visibility.visibility(wr, wp, segs, aw)
-                vis, k = {}, 0
-                for n in anchors:
-                    m = len(anchors[n][0])
-                    vis[n] = vis_all[k:k + m]
-                    k += m
-            else:
-                vis = {n: np.ones(len(anchors[n][0]), bool) for n in anchors}
-        else:
-            vis = {}
-        # Snap (user points are kept as placed).
-        with tm("snap"):
-            idx = [i for i, src in enumerate(sources) if src != "user"]
-            if idx:
-                refs = [self._reference(active[i], f, prepared) for i in idx]
-                masks = [vis.get(active[i].name) for i in idx]
-                snapped = snap_frame([starts[i] for i in idx], prepared,
-                                     [active[i].params for i in idx], refs, masks)
-                if self.options.subpixel:
-                    snapped = refine_across(snapped, prepared.energy, masks)
-                for i, p in zip(idx, snapped):
-                    starts[i] = p
-            else:
-                for s in active:
-                    self._reference(s, f, prepared)
-        points = {s.name: as_stored(p) for s, p in zip(active, starts)}
-        # Solve.
-        residual_px = {}
-        world = None
-        mean_res = None
-        if pose is not None:
-            with tm("solve"):
-                freedoms = {n: (inp.snake(n).translate, inp.snake(n).in_plane,
-                                inp.snake(n).out_of_plane) for n in anchors}
-                fit = solve_snakes(inp.model.hierarchy, pose, anchors, points, vis, freedoms,
-                                   self.plane, plate_depth=inp.plate_depth, across=self.across,
-                                   solve_options=self.solve_options, pins=self.keys.pins(f),
-                                   solver=self.options.solver)
-                pose, residual_px, world = (fit.root_translation, fit.rotations), fit.residuals, \
-                    fit.world
-            if residual_px:
-                allv = np.concatenate([residual_px[n][vis[n]] for n in residual_px])
-                mean_res = float(allv.mean()) if len(allv) else float("nan")
-                self.summary.mean_residual[f] = mean_res
-        # Author.
-        with tm("author"):
-            result = FrameResult(snakes={s.name: SnakeResult(points[s.name], vis.get(s.name),
-                                                             residual_px.get(s.name))
-                                         for s in active})
-            if pose is not None:
-                t, r = pose
-                r = as_stored(rot.normalize(r))
-                root_translate = t + inp.model.hierarchy.rest_offsets[0]
-                result.rotations, result.root_translate = r, root_translate
-                result.world, result.mean_residual = world, mean_res
-                wr, wp = forward_kinematics(inp.model.hierarchy, r, t)
-                for n, (segs, local) in anchors.items():
-                    result.anchors_world[n] = self._anchor_world(wr, wp, segs, local)
-                self.prev2_pose = self.prev_pose if self.prev_frame == f - d else None
-                self.prev_pose = (np.asarray(root_translate, float) - inp.model.hierarchy.rest_offsets[0], r)
-            self.writer.write_frame(f, result)
-        # Keep the last two frames only.
-        for s in inp.snakes:
-            tr = self.tracked[s.name]
-            if s.name in points:
-                tr[f] = points[s.name]
-            for old in [k for k in tr if (k - f) * d < -1]:
-                del tr[old]
-        self.prev_grey = grey
-        self.prev_frame = f
-        self.summary.frames.append(f)
-
-    def _carry(self, snake: TrackSnake, f: int, prev_frames, pred_frames, flow_points):
-        """Points of ``snake`` at ``f`` carried with the model
-        (:func:`fauna_usd.contours.carry.carry_with_model`), or None when the snake
-        does not propagate by "model", has user points at ``f``, or lacks anchors
-        or a previous solve (flow or the other propagation is used alone then)."""
-        if (pred_frames is None or prev_frames is None or snake.params.propagation != "model"
-                or f in snake.user):
-            return None
-        prev = self.tracked[snake.name].get(f - self.direction)
-        a = snake.anchors_at(f, later=self.direction < 0)
-        if prev is None or a is None or len(a[0]) != len(prev):
-            return None
-        return carry_with_model(prev, a, prev_frames, pred_frames, self.plane,
-                                plate_depth=self.inputs.plate_depth, flow_points=flow_points)
-
-    def _reference(self, snake: TrackSnake, f: int, prepared):
-        """The snake's reference shape for frame ``f`` (latest reference frame <= f)."""
-        from .contours import Reference
-
-        rf = snake.reference_frame(f, later=self.direction < 0)
-        cached = self.references.get(snake.name)
-        if cached is not None and cached[0] == rf:
-            return cached[1]
-        pts = snake.user.get(rf)
-        if pts is None:
-            raise StageError(f"{snake.path}: reference frame {rf} has no user points")
-        img = prepared if rf == f else _prepare_frame(self.shot, rf, self.inputs.prep)
-        ref = Reference.from_points(np.asarray(pts, float), img, frame=rf)
-        self.references[snake.name] = (rf, ref)
-        return ref
-
-
-def _prepare_frame(shot: Shot, frame: int, settings):
-    from .prep import prepare
-
-    return prepare(shot.read_frame(frame), settings)
