@@ -6,7 +6,7 @@ it (:mod:`fauna_usd.prep`), carry every snake over
 :mod:`fauna_usd.contours.carry`), predict the pose (:mod:`fauna_usd.prediction`),
 find which anchors the anatomy hides (:mod:`fauna_usd.occlusion`), snap the
 contour points (:func:`fauna_usd.contours.snap_frame`), solve the pose
-(:mod:`fauna_usd.solve_across_edges` on :mod:`fauna_usd.solve`), and author the
+(:mod:`fauna_usd.solve.across_edges` on :mod:`fauna_usd.solve`), and author the
 frame's :class:`fauna_usd.results.FrameResult` to solve.usda
 (:mod:`fauna_usd.stage.solve_io`). Frames stream: only the last two frames of
 state are kept. Progress is checkpointed every N frames with atomic saves, so

@@ -46,7 +46,7 @@ class TrackOptions:
         :func:`fauna_usd.prediction.predict_pose`).
     across_edges : bool
         Contour points pull their anchors mostly across their snake (point-
-        to-edge fitting, :func:`fauna_usd.solve_across_edges.solve_snakes`);
+        to-edge fitting, :func:`fauna_usd.solve.solve_snakes`);
         False (default) gives the paper's full point-to-anchor pull.
     across_iterations : int
         Largest number of re-projections of the across-edge targets per frame.

@@ -21,7 +21,7 @@ from .errors import StageError
 from .kinematics import forward_kinematics
 from .prediction import KeyPoses, predict_pose
 from .results import FrameResult, SnakeResult, as_stored
-from .solve_across_edges import AcrossEdgeOptions, solve_snakes
+from .solve import AcrossEdgeOptions, solve_snakes
 from .track_options import ROBUST_FLOOR_PX, TrackOptions, TrackSummary
 
 if TYPE_CHECKING:

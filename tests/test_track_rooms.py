@@ -9,7 +9,7 @@ from fauna_usd.kinematics import Hierarchy, forward_kinematics
 from fauna_usd.prediction import KeyPoses, predict_pose
 from fauna_usd.projection import ImagePlane
 from fauna_usd.results import FrameResult, SnakeResult
-from fauna_usd.solve_across_edges import solve_snakes
+from fauna_usd.solve import solve_snakes
 
 
 def _chain():

@@ -28,11 +28,14 @@ Modules, in the order a pass uses them:
 - ``_model``: the model's state, influence sets, levels, one pass (3.5).
 - ``_updates``: the closed-form updates (3.5.1-3.5.3) and the twist reset.
 - ``_matrices``: batched rotation matrices and rotation vectors.
+- ``across_edges``: the tracker's fit of anchors to their snakes across the edge
+  (point-to-line targets, re-projected), on :func:`solve_frame`.
 """
 from ._frame import solve_frame
 from ._options import ACCELERATIONS, ROBUST_MODES, SolveOptions, SolveResult
 from ._robust import robust_weights
 from ._world import fit_world_motion
+from .across_edges import AcrossEdgeOptions, solve_snakes
 
-__all__ = ["ACCELERATIONS", "ROBUST_MODES", "SolveOptions", "SolveResult", "fit_world_motion",
-           "robust_weights", "solve_frame"]
+__all__ = ["ACCELERATIONS", "ROBUST_MODES", "AcrossEdgeOptions", "SolveOptions", "SolveResult",
+           "fit_world_motion", "robust_weights", "solve_frame", "solve_snakes"]

@@ -13,16 +13,17 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .contours.carry import anchor_world
-from .contours.params import polyline_normals
-from .kinematics import forward_kinematics
-from .results import WorldMotion
-from .solve import SolveOptions, solve_frame
+from ..contours.carry import anchor_world
+from ..contours.params import polyline_normals
+from ..kinematics import forward_kinematics
+from ..results import WorldMotion
+from ._frame import solve_frame
+from ._options import SolveOptions
 
 if TYPE_CHECKING:
-    from .kinematics import Hierarchy
-    from .prediction import Pins
-    from .projection import ImagePlane
+    from ..kinematics import Hierarchy
+    from ..prediction import Pins
+    from ..projection import ImagePlane
 
 __all__ = ["AcrossEdgeOptions", "FrameSolve", "solve_snakes"]
 
