@@ -352,9 +352,7 @@ def place_snakes(shot, layer_name: str, poses: dict, *, anchor_frames, segments=
                             max_snakes=max_snakes)
     finally:
         vis.close()
-    depth = np.zeros(len(h), int)
-    for i in range(1, len(h)):
-        depth[i] = depth[h.parents[i]] + 1
+    depth = h.depths()
     proximal = min((p.segment for p, _ in plans), key=lambda s: depth[s], default=None)
     layer = shot.layer(layer_name)
     written = []

@@ -99,6 +99,13 @@ class Hierarchy:
             raise InputError(f"unknown segment {name!r}; segments are: "
                              f"{', '.join(self.names)}") from None
 
+    def depths(self) -> np.ndarray:
+        """Joints between each segment and the root, ``(N,)`` int (the root: 0)."""
+        depth = np.zeros(len(self), dtype=int)
+        for i in range(1, len(self)):
+            depth[i] = depth[self.parents[i]] + 1
+        return depth
+
     def children(self, i: int) -> np.ndarray:
         """Indices of the direct children of segment ``i``."""
         return np.flatnonzero(self.parents == i)

@@ -17,6 +17,7 @@ from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from .. import rotations as rot
 from ..kinematics import Model, forward_kinematics
+from ..stage.metadata import author_stage_metadata
 from ..stage.model_io import segment_colors
 from ..stage.shot import save_layer_atomically
 
@@ -91,12 +92,8 @@ def export_usdskel(model: Model, times: np.ndarray, root_translate: np.ndarray,
     out_path = Path(out_path)
     layer = Sdf.Layer.CreateAnonymous(out_path.suffix)
     stage = Usd.Stage.Open(layer)
-    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
-    UsdGeom.SetStageMetersPerUnit(stage, meters_per_unit)
-    stage.SetTimeCodesPerSecond(fps)
-    stage.SetFramesPerSecond(fps)
-    stage.SetStartTimeCode(float(times[0]))
-    stage.SetEndTimeCode(float(times[-1]))
+    author_stage_metadata(stage, meters_per_unit=meters_per_unit, fps=fps, start=float(times[0]),
+                          end=float(times[-1]))
     root = UsdSkel.Root.Define(stage, f"/{name}")
     stage.SetDefaultPrim(root.GetPrim())
     skel = UsdSkel.Skeleton.Define(stage, f"/{name}/Skeleton")

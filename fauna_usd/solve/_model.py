@@ -96,9 +96,7 @@ class _Level:
 def _depth_tables(h: Hierarchy) -> tuple[np.ndarray, np.ndarray]:
     """Depth of each segment ``(N,)`` and its ancestor at every depth ``(D, N)`` (-1: none)."""
     n = len(h)
-    depth = np.zeros(n, dtype=int)
-    for i in range(1, n):
-        depth[i] = depth[h.parents[i]] + 1
+    depth = h.depths()
     anc_at = np.full((depth.max() + 1, n), -1)
     for j in range(n):
         k = j

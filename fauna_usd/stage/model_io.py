@@ -82,9 +82,10 @@ def write_model(stage: Usd.Stage, model: Model, path: str = None) -> Usd.Prim:
 
 def write_model_asset(model: Model, file_path: str) -> None:
     """Write ``model`` as a standalone asset layer (metres, Y up, defaultPrim)."""
+    from .metadata import author_stage_metadata
+
     stage = Usd.Stage.CreateNew(str(file_path))
-    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
-    UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+    author_stage_metadata(stage, meters_per_unit=1.0)
     root = write_model(stage, model)
     stage.SetDefaultPrim(root)
     stage.GetRootLayer().documentation = (

@@ -26,6 +26,7 @@ from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, Vt
 
 from ..errors import InputError, StageError
 from ..projection import ImagePlane
+from .metadata import author_stage_metadata
 from .model_io import find_model_prim, read_model
 
 LAYER_NAMES = ("corrections", "solve", "setup")
@@ -127,12 +128,7 @@ def create_shot(shot_dir: Path, frame_files: list, *, width: int, height: int, f
 
 
 def _author_metadata(stage: Usd.Stage, start: int, end: int, fps: float, mpu: float) -> None:
-    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
-    UsdGeom.SetStageMetersPerUnit(stage, mpu)
-    stage.SetTimeCodesPerSecond(fps)
-    stage.SetFramesPerSecond(fps)
-    stage.SetStartTimeCode(start)
-    stage.SetEndTimeCode(end)
+    author_stage_metadata(stage, meters_per_unit=mpu, fps=fps, start=start, end=end)
 
 
 def _author_plate(stage: Usd.Stage, plane: ImagePlane, frame_files: list, start: int,

@@ -11,11 +11,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from pxr import Gf, Sdf, Usd, UsdGeom
+from pxr import Gf, Sdf, Usd
 
 from ..errors import InputError
 from .anchors import write_anchors
 from .keys import write_key
+from .metadata import author_stage_metadata
 from .model_io import read_model, write_model, write_poses
 from .shot import SNAKES_PRIM, Shot
 from .snakes import add_snake
@@ -82,12 +83,7 @@ def write_truth(path: Path, model, frames, root_x, rots, *, fps, info: dict) -> 
         ``offset`` is a sequence of 3 floats, stored as a ``Gf.Vec3d``.
     """
     stage = Usd.Stage.CreateNew(str(path))
-    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
-    UsdGeom.SetStageMetersPerUnit(stage, 1.0)
-    stage.SetTimeCodesPerSecond(fps)
-    stage.SetFramesPerSecond(fps)
-    stage.SetStartTimeCode(int(frames[0]))
-    stage.SetEndTimeCode(int(frames[-1]))
+    author_stage_metadata(stage, meters_per_unit=1.0, fps=fps, start=int(frames[0]), end=int(frames[-1]))
     prim = write_model(stage, model, "/Truth")
     stage.SetDefaultPrim(prim)
     paths = read_model(prim)[1]
