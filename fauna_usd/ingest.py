@@ -116,8 +116,16 @@ def building_shot(out: Path, label: str):
 
     An existing ``out`` is replaced, its ``corrections.usda`` carried over; on
     any failure the temporary folder is removed and ``out`` is left as it was.
+    An existing shot is write-locked (:func:`fauna_usd.stage.lock.shot_lock`,
+    verb ``label``) for the whole build: no other writer can be working on it.
     """
-    out = Path(out)
+    from .stage.lock import shot_lock
+
+    with shot_lock(out, label, missing_ok=True):
+        yield from _build_beside(Path(out), label)
+
+
+def _build_beside(out: Path, label: str):
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.{label}-", dir=out.parent))
     umask = os.umask(0)

@@ -23,6 +23,7 @@ from ..kinematics import forward_kinematics
 from ..stage import anchors as AN
 from ..stage import snakes as S
 from ..stage.keys import current_pose
+from ..stage.lock import shot_lock
 from ..stage.shot import Shot
 from ._common import add_layer, add_shot, parser
 
@@ -74,5 +75,6 @@ def main(argv=None) -> int:
         done += 1
     if not done:
         raise InputError(f"no snake has points at frame {f}; add them with `fauna-usd snake add`")
-    shot.save(a.layer)
+    with shot_lock(shot, "anchor"):
+        shot.save(a.layer)
     return 0

@@ -14,6 +14,7 @@ from __future__ import annotations
 from ..errors import InputError
 from ..filters import make_weights
 from ..stage.filter_io import write_filtered
+from ..stage.lock import shot_lock
 from ..stage.shot import Shot
 from ._common import add_shot, parser
 
@@ -37,6 +38,7 @@ def main(argv=None) -> int:
             raise InputError(f"--savgol {a.savgol!r}: expected W,P integers") from None
         w, desc = make_weights("savgol", width=win, order=order), f"savgol window={win} order={order}"
     shot = Shot.open(a.shot)
-    n = write_filtered(shot, w, desc)
+    with shot_lock(shot, "filter"):
+        n = write_filtered(shot, w, desc)
     print(f"filtered {n} frames ({desc}) into {shot.layer('solve').realPath}")
     return 0

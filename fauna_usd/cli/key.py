@@ -28,6 +28,7 @@ from pxr import UsdGeom
 from .. import rotations as rot
 from ..errors import InputError
 from ..stage import keys as K
+from ..stage.lock import shot_lock
 from ..stage.shot import Shot
 from ._common import add_layer, add_shot, parser
 
@@ -155,8 +156,9 @@ def main(argv=None) -> int:
         rotations = {i: r[i] for i in range(len(h))}
         translate = t + h.rest_offsets[0]
         what = f"whole pose ({source})"
-    n = K.write_key(shot.layer(a.layer), shot.segment_paths, f, rotations=rotations,
-                    root_translate=translate)
-    shot.save(a.layer)
+    with shot_lock(shot, "key"):
+        n = K.write_key(shot.layer(a.layer), shot.segment_paths, f, rotations=rotations,
+                        root_translate=translate)
+        shot.save(a.layer)
     print(f"key at frame {f}: {what}, {n} samples in {a.layer}.usda")
     return 0

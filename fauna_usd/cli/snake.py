@@ -29,6 +29,7 @@ import numpy as np
 from ..contours.propagate import move_point, move_rigid
 from ..errors import FaunaError, InputError
 from ..stage import snakes as S
+from ..stage.lock import shot_lock
 from ..stage.shot import Shot
 from ._common import add_layer, add_shot
 
@@ -215,7 +216,10 @@ def main(argv=None) -> int:
         if a.point is not None and a.rotate:
             parser.error("--rotate goes with --by")
     shot = Shot.open(a.shot)
-    return a.run(shot, a)
+    if a.action in ("list", "points"):  # readers: no lock
+        return a.run(shot, a)
+    with shot_lock(shot, f"snake {a.action}"):
+        return a.run(shot, a)
 
 
 if __name__ == "__main__":  # python -m fauna_usd.cli.snake, without the dispatcher

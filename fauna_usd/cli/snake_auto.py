@@ -11,6 +11,7 @@ longer than 7% of the model height, longest first.
 """
 from __future__ import annotations
 
+from ..stage.lock import shot_lock
 from ._common import add_layer, add_shot, parser
 
 
@@ -25,6 +26,7 @@ def main(argv=None) -> int:
     add_layer(p)
     a = p.parse_args(argv)
     segs = [s.strip() for s in a.segments.split(",") if s.strip()] if a.segments else None
-    names = auto_snakes(a.shot, a.frame, segments=segs, max_snakes=a.max_snakes, layer=a.layer)
+    with shot_lock(a.shot, "snake auto"):
+        names = auto_snakes(a.shot, a.frame, segments=segs, max_snakes=a.max_snakes, layer=a.layer)
     print(f"placed {len(names)} snakes at frame {a.frame}: {', '.join(names) or '(none)'}")
     return 0

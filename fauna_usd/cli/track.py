@@ -16,6 +16,7 @@ this many pixels in a pass (default 0.01).
 from __future__ import annotations
 
 from ..errors import InputError
+from ..stage.lock import shot_lock
 from ..stage.shot import Shot
 from ..track import TrackOptions, track
 from ._common import Progress, add_shot, parser
@@ -91,7 +92,8 @@ def main(argv=None) -> int:
                         velocity=a.velocity, across_edges=a.across_edges,
                         adjacent_occlusion=a.adjacent_occlusion, both_ways=a.both_ways,
                         solve_tolerance=a.solve_tolerance)
-    summary = track(shot, opts, progress=Progress("track"))
+    with shot_lock(shot, "track"):
+        summary = track(shot, opts, progress=Progress("track"))
     print_summary(summary, solved=not a.snakes_only)
     if summary.frames or summary.backward_frames:
         print(f"wrote {shot.layer('solve').realPath}")

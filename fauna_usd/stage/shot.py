@@ -194,6 +194,14 @@ def _author_camera(stage: Usd.Stage, plane: ImagePlane) -> None:
     cam.AddTranslateOp().Set(Gf.Vec3d(0, 0, dist))
 
 
+def _stamp(path: Path):
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return st.st_mtime_ns, st.st_size, st.st_ino
+
+
 class Shot:
     """An opened shot: its stage, layers, plate and creature.
 
@@ -206,6 +214,7 @@ class Shot:
         self.stage = stage
         self._model = None
         self._plane = None
+        self._stamps = {p: _stamp(p) for p in self.layer_files()}
 
     @classmethod
     def open(cls, path: str | Path) -> "Shot":
@@ -239,6 +248,24 @@ class Shot:
         return shot
 
     # --- layers ---------------------------------------------------------
+    def layer_files(self) -> list:
+        """Files of the root layer stack and of the layers they reference (model.usda)."""
+        out = []
+        for layer in self.stage.GetUsedLayers(includeClipLayers=False):
+            if layer.realPath and not layer.anonymous:
+                p = Path(layer.realPath)
+                if p not in out:
+                    out.append(p)
+        return out
+
+    def changed_on_disk(self) -> list:
+        """Layer files rewritten (or removed) on disk since this shot was opened.
+
+        :func:`fauna_usd.stage.lock.shot_lock` calls it once the lock is taken,
+        so a writer never saves over what another one wrote after it read the shot.
+        """
+        return [p for p, st in self._stamps.items() if _stamp(p) != st]
+
     def layer(self, name: str) -> Sdf.Layer:
         """The sublayer ``"setup"``, ``"solve"`` or ``"corrections"``."""
         if name not in LAYER_NAMES:
