@@ -18,6 +18,7 @@ from __future__ import annotations
 from ..errors import InputError
 from ..stage.lock import shot_lock
 from ..stage.shot import Shot
+from ..stage.validate import require_ready_for_track
 from ..track import TrackOptions, track
 from ._common import Progress, add_shot, parser
 
@@ -93,6 +94,7 @@ def main(argv=None) -> int:
                         adjacent_occlusion=a.adjacent_occlusion, both_ways=a.both_ways,
                         solve_tolerance=a.solve_tolerance)
     with shot_lock(shot, "track"):
+        require_ready_for_track(shot.stage, a.shot)  # validate is the gate
         summary = track(shot, opts, progress=Progress("track"))
     print_summary(summary, solved=not a.snakes_only)
     if summary.frames or summary.backward_frames:

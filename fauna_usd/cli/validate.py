@@ -2,7 +2,10 @@
 
   fauna-usd validate SHOT
 
-Prints one line per finding; exits 1 when any is an error.
+Prints one line per finding ([rule] prim.attribute frame F: what is wrong);
+exits 1 when any is an error. The same rules, but OpenUSD's, gate `track`:
+it refuses a shot they find errors in (fauna_usd.stage.validate.RULE_DOCS
+lists them).
 """
 from __future__ import annotations
 

@@ -16,27 +16,43 @@ from ..errors import InputError
 
 PROPAGATIONS = ("copy", "interpolate", "extrapolate", "flow", "model")
 LENGTH_MODES = ("absolute", "relative")
+#: Largest force weight. Weights are relative (each snapping step is clipped to
+#: ``max_step`` pixels), so a larger one only drowns the other forces; negative
+#: weights would push points away from what the force seeks.
+MAX_WEIGHT = 1000.0
+#: Largest ``fauna:snapIterations``. A point moves at most one pixel an iteration,
+#: so this crosses any plate; beyond it a typo (2000000000) would hang a track.
+MAX_SNAP_ITERATIONS = 10000
+#: Inclusive range of every numeric FaunaSnake setting, by SnakeParams field.
+RANGES = {"intensity": (0.0, MAX_WEIGHT), "hue": (0.0, MAX_WEIGHT),
+          "gravity": (0.0, MAX_WEIGHT), "length": (0.0, MAX_WEIGHT),
+          "angle": (0.0, MAX_WEIGHT), "snap_iterations": (0, MAX_SNAP_ITERATIONS)}
 
 
 @dataclass(frozen=True)
 class SnakeParams:
     """Weights and flags of one fsnake (FaunaSnake ``fauna:*`` attributes).
 
+    Every setting has a documented range (:data:`RANGES`, inclusive); a value
+    outside it raises :class:`~fauna_usd.errors.InputError` naming the attribute.
+
     Parameters
     ----------
     intensity, hue, gravity : float
-        External force weights (``fauna:weight:intensity|hue|gravity``).
+        External force weights (``fauna:weight:intensity|hue|gravity``), finite,
+        0 .. :data:`MAX_WEIGHT`.
     gravity_direction : (float, float)
-        Image pixels, x right, y down; normalised when used.
+        Image pixels, x right, y down; normalised when used. Two finite
+        numbers, not (0, 0) when ``gravity`` is not 0.
     length, angle : float
-        Internal force weights (``fauna:weight:length|angle``).
+        Internal force weights (``fauna:weight:length|angle``), finite, 0 .. :data:`MAX_WEIGHT`.
     length_mode : {"absolute", "relative"}
         Keep absolute edge lengths or their ratios to the neighbouring edges.
     snap_iterations : int
-        Maximum snapping iterations per frame.
+        Maximum snapping iterations per frame, 0 .. :data:`MAX_SNAP_ITERATIONS`.
     rigid : bool
         Carried between frames as one rotation + translation.
-    propagation : {"copy", "interpolate", "extrapolate", "flow"}
+    propagation : {"copy", "interpolate", "extrapolate", "flow", "model"}
         How points reach a frame with no user points.
     """
 
@@ -54,8 +70,14 @@ class SnakeParams:
     def __post_init__(self):
         for name in ("intensity", "hue", "gravity", "length", "angle"):
             v = getattr(self, name)
-            if not np.isfinite(v):
-                raise InputError(f"fauna:weight:{name}: got {v!r}, expected a finite number")
+            lo, hi = RANGES[name]
+            try:
+                ok = bool(np.isfinite(v)) and lo <= v <= hi
+            except TypeError:
+                ok = False
+            if not ok:
+                raise InputError(f"fauna:weight:{name}: got {v!r}, expected a finite number "
+                                 f"in {lo:g}..{hi:g}")
         g = np.asarray(self.gravity_direction, dtype=float)
         if g.shape != (2,) or not np.all(np.isfinite(g)):
             raise InputError(f"fauna:gravityDirection: got {self.gravity_direction!r}, "
@@ -68,9 +90,14 @@ class SnakeParams:
         if self.propagation not in PROPAGATIONS:
             raise InputError(f"fauna:propagation: got {self.propagation!r}, expected one of "
                              f"{PROPAGATIONS}")
-        if int(self.snap_iterations) != self.snap_iterations or self.snap_iterations < 0:
+        lo, hi = RANGES["snap_iterations"]
+        try:
+            ok = int(self.snap_iterations) == self.snap_iterations and lo <= self.snap_iterations <= hi
+        except (TypeError, ValueError, OverflowError):
+            ok = False
+        if not ok:
             raise InputError(f"fauna:snapIterations: got {self.snap_iterations!r}, expected an "
-                             "integer >= 0")
+                             f"integer in {lo}..{hi}")
 
     @property
     def gravity_unit(self) -> np.ndarray:
