@@ -123,6 +123,8 @@ CASES = [
      "/Shot/Plate.fauna:prep:median", None, "got 4, expected 0, 1 or an odd aperture"),
     ("prep-gamma-zero", _set("/Shot/Plate", "fauna:prep:gamma", 0.0), "prep",
      "/Shot/Plate.fauna:prep:gamma", None, "got 0.0, expected > 0"),
+    ("prep-median-huge", _set("/Shot/Plate", "fauna:prep:median", 10001), "prep",
+     "/Shot/Plate.fauna:prep:median", None, "got 10001, expected at most 255"),
     ("user-point-off-plate", _off_plate, "snake", f"{SNAKE}.fauna:userPoints", 9,
      "user point 2 at (1000, 50) is off the 320x240 plate"),
     ("user-points-nan", _set(SNAKE, "fauna:userPoints", [Gf.Vec2f(NAN, 1), Gf.Vec2f(2, 2)], 25),

@@ -27,13 +27,20 @@ UNIT_TOLERANCE = 1e-3
 #: At most this many findings of one rule per prim attribute; then one summary finding.
 MAX_PER_SITE = 5
 
+#: Upper bounds the gate adds to :class:`fauna_usd.prep.PrepSettings` (which checks the
+#: lower ones), by ``fauna:prep:*`` attribute: beyond them a typo would make every frame's
+#: preparation crawl (a median aperture of 10001 px) or wash the image out.
+PREP_MAX = {"fauna:prep:median": 255, "fauna:prep:blurSigma": 100.0,
+            "fauna:prep:gamma": 100.0, "fauna:prep:cannyThresholds": 1000.0}
+
 #: The finding classes (rule names) of fauna_usd and what each checks.
 RULE_DOCS = {
     "metadata": "upAxis Y, metersPerUnit, timeCodesPerSecond = framesPerSecond, start/end "
                 "time codes and defaultPrim authored",
     "plate": "/Shot/Plate is a FaunaImagePlane: resolution > 0, unitsPerPixel finite > 0, "
              "framesPerSecond = the stage's, depth finite, one fauna:frame sample per frame",
-    "prep": "fauna:prep:* settings of the plate in range (fauna_usd.prep.PrepSettings)",
+    "prep": "fauna:prep:* settings of the plate in range (fauna_usd.prep.PrepSettings, and "
+            "the upper bounds PREP_MAX)",
     "frames": "every frame file exists, is not empty, opens, is fauna:resolution in size and is "
               "not truncated (PNG ends with IEND, JPEG with EOI, other formats decode)",
     "model": "one FaunaModel with one root FaunaSegment, unique names, unit finite axes, finite "
@@ -133,7 +140,10 @@ def _finite(v) -> np.ndarray | None:
 
 def _fmt(a) -> str:
     """``(0.1, 0, nan)``: an array as a short tuple of plain numbers."""
-    return "(" + ", ".join(f"{float(x):.6g}" for x in np.ravel(a)) + ")"
+    a = np.ravel(a)
+    if a.size == 1:
+        return f"{float(a[0]):.6g}"
+    return "(" + ", ".join(f"{float(x):.6g}" for x in a) + ")"
 
 
 def _quat(q) -> np.ndarray | None:
@@ -237,7 +247,13 @@ def _prep_rule(stage: Usd.Stage) -> list:
         prep_settings(prim)
     except (FaunaError, TypeError, ValueError) as exc:
         return [_from_error("prep", PLATE_PRIM, exc)]
-    return []
+    out = []
+    for name, hi in PREP_MAX.items():
+        v = _finite(prim.GetAttribute(name).Get())
+        if v is not None and np.any(v > hi):
+            out.append(_error("prep", f"{PLATE_PRIM}.{name}",
+                              f"got {_fmt(v)}, expected at most {hi:g}"))
+    return out
 
 
 def frame_problem(path: Path, width: int, height: int) -> str | None:
