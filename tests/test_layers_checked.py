@@ -7,9 +7,9 @@ from __future__ import annotations
 import shutil
 
 import pytest
+from conftest import REPO, run_cli
 from pxr import Sdf
 
-from conftest import REPO, run_cli
 from fauna_usd.stage.shot import LayerError, Shot, quarantine_solve_layer
 
 SAMPLE = REPO / "sample_stages" / "quadruped"

@@ -14,8 +14,8 @@ import time
 from pathlib import Path
 
 import pytest
-
 from conftest import REPO, run_cli
+
 from fauna_usd.stage.lock import LOCK_NAME, ShotBusyError, shot_lock
 
 SAMPLES = REPO / "sample_stages"
@@ -170,17 +170,24 @@ def test_lock_refuses_a_writer_that_read_a_shot_changed_meanwhile(tmp_path):
     with shot_lock(other, "key"):
         other.save("setup")
     with pytest.raises(ShotBusyError, match=r"changed on disk after this command read it "
-                                            r"\(setup.usda"):
+                                            r"\(setup.usda"), shot_lock(shot, "key"):
+        pass
+
+
+def test_a_shot_locked_twice_in_turn_is_not_refused_for_its_own_saves(tmp_path):
+    from fauna_usd.stage.shot import Shot
+
+    shot = Shot.open(copy_sample(tmp_path, "quadruped"))
+    for _ in range(2):
         with shot_lock(shot, "key"):
-            pass
+            shot.save("setup")
 
 
 def test_missing_shot(tmp_path):
     with shot_lock(tmp_path / "new", "ingest", missing_ok=True) as held:
         assert held is None
-    with pytest.raises(Exception, match="no shot here"):
-        with shot_lock(tmp_path, "track"):
-            pass
+    with pytest.raises(Exception, match="no shot here"), shot_lock(tmp_path, "track"):
+        pass
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")

@@ -11,9 +11,8 @@ import shutil
 
 import numpy as np
 import pytest
-from pxr import Gf, Sdf, Usd
-
 from conftest import REPO, run_cli, write_plates
+from pxr import Gf, Sdf, Usd
 
 SAMPLE = REPO / "sample_stages" / "quadruped"
 SNAKE = "/Shot/Snakes/spine0"

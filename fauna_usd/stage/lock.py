@@ -159,6 +159,8 @@ def shot_lock(shot, verb: str, *, missing_ok: bool = False):
             yield path
         finally:
             del _HELD[key]
+            if hasattr(shot, "mark_current"):  # its own saves are not another writer's
+                shot.mark_current()
             # Empty first, then unlock: a file with metadata and no lock means a dead writer.
             with contextlib.suppress(OSError):
                 os.ftruncate(fd, 0)

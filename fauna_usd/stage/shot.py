@@ -475,6 +475,10 @@ class Shot:
         """
         return [p for p, st in self._stamps.items() if _stamp(p) != st]
 
+    def mark_current(self) -> None:
+        """Take the layer files as they are on disk now as read (after this shot's own saves)."""
+        self._stamps = {p: _stamp(p) for p in self._stamps}
+
     def layer(self, name: str) -> Sdf.Layer:
         """The sublayer ``"setup"``, ``"solve"`` or ``"corrections"``."""
         if name not in LAYER_NAMES:
