@@ -20,6 +20,7 @@ from ._common import add_shot, parser
 
 def main(argv=None) -> int:
     from ..stage.filter_io import write_filtered
+    from ..stage.lock import shot_lock
     from ..stage.shot import Shot
 
     p = parser(__name__, __doc__)
@@ -40,6 +41,7 @@ def main(argv=None) -> int:
             raise InputError(f"--savgol {a.savgol!r}: expected W,P integers") from None
         w, desc = make_weights("savgol", width=win, order=order), f"savgol window={win} order={order}"
     shot = Shot.open(a.shot)
-    n = write_filtered(shot, w, desc)
+    with shot_lock(shot, "filter"):
+        n = write_filtered(shot, w, desc)
     print(f"filtered {n} frames ({desc}) into {shot.layer('solve').realPath}")
     return 0

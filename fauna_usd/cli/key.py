@@ -121,6 +121,7 @@ def _list(shot) -> int:
 
 def main(argv=None) -> int:
     from ..stage import keys as K
+    from ..stage.lock import shot_lock
     from ..stage.metadata import meters_per_unit
     from ..stage.shot import Shot
 
@@ -176,8 +177,9 @@ def main(argv=None) -> int:
         rotations = {i: r[i] for i in range(len(h))}
         translate = t + h.rest_offsets[0]
         what = f"whole pose ({source})"
-    n = K.write_key(shot.layer(a.layer), shot.segment_paths, f, rotations=rotations,
-                    root_translate=translate)
-    shot.save(a.layer)
+    with shot_lock(shot, "key"):
+        n = K.write_key(shot.layer(a.layer), shot.segment_paths, f, rotations=rotations,
+                        root_translate=translate)
+        shot.save(a.layer)
     print(f"key at frame {f}: {what}, {n} samples in {a.layer}.usda")
     return 0

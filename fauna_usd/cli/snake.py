@@ -246,10 +246,14 @@ def main(argv=None) -> int:
             parser.error("--to goes with --point, not --by")
         if a.point is not None and a.rotate:
             parser.error("--rotate goes with --by")
+    from ..stage.lock import shot_lock
     from ..stage.shot import Shot
 
     shot = Shot.open(a.shot)
-    return a.run(shot, a)
+    if a.action in ("list", "points"):  # readers: no lock
+        return a.run(shot, a)
+    with shot_lock(shot, f"snake {a.action}"):
+        return a.run(shot, a)
 
 
 if __name__ == "__main__":  # python -m fauna_usd.cli.snake, without the dispatcher

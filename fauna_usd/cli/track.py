@@ -62,7 +62,9 @@ def print_summary(summary, *, solved: bool) -> None:
 
 
 def main(argv=None) -> int:
+    from ..stage.lock import shot_lock
     from ..stage.shot import Shot
+    from ..stage.validate import require_ready_for_track
 
     p = parser(__name__, __doc__)
     add_shot(p)
@@ -97,7 +99,9 @@ def main(argv=None) -> int:
                         velocity=a.velocity, across_edges=a.across_edges,
                         adjacent_occlusion=a.adjacent_occlusion, both_ways=a.both_ways,
                         solve_tolerance=a.solve_tolerance)
-    summary = track(shot, opts, progress=Progress("track"))
+    with shot_lock(shot, "track"):
+        require_ready_for_track(shot.stage, a.shot)  # validate is the gate
+        summary = track(shot, opts, progress=Progress("track"))
     print_summary(summary, solved=not a.snakes_only)
     if summary.frames or summary.backward_frames:
         print(f"wrote {shot.layer('solve').realPath}")
