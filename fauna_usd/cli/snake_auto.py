@@ -16,12 +16,12 @@ longer than 7% of the model height, longest first.
 """
 from __future__ import annotations
 
-from ..stage.lock import shot_lock
 from ._common import add_layer, add_shot, parser
 
 
 def main(argv=None) -> int:
     from ..autosnakes import auto_snakes
+    from ..stage.lock import shot_lock
 
     p = parser(__name__, __doc__)
     add_shot(p)
