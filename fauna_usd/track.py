@@ -57,6 +57,7 @@ def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> Tra
     -------
     TrackSummary
     """
+    from .incremental import input_record, plan
     from .stage.solve_io import SolveWriter, read_progress
     from .stage.track_inputs import read_track_inputs
 
@@ -89,13 +90,25 @@ def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> Tra
                          "(add one with fauna-usd snake add)")
     writer = SolveWriter(shot, [s.name for s in inputs.snakes], snakes_only=options.snakes_only)
     two_way = options.both_ways and not options.snakes_only
+    # What this track reads, per frame; a resumed run keeps the record of the run it continues.
+    record = prog.get("inputs") if options.resume else input_record(inputs, frames, shot.plane)
+    previous = read_progress(shot) if options.incremental and options.frames is None \
+        and not options.resume and options.solver is None else None
+    if previous is not None:
+        summary.plan = plan(previous, record, two_way=two_way,
+                            options_changed=dict(previous.get("options", {})) != options.record())
+        if summary.plan.start is None:
+            return summary
+        start = summary.plan.start
     if options.resume:
         if start > frames.stop - 1 and (prog.get("complete", True) or not two_way):
             return summary
-    elif options.frames is None:
+    elif options.frames is None and start == frames.start:
         writer.clear()
     else:
-        writer.clear(frames)
+        writer.clear(range(start, frames.stop))
+        if options.frames is None:   # an incremental track: leave what a full one leaves
+            writer.drop_others()
     writer.make_specs()
 
     todo = range(start, frames.stop)
@@ -104,7 +117,9 @@ def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> Tra
     resets = reset_frames(inputs, shot.frames) if two_way else np.zeros(0, int)
     inside = resets[(resets >= frames.start) & (resets < frames.stop)]
     back = range(int(inside[-1]) - 1, frames.start - 1, -1) if len(inside) else range(0)
-    if two_way and not len(back):
+    if summary.plan is not None and not summary.plan.full:
+        back = range(0)   # the change comes after the backward pass's frames (plan())
+    elif two_way and not len(back):
         warnings.warn(f"--both-ways: no key-pose or user-point frame after frame {frames.start} "
                       f"in {frames.start}..{frames.stop - 1}; nothing to track backward",
                       stacklevel=2)
@@ -119,7 +134,7 @@ def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> Tra
             if (k + 1) % options.checkpoint_every == 0 or done_all:
                 with state.timer("author"):
                     writer.checkpoint(first=frames.start, last=frames.stop - 1, done=f,
-                                      options=options.record(),
+                                      options=options.record(), inputs=record,
                                       complete=False if two_way else None)
             if progress:
                 r = summary.mean_residual.get(f)
@@ -132,11 +147,9 @@ def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> Tra
                         (lambda k: progress(len(todo) + k, total, "backward")))
         with Timer(summary.timings)("author"):
             writer.checkpoint(first=frames.start, last=frames.stop - 1, done=frames.stop - 1,
-                              options=options.record(), complete=True)
+                              options=options.record(), inputs=record, complete=True)
     summary.wall = time.perf_counter() - t_wall
     return summary
-
-
 
 
 class _Collector:

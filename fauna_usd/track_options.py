@@ -82,6 +82,12 @@ class TrackOptions:
         Replaces :func:`fauna_usd.solve.solve_frame` (same signature and
         result fields), e.g. a generic least-squares fit for comparison
         (``benchmarks/samples_accuracy.py``). Not recorded for ``--resume``.
+    incremental : bool
+        Re-track only from the earliest frame whose inputs changed since the
+        last complete track of the whole shot (:func:`fauna_usd.incremental.plan`),
+        with the same result as a full track; nothing when nothing changed.
+        Default False (every frame); ``fauna-usd track`` sets it unless ``--all``.
+        Ignored with ``frames``, ``resume`` or ``solver``.
     """
 
     frames: range | None = None
@@ -99,6 +105,7 @@ class TrackOptions:
     solve_tolerance: float | None = 0.01
     both_ways: bool = False
     solver: Callable | None = None
+    incremental: bool = False
 
     _RECORD: ClassVar[dict] = {"snakesOnly": "snakes_only", "occlusion": "occlusion", "velocity": "velocity",
                "acrossEdges": "across_edges", "acrossIterations": "across_iterations",
@@ -134,6 +141,9 @@ class TrackSummary:
     resumed_from: int | None = None
     #: Frames of the backward pass of a two-way track (``TrackOptions.both_ways``).
     backward_frames: int = 0
+    #: Where an incremental track (``TrackOptions.incremental``) started and why
+    #: (:class:`fauna_usd.incremental.Plan`); None when it did not compare inputs.
+    plan: object = None
 
     @property
     def fps(self) -> float:

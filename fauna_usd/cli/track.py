@@ -1,12 +1,16 @@
 """Track a shot: every time code from the first to the last, results to solve.usda.
 
-  fauna-usd track SHOT [--frames A:B] [--resume] [--snakes-only] [--both-ways]
+  fauna-usd track SHOT [--all | --frames A:B | --resume] [--snakes-only] [--both-ways]
                       [--checkpoint-every N] [--occlusion egl|analytic|none]
                       [--solve-tolerance PX]
 
 Reads the composed stage (corrections > solve > setup), writes only
-solve.usda (atomically, checkpointed every N frames). --resume continues an
-interrupted run from its last checkpoint. --snakes-only tracks the snakes
+solve.usda (atomically, checkpointed every N frames). After a complete track
+of the shot, the next one re-tracks only from the earliest frame whose inputs
+changed (user points, keys, anchors, enable flags, snake settings), with the
+same result as a full track, and says where and why; a change of the track
+options, the model or the plate settings re-tracks every frame, and so does
+--all. --resume continues an interrupted run from its last checkpoint. --snakes-only tracks the snakes
 with no model (a roto tool: no anchoring, occlusion or solve). --both-ways
 adds a backward pass from every key-pose or user-point frame, blended with
 the forward pass (weights falling linearly from each such frame to the next).
@@ -37,6 +41,13 @@ def parse_frames(text: str | None, shot: Shot) -> range | None:
 
 
 def print_summary(summary, *, solved: bool) -> None:
+    plan = summary.plan
+    if plan is not None and plan.start is None:
+        print(f"nothing to re-track: {plan.reason} (--all re-tracks every frame)")
+        return
+    if plan is not None:
+        print(f"re-tracking all frames ({plan.reason})" if plan.full
+              else f"re-tracking from frame {plan.start} ({plan.reason})")
     if summary.resumed_from is not None and not summary.frames and not summary.backward_frames:
         print("nothing to resume: the last track finished")
         return
@@ -61,6 +72,8 @@ def main(argv=None) -> int:
     p = parser(__name__, __doc__)
     add_shot(p)
     p.add_argument("--frames", metavar="A:B", help="frame range, inclusive (default: the shot)")
+    p.add_argument("--all", action="store_true",
+                   help="re-track every frame, even those whose inputs did not change")
     p.add_argument("--resume", action="store_true", help="continue an interrupted track")
     p.add_argument("--snakes-only", action="store_true", help="track the snakes only, no model")
     p.add_argument("--checkpoint-every", type=int, default=10, metavar="N",
@@ -90,7 +103,7 @@ def main(argv=None) -> int:
                         resume=a.resume, checkpoint_every=a.checkpoint_every, occlusion=a.occlusion,
                         velocity=a.velocity, across_edges=a.across_edges,
                         adjacent_occlusion=a.adjacent_occlusion, both_ways=a.both_ways,
-                        solve_tolerance=a.solve_tolerance)
+                        solve_tolerance=a.solve_tolerance, incremental=not a.all)
     summary = track(shot, opts, progress=Progress("track"))
     print_summary(summary, solved=not a.snakes_only)
     if summary.frames or summary.backward_frames:

@@ -55,27 +55,53 @@ class SolveWriter:
             Sdf.AttributeSpec(spec, name, type_name)
         return prim_path.AppendProperty(name)
 
-    def make_specs(self) -> None:
-        """Create every attribute spec the writer uses (outside any change block)."""
-        if self._specs_made:
-            return
+    def _specs(self) -> list:
+        """``(prim path, attribute name, type)`` of every attribute the writer uses."""
+        out = []
         for i, p in enumerate(self.segment_paths):
-            self._attr(p, "xformOp:orient", T.Quatf)
+            out.append((p, "xformOp:orient", T.Quatf))
             if i == 0:
-                self._attr(p, "xformOp:translate", T.Double3)
+                out.append((p, "xformOp:translate", T.Double3))
         if self.model_path is not None:
-            self._attr(self.model_path, "fauna:world:translation", T.Float3)
-            self._attr(self.model_path, "fauna:world:rotation", T.Float)
-            self._attr(self.model_path, "fauna:meanResidual", T.Float)
+            out += [(self.model_path, "fauna:world:translation", T.Float3),
+                    (self.model_path, "fauna:world:rotation", T.Float),
+                    (self.model_path, "fauna:meanResidual", T.Float)]
         for p in self.snake_paths.values():
             for name, t in (("fauna:points", T.Float2Array), ("fauna:visible", T.BoolArray),
                             ("fauna:residual", T.FloatArray), ("points", T.Point3fArray),
                             ("extent", T.Float3Array)):
-                self._attr(p, name, t)
+                out.append((p, name, t))
         if not self.snakes_only:
             for n in self.snake_paths:
-                self._attr(anchors_path(n), "points", T.Point3fArray)
+                out.append((anchors_path(n), "points", T.Point3fArray))
+        return out
+
+    def make_specs(self) -> None:
+        """Create every attribute spec the writer uses (outside any change block)."""
+        if self._specs_made:
+            return
+        for prim_path, name, type_name in self._specs():
+            self._attr(prim_path, name, type_name)
         self._specs_made = True
+
+    def drop_others(self) -> None:
+        """Remove the attributes this writer does not write (e.g. ``fauna filter``'s curves),
+        as a full track's :meth:`clear` does: they were derived from the solve it replaces."""
+        own = {p.AppendProperty(name) for p, name, _ in self._specs()}
+        for path in self._all_attr_paths():
+            if path not in own:
+                prim = self.layer.GetPrimAtPath(path.GetPrimPath())
+                prim.RemoveProperty(prim.attributes[path.name])
+
+        def prune(spec) -> bool:   # True when the spec is left empty and removed
+            for c in list(spec.nameChildren):
+                if prune(c):
+                    del spec.nameChildren[c.name]
+            return not spec.attributes and not spec.nameChildren and not spec.relationships
+
+        for root in list(self.layer.rootPrims):
+            if prune(root):
+                del self.layer.rootPrims[root.name]
 
     # -- clearing ----------------------------------------------------------
     def _all_attr_paths(self) -> list:
@@ -203,16 +229,20 @@ class SolveWriter:
 
     # -- progress ------------------------------------------------------------
     def checkpoint(self, *, first: int, last: int, done: int, options: dict,
-                   complete: bool | None = None) -> None:
+                   inputs: dict | None = None, complete: bool | None = None) -> None:
         """Record progress (frames ``first..done`` of ``first..last`` finished) and save.
 
         ``complete`` (default: ``done >= last``) says whether the whole track
         is finished; a two-way track is not until its backward pass is blended in.
+        ``inputs``: the digests of the track's inputs
+        (:func:`fauna_usd.incremental.input_record`), kept as the record's ``inputs``.
         """
         data = dict(self.layer.customLayerData)
         complete = bool(done >= last) if complete is None else bool(complete)
         data[PROGRESS_KEY] = {"first": int(first), "last": int(last), "lastFrame": int(done),
                               "complete": complete, "options": options}
+        if inputs is not None:
+            data[PROGRESS_KEY]["inputs"] = inputs
         self.layer.customLayerData = data
         save_layer_atomically(self.layer)
 
