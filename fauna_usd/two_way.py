@@ -15,6 +15,7 @@ import numpy as np
 from . import rotations as rot
 from .contours.carry import anchor_world
 from .contours.params import polyline_normals
+from .contours.propagate import rotate
 from .kinematics import forward_kinematics
 from .results import FrameResult, SnakeResult, WorldMotion, as_stored
 
@@ -151,10 +152,7 @@ def blend_frame(fwd: FrameResult, bwd: FrameResult, w: float, hierarchy: Hierarc
                 res = np.linalg.norm(diff, axis=1)
             if world is not None:   # world anchors are seen moved by the world motion
                 body = np.asarray(a[0]) >= 0
-                c, s_ = np.cos(world.rotation), np.sin(world.rotation)
-                xy = aw[~body, :2]
-                seen = np.column_stack([c * xy[:, 0] - s_ * xy[:, 1],
-                                        s_ * xy[:, 0] + c * xy[:, 1]]) + world.translation
+                seen = rotate(aw[~body, :2], world.rotation) + world.translation
                 res[~body] = np.linalg.norm(plane.world_to_pixels(seen) - pts[~body], axis=1)
             res_all.append(res if vis is None else res[np.asarray(vis, bool)])
         snakes[name] = SnakeResult(pts, vis, res)

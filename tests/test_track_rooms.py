@@ -91,3 +91,28 @@ def test_frame_result_round_trips_through_solve_usda(tmp_path):
     assert writer.read_frame(2) is None   # snakes only: no solved pose
     with pytest.raises(Exception, match="not finite"):
         writer.write_frame(3, FrameResult(snakes={"a": SnakeResult(pts * np.nan)}))
+
+
+def test_plan_restarts_at_the_earliest_changed_frame_and_says_why():
+    from fauna_usd.incremental import _encode, plan
+
+    def record(user, keys, last_reset=10):
+        return {"version": 1, "first": 1, "last": 10, "lastReset": last_reset,
+                "global": {"the model": "m"},
+                "frames": {"key poses": _encode(keys), "user points of snake a": _encode(user)}}
+
+    old = {"complete": True, "inputs": record(list("uuuuuuuuuu"), list("kkkkkkkkkk"))}
+    same = plan(old, record(list("uuuuuuuuuu"), list("kkkkkkkkkk")), options_changed=False,
+                two_way=False)
+    assert same.start is None and "no input changed" in same.reason
+    p = plan(old, record(list("uuuuuvuuuu"), list("kkkkkkkjjj")), options_changed=False,
+             two_way=False)
+    assert (p.start, p.full, p.reason) == (6, False, "user points of snake a changed")
+    assert plan(old, record(list("uuuuuvuuuu"), list("kkkkkkkkkk")), options_changed=True,
+                two_way=False).full
+    # Two-way: a change before the last reset + 2 reaches the blended backward pass.
+    two = plan(old, record(list("uuuuuvuuuu"), list("kkkkkkkkkk")), options_changed=False,
+               two_way=True)
+    assert two.full and "backward pass from frame 10" in two.reason
+    assert plan({"complete": False, "inputs": old["inputs"]}, old["inputs"],
+                options_changed=False, two_way=False).full
