@@ -129,3 +129,33 @@ def test_two_way_change_before_the_last_reset_retracks_everything(tracked, tmp_p
             "--layer", "corrections", check=True)
     out, n = _track(shot_dir, "--both-ways")
     assert n == N and "reaches the backward pass from frame 24" in out
+
+
+def test_two_way_change_after_the_last_reset_retracks_forward_only(tracked, tmp_path):
+    """Keys at 1 and 12 only (the last reset 12): disabling a snake from frame 20 re-tracks
+    20.. with no backward pass, and the solve equals a full two-way track."""
+    base = _copy(tracked, tmp_path, "base")
+    shot = Shot.open(base)
+    with shot.editing("setup"):
+        for i, p in enumerate(shot.segment_paths):
+            prim = shot.stage.GetPrimAtPath(p)
+            prim.GetAttribute("fauna:keyRotation").ClearAtTime(N)
+            if i == 0:
+                prim.GetAttribute("fauna:keyTranslation").ClearAtTime(N)
+    shot.save("setup")
+    run_cli("track", base, *OPTS, "--both-ways", check=True)
+
+    def disable(shot_dir):
+        s = Shot.open(shot_dir)
+        with s.editing("corrections"):
+            s.stage.GetPrimAtPath("/Shot/Snakes/c_end").GetAttribute("fauna:enabled").Set(False, 20)
+        s.save("corrections")
+
+    inc, full = _copy(base, tmp_path, "inc2"), _copy(base, tmp_path, "full2")
+    disable(inc)
+    disable(full)
+    out, n = _track(inc, "--both-ways")
+    assert "re-tracking from frame 20 (enable flags of snake c_end changed)" in out
+    assert n == N - 20 + 1 and "backward" not in out
+    _track(full, "--both-ways", "--all")
+    _assert_same_solve(inc, full)
