@@ -220,7 +220,7 @@ def plan(previous: dict | None, current: dict, *, options_changed: bool,
         return Plan(None, False, "no input changed since the last track")
     # A snake switched on or off there reads (or stops reading) all its inputs: name the flag.
     flagged = {p[len("enable flags of "):] for p in why if p.startswith("enable flags of ")}
-    why = [p for p in why if p.startswith("enable flags of ") or p.startswith("key poses")
+    why = [p for p in why if p.startswith(("enable flags of ", "key poses"))
            or p.split(" of ", 1)[1] not in flagged]
     reason = ", ".join(why) + " changed"
     last_reset = max(int(old["lastReset"]), int(current["lastReset"]))
