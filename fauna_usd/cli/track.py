@@ -1,12 +1,16 @@
 """Track a shot: every time code from the first to the last, results to solve.usda.
 
-  fauna-usd track SHOT [--frames A:B] [--resume] [--snakes-only] [--both-ways]
+  fauna-usd track SHOT [--all | --frames A:B | --resume] [--snakes-only] [--both-ways]
                       [--checkpoint-every N] [--occlusion egl|analytic|none]
                       [--solve-tolerance PX]
 
 Reads the composed stage (corrections > solve > setup), writes only
-solve.usda (atomically, checkpointed every N frames). --resume continues an
-interrupted run from its last checkpoint. --snakes-only tracks the snakes
+solve.usda (atomically, checkpointed every N frames). After a complete track
+of the shot, the next one re-tracks only from the earliest frame whose inputs
+changed (user points, keys, anchors, enable flags, snake settings), with the
+same result as a full track, and says where and why; a change of the track
+options, the model or the plate settings re-tracks every frame, and so does
+--all. --resume continues an interrupted run from its last checkpoint. --snakes-only tracks the snakes
 with no model (a roto tool: no anchoring, occlusion or solve). --both-ways
 adds a backward pass from every key-pose or user-point frame, blended with
 the forward pass (weights falling linearly from each such frame to the next).
@@ -41,6 +45,13 @@ def parse_frames(text: str | None, shot: Shot) -> range | None:
 
 
 def print_summary(summary, *, solved: bool) -> None:
+    plan = summary.plan
+    if plan is not None and plan.start is None:
+        print(f"nothing to re-track: {plan.reason} (--all re-tracks every frame)")
+        return
+    if plan is not None:
+        print(f"re-tracking all frames ({plan.reason})" if plan.full
+              else f"re-tracking from frame {plan.start} ({plan.reason})")
     if summary.resumed_from is not None and not summary.frames and not summary.backward_frames:
         print("nothing to resume: the last track finished")
         return
@@ -69,6 +80,9 @@ def main(argv=None) -> int:
     p = parser(__name__, __doc__)
     add_shot(p)
     p.add_argument("--frames", metavar="A:B", help="frame range, inclusive (default: the shot)")
+    p.add_argument("--all", action="store_true",
+                   help="re-track every frame, even those whose inputs did not change; an unreadable "
+                        "solve.usda is kept aside and regenerated")
     p.add_argument("--resume", action="store_true", help="continue an interrupted track")
     p.add_argument("--snakes-only", action="store_true", help="track the snakes only, no model")
     p.add_argument("--checkpoint-every", type=int, default=10, metavar="N",
@@ -91,14 +105,16 @@ def main(argv=None) -> int:
                    help="each frame's solve stops when no anchor moves by more than this, pixels "
                         "(default 0.01)")
     a = p.parse_args(argv)
-    shot = Shot.open(a.shot)
+    shot = Shot.open(a.shot, quarantine_corrupt_solve=a.all)
+    if shot.quarantined_solve is not None:
+        print(f"solve.usda could not be read: kept aside as {shot.quarantined_solve}; tracking every frame")
     if a.resume and a.frames:
         raise InputError("--resume continues the interrupted range; do not pass --frames with it")
     opts = TrackOptions(frames=parse_frames(a.frames, shot), snakes_only=a.snakes_only,
                         resume=a.resume, checkpoint_every=a.checkpoint_every, occlusion=a.occlusion,
                         velocity=a.velocity, across_edges=a.across_edges,
                         adjacent_occlusion=a.adjacent_occlusion, both_ways=a.both_ways,
-                        solve_tolerance=a.solve_tolerance)
+                        solve_tolerance=a.solve_tolerance, incremental=not a.all)
     with shot_lock(shot, "track"):
         require_ready_for_track(shot.stage, a.shot)  # validate is the gate
         summary = track(shot, opts, progress=Progress("track"))
