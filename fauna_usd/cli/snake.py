@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from ..contours.propagate import move_point, move_rigid
-from ..errors import FaunaError, InputError
+from ..errors import InputError
 from ._common import ArgumentParser, add_layer, add_shot
 
 
@@ -253,8 +253,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":  # python -m fauna_usd.cli.snake, without the dispatcher
-    try:
-        sys.exit(main())
-    except FaunaError as exc:
-        print(f"fauna-usd snake: error: {exc}", file=sys.stderr)
-        sys.exit(1)
+    from . import run_verb
+
+    sys.exit(run_verb("snake", main, sys.argv[1:]))

@@ -21,6 +21,11 @@ from .motion import Motion, axis_rotations, guess_unit_scale
 
 _CHANNEL = re.compile(r"^([xyz])(position|rotation)$", re.IGNORECASE)
 
+#: Deepest joint nesting read (a human skeleton is about 10 deep, a long tail chain 50):
+#: deeper files are refused with a clear message, so nothing downstream that walks the
+#: hierarchy can exhaust Python's recursion limit.
+MAX_JOINT_DEPTH = 256
+
 
 def _fail(path, line_no, what):
     raise InputError(f"{path}:{line_no}: {what}")
@@ -72,6 +77,9 @@ def _parse_hierarchy(path, lines):
                 parent = stack[-1]
             if name in names:
                 _fail(path, line_no, f"joint name {name!r} is used twice")
+            if len(stack) >= MAX_JOINT_DEPTH:
+                _fail(path, line_no, f"joint {name!r} is nested {len(stack) + 1} deep; at most "
+                      f"{MAX_JOINT_DEPTH} levels are supported")
             names.append(name)
             parents.append(parent)
             offsets.append(None)

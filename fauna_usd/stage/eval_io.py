@@ -1,6 +1,8 @@
 """Reading a shot's solve, its key poses and a truth.usda for :mod:`fauna_usd.evaluate`."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 from pxr import Usd, UsdGeom
 
@@ -11,6 +13,7 @@ from .model_io import find_model_prim, read_model, read_poses
 from .filter_io import solved_frames
 from .shot import Shot
 from .keys import read_key_poses
+from .usd_errors import usd_errors
 
 
 def evaluate_shot(shot_path, truth_path) -> dict:
@@ -25,7 +28,14 @@ def evaluate_shot(shot_path, truth_path) -> dict:
     over the solved frames.
     """
     shot = Shot.open(shot_path)
-    truth = Usd.Stage.Open(str(truth_path))
+    if not Path(truth_path).is_file():
+        raise InputError(f"--truth {truth_path}: no such file")
+    if Path(truth_path).resolve() in {Path(lay.realPath).resolve() for lay in shot.stage.GetUsedLayers()
+                                      if lay.realPath}:
+        raise InputError(f"--truth {truth_path} is a layer of the shot itself; give the "
+                         "truth.usda written by fauna-usd synth")
+    with usd_errors(f"--truth {truth_path}: USD cannot open it"):
+        truth = Usd.Stage.Open(str(truth_path))
     if truth is None:
         raise InputError(f"{truth_path}: cannot open the truth stage")
     tmodel, tpaths = read_model(find_model_prim(truth))

@@ -109,15 +109,13 @@ def find_model_prim(stage: Usd.Stage, path: str = None) -> Usd.Prim:
 
 def segment_prims(model_prim: Usd.Prim) -> list:
     """FaunaSegment prims below ``model_prim`` in pre-order (parents first)."""
-    out = []
-
-    def visit(prim):
-        for child in prim.GetChildren():
-            if child.GetTypeName() == "FaunaSegment":
-                out.append(child)
-                visit(child)
-
-    visit(model_prim)
+    out, todo = [], [model_prim]
+    while todo:  # iterative: a deep hierarchy must not exhaust Python's recursion limit
+        prim = todo.pop()
+        kids = [c for c in prim.GetChildren() if c.GetTypeName() == "FaunaSegment"]
+        if prim != model_prim:
+            out.append(prim)
+        todo.extend(reversed(kids))
     return out
 
 

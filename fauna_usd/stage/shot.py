@@ -27,6 +27,7 @@ from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, Vt
 from ..errors import InputError, StageError
 from ..projection import ImagePlane
 from .model_io import find_model_prim, read_model
+from .usd_errors import usd_errors
 
 LAYER_NAMES = ("corrections", "solve", "setup")
 SHOT_PRIM = "/Shot"
@@ -49,11 +50,18 @@ def save_layer_atomically(layer: Sdf.Layer, path: str | Path | None = None) -> N
     """
     path = Path(path or layer.realPath)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}.usda")
-    if not layer.Export(str(tmp)):
-        raise StageError(f"{path}: could not write the layer")
-    os.replace(tmp, path)
+    try:
+        with usd_errors(f"{path}: could not write the layer"):
+            ok = layer.Export(str(tmp))
+        if not ok:
+            raise StageError(f"{path}: could not write the layer")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
+@usd_errors("cannot write the shot")
 def create_shot(shot_dir: Path, frame_files: list, *, width: int, height: int, fps: float,
                 model_asset: Path, units_per_pixel: float, first_frame: int = 1,
                 meters_per_unit: float = 1.0) -> None:
@@ -229,8 +237,10 @@ class Shot:
         for name in ("shot",) + LAYER_NAMES:
             known = Sdf.Layer.Find(str((root.parent / f"{name}.usda").resolve()))
             if known is not None and not known.dirty:
-                known.Reload()
-        stage = Usd.Stage.Open(str(root.resolve()))
+                with usd_errors(f"{root.parent / (name + '.usda')}: cannot read the layer"):
+                    known.Reload()
+        with usd_errors(f"{root}: USD cannot open the shot"):
+            stage = Usd.Stage.Open(str(root.resolve()))
         if stage is None:
             raise StageError(f"{root}: USD cannot open this layer")
         shot = cls(root.resolve(), stage)

@@ -19,6 +19,7 @@ from .keys import write_key
 from .model_io import read_model, write_model, write_poses
 from .shot import SNAKES_PRIM, Shot
 from .snakes import add_snake
+from .usd_errors import usd_errors
 
 
 def write_key_poses(layer: Sdf.Layer, paths: list, times, root_positions: np.ndarray,
@@ -61,6 +62,7 @@ def set_anchors(layer: Sdf.Layer, snake_name: str, frame: int, segments, positio
     return write_anchors(layer, snake_name, frame, segments, positions, segment_names)
 
 
+@usd_errors("cannot write the truth layer")
 def write_truth(path: Path, model, frames, root_x, rots, *, fps, info: dict) -> None:
     """Write the ground-truth stage ``path`` of a synthetic shot (a stage of its own).
 
