@@ -237,8 +237,8 @@ def ingest(plates: str | Path, out: str | Path, *, model: str = "human", fps: fl
     if out.exists() and not force:
         raise InputError(f"{out}: shot folder already exists (use --force to rebuild it; "
                          "its corrections.usda is kept)")
-    if fps is not None and not fps > 0:
-        raise InputError(f"--fps must be positive, got {fps}")
+    if fps is not None and not 0 < fps < float("inf"):
+        raise InputError(f"--fps must be positive and finite, got {fps}")
     seq = find_plates(plates)
     if frames is not None:
         seq = select_frames(seq, frames)
@@ -283,8 +283,8 @@ def ingest(plates: str | Path, out: str | Path, *, model: str = "human", fps: fl
                 if progress:
                     progress(k + 1, len(seq.files))
         w, h = size
-        upp = units_per_pixel or DEFAULT_PLATE_HEIGHT / h
-        if not upp > 0:
+        upp = DEFAULT_PLATE_HEIGHT / h if units_per_pixel is None else float(units_per_pixel)
+        if not 0 < upp < float("inf"):
             raise InputError(f"--units-per-pixel must be positive, got {upp}")
         create_shot(tmp, names, width=w, height=h, fps=fps, model_asset=asset,
                     units_per_pixel=upp, first_frame=seq.first)

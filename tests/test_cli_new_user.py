@@ -122,8 +122,8 @@ def test_snap_all_equals_snapping_each(shot_dir, tmp_path):
 
 
 def test_snap_needs_name_or_all(shot_dir):
-    assert run_cli("snake", "snap", shot_dir, "--frame", 1).returncode == 2
-    assert run_cli("snake", "snap", shot_dir, "--frame", 1, "--all", "--name", "x").returncode == 2
+    assert run_cli("snake", "snap", shot_dir, "--frame", 1).returncode == 1
+    assert run_cli("snake", "snap", shot_dir, "--frame", 1, "--all", "--name", "x").returncode == 1
     proc = run_cli("snake", "snap", shot_dir, "--frame", 1, "--all")
     assert proc.returncode == 1 and "no snake has points at frame 1" in proc.stderr
 

@@ -42,14 +42,14 @@ def seed(i=0, k=14):
 
 def test_add_creates_a_basis_curves_snake_in_setup(shot_dir):
     assert cli.main(["add", str(shot_dir), "--name", "body", "--frame", "1",
-                     "--points", pts_arg(seed()), "--rigid", "--segment", "torso"]) == 0
+                     "--points", pts_arg(seed()), "--rigid", "--segment", "chest"]) == 0
     shot = contours_shot.open_shot(shot_dir)
     prim = shot.stage.GetPrimAtPath("/Shot/Snakes/body")
     assert prim.GetTypeName() == "FaunaSnake" and prim.IsA(Usd.Typed)
     assert prim.GetAttribute("type").Get() == "linear"
     assert list(prim.GetAttribute("curveVertexCounts").Get()) == [14]
     assert prim.GetAttribute("fauna:rigid").Get() is True
-    assert prim.GetAttribute("fauna:segment").Get() == "torso"
+    assert prim.GetAttribute("fauna:segment").Get() == "chest"
     np.testing.assert_allclose(S.user_points(prim)[1], seed(), atol=1e-3)
     setup = Sdf.Layer.FindOrOpen(str(shot_dir / "setup.usda"))
     assert setup.GetPrimAtPath("/Shot/Snakes/body") is not None

@@ -1,7 +1,15 @@
-"""Helpers shared by the verbs: argument parsers and progress display."""
+"""Helpers shared by the verbs: argument parsers, checked value types and progress display.
+
+Every option value is checked where argparse parses it, by one of the
+``type=`` functions below: finite, positive where it must be, and bounded
+above where a huge value would hang or exhaust memory. A bad value is an
+argparse error: one line ``fauna-usd VERB: error: argument --opt: ...`` and
+exit 1 (see :meth:`ArgumentParser.error`).
+"""
 from __future__ import annotations
 
 import argparse
+import math
 import re
 import sys
 import time
@@ -26,6 +34,11 @@ class ArgumentParser(argparse.ArgumentParser):
     def parse_known_args(self, args=None, namespace=None):
         args = list(sys.argv[1:] if args is None else args)
         return super().parse_known_args(join_negative_values(self, args), namespace)
+
+    def error(self, message):
+        """One line ``PROG: error: MESSAGE`` on stderr and exit 1 (fauna-usd exits 0 or 1)."""
+        message = " ".join(str(message).split())
+        self.exit(1, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def join_negative_values(p: argparse.ArgumentParser, args: list) -> list:
@@ -60,6 +73,172 @@ def _valued_action(p: argparse.ArgumentParser, tok: str):
     return action
 
 
+# --- checked value types (argparse ``type=``) -------------------------------------------
+
+#: Largest frame number (time code) any option accepts.
+MAX_FRAME = 10_000_000
+#: Largest |coordinate| of a world position or offset an option accepts, world units.
+MAX_WORLD = 1e4
+#: Largest |coordinate| of an image position or offset, pixels.
+MAX_PIXELS = 1e6
+
+
+def _bad(text, expected: str):
+    return argparse.ArgumentTypeError(f"{text!r}: expected {expected}")
+
+
+def _float(text, expected: str) -> float:
+    try:
+        v = float(text)
+    except (TypeError, ValueError, OverflowError):
+        raise _bad(text, expected) from None
+    if not math.isfinite(v):
+        raise _bad(text, expected)
+    return v
+
+
+def _int(text, expected: str) -> int:
+    try:
+        return int(str(text).strip())
+    except (TypeError, ValueError):
+        raise _bad(text, expected) from None
+
+
+def _num(v) -> str:
+    return str(v) if isinstance(v, int) else f"{v:g}"
+
+
+def _range_words(lo, hi, lo_open: bool) -> str:
+    if lo is not None and hi is not None:
+        return f"{'>' if lo_open else '>='} {_num(lo)} and <= {_num(hi)}"
+    if lo is not None:
+        return f"{'>' if lo_open else '>='} {_num(lo)}"
+    if hi is not None:
+        return f"<= {_num(hi)}"
+    return ""
+
+
+def bounded_float(*, min: float | None = None, max: float | None = None,
+                  min_open: bool = False, what: str = "a finite number"):
+    """An argparse type: a finite float in ``[min, max]`` (``(min, max]`` with ``min_open``)."""
+    rng = _range_words(min, max, min_open)
+    expected = f"{what} {rng}".strip()
+
+    def parse(text) -> float:
+        v = _float(text, expected)
+        if (min is not None and (v <= min if min_open else v < min)) or (
+                max is not None and v > max):
+            raise _bad(text, expected)
+        return v
+
+    parse.__name__ = "float"
+    return parse
+
+
+def finite_float(text) -> float:
+    """An argparse type: any finite float (``nan``, ``inf`` refused)."""
+    return _float(text, "a finite number")
+
+
+def positive_float(*, max: float):
+    """An argparse type: a finite float > 0 and <= ``max``."""
+    return bounded_float(min=0.0, max=max, min_open=True, what="a positive number")
+
+
+def nonneg_float(*, max: float):
+    """An argparse type: a finite float >= 0 and <= ``max``."""
+    return bounded_float(min=0.0, max=max, what="a number")
+
+
+def bounded_int(*, min: int | None = None, max: int | None = None, what: str = "an integer"):
+    """An argparse type: an int in ``[min, max]``."""
+    expected = f"{what} {_range_words(min, max, False)}".strip()
+
+    def parse(text) -> int:
+        v = _int(text, expected)
+        if (min is not None and v < min) or (max is not None and v > max):
+            raise _bad(text, expected)
+        return v
+
+    parse.__name__ = "int"
+    return parse
+
+
+def positive_int(*, max: int):
+    """An argparse type: an int >= 1 and <= ``max``."""
+    return bounded_int(min=1, max=max, what="a positive integer")
+
+
+def nonneg_int(*, max: int):
+    """An argparse type: an int >= 0 and <= ``max``."""
+    return bounded_int(min=0, max=max, what="an integer")
+
+
+#: An argparse type: a frame number (time code), ``|F| <= MAX_FRAME``; the shot checks its range.
+frame_number = bounded_int(min=-MAX_FRAME, max=MAX_FRAME, what="a frame number")
+
+
+def frame_range(text) -> tuple[int, int]:
+    """An argparse type: ``"A:B"``, inclusive, ``A <= B``, frame numbers."""
+    expected = "A:B with integer frames"
+    parts = str(text).split(":")
+    if len(parts) != 2:
+        raise _bad(text, expected)
+    try:
+        a, b = (_int(v, expected) for v in parts)
+    except argparse.ArgumentTypeError:
+        raise _bad(text, expected) from None
+    if b < a:
+        raise argparse.ArgumentTypeError(f"{text!r}: the last frame comes before the first")
+    if not (-MAX_FRAME <= a and b <= MAX_FRAME):
+        raise _bad(text, f"frames within +-{MAX_FRAME}")
+    return a, b
+
+
+def float_tuple(n: int, *, max_abs: float, what: str):
+    """An argparse type: ``n`` comma-separated finite floats, each ``|v| <= max_abs``."""
+    expected = f"{n} comma-separated finite numbers ({what}), each within +-{max_abs:g}"
+
+    def parse(text) -> tuple:
+        parts = str(text).replace(" ", "").split(",")
+        if len(parts) != n:
+            raise _bad(text, expected)
+        try:
+            v = tuple(_float(p, expected) for p in parts)
+        except argparse.ArgumentTypeError:
+            raise _bad(text, expected) from None
+        if any(abs(x) > max_abs for x in v):
+            raise _bad(text, expected)
+        return v
+
+    parse.__name__ = "tuple"
+    return parse
+
+
+def name_arg(text) -> str:
+    """An argparse type: a non-empty name with no whitespace or control characters."""
+    s = str(text)
+    if not s or s != s.strip() or any(c.isspace() or not c.isprintable() for c in s):
+        raise _bad(text, "a name without spaces")
+    return s
+
+
+def name_list(text) -> list:
+    """An argparse type: comma-separated names (``a,b,c``), at least one."""
+    names = [s.strip() for s in str(text).split(",") if s.strip()]
+    if not names:
+        raise _bad(text, "comma-separated names a,b,...")
+    return [name_arg(s) for s in names]
+
+
+def path_text(text) -> str:
+    """An argparse type: a non-empty path (no NUL byte; the file is checked where it is used)."""
+    s = str(text)
+    if not s or "\0" in s:
+        raise _bad(text, "a path")
+    return s
+
+
 def parser(module_name: str, doc: str) -> ArgumentParser:
     """An ArgumentParser for verb ``fauna-usd <verb>`` with the module docstring as help."""
     verb = module_name.rsplit(".", 1)[-1].replace("_", "-")
@@ -71,7 +250,7 @@ def parser(module_name: str, doc: str) -> ArgumentParser:
 
 
 def add_shot(p: argparse.ArgumentParser) -> None:
-    p.add_argument("shot", metavar="SHOT", help="shot folder or its shot.usda")
+    p.add_argument("shot", metavar="SHOT", type=path_text, help="shot folder or its shot.usda")
 
 
 def add_layer(p: argparse.ArgumentParser) -> None:

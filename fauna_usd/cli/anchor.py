@@ -21,7 +21,7 @@ import numpy as np
 from ..anchoring import WORLD, make_anchors
 from ..errors import InputError
 from ..kinematics import forward_kinematics
-from ._common import add_layer, add_shot, parser
+from ._common import add_layer, add_shot, frame_number, name_arg, parser
 
 
 def designated_for(segment: str, hierarchy, count: int, where: str):
@@ -46,8 +46,8 @@ def main(argv=None) -> int:
 
     p = parser(__name__, __doc__)
     add_shot(p)
-    p.add_argument("--frame", type=int, required=True, help="the anchor frame")
-    p.add_argument("--name", help="the snake to anchor (default: every snake with points at F)")
+    p.add_argument("--frame", type=frame_number, required=True, help="the anchor frame")
+    p.add_argument("--name", type=name_arg, help="the snake to anchor (default: every snake with points at F)")
     add_layer(p)
     a = p.parse_args(argv)
     shot = Shot.open(a.shot)

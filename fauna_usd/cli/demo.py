@@ -17,7 +17,8 @@ import time
 from pathlib import Path
 
 from ..errors import InputError
-from ._common import parser
+from ._outputs import check_output_dir
+from ._common import frame_range, name_arg, parser, path_text
 
 SAMPLES = Path(__file__).resolve().parents[2] / "sample_stages"
 
@@ -27,16 +28,17 @@ def main(argv=None) -> int:
     from . import export, filter, info, preview, track, validate
 
     p = parser(__name__, __doc__)
-    p.add_argument("--sample", default="dancer", help="sample under sample_stages/ (default dancer)")
-    p.add_argument("--out", default="fauna_demo", help="output folder (default ./fauna_demo)")
-    p.add_argument("--frames", metavar="A:B", help="track only these frames")
+    p.add_argument("--sample", type=name_arg, default="dancer", help="sample under sample_stages/ (default dancer)")
+    p.add_argument("--out", type=path_text, default="fauna_demo", help="output folder (default ./fauna_demo)")
+    p.add_argument("--frames", type=frame_range, metavar="A:B", help="track only these frames")
     a = p.parse_args(argv)
+    frames = f"{a.frames[0]}:{a.frames[1]}" if a.frames else None
     sample = SAMPLES / a.sample
     if not (sample / "shot.usda").is_file():
         have = sorted(d.name for d in SAMPLES.iterdir() if (d / "shot.usda").is_file()) \
             if SAMPLES.is_dir() else []
         raise InputError(f"no sample shot {a.sample!r} under {SAMPLES}; samples: {have}")
-    out = Path(a.out).resolve()
+    out = check_output_dir(a.out, option="--out", create=True)
     shot = out / a.sample
     if shot.exists():
         shutil.rmtree(shot)
@@ -46,12 +48,12 @@ def main(argv=None) -> int:
     steps = [
         ("validate", validate.main, [str(shot), "--quiet"]),
         ("info", info.main, [str(shot)]),
-        ("track", track.main, [str(shot)] + (["--frames", a.frames] if a.frames else [])),
+        ("track", track.main, [str(shot)] + (["--frames", frames] if frames else [])),
         ("filter", filter.main, [str(shot), "--gaussian", "1.5"]),
         ("export", export.main, [str(shot), "--skel", str(out / f"{a.sample}_skel.usda"),
                                  "--bvh", str(out / f"{a.sample}.bvh"), "--filtered"]),
         ("preview", preview.main, [str(shot), "--out", str(out / "preview")]
-         + (["--frames", a.frames] if a.frames else [])),
+         + (["--frames", frames] if frames else [])),
     ]
     if (shot / "truth.usda").is_file():
         steps.append(("eval", eval_verb.main, [str(shot), "--truth", str(shot / "truth.usda"),

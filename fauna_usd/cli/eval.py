@@ -16,19 +16,33 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ._common import add_shot, parser
+from ..errors import InputError
+from ._outputs import check_output_file
+from ._common import add_shot, parser, path_text
 
 
 def main(argv=None) -> int:
     from ..evaluate import METRICS, plot_errors
     from ..stage.eval_io import evaluate_shot
+    from ..stage.shot import Shot
 
     p = parser(__name__, __doc__)
     add_shot(p)
-    p.add_argument("--truth", required=True, help="truth.usda written by fauna-usd synth")
-    p.add_argument("--json", metavar="OUT", help="write all figures as JSON")
-    p.add_argument("--plot", metavar="OUT.png", help="write a PNG of per-frame errors")
+    p.add_argument("--truth", type=path_text, required=True, help="truth.usda written by fauna-usd synth")
+    p.add_argument("--json", type=path_text, metavar="OUT", help="write all figures as JSON")
+    p.add_argument("--plot", type=path_text, metavar="OUT.png", help="write a PNG of per-frame errors")
     a = p.parse_args(argv)
+    shot = Shot.open(a.shot)
+    truth = Path(a.truth).expanduser().resolve()
+    outs = []
+    for opt, path in (("--json", a.json), ("--plot", a.plot)):
+        if path:
+            real = check_output_file(path, option=opt, shot=shot)
+            if real == truth:
+                raise InputError(f"{opt} {path} is the --truth layer; choose another file")
+            if real in outs:
+                raise InputError(f"--json {a.json} and --plot {a.plot} are the same file")
+            outs.append(real)
     report = evaluate_shot(a.shot, a.truth)
     for label in ("track", "filtered", "keys"):
         part = report[label]

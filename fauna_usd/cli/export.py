@@ -11,7 +11,11 @@ exports the curves written by fauna-usd filter.
 from __future__ import annotations
 
 from ..errors import InputError
-from ._common import add_shot, parser
+from ._outputs import check_output_file
+from ._common import add_shot, parser, path_text, positive_float
+
+#: Largest --bvh-scale (1e3 turns kilometres into metres; beyond, lengths overflow a BVH reader).
+MAX_BVH_SCALE = 1e6
 
 
 def main(argv=None) -> int:
@@ -24,15 +28,19 @@ def main(argv=None) -> int:
 
     p = parser(__name__, __doc__)
     add_shot(p)
-    p.add_argument("--skel", metavar="OUT.usda", help="UsdSkel file to write")
-    p.add_argument("--bvh", metavar="OUT.bvh", help="BVH file to write")
+    p.add_argument("--skel", type=path_text, metavar="OUT.usda", help="UsdSkel file to write")
+    p.add_argument("--bvh", type=path_text, metavar="OUT.bvh", help="BVH file to write")
     p.add_argument("--filtered", action="store_true", help="export the filtered curves")
-    p.add_argument("--bvh-scale", type=float, default=1.0,
+    p.add_argument("--bvh-scale", type=positive_float(max=MAX_BVH_SCALE), default=1.0,
                    help="factor on BVH lengths (100 turns metres into centimetres; default 1)")
     a = p.parse_args(argv)
     if not a.skel and not a.bvh:
         raise InputError("nothing to export: give --skel OUT.usda and/or --bvh OUT.bvh")
     shot = Shot.open(a.shot)
+    outs = [check_output_file(path, option=opt, shot=shot, create_parent=opt == "--skel")
+            for opt, path in (("--skel", a.skel), ("--bvh", a.bvh)) if path]
+    if len(set(outs)) < len(outs):
+        raise InputError(f"--skel {a.skel} and --bvh {a.bvh} are the same file")
     frames = solved_frames(shot)
     if not frames:
         raise InputError(f"{shot.root_path}: no solved frames to export; run fauna-usd track first")

@@ -41,18 +41,11 @@ import numpy as np
 
 from .. import rotations as rot
 from ..errors import InputError
-from ._common import add_layer, add_shot, parser
+from ._common import (MAX_FRAME, MAX_WORLD, add_layer, add_shot, float_tuple, frame_number,
+                      name_arg, nonneg_int, parser, path_text, positive_float)
 
-
-def _triple(text: str, what: str) -> np.ndarray:
-    parts = text.replace(" ", "").split(",")
-    try:
-        v = np.array([float(p) for p in parts])
-    except ValueError:
-        raise InputError(f"{what}: {text!r} is not numeric; expected three numbers a,b,c") from None
-    if v.shape != (3,) or not np.all(np.isfinite(v)):
-        raise InputError(f"{what}: {text!r}: expected three finite numbers a,b,c")
-    return v
+#: Largest |Euler angle| of --rotate, degrees (ten turns: anything more is a typo).
+MAX_DEGREES = 3600.0
 
 
 def bvh_pose(path, bvh_frame: int, hierarchy, *, scale: float | None = None):
@@ -72,8 +65,8 @@ def bvh_pose(path, bvh_frame: int, hierarchy, *, scale: float | None = None):
     extra = [n for n in seg_of if n not in hierarchy.names]
     if missing or extra:
         raise InputError(f"{path}: its skeleton does not match the model: model segments "
-                         f"missing from the file: {missing or 'none'}; joints the model lacks: "
-                         f"{extra or 'none'}")
+                         f"missing from the file: {_few(missing)}; joints the model lacks: "
+                         f"{_few(extra)}")
     idx = np.array([seg_of[n] for n in hierarchy.names])
     par = np.array([-1 if motion.parents[j] < 0 else motion.parents[j] for j in idx])
     want = np.array([-1 if p < 0 else idx[p] for p in hierarchy.parents])
@@ -97,8 +90,24 @@ def bvh_pose(path, bvh_frame: int, hierarchy, *, scale: float | None = None):
     k = int(bvh_frame)
     if not 0 <= k < motion.n_frames:
         raise InputError(f"--bvh-frame {bvh_frame}: {path} has frames 0..{motion.n_frames - 1}")
-    rots = {i: rot.normalize(motion.rotations[k, j]) for i, j in enumerate(idx)}
-    return rots, motion.root_positions[k] * scale, scale
+    q, root = motion.rotations[k][idx], motion.root_positions[k] * scale
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(root))):
+        raise InputError(f"{path}: frame {k} has values that are not finite numbers")
+    if np.any(np.linalg.norm(q, axis=1) < 1e-6):
+        raise InputError(f"{path}: frame {k} has a zero rotation")
+    if np.abs(root).max() > MAX_WORLD:
+        raise InputError(f"{path}: frame {k} puts the root {np.abs(root).max():.4g} world units "
+                         f"from the origin (at most {MAX_WORLD:g}); check --bvh-unit")
+    rots = {i: rot.normalize(q[i]) for i in range(len(idx))}
+    return rots, root, scale
+
+
+def _few(names: list, n: int = 12) -> str:
+    """``names`` for a message: the first ``n`` and how many more."""
+    if not names:
+        return "none"
+    more = f" and {len(names) - n} more" if len(names) > n else ""
+    return f"{names[:n]}{more}"
 
 
 def _list(shot) -> int:
@@ -126,16 +135,18 @@ def main(argv=None) -> int:
 
     p = parser(__name__, __doc__)
     add_shot(p)
-    p.add_argument("--frame", type=int, help="frame (time code) of the key")
-    p.add_argument("--segment", help="segment to key (default: the whole pose)")
-    p.add_argument("--rotate", metavar="RX,RY,RZ",
+    p.add_argument("--frame", type=frame_number, help="frame (time code) of the key")
+    p.add_argument("--segment", type=name_arg, help="segment to key (default: the whole pose)")
+    p.add_argument("--rotate", type=float_tuple(3, max_abs=MAX_DEGREES, what="degrees"),
+                   metavar="RX,RY,RZ",
                    help="Euler XYZ degrees of the segment in its parent (R = Rz Ry Rx)")
-    p.add_argument("--translate", metavar="X,Y,Z",
+    p.add_argument("--translate", type=float_tuple(3, max_abs=MAX_WORLD, what="world units"),
+                   metavar="X,Y,Z",
                    help="world position of the root joint, metres from the plate centre "
                         "(X right, Y up, Z toward the viewer)")
-    p.add_argument("--from-bvh", dest="bvh", help="BVH file whose skeleton matches the model")
-    p.add_argument("--bvh-frame", type=int, default=0, help="0-based frame of --from-bvh")
-    p.add_argument("--bvh-unit", type=float, help="metres per BVH file unit (default: "
+    p.add_argument("--from-bvh", dest="bvh", type=path_text, help="BVH file whose skeleton matches the model")
+    p.add_argument("--bvh-frame", type=nonneg_int(max=MAX_FRAME), default=0, help="0-based frame of --from-bvh")
+    p.add_argument("--bvh-unit", type=positive_float(max=1e3), help="metres per BVH file unit (default: "
                    "fitted to the model's offsets)")
     p.add_argument("--list", action="store_true", help="print the key poses and exit")
     add_layer(p)
@@ -161,13 +172,13 @@ def main(argv=None) -> int:
         if a.rotate:
             if not a.segment:
                 raise InputError("--rotate needs --segment SEG")
-            rotations[h.index(a.segment)] = rot.from_euler_xyz(_triple(a.rotate, "--rotate"))
+            rotations[h.index(a.segment)] = rot.from_euler_xyz(np.array(a.rotate))
             what = f"{a.segment} rotation"
         if a.translate:
             if a.segment and h.index(a.segment) != 0 and not a.rotate:
                 raise InputError(f"--translate: only the root ({h.names[0]}) translates, "
                                  f"not {a.segment}")
-            translate = _triple(a.translate, "--translate")
+            translate = np.array(a.translate)
             what = (what + " and " if what else "") + f"{h.names[0]} position"
     elif a.segment:
         raise InputError("--segment needs --rotate (or give --translate for the root)")

@@ -20,7 +20,8 @@ import numpy as np
 from ..images import write_image
 from ..kinematics import forward_kinematics
 from ..preview import draw_overlay, ellipse_outlines, euler_curves, nearest_axis_points, plot_curves
-from ._common import Progress, add_shot, parser
+from ._outputs import check_output_dir
+from ._common import Progress, add_shot, frame_range, parser, path_text
 from .track import parse_frames
 
 
@@ -40,11 +41,12 @@ def main(argv=None) -> int:
 
     p = parser(__name__, __doc__)
     add_shot(p)
-    p.add_argument("--out", required=True, metavar="DIR")
-    p.add_argument("--frames", metavar="A:B", help="frame range, inclusive (default: the shot)")
+    p.add_argument("--out", type=path_text, required=True, metavar="DIR")
+    p.add_argument("--frames", type=frame_range, metavar="A:B", help="frame range, inclusive (default: the shot)")
     p.add_argument("--no-video", action="store_true", help="skip the mp4")
     a = p.parse_args(argv)
     shot = Shot.open(a.shot)
+    check_output_dir(a.out, option="--out", shot=shot, create=True)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     frames = list(parse_frames(a.frames, shot) or shot.frames)

@@ -39,7 +39,12 @@ import numpy as np
 
 from ..contours.propagate import move_point, move_rigid
 from ..errors import InputError
-from ._common import ArgumentParser, add_layer, add_shot
+from ._outputs import check_output_file
+from ._common import (MAX_PIXELS, ArgumentParser, add_layer, add_shot, bounded_float, float_tuple,
+                      frame_number, name_arg, nonneg_int, path_text)
+
+#: Most points one snake may have (a contour around a 4K plate at 1 px spacing is ~25,000).
+MAX_POINTS = 100_000
 
 
 def parse_points(text: str, *, what: str = "--points") -> np.ndarray:
@@ -54,9 +59,12 @@ def parse_points(text: str, *, what: str = "--points") -> np.ndarray:
             xy = [float(v) for v in parts]
         except ValueError:
             raise InputError(f"{what}: {item!r} is not numeric; expected \"x,y x,y ...\"") from None
-        if not all(np.isfinite(xy)):
-            raise InputError(f"{what}: {item!r} is not finite")
+        if not all(np.isfinite(xy)) or max(abs(v) for v in xy) > MAX_PIXELS:
+            raise InputError(f"{what}: {item!r} is not a finite pixel position "
+                             f"(each coordinate within +-{MAX_PIXELS:g})")
         out.append(xy)
+        if len(out) > MAX_POINTS:
+            raise InputError(f"{what}: more than {MAX_POINTS} points")
     if not out:
         raise InputError(f"{what}: no points given; expected \"x,y x,y ...\"")
     return np.array(out, dtype=float)
@@ -72,6 +80,13 @@ def _add(shot, a) -> int:
     from ..stage import snakes as S
 
     pts = parse_points(a.points)
+    if a.segment:
+        from ..stage.anchors import WORLD_NAME
+
+        known = list(shot.model.hierarchy.names)
+        if a.segment not in known and a.segment != WORLD_NAME:
+            raise InputError(f"--segment {a.segment!r} is not a segment of the model; expected "
+                             f"one of {', '.join(known)} or {WORLD_NAME}")
     layer = shot.layer(a.layer)
     path = S.add_snake(shot.stage, layer, a.name, a.frame, pts, rigid=True if a.rigid else None,
                        segment=a.segment, **_plate(shot))
@@ -90,15 +105,12 @@ def _move(shot, a) -> int:
         raise InputError(f"snake {a.name} has no points at frame {a.frame} (neither user-placed "
                          "nor tracked); add them with `snake add` or track first")
     if a.by is not None:
-        by = parse_points(a.by, what="--by")
-        if len(by) != 1:
-            raise InputError("--by: expected one offset dx,dy")
-        new = move_rigid(pts, by[0], a.rotate)
+        new = move_rigid(pts, np.array(a.by), a.rotate)
     else:
-        to = parse_points(a.to, what="--to")
-        if len(to) != 1:
-            raise InputError("--to: expected one position x,y")
-        new = move_point(pts, a.point, to[0])
+        if a.point >= len(pts):
+            raise InputError(f"--point {a.point}: snake {a.name} has {len(pts)} points, "
+                             f"index 0..{len(pts) - 1}")
+        new = move_point(pts, a.point, np.array(a.to))
     S.set_user_points(shot.stage, shot.layer(a.layer), a.name, a.frame, new, **_plate(shot))
     shot.save(a.layer)
     print(f"{prim.GetPath()}: moved at frame {a.frame} in {a.layer}.usda")
@@ -168,8 +180,9 @@ def _remove(shot, a) -> int:
 def _points(shot, a) -> int:
     from ..stage import snakes as S
 
-    data = S.points_json(shot.stage, a.name)
     out = Path(a.json)
+    check_output_file(out, option="--json", shot=shot)
+    data = S.points_json(shot.stage, a.name)
     out.write_text(json.dumps(data, indent=1))
     print(f"{out}: {sum(len(v) for v in data.values())} snake frames")
     return 0
@@ -187,30 +200,34 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("add", help="create a snake or add user points in one frame")
     common(p)
-    p.add_argument("--name", required=True)
-    p.add_argument("--frame", type=int, required=True)
+    p.add_argument("--name", type=name_arg, required=True)
+    p.add_argument("--frame", type=frame_number, required=True)
     p.add_argument("--points", required=True, help='"x,y x,y ..." pixels')
     p.add_argument("--rigid", action="store_true", help="carry it as one rotation + translation")
-    p.add_argument("--segment", default=None, help="segment to anchor to (empty: nearest)")
+    p.add_argument("--segment", default=None,
+                   help="segment of the model to anchor to, or world (empty: nearest)")
     p.set_defaults(run=_add)
 
+    pixels = float_tuple(2, max_abs=MAX_PIXELS, what="pixels")
     p = sub.add_parser("move", help="move a snake rigidly, or one point, in one frame")
     common(p)
-    p.add_argument("--name", required=True)
-    p.add_argument("--frame", type=int, required=True)
+    p.add_argument("--name", type=name_arg, required=True)
+    p.add_argument("--frame", type=frame_number, required=True)
     g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument("--by", help="dx,dy pixels (rigid move)")
-    g.add_argument("--point", type=int, help="index of the point to move")
-    p.add_argument("--rotate", type=float, default=0.0, help="degrees, with --by")
-    p.add_argument("--to", help="x,y pixels, with --point")
+    g.add_argument("--by", type=pixels, help="dx,dy pixels (rigid move)")
+    g.add_argument("--point", type=nonneg_int(max=MAX_POINTS - 1),
+                   help="index of the point to move, 0-based")
+    p.add_argument("--rotate", type=bounded_float(min=-3600.0, max=3600.0), default=0.0,
+                   help="degrees, with --by")
+    p.add_argument("--to", type=pixels, help="x,y pixels, with --point")
     p.set_defaults(run=_move)
 
     p = sub.add_parser("snap", help="snap a frame's points onto the image edges")
     common(p)
     g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument("--name", help="the snake to snap")
+    g.add_argument("--name", type=name_arg, help="the snake to snap")
     g.add_argument("--all", action="store_true", help="every snake with points at the frame")
-    p.add_argument("--frame", type=int, required=True)
+    p.add_argument("--frame", type=frame_number, required=True)
     p.set_defaults(run=_snap)
 
     p = sub.add_parser("list", help="list the snakes")
@@ -219,13 +236,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("remove", help="remove a snake from every layer")
     common(p, layer=False)
-    p.add_argument("--name", required=True)
+    p.add_argument("--name", type=name_arg, required=True)
     p.set_defaults(run=_remove)
 
     p = sub.add_parser("points", help="write the points of every frame as JSON")
     common(p, layer=False)
-    p.add_argument("--name", default=None)
-    p.add_argument("--json", required=True, help="output file")
+    p.add_argument("--name", type=name_arg, default=None)
+    p.add_argument("--json", type=path_text, required=True, help="output file")
     p.set_defaults(run=_points)
     return parser
 

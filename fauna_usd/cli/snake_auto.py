@@ -16,7 +16,7 @@ longer than 7% of the model height, longest first.
 """
 from __future__ import annotations
 
-from ._common import add_layer, add_shot, parser
+from ._common import add_layer, add_shot, frame_number, name_list, parser, positive_int
 
 
 def main(argv=None) -> int:
@@ -24,12 +24,11 @@ def main(argv=None) -> int:
 
     p = parser(__name__, __doc__)
     add_shot(p)
-    p.add_argument("--frame", type=int, required=True, help="anchor frame")
-    p.add_argument("--segments", help="comma-separated segment names (default: automatic)")
-    p.add_argument("--max-snakes", type=int, help="at most this many snakes")
+    p.add_argument("--frame", type=frame_number, required=True, help="anchor frame")
+    p.add_argument("--segments", type=name_list, help="comma-separated segment names (default: automatic)")
+    p.add_argument("--max-snakes", type=positive_int(max=1000), help="at most this many snakes")
     add_layer(p)
     a = p.parse_args(argv)
-    segs = [s.strip() for s in a.segments.split(",") if s.strip()] if a.segments else None
-    names = auto_snakes(a.shot, a.frame, segments=segs, max_snakes=a.max_snakes, layer=a.layer)
+    names = auto_snakes(a.shot, a.frame, segments=a.segments, max_snakes=a.max_snakes, layer=a.layer)
     print(f"placed {len(names)} snakes at frame {a.frame}: {', '.join(names) or '(none)'}")
     return 0

@@ -17,16 +17,42 @@ scale follow the rule in fauna_usd/synth.py.
 """
 from __future__ import annotations
 
-from ..errors import InputError
-from ._common import Progress, parser
+import argparse
+import math
+
+from ._outputs import check_new_shot_dir
+from ._common import (MAX_FRAME, Progress, bounded_float, name_arg, name_list, nonneg_float,
+                      nonneg_int, parser, path_text, positive_int)
+
+#: Largest plate side, pixels (8K); every frame is rendered at this size.
+MAX_SIDE = 8192
 
 
-def _size(text: str) -> tuple[int, int]:
+def plate_size(text) -> tuple[int, int]:
+    """An argparse type: ``"WxH"``, each side 16..MAX_SIDE pixels."""
+    expected = f"WxH pixels like 320x240, each side 16..{MAX_SIDE}"
     try:
-        w, h = (int(v) for v in text.lower().split("x"))
+        w, h = (int(v) for v in str(text).lower().split("x"))
     except ValueError:
-        raise InputError(f"--size must look like 320x240, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"{text!r}: expected {expected}") from None
+    if not (16 <= w <= MAX_SIDE and 16 <= h <= MAX_SIDE):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected {expected}")
     return w, h
+
+
+def view(text) -> str:
+    """An argparse type: front, side, auto, or a finite angle in degrees within +-3600."""
+    s = str(text).strip()
+    if s in ("front", "side", "auto"):
+        return s
+    try:
+        v = float(s)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and abs(v) <= 3600):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected front, side, auto or an angle "
+                                         "in degrees within +-3600")
+    return s
 
 
 def main(argv=None) -> int:
@@ -34,40 +60,40 @@ def main(argv=None) -> int:
     from ..synth import DEFAULT_BLUR, DEFAULT_MARGIN, DEFAULT_NOISE, synth
 
     p = parser(__name__, __doc__)
-    p.add_argument("--motion", required=True, help="motion file: .bvh, .amc or DeepMimic .txt")
-    p.add_argument("--skeleton", help="ASF of an AMC, or DeepMimic character file")
-    p.add_argument("--out", required=True, metavar="SHOT_DIR", help="shot folder to create")
-    p.add_argument("--start", type=int, default=0, help="first motion frame, 0-based (default 0)")
-    p.add_argument("--count", type=int, help="number of shot frames (default: to the end)")
-    p.add_argument("--step", type=int, default=1, help="take every K-th motion frame (default 1)")
-    p.add_argument("--size", default="320x240", help="plate size WxH (default 320x240)")
-    p.add_argument("--keys-every", type=int, metavar="M",
+    p.add_argument("--motion", type=path_text, required=True, help="motion file: .bvh, .amc or DeepMimic .txt")
+    p.add_argument("--skeleton", type=path_text, help="ASF of an AMC, or DeepMimic character file")
+    p.add_argument("--out", type=path_text, required=True, metavar="SHOT_DIR", help="shot folder to create")
+    p.add_argument("--start", type=nonneg_int(max=MAX_FRAME), default=0, help="first motion frame, 0-based (default 0)")
+    p.add_argument("--count", type=positive_int(max=MAX_FRAME), help="number of shot frames (default: to the end)")
+    p.add_argument("--step", type=positive_int(max=MAX_FRAME), default=1, help="take every K-th motion frame (default 1)")
+    p.add_argument("--size", type=plate_size, default="320x240", help="plate size WxH (default 320x240)")
+    p.add_argument("--keys-every", type=positive_int(max=MAX_FRAME), metavar="M",
                    help="key poses at frames 1, 1+M, ... (default: frame 1 only)")
     p.add_argument("--snakes", choices=("auto", "none"), default="auto",
                    help="place fsnakes automatically (default auto)")
-    p.add_argument("--snake-segments", help="comma-separated segments that get a snake "
+    p.add_argument("--snake-segments", type=name_list, help="comma-separated segments that get a snake "
                    "(default: limb and trunk segments longer than 7%% of the model height)")
-    p.add_argument("--max-snakes", type=int, help="at most this many snakes")
-    p.add_argument("--snake-every", type=int, metavar="P",
+    p.add_argument("--max-snakes", type=positive_int(max=1000), help="at most this many snakes")
+    p.add_argument("--snake-every", type=positive_int(max=MAX_FRAME), metavar="P",
                    help="user points also at frames 1, 1+P, ... (default: key frames only)")
-    p.add_argument("--view", default="front",
+    p.add_argument("--view", type=view, default="front",
                    help="front, side (motion Z to the right), auto (the more planar of the "
                         "two) or an angle about Y in degrees (default front)")
-    p.add_argument("--margin", type=float, default=DEFAULT_MARGIN,
+    p.add_argument("--margin", type=bounded_float(min=0.0, max=0.45), default=DEFAULT_MARGIN,
                    help=f"plate margin, fraction per side (default {DEFAULT_MARGIN})")
-    p.add_argument("--blur", type=float, default=DEFAULT_BLUR,
+    p.add_argument("--blur", type=nonneg_float(max=100.0), default=DEFAULT_BLUR,
                    help=f"plate blur sigma, pixels (default {DEFAULT_BLUR})")
-    p.add_argument("--noise", type=float, default=DEFAULT_NOISE,
+    p.add_argument("--noise", type=nonneg_float(max=1.0), default=DEFAULT_NOISE,
                    help=f"plate noise sigma, 0..1 (default {DEFAULT_NOISE})")
-    p.add_argument("--seed", type=int, default=0, help="background and noise seed (default 0)")
-    p.add_argument("--name", default="creature", help="model name in the shot (default creature)")
+    p.add_argument("--seed", type=nonneg_int(max=2**32 - 1), default=0, help="background and noise seed (default 0)")
+    p.add_argument("--name", type=name_arg, default="creature", help="model name in the shot (default creature)")
     p.add_argument("--force", action="store_true",
                    help="rebuild an existing shot folder (its corrections.usda is kept)")
     a = p.parse_args(argv)
+    check_new_shot_dir(a.out, option="--out", force=a.force)
     motion = load_motion(a.motion, a.skeleton)
-    segs = [s.strip() for s in a.snake_segments.split(",") if s.strip()] if a.snake_segments else None
-    root = synth(motion, a.out, start=a.start, count=a.count, step=a.step, size=_size(a.size),
-                 keys_every=a.keys_every, snakes=a.snakes, snake_segments=segs,
+    root = synth(motion, a.out, start=a.start, count=a.count, step=a.step, size=a.size,
+                 keys_every=a.keys_every, snakes=a.snakes, snake_segments=a.snake_segments,
                  max_snakes=a.max_snakes, snake_every=a.snake_every, view=a.view,
                  margin=a.margin, blur=a.blur, noise=a.noise, seed=a.seed, name=a.name,
                  force=a.force, progress=Progress("synth"))

@@ -19,22 +19,25 @@ from typing import TYPE_CHECKING
 
 from ..errors import InputError
 from ..track import TrackOptions, track
-from ._common import Progress, add_shot, parser
+from ._common import (MAX_FRAME, Progress, add_shot, bounded_float, frame_range, parser,
+                      positive_float, positive_int)
 
 if TYPE_CHECKING:
     from ..stage.shot import Shot
 
 
-def parse_frames(text: str | None, shot: Shot) -> range | None:
-    """``"A:B"`` (inclusive) into a range checked against the shot."""
+def parse_frames(text, shot: Shot) -> range | None:
+    """``"A:B"`` or ``(A, B)`` (inclusive) into a range checked against the shot."""
     if not text:
         return None
-    try:
-        a, b = (int(v) for v in text.split(":"))
-    except ValueError:
-        raise InputError(f"--frames {text!r}: expected A:B with integer frames") from None
-    if b < a:
-        raise InputError(f"--frames {text!r}: the last frame comes before the first")
+    if isinstance(text, str):
+        import argparse
+
+        try:
+            text = frame_range(text)
+        except argparse.ArgumentTypeError as exc:
+            raise InputError(f"--frames {exc}") from None
+    a, b = text
     shot.check_frame(a)
     shot.check_frame(b)
     return range(a, b + 1)
@@ -66,14 +69,14 @@ def main(argv=None) -> int:
 
     p = parser(__name__, __doc__)
     add_shot(p)
-    p.add_argument("--frames", metavar="A:B", help="frame range, inclusive (default: the shot)")
+    p.add_argument("--frames", type=frame_range, metavar="A:B", help="frame range, inclusive (default: the shot)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted track")
     p.add_argument("--snakes-only", action="store_true", help="track the snakes only, no model")
-    p.add_argument("--checkpoint-every", type=int, default=10, metavar="N",
+    p.add_argument("--checkpoint-every", type=positive_int(max=MAX_FRAME), default=10, metavar="N",
                    help="save solve.usda every N frames (default 10)")
     p.add_argument("--occlusion", choices=("egl", "analytic", "none"), default="egl",
                    help="visibility of anchors: pyrender render (default), analytic, or off")
-    p.add_argument("--velocity", type=float, default=0.0,
+    p.add_argument("--velocity", type=bounded_float(min=0.0, max=10.0), default=0.0,
                    help="factor on the extrapolated velocity of the solve's correction in the "
                         "pose prediction (default 0: keys plus the last correction)")
     p.add_argument("--across-edges", action="store_true",
@@ -85,7 +88,7 @@ def main(argv=None) -> int:
     p.add_argument("--both-ways", action="store_true",
                    help="two-way track: a backward pass from each key or user-point frame, blended "
                         "with the forward one so neither drifts far (twice the time)")
-    p.add_argument("--solve-tolerance", type=float, default=0.01, metavar="PX",
+    p.add_argument("--solve-tolerance", type=positive_float(max=1000.0), default=0.01, metavar="PX",
                    help="each frame's solve stops when no anchor moves by more than this, pixels "
                         "(default 0.01)")
     a = p.parse_args(argv)

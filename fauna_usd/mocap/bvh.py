@@ -223,6 +223,13 @@ def read_bvh(path, *, unit_scale: float | None = None) -> Motion:
                              "lines (file truncated?)")
         _fail(path, data_lines[n_frames][0], f"more frame lines than Frames: {n_frames}")
     values = values.reshape(n_frames, n_ch)
+    bad = np.flatnonzero(~np.all(np.isfinite(values), axis=1))
+    if len(bad):
+        _fail(path, data_lines[int(bad[0])][0], f"frame {int(bad[0])} has a value that is not "
+              "a finite number (nan or inf)")
+    for i, o in enumerate(offsets):
+        if not np.all(np.isfinite(o)):
+            raise InputError(f"{path}: joint {names[i]!r} has an OFFSET that is not finite")
 
     n = len(names)
     offsets = np.asarray(offsets, dtype=float)
