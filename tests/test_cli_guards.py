@@ -11,7 +11,6 @@ import os
 import shutil
 
 import pytest
-
 from conftest import REPO, run_cli
 
 SAMPLE = REPO / "sample_stages" / "quadruped"

@@ -17,8 +17,8 @@ import time
 from pathlib import Path
 
 from ..errors import InputError
-from ._outputs import check_output_dir
 from ._common import frame_range, name_arg, parser, path_text
+from ._outputs import check_output_dir
 
 SAMPLES = Path(__file__).resolve().parents[2] / "sample_stages"
 

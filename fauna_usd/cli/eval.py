@@ -17,8 +17,8 @@ import json
 from pathlib import Path
 
 from ..errors import InputError
-from ._outputs import check_output_file
 from ._common import add_shot, parser, path_text
+from ._outputs import check_output_file
 
 
 def main(argv=None) -> int:

@@ -11,8 +11,8 @@ exports the curves written by fauna-usd filter.
 from __future__ import annotations
 
 from ..errors import InputError
-from ._outputs import check_output_file
 from ._common import add_shot, parser, path_text, positive_float
+from ._outputs import check_output_file
 
 #: Largest --bvh-scale (1e3 turns kilometres into metres; beyond, lengths overflow a BVH reader).
 MAX_BVH_SCALE = 1e6

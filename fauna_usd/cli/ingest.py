@@ -19,8 +19,8 @@ never read; a video's frames before A are decoded but not converted or written.
 from __future__ import annotations
 
 from ..ingest import ingest
-from ._outputs import check_new_shot_dir
 from ._common import Progress, bounded_float, frame_range, parser, path_text, positive_float
+from ._outputs import check_new_shot_dir
 
 #: Highest --fps accepted.
 MAX_FPS = 1000.0

@@ -41,8 +41,19 @@ import numpy as np
 
 from .. import rotations as rot
 from ..errors import InputError
-from ._common import (MAX_FRAME, MAX_WORLD, add_layer, add_shot, float_tuple, frame_number,
-                      name_arg, nonneg_int, parser, path_text, positive_float)
+from ._common import (
+    MAX_FRAME,
+    MAX_WORLD,
+    add_layer,
+    add_shot,
+    float_tuple,
+    frame_number,
+    name_arg,
+    nonneg_int,
+    parser,
+    path_text,
+    positive_float,
+)
 
 #: Largest |Euler angle| of --rotate, degrees (ten turns: anything more is a typo).
 MAX_DEGREES = 3600.0

@@ -20,8 +20,8 @@ import numpy as np
 from ..images import write_image
 from ..kinematics import forward_kinematics
 from ..preview import draw_overlay, ellipse_outlines, euler_curves, nearest_axis_points, plot_curves
-from ._outputs import check_output_dir
 from ._common import Progress, add_shot, frame_range, parser, path_text
+from ._outputs import check_output_dir
 from .track import parse_frames
 
 

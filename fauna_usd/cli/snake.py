@@ -39,9 +39,19 @@ import numpy as np
 
 from ..contours.propagate import move_point, move_rigid
 from ..errors import InputError
+from ._common import (
+    MAX_PIXELS,
+    ArgumentParser,
+    add_layer,
+    add_shot,
+    bounded_float,
+    float_tuple,
+    frame_number,
+    name_arg,
+    nonneg_int,
+    path_text,
+)
 from ._outputs import check_output_file
-from ._common import (MAX_PIXELS, ArgumentParser, add_layer, add_shot, bounded_float, float_tuple,
-                      frame_number, name_arg, nonneg_int, path_text)
 
 #: Most points one snake may have (a contour around a 4K plate at 1 px spacing is ~25,000).
 MAX_POINTS = 100_000

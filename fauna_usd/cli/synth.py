@@ -20,9 +20,19 @@ from __future__ import annotations
 import argparse
 import math
 
+from ._common import (
+    MAX_FRAME,
+    Progress,
+    bounded_float,
+    name_arg,
+    name_list,
+    nonneg_float,
+    nonneg_int,
+    parser,
+    path_text,
+    positive_int,
+)
 from ._outputs import check_new_shot_dir
-from ._common import (MAX_FRAME, Progress, bounded_float, name_arg, name_list, nonneg_float,
-                      nonneg_int, parser, path_text, positive_int)
 
 #: Largest plate side, pixels (8K); every frame is rendered at this size.
 MAX_SIDE = 8192

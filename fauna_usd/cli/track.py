@@ -19,8 +19,16 @@ from typing import TYPE_CHECKING
 
 from ..errors import InputError
 from ..track import TrackOptions, track
-from ._common import (MAX_FRAME, Progress, add_shot, bounded_float, frame_range, parser,
-                      positive_float, positive_int)
+from ._common import (
+    MAX_FRAME,
+    Progress,
+    add_shot,
+    bounded_float,
+    frame_range,
+    parser,
+    positive_float,
+    positive_int,
+)
 
 if TYPE_CHECKING:
     from ..stage.shot import Shot

@@ -9,10 +9,10 @@ from pxr import Usd, UsdGeom
 from ..errors import InputError, StageError
 from ..evaluate import pose_errors, summarize, world_frames
 from ..kinematics import interpolate_pose
-from .model_io import find_model_prim, read_model, read_poses
 from .filter_io import solved_frames
-from .shot import Shot
 from .keys import read_key_poses
+from .model_io import find_model_prim, read_model, read_poses
+from .shot import Shot
 from .usd_errors import usd_errors
 
 

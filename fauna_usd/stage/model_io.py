@@ -15,6 +15,7 @@ from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 from .. import rotations as rot
 from ..errors import StageError
 from ..kinematics import Anatomy, Hierarchy, Model
+from . import values as V
 
 
 def quatf(q) -> Gf.Quatf:
@@ -143,20 +144,24 @@ def read_model(model_prim: Usd.Prim) -> tuple[Model, list]:
         g = s.GetAttribute
         names.append(s.GetName())
         parents.append(index.get(s.GetParent().GetPath(), -1))
-        offsets.append(tuple(g("fauna:restOffset").Get()))
-        axes.append(tuple(g("fauna:axis").Get()))
-        lengths.append(g("fauna:length").Get())
-        chains.append(g("fauna:chain").Get() or "")
-        infl.append(g("fauna:influence").Get() or "own")
-        lim_on.append(bool(g("fauna:limits:enabled").Get()))
-        lim_min.append(tuple(g("fauna:limits:min").Get()))
-        lim_max.append(tuple(g("fauna:limits:max").Get()))
+        offsets.append(V.read_floats(g("fauna:restOffset"), (3,)))
+        axes.append(V.read_floats(g("fauna:axis"), (3,)))
+        lengths.append(V.read_float(g("fauna:length")))
+        chains.append(V.read_text(g("fauna:chain"), ""))
+        infl.append(V.read_text(g("fauna:influence"), "own"))
+        on = V.get(g("fauna:limits:enabled"))
+        if on is not None and not isinstance(on, (bool, int)):
+            raise StageError(f"{s.GetPath()}.fauna:limits:enabled: expected true or false, "
+                             f"found {on!r}")
+        lim_on.append(bool(on))
+        lim_min.append(V.read_floats(g("fauna:limits:min"), (3,)))
+        lim_max.append(V.read_floats(g("fauna:limits:max"), (3,)))
         for c in s.GetChildren():
             if c.GetTypeName() == "FaunaEllipsoid":
                 e_seg.append(i)
-                e_c.append(tuple(c.GetAttribute("fauna:center").Get()))
-                e_r.append(tuple(c.GetAttribute("fauna:radii").Get()))
-                e_o.append(quat_array(c.GetAttribute("fauna:orientation").Get()))
+                e_c.append(V.read_floats(c.GetAttribute("fauna:center"), (3,)))
+                e_r.append(V.read_floats(c.GetAttribute("fauna:radii"), (3,)))
+                e_o.append(V.read_quat(c.GetAttribute("fauna:orientation")))
                 e_n.append(c.GetName())
     hier = Hierarchy(names=names, parents=parents, rest_offsets=offsets, axes=axes,
                      lengths=lengths, chains=chains, influence=infl,
@@ -165,7 +170,7 @@ def read_model(model_prim: Usd.Prim) -> tuple[Model, list]:
     anatomy = Anatomy(segments=np.array(e_seg, int), centers=np.array(e_c).reshape(-1, 3),
                       radii=np.array(e_r).reshape(-1, 3),
                       orientations=np.array(e_o).reshape(-1, 4), names=e_n)
-    name = model_prim.GetAttribute("fauna:modelName").Get() or model_prim.GetName()
+    name = V.read_text(model_prim.GetAttribute("fauna:modelName"), model_prim.GetName())
     return Model(name=name, hierarchy=hier, anatomy=anatomy), [s.GetPath() for s in segs]
 
 
@@ -223,8 +228,8 @@ def read_poses(stage: Usd.Stage, paths: list, times, *, filtered: bool = False
         if filtered and not attr.HasAuthoredValue():
             raise StageError(f"{p}.{rot_name} has no values: run fauna-usd filter first")
         for k, t in enumerate(times):
-            rots[k, i] = quat_array(attr.Get(t))
+            rots[k, i] = V.read_quat(attr, t)
     attr = stage.GetPrimAtPath(paths[0]).GetAttribute(tr_name)
     for k, t in enumerate(times):
-        trans[k] = attr.Get(t)
+        trans[k] = V.read_floats(attr, (3,), t)
     return trans, rots

@@ -21,6 +21,7 @@ from pxr import Sdf, Usd, UsdGeom, Vt
 from ..contours.params import SnakeParams, check_points
 from ..errors import InputError, StageError
 from ..prep import PrepSettings
+from . import values as V
 from .sparse import held_value, sparse_samples
 
 SNAKES_PATH = Sdf.Path("/Shot/Snakes")
@@ -49,13 +50,43 @@ def _get(prim: Usd.Prim, name: str):
     return attr.Get()
 
 
+#: What each setting must be: "number", "integer", "pair" (two numbers), "flag" or "name".
+_KINDS = {"color": "name", "median": "integer", "blur_sigma": "number", "levels": "pair",
+          "gamma": "number", "edges": "name", "canny_thresholds": "pair",
+          "intensity": "number", "hue": "number", "gravity": "number",
+          "gravity_direction": "pair", "length": "number", "length_mode": "name",
+          "angle": "number", "snap_iterations": "integer", "rigid": "flag",
+          "propagation": "name"}
+#: Most snap iterations a snake may ask for (the default is 30; more would only hang a track).
+MAX_SNAP_ITERATIONS = 10_000
+
+
+def _typed(prim: Usd.Prim, key: str, name: str):
+    """The value of setting ``name`` as its kind, or StageError naming prim.attribute."""
+    v = _get(prim, name)
+    kind = _KINDS[key]
+    where = f"{prim.GetPath()}.{name}"
+    if kind == "pair":
+        return tuple(float(x) for x in V.as_floats(prim.GetAttribute(name), v, (2,)))
+    if kind == "name":
+        if not isinstance(v, str):
+            raise StageError(f"{where}: expected a name, found {v!r}")
+        return str(v)
+    if kind == "flag":
+        if not isinstance(v, (bool, int)) or isinstance(v, float):
+            raise StageError(f"{where}: expected true or false, found {v!r}")
+        return v
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise StageError(f"{where}: expected {'an integer' if kind == 'integer' else 'a number'}"
+                         f", found {v!r}")
+    if kind == "integer" and key == "snap_iterations" and v > MAX_SNAP_ITERATIONS:
+        raise StageError(f"{where}: {v!r} is more than {MAX_SNAP_ITERATIONS} iterations")
+    return v
+
+
 def prep_settings(plate_prim: Usd.Prim) -> PrepSettings:
     """The :class:`~fauna_usd.prep.PrepSettings` of a FaunaImagePlane prim."""
-    values = {}
-    for key, name in _PREP.items():
-        v = _get(plate_prim, name)
-        values[key] = tuple(float(x) for x in v) if key in ("levels", "canny_thresholds") \
-            else (str(v) if isinstance(v, str) else v)
+    values = {key: _typed(plate_prim, key, name) for key, name in _PREP.items()}
     try:
         return PrepSettings(**values)
     except InputError as exc:
@@ -64,14 +95,7 @@ def prep_settings(plate_prim: Usd.Prim) -> PrepSettings:
 
 def snake_params(prim: Usd.Prim) -> SnakeParams:
     """The :class:`~fauna_usd.contours.SnakeParams` of a FaunaSnake prim."""
-    values = {}
-    for key, name in _PARAMS.items():
-        v = _get(prim, name)
-        if key == "gravity_direction":
-            v = (float(v[0]), float(v[1]))
-        elif isinstance(v, str):
-            v = str(v)
-        values[key] = v
+    values = {key: _typed(prim, key, name) for key, name in _PARAMS.items()}
     try:
         return SnakeParams(**values)
     except InputError as exc:
