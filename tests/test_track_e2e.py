@@ -244,7 +244,8 @@ def test_solve_tolerance_is_pixels_on_the_plate(shot_dir):
     assert read_progress(Shot.open(shot_dir))["options"]["solveTolerance"] == 0.25
     for value in ("0", "inf"):
         bad = run_cli("track", shot_dir, "--solve-tolerance", value)
-        assert bad.returncode == 1 and "--solve-tolerance must be a positive number" in bad.stderr
+        assert bad.returncode == 1 and "--solve-tolerance" in bad.stderr \
+            and "positive number" in bad.stderr and bad.stderr.count("\n") == 1
 
 
 def _interrupt(shot_dir, last_frame, edit_options):
