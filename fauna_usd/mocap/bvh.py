@@ -21,6 +21,11 @@ from .motion import Motion, axis_rotations, guess_unit_scale
 
 _CHANNEL = re.compile(r"^([xyz])(position|rotation)$", re.IGNORECASE)
 
+#: Deepest joint nesting read (a human skeleton is about 10 deep, a long tail chain 50):
+#: deeper files are refused with a clear message, so nothing downstream that walks the
+#: hierarchy can exhaust Python's recursion limit.
+MAX_JOINT_DEPTH = 256
+
 
 def _fail(path, line_no, what):
     raise InputError(f"{path}:{line_no}: {what}")
@@ -72,6 +77,9 @@ def _parse_hierarchy(path, lines):
                 parent = stack[-1]
             if name in names:
                 _fail(path, line_no, f"joint name {name!r} is used twice")
+            if len(stack) >= MAX_JOINT_DEPTH:
+                _fail(path, line_no, f"joint {name!r} is nested {len(stack) + 1} deep; at most "
+                      f"{MAX_JOINT_DEPTH} levels are supported")
             names.append(name)
             parents.append(parent)
             offsets.append(None)
@@ -215,6 +223,13 @@ def read_bvh(path, *, unit_scale: float | None = None) -> Motion:
                              "lines (file truncated?)")
         _fail(path, data_lines[n_frames][0], f"more frame lines than Frames: {n_frames}")
     values = values.reshape(n_frames, n_ch)
+    bad = np.flatnonzero(~np.all(np.isfinite(values), axis=1))
+    if len(bad):
+        _fail(path, data_lines[int(bad[0])][0], f"frame {int(bad[0])} has a value that is not "
+              "a finite number (nan or inf)")
+    for i, o in enumerate(offsets):
+        if not np.all(np.isfinite(o)):
+            raise InputError(f"{path}: joint {names[i]!r} has an OFFSET that is not finite")
 
     n = len(names)
     offsets = np.asarray(offsets, dtype=float)

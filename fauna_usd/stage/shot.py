@@ -29,6 +29,7 @@ from ..errors import InputError, StageError
 from ..projection import ImagePlane
 from .metadata import author_stage_metadata
 from .model_io import find_model_prim, read_model
+from .usd_errors import usd_errors
 
 LAYER_NAMES = ("corrections", "solve", "setup")
 SHOT_PRIM = "/Shot"
@@ -71,11 +72,18 @@ def save_layer_atomically(layer: Sdf.Layer, path: str | Path | None = None) -> N
     """
     path = Path(path or layer.realPath)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}.usda")
-    if not layer.Export(str(tmp)):
-        raise StageError(f"{path}: could not write the layer")
-    os.replace(tmp, path)
+    try:
+        with usd_errors(f"{path}: could not write the layer"):
+            ok = layer.Export(str(tmp))
+        if not ok:
+            raise StageError(f"{path}: could not write the layer")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
+@usd_errors("cannot write the shot")
 def create_shot(shot_dir: Path, frame_files: list, *, width: int, height: int, fps: float,
                 model_asset: Path, units_per_pixel: float, first_frame: int = 1,
                 meters_per_unit: float = 1.0) -> None:
@@ -442,7 +450,8 @@ class Shot:
                         if name == "solve" else "")
                 raise StageError(f"{root.parent}: layer {name}.usda is missing from the shot{hint}")
         check_layer_stack(root)
-        stage = Usd.Stage.Open(str(root.resolve()))
+        with usd_errors(f"{root}: USD cannot open the shot"):
+            stage = Usd.Stage.Open(str(root.resolve()))
         if stage is None:
             raise StageError(f"{root}: USD cannot open this layer")
         _check_composed(stage, root.parent.resolve())
