@@ -17,8 +17,9 @@ SAMPLE = REPO / "sample_stages" / "quadruped"
 
 
 def _digest(root) -> dict:
+    """Hashes of every file the user or the tracker authored (the shot lock's own file aside)."""
     return {p.relative_to(root).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(root.rglob("*")) if p.is_file()}
+            for p in sorted(root.rglob("*")) if p.is_file() and p.name != ".fauna.lock"}
 
 
 @pytest.fixture(scope="module")
@@ -214,3 +215,19 @@ def test_bvh_with_3000_nested_joints_is_one_line(tmp_path):
 def test_argparse_errors_are_one_line_and_exit_1(shot):
     _one_error_line(run_cli("filter", shot), "filter", "required")
     _one_error_line(run_cli("snake", "move", shot, "--name", "x"), "snake move", "required")
+
+
+def test_atomic_save_never_replaces_a_device(tmp_path):
+    """A layer saved onto /dev/null is refused and the device stays a device."""
+    import stat
+
+    from pxr import Sdf
+
+    from fauna_usd.errors import StageError
+    from fauna_usd.stage.shot import save_layer_atomically
+
+    layer = Sdf.Layer.CreateAnonymous(".usda")
+    before = os.stat("/dev/null")
+    with pytest.raises(StageError, match="not a regular file"):
+        save_layer_atomically(layer, "/dev/null")
+    assert stat.S_ISCHR(os.stat("/dev/null").st_mode) and os.stat("/dev/null").st_rdev == before.st_rdev

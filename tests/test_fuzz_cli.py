@@ -247,8 +247,8 @@ def _vt_value(tn: str, value):
     base = tn[:-2] if tn.endswith("[]") else tn
 
     def one(v):
-        if base == "asset":
-            return Sdf.AssetPath(v)
+        if base == "asset":  # USD refuses control characters in an asset path before any layer holds it
+            return Sdf.AssetPath("".join(c for c in v if c.isprintable()))
         if base == "quatf":
             return Gf.Quatf(v[0], Gf.Vec3f(v[1], v[2], v[3]))
         cls = {"float2": Gf.Vec2f, "float3": Gf.Vec3f, "double3": Gf.Vec3d, "int2": Gf.Vec2i}.get(base)
@@ -325,17 +325,7 @@ COMMANDS = {
 }
 
 
-#: stage/validate.py's rules still read raw values (np.array(attr.Get(), float) at
-#: validate.py:125, 143, 145, 166): a string or a wrong tuple size there is a ValueError or
-#: TypeError. The validate-as-the-gate work (issue 13 item 4, on its own branch) rewrites
-#: those rules; drop this mark once it is merged.
-_VALIDATE_RAW_READS = pytest.mark.xfail(
-    reason="stage/validate.py rules read raw attribute values (issue 13 item 4 rewrites them)",
-    raises=(TypeError, ValueError), strict=False)
-
-
-@pytest.mark.parametrize("verb", [pytest.param(v, marks=_VALIDATE_RAW_READS) if v == "validate"
-                                  else v for v in COMMANDS])
+@pytest.mark.parametrize("verb", list(COMMANDS))
 def test_hostile_corrections_end_in_exit_0_or_one_line(fuzz_shot, verb):
     root, pristine, attrs = fuzz_shot
     argv, seconds = COMMANDS[verb]

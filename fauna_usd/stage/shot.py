@@ -68,9 +68,14 @@ def anchors_path(snake_name: str) -> Sdf.Path:
 def save_layer_atomically(layer: Sdf.Layer, path: str | Path | None = None) -> None:
     """Save ``layer`` to ``path`` (default: its own file) via a temporary file and a rename.
 
-    A reader or a killed process never sees a half-written layer.
+    A reader or a killed process never sees a half-written layer. A ``path`` that exists and is
+    not a regular file (a device such as /dev/full, a pipe, a folder) is refused: the rename
+    would replace it.
     """
     path = Path(path or layer.realPath)
+    if path.exists() and not path.is_file():
+        raise StageError(f"{path}: not a regular file; a layer is saved by writing a temporary file "
+                         "beside it and renaming it over the target, which would replace it")
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}.usda")
     try:
         with usd_errors(f"{path}: could not write the layer"):

@@ -57,10 +57,6 @@ _KINDS = {"color": "name", "median": "integer", "blur_sigma": "number", "levels"
           "gravity_direction": "pair", "length": "number", "length_mode": "name",
           "angle": "number", "snap_iterations": "integer", "rigid": "flag",
           "propagation": "name"}
-#: Most snap iterations a snake may ask for (the default is 30; more would only hang a track).
-MAX_SNAP_ITERATIONS = 10_000
-
-
 def _typed(prim: Usd.Prim, key: str, name: str):
     """The value of setting ``name`` as its kind, or StageError naming prim.attribute."""
     v = _get(prim, name)
@@ -79,8 +75,6 @@ def _typed(prim: Usd.Prim, key: str, name: str):
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise StageError(f"{where}: expected {'an integer' if kind == 'integer' else 'a number'}"
                          f", found {v!r}")
-    if kind == "integer" and key == "snap_iterations" and v > MAX_SNAP_ITERATIONS:
-        raise StageError(f"{where}: {v!r} is more than {MAX_SNAP_ITERATIONS} iterations")
     return v
 
 

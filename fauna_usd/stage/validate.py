@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pxr import Usd, UsdGeom, UsdValidation
+from pxr import Sdf, Usd, UsdGeom, UsdValidation
 
 from ..errors import FaunaError, StageError
 from .sparse import sparse_samples
@@ -227,6 +227,10 @@ def _plate_rule(stage: Usd.Stage) -> list:
         out.append(_error("plate", attr.GetPath(),
                           f"time samples {list(times[:3])}... do not cover every frame "
                           f"{start}..{end}, one sample each"))
+    wrong = [t for t in times if attr.Get(t) is not None and not isinstance(attr.Get(t), Sdf.AssetPath)]
+    if wrong:
+        return out + [Finding("error", "frames", f"{prim.GetPath()}.fauna:frame",
+                              f"expected an asset path, found {attr.Get(wrong[0])!r}", int(wrong[0]))]
     missing = [t for t in times if attr.Get(t) is not None
                and not Path(attr.Get(t).resolvedPath or "").is_file()]
     if missing:
@@ -568,11 +572,26 @@ TRACK_RULES = (_metadata_rule, _plate_rule, _prep_rule, _frames_rule, _model_rul
 RULES = TRACK_RULES + (_tracked_rule,)
 
 
+def _run_rule(rule, stage: Usd.Stage) -> list:
+    """The findings of one rule; a value of the wrong type that stops a rule is a finding too.
+
+    Hostile layers can hold a string where a rule expects an array or an asset path: rather
+    than a traceback, the rule's check ends with one error finding that says what was found.
+    """
+    try:
+        return list(rule(stage))
+    except (StageError, TypeError, ValueError, AttributeError, IndexError) as exc:
+        name = rule.__name__.strip("_").removesuffix("_rule").replace("_", "-")
+        return [Finding("error", name, stage.GetRootLayer().identifier,
+                        f"a value of an unexpected type stopped this check ({exc}); "
+                        f"look at the values this rule reads in the shot's layers")]
+
+
 def check_for_track(stage: Usd.Stage) -> list:
     """Findings of the rules ``track`` relies on (:data:`TRACK_RULES`), without OpenUSD's validators."""
     out = []
     for rule in TRACK_RULES:
-        out.extend(rule(stage))
+        out.extend(_run_rule(rule, stage))
     return out
 
 
@@ -593,5 +612,5 @@ def validate_stage(stage: Usd.Stage) -> list:
     """All findings for ``stage``: OpenUSD's validators, then fauna_usd's rules."""
     out = usd_findings(stage)
     for rule in RULES:
-        out.extend(rule(stage))
+        out.extend(_run_rule(rule, stage))
     return out
