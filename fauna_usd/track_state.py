@@ -322,7 +322,7 @@ class TrackState:
         if pts is None:
             raise StageError(f"{snake.path}: reference frame {rf} has no user points")
         img = prepared if rf == f else _prepare_frame(self.shot, rf, self.inputs.prep)
-        ref = Reference.from_points(np.asarray(pts, float), img, frame=rf)
+        ref = Reference.from_points(np.asarray(pts, float), img, frame=rf, params=snake.params)
         self.references[snake.name] = (rf, ref)
         return ref
 

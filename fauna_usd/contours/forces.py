@@ -228,3 +228,152 @@ def length_force(points: np.ndarray, edges: np.ndarray, ref_lengths: np.ndarray,
     np.add.at(force, edges[:, 1], f)
     np.add.at(force, edges[:, 0], -f)
     return force
+
+
+# -- side appearance (beyond the paper: the hue force's idea for both sides) ----------------
+
+def colour_features(prepared, rows, cols) -> np.ndarray:
+    """Colour of pixels ``[rows, cols]`` as ``(..., 3)`` features for the side match.
+
+    ``(luma, 0.5 S cos H, 0.5 S sin H)``: luma 0..1 (``prepared.grey`` / 255)
+    and the chroma of the HSV hue H and saturation S at half weight, so a
+    distance of 0.1 is a tenth of the black-to-white range, and two colours
+    of one luma and opposite hues are 1 apart. Unfiltered frame colours.
+    """
+    g = prepared.grey[rows, cols].astype(float) / 255.0
+    s = 0.5 * prepared.saturation[rows, cols].astype(float)
+    h = np.radians(prepared.hue[rows, cols].astype(float))
+    return np.stack([g, s * np.cos(h), s * np.sin(h)], axis=-1)
+
+
+def _pixel(shape, xy):
+    """Nearest pixel ``(row, col)`` of positions ``(..., 2)``, clipped to the image."""
+    h, w = shape
+    col = np.clip(np.floor(xy[..., 0]).astype(np.intp), 0, w - 1)
+    row = np.clip(np.floor(xy[..., 1]).astype(np.intp), 0, h - 1)
+    return row, col
+
+
+def _strip_offsets(width: float) -> np.ndarray:
+    """Distances (pixels) of a strip's samples from the point: 1, 2, .. round(width)."""
+    return 1.0 + np.arange(max(1, int(round(width))), dtype=float)
+
+
+def _strips(prepared, xy, normals, width):
+    """Colours ``(..., 2, S, 3)`` of the left (+normal) and right strips of positions ``(..., 2)``."""
+    d = _strip_offsets(width)
+    side = np.array([1.0, -1.0])
+    pos = (xy[..., None, None, :] + side[:, None, None] * d[None, :, None]
+           * normals[..., None, None, :])
+    return colour_features(prepared, *_pixel(prepared.shape, pos))
+
+
+def side_colours(prepared, points: np.ndarray, normals: np.ndarray, width: float):
+    """Mean colour and spread of the two side strips of each point.
+
+    Parameters
+    ----------
+    prepared : fauna_usd.prep.Prepared
+    points, normals : ndarray (K, 2)
+        Pixels and unit normals (:func:`fauna_usd.contours.params.polyline_normals`).
+    width : float
+        Strip width, pixels: samples at 1, 2, .. round(width) px along
+        ``+normal`` (side 0, "left") and ``-normal`` (side 1), nearest pixel.
+
+    Returns
+    -------
+    means : ndarray (K, 2, 3)
+        :func:`colour_features` averaged over each strip.
+    spreads : ndarray (K, 2)
+        RMS distance of the strip's samples from its mean.
+    """
+    c = _strips(prepared, np.asarray(points, float), np.asarray(normals, float), width)
+    means = c.mean(axis=-2)
+    spreads = np.sqrt(np.mean(np.sum((c - means[..., None, :]) ** 2, axis=-1), axis=-1))
+    return means, spreads
+
+
+def side_match(prepared, positions: np.ndarray, normals: np.ndarray, means: np.ndarray,
+               spreads: np.ndarray, inside: np.ndarray, *, width: float,
+               sigma) -> np.ndarray:
+    """How well an edge at each candidate position looks like the learned one, 0..1.
+
+    For point ``i`` and candidate ``positions[i, m]``, with the point's unit
+    normal ``n_i``: the two strips (:func:`side_colours`) there give colours
+    ``c_in``, ``c_out`` (inside = the subject's side, ``inside[i]``), and
+
+    * inside: ``exp(-|c_in - m_in|^2 / 2 s_in^2)``, strict: the subject's
+      side must look like the learned subject;
+    * outside: ``max(exp(-|c_out - m_out|^2 / 2 s_out^2),
+      1 - exp(-|c_out - m_in|^2 / 2 s_in^2))``: like the learned background,
+      or at least unlike the subject (the background changes behind a moving
+      subject);
+    * orientation: ``|cos|`` of the angle between the intensity gradient
+      (central differences of ``prepared.intensity``) and ``n_i``;
+
+    with ``s^2 = spread^2 + sigma^2``. The match is their product.
+
+    Parameters
+    ----------
+    positions : ndarray (N, M, 2)
+        Pixels.
+    normals : ndarray (N, 2)
+    means : ndarray (N, 2, 3), spreads : ndarray (N, 2), inside : ndarray (N,) of 0/1
+        The learned sides (:class:`fauna_usd.contours.params.SideModel`), per point.
+    width : float
+        Strip width, pixels.
+    sigma : float or ndarray (N,)
+        Colour tolerance (``fauna:sideSigma``).
+
+    Returns
+    -------
+    ndarray (N, M)
+    """
+    pos = np.asarray(positions, float)
+    n = np.asarray(normals, float)
+    nb = np.broadcast_to(n[:, None, :], pos.shape)
+    cur = _strips(prepared, pos, nb, width).mean(axis=-2)          # (N, M, 2, 3)
+    idx = np.arange(len(n))
+    ins = np.asarray(inside, np.intp)
+    out = 1 - ins
+    sig2 = np.asarray(spreads, float) ** 2 + np.asarray(sigma, float).reshape(-1, 1) ** 2
+    m_in, m_out = means[idx, ins], means[idx, out]                  # (N, 3)
+    s_in, s_out = sig2[idx, ins][:, None], sig2[idx, out][:, None]  # (N, 1)
+    c_in = np.where(ins[:, None, None] == 0, cur[:, :, 0], cur[:, :, 1])
+    c_out = np.where(ins[:, None, None] == 0, cur[:, :, 1], cur[:, :, 0])
+    d_in = np.sum((c_in - m_in[:, None]) ** 2, axis=-1) / s_in
+    d_out = np.sum((c_out - m_out[:, None]) ** 2, axis=-1) / s_out
+    d_oi = np.sum((c_out - m_in[:, None]) ** 2, axis=-1) / s_in
+    match = np.exp(-0.5 * d_in) * np.maximum(np.exp(-0.5 * d_out), 1.0 - np.exp(-0.5 * d_oi))
+    img = prepared.intensity
+    h, w = img.shape
+    r, c = _pixel(img.shape, pos)
+    gx = img[r, np.minimum(c + 1, w - 1)] - img[r, np.maximum(c - 1, 0)]
+    gy = img[np.minimum(r + 1, h - 1), c] - img[np.maximum(r - 1, 0), c]
+    g = np.hypot(gx, gy)
+    cos = np.abs(gx * nb[..., 0] + gy * nb[..., 1]) / np.maximum(g, 1e-9)
+    return match * np.where(g > 1e-9, cos, 0.0)
+
+
+def side_intensity_force(prepared, points: np.ndarray, normals: np.ndarray, means, spreads,
+                         inside, *, weight, width: float, sigma) -> np.ndarray:
+    """The intensity force on the edge energy weighted by the side match (N, 2).
+
+    The four corner values ``e_ij`` of each point's bilinear cell (3.2.1)
+    become ``e_ij (1 - weight + weight * match_ij)``, the match
+    (:func:`side_match`) evaluated at those pixel centres with the point's
+    normal and learned sides; the force is the gradient of that bilinear
+    function, as in :func:`intensity_force`. Only the 4 corners of each
+    point are looked at (no full-frame image). ``weight`` 0 gives
+    :func:`intensity_force` exactly.
+    """
+    energy = prepared.energy
+    r0, c0, fx, fy = _cells(energy.shape, points)
+    rr = np.stack([r0, r0, r0 + 1, r0 + 1], axis=1)
+    cc = np.stack([c0, c0 + 1, c0, c0 + 1], axis=1)
+    centres = np.stack([cc + 0.5, rr + 0.5], axis=-1).astype(float)  # (N, 4, 2)
+    m = side_match(prepared, centres, normals, means, spreads, inside, width=width, sigma=sigma)
+    wgt = np.asarray(weight, float).reshape(-1, 1)
+    e = energy[rr, cc] * (1.0 - wgt + wgt * m)
+    _, grad = _bilinear(e[:, 0], e[:, 1], e[:, 2], e[:, 3], fx, fy)
+    return grad

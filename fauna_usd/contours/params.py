@@ -16,6 +16,7 @@ from ..errors import InputError
 
 PROPAGATIONS = ("copy", "interpolate", "extrapolate", "flow", "model")
 LENGTH_MODES = ("absolute", "relative")
+INSIDE_SIDES = ("auto", "left", "right")
 
 
 @dataclass(frozen=True)
@@ -38,6 +39,26 @@ class SnakeParams:
         Carried between frames as one rotation + translation.
     propagation : {"copy", "interpolate", "extrapolate", "flow"}
         How points reach a frame with no user points.
+    side : float
+        Weight of the side-appearance term (``fauna:weight:side``), 0..1:
+        the intensity force's energy is multiplied, at each point's
+        neighbourhood, by ``1 - side + side * match`` where ``match`` (0..1)
+        says how well the two sides of the point look like what the snake
+        learned at its reference frame, times the alignment of the image
+        gradient with the snake's normal (:func:`fauna_usd.contours.forces.side_match`).
+        0 (default): the paper's intensity force, unchanged.
+    side_width : float
+        Width of each side strip along the normal, pixels
+        (``fauna:sideWidth``); the strip starts 1 px off the point.
+    side_sigma : float
+        Colour tolerance of the side match (``fauna:sideSigma``), in the
+        units of :func:`fauna_usd.contours.forces.colour_features` (luma
+        0..1); added in quadrature to the learned spread of each side.
+    inside_side : {"auto", "left", "right"}
+        Which side of the point order is the subject (``fauna:insideSide``):
+        left or right of a walk from the first point to the last as seen on
+        screen (x right, y down); "right" is along :func:`polyline_normals`.
+        "auto": see :meth:`SideModel.learn`.
     """
 
     intensity: float = 1.0
@@ -50,8 +71,21 @@ class SnakeParams:
     snap_iterations: int = 30
     rigid: bool = False
     propagation: str = "model"
+    side: float = 0.0
+    side_width: float = 4.0
+    side_sigma: float = 0.08
+    inside_side: str = "auto"
 
     def __post_init__(self):
+        if not (np.isfinite(self.side) and 0.0 <= self.side <= 1.0):
+            raise InputError(f"fauna:weight:side: got {self.side!r}, expected 0 <= weight <= 1")
+        if not (np.isfinite(self.side_width) and 1.0 <= self.side_width <= 64.0):
+            raise InputError(f"fauna:sideWidth: got {self.side_width!r}, expected 1..64 pixels")
+        if not (np.isfinite(self.side_sigma) and self.side_sigma > 0):
+            raise InputError(f"fauna:sideSigma: got {self.side_sigma!r}, expected > 0")
+        if self.inside_side not in INSIDE_SIDES:
+            raise InputError(f"fauna:insideSide: got {self.inside_side!r}, expected one of "
+                             f"{INSIDE_SIDES}")
         for name in ("intensity", "hue", "gravity", "length", "angle"):
             v = getattr(self, name)
             if not np.isfinite(v):
@@ -163,23 +197,32 @@ class Reference:
         Hue under each point, degrees 0..360 (zeros when made without an image).
     frame : int or None
         The reference frame, for information.
+    sides : SideModel or None
+        The appearance of the snake's two sides there (None: not learned;
+        the side term is then off for this snake).
     """
 
     lengths: np.ndarray
     angles: np.ndarray
     hues: np.ndarray
     frame: int | None = None
+    sides: "SideModel | None" = None
 
     @property
     def n_points(self) -> int:
         return int(self.hues.shape[0])
 
     @classmethod
-    def from_points(cls, points, prepared=None, *, frame: int | None = None) -> "Reference":
+    def from_points(cls, points, prepared=None, *, frame: int | None = None,
+                    params: "SnakeParams | None" = None, inside: int | None = None
+                    ) -> "Reference":
         """The reference of ``points`` (K, 2), hues sampled from ``prepared.hue``.
 
         The hue is taken at the pixel containing each point (nearest pixel),
-        so it is the point's own colour, not a blend across an edge.
+        so it is the point's own colour, not a blend across an edge. With
+        ``params`` whose side weight is above 0 (and an image), the two sides
+        are learned too (:meth:`SideModel.learn`; ``inside`` = +1 / -1: the
+        subject along / against the normals, overrides ``params.inside_side``).
         """
         p = check_points(points)
         if prepared is not None:
@@ -189,4 +232,71 @@ class Reference:
             hues = prepared.hue[row, col].astype(float)
         else:
             hues = np.zeros(p.shape[0])
-        return cls(lengths=edge_lengths(p), angles=turning_angles(p), hues=hues, frame=frame)
+        sides = None
+        if prepared is not None and params is not None and params.side > 0:
+            sides = SideModel.learn(prepared, p, width=params.side_width,
+                                    inside=inside if inside is not None else params.inside_side)
+        return cls(lengths=edge_lengths(p), angles=turning_angles(p), hues=hues, frame=frame,
+                   sides=sides)
+
+
+@dataclass(frozen=True)
+class SideModel:
+    """What the two sides of a snake looked like at its reference frame.
+
+    Side 0 is along :func:`polyline_normals` (``[-t_y, t_x]`` of the point
+    order: on screen, the right of a walk from the first point to the last),
+    side 1 the other. Colours are
+    :func:`fauna_usd.contours.forces.colour_features` averaged over a strip
+    of ``width`` pixels starting 1 px off each point along the normal.
+
+    Attributes
+    ----------
+    means : ndarray (K, 2, C)
+        Mean colour of each point's two strips.
+    spreads : ndarray (K, 2)
+        Root-mean-square deviation of the strip's samples from its mean
+        (colour units): how textured each side is.
+    inside : int
+        0 if the subject is on side 0 (+normal, "right"), 1 on side 1 ("left").
+    width : float
+        Strip width, pixels.
+    """
+
+    means: np.ndarray
+    spreads: np.ndarray
+    inside: int
+    width: float
+
+    @classmethod
+    def learn(cls, prepared, points, *, width: float = 4.0, inside="auto") -> "SideModel":
+        """Learn the sides of ``points`` (K, 2) pixels in ``prepared``.
+
+        ``inside``: "left", "right", +1 (along the normal, = "right"), -1
+        (against it, = "left") or "auto". Auto
+        (no model to say which side is the body): for a closed snake (first
+        and last points within two point spacings) the side toward its
+        centroid; else the side whose colour varies less along the snake (a
+        subject's surface is usually more uniform than the clutter behind it;
+        a wrong guess only makes the outside the strictly matched side).
+        """
+        from .forces import side_colours
+
+        p = check_points(points)
+        normals = polyline_normals(p)
+        means, spreads = side_colours(prepared, p, normals, width)
+        if isinstance(inside, str) and inside in ("left", "right"):
+            k = 0 if inside == "right" else 1
+        elif not isinstance(inside, str) and inside in (1, -1):
+            k = 0 if inside == 1 else 1
+        elif inside == "auto":
+            spacing = float(np.median(edge_lengths(p))) if len(p) > 1 else 0.0
+            if len(p) >= 4 and np.linalg.norm(p[-1] - p[0]) <= 2.0 * max(spacing, 1e-9):
+                toward = np.einsum("ij,ij->i", normals, p.mean(axis=0) - p)
+                k = 0 if toward.sum() >= 0 else 1
+            else:
+                var = [float(np.sum(np.var(means[:, j], axis=0))) for j in (0, 1)]
+                k = 0 if var[0] <= var[1] else 1
+        else:
+            raise InputError(f"inside side: got {inside!r}, expected one of {INSIDE_SIDES}")
+        return cls(means=means, spreads=spreads, inside=int(k), width=float(width))

@@ -75,6 +75,51 @@ def pack(counts) -> Packed:
                   triplet_snake=snake_of[mid] if mid.size else np.zeros(0, np.intp))
 
 
+def packed_normals(points: np.ndarray, packed: Packed) -> np.ndarray:
+    """:func:`~fauna_usd.contours.params.polyline_normals` of every snake of ``packed`` (N, 2)."""
+    n = len(points)
+    i = np.arange(n)
+    first = np.zeros(n, bool)
+    first[packed.offsets[:-1]] = True
+    last = np.zeros(n, bool)
+    last[packed.offsets[1:] - 1] = True
+    t = points[np.where(last, i, np.minimum(i + 1, n - 1))] - points[np.where(first, i, i - 1)]
+    norm = np.linalg.norm(t, axis=1, keepdims=True)
+    t = np.where(norm > 1e-9, t / np.where(norm > 1e-9, norm, 1.0), 0.0)
+    return np.stack([-t[:, 1], t[:, 0]], axis=1)
+
+
+def _side_inputs(params_list, references):
+    """Per snake: whether the side term acts (weight > 0 and sides learned)."""
+    return np.array([p.side > 0 and r.sides is not None
+                     and r.sides.means.shape[0] == r.n_points
+                     for p, r in zip(params_list, references)], bool)
+
+
+def side_weights(points_list, prepared, params_list, references, offsets) -> list:
+    """Side factor ``1 - w + w * match`` of each snake's points at normal offsets.
+
+    ``offsets`` (M,) pixels along each point's normal; returns per snake an
+    ``(K_s, M)`` array (ones where the side term is off). Used by
+    :func:`refine_across` and the band search of ``snake auto``.
+    """
+    out = []
+    on = _side_inputs(params_list, references)
+    offsets = np.asarray(offsets, float)
+    for k, pts in enumerate(points_list):
+        pts = np.asarray(pts, float)
+        if not on[k]:
+            out.append(np.ones((len(pts), len(offsets))))
+            continue
+        p, sd = params_list[k], references[k].sides
+        nrm = polyline_normals(pts)
+        pos = pts[:, None, :] + offsets[None, :, None] * nrm[:, None, :]
+        m = F.side_match(prepared, pos, nrm, sd.means, sd.spreads,
+                         np.full(len(pts), sd.inside), width=sd.width, sigma=p.side_sigma)
+        out.append(1.0 - p.side + p.side * m)
+    return out
+
+
 def total_force(points: np.ndarray, packed: Packed, prepared, params_list, references,
                 visible: np.ndarray, *, samples_per_edge: int = 0) -> np.ndarray:
     """Weighted sum of the five forces at every point (N, 2), pixels.
@@ -82,14 +127,40 @@ def total_force(points: np.ndarray, packed: Packed, prepared, params_list, refer
     External forces (intensity, hue, gravity) are zero at points that are
     not ``visible``; internal forces (length, angle) act everywhere, so an
     occluded point is still "influenced by the neighboring points" (3.6).
+    For snakes with ``side`` > 0 and learned sides (:class:`Reference`
+    ``.sides``) the intensity force at the points is
+    :func:`fauna_usd.contours.forces.side_intensity_force` (edge samples,
+    ``samples_per_edge``, keep the plain energy).
     """
     so = packed.snake_of
     w = {k: np.array([getattr(p, k) for p in params_list], float)
          for k in ("intensity", "hue", "gravity", "length", "angle")}
     total = np.zeros_like(points)
     if np.any(w["intensity"]):
-        total += w["intensity"][so, None] * F.intensity_force(
-            prepared.energy, points, packed.edges, samples_per_edge=samples_per_edge)
+        f_int = F.intensity_force(prepared.energy, points, packed.edges,
+                                  samples_per_edge=samples_per_edge)
+        on = _side_inputs(params_list, references)
+        if np.any(on):
+            pts_on = on[so]
+            idx = np.flatnonzero(pts_on)
+            nrm = packed_normals(points, packed)[idx]
+            sub = [(k, references[k].sides) for k in np.flatnonzero(on)]
+            means = np.concatenate([sd.means for _, sd in sub])
+            spreads = np.concatenate([sd.spreads for _, sd in sub])
+            inside = np.concatenate([np.full(len(sd.means), sd.inside) for _, sd in sub])
+            widths = np.concatenate([np.full(len(sd.means), sd.width) for _, sd in sub])
+            weight = np.array([p.side for p in params_list])[so[idx]]
+            sigma = np.array([p.side_sigma for p in params_list])[so[idx]]
+            for wd in np.unique(widths):
+                m = widths == wd
+                f_side = F.side_intensity_force(
+                    prepared, points[idx[m]], nrm[m], means[m], spreads[m], inside[m],
+                    weight=weight[m], width=float(wd), sigma=sigma[m])
+                if samples_per_edge > 0:  # keep the edge samples' share of the plain force
+                    _, plain = F.bilinear_gradient(prepared.energy, points[idx[m]])
+                    f_side = f_int[idx[m]] + (f_side - plain)
+                f_int[idx[m]] = f_side
+        total += w["intensity"][so, None] * f_int
     if np.any(w["hue"]):
         hues = np.concatenate([r.hues for r in references])
         total += w["hue"][so, None] * F.hue_force(prepared.hue, points, hues)
@@ -213,7 +284,7 @@ def snap_frame(points_list, prepared, params_list, references, visible_list=None
 
 
 def refine_across(points_list, energy: np.ndarray, visible_list=None, *, reach: float = 1.5,
-                  step: float = 0.25) -> list:
+                  step: float = 0.25, weights=None) -> list:
     """Sub-pixel refinement of snapped points across their snake (beyond the paper).
 
     The bilinear energy of section 3.2.1 is piecewise bilinear, so its
@@ -232,6 +303,9 @@ def refine_across(points_list, energy: np.ndarray, visible_list=None, *, reach: 
     visible_list : list of ndarray (K_s,) bool, optional
     reach, step : float
         Search half-width and sampling step along the normal, pixels.
+    weights : callable, optional
+        ``weights(points_list, offsets)`` -> per snake ``(K_s, M)`` factors
+        of the profile (the side term, :func:`side_weights`).
 
     Returns
     -------
@@ -242,12 +316,15 @@ def refine_across(points_list, energy: np.ndarray, visible_list=None, *, reach: 
     offsets = np.arange(-reach, reach + 1e-9, step)
     out = []
     h, w = energy.shape
+    factors = weights(points_list, offsets) if weights is not None else None
     for k, pts in enumerate(points_list):
         pts = np.asarray(pts, float)
         normal = polyline_normals(pts)
         ok = np.any(normal != 0.0, axis=1)
         samples = pts[:, None, :] + offsets[None, :, None] * normal[:, None, :]
         vals = bilinear_gradient(energy, samples.reshape(-1, 2))[0].reshape(len(pts), len(offsets))
+        if factors is not None:
+            vals = vals * factors[k]
         best = np.argmax(vals, axis=1)
         inner = np.clip(best, 1, len(offsets) - 2)
         rows = np.arange(len(pts))
@@ -263,11 +340,14 @@ def refine_across(points_list, energy: np.ndarray, visible_list=None, *, reach: 
     return out
 
 
-def snap_to_edges(points: np.ndarray, prepared, params=None) -> np.ndarray:
+def snap_to_edges(points: np.ndarray, prepared, params=None, *, reference=None,
+                  inside=None) -> np.ndarray:
     """Snap one snake's points to the edges of a frame, sub-pixel (``snake snap``).
 
-    The points are their own reference shape (the internal forces keep it);
-    :func:`snap_frame` then :func:`refine_across`.
+    The points are their own reference shape (the internal forces keep it),
+    and, when ``params.side`` > 0, their two sides there are the learned
+    appearance (:class:`~fauna_usd.contours.params.SideModel`); then
+    :func:`snap_frame` and :func:`refine_across`, both side-aware.
 
     Parameters
     ----------
@@ -276,9 +356,16 @@ def snap_to_edges(points: np.ndarray, prepared, params=None) -> np.ndarray:
     prepared : fauna_usd.prep.Prepared
     params : SnakeParams, optional
         Weights (default :class:`SnakeParams`).
+    reference : Reference, optional
+        Use this reference (e.g. sides learned elsewhere) instead.
+    inside : {+1, -1}, optional
+        Inside side when learned here (+1 left, -1 right); default
+        ``params.inside_side``.
     """
 
     params = params or SnakeParams()
     pts = check_points(points)
-    snapped = snap_frame([pts], prepared, [params], [Reference.from_points(pts, prepared)])
-    return refine_across(snapped, prepared.energy)[0]
+    ref = reference or Reference.from_points(pts, prepared, params=params, inside=inside)
+    snapped = snap_frame([pts], prepared, [params], [ref])
+    return refine_across(snapped, prepared.energy, weights=lambda pl, off: side_weights(
+        pl, prepared, [params], [ref], off))[0]

@@ -38,7 +38,9 @@ _PARAMS = {"intensity": "fauna:weight:intensity", "hue": "fauna:weight:hue",
            "gravity": "fauna:weight:gravity", "gravity_direction": "fauna:gravityDirection",
            "length": "fauna:weight:length", "length_mode": "fauna:lengthMode",
            "angle": "fauna:weight:angle", "snap_iterations": "fauna:snapIterations",
-           "rigid": "fauna:rigid", "propagation": "fauna:propagation"}
+           "rigid": "fauna:rigid", "propagation": "fauna:propagation",
+           "side": "fauna:weight:side", "side_width": "fauna:sideWidth",
+           "side_sigma": "fauna:sideSigma", "inside_side": "fauna:insideSide"}
 
 
 def _get(prim: Usd.Prim, name: str):
