@@ -54,6 +54,21 @@ DEFAULT_SPAN = (0.15, 0.85)
 DEFAULT_MIN_LENGTH_FRACTION = 0.07
 #: Default smallest number of visible edge points for a snake to be kept.
 DEFAULT_MIN_POINTS = 3
+#: Default half-width of the band searched along each point's normal for the
+#: subject's image edge, pixels: how far a keyed model's outline may be from
+#: the image outline (a hand-keyed pose and rough proportions: 10-25 px at
+#: 500 px plates).
+DEFAULT_BAND = 30.0
+#: Default smallest side-weighted edge energy (the prepared energy is 1 at the
+#: frame's strongest edge) for a point to count as on the subject's edge.
+DEFAULT_EDGE_MIN = 0.05
+#: Default largest difference, pixels, between a point's found offset and the
+#: median offset of its four neighbours: an outline is smooth at the scale of
+#: the point spacing, a point that jumps further found another edge.
+DEFAULT_MAX_JUMP = 4.0
+#: Default weight of the side term for the snap after the search (and
+#: authored as ``fauna:weight:side`` on the snakes placed on image edges).
+DEFAULT_SIDE_WEIGHT = 1.0
 
 
 @dataclass(frozen=True)
@@ -285,6 +300,126 @@ def plan_snakes(model: Model, world_rot: np.ndarray, world_pos: np.ndarray, plan
     return out
 
 
+@dataclass(frozen=True)
+class EdgeSearch:
+    """How ``snake auto`` moves model-outline points onto the image's edge.
+
+    Attributes
+    ----------
+    prepared : fauna_usd.prep.Prepared
+        The prepared frame of the anchor frame.
+    band : float
+        Half-width of the search along each point's normal, pixels
+        (:data:`DEFAULT_BAND`).
+    edge_min : float
+        :data:`DEFAULT_EDGE_MIN`.
+    max_jump : float
+        :data:`DEFAULT_MAX_JUMP`, pixels.
+    side_weight : float
+        Side-term weight of the snap after the search (:data:`DEFAULT_SIDE_WEIGHT`).
+    params : SnakeParams or None
+        Other snap settings (side width and sigma); default :class:`SnakeParams`.
+    step : float
+        Sampling step along the normal, pixels.
+    """
+
+    prepared: object
+    band: float = DEFAULT_BAND
+    edge_min: float = DEFAULT_EDGE_MIN
+    max_jump: float = DEFAULT_MAX_JUMP
+    side_weight: float = DEFAULT_SIDE_WEIGHT
+    params: object = None
+    step: float = 0.5
+
+
+def find_image_edge(search: EdgeSearch, model: Model, world_rot, world_pos, plane: ImagePlane,
+                    plan: SnakePlan, points: np.ndarray):
+    """Search along the normals of a plan's model-outline points for the subject's edge.
+
+    The subject's colour at point ``i`` is learned on the body by the model:
+    the strip from the segment's axis point halfway to the outline point (its
+    mean and spread, :func:`fauna_usd.contours.forces.side_colours`). Along the
+    outward normal ``n`` (the walk direction of :func:`edge_points`), from
+    ``-band`` (inside, but not beyond the axis) to ``+band`` pixels, each
+    candidate scores its prepared edge energy times the side match
+    (:func:`fauna_usd.contours.forces.side_match` with ``outside="unlike"``:
+    the inside strip like the subject, the outside strip unlike it, the image
+    gradient across the snake). The best candidate is kept when it scores at
+    least ``edge_min`` and its offset is within ``max_jump`` of the median
+    offset of its neighbours.
+
+    Returns
+    -------
+    points : ndarray (P, 2)
+        Moved points, pixels (NaN rows where nothing was found).
+    found : ndarray (P,) bool
+    """
+    from .contours import forces as F
+    from .contours.params import SnakeParams
+
+    prep = search.prepared
+    params = search.params or SnakeParams()
+    pts = np.asarray(points, float)
+    seg = plan.segment
+    _, _, p0, p1 = _axis_pixels(model, world_rot, world_pos, plane, seg)
+    d = (p1 - p0) / max(np.linalg.norm(p1 - p0), 1e-9)
+    n = np.array([-d[1], d[0]]) * plan.side                    # outward
+    base = p0 + np.outer(plan.fractions, p1 - p0)              # axis points
+    depth = np.maximum((pts - base) @ n, 0.0)                  # axis to outline, pixels
+    k = len(pts)
+    # The subject's colour per point: the body strip between the axis and halfway out.
+    frac = np.linspace(0.0, 0.5, 6)
+    body = base[:, None, :] + (frac[None, :, None] * depth[:, None, None]) * n
+    row = np.clip(np.floor(body[..., 1]).astype(int), 0, prep.shape[0] - 1)
+    col = np.clip(np.floor(body[..., 0]).astype(int), 0, prep.shape[1] - 1)
+    c = F.colour_features(prep, row, col)                      # (P, 6, 3)
+    m_in = c.mean(axis=1)
+    spread = np.sqrt(np.mean(np.sum((c - m_in[:, None]) ** 2, axis=-1), axis=1))
+    means = np.stack([m_in, m_in], axis=1)                     # side 0: inward (the subject)
+    spreads = np.stack([spread, spread], axis=1)
+    offsets = np.arange(-search.band, search.band + 1e-9, search.step)
+    cand = pts[:, None, :] + offsets[None, :, None] * n        # (P, M, 2)
+    inward = np.broadcast_to(-n, (k, 2))                       # side 0 = along -n = inside
+    match = F.side_match(prep, cand, inward, means, spreads, np.zeros(k, int),
+                         width=params.side_width, sigma=params.side_sigma, outside="unlike")
+    energy, _ = F.bilinear_gradient(prep.energy, cand.reshape(-1, 2))
+    score = energy.reshape(k, -1) * match
+    score[offsets[None, :] <= -depth[:, None] + 1.0] = 0.0     # not past the axis
+    hw, hh = prep.shape[1], prep.shape[0]
+    off_plate = (cand[..., 0] < 0) | (cand[..., 0] > hw) | (cand[..., 1] < 0) | (cand[..., 1] > hh)
+    score[off_plate] = 0.0
+    best = np.argmax(score, axis=1)
+    found = (score[np.arange(k), best] >= search.edge_min) & np.all(np.isfinite(pts), axis=1)
+    t = offsets[best]
+    if found.sum() >= 3:
+        idx = np.flatnonzero(found)
+        med = np.array([np.median(t[idx[max(0, j - 2):j + 3]]) for j in range(len(idx))])
+        found[idx[np.abs(t[idx] - med) > search.max_jump]] = False
+    moved = pts + t[:, None] * n
+    moved[~found] = np.nan
+    return moved, found
+
+
+def _on_image_edges(search: EdgeSearch, model, wr, wp, plane, plans, min_points):
+    """Plans and points moved onto the image edges and snapped (side-aware); points
+    with no edge are left out, snakes left with fewer than ``min_points`` dropped."""
+    from .contours.params import SnakeParams
+    from .contours.snap import snap_to_edges
+
+    base = search.params or SnakeParams()
+    params = SnakeParams(**{**base.__dict__, "side": search.side_weight})
+    out = []
+    for plan, pts in plans:
+        moved, found = find_image_edge(search, model, wr, wp, plane, plan, pts)
+        if found.sum() < min_points:
+            continue
+        plan = SnakePlan(plan.segment, plan.side, plan.fractions[found])
+        # The inside is against the outward walk: along the polyline normals when side = -1.
+        snapped = snap_to_edges(moved[found], search.prepared, params, inside=-plan.side)
+        out.append((plan, np.clip(snapped, 0.0, [plane.width, plane.height])))
+    return out
+
+
 def place_points(model: Model, world_rot: np.ndarray, world_pos: np.ndarray, plane: ImagePlane,
                  plan: SnakePlan) -> np.ndarray:
     """Points ``(P, 2)`` of ``plan`` at another pose: the same places on the body.
@@ -313,7 +448,7 @@ def designated_anchors(model: Model, world_rot: np.ndarray, world_pos: np.ndarra
 
 
 def place_snakes(shot, layer_name: str, poses: dict, *, anchor_frames, segments=None,
-                 max_snakes=None, settings=None) -> list:
+                 max_snakes=None, settings=None, edges: EdgeSearch | None = None) -> list:
     """Plan snakes at the first anchor frame and author them in the shot's layer ``layer_name``.
 
     Parameters
@@ -331,6 +466,13 @@ def place_snakes(shot, layer_name: str, poses: dict, *, anchor_frames, segments=
         "out_of_plane": bool}``; default: the snake on the most proximal
         segment (fewest joints from the root) translates, all rotate in the
         image plane, none out of it.
+    edges : EdgeSearch, optional
+        Move the points of the first anchor frame from the model's outline
+        onto the image's edge of the subject and snap them
+        (:func:`find_image_edge`); points that find none are left out, and
+        the snakes get ``fauna:insideSide`` (the model's side) and
+        ``fauna:weight:side``. Default: on the model's outline (synthetic
+        shots, whose images are the model's).
 
     Returns
     -------
@@ -338,6 +480,7 @@ def place_snakes(shot, layer_name: str, poses: dict, *, anchor_frames, segments=
         Names of the snakes written (one per segment, named after it).
     """
     from .occlusion import make_visibility
+    from .stage.snakes import clear_for_new_count, set_snake_params
     from .stage.synth_io import set_anchors, write_snake_frame
 
     settings = settings or {}
@@ -352,6 +495,8 @@ def place_snakes(shot, layer_name: str, poses: dict, *, anchor_frames, segments=
                             max_snakes=max_snakes)
     finally:
         vis.close()
+    if edges is not None:
+        plans = _on_image_edges(edges, model, wr0, wp0, plane, plans, DEFAULT_MIN_POINTS)
     depth = np.zeros(len(h), int)
     for i in range(1, len(h)):
         depth[i] = depth[h.parents[i]] + 1
@@ -363,12 +508,16 @@ def place_snakes(shot, layer_name: str, poses: dict, *, anchor_frames, segments=
             sname = h.names[plan.segment]
             opts = {"translate": plan.segment == proximal, "in_plane": True, "out_of_plane": False}
             opts.update(settings.get(sname, {}))
+            clear_for_new_count(shot.stage, layer, sname, len(pts0))
             for f, (wr, wp) in sorted(poses.items()):
                 pts = pts0 if f == f0 else place_points(model, wr, wp, plane, plan)
                 if not np.all(np.isfinite(pts)):
                     continue          # foreshortened here: a user would place no points
                 pts = np.clip(pts, 0.0, [plane.width, plane.height])
                 write_snake_frame(shot, layer, sname, f, pts, segment=sname, switches=opts)
+                if edges is not None:
+                    set_snake_params(layer, sname, side=edges.side_weight,
+                                     inside_side="left" if plan.side > 0 else "right")
                 if f in anchor_frames:
                     anc = designated_anchors(model, wr, wp, plane, pts, plan.segment)
                     set_anchors(layer, sname, f, np.full(len(pts), h.index(sname)), anc, h.names)
@@ -393,21 +542,36 @@ def keyed_pose(shot, frame: int):
 
 
 def auto_snakes(shot_path, frame: int, *, segments=None, max_snakes: int | None = None,
-                layer: str = "setup") -> list:
+                layer: str = "setup", band: float | None = DEFAULT_BAND,
+                side_weight: float = DEFAULT_SIDE_WEIGHT) -> list:
     """``fauna-usd snake-auto``: snakes on the visible edges of the keyed pose at ``frame``.
 
     User points and anchors (designated segment = the snake's segment) are
     written at ``frame`` into ``layer`` ("setup" or "corrections"); a snake
-    named after its segment is replaced there. Returns the snake names.
+    named after its segment is replaced there. With ``band`` (pixels; None:
+    stay on the model's outline) each point is moved to the subject's image
+    edge found within ``band`` px along its normal and snapped with the side
+    term of weight ``side_weight`` (:class:`EdgeSearch`); points that find no
+    edge are left out. Returns the snake names.
     """
+    from .prep import prepare
     from .stage.shot import Shot
+    from .stage.snakes import prep_settings
 
     if layer not in ("setup", "corrections"):
         raise InputError(f"--layer must be setup or corrections, got {layer!r}")
+    if band is not None and not (np.isfinite(band) and band > 0):
+        raise InputError(f"--band: got {band!r}, expected a positive width in pixels")
+    if not (np.isfinite(side_weight) and 0.0 <= side_weight <= 1.0):
+        raise InputError(f"--side-weight: got {side_weight!r}, expected 0 <= weight <= 1")
     shot = Shot.open(shot_path)
     f = shot.check_frame(frame)
     wr, wp = keyed_pose(shot, f)
+    edges = None
+    if band is not None:
+        prepared = prepare(shot.read_frame(f), prep_settings(shot.plate_prim))
+        edges = EdgeSearch(prepared, band=float(band), side_weight=float(side_weight))
     names = place_snakes(shot, layer, {f: (wr, wp)}, anchor_frames=[f], segments=segments,
-                         max_snakes=max_snakes)
+                         max_snakes=max_snakes, edges=edges)
     shot.save(layer)
     return names

@@ -175,3 +175,61 @@ def test_the_side_parameters_are_read_from_the_stage(tmp_path):
     prim.GetAttribute("fauna:weight:side").Set(2.0)
     with pytest.raises(InputError, match="edge.*fauna:weight:side"):
         S.snake_params(prim)
+
+
+# -- snake auto on image edges (issue 14 item 5) ------------------------------------------
+
+def figure_offset_from_model(plane, half_width=0.2, blob=True, seed=0):
+    """The image of the two-limb model's limb drawn twice as wide as the model
+    (image outline ~10 px outside the model's), on a textured background; with
+    ``blob``, a body-coloured block joins the limb's +x side for world y 0.1..0.3
+    and reaches beyond any band, so no edge is there."""
+    s = 4
+    w, h = plane.width, plane.height
+    cols, rows = np.meshgrid((np.arange(w * s) + 0.5) / s, (np.arange(h * s) + 0.5) / s)
+    xy = plane.pixels_to_world(np.stack([cols, rows], -1))[..., :2]
+    body = (xy[..., 0] / half_width) ** 2 + (xy[..., 1] / 0.5) ** 2 <= 1.0
+    if blob:
+        body |= (xy[..., 0] >= 0) & (xy[..., 0] <= 0.9) & (xy[..., 1] >= 0.1) & (xy[..., 1] <= 0.3)
+    cov = body.reshape(h, s, w, s).mean(axis=(1, 3))[..., None]
+    rng = np.random.default_rng(seed)
+    bg = 0.55 + 0.05 * rng.standard_normal((h, w, 1))
+    img = cov * np.array([0.2, 0.3, 0.7]) + (1 - cov) * (bg * np.array([1.2, 1.0, 0.7]))
+    return np.clip(img, 0, 1).astype(np.float32)
+
+
+def test_snake_auto_moves_points_from_the_models_outline_onto_the_image_edge():
+    import sys
+
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
+    from test_autosnakes import PLANE, pose, two_limbs
+
+    from fauna_usd.autosnakes import EdgeSearch, _on_image_edges, plan_snakes
+    from fauna_usd.occlusion import analytic_segment_image
+
+    model = two_limbs(front_z=-0.3)
+    wr, wp = pose(model)
+    seg = analytic_segment_image(model, wr, wp, PLANE)
+    plans = plan_snakes(model, wr, wp, PLANE, seg, segments=["limb"], spacing=5.0)
+    (plan0, on_model), = plans
+    assert plan0.side == 1                                         # the +x side
+    prep = prepare(figure_offset_from_model(PLANE), PrepSettings(blur_sigma=1.0))
+    world0 = PLANE.pixels_to_world(on_model)
+    (plan, pts), = _on_image_edges(EdgeSearch(prep, band=20.0), model, wr, wp, PLANE, plans, 3)
+    world = PLANE.pixels_to_world(pts)
+    # the model's outline is ~10 px inside the image's
+    t = np.linspace(0, 2 * np.pi, 20000)
+    ellipse = np.stack([0.2 * np.cos(t), 0.5 * np.sin(t)], 1)
+    dist_px = lambda w: np.min(np.linalg.norm(w[:, None, :2] - ellipse[None], axis=2), 1) / 0.01
+    blob_rows = (world0[:, 1] > 0.08) & (world0[:, 1] < 0.32)
+    assert np.median(dist_px(world0[~blob_rows])) > 7.0
+    # found points end on the image edge within 1 px ...
+    assert np.all(dist_px(world) < 1.0), dist_px(world)
+    print(f"model outline {np.median(dist_px(world0[~blob_rows])):.1f} px off the image's; "
+          f"{len(pts)}/{len(on_model)} points kept, worst {dist_px(world).max():.2f} px")
+    # ... and those level with the block (no edge within the band) are left out
+    kept_y = world[:, 1]
+    assert not np.any((kept_y > 0.12) & (kept_y < 0.28))
+    assert len(pts) >= 0.6 * (~blob_rows).sum()
+    # and the kept fractions are the kept points' places on the segment
+    assert len(plan.fractions) == len(pts) and set(plan.fractions) <= set(plan0.fractions)

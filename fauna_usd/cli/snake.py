@@ -23,7 +23,10 @@ the top-left pixel. add and move write one sparse fauna:userPoints sample
 --layer setup (default) or corrections. snap moves the frame's points onto
 the nearest image edges (the snake's own forces, then sub-pixel across the
 snake) and writes them back as user points: place roughly, then snap; --all
-snaps every snake that has points at F. remove deletes the snake from setup,
+snaps every snake that has points at F; it is side-aware (the two sides of
+the points as placed are learned and edges with other sides are weaker,
+--side-weight 0 turns that off; the snake's fauna:insideSide says which side
+is the subject). remove deletes the snake from setup,
 corrections and (its stale tracked points) solve. --rotate is in degrees,
 positive from +x toward +y (clockwise on screen), about the snake's centroid.
 Values may start with a minus sign as typed (--by -2,1).
@@ -31,6 +34,7 @@ Values may start with a minus sign as typed (--by -2,1).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -126,7 +130,9 @@ def _snap(shot, a) -> int:
     prepared = prepare(shot.read_frame(a.frame), S.prep_settings(shot.plate_prim))
     layer = shot.layer(a.layer)
     for prim, pts in todo:
-        new = snap_to_edges(pts, prepared, S.snake_params(prim))
+        params = S.snake_params(prim)
+        side = 1.0 if a.side_weight is None else a.side_weight
+        new = snap_to_edges(pts, prepared, dataclasses.replace(params, side=side))
         S.set_user_points(shot.stage, layer, prim.GetName(), a.frame, new, **_plate(shot))
         moved = np.linalg.norm(new - pts, axis=1)
         print(f"{prim.GetPath()}: snapped {len(new)} points at frame {a.frame} (moved "
@@ -211,6 +217,10 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--name", help="the snake to snap")
     g.add_argument("--all", action="store_true", help="every snake with points at the frame")
     p.add_argument("--frame", type=int, required=True)
+    p.add_argument("--side-weight", type=float, default=None,
+                   help="weight 0..1 of the side term (default 1: prefer edges whose two "
+                        "sides look like the snake's sides where it was placed; 0: the paper's "
+                        "plain snap)")
     p.set_defaults(run=_snap)
 
     p = sub.add_parser("list", help="list the snakes")

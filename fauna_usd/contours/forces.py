@@ -295,7 +295,7 @@ def side_colours(prepared, points: np.ndarray, normals: np.ndarray, width: float
 
 def side_match(prepared, positions: np.ndarray, normals: np.ndarray, means: np.ndarray,
                spreads: np.ndarray, inside: np.ndarray, *, width: float,
-               sigma) -> np.ndarray:
+               sigma, outside: str = "learned") -> np.ndarray:
     """How well an edge at each candidate position looks like the learned one, 0..1.
 
     For point ``i`` and candidate ``positions[i, m]``, with the point's unit
@@ -312,6 +312,8 @@ def side_match(prepared, positions: np.ndarray, normals: np.ndarray, means: np.n
       (central differences of ``prepared.intensity``) and ``n_i``;
 
     with ``s^2 = spread^2 + sigma^2``. The match is their product.
+    ``outside="unlike"`` keeps only the second outside test (the outside
+    was never seen: ``snake auto`` knows the subject from the model only).
 
     Parameters
     ----------
@@ -344,7 +346,13 @@ def side_match(prepared, positions: np.ndarray, normals: np.ndarray, means: np.n
     d_in = np.sum((c_in - m_in[:, None]) ** 2, axis=-1) / s_in
     d_out = np.sum((c_out - m_out[:, None]) ** 2, axis=-1) / s_out
     d_oi = np.sum((c_out - m_in[:, None]) ** 2, axis=-1) / s_in
-    match = np.exp(-0.5 * d_in) * np.maximum(np.exp(-0.5 * d_out), 1.0 - np.exp(-0.5 * d_oi))
+    unlike = 1.0 - np.exp(-0.5 * d_oi)
+    if outside == "unlike":
+        match = np.exp(-0.5 * d_in) * unlike
+    elif outside == "learned":
+        match = np.exp(-0.5 * d_in) * np.maximum(np.exp(-0.5 * d_out), unlike)
+    else:
+        raise ValueError(f"outside: got {outside!r}, expected 'learned' or 'unlike'")
     img = prepared.intensity
     h, w = img.shape
     r, c = _pixel(img.shape, pos)

@@ -351,6 +351,30 @@ def set_user_points(stage: Usd.Stage, layer: Sdf.Layer, name: str, frame: int, p
               units_per_pixel=units_per_pixel)
 
 
+_PARAM_TYPES = {"side": Sdf.ValueTypeNames.Float, "side_width": Sdf.ValueTypeNames.Float,
+                "side_sigma": Sdf.ValueTypeNames.Float, "inside_side": Sdf.ValueTypeNames.Token}
+
+
+def set_snake_params(layer: Sdf.Layer, name: str, **values) -> None:
+    """Author side parameters of snake ``name`` in ``layer`` (its spec must exist there).
+
+    Keys: ``side`` (``fauna:weight:side``), ``side_width``, ``side_sigma``,
+    ``inside_side`` (:class:`~fauna_usd.contours.SnakeParams` names), all uniform.
+    """
+    spec = layer.GetPrimAtPath(SNAKES_PATH.AppendChild(name))
+    if spec is None:
+        raise InputError(f"snake {name} has no spec in {layer.identifier}")
+    bad = sorted(set(values) - set(_PARAM_TYPES))
+    if bad:
+        raise InputError(f"set_snake_params: unknown {bad}, expected some of {sorted(_PARAM_TYPES)}")
+    SnakeParams(**values)  # validate
+    with Sdf.ChangeBlock():
+        for key, v in values.items():
+            _set_attr(spec, _PARAMS[key], _PARAM_TYPES[key],
+                      str(v) if key == "inside_side" else float(v),
+                      variability=Sdf.VariabilityUniform)
+
+
 def current_points(prim: Usd.Prim, frame: int) -> np.ndarray | None:
     """The points of a snake at ``frame``: user points there, else tracked, else None."""
     user = user_points(prim)
@@ -376,6 +400,28 @@ def remove_snake(stage: Usd.Stage, layers, name: str) -> list[str]:
             del parent.nameChildren[name]
         touched.append(layer.identifier)
     return touched
+
+
+def clear_for_new_count(stage: Usd.Stage, layer: Sdf.Layer, name: str, count: int) -> None:
+    """Before snake ``name`` is placed again with ``count`` points: if it exists with
+    another point count, remove its snake and anchors specs from ``layer`` (it is
+    replaced there). InputError if another layer still defines the old count."""
+    path = SNAKES_PATH.AppendChild(name)
+    prim = stage.GetPrimAtPath(path)
+    if not prim or not prim.IsDefined() or point_count(prim) in (None, count):
+        return
+    anchors = Sdf.Path("/Shot/Anchors").AppendChild(name)
+    with Sdf.ChangeBlock():
+        for p in (path, anchors):
+            spec = layer.GetPrimAtPath(p)
+            if spec is not None:
+                parent = layer.GetPrimAtPath(p.GetParentPath())
+                del parent.nameChildren[name]
+    prim = stage.GetPrimAtPath(path)
+    if prim and prim.IsDefined() and point_count(prim) not in (None, count):
+        raise InputError(f"snake {name} has {point_count(prim)} points outside "
+                         f"{layer.identifier}; placing it with {count} needs it removed "
+                         "first (fauna-usd snake remove)")
 
 
 def resolved_points(prim: Usd.Prim) -> dict[int, tuple[np.ndarray, np.ndarray]]:
