@@ -9,7 +9,8 @@ Two measurements, each today's way ("old") against the new one:
   score). Then ``snake auto --frame 1`` and ``snake snap --all --frame 1``:
   old = ``snake auto --on-model`` + ``snap --side-weight 0`` (points on the
   model's outline, the paper's snap); new = ``snake auto`` (edge search in
-  the band, side-aware snap) + ``snap``. Then ``track`` (default options).
+  the band, side-aware snap) + ``snap``; new-0 = placed the new way, tracked
+  with ``fauna:weight:side`` 0. Then ``track`` (default options).
   Printed: the share of points within 3 px of her outline (the blue-screen key
   of data/README.md: background where H 100-135, S >= 120, V >= 70 on OpenCV's
   HSV scale, a 5x5 opening, the largest connected component) at frame 1 and
@@ -100,6 +101,15 @@ def run(cmd: list, env) -> str:
     return r.stdout
 
 
+def set_side_weight(shot: Path, weight: float, env) -> None:
+    """Author ``fauna:weight:side = weight`` on every snake of the shot (setup layer)."""
+    code = ("import sys; from fauna_usd.stage.shot import Shot; from fauna_usd.stage.snakes import "
+            "snake_prims\nshot = Shot.open(sys.argv[1])\nwith shot.editing('setup'):\n"
+            "    for p in snake_prims(shot.stage): "
+            "p.GetAttribute('fauna:weight:side').Set(float(sys.argv[2]))\nshot.save('setup')")
+    subprocess.run([sys.executable, "-c", code, str(shot), str(weight)], check=True, env=env)
+
+
 def dancer_frames(path: Path, n: int) -> list:
     cap = cv2.VideoCapture(str(path))
     out = []
@@ -136,11 +146,14 @@ def dancer(data: Path, work: Path, env, *, track: bool) -> None:
         run(["key", base, "--frame", 1, "--segment", seg, "--rotate", r], env)
     check = [1] + list(range(10, FRAMES + 1, 10))
     rows = {}
-    for name, auto, snap in (("old", ["--on-model"], ["--side-weight", "0"]), ("new", [], [])):
+    for name, auto, snap in (("old", ["--on-model"], ["--side-weight", "0"]), ("new", [], []),
+                             ("new-0", [], [])):
         shot = work / f"dancer_{name}"
         subprocess.run(["cp", "-r", str(base), str(shot)], check=True)
         out = run(["snake", "auto", shot, "--frame", 1, *auto], env)
         run(["snake", "snap", shot, "--all", "--frame", 1, *snap], env)
+        if name == "new-0":   # placed the new way, tracked without the side term
+            set_side_weight(shot, 0.0, env)
         if track:
             run(["track", shot], env)
         pts = points_by_frame(shot, env)
@@ -191,16 +204,24 @@ def libby(data: Path) -> None:
                    PrepSettings())
     snakes = outline_snakes(mask)
     print(f"libby frame 0: {len(snakes)} snakes, {sum(map(len, snakes))} points on the mask outline")
-    print("  start            old               new (learned    new (learned on")
-    print("                                      at the start)   the outline)")
-    for label, off in (("on the outline", 0.0), ("2 px off, +n", 2.0), ("2 px off, -n", -2.0),
-                       ("4 px off, +n", 4.0), ("4 px off, -n", -4.0)):
+    print("  start            old                 side 1, learned     side 1, learned     "
+          "side 0.5, learned")
+    print("                                      at the start        on the outline      "
+          "on the outline")
+    h, w = mask.shape
+    outward = []   # +1 where the polyline normals point out of the mask
+    for s in snakes:
+        q = np.clip(s + 3.0 * polyline_normals(s), 0, [w - 1, h - 1]).astype(int)
+        outward.append(-1.0 if mask[q[:, 1], q[:, 0]].mean() > 0.5 else 1.0)
+    for label, off in (("on the outline", 0.0), ("2 px outside", 2.0), ("2 px inside", -2.0),
+                       ("4 px outside", 4.0), ("4 px inside", -4.0)):
         res = []
         for params, learn_on_outline in ((SnakeParams(), False), (SnakeParams(side=1.0), False),
-                                         (SnakeParams(side=1.0), True)):
+                                         (SnakeParams(side=1.0), True),
+                                         (SnakeParams(side=0.5), True)):
             ds = []
-            for s in snakes:
-                start = np.clip(s + off * polyline_normals(s), 0, [mask.shape[1], mask.shape[0]])
+            for s, sign in zip(snakes, outward):
+                start = np.clip(s + sign * off * polyline_normals(s), 0, [w, h])
                 ref = None
                 if learn_on_outline:   # as in a track: learned at the reference frame
                     r0 = Reference.from_points(s, prep, params=params)

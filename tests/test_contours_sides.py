@@ -233,3 +233,30 @@ def test_snake_auto_moves_points_from_the_models_outline_onto_the_image_edge():
     assert len(pts) >= 0.6 * (~blob_rows).sum()
     # and the kept fractions are the kept points' places on the segment
     assert len(plan.fractions) == len(pts) and set(plan.fractions) <= set(plan0.fractions)
+
+
+def test_snake_auto_verb_writes_the_models_inside_side_and_the_side_weight(tmp_path):
+    from conftest import run_cli
+    from mocap_data import data_file
+
+    from fauna_usd.mocap import load_motion
+    from fauna_usd.stage import snakes as S
+    from fauna_usd.stage.shot import Shot
+    from fauna_usd.synth import synth
+
+    out = tmp_path / "s"
+    synth(load_motion(data_file("cmu/01_01.bvh")), out, start=1, count=3, size=(160, 120),
+          keys_every=2, snakes="none")
+    proc = run_cli("snake-auto", out, "--frame", 2, "--segments", "LeftUpLeg,RightLeg",
+                   "--band", "8", "--side-weight", "0.6")
+    assert proc.returncode == 0, proc.stderr
+    shot = Shot.open(out)
+    for prim in shot.snake_prims():
+        p = S.snake_params(prim)
+        assert p.side == pytest.approx(0.6) and p.inside_side in ("left", "right")
+    # placed again on the model's outline: the new point count replaces the snake
+    proc = run_cli("snake-auto", out, "--frame", 2, "--segments", "LeftUpLeg,RightLeg",
+                   "--on-model")
+    assert proc.returncode == 0, proc.stderr
+    proc = run_cli("snake-auto", out, "--frame", 2, "--band", "-3")
+    assert proc.returncode == 1 and "--band" in proc.stderr
