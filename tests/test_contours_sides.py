@@ -7,8 +7,7 @@ import pytest
 from fauna_usd.contours import Reference, SnakeParams, snap_frame
 from fauna_usd.contours import forces as F
 from fauna_usd.contours.params import SideModel, polyline_normals
-from fauna_usd.contours.snap import packed_normals, pack, refine_across, side_weights, \
-    snap_to_edges
+from fauna_usd.contours.snap import pack, packed_normals, refine_across, side_weights, snap_to_edges
 from fauna_usd.errors import InputError
 from fauna_usd.prep import PrepSettings, prepare
 
@@ -152,7 +151,6 @@ def test_bad_side_parameters_are_refused(bad):
 
 def test_the_side_parameters_are_read_from_the_stage(tmp_path):
     import contours_shot
-    from pxr import Sdf
 
     from fauna_usd.cli import snake as cli
     from fauna_usd.stage import snakes as S

@@ -206,7 +206,7 @@ class Reference:
     angles: np.ndarray
     hues: np.ndarray
     frame: int | None = None
-    sides: "SideModel | None" = None
+    sides: SideModel | None = None
 
     @property
     def n_points(self) -> int:
@@ -214,8 +214,8 @@ class Reference:
 
     @classmethod
     def from_points(cls, points, prepared=None, *, frame: int | None = None,
-                    params: "SnakeParams | None" = None, inside: int | None = None
-                    ) -> "Reference":
+                    params: SnakeParams | None = None, inside: int | None = None
+                    ) -> Reference:
         """The reference of ``points`` (K, 2), hues sampled from ``prepared.hue``.
 
         The hue is taken at the pixel containing each point (nearest pixel),
@@ -269,7 +269,7 @@ class SideModel:
     width: float
 
     @classmethod
-    def learn(cls, prepared, points, *, width: float = 4.0, inside="auto") -> "SideModel":
+    def learn(cls, prepared, points, *, width: float = 4.0, inside="auto") -> SideModel:
         """Learn the sides of ``points`` (K, 2) pixels in ``prepared``.
 
         ``inside``: "left", "right", +1 (along the normal, = "right"), -1
