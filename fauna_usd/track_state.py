@@ -322,9 +322,31 @@ class TrackState:
         if pts is None:
             raise StageError(f"{snake.path}: reference frame {rf} has no user points")
         img = prepared if rf == f else _prepare_frame(self.shot, rf, self.inputs.prep)
-        ref = Reference.from_points(np.asarray(pts, float), img, frame=rf, params=snake.params)
+        ref = Reference.from_points(np.asarray(pts, float), img, frame=rf, params=snake.params,
+                                    inside=self._inside(snake, rf, pts))
         self.references[snake.name] = (rf, ref)
         return ref
+
+
+    def _inside(self, snake: TrackSnake, rf: int, pts):
+        """Side of the snake toward its anchor segments' axes at the key pose of ``rf``
+        (+1 / -1, :func:`fauna_usd.contours.params.inside_toward`), or None: side term
+        off, ``fauna:insideSide`` set, or no anchors or model (the image decides)."""
+        p = snake.params
+        a = snake.anchors_at(rf)
+        if p.side <= 0 or p.inside_side != "auto" or self.keys is None or a is None \
+                or len(a[0]) != len(pts):
+            return None
+        from .contours.params import inside_toward
+
+        segs = np.asarray(a[0], int)
+        if np.any(segs < 0):
+            return None
+        h = self.inputs.model.hierarchy
+        wr, wp = forward_kinematics(h, *predict_pose(self.keys, rf)[::-1])
+        tips = wp[segs] + np.einsum("kij,kj->ki", wr[segs], h.axes[segs] * h.lengths[segs, None])
+        return inside_toward(pts, self.plane.world_to_pixels(wp[segs]),
+                             self.plane.world_to_pixels(tips))
 
 
 def _prepare_frame(shot: Shot, frame: int, settings):

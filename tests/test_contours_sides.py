@@ -258,3 +258,14 @@ def test_snake_auto_verb_writes_the_models_inside_side_and_the_side_weight(tmp_p
     assert proc.returncode == 0, proc.stderr
     proc = run_cli("snake-auto", out, "--frame", 2, "--band", "-3")
     assert proc.returncode == 1 and "--band" in proc.stderr
+
+
+def test_inside_toward_the_anchor_segments_axis():
+    from fauna_usd.contours.params import inside_toward
+
+    pts = on_edge(50.0)                     # walking down: the normals point to -x
+    axis_left = np.tile([[40.0, 10.0]], (len(pts), 1)), np.tile([[40.0, 70.0]], (len(pts), 1))
+    assert inside_toward(pts, *axis_left) == 1
+    axis_right = (axis_left[0] + [20, 0], axis_left[1] + [20, 0])
+    assert inside_toward(pts, *axis_right) == -1
+    assert inside_toward(pts[::-1], *axis_right) == 1     # reversing the points flips the normals

@@ -58,7 +58,9 @@ class SnakeParams:
         Which side of the point order is the subject (``fauna:insideSide``):
         left or right of a walk from the first point to the last as seen on
         screen (x right, y down); "right" is along :func:`polyline_normals`.
-        "auto": see :meth:`SideModel.learn`.
+        "auto": in a track, the side toward the anchor segments' axes
+        (:func:`inside_toward`) when the snake is anchored and there is a
+        model, else :meth:`SideModel.learn`'s image rule.
     """
 
     intensity: float = 1.0
@@ -300,3 +302,34 @@ class SideModel:
         else:
             raise InputError(f"inside side: got {inside!r}, expected one of {INSIDE_SIDES}")
         return cls(means=means, spreads=spreads, inside=int(k), width=float(width))
+
+
+def inside_toward(points, axis_start, axis_end) -> int:
+    """The side of a snake toward its segments' projected axes: +1 along its
+    :func:`polyline_normals`, -1 against them (``fauna:insideSide`` "auto" for
+    an anchored snake: the model's anatomy is the subject).
+
+    Parameters
+    ----------
+    points : ndarray (K, 2)
+        The snake's points, pixels.
+    axis_start, axis_end : ndarray (K, 2)
+        Per point, the ends of its anchor segment's longitudinal axis projected
+        to pixels (joint and tip).
+
+    Returns
+    -------
+    int
+        The sign of the summed normal components of the vectors from each
+        point to the nearest place on its axis (+1 on a tie).
+    """
+    p = check_points(points)
+    a = np.asarray(axis_start, float)
+    b = np.asarray(axis_end, float)
+    d = b - a
+    dd = np.einsum("ij,ij->i", d, d)
+    t = np.clip(np.einsum("ij,ij->i", p - a, d) / np.where(dd > 1e-18, dd, 1.0), 0.0, 1.0)
+    near = a + t[:, None] * d
+    toward = np.einsum("ij,ij->i", polyline_normals(p), near - p).sum()
+    return 1 if toward >= 0 else -1
+
