@@ -115,6 +115,8 @@ def _snap(shot, a) -> int:
     from ..stage import snakes as S
 
     shot.check_frame(a.frame)
+    if a.side_weight is not None and not 0.0 <= a.side_weight <= 1.0:
+        raise InputError(f"--side-weight: got {a.side_weight:g}, expected 0 <= weight <= 1")
     if a.all:
         todo = [(p, S.current_points(p, a.frame)) for p in S.snake_prims(shot.stage)]
         todo = [(p, pts) for p, pts in todo if pts is not None]
