@@ -161,7 +161,7 @@ class TrackState:
     def step(self, f: int) -> None:
         from .contours import snap_frame
         from .contours.propagate import initial_points
-        from .contours.snap import refine_across
+        from .contours.snap import refine_across, side_weights
         from .prep import prepare
 
         inp = self.inputs
@@ -242,7 +242,10 @@ class TrackState:
                 snapped = snap_frame([starts[i] for i in idx], prepared,
                                      [active[i].params for i in idx], refs, masks)
                 if self.options.subpixel:
-                    snapped = refine_across(snapped, prepared.energy, masks)
+                    prm = [active[i].params for i in idx]
+                    side = (lambda pl, off: side_weights(pl, prepared, prm, refs, off)) \
+                        if any(p.side > 0 for p in prm) else None
+                    snapped = refine_across(snapped, prepared.energy, masks, weights=side)
                 for i, p in zip(idx, snapped):
                     starts[i] = p
             else:
