@@ -161,7 +161,7 @@ class TrackState:
     def step(self, f: int) -> None:
         from .contours import snap_frame
         from .contours.propagate import initial_points
-        from .contours.snap import refine_across
+        from .contours.snap import refine_across, side_weights
         from .prep import prepare
 
         inp = self.inputs
@@ -242,7 +242,10 @@ class TrackState:
                 snapped = snap_frame([starts[i] for i in idx], prepared,
                                      [active[i].params for i in idx], refs, masks)
                 if self.options.subpixel:
-                    snapped = refine_across(snapped, prepared.energy, masks)
+                    prm = [active[i].params for i in idx]
+                    side = (lambda pl, off: side_weights(pl, prepared, prm, refs, off)) \
+                        if any(p.side > 0 for p in prm) else None
+                    snapped = refine_across(snapped, prepared.energy, masks, weights=side)
                 for i, p in zip(idx, snapped):
                     starts[i] = p
             else:
@@ -322,9 +325,31 @@ class TrackState:
         if pts is None:
             raise StageError(f"{snake.path}: reference frame {rf} has no user points")
         img = prepared if rf == f else _prepare_frame(self.shot, rf, self.inputs.prep)
-        ref = Reference.from_points(np.asarray(pts, float), img, frame=rf)
+        ref = Reference.from_points(np.asarray(pts, float), img, frame=rf, params=snake.params,
+                                    inside=self._inside(snake, rf, pts))
         self.references[snake.name] = (rf, ref)
         return ref
+
+
+    def _inside(self, snake: TrackSnake, rf: int, pts):
+        """Side of the snake toward its anchor segments' axes at the key pose of ``rf``
+        (+1 / -1, :func:`fauna_usd.contours.params.inside_toward`), or None: side term
+        off, ``fauna:insideSide`` set, or no anchors or model (the image decides)."""
+        p = snake.params
+        a = snake.anchors_at(rf)
+        if p.side <= 0 or p.inside_side != "auto" or self.keys is None or a is None \
+                or len(a[0]) != len(pts):
+            return None
+        from .contours.params import inside_toward
+
+        segs = np.asarray(a[0], int)
+        if np.any(segs < 0):
+            return None
+        h = self.inputs.model.hierarchy
+        wr, wp = forward_kinematics(h, *predict_pose(self.keys, rf)[::-1])
+        tips = wp[segs] + np.einsum("kij,kj->ki", wr[segs], h.axes[segs] * h.lengths[segs, None])
+        return inside_toward(pts, self.plane.world_to_pixels(wp[segs]),
+                             self.plane.world_to_pixels(tips))
 
 
 def _prepare_frame(shot: Shot, frame: int, settings):
