@@ -58,7 +58,10 @@ _KINDS = {"color": "name", "median": "integer", "blur_sigma": "number", "levels"
           "intensity": "number", "hue": "number", "gravity": "number",
           "gravity_direction": "pair", "length": "number", "length_mode": "name",
           "angle": "number", "snap_iterations": "integer", "rigid": "flag",
-          "propagation": "name"}
+          "propagation": "name", "side": "number", "side_width": "number", "side_sigma": "number",
+          "inside_side": "name"}
+
+
 def _typed(prim: Usd.Prim, key: str, name: str):
     """The value of setting ``name`` as its kind, or StageError naming prim.attribute."""
     v = _get(prim, name)
