@@ -78,6 +78,33 @@ class TrackOptions:
         first, blended frame by frame with weights that fall linearly from
         each reset to the next (:func:`fauna_usd.two_way.forward_weights`).
         Default False.
+    key_prior : float
+        The key-interpolated pose as a prior in every frame's solve
+        (:class:`fauna_usd.solve.KeyPrior`): each segment that points pull is
+        also pulled toward its key rotation by a virtual contour point at its
+        tip, so a segment whose snake says little follows the keys; the
+        twist the plate does not show follows the keys. With
+        ``key_prior_turn`` (default) this is a factor on the weights that
+        the expected errors give (default 1); without, the tip point's weight
+        in contour points. 0: no prior (the paper's solve).
+    key_prior_translation : float
+        Weight of the root's pull toward its key position on the plate, in
+        translate points (default 1: the root's translate points decide,
+        the keys only steady it; 0: none).
+    key_prior_turn : float or None
+        Expected error of the key interpolation, radians (default 0.25,
+        about 14 degrees: key interpolation of human motion keyed once a
+        second is off by tens of degrees at worst, by less near the keys).
+        The keys and each segment's points are weighed by their expected
+        errors (:func:`fauna_usd.solve.solve_snakes`, ``prior_turn``): the
+        key's at the tip, the segment's length times this; the points',
+        their measured misfit in a solve without the prior. Clean snakes
+        that fit tightly then outweigh the keys, snakes whose points
+        disagree with each other do not. Chosen on one CMU take (01_01:
+        fixed tip weights 1, 3, 10, 30, 100 and turns 0.1, 0.25 measured)
+        and the figure test shot, checked on the others
+        (``benchmarks/mocap_accuracy.py``). None: ``key_prior`` is a fixed
+        tip weight.
     solver : callable, optional
         Replaces :func:`fauna_usd.solve.solve_frame` (same signature and
         result fields), e.g. a generic least-squares fit for comparison
@@ -98,13 +125,18 @@ class TrackOptions:
     adjacent_occlusion: bool = False
     solve_tolerance: float | None = 0.01
     both_ways: bool = False
+    key_prior: float = 1.0
+    key_prior_translation: float = 1.0
+    key_prior_turn: float | None = 0.25
     solver: Callable | None = None
 
     _RECORD: ClassVar[dict] = {"snakesOnly": "snakes_only", "occlusion": "occlusion", "velocity": "velocity",
                "acrossEdges": "across_edges", "acrossIterations": "across_iterations",
                "acrossTolerance": "across_tolerance", "tangentWeight": "tangent_weight",
                "subpixel": "subpixel", "adjacentOcclusion": "adjacent_occlusion",
-               "solveTolerance": "solve_tolerance", "bothWays": "both_ways"}
+               "solveTolerance": "solve_tolerance", "bothWays": "both_ways",
+               "keyPrior": "key_prior", "keyPriorTranslation": "key_prior_translation",
+               "keyPriorTurn": "key_prior_turn"}
 
     def with_record(self, record: dict) -> TrackOptions:
         """These options with the result-shaping ones of ``record`` (a resumed run's)."""
@@ -119,6 +151,8 @@ class TrackOptions:
         rec = {k: getattr(self, name) for k, name in self._RECORD.items()}
         if self.solve_tolerance is None:
             del rec["solveTolerance"]
+        if self.key_prior_turn is None:
+            del rec["keyPriorTurn"]
         return rec
 
 

@@ -21,7 +21,7 @@ from .errors import StageError
 from .kinematics import forward_kinematics
 from .prediction import KeyPoses, predict_pose
 from .results import FrameResult, SnakeResult, as_stored
-from .solve import AcrossEdgeOptions, solve_snakes
+from .solve import AcrossEdgeOptions, KeyPrior, solve_snakes
 from .track_options import ROBUST_FLOOR_PX, TrackOptions, TrackSummary
 
 if TYPE_CHECKING:
@@ -260,7 +260,8 @@ class TrackState:
                 fit = solve_snakes(inp.model.hierarchy, pose, anchors, points, vis, freedoms,
                                    self.plane, plate_depth=inp.plate_depth, across=self.across,
                                    solve_options=self.solve_options, pins=self.keys.pins(f),
-                                   solver=self.options.solver)
+                                   solver=self.options.solver, prior=self._prior(f),
+                                   prior_turn=self.options.key_prior_turn)
                 pose, residual_px, world = (fit.root_translation, fit.rotations), fit.residuals, \
                     fit.world
             if residual_px:
@@ -294,6 +295,15 @@ class TrackState:
         self.prev_grey = grey
         self.prev_frame = f
         self.summary.frames.append(f)
+
+    def _prior(self, f: int) -> KeyPrior | None:
+        """The key prior of frame ``f``'s solve (``TrackOptions.key_prior``), or None."""
+        o = self.options
+        if o.key_prior <= 0:
+            return None
+        key_t, key_r = self.keys.pose(f)
+        return KeyPrior(key_r, key_t, weight=o.key_prior,
+                        translation_weight=o.key_prior_translation)
 
     def _carry(self, snake: TrackSnake, f: int, prev_frames, pred_frames, flow_points):
         """Points of ``snake`` at ``f`` carried with the model

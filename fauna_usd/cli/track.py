@@ -2,7 +2,7 @@
 
   fauna-usd track SHOT [--frames A:B] [--resume] [--snakes-only] [--both-ways]
                       [--checkpoint-every N] [--occlusion egl|analytic|none]
-                      [--solve-tolerance PX]
+                      [--solve-tolerance PX] [--key-prior W] [--key-prior-turn RAD]
 
 Reads the composed stage (corrections > solve > setup), writes only
 solve.usda (atomically, checkpointed every N frames). --resume continues an
@@ -11,7 +11,12 @@ with no model (a roto tool: no anchoring, occlusion or solve). --both-ways
 adds a backward pass from every key-pose or user-point frame, blended with
 the forward pass (weights falling linearly from each such frame to the next).
 --solve-tolerance: each frame's solve stops when no anchor moves by more than
-this many pixels in a pass (default 0.01).
+this many pixels in a pass (default 0.01). Every tracked segment is also
+pulled toward its key pose by a virtual contour point at its tip, weighed
+against its snake's points by their expected errors (the keys'
+--key-prior-turn radians, the points' measured misfit), so it follows the
+keys where its snake says little; its twist follows the keys; --key-prior 0
+gives the paper's solve.
 """
 from __future__ import annotations
 
@@ -88,6 +93,20 @@ def main(argv=None) -> int:
     p.add_argument("--solve-tolerance", type=float, default=0.01, metavar="PX",
                    help="each frame's solve stops when no anchor moves by more than this, pixels "
                         "(default 0.01)")
+    p.add_argument("--key-prior", type=float, default=1.0, metavar="W",
+                   help="pull of each tracked segment toward its key pose: a factor on the "
+                        "weights --key-prior-turn gives (default 1), or with --fixed-key-prior "
+                        "the weight of a contour point at its tip; 0: no prior (the paper's solve)")
+    p.add_argument("--key-prior-translation", type=float, default=1.0, metavar="W",
+                   help="pull of the root toward its key position, in translate points "
+                        "(default 1; 0: none)")
+    p.add_argument("--key-prior-turn", type=float, default=0.25, metavar="RAD",
+                   help="expected error of the key poses, radians (default 0.25): the keys and "
+                        "each segment's points are weighed by their expected errors, the points' "
+                        "measured as their misfit without the prior")
+    p.add_argument("--fixed-key-prior", action="store_true",
+                   help="--key-prior is a fixed weight (contour points at each segment's tip) "
+                        "instead of a factor on the expected-error weights")
     a = p.parse_args(argv)
     shot = Shot.open(a.shot)
     if a.resume and a.frames:
@@ -96,7 +115,9 @@ def main(argv=None) -> int:
                         resume=a.resume, checkpoint_every=a.checkpoint_every, occlusion=a.occlusion,
                         velocity=a.velocity, across_edges=a.across_edges,
                         adjacent_occlusion=a.adjacent_occlusion, both_ways=a.both_ways,
-                        solve_tolerance=a.solve_tolerance)
+                        solve_tolerance=a.solve_tolerance, key_prior=a.key_prior,
+                        key_prior_translation=a.key_prior_translation,
+                        key_prior_turn=None if a.fixed_key_prior else a.key_prior_turn)
     summary = track(shot, opts, progress=Progress("track"))
     print_summary(summary, solved=not a.snakes_only)
     if summary.frames or summary.backward_frames:

@@ -19,7 +19,7 @@ passes are accelerated. Departures from the paper's text, and why:
 
 Modules, in the order a pass uses them:
 
-- ``_options``: :class:`SolveOptions`, :class:`SolveResult`.
+- ``_options``: :class:`SolveOptions`, :class:`SolveResult`, :class:`KeyPrior`.
 - ``_frame``: :func:`solve_frame`, input checks, world then model.
 - ``_world``: :func:`fit_world_motion` and its robust loop (3.6).
 - ``_robust``: :func:`robust_weights` and its per-solve tables.
@@ -32,10 +32,11 @@ Modules, in the order a pass uses them:
   (point-to-line targets, re-projected), on :func:`solve_frame`.
 """
 from ._frame import solve_frame
-from ._options import ACCELERATIONS, ROBUST_MODES, SolveOptions, SolveResult
+from ._options import ACCELERATIONS, ROBUST_MODES, KeyPrior, SolveOptions, SolveResult
 from ._robust import robust_weights
 from ._world import fit_world_motion
 from .across_edges import AcrossEdgeOptions, solve_snakes
 
-__all__ = ["ACCELERATIONS", "ROBUST_MODES", "AcrossEdgeOptions", "SolveOptions", "SolveResult",
+__all__ = ["ACCELERATIONS", "ROBUST_MODES", "AcrossEdgeOptions", "KeyPrior", "SolveOptions",
+           "SolveResult",
            "fit_world_motion", "robust_weights", "solve_frame", "solve_snakes"]

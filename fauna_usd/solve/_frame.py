@@ -8,7 +8,7 @@ from ..anchoring import WORLD
 from ..errors import InputError, SolveError
 from ..kinematics import Hierarchy, forward_kinematics, to_world
 from ._matrices import _rot2
-from ._options import SolveOptions, SolveResult
+from ._options import KeyPrior, SolveOptions, SolveResult
 from ._passes import _solve_model
 from ._robust import robust_weights
 from ._world import _solve_world
@@ -27,7 +27,7 @@ def _as_bool(x, p, name):
 def solve_frame(hierarchy: Hierarchy, rotations: np.ndarray, root_translation: np.ndarray,
                 anchor_segments: np.ndarray, anchor_local: np.ndarray, targets_xy: np.ndarray,
                 *, translate=True, in_plane=True, out_of_plane=False, weights=None,
-                options: SolveOptions | None = None) -> SolveResult:
+                options: SolveOptions | None = None, prior: KeyPrior | None = None) -> SolveResult:
     """Reposition the model so its anchors meet the contour points (3.5, 3.6).
 
     Parameters
@@ -57,6 +57,13 @@ def solve_frame(hierarchy: Hierarchy, rotations: np.ndarray, root_translation: n
         Non-negative weights, or a bool visibility mask; points with weight
         0 (occluded, section 3.6) do not pull. Default all 1.
     options : SolveOptions, optional
+    prior : KeyPrior, optional
+        The key-interpolated pose as a prior: each segment that points pull
+        is also pulled toward its key rotation under its current parent, the
+        root toward its key position, with weights that count as contour
+        points (:class:`KeyPrior`). Default: none (the paper's solve). With
+        a prior, acceleration "auto" is "anderson" (the Newton step's
+        equations have no prior term).
 
     Returns
     -------
@@ -119,6 +126,15 @@ def solve_frame(hierarchy: Hierarchy, rotations: np.ndarray, root_translation: n
             raise InputError(f"weights must be finite, non-negative, shape ({p},)")
     q = rot.normalize(q)
     q_in = q.copy()
+    if prior is not None:
+        pq = np.asarray(prior.rotations, dtype=float)
+        pt = np.asarray(prior.root_translation, dtype=float).reshape(-1)
+        pw = np.broadcast_to(np.asarray(prior.weight, dtype=float), (n,))
+        if pq.shape != (n, 4) or pt.shape != (3,) or not (np.all(np.isfinite(pq))
+                                                         and np.all(np.isfinite(pt))):
+            raise InputError(f"prior rotations must be finite ({n}, 4) and root_translation (3,), "
+                             f"got {pq.shape} and {pt.shape}")
+        prior = (rot.to_matrix(rot.normalize(pq)), pt, pw.copy(), float(prior.translation_weight))
     tol = options.tolerance
     if tol is None:
         tol = 1e-6 * max(float(np.sum(hierarchy.lengths)), 1e-12)
@@ -144,7 +160,7 @@ def solve_frame(hierarchy: Hierarchy, rotations: np.ndarray, root_translation: n
     m = np.flatnonzero(model)
     q, tr, w_model, passes, converged = _solve_model(
         hierarchy, q, tr, seg[m], loc[m], tgt_model[m], f_t[m], f_in[m], f_out[m], w_user[m],
-        options, tol, rkw)
+        options, tol, rkw, prior=prior)
     w_eff = np.zeros(p)
     w_eff[m] = w_model
 

@@ -16,6 +16,11 @@ from ._robust import _GroupedScale
 from ._updates import _canonical_frames, _in_plane_angles, _out_of_plane, _translation
 
 
+#: Smallest squared projected length of a segment, as a fraction of its squared length, in the
+#: key prior's weight (a segment along the view direction counts as this foreshortened).
+_MIN_PROJ2 = 0.01
+
+
 def _influence_sets(hierarchy: Hierarchy, seg: np.ndarray) -> list:
     """Per segment, the indices of the points that pull on it.
 
@@ -137,9 +142,14 @@ class _ModelSolver:
     options : SolveOptions
     rkw : dict
         Robust-weight keywords (``mode``, ``k``, ``min_scale``, ``min_points``).
+    prior : tuple or None
+        The key prior (:class:`fauna_usd.solve.KeyPrior`) as ``(local key
+        rotation matrices (N, 3, 3), key root translation (3,), per-segment
+        tip weights (N,), translation weight)``; None: no prior.
     """
 
-    def __init__(self, h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, rkw):
+    def __init__(self, h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, rkw,
+                 prior=None):
         self.h, self.seg, self.loc, self.tgt = h, seg, loc, tgt
         self.w_user, self.options = w_user, options
         self.rkw = {key: v for key, v in rkw.items() if key != "min_points"}
@@ -168,6 +178,16 @@ class _ModelSolver:
         self.reach = np.maximum(h.lengths, 0.1 * max(float(np.mean(h.lengths)), 1e-12))
         #: Segments the last pass clamped to a joint limit.
         self.clamped = np.zeros(len(h), dtype=bool)
+        self.prior_local, self.prior_tw = None, 0.0
+        if prior is not None:
+            self.prior_local, key_t, pw, self.prior_tw = prior
+            self.prior_root = h.rest_offsets[0, :2] + key_t[:2]
+            for lv in self.levels:
+                npts = np.bincount(lv.infl_lab, minlength=lv.k)
+                lv.prior_w = np.where(npts > 0, pw[lv.segs], 0.0)
+                lv.prior_k = np.flatnonzero(lv.prior_w > 0)
+                lv.prior_in = (np.bincount(lv.infl_lab, lv.f_in, lv.k) > 0)[lv.prior_k]
+                lv.prior_tip = h.axes[lv.segs[lv.prior_k]] * h.lengths[lv.segs[lv.prior_k], None]
 
     # --- state ------------------------------------------------------------------
     def frames(self):
@@ -220,6 +240,9 @@ class _ModelSolver:
         centroid = None
         if swt > 0:  # 3.5.1 translation of the root, parallel to the image plane.
             F = _translation(wt, self.tgt[idx_t], self.A[idx_t])
+            if self.prior_tw > 0:  # the key prior's virtual translate point at the root joint
+                F = (swt * F + self.prior_tw * (self.prior_root - self.wp[0, :2])) / \
+                    (swt + self.prior_tw)
             self.tr[:2] += F
             self.wp[:, :2] += F
             self.A[:, :2] += F
@@ -252,8 +275,33 @@ class _ModelSolver:
             ctr = O.copy()
             if centroid is not None:
                 ctr[0] = centroid
+            w_in, w_out, group, tgt_all = w[ids] * lv.f_in, w[ids] * lv.f_out, lv.group, self.tgt
+            if self.prior_local is not None and len(lv.prior_k):
+                # The key prior: a virtual point at each segment's tip, its target the tip
+                # with the key's local rotation under the current parent (KeyPrior).
+                pk = lv.prior_k
+                sk = segs[pk]
+                tip_now = O[pk] + _mv(R[pk] @ self.wr[sk], lv.prior_tip)
+                tip_key = O[pk] + _mv(self.parent_rots(lv)[pk] @ self.prior_local[sk], lv.prior_tip)
+                ids = np.concatenate([ids, len(self.tgt) + np.arange(len(pk))])
+                lab = np.concatenate([lab, pk])
+                Ai = np.concatenate([Ai, tip_now])
+                tgt_all = np.concatenate([self.tgt, tip_key[:, :2]])
+                # The key's tip error is the whole segment's length times its turn, of which
+                # the plate shows the projected part: the prior counts at the full length
+                # (its r^2 weight L^2, not the projected length's), so it holds a segment
+                # turned out of the plate more than one in it.
+                d = tip_now - O[pk]
+                full = np.sum(d * d, axis=1)
+                proj = np.maximum(d[:, 0] ** 2 + d[:, 1] ** 2, _MIN_PROJ2 * full)
+                wp = lv.prior_w[pk] * full / np.where(proj > 0, proj, 1.0)
+                w_in = np.concatenate([w_in, wp * lv.prior_in])
+                w_out = np.concatenate([w_out, wp * lv.oop[pk]])
+                onehot = np.zeros((k, len(pk)))
+                onehot[pk, np.arange(len(pk))] = 1.0
+                group = np.concatenate([group, onehot], axis=1)
             if lv.in_any:  # 3.5.2 image-plane rotation about world Z: r^2-weighted mean angle
-                th = _in_plane_angles(k, lab, w[ids] * lv.f_in, ctr[lab, :2], Ai, self.tgt[ids])
+                th = _in_plane_angles(k, lab, w_in, ctr[lab, :2], Ai, tgt_all[ids])
                 Rz = _rot_z(th)
                 R = Rz @ R
                 t = _mv(Rz, t - ctr) + ctr
@@ -261,7 +309,7 @@ class _ModelSolver:
                 if L is not None:
                     L = _mv(Rz, L)
             if lv.out_any:  # 3.5.3 out-of-plane rotation about (world Z) x (projected axis)
-                phi, axis = _out_of_plane(lv.group, L, ids, lab, w[ids] * lv.f_out, ctr, Ai, self.tgt,
+                phi, axis = _out_of_plane(group, L, ids, lab, w_out, ctr, Ai, tgt_all,
                                           self.side0[segs])
                 Rn = _rot_about_xy(axis[:, 0], axis[:, 1], np.cos(phi), np.sin(phi))
                 R = Rn @ R
@@ -315,12 +363,18 @@ class _ModelSolver:
         return R, t
 
     def finish(self):
-        """Give the returned pose the initial twist too (see :func:`_canonical_frames`)."""
+        """Give the returned pose its twist: the initial pose's (see :func:`_canonical_frames`),
+        or with a key prior the key's, by the shortest turn onto each solved axis."""
+        if self.prior_local is not None:
+            for lv in self.levels:
+                R, _ = _canonical_frames(lv, self.wr, self.parent_rots(lv), None,
+                                         init=self.prior_local[lv.segs], minimal=True)
+                O = self.wp[lv.segs]
+                self.move(lv, R, O - _mv(R, O))
+            return
         if not self.keep_twist:
             return
         for lv in self.levels:
             R, _ = _canonical_frames(lv, self.wr, self.parent_rots(lv), None)
             O = self.wp[lv.segs]
             self.move(lv, R, O - _mv(R, O))
-
-

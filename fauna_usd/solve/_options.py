@@ -147,3 +147,54 @@ class SolveResult:
     converged: bool
     world_translation: np.ndarray | None = None
     world_rotation: float | None = None
+
+
+@dataclass(frozen=True)
+class KeyPrior:
+    """The key-interpolated pose as a prior of :func:`fauna_usd.solve.solve_frame` (paper 3.3).
+
+    Each segment that contour points pull is also pulled toward the pose the
+    keys give it *under its current parent*: a virtual contour point at the
+    segment's tip (its joint plus its longitudinal axis times its length)
+    whose target is where the tip would be on the plate with the key's local
+    rotation. It enters the closed-form updates like any point (3.5.2 with
+    the ``r^2`` weight of its projected distance from the joint, 3.5.3 where
+    the segment turns out of plane), so its share of an update is
+    ``weight L^2 / (weight L^2 + sum_i w_i r_i^2)``: it falls as the
+    segment's evidence (the number of its visible, confident points and
+    their spread along it) rises, and a segment with little evidence follows
+    the keys. The twist the image does not show follows the keys: the
+    returned pose gives every segment the key's local rotation turned by the
+    shortest turn onto its solved axis (no twist added about it, however far
+    the axis moved). The side of the plate and the root's depth are the
+    initial pose's (the tracker's prediction, from the keys).
+
+    Attributes
+    ----------
+    rotations : ndarray, shape (N, 4)
+        Key-interpolated local joint rotations (x, y, z, w).
+    root_translation : ndarray, shape (3,)
+        Key-interpolated root translation (relative to the root's rest
+        offset), world units.
+    weight : float or ndarray, shape (N,)
+        Weight of each segment's virtual tip point, in contour points at
+        the tip (a point's caller weight is 1); 0: no prior on the segment.
+    translation_weight : float
+        Weight of the virtual translate point that pulls the root joint
+        toward its key position on the plate (3.5.1), in translate points;
+        0: none.
+    """
+
+    rotations: np.ndarray
+    root_translation: np.ndarray
+    weight: float | np.ndarray = 1.0
+    translation_weight: float = 1.0
+
+    def __post_init__(self):
+        w = np.asarray(self.weight, dtype=float)
+        if np.any(w < 0) or not np.all(np.isfinite(w)):
+            raise InputError(f"KeyPrior weight must be finite and non-negative, got {self.weight}")
+        t = float(self.translation_weight)
+        if not (t >= 0 and np.isfinite(t)):
+            raise InputError(f"KeyPrior translation_weight must be finite and non-negative, "
+                             f"got {self.translation_weight}")

@@ -37,12 +37,13 @@ def _anderson_step(xs: list, fs: list) -> np.ndarray:
     return X[-1] + F[-1] - (dX + dF).T @ gamma
 
 
-def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol, rkw):
+def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol, rkw,
+                 prior=None):
     """Passes of section 3.5 on the model's points until no anchor moves by more than ``tol``.
 
     Parameters
     ----------
-    h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, rkw
+    h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, rkw, prior
         As for :class:`_ModelSolver`.
     tol : float
         Convergence threshold, world units (largest anchor displacement of a pass).
@@ -67,10 +68,11 @@ def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol
     """
     if not np.any(w_user > 0):
         return q, np.array(tr, float), np.zeros(len(seg)), 0, True
-    s = _ModelSolver(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, rkw)
+    s = _ModelSolver(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, rkw, prior)
     mode = options.acceleration
     if mode == "auto":
-        mode = "anderson" if all(i == "own" for i in h.influence) else "newton"
+        mode = "anderson" if prior is not None or all(i == "own" for i in h.influence) \
+            else "newton"
     if mode == "newton":
         return _solve_newton(s, _NewtonStep(s), options, tol)
     return _solve_passes(s, options, tol, accel=mode == "anderson")

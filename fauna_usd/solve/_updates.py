@@ -157,7 +157,7 @@ def _trig_basis(phi: np.ndarray) -> np.ndarray:
     return np.concatenate([np.cos(a), np.sin(a)], axis=-1)
 
 
-def _canonical_frames(lv, wr, parent_rot, flip):
+def _canonical_frames(lv, wr, parent_rot, flip, *, init=None, minimal=False):
     """World motions giving a level's segments their canonical frames, and their axes.
 
     Twist: the segment's frame is reset to its initial local rotation
@@ -182,6 +182,15 @@ def _canonical_frames(lv, wr, parent_rot, flip):
         World rotations of the level segments' parents (identity for the root).
     flip : ndarray, shape (k,), or None
 
+    init : ndarray, shape (k, 3, 3), optional
+        The local rotations whose twist is kept (default ``lv.init``, the
+        initial pose's).
+    minimal : bool
+        Swing by the shortest turn from the axis ``init`` gives to the
+        current one (about their cross product) instead of a turn about Z
+        then one about Z x (projected axis); the two differ by a twist about
+        the axis, large where the axis is near the view direction.
+
     Returns
     -------
     R : ndarray, shape (k, 3, 3)
@@ -190,7 +199,7 @@ def _canonical_frames(lv, wr, parent_rot, flip):
     axes : ndarray, shape (k, 3)
         The world longitudinal axes after them.
     """
-    base = parent_rot @ lv.init
+    base = parent_rot @ (lv.init if init is None else init)
     cur = wr[lv.segs]
     lf = _mv(base, lv.axes)
     lt = _mv(cur, lv.axes)
@@ -212,6 +221,17 @@ def _canonical_frames(lv, wr, parent_rot, flip):
     n = np.where(n > 0, n, 1.0)
     cp, sp = cp / n, sp / n
     D = _rot_about_xy(-uty, utx, cp, sp) @ _rot_z_cs(cz, sz)
+    if minimal:  # the shortest turn taking the axis lf to lt (no twist about either)
+        a0 = lf / np.maximum(np.linalg.norm(lf, axis=1, keepdims=True), 1e-300)
+        a1 = lt / np.maximum(np.linalg.norm(lt, axis=1, keepdims=True), 1e-300)
+        c = np.sum(a0 * a1, axis=1)
+        v = np.cross(a0, a1)
+        K = np.zeros((len(c), 3, 3))
+        K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
+        K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
+        good = c > -1.0 + 1e-6
+        Dm = np.eye(3) + K + (K @ K) / np.where(good, 1.0 + c, 1.0)[:, None, None]
+        D = np.where(good[:, None, None], Dm, D)
     R = D @ base @ np.swapaxes(cur, 1, 2)
     if not ok.all():
         R[~ok] = np.eye(3)

@@ -18,7 +18,7 @@ from ..contours.params import polyline_normals
 from ..kinematics import forward_kinematics
 from ..results import WorldMotion
 from ._frame import solve_frame
-from ._options import SolveOptions
+from ._options import KeyPrior, SolveOptions
 
 if TYPE_CHECKING:
     from ..kinematics import Hierarchy
@@ -81,7 +81,8 @@ def solve_snakes(hierarchy: Hierarchy, pose: tuple, anchors: dict, points: dict,
                  freedoms: dict, plane: ImagePlane, *, plate_depth: float,
                  across: AcrossEdgeOptions = AcrossEdgeOptions(),
                  solve_options: SolveOptions | None = None, pins: Pins | None = None,
-                 solver: Callable | None = None) -> FrameSolve:
+                 solver: Callable | None = None, prior: KeyPrior | None = None,
+                 prior_turn: float | None = None) -> FrameSolve:
     """Solve a frame's pose from its anchored snakes (paper section 3.5).
 
     With ``across.enabled`` a point that slid along a smooth edge says where
@@ -118,6 +119,23 @@ def solve_snakes(hierarchy: Hierarchy, pose: tuple, anchors: dict, points: dict,
         end at their keys, whatever the solve found.
     solver : callable, optional
         Replaces :func:`fauna_usd.solve.solve_frame` (same signature and result).
+    prior : fauna_usd.solve.KeyPrior, optional
+        The key-interpolated pose as a prior of every solve (passed to the
+        solver only when given).
+    prior_turn : float, optional
+        With ``prior``: weigh the keys against the points by their expected
+        errors (inverse variances) instead of ``prior.weight``. The points'
+        error is measured: a first solve without the prior, then per segment
+        the RMS distance ``s`` of its own points from their anchors (across
+        the snake with across-edge fitting; robust weights applied; plate
+        units), over ``n``, the sum of those
+        weights. The key's expected error at the tip is ``L * prior_turn``
+        (``L`` the segment's length, ``prior_turn`` radians). Each segment's
+        tip weight is then ``prior.weight * n (s / (L prior_turn))^2``: the keys count as
+        much as the snake's points where the points disagree with each
+        other (with any pose of the segment) by as much as the key is
+        expected to be off, and little where they fit tightly. The second
+        solve starts from the first's pose.
 
     Returns
     -------
@@ -146,6 +164,25 @@ def solve_snakes(hierarchy: Hierarchy, pose: tuple, anchors: dict, points: dict,
 
     t, r = pose
     goal = targets
+    extra = {} if prior is None else {"prior": prior}
+    if prior is not None and prior_turn is not None and np.any(body):
+        first = (solver or solve_frame)(
+            h, r, t, segs, local, targets, translate=flags["translate"],
+            in_plane=flags["in_plane"], out_of_plane=flags["out_of_plane"], weights=weights,
+            options=solve_options)
+        t, r = np.asarray(first.root_translation, float), np.asarray(first.rotations, float)
+        w_eff = np.asarray(first.weights, float) * body
+        sb = np.where(body, segs, 0)
+        n_s = np.bincount(sb, w_eff, len(h))
+        miss = np.asarray(first.residuals, float)
+        if fit_across:  # the points' misfit across their snakes, as the fit measures it
+            miss = np.abs(np.sum((targets - anchors_xy(r, t)) * normals, axis=1))
+        ss = np.bincount(sb, w_eff * miss ** 2, len(h))
+        var = np.divide(ss, n_s, out=np.zeros(len(h)), where=n_s > 0)
+        key_err2 = (np.maximum(h.lengths, 1e-12) * float(prior_turn)) ** 2
+        extra = {"prior": KeyPrior(prior.rotations, prior.root_translation,
+                                   weight=np.asarray(prior.weight, float) * n_s * var / key_err2,
+                                   translation_weight=prior.translation_weight)}
     for _ in range(across.iterations if fit_across else 1):
         if fit_across:
             a_xy = anchors_xy(r, t)
@@ -156,7 +193,7 @@ def solve_snakes(hierarchy: Hierarchy, pose: tuple, anchors: dict, points: dict,
         res = (solver or solve_frame)(
             h, r, t, segs, local, goal, translate=flags["translate"],
             in_plane=flags["in_plane"], out_of_plane=flags["out_of_plane"],
-            weights=weights, options=solve_options)
+            weights=weights, options=solve_options, **extra)
         t, r = np.asarray(res.root_translation, float), np.asarray(res.rotations, float)
         if fit_across:
             moved = np.max(np.abs(anchors_xy(r, t) - a_xy))
