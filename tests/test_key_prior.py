@@ -172,10 +172,14 @@ def test_default_track_beats_the_keys_on_generated_motion(tmp_path):
 
 
 def test_default_track_beats_the_keys_on_a_cmu_take(tmp_path):
-    """CMU 05_02 (AMC), 45 frames at 30 fps, a key every 15 (a shorter cut of the benchmark)."""
-    amc, asf = data_file("cmu/05_02.amc"), data_file("cmu/05.asf")
-    t, k = _track_vs_keys(tmp_path, ["--motion", amc, "--skeleton", asf, "--step", "4"], 45, 15)
-    print(f"\n05_02: track {t['position_mm']:.1f} mm {t['angle_deg']:.2f} deg; keys "
+    """CMU 131_01, 61 frames at 30 fps, a key every 30 (the benchmark's first two intervals).
+
+    The angle tolerance is the gap that is left to issue 15's target (no worse than the keys),
+    measured on the full take (``benchmarks/mocap_accuracy.py``): the test fails if it widens.
+    """
+    bvh = data_file("cmu/131_01.bvh")
+    t, k = _track_vs_keys(tmp_path, ["--motion", bvh, "--step", "4"], 61, 30)
+    print(f"\n131_01: track {t['position_mm']:.1f} mm {t['angle_deg']:.2f} deg; keys "
           f"{k['position_mm']:.1f} mm {k['angle_deg']:.2f} deg")
-    assert t["position_mm"] < 0.97 * k["position_mm"]
-    assert t["angle_deg"] <= 1.02 * k["angle_deg"]
+    assert t["position_mm"] < 0.95 * k["position_mm"]
+    assert t["angle_deg"] <= 1.10 * k["angle_deg"]
