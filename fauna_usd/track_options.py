@@ -143,6 +143,8 @@ class TrackOptions:
         values = {self._RECORD[k]: v for k, v in record.items() if k in self._RECORD}
         if "solveTolerance" not in record:
             values["solve_tolerance"] = None  # recorded before the option: the solver's default
+        if "keyPrior" not in record:
+            values["key_prior"] = 0.0  # recorded before the key prior: solved without it
         return dataclasses.replace(self, **values)
 
     def record(self) -> dict:

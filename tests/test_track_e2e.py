@@ -279,7 +279,8 @@ def test_resume_of_a_track_recorded_before_the_solve_tolerance(shot_dir):
     _interrupt(shot_dir, 3, lambda o: o.pop("solveTolerance"))
     summary = track(Shot.open(shot_dir), TrackOptions(resume=True, solve_tolerance=0.3,
                                                       solver=recording))
-    assert summary.resumed_from == 4 and len(seen) == 3
+    # two solves a frame: the key prior's first solve measures the points' misfit
+    assert summary.resumed_from == 4 and len(seen) == 2 * 3
     assert all(t == (None, None) for t in seen)
     assert "solveTolerance" not in read_progress(Shot.open(shot_dir))["options"]
 
@@ -287,7 +288,7 @@ def test_resume_of_a_track_recorded_before_the_solve_tolerance(shot_dir):
     seen.clear()
     _interrupt(shot_dir, 3, lambda o: o.update(solveTolerance=0.02))
     track(Shot.open(shot_dir), TrackOptions(resume=True, solve_tolerance=0.3, solver=recording))
-    assert len(seen) == 3 and all(t == pytest.approx(0.02 * upp) for t, _ in seen)
+    assert len(seen) == 2 * 3 and all(t == pytest.approx(0.02 * upp) for t, _ in seen)
 
     _interrupt(shot_dir, 3, lambda o: o.update(solveTolerance=0.0))
     with pytest.raises(InputError, match="recorded solveTolerance must be a positive number of pixels"):
