@@ -2,7 +2,7 @@
 
   fauna-usd track SHOT [--all | --frames A:B | --resume] [--snakes-only] [--both-ways]
                       [--checkpoint-every N] [--occlusion egl|analytic|none]
-                      [--solve-tolerance PX]
+                      [--solve-tolerance PX] [--key-prior W] [--key-prior-turn RAD]
 
 Reads the composed stage (corrections > solve > setup), writes only
 solve.usda (atomically, checkpointed every N frames). After a complete track
@@ -15,7 +15,12 @@ with no model (a roto tool: no anchoring, occlusion or solve). --both-ways
 adds a backward pass from every key-pose or user-point frame, blended with
 the forward pass (weights falling linearly from each such frame to the next).
 --solve-tolerance: each frame's solve stops when no anchor moves by more than
-this many pixels in a pass (default 0.01).
+this many pixels in a pass (default 0.01). Every tracked segment is also
+pulled toward its key pose by a virtual contour point at its tip, weighed
+against its snake's points by their expected errors (the keys'
+--key-prior-turn radians, the points' measured misfit), so it follows the
+keys where its snake says little; its twist follows the keys; --key-prior 0
+gives the paper's solve.
 """
 from __future__ import annotations
 
@@ -115,6 +120,20 @@ def main(argv=None) -> int:
     p.add_argument("--solve-tolerance", type=positive_float(max=1000.0), default=0.01, metavar="PX",
                    help="each frame's solve stops when no anchor moves by more than this, pixels "
                         "(default 0.01)")
+    p.add_argument("--key-prior", type=bounded_float(min=0.0, max=1000.0), default=1.0, metavar="W",
+                   help="pull of each tracked segment toward its key pose: a factor on the "
+                        "weights --key-prior-turn gives (default 1), or with --fixed-key-prior "
+                        "the weight of a contour point at its tip; 0: no prior (the paper's solve)")
+    p.add_argument("--key-prior-translation", type=bounded_float(min=0.0, max=1000.0), default=1.0, metavar="W",
+                   help="pull of the root toward its key position, in translate points "
+                        "(default 1; 0: none)")
+    p.add_argument("--key-prior-turn", type=positive_float(max=3.2), default=0.25, metavar="RAD",
+                   help="expected error of the key poses, radians (default 0.25): the keys and "
+                        "each segment's points are weighed by their expected errors, the points' "
+                        "measured as their misfit without the prior")
+    p.add_argument("--fixed-key-prior", action="store_true",
+                   help="--key-prior is a fixed weight (contour points at each segment's tip) "
+                        "instead of a factor on the expected-error weights")
     a = p.parse_args(argv)
     shot = Shot.open(a.shot, quarantine_corrupt_solve=a.all)
     if shot.quarantined_solve is not None:
@@ -125,7 +144,10 @@ def main(argv=None) -> int:
                         resume=a.resume, checkpoint_every=a.checkpoint_every, occlusion=a.occlusion,
                         velocity=a.velocity, across_edges=a.across_edges,
                         adjacent_occlusion=a.adjacent_occlusion, both_ways=a.both_ways,
-                        solve_tolerance=a.solve_tolerance, incremental=not a.all)
+                        solve_tolerance=a.solve_tolerance, key_prior=a.key_prior,
+                        key_prior_translation=a.key_prior_translation,
+                        key_prior_turn=None if a.fixed_key_prior else a.key_prior_turn,
+                        incremental=not a.all)
     with shot_lock(shot, "track"):
         require_ready_for_track(shot.stage, a.shot)  # validate is the gate
         summary = track(shot, opts, progress=Progress("track"))
