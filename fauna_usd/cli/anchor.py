@@ -38,31 +38,29 @@ def designated_for(segment: str, hierarchy, count: int, where: str):
         raise InputError(f"{where}.fauna:segment: {exc}") from None
 
 
-def main(argv=None) -> int:
+def anchor_frame(shot, frame: int, layer_name: str, name: str | None = None) -> list:
+    """Anchor the snakes with points at ``frame`` (or snake ``name``) into ``layer_name``.
+
+    The caller saves the layer. Returns one line per snake written (what
+    ``fauna-usd anchor`` prints); empty when no snake has points at ``frame``
+    (InputError for a named snake without points there).
+    """
     from ..stage import anchors as AN
     from ..stage import snakes as S
     from ..stage.keys import current_pose
-    from ..stage.shot import Shot
 
-    p = parser(__name__, __doc__)
-    add_shot(p)
-    p.add_argument("--frame", type=int, required=True, help="the anchor frame")
-    p.add_argument("--name", help="the snake to anchor (default: every snake with points at F)")
-    add_layer(p)
-    a = p.parse_args(argv)
-    shot = Shot.open(a.shot)
-    f = shot.check_frame(a.frame)
+    f = shot.check_frame(frame)
     h = shot.model.hierarchy
-    prims = [S.find_snake(shot.stage, a.name)] if a.name else S.snake_prims(shot.stage)
+    prims = [S.find_snake(shot.stage, name)] if name else S.snake_prims(shot.stage)
     t, r, source = current_pose(shot, f)
     wr, wp = forward_kinematics(h, r, t)
-    layer = shot.layer(a.layer)
-    done = 0
+    layer = shot.layer(layer_name)
+    lines = []
     for prim in prims:
         px = S.current_points(prim, f)
         if px is None:
-            if a.name:
-                raise InputError(f"snake {a.name} has no points at frame {f} (neither "
+            if name:
+                raise InputError(f"snake {name} has no points at frame {f} (neither "
                                  "user-placed nor tracked)")
             continue
         xy = shot.plane.pixels_to_world(px)[:, :2]
@@ -74,9 +72,25 @@ def main(argv=None) -> int:
         counts = np.unique(segs, return_counts=True)
         where = ", ".join(f"{AN.WORLD_NAME if s == WORLD else h.names[s]} {c}"
                           for s, c in zip(*counts))
-        print(f"{path}: {len(segs)} anchors at frame {f} ({where}); pose from {source}")
-        done += 1
-    if not done:
+        lines.append(f"{path}: {len(segs)} anchors at frame {f} ({where}); pose from {source}")
+    return lines
+
+
+def main(argv=None) -> int:
+    from ..stage.shot import Shot
+
+    p = parser(__name__, __doc__)
+    add_shot(p)
+    p.add_argument("--frame", type=int, required=True, help="the anchor frame")
+    p.add_argument("--name", help="the snake to anchor (default: every snake with points at F)")
+    add_layer(p)
+    a = p.parse_args(argv)
+    shot = Shot.open(a.shot)
+    f = shot.check_frame(a.frame)
+    lines = anchor_frame(shot, f, a.layer, a.name)
+    for line in lines:
+        print(line)
+    if not lines:
         raise InputError(f"no snake has points at frame {f}; add them with `fauna-usd snake add`")
     shot.save(a.layer)
     return 0

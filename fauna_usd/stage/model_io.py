@@ -13,7 +13,7 @@ import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
 from .. import rotations as rot
-from ..errors import StageError
+from ..errors import InputError, StageError
 from ..kinematics import Anatomy, Hierarchy, Model
 
 
@@ -121,8 +121,15 @@ def segment_prims(model_prim: Usd.Prim) -> list:
     return out
 
 
-def read_model(model_prim: Usd.Prim) -> tuple[Model, list]:
+def read_model(model_prim: Usd.Prim, *, proportions: bool = True) -> tuple[Model, list]:
     """Read a creature back into arrays.
+
+    With ``proportions`` (default), the segments' ``fauna:lengthScale`` and
+    ``fauna:widthScale`` opinions (:mod:`fauna_usd.stage.proportions_io`) are
+    applied by :func:`fauna_usd.proportions.scale_model`: rest offsets of the
+    children, lengths and ellipsoids come back stretched (the authored
+    ``fauna:restOffset`` / ``fauna:radii`` values are the unscaled asset's).
+    Without any scale authored the model is exactly as authored.
 
     Returns
     -------
@@ -168,7 +175,18 @@ def read_model(model_prim: Usd.Prim) -> tuple[Model, list]:
                       radii=np.array(e_r).reshape(-1, 3),
                       orientations=np.array(e_o).reshape(-1, 4), names=e_n)
     name = model_prim.GetAttribute("fauna:modelName").Get() or model_prim.GetName()
-    return Model(name=name, hierarchy=hier, anatomy=anatomy), [s.GetPath() for s in segs]
+    model = Model(name=name, hierarchy=hier, anatomy=anatomy)
+    if proportions:
+        from ..proportions import scale_model
+        from .proportions_io import read_scales
+
+        length, width = read_scales(segs)
+        if np.any(length != 1.0) or np.any(width != 1.0):
+            try:
+                model = scale_model(model, length, width)
+            except InputError as exc:
+                raise StageError(f"{model_prim.GetPath()}: {exc}") from None
+    return model, [s.GetPath() for s in segs]
 
 
 def write_poses(layer: Sdf.Layer, paths: list, times: np.ndarray, root_translation: np.ndarray,
