@@ -178,3 +178,39 @@ def test_cli_scale_errors(shot):
                       (["--all", "--scale", "20"], "outside")):
         proc = run_cli("model", shot, *args)
         assert proc.returncode == 1 and msg in proc.stderr, (args, proc.stderr)
+
+
+def test_exports_carry_the_scaled_lengths(shot, tmp_path):
+    """export --skel / --bvh joint positions are the scaled model's forward kinematics."""
+    from pxr import Usd, UsdGeom, UsdSkel
+
+    from fauna_usd.mocap import joint_positions, read_bvh
+    from fauna_usd.stage.model_io import write_poses
+    from fauna_usd.stage.shot import Shot
+
+    run_cli("model", shot, "--segment", "thighL", "--scale", "1.3,0.8", check=True)
+    run_cli("model", shot, "--segment", "chest", "--scale", "0.8,1.2", check=True)
+    sh = Shot.open(shot)
+    h = sh.model.hierarchy
+    rng = np.random.default_rng(5)
+    frames = [1, 2, 3]
+    q = rot.from_axis_angle(rng.normal(size=(3, len(h), 3)), rng.uniform(-1, 1, (3, len(h))))
+    tr = h.rest_offsets[0] + rng.normal(size=(3, 3)) * 0.1
+    write_poses(sh.layer("solve"), sh.segment_paths, frames, tr, q)
+    sh.save("solve")
+    _, want = forward_kinematics(h, q, tr - h.rest_offsets[0])
+    _, unscaled = forward_kinematics(builtin_model("human").hierarchy, q, tr - h.rest_offsets[0])
+    assert np.abs(want - unscaled).max() > 0.05        # the scales matter here
+    skel, bvh = tmp_path / "out.usda", tmp_path / "out.bvh"
+    run_cli("export", shot, "--skel", skel, "--bvh", bvh, check=True)
+    stage = Usd.Stage.Open(str(skel))
+    cache = UsdSkel.Cache()
+    root = UsdSkel.Root(stage.GetDefaultPrim())
+    cache.Populate(root, Usd.PrimDefaultPredicate)
+    query = cache.GetSkelQuery(UsdSkel.Skeleton(stage.GetPrimAtPath(f"{root.GetPath()}/Skeleton")))
+    for k, f in enumerate(frames):
+        xf = query.ComputeJointWorldTransforms(UsdGeom.XformCache(Usd.TimeCode(f)))
+        np.testing.assert_allclose([np.array(x)[3, :3] for x in xf], want[k], atol=1e-4)
+    motion = read_bvh(bvh)
+    assert list(motion.names) == list(h.names)
+    np.testing.assert_allclose(joint_positions(motion), want, atol=1e-4)

@@ -6,7 +6,10 @@
 The UsdSkel file holds one SkelRoot with a Skeleton (joint names are the
 segment names), its SkelAnimation and the ellipsoids as rigidly skinned
 meshes; Blender, Maya and Houdini import it with its animation. --filtered
-exports the curves written by fauna-usd filter.
+exports the curves written by fauna-usd filter. Both carry the creature's
+proportions (fauna-usd model --scale / --fit): joint offsets, end sites and
+meshes are the scaled model's, so the exported joints are where the tracked
+model's joints are.
 """
 from __future__ import annotations
 

@@ -3,7 +3,8 @@
 One joint per segment (names = segment names), the root with six channels
 ``Xposition Yposition Zposition Zrotation Yrotation Xrotation`` and the
 others with three rotation channels in the same order (intrinsic Z, then
-Y, then X, the common BVH convention), offsets = rest offsets, an End Site
+Y, then X, the common BVH convention), offsets = rest offsets (of the model as given: a shot's model has its
+proportions applied, :mod:`fauna_usd.proportions`), an End Site
 along the axis of every leaf segment. Lengths are world units times
 ``scale`` (``scale=100`` turns metres into centimetres).
 """

@@ -6,7 +6,8 @@ the segment name); SkelBindingAPI applied wherever bindings are authored;
 restTransforms and bindTransforms always; translations, rotations and scales
 authored with the same time samples; unit, sign-continuous quaternions; one
 SkelRoot per creature with each ellipsoid as a rigidly skinned mesh so every
-DCC shows geometry; stage metadata (metersPerUnit, upAxis, rates, range).
+DCC shows geometry (rest transforms and meshes are the given model's, a
+shot's with its proportions applied); stage metadata (metersPerUnit, upAxis, rates, range).
 """
 from __future__ import annotations
 
