@@ -313,7 +313,7 @@ def designated_anchors(model: Model, world_rot: np.ndarray, world_pos: np.ndarra
 
 
 def place_snakes(shot, layer_name: str, poses: dict, *, anchor_frames, segments=None,
-                 max_snakes=None, settings=None) -> list:
+                 max_snakes=None, settings=None, body=None, to_plate=None) -> list:
     """Plan snakes at the first anchor frame and author them in the shot's layer ``layer_name``.
 
     Parameters
@@ -323,7 +323,7 @@ def place_snakes(shot, layer_name: str, poses: dict, *, anchor_frames, segments=
         "setup" or "corrections" (the caller saves it).
     poses : dict
         ``{frame: (world_rot (N, 3, 3), world_pos (N, 3))}``, segment frames in
-        world (world units), of every frame that gets user points.
+        world (world units) of the shot's model, of every frame that gets user points.
     anchor_frames : list of int
         Frames (among ``poses``) where the snakes are anchored; the first plans them.
     settings : dict, optional
@@ -331,6 +331,16 @@ def place_snakes(shot, layer_name: str, poses: dict, *, anchor_frames, segments=
         "out_of_plane": bool}``; default: the snake on the most proximal
         segment (fewest joints from the root) translates, all rotate in the
         image plane, none out of it.
+    body : tuple, optional
+        ``(model, {frame: (world_rot, world_pos)})``: the body the plate shows
+        when it is not the shot's model (a synthetic shot whose proportions
+        differ from the tracker's): the points are placed on its edges, the
+        anchors are made with the shot's model at ``poses``, as a user
+        anchoring the points would. Default: the shot's model at ``poses``.
+    to_plate : callable, optional
+        ``to_plate(points (P, 2), world_rot, world_pos, segment) -> (P, 2)``:
+        where the body's orthographic edge points appear on the plate (a
+        perspective lens); frames are the body's. Default: where they are.
 
     Returns
     -------
@@ -342,13 +352,14 @@ def place_snakes(shot, layer_name: str, poses: dict, *, anchor_frames, segments=
 
     settings = settings or {}
     model, plane = shot.model, shot.plane
+    bmodel, bposes = body if body is not None else (model, poses)
     h = model.hierarchy
     f0 = anchor_frames[0]
-    wr0, wp0 = poses[f0]
-    vis = make_visibility(model, plane)
+    wr0, wp0 = bposes[f0]
+    vis = make_visibility(bmodel, plane)
     try:
         seg_img = vis.segment_image(wr0, wp0)
-        plans = plan_snakes(model, wr0, wp0, plane, seg_img, segments=segments,
+        plans = plan_snakes(bmodel, wr0, wp0, plane, seg_img, segments=segments,
                             max_snakes=max_snakes)
     finally:
         vis.close()
@@ -364,9 +375,12 @@ def place_snakes(shot, layer_name: str, poses: dict, *, anchor_frames, segments=
             opts = {"translate": plan.segment == proximal, "in_plane": True, "out_of_plane": False}
             opts.update(settings.get(sname, {}))
             for f, (wr, wp) in sorted(poses.items()):
-                pts = pts0 if f == f0 else place_points(model, wr, wp, plane, plan)
+                bwr, bwp = bposes[f]
+                pts = pts0 if f == f0 else place_points(bmodel, bwr, bwp, plane, plan)
                 if not np.all(np.isfinite(pts)):
                     continue          # foreshortened here: a user would place no points
+                if to_plate is not None:
+                    pts = to_plate(pts, bwr, bwp, plan.segment)
                 pts = np.clip(pts, 0.0, [plane.width, plane.height])
                 write_snake_frame(shot, layer, sname, f, pts, segment=sname, switches=opts)
                 if f in anchor_frames:

@@ -1,18 +1,72 @@
 """Shaded renders of a creature over a background, for synthetic shots.
 
 pyrender, offscreen through EGL, with an orthographic camera that matches
-the plate pixel for pixel (looking down -Z; world Y up). Each segment's
+the plate pixel for pixel (looking down -Z; world Y up), or a perspective
+lens (:class:`PerspectiveLens`, the 35 mm-equivalent focal length of a
+synthetic shot that tests the orthographic tracker honestly). Each segment's
 ellipsoids get a flat, distinct colour lit by a key and a fill light, so
 the silhouettes carry both intensity and hue edges, as in real footage of
 a figure against a background.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
+from .errors import InputError
 from .gl import close_offscreen, import_pyrender, open_offscreen
 from .kinematics import Model, ellipsoid_world
 from .projection import ImagePlane
+
+
+#: Width of the 35 mm film frame, millimetres (a "35 mm-equivalent" focal length
+#: gives the horizontal field of view of a lens of that focal length on it).
+FILM_WIDTH_MM = 36.0
+
+
+@dataclass(frozen=True)
+class PerspectiveLens:
+    """A pinhole camera on the world Z axis looking down -Z at the plate.
+
+    Its horizontal field of view is that of a ``focal_mm`` lens on a
+    :data:`FILM_WIDTH_MM` wide frame, ``2 atan(18 / focal_mm)``, across the
+    plate's width; it stands at the distance where the world plane ``Z = 0``
+    maps onto the plate exactly as the orthographic plate does, so only depth
+    (the body's relief about ``Z = 0``) makes the two differ: a point at depth
+    ``Z`` appears ``d / (d - Z)`` times farther from the plate centre.
+
+    Parameters
+    ----------
+    plane : ImagePlane
+    focal_mm : float
+        35 mm-equivalent focal length, millimetres (> 0).
+    """
+
+    plane: ImagePlane
+    focal_mm: float
+
+    def __post_init__(self):
+        if not (np.isfinite(self.focal_mm) and self.focal_mm > 0):
+            raise InputError(f"focal length must be a positive number of millimetres, got "
+                             f"{self.focal_mm}")
+
+    @property
+    def distance(self) -> float:
+        """Camera distance from the plane Z = 0, world units."""
+        return 0.5 * self.plane.world_size[0] * self.focal_mm / (0.5 * FILM_WIDTH_MM)
+
+    @property
+    def yfov(self) -> float:
+        """Vertical field of view, radians."""
+        return 2.0 * np.arctan(0.5 * self.plane.world_size[1] / self.distance)
+
+    def world_to_pixels(self, p: np.ndarray) -> np.ndarray:
+        """Pixel positions ``(..., 2)`` of world points ``(..., 3)`` through the lens."""
+        p = np.asarray(p, dtype=float)
+        d = self.distance
+        k = d / (d - p[..., 2])
+        return self.plane.world_to_pixels(np.stack([p[..., 0] * k, p[..., 1] * k], axis=-1))
 
 
 class ShadedRenderer:
@@ -24,9 +78,12 @@ class ShadedRenderer:
     plane : ImagePlane
     colors : ndarray (N, 3), optional
         RGB 0..1 per segment (default: distinct hues).
+    lens : PerspectiveLens, optional
+        Render through this lens instead of the orthographic plate camera.
     """
 
-    def __init__(self, model: Model, plane: ImagePlane, colors: np.ndarray | None = None):
+    def __init__(self, model: Model, plane: ImagePlane, colors: np.ndarray | None = None,
+                 lens: PerspectiveLens | None = None):
         import trimesh
 
         from .stage.model_io import segment_colors  # colour table only
@@ -45,8 +102,15 @@ class ShadedRenderer:
             self.nodes.append(self.scene.add(mesh))
         hw, hh = 0.5 * np.array(plane.world_size)
         self.reach = 10.0 * max(hw, hh)
-        cam = pr.OrthographicCamera(xmag=hw, ymag=hh, znear=0.01, zfar=2.0 * self.reach)
-        self.camera = self.scene.add(cam, pose=self._cam_pose())
+        if lens is None:
+            cam = pr.OrthographicCamera(xmag=hw, ymag=hh, znear=0.01, zfar=2.0 * self.reach)
+            self.camera = self.scene.add(cam, pose=self._cam_pose())
+        else:
+            cam = pr.PerspectiveCamera(yfov=lens.yfov, aspectRatio=hw / hh,
+                                       znear=0.01 * lens.distance, zfar=10.0 * lens.distance)
+            pose = np.eye(4)
+            pose[2, 3] = lens.distance
+            self.camera = self.scene.add(cam, pose=pose)
         key = pr.DirectionalLight(color=np.ones(3), intensity=2.5)
         fill = pr.DirectionalLight(color=np.ones(3), intensity=1.0)
         self.scene.add(key, pose=self._look(np.array([0.4, 0.6, 1.0])))

@@ -31,6 +31,24 @@ clip's mean root depth is 0. So, in metres::
 with ``scale`` the motion's metres per file unit and ``offset`` recorded in
 ``truth.usda``'s customLayerData (with the source file name, first motion
 frame, step, view angle).
+
+Honest variants (documented, not tuned)
+---------------------------------------
+``proportions = P`` renders a **body** whose segments differ from the
+tracker's model: seeded per-segment length and width scales uniform in
+``[1 - P, 1 + P]`` (:func:`fauna_usd.proportions.random_proportions`, left/right
+pairs equal, applied by :func:`fauna_usd.proportions.scale_model`). The shot
+gets the unscaled model; the user points are drawn on the body's edges and
+anchored with the shot's model; ``truth.usda`` holds the body (its factors in
+the customLayerData ``lengthScales`` / ``widthScales``), so ``fauna-usd eval``
+compares true joint positions. The plate is placed from the body's joints.
+
+``perspective = MM`` renders through a pinhole lens of that 35 mm-equivalent
+focal length (:class:`fauna_usd.render.PerspectiveLens`, same scale as the
+orthographic plate at world ``Z = 0``) while the shot, its camera and the
+tracker stay orthographic. The user points are the body's orthographic edge
+points lifted to the depth of their segment's axis and projected through the
+lens (where a user would see those edges). The truth stays the 3D joints.
 """
 from __future__ import annotations
 
@@ -119,7 +137,8 @@ def synth(motion, out, *, start: int = 0, count: int | None = None, step: int = 
           margin: float = DEFAULT_MARGIN, blur: float = DEFAULT_BLUR,
           noise: float = DEFAULT_NOISE, seed: int = 0, name: str = "creature",
           model: Model | None = None, force: bool = False, progress=None,
-          plate_format: str = "png") -> Path:
+          plate_format: str = "png", proportions: float = 0.0,
+          perspective: float | None = None) -> Path:
     """Write a synthetic shot ``out`` from ``motion`` (a :class:`fauna_usd.mocap.Motion`).
 
     Parameters
@@ -166,6 +185,13 @@ def synth(motion, out, *, start: int = 0, count: int | None = None, step: int = 
         ``model_from_motion(motion)``, e.g. with other influence settings.
     progress : callable, optional
         ``progress(done, total)`` while frames render.
+    proportions : float
+        ``P`` in [0, 1): the rendered body's segment lengths and widths differ
+        from the shot's model by factors in ``[1 - P, 1 + P]`` (module notes;
+        drawn with ``seed``). 0: the body is the model.
+    perspective : float, optional
+        Render through a perspective lens of this 35 mm-equivalent focal
+        length, millimetres (module notes); None: orthographic.
 
     Returns
     -------
@@ -203,6 +229,11 @@ def synth(motion, out, *, start: int = 0, count: int | None = None, step: int = 
                              f"got {view!r}") from None
     if blur < 0 or noise < 0:
         raise InputError(f"blur and noise must not be negative, got {blur}, {noise}")
+    if not 0.0 <= proportions < 1.0:
+        raise InputError(f"--proportions must be a fraction in [0, 1), got {proportions}")
+    if perspective is not None and not perspective > 0:
+        raise InputError(f"--perspective must be a focal length in millimetres > 0, got "
+                         f"{perspective}")
     if out.exists() and not force:
         raise InputError(f"{out}: shot folder already exists (use --force to rebuild it; "
                          "its corrections.usda is kept)")
@@ -216,8 +247,17 @@ def synth(motion, out, *, start: int = 0, count: int | None = None, step: int = 
     pos_m = joint_positions(motion, mframes, metres=True)
     view_name = choose_view(pos_m) if view == "auto" else str(view)
     view_deg = VIEWS[view_name] if view_name in VIEWS else float(view_name)
-    viewed = rot.rotate(view_quaternion(view_deg), pos_m)
-    pad = float(model.anatomy.radii.max()) if len(model.anatomy) else 0.0
+    body, scales = model, None
+    if proportions > 0:
+        from .proportions import random_proportions, scale_model
+
+        scales = random_proportions(model.hierarchy.names, proportions, seed=seed)
+        body = scale_model(model, *scales)
+        root0, rots0 = motion_poses(motion, body, mframes, view_deg, np.zeros(3))
+        viewed = fk_root(body, root0, rots0)[1]
+    else:
+        viewed = rot.rotate(view_quaternion(view_deg), pos_m)
+    pad = float(body.anatomy.radii.max()) if len(body.anatomy) else 0.0
     upp, offset = placement(viewed, width, height, pad=pad, margin=margin)
     root_x, rots = motion_poses(motion, model, mframes, view_deg, offset)
 
@@ -230,36 +270,44 @@ def synth(motion, out, *, start: int = 0, count: int | None = None, step: int = 
 
     with building_shot(out, "synth") as tmp:
         (tmp / "plates").mkdir()
-        names = _render_plates(model, root_x, rots, tmp, width, height, upp, blur=blur,
-                               noise=noise, seed=seed, progress=progress, ext=plate_format)
+        names = _render_plates(body, root_x, rots, tmp, width, height, upp, blur=blur,
+                               noise=noise, seed=seed, progress=progress, ext=plate_format,
+                               focal_mm=perspective)
         _write_shot(tmp, names, model, width=width, height=height, fps=motion.fps / step,
                     upp=upp)
-        write_truth(tmp / "truth.usda", model, shot_frames, root_x, rots, fps=motion.fps / step,
-                    info={"sourceFile": _source_names(motion.source), "start": int(start),
-                           "step": int(step), "count": int(count),
-                           "offset": [float(v) for v in offset],
-                           "scale": float(motion.unit_scale), "view": view_name,
-                           "viewAngleDegrees": float(view_deg)})
+        info = {"sourceFile": _source_names(motion.source), "start": int(start),
+                "step": int(step), "count": int(count), "offset": [float(v) for v in offset],
+                "scale": float(motion.unit_scale), "view": view_name,
+                "viewAngleDegrees": float(view_deg)}
+        if scales is not None:
+            info.update(proportions=float(proportions),
+                        lengthScales=[float(v) for v in scales[0]],
+                        widthScales=[float(v) for v in scales[1]])
+        if perspective is not None:
+            info["perspectiveMm"] = float(perspective)
+        write_truth(tmp / "truth.usda", body, shot_frames, root_x, rots, fps=motion.fps / step,
+                    info=info)
         _setup_shot(tmp, model, shot_frames, root_x, rots, key_frames, snake_frames,
                     snakes=snakes, snake_segments=snake_segments, max_snakes=max_snakes,
-                    snake_settings=snake_settings or {})
+                    snake_settings=snake_settings or {}, body=body, focal_mm=perspective)
     return out / "shot.usda"
 
 
 def _render_plates(model, root_x, rots, folder, width, height, upp, *, blur, noise, seed,
-                   progress, ext: str = "png") -> list:
+                   progress, ext: str = "png", focal_mm: float | None = None) -> list:
     import cv2
 
     from .images import write_image
     from .projection import ImagePlane
-    from .render import ShadedRenderer, cluttered_background
+    from .render import PerspectiveLens, ShadedRenderer, cluttered_background
 
     plane = ImagePlane(width, height, upp)
+    lens = None if focal_mm is None else PerspectiveLens(plane, float(focal_mm))
     bg = cluttered_background(width, height, seed=seed)
     rng = np.random.default_rng(seed + 1)
     wr, wp = fk_root(model, root_x, rots)
     names = []
-    with ShadedRenderer(model, plane) as renderer:
+    with ShadedRenderer(model, plane, lens=lens) as renderer:
         for k in range(len(root_x)):
             rgb, mask = renderer.render(wr[k], wp[k])
             img = np.where(mask[..., None], rgb, bg)
@@ -286,8 +334,25 @@ def _write_shot(folder: Path, names, model, *, width, height, fps, upp) -> None:
                     units_per_pixel=upp, first_frame=1, meters_per_unit=1.0)
 
 
+def _perspective_points(body, plane, focal_mm):
+    """``to_plate`` of :func:`fauna_usd.autosnakes.place_snakes` for a perspective plate:
+    orthographic edge points lifted to their segment axis's depth, seen through the lens."""
+    from .autosnakes import designated_anchors
+    from .kinematics import to_world
+    from .render import PerspectiveLens
+
+    lens = PerspectiveLens(plane, float(focal_mm))
+
+    def to_plate(pts, wr, wp, seg):
+        local = designated_anchors(body, wr, wp, plane, pts, seg)
+        world = to_world(wr, wp, np.full(len(pts), seg), local)
+        return lens.world_to_pixels(world)
+
+    return to_plate
+
+
 def _setup_shot(folder, model, frames, root_x, rots, key_frames, snake_frames, *, snakes,
-                snake_segments, max_snakes, snake_settings) -> None:
+                snake_segments, max_snakes, snake_settings, body=None, focal_mm=None) -> None:
     from .autosnakes import place_snakes
     from .stage.shot import Shot
     from .stage.synth_io import write_key_poses
@@ -299,7 +364,14 @@ def _setup_shot(folder, model, frames, root_x, rots, key_frames, snake_frames, *
     if snakes == "auto":
         fidx = {int(f): k for k, f in enumerate(frames)}
         wr, wp = fk_root(model, root_x, rots)
+        extra = {}
+        if body is not None and body is not model:
+            bwr, bwp = fk_root(body, root_x, rots)
+            extra["body"] = (body, {f: (bwr[fidx[f]], bwp[fidx[f]]) for f in snake_frames})
+        if focal_mm is not None:
+            extra["to_plate"] = _perspective_points(body or model, shot.plane, focal_mm)
         place_snakes(shot, "setup", {f: (wr[fidx[f]], wp[fidx[f]]) for f in snake_frames},
                      anchor_frames=[int(f) for f in key_frames if int(f) in snake_frames],
-                     segments=snake_segments, max_snakes=max_snakes, settings=snake_settings)
+                     segments=snake_segments, max_snakes=max_snakes, settings=snake_settings,
+                     **extra)
     shot.save("setup")

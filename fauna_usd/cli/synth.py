@@ -2,6 +2,7 @@
 
   fauna-usd synth --motion take.bvh --out shots/syn01 --count 8 --step 2 --size 160x120 --keys-every 4
   fauna-usd track shots/syn01 --occlusion analytic     # then measure it with fauna-usd eval
+  fauna-usd synth --motion take.bvh --out shots/syn02 --count 6 --size 160x120 --proportions 0.1 --perspective 35
 
 An AMC clip takes its ASF with --skeleton (--motion 05_02.amc --skeleton 05.asf),
 a DeepMimic motion its character file.
@@ -14,6 +15,13 @@ the shot's layer stack; compare a solve with `fauna-usd eval SHOT --truth`.
 Motion frame start + k*step is shot frame 1 + k; the view (front: motion X
 right; side: motion Z right; auto: the more planar of the two) and the plate
 scale follow the rule in fauna_usd/synth.py.
+
+Honest tests of the tracker: --proportions P renders a body whose segment
+lengths and widths differ from the shot's model by seeded factors in
+[1-P, 1+P] (left/right pairs equal; the shot gets the unscaled model, the
+truth the body), and --perspective MM renders through a perspective lens of
+that 35 mm-equivalent focal length (the shot and its tracker stay
+orthographic; the truth stays the 3D joints).
 """
 from __future__ import annotations
 
@@ -61,6 +69,12 @@ def main(argv=None) -> int:
                    help=f"plate noise sigma, 0..1 (default {DEFAULT_NOISE})")
     p.add_argument("--seed", type=int, default=0, help="background and noise seed (default 0)")
     p.add_argument("--name", default="creature", help="model name in the shot (default creature)")
+    p.add_argument("--proportions", type=float, default=0.0, metavar="P",
+                   help="body segment lengths and widths differ from the model's by up to "
+                        "this fraction (default 0)")
+    p.add_argument("--perspective", type=float, metavar="MM",
+                   help="render through a perspective lens of this 35 mm-equivalent focal "
+                        "length (default: orthographic)")
     p.add_argument("--force", action="store_true",
                    help="rebuild an existing shot folder (its corrections.usda is kept)")
     a = p.parse_args(argv)
@@ -70,6 +84,7 @@ def main(argv=None) -> int:
                  keys_every=a.keys_every, snakes=a.snakes, snake_segments=segs,
                  max_snakes=a.max_snakes, snake_every=a.snake_every, view=a.view,
                  margin=a.margin, blur=a.blur, noise=a.noise, seed=a.seed, name=a.name,
-                 force=a.force, progress=Progress("synth"))
+                 force=a.force, progress=Progress("synth"), proportions=a.proportions,
+                 perspective=a.perspective)
     print(f"wrote {root} (truth: {root.parent / 'truth.usda'})")
     return 0

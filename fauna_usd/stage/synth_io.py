@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from pxr import Gf, Sdf, Usd, UsdGeom
+from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
 from ..errors import InputError
 from .anchors import write_anchors
@@ -79,7 +79,10 @@ def write_truth(path: Path, model, frames, root_x, rots, *, fps, info: dict) -> 
         Frame rate, frames per second (time codes per second alike).
     info : dict
         The ``fauna:truth`` customLayerData (:func:`read_truth_info`); its
-        ``offset`` is a sequence of 3 floats, stored as a ``Gf.Vec3d``.
+        ``offset`` is a sequence of 3 floats, stored as a ``Gf.Vec3d``; the
+        optional ``lengthScales`` / ``widthScales`` (per segment of ``model``,
+        the factors of a body with other proportions than the shot's model,
+        ``fauna-usd synth --proportions``) are stored as ``double[]``.
     """
     stage = Usd.Stage.CreateNew(str(path))
     UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
@@ -94,6 +97,9 @@ def write_truth(path: Path, model, frames, root_x, rots, *, fps, info: dict) -> 
     layer = stage.GetRootLayer()
     write_poses(layer, paths, frames, root_x, rots)
     info = dict(info, offset=Gf.Vec3d(*info["offset"]))
+    for k in ("lengthScales", "widthScales"):
+        if k in info:
+            info[k] = Vt.DoubleArray([float(v) for v in info[k]])
     layer.customLayerData = {"fauna:truth": info}
     layer.documentation = ("Ground truth of a synthetic fauna_usd shot (fauna-usd synth): the "
                            "model's poses at every shot frame. Not part of the shot's layer stack.")
@@ -109,6 +115,7 @@ def read_truth_info(path) -> dict:
     if layer is None:
         raise InputError(f"{path}: cannot open the truth layer")
     info = dict(layer.customLayerData.get("fauna:truth", {}))
-    if "offset" in info:
-        info["offset"] = [float(v) for v in info["offset"]]
+    for k in ("offset", "lengthScales", "widthScales"):
+        if k in info:
+            info[k] = [float(v) for v in info[k]]
     return info
