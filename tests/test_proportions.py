@@ -214,3 +214,41 @@ def test_exports_carry_the_scaled_lengths(shot, tmp_path):
     motion = read_bvh(bvh)
     assert list(motion.names) == list(h.names)
     np.testing.assert_allclose(joint_positions(motion), want, atol=1e-4)
+
+
+def test_cli_units_per_pixel_keeps_keys_and_setup(shot):
+    """The plate's scale changes in place: keys, snakes, anchors stay (re-ingest lost the keys)."""
+    from fauna_usd.stage.keys import read_key_poses
+    from fauna_usd.stage.shot import Shot
+    from fauna_usd.stage.snakes import find_snake, user_points
+
+    run_cli("key", shot, "--frame", 3, "--translate", "0.2,0.1,0", check=True)
+    run_cli("key", shot, "--frame", 3, "--segment", "upperArmL", "--rotate", "0,0,-40", check=True)
+    run_cli("snake", "add", shot, "--frame", 1, "--name", "legL", "--points",
+            "50,40 50,50 50,60", check=True)
+    run_cli("anchor", shot, "--frame", 1, check=True)
+    before = Shot.open(shot)
+    old_upp = before.plane.units_per_pixel
+    rk0, tk0 = read_key_poses(before.stage, before.segment_paths)
+    px0 = before.plane.world_to_pixels(tk0[1])
+    pts0 = user_points(find_snake(before.stage, "legL"))
+    asset = _md5(shot / "model.usda")
+    proc = run_cli("model", shot, "--units-per-pixel", 2 * old_upp, check=True)
+    assert "x2" in proc.stdout
+    after = Shot.open(shot)
+    assert after.plane.units_per_pixel == pytest.approx(2 * old_upp)
+    rk, tk = read_key_poses(after.stage, after.segment_paths)
+    assert sorted(rk) == sorted(rk0)
+    for i in rk0:
+        np.testing.assert_array_equal(rk[i][0], rk0[i][0])
+        np.testing.assert_allclose(rk[i][1], rk0[i][1])
+    np.testing.assert_array_equal(tk[0], tk0[0])
+    # the root keeps its place on the plate
+    np.testing.assert_allclose(after.plane.world_to_pixels(tk[1]), px0, atol=1e-4)
+    pts = user_points(find_snake(after.stage, "legL"))
+    assert pts.keys() == pts0.keys() and all(np.array_equal(pts[f], pts0[f]) for f in pts0)
+    assert _md5(shot / "model.usda") == asset
+    proc = run_cli("validate", shot, check=True)
+    assert "0 errors" in proc.stdout
+    info = run_cli("info", shot, check=True).stdout
+    assert f"{2 * old_upp:g} units/px" in info and "2 key frames" in info

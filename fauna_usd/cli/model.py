@@ -180,4 +180,20 @@ def _fit(shot, a, layer: str) -> int:
 
 
 def _units_per_pixel(shot, a, layer: str) -> int:
-    raise InputError("--units-per-pixel is not available yet")
+    from ..stage.filter_io import solved_frames
+    from ..stage.plate_scale import set_units_per_pixel
+
+    if a.segment or a.all:
+        raise InputError("--units-per-pixel changes the plate; do not combine it with "
+                         "--segment or --all")
+    stale = solved_frames(shot)
+    done = set_units_per_pixel(shot, layer, a.units_per_pixel)
+    # TODO lock: take the shot lock around these writes once fauna_usd/stage/lock.py exists.
+    shot.save("setup")
+    shot.save("corrections")
+    print(f"plate: {done['old']:.6g} -> {done['new']:.6g} world units per pixel (x{done['factor']:.6g}) "
+          f"in {layer}.usda; {done['keys']} root translation key samples and "
+          f"{done['anchors']} world anchor frames scaled alike; keys, snakes and anchors kept")
+    if stale:
+        print(f"note: solve.usda holds {len(stale)} frames solved at the old scale: track again")
+    return 0
