@@ -75,3 +75,42 @@ def test_synth_refuses_bad_honest_values(tmp_path):
                       (["--perspective", -35], "--perspective")):
         proc = run_cli("synth", "--motion", path, "--out", tmp_path / "bad", *SYNTH, *args)
         assert proc.returncode == 1 and msg in proc.stderr, proc.stderr
+
+
+def test_model_fit_recovers_known_proportions(tmp_path):
+    """model --fit on a body with known proportions: the scales come back within a few percent."""
+    from fauna_usd.stage.model_io import segment_prims
+    from fauna_usd.stage.proportions_io import read_scales
+
+    path = data_file("cmu/01_01.bvh")
+    out = tmp_path / "fit"
+    run_cli("synth", "--motion", path, "--out", out, "--start", 40, "--count", 1, "--size", "320x240",
+            "--proportions", 0.1, "--seed", 11, check=True)
+    info = read_truth_info(out / "truth.usda")
+    true_l, true_w = np.array(info["lengthScales"]), np.array(info["widthScales"])
+    before = run_cli("eval", out, "--truth", out / "truth.usda", check=True).stdout
+    proc = run_cli("model", out, "--fit", 1, "--reanchor", check=True)
+    assert "outline residual rms" in proc.stdout and "anchors at frame 1" in proc.stdout
+    sh = Shot.open(out)
+    length, width = read_scales(segment_prims(sh.model_prim))
+    h = sh.model.hierarchy
+    snaked = [h.index(p.GetName()) for p in sh.snake_prims()]
+    assert len(snaked) >= 8
+    err_l, err_w = np.abs(length - true_l)[snaked], np.abs(width - true_w)[snaked]
+    print(f"fit vs truth on {len(snaked)} segments with snakes: length mean {err_l.mean():.4f} "
+          f"max {err_l.max():.4f}, width mean {err_w.mean():.4f} max {err_w.max():.4f}; "
+          f"unfitted mean {np.abs(1 - true_l)[snaked].mean():.4f} / "
+          f"{np.abs(1 - true_w)[snaked].mean():.4f}")
+    # widths are a few pixels here (a shin ~8 px), the snake points on 0.25 px steps
+    assert err_l.mean() < 0.02 and err_w.mean() < 0.03
+    assert err_l.max() < 0.08 and err_w.max() < 0.08
+    assert err_l.mean() < 0.5 * np.abs(1 - true_l)[snaked].mean()
+    assert err_w.mean() < 0.5 * np.abs(1 - true_w)[snaked].mean()
+    # the keyed model's joints are nearer the truth with the fitted proportions
+    after = run_cli("eval", out, "--truth", out / "truth.usda", check=True).stdout
+
+    def keys_mm(text):
+        line = next(x for x in text.splitlines() if x.startswith("keys"))
+        return float(line.split("position")[1].split()[0])
+
+    assert keys_mm(after) < 0.5 * keys_mm(before), (before, after)

@@ -125,8 +125,9 @@ def main(argv=None) -> int:
     p.add_argument("--scale", metavar="L[,W]",
                    help="length scale along the axis [and width scale across it], e.g. 1.1 or 1.1,0.9")
     p.add_argument("--show", action="store_true", help="print the current scales and exit")
-    p.add_argument("--fit", type=int, metavar="FRAME",
-                   help="fit the scales at a key frame from the snakes' user points there")
+    p.add_argument("--fit", metavar="FRAME[,FRAME...]",
+                   help="fit the scales at key frames from the snakes' user points there")
+    p.add_argument("--no-width", action="store_true", help="with --fit: fit lengths only")
     p.add_argument("--dry-run", action="store_true", help="with --fit: print, author nothing")
     p.add_argument("--units-per-pixel", type=float, metavar="U",
                    help="new plate scale, world units per pixel (keeps keys and setup)")
@@ -176,7 +177,44 @@ def _scale(shot, a, layer: str) -> int:
 
 
 def _fit(shot, a, layer: str) -> int:
-    raise InputError("--fit is not available yet")
+    from ..proportions_fit import fit_proportions
+    from ..stage.model_io import read_model, segment_prims
+    from ..stage.proportions_io import fit_inputs, read_scales, write_scales
+
+    if a.segment or a.all:
+        raise InputError("--fit fits every segment it has points for; do not combine it with "
+                         "--segment or --all")
+    try:
+        frames = [int(v) for v in str(a.fit).replace(" ", "").split(",") if v]
+    except ValueError:
+        raise InputError(f"--fit {a.fit!r}: expected a frame or frames F1,F2,...") from None
+    if not frames:
+        raise InputError("--fit needs a frame")
+    poses, pts, segs, counts = fit_inputs(shot, frames)
+    if not sum(len(p) for p in pts):
+        raise InputError(f"no snake has user points at frame(s) {a.fit}; place snakes there "
+                         "first (fauna-usd snake add / snake-auto)")
+    base = read_model(shot.model_prim, proportions=False)[0]
+    length, width = read_scales(segment_prims(shot.model_prim))
+    res = fit_proportions(base, poses, pts, segs, units_per_pixel=shot.plane.units_per_pixel,
+                          length=length, width=width, fit_width=not a.no_width)
+    h = base.hierarchy
+    used = ", ".join(f"{n} {c}" for fc in counts for n, c in fc.items())
+    print(f"fit at frame(s) {', '.join(map(str, frames))}: {res.points} points ({used})")
+    print(f"{'segment':<16} {'length':>7} {'width':>7}")
+    for i in np.flatnonzero(res.fitted):
+        print(f"{h.names[i]:<16} {res.length[i]:7.3f} {res.width[i]:7.3f}")
+    print(f"outline residual rms {res.rms_before:.2f} px -> {res.rms_after:.2f} px")
+    if a.dry_run:
+        return 0
+    n = write_scales(shot.layer(layer), shot.segment_paths,
+                     {int(i): (res.length[i], None if a.no_width else res.width[i])
+                      for i in np.flatnonzero(res.fitted)})
+    # TODO lock: take the shot lock around this write once fauna_usd/stage/lock.py exists.
+    shot.save(layer)
+    print(f"{n} opinions in {layer}.usda")
+    after_change(shot.root_path, layer, a.reanchor)
+    return 0
 
 
 def _units_per_pixel(shot, a, layer: str) -> int:

@@ -69,3 +69,89 @@ def write_scales(layer: Sdf.Layer, segment_paths: list, scales: dict) -> int:
         for path, name, v in todo:
             layer.GetAttributeAtPath(path.AppendProperty(name)).default = v
     return len(todo)
+
+
+def matte_outline(shot, frame: int):
+    """Pixels ``(P, 2)`` on the outline of the shot's matte at ``frame``, or None.
+
+    The hook for the silhouette: shots have no mattes yet (ingest ``--mattes``
+    or a keyer will add them), so this returns None. When they exist, return
+    points sampled along the matte's outer contour (e.g. ``cv2.findContours``
+    of the matte, every few pixels); :func:`fit_inputs` gives them segment
+    :data:`fauna_usd.proportions_fit.ANY` and the fit pulls the model's
+    outline onto them beside the snakes' points.
+    """
+    return None
+
+
+def fit_inputs(shot, frames) -> tuple[list, list, list, list]:
+    """What :func:`fauna_usd.proportions_fit.fit_proportions` needs from ``shot`` at key ``frames``.
+
+    Per frame: the key pose (interpolated keys there; the frame must hold a
+    key), the world X, Y of every snake's user points at the frame, and each
+    point's segment: the snake's ``fauna:segment`` when it names one, else
+    its anchors when the frame is an anchor frame, else the segment whose
+    projected axis is nearest (at the current proportions). World-anchored
+    points are left out; the matte's outline (:func:`matte_outline`) is added
+    with segment ANY.
+
+    Returns
+    -------
+    poses, points_xy, segments, counts : list
+        ``counts`` is ``{snake name: points}`` per frame.
+    """
+    from ..anchoring import WORLD, make_anchors
+    from ..kinematics import forward_kinematics
+    from ..proportions_fit import ANY
+    from .anchors import WORLD_NAME, read_anchor_frames
+    from .keys import key_pose, read_key_poses
+    from .snakes import snake_prims, user_points
+
+    h = shot.model.hierarchy
+    idx = {name: i for i, name in enumerate(h.names)}
+    rk, tk = read_key_poses(shot.stage, shot.segment_paths)
+    keyed = {int(t) for kt, _ in rk.values() for t in kt} | (
+        {int(t) for t in tk[0]} if tk is not None else set())
+    poses, pts, segs, counts = [], [], [], []
+    for f in frames:
+        f = shot.check_frame(f)
+        if f not in keyed:
+            raise InputError(f"frame {f} holds no key pose; key the pose there first "
+                             f"(fauna-usd key SHOT --frame {f}); key frames: "
+                             f"{', '.join(map(str, sorted(keyed))) or 'none'}")
+        t, r = key_pose(h, rk, tk, f)
+        wr, wp = forward_kinematics(h, r, t)
+        fp, fs, fc = [], [], {}
+        for prim in snake_prims(shot.stage):
+            up = user_points(prim).get(f)
+            if up is None or not len(up):
+                continue
+            xy = shot.plane.pixels_to_world(up)[:, :2]
+            seg_attr = prim.GetAttribute("fauna:segment")
+            name = str(seg_attr.Get() or "") if seg_attr else ""
+            if name and name != WORLD_NAME:
+                if name not in idx:
+                    raise InputError(f"{prim.GetPath()}.fauna:segment: unknown segment {name!r}")
+                s = np.full(len(xy), idx[name])
+            elif name == WORLD_NAME:
+                continue
+            else:
+                anc = read_anchor_frames(shot.stage, prim.GetName(), idx).get(f)
+                if anc is not None and len(anc[0]) == len(xy):
+                    s = np.asarray(anc[0], int)
+                else:
+                    s = make_anchors(h, wr, wp, xy)[0]
+            keep = s != WORLD
+            fp.append(xy[keep])
+            fs.append(s[keep])
+            fc[prim.GetName()] = int(keep.sum())
+        matte = matte_outline(shot, f)
+        if matte is not None:
+            fp.append(shot.plane.pixels_to_world(np.asarray(matte, float))[:, :2])
+            fs.append(np.full(len(matte), ANY))
+            fc["matte"] = len(matte)
+        poses.append((t, r))
+        pts.append(np.concatenate(fp) if fp else np.zeros((0, 2)))
+        segs.append(np.concatenate(fs) if fs else np.zeros(0, int))
+        counts.append(fc)
+    return poses, pts, segs, counts
