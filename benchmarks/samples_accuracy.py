@@ -38,6 +38,18 @@ SAMPLES = ("dancer", "playground", "quadruped")
 MAX_NFEV = 50
 
 
+def kept_sections(path: Path) -> str:
+    """Sections other benchmarks wrote into ``path`` between ``<!-- name -->`` and
+    ``<!-- /name -->`` markers (benchmarks/synth_honest.py), kept on a rewrite."""
+    import re
+
+    if not path.is_file():
+        return ""
+    text = path.read_text()
+    return "".join(m.group(0) + "\n" for m in
+                   re.finditer(r"<!-- (\w+) -->.*?<!-- /\1 -->", text, flags=re.S))
+
+
 def machine() -> str:
     cpu = platform.processor() or platform.machine()
     try:
@@ -212,7 +224,8 @@ def main(argv=None) -> int:
         "`benchmarks/solver_vs_least_squares.py`.",
         "",
     ])
-    a.out.write_text(text)
+    kept = kept_sections(a.out)
+    a.out.write_text(text + ("\n" + kept if kept else ""))
     print(f"wrote {a.out}")
     return 0
 

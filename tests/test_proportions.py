@@ -252,3 +252,12 @@ def test_cli_units_per_pixel_keeps_keys_and_setup(shot):
     assert "0 errors" in proc.stdout
     info = run_cli("info", shot, check=True).stdout
     assert f"{2 * old_upp:g} units/px" in info and "2 key frames" in info
+
+
+def test_docstring_examples_run():
+    import doctest
+
+    import fauna_usd.proportions as mod
+
+    result = doctest.testmod(mod, extraglobs={"np": np})
+    assert result.attempted >= 1 and result.failed == 0

@@ -76,7 +76,10 @@ class TrackInputs:
     plate_depth : float
         World Z of the plate (``fauna:depth``), world units.
     model : fauna_usd.kinematics.Model or None
-        None in a snakes-only track (and then no keys or solver options).
+        The shot's creature with its proportions applied (the segments'
+        ``fauna:lengthScale`` / ``fauna:widthScale`` opinions, read by
+        :func:`fauna_usd.stage.model_io.read_model`); None in a snakes-only
+        track (and then no keys or solver options).
     rotation_keys : dict of int to tuple
         ``{segment index: (key frames (K,), quaternions (K, 4) x, y, z, w)}``.
     translation_keys : tuple or None
