@@ -100,12 +100,12 @@ def main(argv=None) -> int:
              "\"at key frames\": the keys' position error on the key frames alone, where the "
              "pose is true and only the proportions (and the lens) are wrong.", "",
              "| shot | keys mm | keys deg | track mm | track deg | track / keys (mm) | "
-             "keys mm at key frames | fps |",
-             "|---|---|---|---|---|---|---|---|"]
+             "keys mm at key frames |",
+             "|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['label']} | {r['keys'][0]:.1f} | {r['keys'][1]:.1f} | "
                      f"{r['track'][0]:.1f} | {r['track'][1]:.1f} | "
-                     f"{r['track'][0] / r['keys'][0]:.2f} | {r['at_keys']:.1f} | {r['fps']:.1f} |")
+                     f"{r['track'][0] / r['keys'][0]:.2f} | {r['at_keys']:.1f} |")
     lines.append(f"<!-- /{MARK} -->")
     block = "\n".join(lines)
     print("\n" + block)

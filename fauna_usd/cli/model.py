@@ -29,7 +29,10 @@ says which frames hold anchors made before the change.
 points there (contour points on the body's edges) against the silhouette
 outline of the model at the key pose of F: a bounded least-squares fit
 (fauna_usd.proportions.fit_proportions), prints the fitted scales and
-authors them (--dry-run only prints). Key the pose at F first.
+authors them (--dry-run only prints). Key the pose at F first. The fit
+assumes the tracker's orthographic plate: through a strong perspective lens it
+takes the magnification of the parts nearer the camera for proportions
+(benchmarks/BENCHMARKS.md, honest synthetic shots).
 
 --units-per-pixel U changes the plate's scale (world units one pixel covers)
 without re-ingesting: the plate, its camera, and the root's translation keys
