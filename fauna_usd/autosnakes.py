@@ -448,7 +448,8 @@ def designated_anchors(model: Model, world_rot: np.ndarray, world_pos: np.ndarra
 
 
 def place_snakes(shot, layer_name: str, poses: dict, *, anchor_frames, segments=None,
-                 max_snakes=None, settings=None, edges: EdgeSearch | None = None) -> list:
+                 max_snakes=None, settings=None, edges: EdgeSearch | None = None, body=None,
+                 to_plate=None) -> list:
     """Plan snakes at the first anchor frame and author them in the shot's layer ``layer_name``.
 
     Parameters
@@ -458,7 +459,7 @@ def place_snakes(shot, layer_name: str, poses: dict, *, anchor_frames, segments=
         "setup" or "corrections" (the caller saves it).
     poses : dict
         ``{frame: (world_rot (N, 3, 3), world_pos (N, 3))}``, segment frames in
-        world (world units), of every frame that gets user points.
+        world (world units) of the shot's model, of every frame that gets user points.
     anchor_frames : list of int
         Frames (among ``poses``) where the snakes are anchored; the first plans them.
     settings : dict, optional
@@ -485,13 +486,14 @@ def place_snakes(shot, layer_name: str, poses: dict, *, anchor_frames, segments=
 
     settings = settings or {}
     model, plane = shot.model, shot.plane
+    bmodel, bposes = body if body is not None else (model, poses)
     h = model.hierarchy
     f0 = anchor_frames[0]
-    wr0, wp0 = poses[f0]
-    vis = make_visibility(model, plane)
+    wr0, wp0 = bposes[f0]
+    vis = make_visibility(bmodel, plane)
     try:
         seg_img = vis.segment_image(wr0, wp0)
-        plans = plan_snakes(model, wr0, wp0, plane, seg_img, segments=segments,
+        plans = plan_snakes(bmodel, wr0, wp0, plane, seg_img, segments=segments,
                             max_snakes=max_snakes)
     finally:
         vis.close()
@@ -508,9 +510,12 @@ def place_snakes(shot, layer_name: str, poses: dict, *, anchor_frames, segments=
             opts.update(settings.get(sname, {}))
             clear_for_new_count(shot.stage, layer, sname, len(pts0))
             for f, (wr, wp) in sorted(poses.items()):
-                pts = pts0 if f == f0 else place_points(model, wr, wp, plane, plan)
+                bwr, bwp = bposes[f]
+                pts = pts0 if f == f0 else place_points(bmodel, bwr, bwp, plane, plan)
                 if not np.all(np.isfinite(pts)):
                     continue          # foreshortened here: a user would place no points
+                if to_plate is not None:
+                    pts = to_plate(pts, bwr, bwp, plan.segment)
                 pts = np.clip(pts, 0.0, [plane.width, plane.height])
                 write_snake_frame(shot, layer, sname, f, pts, segment=sname, switches=opts)
                 if edges is not None:
