@@ -156,6 +156,15 @@ def run(cmd: list, env) -> str:
     return r.stdout
 
 
+def set_propagation(shot: Path, mode: str, env) -> None:
+    """Author ``fauna:propagation = mode`` on every snake of the shot (setup layer)."""
+    code = ("import sys; from fauna_usd.stage.shot import Shot; from fauna_usd.stage.snakes import "
+            "snake_prims\nshot = Shot.open(sys.argv[1])\nwith shot.editing('setup'):\n"
+            "    for p in snake_prims(shot.stage): p.GetAttribute('fauna:propagation').Set(sys.argv[2])\n"
+            "shot.save('setup')")
+    subprocess.run([sys.executable, "-c", code, str(shot), mode], check=True, env=env)
+
+
 def load_clip(name: str, data: Path):
     """(plates argument, --frames A:B, frame numbers, BGR frames, true masks) of a clip."""
     if name == "davis-libby":
@@ -213,6 +222,8 @@ def bench_clip(name: str, data: Path, out: Path, args, env) -> dict:
         for i, s in enumerate(seeds):
             run(["snake", "add", shot, "--name", f"s{i:02d}", "--frame", frames[0], "--points",
                  " ".join(f"{x:.3f},{y:.3f}" for x, y in s)], env)
+        if args.propagation:
+            set_propagation(shot, args.propagation, env)
         log = run(["track", shot, "--snakes-only"], env)
         m = re.search(r"tracked (\d+) frames in ([0-9.]+) s", log)
         ms = 1000.0 * float(m.group(2)) / int(m.group(1)) if m else float("nan")
@@ -247,6 +258,8 @@ def main(argv=None) -> int:
     ap.add_argument("--points-per-snake", type=int, default=16, help="points per snake (16)")
     ap.add_argument("--border", type=float, default=2.0,
                     help="seed points this close to the image border are dropped, px (2)")
+    ap.add_argument("--propagation", default="",
+                    help="fauna:propagation of every snake (default: the schema's)")
     args = ap.parse_args(argv)
     need = {"davis-libby": args.data / "video" / "davis-libby" / "masks",
             "dancer": args.data / "video" / "dancer.avi"}

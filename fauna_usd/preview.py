@@ -3,7 +3,8 @@
 Overlays draw, on the plate: the model's ellipsoid outlines (orthographic
 silhouettes, exact ellipses), each snake's tracked points, each anchor with
 the line to the nearest point of its segment's longitudinal axis (as in the
-paper's Figure 3), and hidden points marked with a cross. Pixels: x right,
+paper's Figure 3), hidden points marked with a cross and lost points
+(low confidence) with a hollow ring. Pixels: x right,
 y down. No pxr here: the CLI verb reads the stage and passes arrays.
 """
 from __future__ import annotations
@@ -64,7 +65,10 @@ def draw_overlay(image: np.ndarray, *, plane: ImagePlane, outlines: np.ndarray |
     outline_colors : ndarray (E, 3), optional
         RGB 0..1 per outline.
     snakes : dict, optional
-        ``{name: (points px (K, 2), visible (K,) bool or None)}``.
+        ``{name: (points px (K, 2), visible (K,) bool or None)}`` or
+        ``{name: (points, visible, lost (K,) bool or None)}``: a lost point
+        (confidence below its snake's ``fauna:lostThreshold``) is drawn as a
+        hollow grey ring, a hidden one as a cross, others as a filled dot.
     anchors : dict, optional
         ``{name: (anchor px (K, 2), nearest-axis px (K, 2))}``.
     """
@@ -84,13 +88,19 @@ def draw_overlay(image: np.ndarray, *, plane: ImagePlane, outlines: np.ndarray |
     for name, (a_px, axis_px) in (anchors or {}).items():
         for a, b in zip(a_px, axis_px):
             cv2.line(img, tuple(ip(a)), tuple(ip(b)), (80, 200, 255), 1, cv2.LINE_AA, sh)
-    for name, (pts, vis) in (snakes or {}).items():
+    for name, drawn in (snakes or {}).items():
+        pts, vis = drawn[0], drawn[1]
+        lost = drawn[2] if len(drawn) > 2 else None
         pts = np.asarray(pts, float)
         cv2.polylines(img, [ip(pts)], False, (255, 230, 0), 1, cv2.LINE_AA, sh)
         vis = np.ones(len(pts), bool) if vis is None else np.asarray(vis, bool)
-        for p, v in zip(pts, vis):
+        lost = np.zeros(len(pts), bool) if lost is None or len(lost) != len(pts) \
+            else np.asarray(lost, bool)
+        for p, v, gone in zip(pts, vis, lost):
             q = tuple(ip(p))
-            if v:
+            if gone:  # lost: a hollow ring
+                cv2.circle(img, q, 3 * scale, (160, 160, 160), 1, cv2.LINE_AA, sh)
+            elif v:
                 cv2.circle(img, q, 2 * scale, (255, 60, 60), -1, cv2.LINE_AA, sh)
             else:  # hidden: a cross
                 d = 3 * scale

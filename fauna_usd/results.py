@@ -37,11 +37,19 @@ class SnakeResult:
     residual : ndarray, shape (K,), or None
         Distance of each point from its solved anchor, pixels (across the
         snake with across-edge fitting); None where nothing was solved.
+    confidence : ndarray, shape (K,), or None
+        Confidence of each point, 0..1 (:mod:`fauna_usd.contours.confidence`);
+        None where not recorded.
+    lost : ndarray of bool, shape (K,), or None
+        Whether each point is lost (confidence below the snake's
+        ``fauna:lostThreshold``; it pulled nothing in the solve).
     """
 
     points: np.ndarray
     visible: np.ndarray | None = None
     residual: np.ndarray | None = None
+    confidence: np.ndarray | None = None
+    lost: np.ndarray | None = None
 
 
 @dataclass

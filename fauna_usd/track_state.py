@@ -85,6 +85,12 @@ class TrackState:
         self.prev_pose = None  # (root translation (3,), rotations (N, 4)) at prev_frame
         self.prev2_pose = None  # the same at prev_frame - 1
         self.references = {}
+        from .contours.dense import FlowSettings
+
+        #: Per snake, which points were lost at the previous frame.
+        self.lost = {}
+        #: Settings of the dense flow of "dense" snakes (documented defaults).
+        self.flow_settings = FlowSettings()
         self.visibility = None
         if not options.snakes_only and options.occlusion != "none" and inputs.anchored_any:
             from .occlusion import make_visibility
@@ -111,6 +117,9 @@ class TrackState:
         from .stage.track_inputs import read_solved_frame
 
         solved = read_solved_frame(self.shot, self.inputs, f)
+        from .stage.solve_io import read_lost
+
+        self.lost = read_lost(self.shot, [s.name for s in self.inputs.snakes], f)
         got_any = False
         for name, pts in solved.points.items():
             if pts is not None:
@@ -184,15 +193,18 @@ class TrackState:
         # Carry the snakes over.
         active, starts, sources = [], [], []
         with tm("propagate"):
+            dense, flows = self._dense_flow(f, grey), {}
             for s in inp.snakes:
                 if not s.enabled_at(f):
                     continue
                 prev_ok = self.prev_frame == f - d
+                carry = None if dense is None else (
+                    lambda p, n=s.name: flows.setdefault(n, dense.carry(p)))
                 if d > 0:
                     pts, source = initial_points(
                         f, s.params.propagation, tracked=self.tracked[s.name], user=s.user,
                         rigid=s.params.rigid, prev_grey=self.prev_grey if prev_ok else None,
-                        cur_grey=grey)
+                        cur_grey=grey, dense=carry)
                 elif not any(u <= f for u in s.user):
                     continue      # the forward track has no points here either
                 else:             # time mirrored: "earlier" frames are the later ones
@@ -200,13 +212,17 @@ class TrackState:
                         -f, s.params.propagation,
                         tracked={-k: v for k, v in self.tracked[s.name].items()},
                         user={-k: v for k, v in s.user.items()}, rigid=s.params.rigid,
-                        prev_grey=self.prev_grey if prev_ok else None, cur_grey=grey)
+                        prev_grey=self.prev_grey if prev_ok else None, cur_grey=grey,
+                        dense=carry)
                 if pts is None:
                     continue
+                fc = flows.get(s.name) if source == "dense" else None
                 carried = self._carry(s, f, prev_frames, pred_frames,
-                                      pts if source == "flow" else None)
+                                      pts if source in ("flow", "dense") else None, fc)
                 if carried is not None:
                     pts, source = carried, "model"
+                elif source == "dense":    # no model: lost points follow the found ones
+                    pts = self._follow_found(s, f, pts, fc)
                 active.append(s)
                 # Propagation (flow) may carry points off the plate: keep them on it.
                 starts.append(np.clip(np.asarray(pts, float), 0.0, [self.plane.width, self.plane.height]))
@@ -249,6 +265,10 @@ class TrackState:
                 for s in active:
                     self._reference(s, f, prepared)
         points = {s.name: as_stored(p) for s, p in zip(active, starts)}
+        confidence, lost = self._confidence(active, sources, points, flows, prepared)
+        vis_seen = vis     # anchors seen; the solve also drops lost points (weight 0)
+        vis = {n: v & ~lost[n] if n in lost and len(lost[n]) == len(v) else v
+               for n, v in vis.items()}
         # Solve.
         residual_px = {}
         world = None
@@ -269,8 +289,9 @@ class TrackState:
                 self.summary.mean_residual[f] = mean_res
         # Author.
         with tm("author"):
-            result = FrameResult(snakes={s.name: SnakeResult(points[s.name], vis.get(s.name),
-                                                             residual_px.get(s.name))
+            result = FrameResult(snakes={s.name: SnakeResult(points[s.name], vis_seen.get(s.name),
+                                                             residual_px.get(s.name),
+                                                             confidence[s.name], lost[s.name])
                                          for s in active})
             if pose is not None:
                 t, r = pose
@@ -284,6 +305,7 @@ class TrackState:
                 self.prev2_pose = self.prev_pose if self.prev_frame == f - d else None
                 self.prev_pose = (np.asarray(root_translate, float) - inp.model.hierarchy.rest_offsets[0], r)
             self.writer.write_frame(f, result)
+        self.lost = lost
         # Keep the last two frames only.
         for s in inp.snakes:
             tr = self.tracked[s.name]
@@ -295,20 +317,77 @@ class TrackState:
         self.prev_frame = f
         self.summary.frames.append(f)
 
-    def _carry(self, snake: TrackSnake, f: int, prev_frames, pred_frames, flow_points):
+    def _dense_flow(self, f: int, grey):
+        """The dense flow (:class:`fauna_usd.contours.dense.DenseFlow`) from the
+        previous frame to ``f`` over one region padded around the previous points
+        of every "dense" snake, or None when no such snake has them."""
+        from .contours.dense import DenseFlow
+
+        if self.prev_frame != f - self.direction or self.prev_grey is None:
+            return None
+        prev = [self.tracked[s.name].get(f - self.direction, s.user.get(f - self.direction))
+                for s in self.inputs.snakes if s.params.propagation == "dense"]
+        prev = [p for p in prev if p is not None]
+        return DenseFlow(self.prev_grey, grey, prev, settings=self.flow_settings) if prev else None
+
+    def _carry(self, snake: TrackSnake, f: int, prev_frames, pred_frames, flow_points,
+               flow=None):
         """Points of ``snake`` at ``f`` carried with the model
-        (:func:`fauna_usd.contours.carry.carry_with_model`), or None when the snake
-        does not propagate by "model", has user points at ``f``, or lacks anchors
-        or a previous solve (flow or the other propagation is used alone then)."""
-        if (pred_frames is None or prev_frames is None or snake.params.propagation != "model"
-                or f in snake.user):
+        (:func:`fauna_usd.contours.carry.carry_with_model`; ``flow``: the dense
+        flow's :class:`~fauna_usd.contours.dense.FlowCarry`, fused by its
+        consistency), or None when the snake does not propagate by "model" or
+        "dense", has user points at ``f``, or lacks anchors or a previous solve
+        (flow or the other propagation is used alone then)."""
+        if (pred_frames is None or prev_frames is None
+                or snake.params.propagation not in ("model", "dense") or f in snake.user):
             return None
         prev = self.tracked[snake.name].get(f - self.direction)
         a = snake.anchors_at(f, later=self.direction < 0)
         if prev is None or a is None or len(a[0]) != len(prev):
             return None
+        lost = self.lost.get(snake.name)
         return carry_with_model(prev, a, prev_frames, pred_frames, self.plane,
-                                plate_depth=self.inputs.plate_depth, flow_points=flow_points)
+                                plate_depth=self.inputs.plate_depth, flow_points=flow_points,
+                                flow_error=None if flow is None else flow.error,
+                                lost=lost if lost is not None and len(lost) == len(prev) else None)
+
+    def _follow_found(self, snake: TrackSnake, f: int, pts, flow):
+        """Without a model, the points lost at the previous frame take the motion of
+        the snake's found ones (:func:`fauna_usd.contours.confidence.follow_found`)."""
+        from .contours.confidence import follow_found
+
+        prev = self.tracked[snake.name].get(f - self.direction)
+        lost = self.lost.get(snake.name)
+        if prev is None or lost is None or len(lost) != len(pts) or len(prev) != len(pts):
+            return pts
+        return follow_found(prev, pts, lost, None if flow is None else flow.confidence)
+
+    def _confidence(self, active, sources, points, flows, prepared):
+        """Per snake, each point's confidence (0..1) and whether it is lost
+        (:mod:`fauna_usd.contours.confidence`): the dense flow's consistency,
+        the edge strength under the snapped point and (hook) the side match of
+        :meth:`side_confidence`; user points are sure."""
+        from .contours.confidence import edge_confidence, lost_points, point_confidence
+
+        conf, lost = {}, {}
+        for s, src in zip(active, sources):
+            p = points[s.name]
+            if src == "user":
+                conf[s.name], lost[s.name] = np.ones(len(p)), np.zeros(len(p), bool)
+                continue
+            fc = flows.get(s.name)
+            c = point_confidence(None if fc is None or len(fc.confidence) != len(p)
+                                 else fc.confidence,
+                                 edge_confidence(prepared.energy, p),
+                                 self.side_confidence(s, p, prepared))
+            conf[s.name] = as_stored(c)
+            lost[s.name] = lost_points(c, s.params.lost_threshold)
+        return conf, lost
+
+    def side_confidence(self, snake: TrackSnake, points, prepared):
+        """Hook for the side-appearance match (0..1 per point) of the snapping
+        (issue 14 item 2); None (no term) until it lands."""
+        return None
 
     def _reference(self, snake: TrackSnake, f: int, prepared):
         """The snake's reference shape for frame ``f`` (latest reference frame <= f)."""

@@ -259,7 +259,8 @@ def test_snake_verb_as_a_subprocess(shot_dir, tmp_path):
     out = tmp_path / "p.json"
     assert run_cli("snake", "points", shot_dir, "--name", "arm", "--json", out).returncode == 0
     assert json.loads(out.read_text()) == {
-        "arm": {"2": {"points": [[10, 10], [30, 12], [50, 20]], "visible": [True] * 3}}}
+        "arm": {"2": {"points": [[10, 10], [30, 12], [50, 20]], "visible": [True] * 3,
+                      "confidence": [1.0] * 3, "lost": [False] * 3}}}
     assert "points" in run_cli("snake", "--help").stdout
 
 

@@ -42,7 +42,7 @@ def test_fallbacks_read_back():
     assert tuple(seg.GetAttribute("fauna:axis").Get()) == (0, 1, 0)
     assert seg.GetAttribute("fauna:influence").Get() == "own"
     snake = stage.DefinePrim("/k", "FaunaSnake")
-    assert snake.GetAttribute("fauna:propagation").Get() == "model"
+    assert snake.GetAttribute("fauna:propagation").Get() == "dense"
     assert snake.IsA(UsdGeom.BasisCurves)
     assert stage.DefinePrim("/e", "FaunaEllipsoid").IsA(UsdGeom.Sphere)
     assert stage.DefinePrim("/i", "FaunaImagePlane").IsA(UsdGeom.Mesh)

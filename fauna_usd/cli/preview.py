@@ -83,7 +83,8 @@ def main(argv=None) -> int:
             if pts is None or len(pts) == 0:
                 continue
             vis = _array(s.GetAttribute("fauna:visible"), f)
-            snake_draw[s.GetName()] = (pts, vis)
+            lost = _array(s.GetAttribute("fauna:lost"), f)
+            snake_draw[s.GetName()] = (pts, vis, lost)
             anc = shot.stage.GetPrimAtPath(anchors_path(s.GetName()))
             if outlines is not None and anc:
                 aw = _array(anc.GetAttribute("points"), f)

@@ -16,7 +16,27 @@ from .params import polyline_normals
 if TYPE_CHECKING:
     from ..projection import ImagePlane
 
-__all__ = ["anchor_world", "carry_with_model"]
+__all__ = ["FLOW_FLOOR_PX", "MODEL_SIGMA_PX", "anchor_world", "carry_with_model", "flow_weight"]
+
+#: Uncertainty of a perfectly consistent dense flow, pixels (1 sigma): the
+#: flow's own noise where its forward-backward error is zero.
+FLOW_FLOOR_PX = 0.5
+#: Uncertainty of the anchors' predicted image motion, pixels (1 sigma), before
+#: the previous solve's residual at the point is added to it.
+MODEL_SIGMA_PX = 2.0
+
+
+def flow_weight(flow_error, model_sigma) -> np.ndarray:
+    """Weight (K,) in [0, 1] of the flow against the model, by inverse variances.
+
+    The flow's variance is ``FLOW_FLOOR_PX**2 + flow_error**2`` (its
+    forward-backward error, pixels; ``inf`` gives weight 0: the model wins),
+    the model's ``model_sigma**2`` (pixels).
+    """
+    e = np.asarray(flow_error, float)
+    vf = FLOW_FLOOR_PX ** 2 + np.where(np.isfinite(e), e, np.inf) ** 2
+    vm = np.asarray(model_sigma, float) ** 2
+    return np.where(np.isfinite(vf), vm / (vm + vf), 0.0)
 
 
 def anchor_world(world_rot: np.ndarray, world_pos: np.ndarray, segments, local, *,
@@ -51,7 +71,10 @@ def anchor_world(world_rot: np.ndarray, world_pos: np.ndarray, segments, local, 
 
 def carry_with_model(prev_points: np.ndarray, anchors: tuple, prev_frames: tuple,
                      pred_frames: tuple, plane: ImagePlane, *, plate_depth: float,
-                     flow_points: np.ndarray | None = None) -> np.ndarray:
+                     flow_points: np.ndarray | None = None,
+                     flow_error: np.ndarray | None = None,
+                     model_sigma=MODEL_SIGMA_PX,
+                     lost: np.ndarray | None = None) -> np.ndarray:
     """A snake's points carried from the previous frame by its anchors' motion.
 
     Optical flow is reliable only across an edge (the aperture problem): along
@@ -60,6 +83,14 @@ def carry_with_model(prev_points: np.ndarray, anchors: tuple, prev_frames: tuple
     points) and its anchor's image motion (previous solve -> predicted pose)
     along the snake's tangent. Without flow, the anchors' motion is taken in
     both directions.
+
+    With ``flow_error`` (the dense flow's forward-backward error,
+    :mod:`fauna_usd.contours.dense`) neither alone decides across the snake
+    either: the motion across it is the flow's and the anchors' blended by
+    :func:`flow_weight` (inverse variances), so where the flow is
+    inconsistent (occlusion, blur, a surface leaving the view) the model's
+    prediction wins, and where the model is unsure (``model_sigma`` large)
+    the flow does.
 
     Parameters
     ----------
@@ -76,6 +107,15 @@ def carry_with_model(prev_points: np.ndarray, anchors: tuple, prev_frames: tuple
         World Z of the plate (world-segment anchors).
     flow_points : ndarray, shape (K, 2), optional
         The snake's points carried by optical flow, pixels.
+    flow_error : ndarray, shape (K,), optional
+        Forward-backward error of ``flow_points``, pixels.
+    model_sigma : float or ndarray (K,)
+        Uncertainty of the anchors' image motion, pixels (1 sigma; default
+        :data:`MODEL_SIGMA_PX`); used with ``flow_error``.
+    lost : ndarray of bool, shape (K,), optional
+        Points lost at the previous frame (:mod:`fauna_usd.contours.confidence`):
+        they are re-acquired from the model's prediction, placed where the
+        predicted pose puts their anchors (P = A, as in an anchor frame).
 
     Returns
     -------
@@ -91,6 +131,13 @@ def carry_with_model(prev_points: np.ndarray, anchors: tuple, prev_frames: tuple
         normal = polyline_normals(prev_points)
         tangent = np.stack([normal[:, 1], -normal[:, 0]], axis=1)
         d_flow = flow_points - prev_points
-        moved = (prev_points + np.sum(d_flow * normal, axis=1, keepdims=True) * normal
+        across = np.sum(d_flow * normal, axis=1)
+        if flow_error is not None:
+            w = flow_weight(flow_error, model_sigma)
+            across = w * across + (1.0 - w) * np.sum(d_model * normal, axis=1)
+        moved = (prev_points + across[:, None] * normal
                  + np.sum(d_model * tangent, axis=1, keepdims=True) * tangent)
+    if lost is not None and np.any(lost):
+        lost = np.asarray(lost, bool)
+        moved[lost] = a1[lost]
     return np.clip(moved, 0.0, [plane.width, plane.height])

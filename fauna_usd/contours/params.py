@@ -14,7 +14,7 @@ import numpy as np
 
 from ..errors import InputError
 
-PROPAGATIONS = ("copy", "interpolate", "extrapolate", "flow", "model")
+PROPAGATIONS = ("copy", "interpolate", "extrapolate", "flow", "model", "dense")
 LENGTH_MODES = ("absolute", "relative")
 
 
@@ -36,8 +36,15 @@ class SnakeParams:
         Maximum snapping iterations per frame.
     rigid : bool
         Carried between frames as one rotation + translation.
-    propagation : {"copy", "interpolate", "extrapolate", "flow"}
-        How points reach a frame with no user points.
+    propagation : {"copy", "interpolate", "extrapolate", "flow", "model", "dense"}
+        How points reach a frame with no user points ("flow": Lucas-Kanade;
+        "model": LK across the snake, the anchors' motion along it; "dense":
+        dense flow with a forward-backward check, fused with the anchors'
+        motion by their uncertainties, :mod:`fauna_usd.contours.dense`).
+    lost_threshold : float
+        A tracked point whose confidence (0..1,
+        :mod:`fauna_usd.contours.confidence`) is below this is lost
+        (``fauna:lostThreshold``, 0.2).
     """
 
     intensity: float = 1.0
@@ -49,7 +56,8 @@ class SnakeParams:
     angle: float = 0.2
     snap_iterations: int = 30
     rigid: bool = False
-    propagation: str = "model"
+    propagation: str = "dense"
+    lost_threshold: float = 0.2
 
     def __post_init__(self):
         for name in ("intensity", "hue", "gravity", "length", "angle"):
@@ -68,6 +76,9 @@ class SnakeParams:
         if self.propagation not in PROPAGATIONS:
             raise InputError(f"fauna:propagation: got {self.propagation!r}, expected one of "
                              f"{PROPAGATIONS}")
+        if not (np.isfinite(self.lost_threshold) and 0.0 <= self.lost_threshold <= 1.0):
+            raise InputError(f"fauna:lostThreshold: got {self.lost_threshold!r}, expected a "
+                             "number in [0, 1]")
         if int(self.snap_iterations) != self.snap_iterations or self.snap_iterations < 0:
             raise InputError(f"fauna:snapIterations: got {self.snap_iterations!r}, expected an "
                              "integer >= 0")

@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 
 from ..errors import InputError
+from .dense import FlowSettings, dense_carry
 from .params import PROPAGATIONS, check_points
 
 
@@ -142,21 +143,31 @@ def flow(points: np.ndarray, prev_grey: np.ndarray, cur_grey: np.ndarray, *,
 
 def initial_points(frame: int, mode: str, *, tracked: dict, user: dict, rigid: bool = False,
                    prev_grey: np.ndarray | None = None,
-                   cur_grey: np.ndarray | None = None) -> tuple[np.ndarray | None, str]:
+                   cur_grey: np.ndarray | None = None,
+                   flow_settings: FlowSettings = FlowSettings(),
+                   dense=None) -> tuple[np.ndarray | None, str]:
     """The points a snake starts from in ``frame`` before snapping.
 
     Parameters
     ----------
     frame : int
-    mode : {"copy", "interpolate", "extrapolate", "flow"}
-        The snake's ``fauna:propagation``.
+    mode : {"copy", "interpolate", "extrapolate", "flow", "model", "dense"}
+        The snake's ``fauna:propagation`` ("model" is LK flow here and
+        "dense" the dense flow alone: the model's part is
+        :func:`fauna_usd.contours.carry.carry_with_model`).
     tracked : dict int -> ndarray (K, 2)
         Points already tracked in earlier frames of this run.
     user : dict int -> ndarray (K, 2)
         User-placed points (``fauna:userPoints`` merged across layers).
     rigid : bool, keyword-only
     prev_grey, cur_grey : ndarray (H, W) uint8, optional
-        Grey frames ``frame - 1`` and ``frame``, for ``mode="flow"``.
+        Grey frames ``frame - 1`` and ``frame``, for ``mode="flow"`` and ``"dense"``.
+    flow_settings : FlowSettings, keyword-only
+        The dense flow's settings (``mode="dense"``).
+    dense : callable, optional
+        ``dense(points) -> FlowCarry``: the dense flow already computed for
+        the frame pair (:meth:`fauna_usd.contours.dense.DenseFlow.carry`), used
+        in place of computing one for this snake.
 
     Returns
     -------
@@ -164,10 +175,10 @@ def initial_points(frame: int, mode: str, *, tracked: dict, user: dict, rigid: b
         None before the snake's first user frame (nothing to carry).
     source : str
         "user" (user points at this frame: they win), or the mode actually
-        used: "copy", "interpolate", "extrapolate", "flow". Fallbacks: with
+        used: "copy", "interpolate", "extrapolate", "flow", "dense". Fallbacks: with
         no user frame after ``frame``, interpolate copies; with fewer than
         two previous frames, extrapolate copies; with no previous frame or
-        no grey images, flow copies.
+        no grey images, flow and dense copy.
 
     Notes
     -----
@@ -201,6 +212,14 @@ def initial_points(frame: int, mode: str, *, tracked: dict, user: dict, rigid: b
     elif mode == "flow":
         if prev_grey is not None and cur_grey is not None and f1 == frame - 1:
             return flow(p1, prev_grey, cur_grey, rigid=rigid)[0], "flow"
+    elif mode == "dense":
+        if prev_grey is not None and cur_grey is not None and f1 == frame - 1:
+            moved = (dense(p1) if dense is not None else
+                     dense_carry(p1, prev_grey, cur_grey, settings=flow_settings)).points
+            if rigid:
+                angle, cs, cd = rigid_fit(p1, moved)
+                moved = rotate(p1 - cs, angle) + cd
+            return moved, "dense"
     return p1.copy(), "copy"
 
 

@@ -38,7 +38,8 @@ _PARAMS = {"intensity": "fauna:weight:intensity", "hue": "fauna:weight:hue",
            "gravity": "fauna:weight:gravity", "gravity_direction": "fauna:gravityDirection",
            "length": "fauna:weight:length", "length_mode": "fauna:lengthMode",
            "angle": "fauna:weight:angle", "snap_iterations": "fauna:snapIterations",
-           "rigid": "fauna:rigid", "propagation": "fauna:propagation"}
+           "rigid": "fauna:rigid", "propagation": "fauna:propagation",
+           "lost_threshold": "fauna:lostThreshold"}
 
 
 def _get(prim: Usd.Prim, name: str):
@@ -389,19 +390,50 @@ def resolved_points(prim: Usd.Prim) -> dict[int, tuple[np.ndarray, np.ndarray]]:
     return dict(sorted(out.items()))
 
 
+def tracked_confidence(prim: Usd.Prim) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """``{frame: ((K,) confidence 0..1, (K,) lost)}`` written by the tracker
+    (``fauna:confidence``, ``fauna:lost``; frames with a confidence only)."""
+    conf = prim.GetAttribute("fauna:confidence")
+    lost = prim.GetAttribute("fauna:lost")
+    out = {}
+    if not conf:
+        return out
+    for t in conf.GetTimeSamples():
+        c = np.asarray(conf.Get(t), dtype=float)
+        v = np.asarray(lost.Get(t), dtype=bool) if lost and lost.GetTimeSamples() else None
+        if v is None or v.shape != c.shape:
+            v = np.zeros(len(c), bool)
+        out[_frame_of(prim, t)] = (c, v)
+    return out
+
+
 def points_json(stage: Usd.Stage, name: str | None = None) -> dict:
-    """``{name: {"<frame>": {"points": [[x, y], ...], "visible": [bool, ...]}}}``.
+    """``{name: {"<frame>": {"points": [[x, y], ...], "visible": [bool, ...],
+    "confidence": [float, ...], "lost": [bool, ...]}}}``.
 
     Pixels, x right, y down, origin at the top-left corner of the top-left
     pixel; every frame that has points (see :func:`resolved_points`).
+    ``confidence`` (0..1) and ``lost`` are the tracker's
+    (:func:`tracked_confidence`); user frames have confidence 1 and no lost
+    point, and frames tracked without them leave them out.
     """
     prims = [find_snake(stage, name)] if name is not None else snake_prims(stage)
     out = {}
     for prim in prims:
-        out[prim.GetName()] = {
-            str(f): {"points": [[float(x), float(y)] for x, y in p],
-                     "visible": [bool(v) for v in vis]}
-            for f, (p, vis) in resolved_points(prim).items()}
+        conf = tracked_confidence(prim)
+        user = user_points(prim)
+        frames = {}
+        for f, (p, vis) in resolved_points(prim).items():
+            rec = {"points": [[float(x), float(y)] for x, y in p],
+                   "visible": [bool(v) for v in vis]}
+            if f in user:
+                rec["confidence"] = [1.0] * len(p)
+                rec["lost"] = [False] * len(p)
+            elif f in conf and len(conf[f][0]) == len(p):
+                rec["confidence"] = [round(float(c), 4) for c in conf[f][0]]
+                rec["lost"] = [bool(v) for v in conf[f][1]]
+            frames[str(f)] = rec
+        out[prim.GetName()] = frames
     return out
 
 

@@ -69,7 +69,8 @@ class SolveWriter:
             self._attr(self.model_path, "fauna:meanResidual", T.Float)
         for p in self.snake_paths.values():
             for name, t in (("fauna:points", T.Float2Array), ("fauna:visible", T.BoolArray),
-                            ("fauna:residual", T.FloatArray), ("points", T.Point3fArray),
+                            ("fauna:residual", T.FloatArray), ("fauna:confidence", T.FloatArray),
+                            ("fauna:lost", T.BoolArray), ("points", T.Point3fArray),
                             ("extent", T.Float3Array)):
                 self._attr(p, name, t)
         if not self.snakes_only:
@@ -120,7 +121,8 @@ class SolveWriter:
         motion to the model's ``fauna:world:translation`` (world units) and
         ``fauna:world:rotation`` (degrees); each snake's points, visibility
         and residuals to ``fauna:points``, ``fauna:visible``,
-        ``fauna:residual`` (pixels) and its curve ``points`` (world units,
+        ``fauna:residual`` (pixels), ``fauna:confidence`` (0..1) and
+        ``fauna:lost`` and its curve ``points`` (world units,
         :attr:`curve_z`); anchors to the anchor Points (world units).
         """
         self.make_specs()
@@ -160,6 +162,12 @@ class SolveWriter:
                 if res is not None:
                     lay.SetTimeSample(sp.AppendProperty("fauna:residual"), t,
                                       Vt.FloatArray.FromNumpy(np.asarray(res, np.float32)))
+                if sr.confidence is not None:
+                    lay.SetTimeSample(sp.AppendProperty("fauna:confidence"), t,
+                                      Vt.FloatArray.FromNumpy(np.asarray(sr.confidence, np.float32)))
+                if sr.lost is not None:
+                    lay.SetTimeSample(sp.AppendProperty("fauna:lost"), t,
+                                      Vt.BoolArray([bool(v) for v in sr.lost]))
             for name, aw in result.anchors_world.items():
                 ap = anchors_path(name).AppendProperty("points")
                 lay.SetTimeSample(ap, t, Vt.Vec3fArray.FromNumpy(np.asarray(aw, np.float32)))
@@ -196,9 +204,13 @@ class SolveWriter:
                 continue
             vis = sample(sp.AppendProperty("fauna:visible"))
             res = sample(sp.AppendProperty("fauna:residual"))
+            conf = sample(sp.AppendProperty("fauna:confidence"))
+            lost = sample(sp.AppendProperty("fauna:lost"))
             out.snakes[name] = SnakeResult(np.array(pts, float).reshape(-1, 2),
                                            None if vis is None else np.array(vis, bool),
-                                           None if res is None else np.array(res, float))
+                                           None if res is None else np.array(res, float),
+                                           None if conf is None else np.array(conf, float),
+                                           None if lost is None else np.array(lost, bool))
         return out
 
     # -- progress ------------------------------------------------------------
@@ -215,6 +227,18 @@ class SolveWriter:
                               "complete": complete, "options": options}
         self.layer.customLayerData = data
         save_layer_atomically(self.layer)
+
+
+def read_lost(shot: Shot, snake_names, frame: int) -> dict:
+    """``{name: (K,) bool}``: the points the tracker marked lost at ``frame``
+    (``fauna:lost`` in solve.usda; snakes without a sample there are left out)."""
+    layer, out = shot.layer("solve"), {}
+    for n in snake_names:
+        v = layer.QueryTimeSample(Sdf.Path(f"/Shot/Snakes/{n}").AppendProperty("fauna:lost"),
+                                  float(frame))
+        if v is not None:
+            out[n] = np.array(v, bool)
+    return out
 
 
 def read_progress(shot: Shot) -> dict | None:
