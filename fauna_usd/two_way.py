@@ -134,11 +134,14 @@ def blend_frame(fwd: FrameResult, bwd: FrameResult, w: float, hierarchy: Hierarc
     for name, sf in fwd.snakes.items():
         p_f, v_f = sf.points, sf.visible
         got = bwd.snakes.get(name)
+        conf, lost = sf.confidence, sf.lost
         if got is None or len(got.points) != len(p_f):
             pts, vis = p_f, v_f          # only the forward pass tracked it here
         else:
             pts = w * p_f + (1.0 - w) * np.asarray(got.points, float)
             vis = v_f if w >= 0.5 else got.visible
+            if w < 0.5:                  # confidence and loss: the dominant pass's, like vis
+                conf, lost = got.confidence, got.lost
         res = None
         a = anchors.get(name)
         if a is not None and len(a[0]) == len(pts):
@@ -157,7 +160,7 @@ def blend_frame(fwd: FrameResult, bwd: FrameResult, w: float, hierarchy: Hierarc
                                         s_ * xy[:, 0] + c * xy[:, 1]]) + world.translation
                 res[~body] = np.linalg.norm(plane.world_to_pixels(seen) - pts[~body], axis=1)
             res_all.append(res if vis is None else res[np.asarray(vis, bool)])
-        snakes[name] = SnakeResult(pts, vis, res)
+        snakes[name] = SnakeResult(pts, vis, res, conf, lost)
     mean_res = float(np.concatenate(res_all).mean()) if res_all and \
         sum(len(r) for r in res_all) else None
     return FrameResult(snakes=snakes, rotations=as_stored(rots), root_translate=root, world=world,
