@@ -14,7 +14,7 @@ import numpy as np
 
 from ..errors import InputError
 
-PROPAGATIONS = ("copy", "interpolate", "extrapolate", "flow", "model")
+PROPAGATIONS = ("copy", "interpolate", "extrapolate", "flow", "model", "dense")
 LENGTH_MODES = ("absolute", "relative")
 #: Largest force weight. Weights are relative (each snapping step is clipped to
 #: ``max_step`` pixels), so a larger one only drowns the other forces; negative
@@ -53,8 +53,15 @@ class SnakeParams:
         Maximum snapping iterations per frame, 0 .. :data:`MAX_SNAP_ITERATIONS`.
     rigid : bool
         Carried between frames as one rotation + translation.
-    propagation : {"copy", "interpolate", "extrapolate", "flow", "model"}
-        How points reach a frame with no user points.
+    propagation : {"copy", "interpolate", "extrapolate", "flow", "model", "dense"}
+        How points reach a frame with no user points ("flow": Lucas-Kanade;
+        "model": LK across the snake, the anchors' motion along it; "dense":
+        dense flow with a forward-backward check, fused with the anchors'
+        motion by their uncertainties, :mod:`fauna_usd.contours.dense`).
+    lost_threshold : float
+        A tracked point whose confidence (0..1,
+        :mod:`fauna_usd.contours.confidence`) is below this is lost
+        (``fauna:lostThreshold``, 0.2).
     side : float
         Weight of the side-appearance term (``fauna:weight:side``), 0..1:
         the intensity force's energy is multiplied, at each point's
@@ -88,7 +95,8 @@ class SnakeParams:
     angle: float = 0.2
     snap_iterations: int = 30
     rigid: bool = False
-    propagation: str = "model"
+    propagation: str = "dense"
+    lost_threshold: float = 0.2
     side: float = 0.0
     side_width: float = 4.0
     side_sigma: float = 0.08
@@ -126,6 +134,9 @@ class SnakeParams:
         if self.propagation not in PROPAGATIONS:
             raise InputError(f"fauna:propagation: got {self.propagation!r}, expected one of "
                              f"{PROPAGATIONS}")
+        if not (np.isfinite(self.lost_threshold) and 0.0 <= self.lost_threshold <= 1.0):
+            raise InputError(f"fauna:lostThreshold: got {self.lost_threshold!r}, expected a "
+                             "number in [0, 1]")
         lo, hi = RANGES["snap_iterations"]
         try:
             ok = int(self.snap_iterations) == self.snap_iterations and lo <= self.snap_iterations <= hi
