@@ -106,30 +106,12 @@ def _move(shot, a) -> int:
 
 
 def _snap(shot, a) -> int:
-    from ..contours.snap import snap_to_edges
-    from ..prep import prepare
     from ..stage import snakes as S
 
-    shot.check_frame(a.frame)
-    if a.all:
-        todo = [(p, S.current_points(p, a.frame)) for p in S.snake_prims(shot.stage)]
-        todo = [(p, pts) for p, pts in todo if pts is not None]
-        if not todo:
-            raise InputError(f"no snake has points at frame {a.frame}; add them with "
-                             "`fauna-usd snake add` first")
-    else:
-        prim = S.find_snake(shot.stage, a.name)
-        pts = S.current_points(prim, a.frame)
-        if pts is None:
-            raise InputError(f"snake {a.name} has no points at frame {a.frame}; add them first")
-        todo = [(prim, pts)]
-    prepared = prepare(shot.read_frame(a.frame), S.prep_settings(shot.plate_prim))
-    layer = shot.layer(a.layer)
-    for prim, pts in todo:
-        new = snap_to_edges(pts, prepared, S.snake_params(prim))
-        S.set_user_points(shot.stage, layer, prim.GetName(), a.frame, new, **_plate(shot))
+    snapped = S.snap_snakes(shot, shot.layer(a.layer), a.frame, None if a.all else [a.name])
+    for path, pts, new in snapped:
         moved = np.linalg.norm(new - pts, axis=1)
-        print(f"{prim.GetPath()}: snapped {len(new)} points at frame {a.frame} (moved "
+        print(f"{path}: snapped {len(new)} points at frame {a.frame} (moved "
               f"{moved.mean():.2f} px on average, at most {moved.max():.2f}) in {a.layer}.usda")
     shot.save(a.layer)
     return 0

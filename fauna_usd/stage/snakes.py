@@ -405,3 +405,119 @@ def points_json(stage: Usd.Stage, name: str | None = None) -> dict:
     return out
 
 
+
+
+def snap_snakes(shot, layer: Sdf.Layer, frame: int, names=None) -> list:
+    """Snap the points of snakes at ``frame`` onto the image edges; author them as user points.
+
+    What ``fauna-usd snake snap`` and the editor page both do: each snake's
+    points at ``frame`` (user, else tracked) go through
+    :func:`fauna_usd.contours.snap.snap_to_edges` with the snake's own
+    parameters on the prepared plate, and come back as one ``fauna:userPoints``
+    sample in ``layer`` (not saved here).
+
+    Parameters
+    ----------
+    shot : fauna_usd.stage.shot.Shot
+    layer : Sdf.Layer
+        setup.usda or corrections.usda.
+    frame : int
+    names : sequence of str, optional
+        Snakes to snap; None: every snake that has points at ``frame``.
+
+    Returns
+    -------
+    list of (Sdf.Path, old (K, 2), new (K, 2))
+        Pixels, x right, y down.
+
+    Raises
+    ------
+    fauna_usd.errors.InputError
+        Unknown snake, a named snake without points at ``frame``, or (``names``
+        None) no snake with points there.
+    """
+    from ..contours.snap import snap_to_edges
+    from ..prep import prepare
+
+    shot.check_frame(frame)
+    if names is None:
+        todo = [(p, current_points(p, frame)) for p in snake_prims(shot.stage)]
+        todo = [(p, pts) for p, pts in todo if pts is not None]
+        if not todo:
+            raise InputError(f"no snake has points at frame {frame}; add them with "
+                             "`fauna-usd snake add` first")
+    else:
+        todo = []
+        for name in names:
+            prim = find_snake(shot.stage, name)
+            pts = current_points(prim, frame)
+            if pts is None:
+                raise InputError(f"snake {name} has no points at frame {frame}; add them first")
+            todo.append((prim, pts))
+    prepared = prepare(shot.read_frame(frame), prep_settings(shot.plate_prim))
+    plane = shot.plane
+    plate = dict(plate_size=(plane.width, plane.height), frames=list(shot.frames),
+                 units_per_pixel=plane.units_per_pixel)
+    out = []
+    for prim, pts in todo:
+        new = snap_to_edges(pts, prepared, snake_params(prim))
+        set_user_points(shot.stage, layer, prim.GetName(), frame, new, **plate)
+        out.append((prim.GetPath(), pts, new))
+    return out
+
+
+def set_snake_segment(stage: Usd.Stage, layer: Sdf.Layer, name: str, segment: str,
+                      segment_names) -> Sdf.Path:
+    """Author ``fauna:segment`` of snake ``name`` in ``layer``: "" (nearest), "world" or a segment.
+
+    Raises InputError listing the valid choices for anything else.
+    """
+    prim = find_snake(stage, name)
+    segment = str(segment)
+    if segment not in ("", "world") and segment not in segment_names:
+        raise InputError(f"segment {segment!r} for snake {name}: expected \"\" (nearest), "
+                         f"\"world\" or one of {', '.join(segment_names)}")
+    with Sdf.ChangeBlock():
+        spec = _ensure_prim(layer, prim.GetPath(), Sdf.SpecifierOver)
+        _set_attr(spec, "fauna:segment", Sdf.ValueTypeNames.Token, segment,
+                  variability=Sdf.VariabilityUniform)
+    return prim.GetPath()
+
+
+def set_point_count(stage: Usd.Stage, layer: Sdf.Layer, name: str, frame: int, points, *,
+                           plate_size, frames) -> Sdf.Path:
+    """Give snake ``name`` a new number of points: ``points`` at ``frame``, its only user frame.
+
+    A snake's point count is the same in every user frame (and in its anchors),
+    so points can be added or deleted only while the snake has user points in
+    one frame, defined in ``layer`` (a snake being drawn). ``curveVertexCounts``
+    and the frame's ``fauna:userPoints`` sample are rewritten.
+
+    Raises
+    ------
+    fauna_usd.errors.InputError
+        The snake has user points in other frames or layers, or bad points.
+    """
+    prim = find_snake(stage, name)
+    user = user_points(prim)
+    frame = _check_frame(frames, frame)
+    if set(user) - {frame}:
+        raise InputError(f"snake {name} has user points at frames {sorted(user)}: its point "
+                         "count is fixed; move points instead, or remove the snake and draw it again")
+    path = prim.GetPath()
+    spec = layer.GetPrimAtPath(path)
+    if spec is None or spec.specifier != Sdf.SpecifierDef or len(
+            prim.GetAttribute("fauna:userPoints").GetPropertyStack(Usd.TimeCode.Default())) > 1:
+        raise InputError(f"snake {name} is not defined in {_layer_file(layer)} alone: its point "
+                         "count can change only in the layer it was drawn in")
+    p = check_points(points, what=f"snake {name} points", shape=plate_size)
+    with Sdf.ChangeBlock():
+        spec.attributes["curveVertexCounts"].default = Vt.IntArray([len(p)])
+        layer.SetTimeSample(path.AppendProperty("fauna:userPoints"), float(frame),
+                            Vt.Vec2fArray.FromNumpy(p.astype(np.float32)))
+    return path
+
+
+def _layer_file(layer: Sdf.Layer) -> str:
+    """The file name of ``layer`` (``setup.usda``)."""
+    return layer.realPath.rsplit("/", 1)[-1] if layer.realPath else layer.identifier

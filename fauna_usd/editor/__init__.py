@@ -1,0 +1,13 @@
+"""The editor page of ``fauna-usd edit``: a local web page over one shot.
+
+- :mod:`.server`: the Starlette app (routes, the JSON API) and the uvicorn server on 127.0.0.1;
+- :mod:`.security`: the token, Host and Origin checks every request passes;
+- :mod:`.session`: one shot's state: reads for the page, edits under the shot lock, undo and redo;
+- :mod:`.pose`: image-plane posing (turn a segment about its joint, move the root), numpy only;
+- :mod:`.proxies`: reduced plate images cached in ``SHOT/.fauna_editor/``;
+- :mod:`.tracking`: ``fauna-usd track`` in a background process, with its progress;
+- ``static/``: the page (plain JavaScript on a canvas; no build step, nothing from the network).
+
+No module here imports pxr: the USD work goes through :mod:`fauna_usd.stage`, imported
+inside the functions that need it.
+"""
