@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Set up fauna_usd on a fresh Debian machine: offscreen-GL (EGL) system packages when
-# missing, a virtual environment in .venv, and the package with its test extras.
+# Set up fauna_usd on a fresh Debian machine: offscreen-GL (EGL) system packages and
+# chromium (the editor's browser tests) when missing, a virtual environment in .venv, and the package with its test extras.
 # Safe to run again: it only installs what is missing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -11,14 +11,19 @@ for lib in libEGL.so.1 libEGL_mesa.so.0 libgbm.so.1 libOpenGL.so.0; do
   ldconfig -p 2>/dev/null | grep -q "$lib" || need_egl=1
 done
 [ -e /usr/lib/x86_64-linux-gnu/dri/swrast_dri.so ] || ls /usr/lib/*/dri/*swrast* >/dev/null 2>&1 || need_egl=1
-if [ "$need_egl" = 1 ]; then
+debs=""
+[ "$need_egl" = 1 ] && debs="libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 libopengl0"
+# Debian's chromium: the browser tests of `fauna-usd edit` (playwright cannot download one here).
+[ -x /usr/bin/chromium ] || [ -x /usr/lib/chromium/chromium ] || debs="$debs chromium"
+if [ -n "$debs" ]; then
   if [ "$(id -u)" = 0 ]; then
-    echo "setup: installing Debian packages for offscreen GL (EGL, Mesa llvmpipe)"
+    echo "setup: installing Debian packages:$debs"
     export DEBIAN_FRONTEND=noninteractive
     apt-get update -qq
-    apt-get install -y -qq libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 libopengl0 >/dev/null
+    # shellcheck disable=SC2086
+    apt-get install -y -qq $debs >/dev/null
   else
-    echo "setup: EGL libraries missing; run as root or: sudo apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 libopengl0" >&2
+    echo "setup: Debian packages missing; run as root or: sudo apt-get install$debs" >&2
   fi
 fi
 

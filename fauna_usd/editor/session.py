@@ -155,7 +155,7 @@ class EditorSession:
                           "units_per_pixel": plane.units_per_pixel},
                 "proxy": {"width": pw, "height": ph},
                 "segments": [{"name": n, "parent": int(p),
-                              "color": "#%02x%02x%02x" % tuple(int(255 * c) for c in colors[i])}
+                              "color": "#" + "".join(f"{int(255 * c):02x}" for c in colors[i])}
                              for i, (n, p) in enumerate(zip(h.names, h.parents))],
                 "snakes": snakes,
                 "timeline": {"keys": keys, "user": sorted(user), "anchors": sorted(anchor),
@@ -306,7 +306,13 @@ class EditorSession:
                     units_per_pixel=plane.units_per_pixel)
 
     def _snake_touch(self, layer: str, *names) -> dict:
+        """The whole prim spec of each snake in ``layer`` (creation, point count, flags)."""
         return {layer: ([f"{SNAKES}/{n}" for n in names], ())}
+
+    def _points_touch(self, layer: str, frame, *names) -> dict:
+        """One ``fauna:userPoints`` sample of each snake: other frames' edits are left alone."""
+        f = self.shot().check_frame(frame)
+        return {layer: ((), [(f"{SNAKES}/{n}.fauna:userPoints", f) for n in names])}
 
     def add_snake(self, name, frame, points, *, segment=None, rigid=None, layer=None) -> dict:
         """Create snake ``name`` with ``points`` at ``frame`` (or add a user frame to it)."""
@@ -339,7 +345,7 @@ class EditorSession:
             S.set_user_points(shot.stage, shot.layer(ln), name, f, move_point(pts, index, to),
                               **self._plate(shot))
             return {"snake": name, "frame": f, "layer": ln}
-        return self._edit(f"move point {index} of {name}", self._snake_touch(ln, name), run)
+        return self._edit(f"move point {index} of {name}", self._points_touch(ln, frame, name), run)
 
     def move_snake(self, name, frame, by, rotate=0.0, *, layer=None) -> dict:
         """Move snake ``name`` rigidly at ``frame`` by ``by`` pixels and ``rotate`` degrees."""
@@ -357,7 +363,7 @@ class EditorSession:
             S.set_user_points(shot.stage, shot.layer(ln), name, f,
                               move_rigid(pts, by, float(rotate or 0.0)), **self._plate(shot))
             return {"snake": name, "frame": f, "layer": ln}
-        return self._edit(f"move snake {name}", self._snake_touch(ln, name), run)
+        return self._edit(f"move snake {name}", self._points_touch(ln, frame, name), run)
 
     def _resize(self, label, name, frame, change, layer) -> dict:
         from ..stage import snakes as S
@@ -430,7 +436,7 @@ class EditorSession:
                     {"name": str(p.name), "moved_mean": float(np.linalg.norm(n - o, axis=1).mean()),
                      "moved_max": float(np.linalg.norm(n - o, axis=1).max())} for p, o, n in out]}
             label = f"snap {todo[0]}" if len(todo) == 1 else f"snap {len(todo)} snakes"
-            return self._edit(label, self._snake_touch(ln, *todo), run)
+            return self._edit(label, self._points_touch(ln, f, *todo), run)
 
     def set_segment(self, name, segment, *, layer=None) -> dict:
         """Assign snake ``name`` to ``segment`` ("" nearest, "world" or a segment name)."""
