@@ -106,11 +106,9 @@ def create_app(session: EditorSession, *, token: str, port: int) -> Guard:
         return await call(session.frame, f)
 
     async def plate(request):
-        from .proxies import proxy_jpeg
-
         try:
             f = frame_of(request)
-            data = await run_in_threadpool(lambda: _locked(session, proxy_jpeg, f))
+            data = await run_in_threadpool(session.plate, f)
         except FaunaError as exc:
             return _error(exc)
         return Response(data, media_type="image/jpeg",
@@ -173,11 +171,6 @@ def create_app(session: EditorSession, *, token: str, port: int) -> Guard:
     return Guard(app, token=token, port=port)
 
 
-def _locked(session, fn, *args):
-    with session._mutex:
-        return fn(session.shot(), *args)
-
-
 class EditorServer:
     """The editor on ``127.0.0.1:port`` (0: a free port), in a background thread or in front.
 
@@ -208,12 +201,18 @@ class EditorServer:
         config = uvicorn.Config(app, log_level="warning", lifespan="off", access_log=False)
         self.server = uvicorn.Server(config)
         self._thread = None
+        self._stop = threading.Event()
+
+    def _warm(self) -> None:
+        threading.Thread(target=self.session.warm_proxies, args=(self._stop,), daemon=True).start()
 
     def run(self) -> None:
-        """Serve until interrupted (Ctrl-C)."""
+        """Serve until interrupted (Ctrl-C); plate proxies are made in the background meanwhile."""
+        self._warm()
         try:
             self.server.run(sockets=[self.sock])
         finally:
+            self._stop.set()
             self._stop_job()
 
     def start(self) -> EditorServer:
@@ -221,6 +220,7 @@ class EditorServer:
         self._thread = threading.Thread(
             target=lambda: asyncio.run(self.server.serve(sockets=[self.sock])), daemon=True)
         self._thread.start()
+        self._warm()
         for _ in range(500):
             if self.server.started:
                 break
@@ -229,6 +229,7 @@ class EditorServer:
 
     def stop(self) -> None:
         """Stop the thread started by :meth:`start` (and a running track job)."""
+        self._stop.set()
         self._stop_job()
         self.server.should_exit = True
         if self._thread is not None:

@@ -229,6 +229,35 @@ class EditorSession:
                 "snakes": snakes, "anchors": anchors,
             }
 
+    def plate(self, frame: int) -> bytes:
+        """JPEG proxy of the plate at ``frame`` (:mod:`.proxies`), decoded outside the mutex."""
+        from .proxies import cached_proxy, make_proxy, plate_source
+
+        with self._mutex:
+            shot = self.shot()
+            f = shot.check_frame(frame)
+            src = plate_source(shot, f)
+            out, width = cached_proxy(self.dir, f, src), shot.plane.width
+        if out.is_file():
+            return out.read_bytes()
+
+        def read(fr):
+            with self._mutex:
+                return self.shot().read_frame(fr)
+        return make_proxy(f, src, out, read, plate_width=width)
+
+    def warm_proxies(self, stop: threading.Event) -> None:
+        """Make the proxy of every frame not cached yet (a background thread), until ``stop``."""
+        frames = self.shot().frames
+        for f in frames:
+            if stop.is_set():
+                return
+            try:
+                self.plate(f)
+            except Exception:  # a bad frame shows as an error when the page asks for it
+                continue
+            stop.wait(0.01)
+
     # --- edits -------------------------------------------------------------
     def _edit(self, label: str, touches: dict, fn):
         """Run ``fn(shot)`` under the shot lock, capturing ``touches`` for undo.
