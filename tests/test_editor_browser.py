@@ -243,3 +243,31 @@ def test_track_from_the_page_shows_progress_and_results(page):
     assert pg.evaluate("editor.info.timeline.solved") == [1, 2, 3]
     _frame(pg, 2)
     assert pg.evaluate("editor.data.source").startswith("solve")
+
+
+def test_the_page_says_who_holds_the_lock(page):
+    import textwrap
+
+    pg, shot, srv = page
+    _frame(pg, 9)
+    before = user_points(shot, "tail1")[9]
+    holder = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
+        import time
+        from fauna_usd.stage.lock import shot_lock
+        with shot_lock({str(shot)!r}, "track"):
+            print("held", flush=True)
+            time.sleep(60)
+        """)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        _drag(pg, before[1], before[1] + [5.0, 5.0], steps=3)
+        pg.wait_for_function("document.getElementById('status').className === 'error'")
+        msg = pg.locator("#status").inner_text()
+        assert "being written by `fauna-usd track`" in msg and f"pid {holder.pid}" in msg
+        np.testing.assert_array_equal(user_points(shot, "tail1")[9], before)
+        # the page shows the stage as it is: the point goes back
+        pg.wait_for_function(f"Math.abs(editor.data.snakes.find(s => s.name === 'tail1').points[1][0] "
+                             f"- {before[1][0]}) < 1e-3")
+    finally:
+        holder.kill()
+        holder.wait()

@@ -45,6 +45,9 @@ class Guard:
             return await self.app(scope, receive, send)
         headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope["headers"]}
         status, why = self.check(headers, scope.get("query_string", b"").decode("latin-1"))
+        if status and scope["type"] == "websocket":
+            await send({"type": "websocket.close", "code": 1008})
+            return None
         if status:
             body = json.dumps({"error": why}).encode()
             await send({"type": "http.response.start", "status": status,

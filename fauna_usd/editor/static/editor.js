@@ -368,7 +368,7 @@ async function del() {
 let polling = null;
 async function track(first, last) {
   try {
-    const body = { first, last };
+    const body = first === null ? {} : { first, last };
     const occl = new URLSearchParams(location.search).get("occlusion");
     if (occl) body.occlusion = occl;
     await api("/api/track", body);
@@ -433,6 +433,7 @@ $("undo").onclick = async () => { try { status("undid " + await api("/api/undo",
 $("redo").onclick = async () => { try { status("redid " + await api("/api/redo", {})); } catch (e) { status(e.message, true); } refresh(); };
 $("track").onclick = () => track(+$("track-first").value, +$("track-last").value);
 $("track-from").onclick = () => track(E.frame, null);
+$("track-changed").onclick = () => track(null, null);
 $("track-cancel").onclick = async () => { try { await api("/api/track/cancel", {}); } catch (e) { status(e.message, true); } pollTrack(); };
 window.addEventListener("keydown", (ev) => {
   if (ev.target.tagName === "INPUT" || ev.target.tagName === "SELECT") return;
