@@ -163,6 +163,10 @@ def test_clicking_adds_snake_points_that_land_in_the_stage(page):
     # the page shows it, as a user-placed snake
     names = pg.evaluate("editor.data.snakes.map(s => s.name + ':' + s.kind)")
     assert "snake1:user" in names
+    # Dragging the line between two points moves the whole snake.
+    _drag(pg, (70.0, 53.0), (73.0, 55.0), steps=3)
+    _wait(lambda: np.allclose(user_points(shot, "snake1")[5], np.add(clicks, [3.0, 2.0]), atol=0.5),
+          "the whole snake moved")
 
 
 def _snake_names(shot):

@@ -194,6 +194,7 @@ class EditorServer:
         except OSError as exc:
             self.sock.close()
             raise InputError(f"--port {port}: cannot listen on 127.0.0.1:{port} ({exc.strerror})") from None
+        self.sock.listen(128)  # connections wait in the backlog until uvicorn serves them
         self.port = self.sock.getsockname()[1]
         self.token = token or new_token()
         self.url = f"http://127.0.0.1:{self.port}/?token={self.token}"

@@ -237,15 +237,18 @@ function hit(p) {
       if (de < tol && (!best || de < best.d)) best = { kind: "end", segment: E.info.segments[i].name, d: de };
     });
     if (best) return best;
+  }
+  if ($("show-snakes").checked) {
+    for (const s of d.snakes) for (let k = 1; k < s.points.length; k++)
+      if (segDist(p, s.points[k - 1], s.points[k]) < tol) return { kind: "snake", snake: s.name };
+  }
+  if ($("show-outlines").checked) {
+    let best = null;
     d.segments.forEach((s, i) => {
       const ds = segDist(p, s.joint, s.end);
       if (ds < tol && (!best || ds < best.d)) best = { kind: "segment", segment: E.info.segments[i].name, d: ds };
     });
     if (best) return best;
-  }
-  if ($("show-snakes").checked) {
-    for (const s of d.snakes) for (let k = 1; k < s.points.length; k++)
-      if (segDist(p, s.points[k - 1], s.points[k]) < tol) return { kind: "snake", snake: s.name };
   }
   return null;
 }
@@ -262,8 +265,10 @@ view.addEventListener("mousedown", async (ev) => {
   if (h.kind === "point") {
     E.selectedSnake = h.snake; E.selectedPoint = h.index; $("snake").value = h.snake;
     drag = { ...h, start: p, moved: false };
-  } else if (h.kind === "snake") {
+  } else if (h.kind === "snake") {   // drag the line: move the whole snake
     E.selectedSnake = h.snake; E.selectedPoint = null; $("snake").value = h.snake;
+    const s = E.data.snakes.find((s) => s.name === h.snake);
+    drag = { ...h, start: p, moved: false, orig: s.points.map((q) => q.slice()) };
   } else if (h.kind === "end" || h.kind === "segment") {
     E.selectedSegment = h.segment;
     drag = h.kind === "end" ? { ...h, moved: false } : null;
@@ -294,6 +299,10 @@ view.addEventListener("mousemove", (ev) => {
   if (drag.kind === "point") {
     const s = E.data.snakes.find((s) => s.name === drag.snake);
     if (s) { s.points[drag.index] = p; draw(); }
+  } else if (drag.kind === "snake") {
+    const s = E.data.snakes.find((s) => s.name === drag.snake);
+    const dx = p[0] - drag.start[0], dy = p[1] - drag.start[1];
+    if (s) { s.points = drag.orig.map((q) => [q[0] + dx, q[1] + dy]); draw(); }
   } else if (drag.kind === "end") {
     sendDrag("/api/pose/turn", { frame: E.frame, segment: drag.segment, to: p });
   } else if (drag.kind === "root") {
@@ -307,6 +316,9 @@ window.addEventListener("mouseup", async () => {
   if (d.kind === "point") {
     await edit("/api/snake/point", { name: d.snake, frame: E.frame, index: d.index, to: d.to },
       `moved point ${d.index} of ${d.snake}`);
+  } else if (d.kind === "snake") {
+    await edit("/api/snake/move", { name: d.snake, frame: E.frame,
+      by: [d.to[0] - d.start[0], d.to[1] - d.start[1]] }, `moved snake ${d.snake}`);
   } else {
     while (inflight || pending) await new Promise((r) => setTimeout(r, 20));
     status("pose changed (draft): Key writes it");
@@ -389,9 +401,9 @@ async function pollTrack() {
     return;
   }
   $("track-cancel").disabled = true;
+  await refresh();                       // the results first, then the word that they are there
   status(`track ${st.state}` + (st.log && st.log.length ? `: ${st.log[st.log.length - 1]}` : ""),
     st.state === "failed");
-  await refresh();
 }
 
 // --- play -----------------------------------------------------------------
