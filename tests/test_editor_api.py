@@ -236,6 +236,21 @@ def test_delete_point_and_segment_and_remove(shot):
     assert "ear" not in [s["name"] for s in c.get("/api/info").json()["snakes"]]
 
 
+def test_anchor_from_the_page_and_undo(shot):
+    c = client(shot)
+    c.post("/api/snake/add", json={"name": "ear", "frame": 5, "points": [[100, 100], [104, 104]]})
+    r = c.post("/api/snake/anchor", json={"frame": 5, "names": ["ear"]})
+    assert r.status_code == 200, r.text
+    assert r.json()["lines"][0].startswith("/Shot/Anchors/ear: 2 anchors at frame 5")
+    ear = next(s for s in c.get("/api/info").json()["snakes"] if s["name"] == "ear")
+    assert ear["anchor_frames"] == [5]
+    a = next(a for a in c.get("/api/frame/5").json()["anchors"] if a["snake"] == "ear")
+    np.testing.assert_allclose(a["anchors"], [[100, 100], [104, 104]], atol=0.01)
+    assert c.post("/api/undo", json={}).json() == "anchor ear"
+    ear = next(s for s in c.get("/api/info").json()["snakes"] if s["name"] == "ear")
+    assert ear["anchor_frames"] == []
+
+
 def test_bad_requests_get_clear_messages(shot):
     c = client(shot)
     r = c.post("/api/snake/add", json={"name": "1bad", "frame": 5, "points": [[1, 1], [2, 2]]})

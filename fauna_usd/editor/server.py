@@ -18,6 +18,7 @@ POST     /api/snake/delete-point     {name, frame, index, layer?}
 POST     /api/snake/remove           {name}
 POST     /api/snake/snap             {frame, names?, layer?}   (names absent: all)
 POST     /api/snake/segment          {name, segment, layer?}
+POST     /api/snake/anchor           {frame, names?, layer?}   (names absent: all)
 POST     /api/pose/turn              {frame, segment, to}  -> the frame (draft pose)
 POST     /api/pose/move              {frame, to}           -> the frame (draft pose)
 POST     /api/pose/reset             {frame}               -> the frame
@@ -142,6 +143,7 @@ def create_app(session: EditorSession, *, token: str, port: int) -> Guard:
             ("/api/snake/remove", s.remove_snake, ("name",), ()),
             ("/api/snake/snap", s.snap, ("frame",), ("names", "layer")),
             ("/api/snake/segment", s.set_segment, ("name", "segment"), ("layer",)),
+            ("/api/snake/anchor", s.anchor, ("frame",), ("names", "layer")),
             ("/api/pose/turn", s.turn, ("frame", "segment", "to"), ()),
             ("/api/pose/move", s.move_root, ("frame", "to"), ()),
             ("/api/pose/reset", s.reset_pose, ("frame",), ()),

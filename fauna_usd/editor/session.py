@@ -29,6 +29,8 @@ EDIT_LAYERS = ("setup", "corrections")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 #: Snakes' prim folder on the stage.
 SNAKES = "/Shot/Snakes"
+#: Their anchors' prim folder.
+ANCHORS = "/Shot/Anchors"
 
 
 class BusyError(InputError):
@@ -466,6 +468,38 @@ class EditorSession:
                      "moved_max": float(np.linalg.norm(n - o, axis=1).max())} for p, o, n in out]}
             label = f"snap {todo[0]}" if len(todo) == 1 else f"snap {len(todo)} snakes"
             return self._edit(label, self._points_touch(ln, f, *todo), run)
+
+    def anchor(self, frame, names=None, *, layer=None) -> dict:
+        """Anchor snakes' points at ``frame`` to the model as the shot poses it there: the
+        ``fauna-usd anchor`` verb itself, run in this process (key a dragged pose first)."""
+        import contextlib
+        import io
+
+        from ..cli import anchor as anchor_verb
+        from ..stage import snakes as S
+
+        ln = self.layer_name(layer)
+        with self._mutex:
+            shot = self.shot()
+            f = shot.check_frame(frame)
+            if names is None:
+                todo = [p.GetName() for p in S.snake_prims(shot.stage)
+                        if S.current_points(p, f) is not None]
+            else:
+                todo = [_name(n) for n in names]
+            if not todo:
+                raise InputError(f"no snake has points at frame {f}")
+
+            def run(shot):
+                out = io.StringIO()
+                with contextlib.redirect_stdout(out):  # the verb's report, for the page
+                    for n in todo:
+                        anchor_verb.main([str(self.dir), "--frame", str(f), "--name", n,
+                                          "--layer", ln])
+                return {"frame": f, "layer": ln, "snakes": todo,
+                        "lines": out.getvalue().splitlines()}
+            label = f"anchor {todo[0]}" if len(todo) == 1 else f"anchor {len(todo)} snakes"
+            return self._edit(label, {ln: ([f"{ANCHORS}/{n}" for n in todo], ())}, run)
 
     def set_segment(self, name, segment, *, layer=None) -> dict:
         """Assign snake ``name`` to ``segment`` ("" nearest, "world" or a segment name)."""

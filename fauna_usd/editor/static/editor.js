@@ -439,6 +439,9 @@ $("snap").onclick = () => edit("/api/snake/snap", { frame: E.frame, names: [$("s
 $("snap-all").onclick = () => edit("/api/snake/snap", { frame: E.frame }, "snapped every snake");
 $("assign").onclick = () => edit("/api/snake/segment", { name: $("snake").value, segment: $("segment").value },
   `${$("snake").value} assigned to ${$("segment").value || "the nearest segment"}`);
+$("anchor").onclick = () => edit("/api/snake/anchor", { frame: E.frame, names: [$("snake").value] },
+  `anchored ${$("snake").value} at frame ${E.frame}`);
+$("anchor-all").onclick = () => edit("/api/snake/anchor", { frame: E.frame }, `anchored every snake at frame ${E.frame}`);
 $("snake").onchange = () => { E.selectedSnake = $("snake").value; E.selectedPoint = null; draw(); };
 $("delete").onclick = del;
 $("undo").onclick = async () => { try { status("undid " + await api("/api/undo", {})); } catch (e) { status(e.message, true); } refresh(); };
