@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Set up fauna_usd on a fresh Debian machine: offscreen-GL (EGL) system packages and
-# chromium (the editor's browser tests) when missing, a virtual environment in .venv, and the package with its test extras.
+# chromium (the editor's browser tests) when missing, a virtual environment in .venv,
+# and the package with its test extras.
 # Safe to run again: it only installs what is missing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
