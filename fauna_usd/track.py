@@ -11,7 +11,9 @@ frame's :class:`fauna_usd.results.FrameResult` to solve.usda
 (:mod:`fauna_usd.stage.solve_io`). Frames stream: only the last two frames of
 state are kept. Progress is checkpointed every N frames with atomic saves, so
 ``--resume`` continues a killed run and ends with the same result as an
-uninterrupted one.
+uninterrupted one. A checkpoint costs what it adds: after a run's first one,
+the frames since the last go to a journal beside solve.usda, which is saved
+whole again when the range is done (:mod:`fauna_usd.stage.solve_io`).
 
 A two-way track (``TrackOptions.both_ways``) then runs the same steps with
 the frame order reversed, from the last reset frame back to the first frame,
@@ -58,7 +60,7 @@ def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> Tra
     TrackSummary
     """
     from .incremental import input_record, plan
-    from .stage.solve_io import SolveWriter, read_progress
+    from .stage.solve_io import SolveWriter, read_progress, recover_journal
     from .stage.track_inputs import read_track_inputs
 
     options = options or TrackOptions()
@@ -71,6 +73,7 @@ def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> Tra
     for f in (frames.start, frames.stop - 1):
         shot.check_frame(f)
     start = frames.start
+    recover_journal(shot)   # an interrupted run's checkpoints, as if saved in solve.usda
     if options.resume:
         prog = read_progress(shot)
         if prog is None:
@@ -89,6 +92,8 @@ def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> Tra
         raise StageError(f"{shot.root_path}: the shot has no snakes to track "
                          "(add one with fauna-usd snake add)")
     writer = SolveWriter(shot, [s.name for s in inputs.snakes], snakes_only=options.snakes_only)
+    if options.resume:
+        writer.continue_journal()
     two_way = options.both_ways and not options.snakes_only
     # What this track reads, per frame; a resumed run keeps the record of the run it continues.
     record = prog.get("inputs") if options.resume else input_record(inputs, frames, shot.plane)

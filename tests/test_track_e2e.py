@@ -18,6 +18,7 @@ from fauna_usd.errors import InputError
 from fauna_usd.kinematics import forward_kinematics, interpolate_pose
 from fauna_usd.stage.model_io import read_poses
 from fauna_usd.stage.shot import Shot
+from fauna_usd.stage.solve_io import journal_progress
 from fauna_usd.stage.keys import read_key_poses
 from fauna_usd.track import TrackOptions, track
 
@@ -128,9 +129,8 @@ def test_one_frame_correction_changes_that_frame_and_after_and_hides_nothing(tra
 
 
 def _progress(solve_path):
-    layer = Sdf.Layer.OpenAsAnonymous(str(solve_path))
-    rec = layer.customLayerData.get("fauna") if layer else None
-    return dict(rec) if rec else None
+    """The progress a resume would start from: solve.usda's record and its journal."""
+    return journal_progress(solve_path.parent)[0]
 
 
 def test_killed_track_resumes_to_the_same_result(tracked, shot_dir):
@@ -154,10 +154,12 @@ def test_killed_track_resumes_to_the_same_result(tracked, shot_dir):
             proc.kill()
     rec = _progress(shot_dir / "solve.usda")
     assert rec and not rec["complete"] and 9 <= rec["lastFrame"] < N
-    # The layer left behind is consistent: exactly the checkpointed frames.
+    # What is left behind is consistent: exactly the checkpointed frames, in solve.usda (its
+    # first checkpoint) and the journal (the later ones).
     layer = Sdf.Layer.FindOrOpen(str(shot_dir / "solve.usda"))
     times = layer.ListTimeSamplesForPath("/Shot/Snakes/c_end.fauna:points")
-    assert [int(t) for t in times] == list(range(1, rec["lastFrame"] + 1))
+    journal = journal_progress(shot_dir)[1]
+    assert [int(t) for t in times] + journal == list(range(1, rec["lastFrame"] + 1))
     out = run_cli("track", shot_dir, "--resume", check=True)
     assert f"resumed at frame {rec['lastFrame'] + 1}" in out.stdout
     t_a, r_a = solved(shot_dir)

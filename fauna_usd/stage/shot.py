@@ -64,16 +64,91 @@ def anchors_path(snake_name: str) -> Sdf.Path:
     return Sdf.Path(ANCHORS_PRIM).AppendChild(snake_name)
 
 
+def temp_path(path: str | Path) -> Path:
+    """The temporary file :func:`save_layer_atomically` writes before renaming it to ``path``."""
+    path = Path(path)
+    return path.with_name(f".{path.name}.tmp{os.getpid()}{path.suffix}")
+
+
+def remove_orphan_temps(path: str | Path) -> list:
+    """Remove the temporary files that killed saves of ``path`` left beside it.
+
+    ``.<name>.tmp<pid>...`` files of :func:`save_layer_atomically`; call it
+    under the shot's write lock (:func:`fauna_usd.stage.lock.shot_lock`), when
+    no other writer can be saving ``path``. Returns the removed paths.
+    """
+    path = Path(path)
+    mine = temp_path(path).name
+    out = []
+    for p in path.parent.glob(f".{path.name}.tmp*"):
+        if p.name == mine:
+            continue
+        with contextlib.suppress(FileNotFoundError):
+            p.unlink()
+            out.append(p)
+    return out
+
+
+def write_atomically(path: str | Path, write) -> None:
+    """Call ``write(file)`` on a temporary file, then rename it to ``path``.
+
+    The file is flushed to disk (fsync) before the rename, so a reader, a
+    killed process or a power cut never leaves a half-written ``path``. On
+    failure (a full disk: ENOSPC) the temporary file is removed and the error
+    is one :class:`StageError` line naming ``path``.
+    """
+    path = Path(path)
+    tmp = temp_path(path)
+    try:
+        with open(tmp, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise StageError(f"{path}: could not write it ({exc.strerror or exc}); "
+                         "nothing was changed") from None
+
+
 def save_layer_atomically(layer: Sdf.Layer, path: str | Path | None = None) -> None:
     """Save ``layer`` to ``path`` (default: its own file) via a temporary file and a rename.
 
-    A reader or a killed process never sees a half-written layer.
+    A reader or a killed process never sees a half-written layer. A text
+    layer (``.usda``) is written by Python from ``layer.ExportToString()``,
+    the bytes ``Export`` writes, so that a write error (ENOSPC) is seen:
+    ``Export`` reports success on a full disk. The temporary file is removed
+    on failure and the error is one :class:`StageError` line.
     """
     path = Path(path or layer.realPath)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}.usda")
-    if not layer.Export(str(tmp)):
-        raise StageError(f"{path}: could not write the layer")
-    os.replace(tmp, path)
+    if path.suffix == ".usda" and layer.GetFileFormat().formatId == "usda":
+        text = layer.ExportToString()
+        step = 1 << 22
+
+        def write(f):
+            for i in range(0, len(text), step):
+                f.write(text[i:i + step].encode("utf-8"))
+
+        write_atomically(path, write)
+        return
+    tmp = temp_path(path)
+    try:
+        ok = layer.Export(str(tmp))
+    except Tf.ErrorException as exc:
+        ok, why = False, _usd_detail(exc)
+    else:
+        why = "USD could not export it"
+    if not ok:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise StageError(f"{path}: could not write the layer ({why})")
+    try:
+        os.replace(tmp, path)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise StageError(f"{path}: could not write the layer ({exc.strerror})") from None
 
 
 def create_shot(shot_dir: Path, frame_files: list, *, width: int, height: int, fps: float,

@@ -5,9 +5,26 @@ xformOps (the solved pose), the world segment's motion, per-snake tracked
 points, visibility and residuals, the BasisCurves and anchor Points that
 show them in usdview, and the per-frame mean residual. Progress is recorded
 in the layer's customLayerData (``fauna:lastFrame`` ...) so an interrupted
-run can be resumed from the last checkpoint. Saves are atomic.
+run can be resumed from the last checkpoint.
+
+Checkpoints cost what they add (docs/DESIGN.md, "Checkpoints"): the first
+checkpoint of a run saves solve.usda whole and opens a write-ahead journal
+(a run id in the progress record); each later one appends the frames since
+the previous one as a chunk file in ``.solve.journal/`` beside solve.usda
+(:class:`fauna_usd.results.FrameResult` records in an ``.npz``, written
+atomically); the checkpoint that finishes the frame range saves solve.usda
+whole again and removes the chunks. :func:`recover_journal` replays the
+chunks into the in-memory layer, so a resumed (or any later) track sees
+exactly the layer an uninterrupted save of every checkpoint would have left.
+Every file is replaced by a rename, never written in place.
 """
 from __future__ import annotations
+
+import contextlib
+import io
+import json
+import uuid
+from pathlib import Path
 
 import numpy as np
 from pxr import Gf, Sdf, Vt
@@ -15,13 +32,17 @@ from pxr import Gf, Sdf, Vt
 from ..errors import StageError
 from ..results import FrameResult, SnakeResult, WorldMotion
 from .model_io import quatf
-from .shot import Shot, anchors_path, save_layer_atomically
+from .shot import Shot, anchors_path, remove_orphan_temps, save_layer_atomically, write_atomically
 from .snakes import FRONT_PIXELS
 
 T = Sdf.ValueTypeNames
 
 #: customLayerData key of the tracker's progress record.
 PROGRESS_KEY = "fauna"
+#: The journal's folder, beside solve.usda.
+JOURNAL_DIR = ".solve.journal"
+#: Version of the chunk layout (a chunk of another version is not replayed).
+CHUNK_VERSION = 1
 
 
 class SolveWriter:
@@ -44,6 +65,12 @@ class SolveWriter:
         self.segment_paths = [] if snakes_only else list(shot.segment_paths)
         self.model_path = None if snakes_only else shot.model_prim.GetPath()
         self._specs_made = False
+        #: The run id of the journal this writer appends to (None: the next checkpoint
+        #: saves solve.usda whole and opens a new one).
+        self.journal_id = None
+        #: Frames written since the last checkpoint, for the next journal chunk.
+        self._pending: dict = {}
+        self._record_pending = True
         depth = float(shot.plate_prim.GetAttribute("fauna:depth").Get())
         #: World Z of the drawn curves: FRONT_PIXELS in front of the plate.
         self.curve_z = depth + FRONT_PIXELS * shot.plane.units_per_pixel
@@ -150,6 +177,8 @@ class SolveWriter:
         :attr:`curve_z`); anchors to the anchor Points (world units).
         """
         self.make_specs()
+        if self._record_pending:
+            self._pending[int(frame)] = result
         plane = self.shot.plane
         t = float(frame)
         lay = self.layer
@@ -228,6 +257,11 @@ class SolveWriter:
         return out
 
     # -- progress ------------------------------------------------------------
+    def continue_journal(self) -> None:
+        """Append later checkpoints to the journal of the recorded run (``track --resume``)."""
+        rec = self.layer.customLayerData.get(PROGRESS_KEY) or {}
+        self.journal_id = rec.get("journal") or None
+
     def checkpoint(self, *, first: int, last: int, done: int, options: dict,
                    inputs: dict | None = None, complete: bool | None = None) -> None:
         """Record progress (frames ``first..done`` of ``first..last`` finished) and save.
@@ -236,18 +270,254 @@ class SolveWriter:
         is finished; a two-way track is not until its backward pass is blended in.
         ``inputs``: the digests of the track's inputs
         (:func:`fauna_usd.incremental.input_record`), kept as the record's ``inputs``.
+
+        The save is a journal chunk of the frames written since the last
+        checkpoint when this writer has a journal open and ``done < last``;
+        otherwise (the first checkpoint of a run, the end of the range)
+        solve.usda is saved whole and the journal's chunks are removed.
         """
-        data = dict(self.layer.customLayerData)
         complete = bool(done >= last) if complete is None else bool(complete)
-        data[PROGRESS_KEY] = {"first": int(first), "last": int(last), "lastFrame": int(done),
-                              "complete": complete, "options": options}
+        rec = {"first": int(first), "last": int(last), "lastFrame": int(done),
+               "complete": complete, "options": options}
         if inputs is not None:
-            data[PROGRESS_KEY]["inputs"] = inputs
+            rec["inputs"] = inputs
+        if self.journal_id is not None and done < last:
+            self._write_chunk(rec)
+        else:
+            if done < last:
+                self.journal_id = uuid.uuid4().hex[:16]
+                rec["journal"] = self.journal_id
+            else:
+                self.journal_id = None
+            self._set_record(rec)
+            save_layer_atomically(self.layer)
+            clear_journal(self.shot)
+        self._pending = {}
+
+    def _set_record(self, rec: dict) -> None:
+        data = dict(self.layer.customLayerData)
+        data[PROGRESS_KEY] = rec
         self.layer.customLayerData = data
-        save_layer_atomically(self.layer)
+
+    def _write_chunk(self, rec: dict) -> None:
+        """The frames since the last checkpoint as one journal chunk (atomically)."""
+        frames = sorted(self._pending)
+        index, blob = _pack(encode_frames({f: self._pending[f] for f in frames}))
+        meta = {"version": CHUNK_VERSION, "journal": self.journal_id, "frames": frames,
+                "lastFrame": rec["lastFrame"], "complete": rec["complete"], "index": index}
+        folder = journal_dir(self.shot)
+        folder.mkdir(exist_ok=True)
+        lo, hi = (frames[0], frames[-1]) if frames else (rec["lastFrame"], rec["lastFrame"])
+        name = folder / f"{self.journal_id}.{lo:06d}_{hi:06d}.npz"
+        buf = io.BytesIO()
+        np.savez(buf, meta=np.array(json.dumps(meta)), data=blob)
+        write_atomically(name, lambda f: f.write(buf.getbuffer()))
+        # The in-memory record follows, as a whole save would have written it.
+        rec["journal"] = self.journal_id
+        self._set_record(rec)
+
+
+# -- the journal ---------------------------------------------------------------
+def journal_dir(shot) -> Path:
+    """The journal folder of ``shot`` (a Shot or its folder)."""
+    return Path(getattr(shot, "dir", shot)) / JOURNAL_DIR
+
+
+def encode_frames(frames: dict) -> dict:
+    """``{frame: FrameResult}`` as flat numpy arrays (keys ``"<frame>/<field>..."``), exactly."""
+    out = {}
+    for f, r in frames.items():
+        k = f"{int(f)}/"
+        out[k + "frame"] = np.array(int(f))
+        if r.rotations is not None:
+            out[k + "rotations"] = np.asarray(r.rotations)
+            out[k + "rootTranslate"] = np.asarray(r.root_translate)
+        if r.world is not None:
+            out[k + "worldTranslation"] = np.asarray(r.world.translation)
+            out[k + "worldRotation"] = np.array(r.world.rotation)
+        if r.mean_residual is not None:
+            out[k + "meanResidual"] = np.array(r.mean_residual)
+        for name, sr in r.snakes.items():
+            out[f"{k}snake/{name}/points"] = np.asarray(sr.points)
+            if sr.visible is not None:
+                out[f"{k}snake/{name}/visible"] = np.asarray(sr.visible)
+            if sr.residual is not None:
+                out[f"{k}snake/{name}/residual"] = np.asarray(sr.residual)
+        for name, aw in r.anchors_world.items():
+            out[f"{k}anchors/{name}"] = np.asarray(aw)
+    return out
+
+
+def _pack(arrays: dict) -> tuple:
+    """Arrays as one byte blob and its index ``[key, dtype, shape, offset]`` (one zip entry,
+    not hundreds: numpy's savez costs about 0.3 ms an entry)."""
+    index, parts, offset = [], [], 0
+    for key, a in arrays.items():
+        a = np.ascontiguousarray(a)
+        index.append([key, a.dtype.str, list(a.shape), offset])
+        parts.append(a.tobytes())
+        offset += a.nbytes
+    return index, np.frombuffer(b"".join(parts), np.uint8)
+
+
+def _unpack(index: list, blob: np.ndarray) -> dict:
+    out = {}
+    for key, dtype, shape, offset in index:
+        dt = np.dtype(dtype)
+        if dt.hasobject:
+            raise ValueError(f"journal chunk: field {key} has dtype {dtype}")
+        count = int(np.prod(shape, dtype=np.int64))
+        out[key] = np.frombuffer(blob, dt, count, int(offset)).reshape(shape).copy()
+    return out
+
+
+def decode_frames(arrays) -> dict:
+    """The inverse of :func:`encode_frames`: ``{frame: FrameResult}``."""
+    out: dict = {}
+    for key in arrays:
+        if "/" not in key:
+            continue
+        f, field = key.split("/", 1)
+        r = out.setdefault(int(f), FrameResult())
+        v = arrays[key]
+        if field == "rotations":
+            r.rotations = v
+        elif field == "rootTranslate":
+            r.root_translate = v
+        elif field == "worldTranslation":
+            r.world = WorldMotion(v, float(arrays[f"{f}/worldRotation"]))
+        elif field == "meanResidual":
+            r.mean_residual = v[()]
+        elif field.startswith("snake/"):
+            _, name, what = field.split("/")
+            sr = r.snakes.setdefault(name, SnakeResult(None))
+            setattr(sr, what, v)
+        elif field.startswith("anchors/"):
+            r.anchors_world[field.split("/", 1)[1]] = v
+    return dict(sorted(out.items()))
+
+
+def _chunks(shot, journal_id: str | None) -> tuple:
+    """``(usable, stale)`` chunk paths: those of ``journal_id`` in frame order, and the rest."""
+    folder = journal_dir(shot)
+    if not folder.is_dir():
+        return [], []
+    usable, stale = [], []
+    for p in sorted(folder.iterdir()):
+        if p.name.startswith(".") or p.suffix != ".npz":
+            stale.append(p)
+        elif journal_id and p.name.startswith(journal_id + "."):
+            usable.append(p)
+        else:
+            stale.append(p)
+    try:
+        usable.sort(key=lambda p: int(p.name.split(".")[1].split("_")[0]))
+    except ValueError:   # a name this writer did not make: the journal is not usable
+        return [], stale + usable
+    return usable, stale
+
+
+def _read_chunk(path: Path):
+    """``(meta, {frame: FrameResult})`` of a chunk, or None when it cannot be used."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(str(z["meta"]))
+            if meta.get("version") != CHUNK_VERSION:
+                return None
+            return meta, decode_frames(_unpack(meta["index"], z["data"]))
+    except (OSError, ValueError, KeyError, TypeError, EOFError):
+        return None
+
+
+def clear_journal(shot) -> None:
+    """Remove the journal folder of ``shot`` and everything in it."""
+    folder = journal_dir(shot)
+    if not folder.is_dir():
+        return
+    for p in folder.iterdir():
+        with contextlib.suppress(FileNotFoundError):
+            p.unlink()
+    with contextlib.suppress(OSError):
+        folder.rmdir()
+
+
+def recover_journal(shot: Shot) -> int:
+    """Replay the journal of an interrupted track into the in-memory solve layer.
+
+    Run by the tracker under the shot's write lock, before it reads its
+    progress: afterwards the layer (samples and progress record) is the one
+    an uninterrupted track would have saved at its last checkpoint. Chunks
+    that are not the recorded run's, or do not continue its frames, and the
+    temporary files of killed saves are removed.
+
+    Returns
+    -------
+    int
+        The number of frames replayed.
+    """
+    layer = shot.layer("solve")
+    remove_orphan_temps(layer.realPath)
+    rec = layer.customLayerData.get(PROGRESS_KEY)
+    rec = dict(rec) if rec else {}
+    usable, stale = _chunks(shot, rec.get("journal"))
+    writer = None
+    replayed, done = 0, rec.get("lastFrame")
+    for k, path in enumerate(usable):
+        got = _read_chunk(path)
+        if got is None or (got[1] and min(got[1]) != int(done) + 1):
+            stale += usable[k:]   # a gap or a damaged chunk: nothing after it counts
+            break
+        meta, frames = got
+        if writer is None:
+            names = sorted({n for r in frames.values() for n in r.snakes})
+            writer = SolveWriter(shot, names, snakes_only=bool(rec["options"].get("snakesOnly")))
+            writer._specs_made = True   # solve.usda has every spec since the run's first save
+            writer._record_pending = False
+        for f, r in frames.items():
+            writer.write_frame(f, r)
+        replayed += len(frames)
+        done = meta["lastFrame"]
+        rec.update(lastFrame=int(done), complete=bool(meta["complete"]))
+    for p in stale:
+        with contextlib.suppress(FileNotFoundError):
+            p.unlink()
+    if replayed:
+        data = dict(layer.customLayerData)
+        data[PROGRESS_KEY] = rec
+        layer.customLayerData = data
+    return replayed
 
 
 def read_progress(shot: Shot) -> dict | None:
-    """The progress record of the last track, or None."""
+    """The progress record of the last track, or None.
+
+    Of the in-memory layer: after :func:`recover_journal`, the journal's
+    checkpoints included (:func:`journal_progress` reads them on disk).
+    """
     rec = shot.layer("solve").customLayerData.get(PROGRESS_KEY)
     return dict(rec) if rec else None
+
+
+def journal_progress(shot_dir) -> tuple:
+    """``(record, frames)`` of the last track as on disk, without opening the shot.
+
+    ``record`` is solve.usda's progress record with the journal's checkpoints
+    applied (``lastFrame``, ``complete``), or None; ``frames`` the frames the
+    journal holds. What a resume would start from; for tools and tests
+    watching a running track.
+    """
+    shot_dir = Path(shot_dir)
+    layer = Sdf.Layer.OpenAsAnonymous(str(shot_dir / "solve.usda"))
+    rec = layer.customLayerData.get(PROGRESS_KEY) if layer else None
+    if not rec:
+        return None, []
+    rec = dict(rec)
+    usable, _ = _chunks(shot_dir, rec.get("journal"))
+    frames = []
+    for path in usable:
+        got = _read_chunk(path)
+        if got is None or (got[1] and min(got[1]) != int(rec["lastFrame"]) + 1):
+            break
+        frames += list(got[1])
+        rec.update(lastFrame=int(got[0]["lastFrame"]), complete=bool(got[0]["complete"]))
+    return rec, frames
