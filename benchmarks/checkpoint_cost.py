@@ -3,8 +3,9 @@
 A synthetic :class:`fauna_usd.results.FrameResult` stream (the pose of every
 segment, every snake's points, visibility, residuals and anchors, random
 values of the right shapes) goes through :class:`fauna_usd.stage.solve_io.SolveWriter`
-on a copy of ``sample_stages/quadruped`` (its model and 8 snakes; 40 points a
-snake), with a checkpoint every 10 frames as ``track`` makes by default. No
+on a copy of ``sample_stages/quadruped`` (its model and 8 snakes; 16 points a
+snake: about 18 KB a frame in solve.usda, near the 16 KB of the 2,400-frame track of issue 13 whose 38 MB
+result is quoted there), with a checkpoint every 10 frames as ``track`` makes by default. No
 tracking, so 10,000 frames are affordable. Measured in one run, so the ratios
 hold on a loaded machine:
 
@@ -12,12 +13,13 @@ hold on a loaded machine:
   (``SolveWriter.checkpoint`` once its journal is open) and, on the same
   in-memory layer, the old save (``Sdf.Layer.Export`` of the whole layer to a
   temporary file and a rename, the code before the journal);
-* bytes written by all checkpoints of a 2,400-frame track, both ways;
+* bytes written by all checkpoints of a 2,400-frame track, both ways (the old
+  path's whole saves measured at every 12th checkpoint, linear between);
 * peak memory (``ru_maxrss`` of a fresh process) against shot length.
 
 Usage::
 
-    PYTHONPATH=. python benchmarks/checkpoint_cost.py [--points 40] [--every 10]
+    PYTHONPATH=. python benchmarks/checkpoint_cost.py [--points 16] [--every 10]
 """
 from __future__ import annotations
 
@@ -117,7 +119,7 @@ def per_save(n: int, every: int, points: int) -> dict:
                 "chunk_bytes": chunk, "layer_bytes": size}
 
 
-def bytes_written(n: int, every: int, points: int) -> dict:
+def bytes_written(n: int, every: int, points: int, sample: int = 12) -> dict:
     """Bytes all checkpoints of an ``n``-frame track write, journal and old save."""
     with tempfile.TemporaryDirectory() as d:
         shot, writer, names = open_copy(Path(d))
@@ -136,18 +138,28 @@ def bytes_written(n: int, every: int, points: int) -> dict:
         new_s = time.perf_counter() - t0
         final = solve.stat().st_size
     with tempfile.TemporaryDirectory() as d:
+        # The old path, measured at every ``sample``-th checkpoint (a whole save takes seconds
+        # at thousands of frames) and summed linearly in between: a text layer's size and
+        # save time grow linearly with the frames it holds.
         shot, writer, names = open_copy(Path(d))
         rng = np.random.default_rng(0)
-        old, old_save_s, t0 = 0, 0.0, time.perf_counter()
+        marks, sizes, secs = [], [], []
+        t0 = time.perf_counter()
+        saves = [f for f in range(1, n + 1) if f % every == 0 or f == n]
         for f in range(1, n + 1):
             writer.write_frame(f, frame_result(rng, len(writer.segment_paths), names, points))
-            if f % every == 0 or f == n:
+            k = saves.index(f) if f in saves else -1
+            if k >= 0 and (k % sample == 0 or f == n):
                 t1 = time.perf_counter()
-                old += old_save(writer.layer)
-                old_save_s += time.perf_counter() - t1
-        old_s = time.perf_counter() - t0
+                sizes.append(old_save(writer.layer))
+                secs.append(time.perf_counter() - t1)
+                marks.append(f)
+        old = float(np.interp(saves, marks, sizes).sum())
+        old_save_s = float(np.interp(saves, marks, secs).sum())
+        old_s = time.perf_counter() - t0 - sum(secs) + old_save_s
     return {"frames": n, "new_bytes": written[0], "old_bytes": old, "result_bytes": final,
-            "new_run_s": new_s, "old_run_s": old_s, "old_save_s": old_save_s}
+            "new_run_s": new_s, "old_run_s": old_s, "old_save_s": old_save_s,
+            "old_measured": len(marks), "saves": len(saves)}
 
 
 def peak_memory_child(n: int, every: int, points: int, mode: str) -> None:
@@ -174,7 +186,7 @@ def peak_memory(n: int, every: int, points: int, mode: str) -> dict:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--points", type=int, default=40, help="points a snake (default 40)")
+    p.add_argument("--points", type=int, default=16, help="points a snake (default 16)")
     p.add_argument("--every", type=int, default=10, help="frames a checkpoint (default 10)")
     p.add_argument("--child", nargs=2, metavar=("MODE", "N"), help=argparse.SUPPRESS)
     a = p.parse_args(argv)
@@ -195,7 +207,8 @@ def main(argv=None) -> int:
           f"(result {b['result_bytes'] / 1e6:.1f} MB):")
     print(f"  journal {b['new_bytes'] / 1e6:8.1f} MB   (run {b['new_run_s']:.1f} s)")
     print(f"  old     {b['old_bytes'] / 1e6:8.1f} MB   (run {b['old_run_s']:.1f} s, of which saving "
-          f"{b['old_save_s']:.1f} s)")
+          f"{b['old_save_s']:.1f} s; {b['old_measured']} of its {b['saves']} saves measured, "
+          "linear between)")
     print("\npeak memory (ru_maxrss of a fresh process; after opening the shot -> peak), MB")
     for n in (100, 1000, 10000):
         new, old = (peak_memory(n, a.every, a.points, m) for m in ("new", "old"))

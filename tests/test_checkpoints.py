@@ -12,12 +12,12 @@ import sys
 import time
 from pathlib import Path
 
+import figure_shot
 import numpy as np
 import pytest
+from conftest import REPO, run_cli
 from pxr import Sdf
 
-import figure_shot
-from conftest import REPO, run_cli
 from fauna_usd.errors import StageError
 from fauna_usd.stage import shot as shot_mod
 from fauna_usd.stage.shot import Shot, save_layer_atomically

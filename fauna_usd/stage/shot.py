@@ -571,8 +571,14 @@ class Shot:
             self.stage.SetEditTarget(old)
 
     def save(self, name: str) -> None:
-        """Save the sublayer ``name`` atomically (temporary file, then rename)."""
-        save_layer_atomically(self.layer(name))
+        """Save the sublayer ``name`` atomically (temporary file, then rename).
+
+        Called under the shot's write lock, so the temporary files that killed
+        saves of this layer left beside it are removed first.
+        """
+        layer = self.layer(name)
+        remove_orphan_temps(layer.realPath)
+        save_layer_atomically(layer)
 
     # --- plate ----------------------------------------------------------
     @property

@@ -331,6 +331,7 @@ def encode_frames(frames: dict) -> dict:
         out[k + "frame"] = np.array(int(f))
         if r.rotations is not None:
             out[k + "rotations"] = np.asarray(r.rotations)
+        if r.root_translate is not None:
             out[k + "rootTranslate"] = np.asarray(r.root_translate)
         if r.world is not None:
             out[k + "worldTranslation"] = np.asarray(r.world.translation)
@@ -353,7 +354,7 @@ def _pack(arrays: dict) -> tuple:
     not hundreds: numpy's savez costs about 0.3 ms an entry)."""
     index, parts, offset = [], [], 0
     for key, a in arrays.items():
-        a = np.ascontiguousarray(a)
+        a = np.asarray(a)   # tobytes() is C order; ascontiguousarray would make 0-d 1-d
         index.append([key, a.dtype.str, list(a.shape), offset])
         parts.append(a.tobytes())
         offset += a.nbytes
