@@ -15,7 +15,8 @@ hold on a loaded machine:
   temporary file and a rename, the code before the journal);
 * bytes written by all checkpoints of a 2,400-frame track, both ways (the old
   path's whole saves measured at every 12th checkpoint, linear between);
-* peak memory (``ru_maxrss`` of a fresh process) against shot length.
+* peak memory against shot length: the resident high-water mark (VmHWM, reset
+  once the shot is open) of a fresh process writing N frames.
 
 Usage::
 
@@ -162,11 +163,25 @@ def bytes_written(n: int, every: int, points: int, sample: int = 12) -> dict:
             "old_measured": len(marks), "saves": len(saves)}
 
 
+def _status_mb(key: str) -> float:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith(key + ":"):
+                return int(line.split()[1]) / 1024
+    return float("nan")
+
+
 def peak_memory_child(n: int, every: int, points: int, mode: str) -> None:
-    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    """Resident memory once the shot is open, and the peak while ``n`` frames are written and
+    checkpointed (the kernel's high-water mark VmHWM, reset first through clear_refs)."""
     with tempfile.TemporaryDirectory() as d:
         shot, writer, names = open_copy(Path(d))
-        base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        try:
+            with open("/proc/self/clear_refs", "w") as f:
+                f.write("5")   # resets VmHWM to the present resident size
+        except OSError:
+            pass
+        base = _status_mb("VmRSS")
         if mode == "new":
             stream(writer, names, n, every, points)
         else:   # the old path's peak: the whole layer in memory and one whole save
@@ -174,8 +189,9 @@ def peak_memory_child(n: int, every: int, points: int, mode: str) -> None:
             for f in range(1, n + 1):
                 writer.write_frame(f, frame_result(rng, len(writer.segment_paths), names, points))
             old_save(writer.layer)
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    print(json.dumps({"base_mb": base / 1024, "peak_mb": peak / 1024}))
+        peak = _status_mb("VmHWM")
+    print(json.dumps({"base_mb": base, "peak_mb": peak,
+                      "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
 
 
 def peak_memory(n: int, every: int, points: int, mode: str) -> dict:
@@ -184,16 +200,7 @@ def peak_memory(n: int, every: int, points: int, mode: str) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--points", type=int, default=16, help="points a snake (default 16)")
-    p.add_argument("--every", type=int, default=10, help="frames a checkpoint (default 10)")
-    p.add_argument("--child", nargs=2, metavar=("MODE", "N"), help=argparse.SUPPRESS)
-    a = p.parse_args(argv)
-    if a.child:
-        peak_memory_child(int(a.child[1]), a.every, a.points, a.child[0])
-        return 0
-    print(f"quadruped model and snakes, {a.points} points a snake, a checkpoint every {a.every} frames")
+def saves(a) -> None:
     print("\ntime per save at frame N (median; journal: the last 5 chunks, old: 3 whole saves)")
     print(f"{'frames':>7} {'journal ms':>11} {'old ms':>9} {'old/journal':>12} "
           f"{'chunk KB':>9} {'layer MB':>9}")
@@ -202,6 +209,9 @@ def main(argv=None) -> int:
         print(f"{n:>7} {1e3 * r['new_s']:>11.2f} {1e3 * r['old_s']:>9.1f} "
               f"{r['old_s'] / r['new_s']:>12.0f} {r['chunk_bytes'] / 1e3:>9.1f} "
               f"{r['layer_bytes'] / 1e6:>9.1f}")
+
+
+def written(a) -> None:
     b = bytes_written(2400, a.every, a.points)
     print(f"\nbytes written by the checkpoints of a {b['frames']}-frame track "
           f"(result {b['result_bytes'] / 1e6:.1f} MB):")
@@ -209,11 +219,33 @@ def main(argv=None) -> int:
     print(f"  old     {b['old_bytes'] / 1e6:8.1f} MB   (run {b['old_run_s']:.1f} s, of which saving "
           f"{b['old_save_s']:.1f} s; {b['old_measured']} of its {b['saves']} saves measured, "
           "linear between)")
-    print("\npeak memory (ru_maxrss of a fresh process; after opening the shot -> peak), MB")
+
+
+def memory(a) -> None:
+    print("\nresident memory of a fresh process once the shot is open -> peak while writing, MB")
     for n in (100, 1000, 10000):
         new, old = (peak_memory(n, a.every, a.points, m) for m in ("new", "old"))
         print(f"  {n:>6} frames: journal {new['base_mb']:.0f} -> {new['peak_mb']:.0f}   "
               f"old {old['base_mb']:.0f} -> {old['peak_mb']:.0f}")
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--points", type=int, default=16, help="points a snake (default 16)")
+    p.add_argument("--every", type=int, default=10, help="frames a checkpoint (default 10)")
+    p.add_argument("--only", choices=("saves", "bytes", "memory"), help="one part of the figures")
+    p.add_argument("--child", nargs=2, metavar=("MODE", "N"), help=argparse.SUPPRESS)
+    a = p.parse_args(argv)
+    if a.child:
+        peak_memory_child(int(a.child[1]), a.every, a.points, a.child[0])
+        return 0
+    print(f"quadruped model and snakes, {a.points} points a snake, a checkpoint every {a.every} frames")
+    if a.only in (None, "saves"):
+        saves(a)
+    if a.only in (None, "bytes"):
+        written(a)
+    if a.only in (None, "memory"):
+        memory(a)
     return 0
 
 
