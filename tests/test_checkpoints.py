@@ -150,6 +150,40 @@ def test_a_full_disk_is_one_line_and_leaves_no_temp_file(tmp_path):
     assert (d / "solve.usda").read_bytes() == before
 
 
+@pytest.fixture
+def small_disk(tmp_path):
+    """An 8 MB tmpfs (root only; skipped where mounting is not allowed)."""
+    mnt = tmp_path / "disk"
+    mnt.mkdir()
+    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=8m", "tmpfs",
+                                            str(mnt)], capture_output=True).returncode != 0:
+        pytest.skip("a real full disk needs a tmpfs mount (root)")
+    try:
+        yield mnt
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)], capture_output=True)
+
+
+def test_a_real_full_disk_is_one_line_and_resumes_once_freed(reference, small_disk):
+    ref, _ = reference
+    d = small_disk / "shot"
+    shutil.copytree(SAMPLE, d)
+    st = os.statvfs(small_disk)
+    filler = small_disk / "filler"
+    filler.write_bytes(b"\0" * (st.f_bavail * st.f_frsize - 150_000))   # ~150 KB left
+    out = subprocess.run(_track_cmd(d), capture_output=True, text=True)
+    assert out.returncode == 1 and "Traceback" not in out.stderr
+    lines = [ln for ln in out.stderr.strip().splitlines() if not ln.startswith("track [")]
+    assert len(lines) == 1 and "could not write it (No space left on device)" in lines[0], lines
+    assert [p for p in _own_files(d) if p != JOURNAL_DIR] == []
+    assert not list((d / JOURNAL_DIR).glob(".*")) if (d / JOURNAL_DIR).is_dir() else True
+    filler.unlink()
+    out = _finish(d)
+    assert out.returncode == 0, out.stderr
+    _assert_same_solve(d, ref)
+    assert _own_files(d) == []
+
+
 def test_enospc_during_a_layer_save_removes_the_temp_file(tmp_path, monkeypatch):
     layer = Sdf.Layer.CreateNew(str(tmp_path / "a.usda"))
     layer.documentation = "first"

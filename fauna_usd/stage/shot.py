@@ -89,6 +89,14 @@ def remove_orphan_temps(path: str | Path) -> list:
     return out
 
 
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
 def write_atomically(path: str | Path, write) -> None:
     """Call ``write(file)`` on a temporary file, then rename it to ``path``.
 
@@ -102,8 +110,7 @@ def write_atomically(path: str | Path, write) -> None:
     try:
         with open(tmp, "wb") as f:
             write(f)
-            f.flush()
-            os.fsync(f.fileno())
+        _fsync(tmp)
         os.replace(tmp, path)
     except OSError as exc:
         with contextlib.suppress(OSError):
@@ -112,43 +119,39 @@ def write_atomically(path: str | Path, write) -> None:
                          "nothing was changed") from None
 
 
+def _write_error(exc: Exception) -> str:
+    """The OS's reason in a Tf error of a failed export (``No space left on device``)."""
+    text = " ".join(str(exc).split())
+    key = "Error occurred writing file: "
+    if key in text:
+        return text.split(key, 1)[1].split("'", 1)[0].strip()
+    return _usd_detail(exc)
+
+
 def save_layer_atomically(layer: Sdf.Layer, path: str | Path | None = None) -> None:
     """Save ``layer`` to ``path`` (default: its own file) via a temporary file and a rename.
 
-    A reader or a killed process never sees a half-written layer. A text
-    layer (``.usda``) is written by Python from ``layer.ExportToString()``,
-    the bytes ``Export`` writes, so that a write error (ENOSPC) is seen:
-    ``Export`` reports success on a full disk. The temporary file is removed
-    on failure and the error is one :class:`StageError` line.
+    A reader or a killed process never sees a half-written layer: the
+    temporary file is fsynced before the rename. When the export fails (a
+    full disk: ENOSPC) the temporary file is removed and the error is one
+    :class:`StageError` line naming ``path``.
     """
     path = Path(path or layer.realPath)
-    if path.suffix == ".usda" and layer.GetFileFormat().formatId == "usda":
-        text = layer.ExportToString()
-        step = 1 << 22
-
-        def write(f):
-            for i in range(0, len(text), step):
-                f.write(text[i:i + step].encode("utf-8"))
-
-        write_atomically(path, write)
-        return
     tmp = temp_path(path)
+    why = "USD could not export it"
     try:
         ok = layer.Export(str(tmp))
+        if ok:
+            _fsync(tmp)
+            os.replace(tmp, path)
     except Tf.ErrorException as exc:
-        ok, why = False, _usd_detail(exc)
-    else:
-        why = "USD could not export it"
+        ok, why = False, _write_error(exc)
+    except OSError as exc:
+        ok, why = False, exc.strerror or str(exc)
     if not ok:
         with contextlib.suppress(OSError):
             tmp.unlink()
-        raise StageError(f"{path}: could not write the layer ({why})")
-    try:
-        os.replace(tmp, path)
-    except OSError as exc:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-        raise StageError(f"{path}: could not write the layer ({exc.strerror})") from None
+        raise StageError(f"{path}: could not write it ({why}); nothing was changed")
 
 
 def create_shot(shot_dir: Path, frame_files: list, *, width: int, height: int, fps: float,
