@@ -64,10 +64,13 @@ def anchors_path(snake_name: str) -> Sdf.Path:
     return Sdf.Path(ANCHORS_PRIM).AppendChild(snake_name)
 
 
-def temp_path(path: str | Path) -> Path:
-    """The temporary file :func:`save_layer_atomically` writes before renaming it to ``path``."""
+def temp_path(path: str | Path, suffix: str = ".usda") -> Path:
+    """The temporary file written before it is renamed to ``path``: ``.<name>.tmp<pid><suffix>``.
+
+    :func:`save_layer_atomically` exports text (``.usda``) whatever the name of ``path``.
+    """
     path = Path(path)
-    return path.with_name(f".{path.name}.tmp{os.getpid()}{path.suffix}")
+    return path.with_name(f".{path.name}.tmp{os.getpid()}{suffix}")
 
 
 def remove_orphan_temps(path: str | Path) -> list:
@@ -106,7 +109,7 @@ def write_atomically(path: str | Path, write) -> None:
     is one :class:`StageError` line naming ``path``.
     """
     path = Path(path)
-    tmp = temp_path(path)
+    tmp = temp_path(path, path.suffix)
     try:
         with open(tmp, "wb") as f:
             write(f)
