@@ -102,7 +102,7 @@ def main(argv=None) -> int:
     p.add_argument("--resume", action="store_true", help="continue an interrupted track")
     p.add_argument("--snakes-only", action="store_true", help="track the snakes only, no model")
     p.add_argument("--checkpoint-every", type=positive_int(max=MAX_FRAME), default=10, metavar="N",
-                   help="save solve.usda every N frames (default 10)")
+                   help="checkpoint every N frames (default 10): the frames since the last checkpoint go to a journal beside solve.usda")
     p.add_argument("--occlusion", choices=("egl", "analytic", "none"), default="egl",
                    help="visibility of anchors: pyrender render (default), analytic, or off")
     p.add_argument("--velocity", type=bounded_float(min=0.0, max=10.0), default=0.0,
