@@ -15,9 +15,11 @@ from fauna_usd.kinematics import forward_kinematics
 
 def least_squares_solve(hierarchy, rotations, root_translation, segments, local, targets, *,
                         translate=True, in_plane=True, out_of_plane=False, weights=None,
-                        options=None, max_nfev=None):
+                        options=None, max_nfev=None, prior=None):
     """Same signature and result fields as :func:`fauna_usd.solve.solve_frame`
-    (plus ``nfev``); ``weights`` scale the residuals like the closed form's."""
+    (plus ``nfev``); ``weights`` scale the residuals like the closed form's.
+    ``prior`` (the key prior of the closed-form solve) is accepted and not used: this is the
+    plain least-squares fit of the points."""
     n = len(hierarchy)
     segments = np.asarray(segments, int)
     w = np.sqrt(np.ones(len(segments)) if weights is None else np.asarray(weights, float))
@@ -37,5 +39,5 @@ def least_squares_solve(hierarchy, rotations, root_translation, segments, local,
                         np.zeros(2 + 3 * n), max_nfev=max_nfev)
     q, t = pose(sol.x)
     return SimpleNamespace(rotations=q, root_translation=t, world_translation=None,
-                           world_rotation=None, nfev=sol.nfev,
+                           world_rotation=None, nfev=sol.nfev, weights=w ** 2,
                            residuals=np.linalg.norm(anchors(sol.x) - targets, axis=1))
