@@ -21,8 +21,15 @@ import pytest
 from conftest import REPO, run_cli
 from pxr import Sdf
 
-from fauna_usd.batch.plan import (BatchOptions, ClusterError, ShotResult, choose_intervals,
-                                  clean_split_frames, one_line, parse_steps)
+from fauna_usd.batch.plan import (
+    BatchOptions,
+    ClusterError,
+    ShotResult,
+    choose_intervals,
+    clean_split_frames,
+    one_line,
+    parse_steps,
+)
 
 pytest.importorskip("distributed")
 

@@ -195,8 +195,8 @@ def run_batch(shots: list, options: BatchOptions, *, workers: int | None = None,
                 cluster.close(timeout=10)
             except Exception:     # noqa: BLE001  (closing after Ctrl-C: nothing left to save)
                 pass
-    out = [results[p] or ShotResult(p, "interrupted", "interrupted before it finished; "
-                                    "the next batch resumes it") for p in paths]
+    out = [results[p] or ShotResult(p, "interrupted", "interrupted; its last checkpoint is kept "
+                                    "and the next batch resumes it") for p in paths]
     return out, interrupted
 
 

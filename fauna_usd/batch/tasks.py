@@ -203,6 +203,24 @@ def _verb(name: str, argv: list) -> str:
     return out.getvalue().strip().splitlines()[-1] if out.getvalue().strip() else ""
 
 
+def _resumable(shot, options: BatchOptions) -> bool:
+    """Whether the last track of ``shot`` was stopped (Ctrl-C, a killed worker) and can be
+    resumed: the whole shot, the same options, the same inputs (else it re-tracks)."""
+    from ..incremental import input_record
+    from ..stage.solve_io import read_progress
+    from ..stage.track_inputs import read_track_inputs
+
+    prog = read_progress(shot)
+    if not prog or prog.get("complete", True) or not prog.get("inputs"):
+        return False
+    if (int(prog["first"]), int(prog["last"])) != (shot.frames.start, shot.frames.stop - 1):
+        return False
+    if dict(prog.get("options", {})) != track_options(options).record():
+        return False
+    current = input_record(read_track_inputs(shot), shot.frames, shot.plane)
+    return dict(prog["inputs"]) == current
+
+
 def finish_shot(shot: str, options: BatchOptions, prepared: Prepared,
                 *intervals: IntervalResult) -> ShotResult:
     """Run the steps of ``shot`` (joining its tracked intervals when split) and record them."""
@@ -241,11 +259,13 @@ def finish_shot(shot: str, options: BatchOptions, prepared: Prepared,
         elif "track" in options.steps:
             with shot_lock(s, "batch"):
                 require_ready_for_track(s.stage, shot)
-                summary = track(s, track_options(options, incremental=True),
+                resume = _resumable(s, options)
+                summary = track(s, track_options(options, incremental=not resume, resume=resume),
                                 progress=_reporter(options.topic, shot, ""))
             result.frames, result.seconds = len(summary.frames), summary.wall
             plan = summary.plan
             done.append("track (nothing to re-track)" if plan is not None and plan.start is None
+                        else f"track (resumed at frame {summary.resumed_from})" if resume
                         else "track")
         outputs = []
         if "filter" in options.steps:

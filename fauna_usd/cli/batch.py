@@ -25,7 +25,8 @@ every segment and the root are keyed and every started snake has user
 points (the tracker carries nothing across them) into intervals tracked in
 parallel, joined into solve.usda: the same values as one whole track.
 Ctrl-C stops the batch: finished shots are intact; a shot stopped mid-track
-keeps its last checkpoint (`fauna-usd track --resume SHOT` continues it).
+keeps its last checkpoint, and the next batch (or `fauna-usd track --resume
+SHOT`) resumes it with the result of an uninterrupted track.
 """
 from __future__ import annotations
 
@@ -49,16 +50,17 @@ def _table(results) -> str:
 
 
 def _progress():
-    """A progress bar over the frames of all shots, started (and timed) at the first frame."""
+    """A progress bar over the frames of all shots, started (and timed) once the first shot's
+    frames are known."""
     bar = None
 
     def show(done: int, total: int, extra: str = "") -> None:
         nonlocal bar
-        if done <= 0 and bar is None:
+        if not total:
             return
         if bar is None:
             bar = Progress("batch")
-        bar(done, total or None, extra)
+        bar(done, total, extra)
     return show
 
 
