@@ -156,7 +156,7 @@ def run_batch(shots: list, options: BatchOptions, *, workers: int | None = None,
     try:
         if scheduler:
             try:
-                client = distributed.Client(scheduler, timeout=30, set_as_default=False)
+                client = distributed.Client(scheduler, timeout=15, set_as_default=False)
             except OSError as exc:
                 raise ClusterError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
             client.wait_for_workers(1, timeout=60)
