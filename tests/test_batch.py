@@ -159,6 +159,47 @@ def test_split_shot_equals_a_whole_track(tmp_path):
     assert "nothing to re-track" in again
 
 
+def test_ctrl_c_stops_cleanly(tmp_path):
+    """Ctrl-C (SIGINT to the batch's process group, as a terminal sends it) once one shot is
+    done and the other has a checkpoint: exit 130, the finished shot intact, no worker left,
+    the stopped shot resumable."""
+    from fauna_usd.stage.shot import Shot
+    from fauna_usd.stage.solve_io import read_progress
+
+    short, long_ = cut_shot(tmp_path / "short", 4), tmp_path / "long"
+    shutil.copytree(SAMPLE, long_)
+    proc = subprocess.Popen([sys.executable, "-m", "fauna_usd", "batch", "short", "long",
+                             "--workers", "2", "--checkpoint-every", "2"], cwd=tmp_path, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        t0 = time.monotonic()
+        while not ((short / ".fauna-batch.json").exists()
+                   and "lastFrame" in (long_ / "solve.usda").read_text()):
+            assert proc.poll() is None and time.monotonic() - t0 < 300, proc.communicate()
+            time.sleep(0.2)
+        os.killpg(proc.pid, signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, out + err
+    rows = table(out)
+    assert rows["short"][2] in ("ok: track", "ok: finished (reported by its record after Ctrl-C)")
+    assert rows["long"][2].startswith("interrupted"), out
+    assert "Traceback" not in err, err
+    for _ in range(50):          # the workers end with the cluster
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.2)
+    else:
+        raise AssertionError("worker processes outlived the batch")
+    prog = read_progress(Shot.open(long_))
+    assert prog is not None and not prog["complete"] and prog["lastFrame"] < 32
+
+
 def _start(args: list) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "dask", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, start_new_session=True)

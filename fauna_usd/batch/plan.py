@@ -10,7 +10,7 @@ chosen among them (:func:`choose_intervals`); the result of one shot
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -142,7 +142,6 @@ class ShotResult:
     frames: int = 0
     seconds: float = 0.0
     intervals: int = 1
-    details: list = field(default_factory=list)
 
     @property
     def fps(self) -> float | None:

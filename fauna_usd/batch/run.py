@@ -12,14 +12,17 @@ events meanwhile.
 """
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
+import signal
 import threading
 import time
 import uuid
 from pathlib import Path
 
 from .plan import BatchOptions, ClusterError, ShotResult, one_line
+from .record import read_record
 from .tasks import PROBE_SOURCE, Prepared, finish_shot, prepare_shot, track_interval
 
 __all__ = ["import_distributed", "run_batch"]
@@ -40,6 +43,20 @@ def _probe_function():
     ns = {"__name__": "fauna_batch_probe"}
     exec(PROBE_SOURCE, ns)   # noqa: S102  (our own constant source)
     return ns["probe"]
+
+
+@contextlib.contextmanager
+def _workers_ignore_ctrl_c():
+    """Spawn worker processes that ignore SIGINT (a terminal's Ctrl-C reaches the whole process
+    group): the client alone handles it, by closing the cluster."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 def check_workers(client, shots: list, *, same_package: bool) -> set:
@@ -150,6 +167,7 @@ def run_batch(shots: list, options: BatchOptions, *, workers: int | None = None,
         if str(p) not in paths:
             paths.append(str(p))
     topic = f"fauna-batch-{uuid.uuid4().hex[:12]}"
+    t_start = time.time()
     cluster = None
     results = {p: None for p in paths}
     interrupted = False
@@ -167,7 +185,8 @@ def run_batch(shots: list, options: BatchOptions, *, workers: int | None = None,
             n = max(1, n)
             import dask
 
-            with dask.config.set({"distributed.worker.multiprocessing-method": "spawn"}):
+            with dask.config.set({"distributed.worker.multiprocessing-method": "spawn"}), \
+                    _workers_ignore_ctrl_c():
                 cluster = distributed.LocalCluster(
                     n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                     dashboard_address=None, silence_logs=logging.ERROR)
@@ -195,9 +214,18 @@ def run_batch(shots: list, options: BatchOptions, *, workers: int | None = None,
                 cluster.close(timeout=10)
             except Exception:     # noqa: BLE001  (closing after Ctrl-C: nothing left to save)
                 pass
-    out = [results[p] or ShotResult(p, "interrupted", "interrupted; its last checkpoint is kept "
-                                    "and the next batch resumes it") for p in paths]
+    out = [results[p] or _unreported(p, t_start) for p in paths]
     return out, interrupted
+
+
+def _unreported(shot: str, since: float) -> ShotResult:
+    """A shot whose result did not reach the client (Ctrl-C): finished if its record says so."""
+    rec = read_record(shot)
+    if rec and float(rec.get("finished", 0)) >= since:
+        return ShotResult(shot, "ok", "finished (reported by its record after Ctrl-C)",
+                          frames=int(rec.get("frames", 0)))
+    return ShotResult(shot, "interrupted", "interrupted; its last checkpoint is kept and the "
+                      "next batch resumes it")
 
 
 def _drive(distributed, client, shots: list, options: BatchOptions, bar: _Progress,
