@@ -334,6 +334,33 @@ def test_the_probe_names_the_worker_that_lacks_the_package_or_a_shot():
     assert nowhere == {"/shots/sh010"}
 
 
+class _GLError(Exception):
+    """Like pyrender's GLError: its constructor takes arguments pickle does not pass back."""
+
+    def __init__(self, err, description):
+        super().__init__(f"GLError(err={err}, description={description!r})")
+
+
+def test_an_error_that_does_not_pickle_travels_as_one_line(tmp_path, monkeypatch):
+    import pickle
+
+    import fauna_usd.track
+    from fauna_usd.batch.tasks import Prepared, finish_shot
+
+    with pytest.raises(TypeError):
+        pickle.loads(pickle.dumps(_GLError(1282, "invalid operation")))
+
+    def broken(*args, **kwargs):
+        raise _GLError(1282, "invalid operation")
+
+    shot = cut_shot(tmp_path / "sh", 4)
+    monkeypatch.setattr(fauna_usd.track, "track", broken)
+    result = finish_shot(str(shot), BatchOptions(), Prepared(str(shot), "run"))
+    assert pickle.loads(pickle.dumps(result)) == result
+    assert (result.status, result.message) == (
+        "failed", "_GLError: GLError(err=1282, description='invalid operation')")
+
+
 def test_options_are_checked():
     with pytest.raises(ValueError, match="mean, gaussian, savgol"):
         BatchOptions(filter="median:3")

@@ -267,6 +267,8 @@ def finish_shot(shot: str, options: BatchOptions, prepared: Prepared,
             done.append("track (nothing to re-track)" if plan is not None and plan.start is None
                         else f"track (resumed at frame {summary.resumed_from})" if resume
                         else "track")
+            if summary.frames and summary.occlusion_method not in (options.occlusion, "none"):
+                done[-1] += f" (occlusion {summary.occlusion_method}: no GL context on the worker)"
         outputs = []
         if "filter" in options.steps:
             _verb("filter", [shot, *parse_filter(options.filter)])
