@@ -177,7 +177,13 @@ def run_batch(shots: list, options: BatchOptions, *, workers: int | None = None,
                 client = distributed.Client(scheduler, timeout=15, set_as_default=False)
             except OSError as exc:
                 raise ClusterError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
-            client.wait_for_workers(1, timeout=60)
+            try:
+                client.wait_for_workers(1, timeout=60)
+            except (TimeoutError, OSError):
+                client.close()
+                raise ClusterError(f"the Dask scheduler at {scheduler} has no worker (none joined "
+                                   f"within 60 s): start some with `dask worker {scheduler} "
+                                   "--nthreads 1`") from None
         else:
             n = workers or os.cpu_count() or 1
             if not options.split:   # one task a shot can run at once
