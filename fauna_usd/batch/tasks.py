@@ -189,7 +189,12 @@ def track_interval(shot: str, first: int, last: int, scratch: str,
 
 
 def _verb(name: str, argv: list) -> str:
-    """Run ``fauna-usd NAME ARGV`` in this process; its last line of output, or raise."""
+    """Run ``fauna-usd NAME ARGV`` in this process; its last line of output, or raise.
+
+    Its output is captured by redirecting the process's stdout and stderr for the
+    call: with several threads a worker (``--nthreads`` above 1) other tasks' prints
+    may land in it (nothing else is affected).
+    """
     mod = importlib.import_module(f"fauna_usd.cli.{name.replace('-', '_')}")
     out, err = io.StringIO(), io.StringIO()
     try:
