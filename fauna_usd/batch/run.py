@@ -211,17 +211,31 @@ def run_batch(shots: list, options: BatchOptions, *, workers: int | None = None,
             client.subscribe_topic(topic, bar.event)
             interrupted = _drive(distributed, client, todo, options, bar, results, progress)
         finally:
+            if interrupted and cluster is not None:
+                _stop_workers(cluster)
             client.close(timeout=10)
     except KeyboardInterrupt:
         interrupted = True
     finally:
         if cluster is not None:
+            if interrupted:
+                _stop_workers(cluster)
             try:
                 cluster.close(timeout=10)
             except Exception:     # noqa: BLE001  (closing after Ctrl-C: nothing left to save)
                 pass
     out = [results[p] or _unreported(p, t_start) for p in paths]
     return out, interrupted
+
+
+def _stop_workers(cluster) -> None:
+    """End the local workers now (Ctrl-C): a running track stops at once, its last checkpoint
+    kept (closing the cluster alone would wait for the running tasks)."""
+    for nanny in list(getattr(cluster, "workers", {}).values()):
+        pid = getattr(nanny, "pid", None)
+        if pid:
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGTERM)
 
 
 def _unreported(shot: str, since: float) -> ShotResult:
