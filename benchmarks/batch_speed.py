@@ -14,6 +14,7 @@ both sides; which goes first alternates from round to round). Prints both wall t
 average: on a machine shared with other work the ratio falls short of what
 an idle one gives.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -27,14 +28,19 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-SHOTS = [("dancer", "dancer"), ("playground", "playground"), ("quadruped", "quadruped"),
-         ("quadruped", "quadruped2")]
+SHOTS = [
+    ("dancer", "dancer"),
+    ("playground", "playground"),
+    ("quadruped", "quadruped"),
+    ("quadruped", "quadruped2"),
+]
 
 
 def _cli(*args, cwd) -> float:
     t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", "fauna_usd", *map(str, args)], cwd=cwd,
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "fauna_usd", *map(str, args)], cwd=cwd, capture_output=True, text=True
+    )
     if proc.returncode != 0:
         raise SystemExit(f"fauna-usd {' '.join(map(str, args))} failed:\n{proc.stdout}\n{proc.stderr}")
     return time.perf_counter() - t0
@@ -55,8 +61,10 @@ def main(argv=None) -> int:
     p.add_argument("--workers", type=int, default=2, help="batch workers (default 2)")
     a = p.parse_args(argv)
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-          f"Python {platform.python_version()}; shots: {', '.join(n for _, n in SHOTS)}")
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"Python {platform.python_version()}; shots: {', '.join(n for _, n in SHOTS)}"
+    )
     ratios, seqs, pars = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(a.repeat):
@@ -65,20 +73,22 @@ def main(argv=None) -> int:
             names = _copies(seq_dir)
             _copies(par_dir)
             # Alternate which runs first: the load of a shared machine drifts within a round.
-            for which in (("seq", "par") if k % 2 == 0 else ("par", "seq")):
+            for which in ("seq", "par") if k % 2 == 0 else ("par", "seq"):
                 if which == "seq":
                     seq = sum(_cli("track", n, cwd=seq_dir) for n in names)
                 else:
                     par = _cli("batch", *names, "--workers", a.workers, cwd=par_dir)
-            for n in names:   # the same results as one after the other
+            for n in names:  # the same results as one after the other
                 if (par_dir / n / "solve.usda").read_bytes() != (seq_dir / n / "solve.usda").read_bytes():
                     raise SystemExit(f"{n}: the batch's solve.usda differs from fauna-usd track's")
             ratios.append(seq / par)
             seqs.append(seq)
             pars.append(par)
-            print(f"round {k + 1}: one after the other {seq:6.1f} s, batch on {a.workers} workers "
-                  f"{par:6.1f} s: {seq / par:.2f}x  (load average {load0:.1f} -> "
-                  f"{os.getloadavg()[0]:.1f})")
+            print(
+                f"round {k + 1}: one after the other {seq:6.1f} s, batch on {a.workers} workers "
+                f"{par:6.1f} s: {seq / par:.2f}x  (load average {load0:.1f} -> "
+                f"{os.getloadavg()[0]:.1f})"
+            )
     print(f"ratio: {', '.join(f'{r:.2f}x' for r in ratios)}; overall {sum(seqs) / sum(pars):.2f}x")
     return 0
 

@@ -5,6 +5,7 @@ parsing to channel data (bvhio.readAsBvh vs fauna_usd.mocap.read_bvh), and
 world joint positions of every frame (bvhio.readAsHierarchy + loadPose per
 frame vs read_bvh + joint_positions). Run: ``python benchmarks/bench_mocap_read.py``.
 """
+
 from __future__ import annotations
 
 import sys
@@ -27,8 +28,14 @@ def _best(fn, repeat):
 
 def main() -> int:
     repo = Path(__file__).resolve().parents[1]
-    path = next((up / "shared/data/mocap/cmu/01_01.bvh" for up in repo.parents
-                 if (up / "shared/data/mocap/cmu/01_01.bvh").is_file()), None)
+    path = next(
+        (
+            up / "shared/data/mocap/cmu/01_01.bvh"
+            for up in repo.parents
+            if (up / "shared/data/mocap/cmu/01_01.bvh").is_file()
+        ),
+        None,
+    )
     if path is None:
         print("01_01.bvh not found beside the repository")
         return 1
@@ -42,11 +49,16 @@ def main() -> int:
         for f in range(len(root.Keyframes)):
             root.loadPose(f, recursive=True)
             [j.PositionWorld for j in joints]
+
     theirs_fk = _best(bvhio_all, 1)
-    print(f"parse      : fauna_usd {ours_parse:.3f} s, bvhio.readAsBvh {theirs_parse:.3f} s, "
-          f"ratio {theirs_parse / ours_parse:.1f}x")
-    print(f"all frames : fauna_usd {ours_fk:.3f} s, bvhio hierarchy + loadPose {theirs_fk:.3f} s, "
-          f"ratio {theirs_fk / ours_fk:.1f}x")
+    print(
+        f"parse      : fauna_usd {ours_parse:.3f} s, bvhio.readAsBvh {theirs_parse:.3f} s, "
+        f"ratio {theirs_parse / ours_parse:.1f}x"
+    )
+    print(
+        f"all frames : fauna_usd {ours_fk:.3f} s, bvhio hierarchy + loadPose {theirs_fk:.3f} s, "
+        f"ratio {theirs_fk / ours_fk:.1f}x"
+    )
     return 0
 
 

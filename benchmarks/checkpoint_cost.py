@@ -22,6 +22,7 @@ Usage::
 
     PYTHONPATH=. python benchmarks/checkpoint_cost.py [--points 16] [--every 10]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -47,12 +48,16 @@ def frame_result(rng, n_segments: int, snakes: list, points: int):
     q = rng.normal(size=(n_segments, 4))
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     return FrameResult(
-        snakes={s: SnakeResult(rng.uniform(0, 300, (points, 2)), rng.random(points) > 0.2,
-                               rng.random(points)) for s in snakes},
-        rotations=q, root_translate=rng.normal(size=3),
+        snakes={
+            s: SnakeResult(rng.uniform(0, 300, (points, 2)), rng.random(points) > 0.2, rng.random(points))
+            for s in snakes
+        },
+        rotations=q,
+        root_translate=rng.normal(size=3),
         world=WorldMotion(rng.normal(size=2), float(rng.normal())),
         anchors_world={s: rng.normal(size=(points, 3)) for s in snakes},
-        mean_residual=float(rng.random()))
+        mean_residual=float(rng.random()),
+    )
 
 
 def open_copy(tmp: Path):
@@ -85,8 +90,7 @@ def journal_bytes(shot) -> int:
     return sum(p.stat().st_size for p in d.iterdir()) if d.is_dir() else 0
 
 
-def stream(writer, names, n: int, every: int, points: int, *, seed=0, on_save=None,
-           last_full: bool = True):
+def stream(writer, names, n: int, every: int, points: int, *, seed=0, on_save=None, last_full: bool = True):
     """Write frames 1..n with a checkpoint every ``every`` frames; ``on_save(frame, seconds)``."""
     rng = np.random.default_rng(seed)
     nseg = len(writer.segment_paths)
@@ -106,18 +110,21 @@ def per_save(n: int, every: int, points: int) -> dict:
     with tempfile.TemporaryDirectory() as d:
         shot, writer, names = open_copy(Path(d))
         times = []
-        stream(writer, names, n, every, points,
-               on_save=lambda f, s: times.append((f, s)), last_full=False)
-        new = [s for f, s in times if f > every][-5:]   # the first save opens the journal
-        chunk = max(p.stat().st_size for p in
-                    sorted((shot.dir / ".solve.journal").iterdir())[-3:])
+        stream(writer, names, n, every, points, on_save=lambda f, s: times.append((f, s)), last_full=False)
+        new = [s for f, s in times if f > every][-5:]  # the first save opens the journal
+        chunk = max(p.stat().st_size for p in sorted((shot.dir / ".solve.journal").iterdir())[-3:])
         old = []
         for _ in range(3):
             t0 = time.perf_counter()
             size = old_save(writer.layer)
             old.append(time.perf_counter() - t0)
-        return {"frames": n, "new_s": float(np.median(new)), "old_s": float(np.median(old)),
-                "chunk_bytes": chunk, "layer_bytes": size}
+        return {
+            "frames": n,
+            "new_s": float(np.median(new)),
+            "old_s": float(np.median(old)),
+            "chunk_bytes": chunk,
+            "layer_bytes": size,
+        }
 
 
 def bytes_written(n: int, every: int, points: int, sample: int = 12) -> dict:
@@ -128,11 +135,14 @@ def bytes_written(n: int, every: int, points: int, sample: int = 12) -> dict:
         solve = Path(writer.layer.realPath)
 
         def count(f, s):
-            if f == every or f == n:   # whole saves of solve.usda
+            if f == every or f == n:  # whole saves of solve.usda
                 written[0] += solve.stat().st_size
             else:
-                written[0] += sorted((shot.dir / ".solve.journal").iterdir(),
-                                     key=lambda p: p.stat().st_mtime_ns)[-1].stat().st_size
+                written[0] += (
+                    sorted((shot.dir / ".solve.journal").iterdir(), key=lambda p: p.stat().st_mtime_ns)[-1]
+                    .stat()
+                    .st_size
+                )
 
         t0 = time.perf_counter()
         stream(writer, names, n, every, points, on_save=count)
@@ -158,9 +168,17 @@ def bytes_written(n: int, every: int, points: int, sample: int = 12) -> dict:
         old = float(np.interp(saves, marks, sizes).sum())
         old_save_s = float(np.interp(saves, marks, secs).sum())
         old_s = time.perf_counter() - t0 - sum(secs) + old_save_s
-    return {"frames": n, "new_bytes": written[0], "old_bytes": old, "result_bytes": final,
-            "new_run_s": new_s, "old_run_s": old_s, "old_save_s": old_save_s,
-            "old_measured": len(marks), "saves": len(saves)}
+    return {
+        "frames": n,
+        "new_bytes": written[0],
+        "old_bytes": old,
+        "result_bytes": final,
+        "new_run_s": new_s,
+        "old_run_s": old_s,
+        "old_save_s": old_save_s,
+        "old_measured": len(marks),
+        "saves": len(saves),
+    }
 
 
 def _status_mb(key: str) -> float:
@@ -178,55 +196,75 @@ def peak_memory_child(n: int, every: int, points: int, mode: str) -> None:
         shot, writer, names = open_copy(Path(d))
         try:
             with open("/proc/self/clear_refs", "w") as f:
-                f.write("5")   # resets VmHWM to the present resident size
+                f.write("5")  # resets VmHWM to the present resident size
         except OSError:
             pass
         base = _status_mb("VmRSS")
         if mode == "new":
             stream(writer, names, n, every, points)
-        else:   # the old path's peak: the whole layer in memory and one whole save
+        else:  # the old path's peak: the whole layer in memory and one whole save
             rng = np.random.default_rng(0)
             for f in range(1, n + 1):
                 writer.write_frame(f, frame_result(rng, len(writer.segment_paths), names, points))
             old_save(writer.layer)
         peak = _status_mb("VmHWM")
-    print(json.dumps({"base_mb": base, "peak_mb": peak,
-                      "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+    print(
+        json.dumps(
+            {
+                "base_mb": base,
+                "peak_mb": peak,
+                "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+            }
+        )
+    )
 
 
 def peak_memory(n: int, every: int, points: int, mode: str) -> dict:
-    out = subprocess.run([sys.executable, __file__, "--child", mode, str(n), "--every", str(every),
-                          "--points", str(points)], capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, __file__, "--child", mode, str(n), "--every", str(every), "--points", str(points)],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def saves(a) -> None:
     print("\ntime per save at frame N (median; journal: the last 5 chunks, old: 3 whole saves)")
-    print(f"{'frames':>7} {'journal ms':>11} {'old ms':>9} {'old/journal':>12} "
-          f"{'chunk KB':>9} {'layer MB':>9}")
+    print(
+        f"{'frames':>7} {'journal ms':>11} {'old ms':>9} {'old/journal':>12} {'chunk KB':>9} {'layer MB':>9}"
+    )
     for n in (100, 1000, 10000):
         r = per_save(n, a.every, a.points)
-        print(f"{n:>7} {1e3 * r['new_s']:>11.2f} {1e3 * r['old_s']:>9.1f} "
-              f"{r['old_s'] / r['new_s']:>12.0f} {r['chunk_bytes'] / 1e3:>9.1f} "
-              f"{r['layer_bytes'] / 1e6:>9.1f}")
+        print(
+            f"{n:>7} {1e3 * r['new_s']:>11.2f} {1e3 * r['old_s']:>9.1f} "
+            f"{r['old_s'] / r['new_s']:>12.0f} {r['chunk_bytes'] / 1e3:>9.1f} "
+            f"{r['layer_bytes'] / 1e6:>9.1f}"
+        )
 
 
 def written(a) -> None:
     b = bytes_written(2400, a.every, a.points)
-    print(f"\nbytes written by the checkpoints of a {b['frames']}-frame track "
-          f"(result {b['result_bytes'] / 1e6:.1f} MB):")
+    print(
+        f"\nbytes written by the checkpoints of a {b['frames']}-frame track "
+        f"(result {b['result_bytes'] / 1e6:.1f} MB):"
+    )
     print(f"  journal {b['new_bytes'] / 1e6:8.1f} MB   (run {b['new_run_s']:.1f} s)")
-    print(f"  old     {b['old_bytes'] / 1e6:8.1f} MB   (run {b['old_run_s']:.1f} s, of which saving "
-          f"{b['old_save_s']:.1f} s; {b['old_measured']} of its {b['saves']} saves measured, "
-          "linear between)")
+    print(
+        f"  old     {b['old_bytes'] / 1e6:8.1f} MB   (run {b['old_run_s']:.1f} s, of which saving "
+        f"{b['old_save_s']:.1f} s; {b['old_measured']} of its {b['saves']} saves measured, "
+        "linear between)"
+    )
 
 
 def memory(a) -> None:
     print("\nresident memory of a fresh process once the shot is open -> peak while writing, MB")
     for n in (100, 1000, 10000):
         new, old = (peak_memory(n, a.every, a.points, m) for m in ("new", "old"))
-        print(f"  {n:>6} frames: journal {new['base_mb']:.0f} -> {new['peak_mb']:.0f}   "
-              f"old {old['base_mb']:.0f} -> {old['peak_mb']:.0f}")
+        print(
+            f"  {n:>6} frames: journal {new['base_mb']:.0f} -> {new['peak_mb']:.0f}   "
+            f"old {old['base_mb']:.0f} -> {old['peak_mb']:.0f}"
+        )
 
 
 def main(argv=None) -> int:

@@ -29,6 +29,7 @@ Without the data the script says so and exits 0.
 
     python benchmarks/contours_real.py --out /tmp/contours_real
 """
+
 from __future__ import annotations
 
 import argparse
@@ -45,9 +46,11 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 #: ``../shared/data`` beside the repository (or beside its worktree folder).
-DEFAULT_DATA = next((p for p in (REPO.parent / "shared" / "data", REPO.parents[1] / "shared" / "data")
-                     if p.exists()), REPO.parent / "shared" / "data")
-STRETCH = 90   # dancer frames
+DEFAULT_DATA = next(
+    (p for p in (REPO.parent / "shared" / "data", REPO.parents[1] / "shared" / "data") if p.exists()),
+    REPO.parent / "shared" / "data",
+)
+STRETCH = 90  # dancer frames
 
 
 def dancer_key(bgr: np.ndarray) -> np.ndarray:
@@ -89,12 +92,12 @@ def sample(img: np.ndarray, pts: np.ndarray) -> np.ndarray:
     y = np.clip(pts[:, 1] - 0.5, 0, h - 1.001)
     x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
     fx, fy = x - x0, y - y0
-    return ((1 - fy) * ((1 - fx) * img[y0, x0] + fx * img[y0, x0 + 1])
-            + fy * ((1 - fx) * img[y0 + 1, x0] + fx * img[y0 + 1, x0 + 1]))
+    return (1 - fy) * ((1 - fx) * img[y0, x0] + fx * img[y0, x0 + 1]) + fy * (
+        (1 - fx) * img[y0 + 1, x0] + fx * img[y0 + 1, x0 + 1]
+    )
 
 
-def seed_snakes(mask: np.ndarray, *, spacing: float, per_snake: int,
-                border: float) -> list[np.ndarray]:
+def seed_snakes(mask: np.ndarray, *, spacing: float, per_snake: int, border: float) -> list[np.ndarray]:
     """Snakes along the outer outline of the mask's largest region.
 
     The outline is resampled every ``spacing`` px of arc length; points within
@@ -109,11 +112,10 @@ def seed_snakes(mask: np.ndarray, *, spacing: float, per_snake: int,
     t = np.arange(0, s[-1] - spacing / 2, spacing)
     pts = np.stack([np.interp(t, s, c[:, 0]), np.interp(t, s, c[:, 1])], axis=1)
     h, w = mask.shape
-    ok = ((pts[:, 0] > border) & (pts[:, 0] < w - border) & (pts[:, 1] > border)
-          & (pts[:, 1] < h - border))
+    ok = (pts[:, 0] > border) & (pts[:, 0] < w - border) & (pts[:, 1] > border) & (pts[:, 1] < h - border)
     if ok.all():
         runs = [pts]
-    else:   # start at a dropped point so that no run wraps around the start
+    else:  # start at a dropped point so that no run wraps around the start
         k = int(np.nonzero(~ok)[0][0])
         pts, ok = np.roll(pts, -k, axis=0), np.roll(ok, -k)
         runs, cur = [], []
@@ -128,7 +130,7 @@ def seed_snakes(mask: np.ndarray, *, spacing: float, per_snake: int,
     out = []
     for r in runs:
         for i in range(0, len(r), per_snake):
-            piece = r[i:i + per_snake]
+            piece = r[i : i + per_snake]
             if len(piece) >= 4:
                 out.append(piece)
     return out
@@ -139,8 +141,7 @@ def lk_track(greys: list, seeds: list) -> list[np.ndarray]:
     p = np.concatenate(seeds).astype(np.float32) - 0.5
     out = [p + 0.5]
     for a, b in zip(greys[:-1], greys[1:]):
-        q, st, _ = cv2.calcOpticalFlowPyrLK(a, b, p.reshape(-1, 1, 2), None,
-                                            winSize=(21, 21), maxLevel=3)
+        q, st, _ = cv2.calcOpticalFlowPyrLK(a, b, p.reshape(-1, 1, 2), None, winSize=(21, 21), maxLevel=3)
         q = q.reshape(-1, 2)
         ok = st.reshape(-1).astype(bool) & np.all(np.isfinite(q), axis=1)
         p = np.where(ok[:, None], q, p)
@@ -149,8 +150,9 @@ def lk_track(greys: list, seeds: list) -> list[np.ndarray]:
 
 
 def run(cmd: list, env) -> str:
-    r = subprocess.run([sys.executable, "-m", "fauna_usd", *map(str, cmd)], capture_output=True,
-                       text=True, env=env)
+    r = subprocess.run(
+        [sys.executable, "-m", "fauna_usd", *map(str, cmd)], capture_output=True, text=True, env=env
+    )
     if r.returncode != 0:
         raise SystemExit(f"fauna-usd {' '.join(map(str, cmd))} failed:\n{r.stdout}\n{r.stderr}")
     return r.stdout
@@ -158,10 +160,12 @@ def run(cmd: list, env) -> str:
 
 def set_propagation(shot: Path, mode: str, env) -> None:
     """Author ``fauna:propagation = mode`` on every snake of the shot (setup layer)."""
-    code = ("import sys; from fauna_usd.stage.shot import Shot; from fauna_usd.stage.snakes import "
-            "snake_prims\nshot = Shot.open(sys.argv[1])\nwith shot.editing('setup'):\n"
-            "    for p in snake_prims(shot.stage): p.GetAttribute('fauna:propagation').Set(sys.argv[2])\n"
-            "shot.save('setup')")
+    code = (
+        "import sys; from fauna_usd.stage.shot import Shot; from fauna_usd.stage.snakes import "
+        "snake_prims\nshot = Shot.open(sys.argv[1])\nwith shot.editing('setup'):\n"
+        "    for p in snake_prims(shot.stage): p.GetAttribute('fauna:propagation').Set(sys.argv[2])\n"
+        "shot.save('setup')"
+    )
     subprocess.run([sys.executable, "-c", code, str(shot), mode], check=True, env=env)
 
 
@@ -172,13 +176,12 @@ def load_clip(name: str, data: Path):
         files = sorted((d / "frames").glob("*.jpg"))
         frames = [int(f.stem) for f in files]
         bgr = [cv2.imread(str(f)) for f in files]
-        masks = [cv2.imread(str(d / "masks" / f"{f.stem}.png"), cv2.IMREAD_GRAYSCALE) > 127
-                 for f in files]
+        masks = [cv2.imread(str(d / "masks" / f"{f.stem}.png"), cv2.IMREAD_GRAYSCALE) > 127 for f in files]
         return d / "frames", f"{frames[0]}:{frames[-1]}", frames, bgr, masks
     path = data / "video" / "dancer.avi"
     cap = cv2.VideoCapture(str(path))
     n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
-    first = 1 + (n - STRETCH) // 2          # the middle of the clip, frames numbered from 1
+    first = 1 + (n - STRETCH) // 2  # the middle of the clip, frames numbered from 1
     frames = list(range(first, first + STRETCH))
     bgr, i = [], 0
     while len(bgr) < STRETCH:
@@ -204,24 +207,33 @@ def overlay(bgr, mask, ours, lk, label):
     cv2.drawContours(img, cs, -1, (0, 255, 0), 1)
     for pts, col in ((lk, (255, 120, 0)), (ours, (0, 0, 255))):
         for p in pts:
-            cv2.circle(img, (int(round(p[0] * 4 - 2)), int(round(p[1] * 4 - 2))), 8, col, -1,
-                       cv2.LINE_AA, 2)
-    cv2.putText(img, label, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1,
-                cv2.LINE_AA)
+            cv2.circle(img, (int(round(p[0] * 4 - 2)), int(round(p[1] * 4 - 2))), 8, col, -1, cv2.LINE_AA, 2)
+    cv2.putText(img, label, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
     return img
 
 
 def bench_clip(name: str, data: Path, out: Path, args, env) -> dict:
     plates, span, frames, bgr, masks = load_clip(name, data)
     dists = [boundary_distance(m) for m in masks]
-    seeds = seed_snakes(masks[0], spacing=args.spacing, per_snake=args.points_per_snake,
-                        border=args.border)
+    seeds = seed_snakes(masks[0], spacing=args.spacing, per_snake=args.points_per_snake, border=args.border)
     with tempfile.TemporaryDirectory(prefix=f"contours_real_{name}_") as tmp:
         shot = Path(tmp) / "shot"
         run(["ingest", plates, "--out", shot, "--frames", span], env)
         for i, s in enumerate(seeds):
-            run(["snake", "add", shot, "--name", f"s{i:02d}", "--frame", frames[0], "--points",
-                 " ".join(f"{x:.3f},{y:.3f}" for x, y in s)], env)
+            run(
+                [
+                    "snake",
+                    "add",
+                    shot,
+                    "--name",
+                    f"s{i:02d}",
+                    "--frame",
+                    frames[0],
+                    "--points",
+                    " ".join(f"{x:.3f},{y:.3f}" for x, y in s),
+                ],
+                env,
+            )
         if args.propagation:
             set_propagation(shot, args.propagation, env)
         log = run(["track", shot, "--snakes-only"], env)
@@ -230,19 +242,25 @@ def bench_clip(name: str, data: Path, out: Path, args, env) -> dict:
         js = Path(tmp) / "points.json"
         run(["snake", "points", shot, "--json", js], env)
         got = json.loads(js.read_text())
-    ours = [np.concatenate([np.asarray(got[f"s{i:02d}"][str(f)]["points"], float)
-                            for i in range(len(seeds))]) for f in frames]
+    ours = [
+        np.concatenate([np.asarray(got[f"s{i:02d}"][str(f)]["points"], float) for i in range(len(seeds))])
+        for f in frames
+    ]
     greys = [cv2.cvtColor(b, cv2.COLOR_BGR2GRAY) for b in bgr]
     lk = lk_track(greys, seeds)
     still = [np.concatenate(seeds)] * len(frames)
-    res = {"clip": name, "frames": f"{frames[0]}..{frames[-1]}", "snakes": len(seeds),
-           "points": int(sum(len(s) for s in seeds)), "ms": ms}
+    res = {
+        "clip": name,
+        "frames": f"{frames[0]}..{frames[-1]}",
+        "snakes": len(seeds),
+        "points": int(sum(len(s) for s in seeds)),
+        "ms": ms,
+    }
     for key, tr in (("ours", ours), ("lk", lk), ("still", still)):
         res[key] = evaluate(tr, dists)
     out.mkdir(parents=True, exist_ok=True)
     picks = sorted({0, len(frames) // 3, 2 * len(frames) // 3, len(frames) - 1})
-    tiles = [overlay(bgr[k], masks[k], ours[k], lk[k], f"{name} frame {frames[k]}")
-             for k in picks]
+    tiles = [overlay(bgr[k], masks[k], ours[k], lk[k], f"{name} frame {frames[k]}") for k in picks]
     cv2.imwrite(str(out / f"{name}.png"), np.concatenate(tiles, axis=1))
     return res
 
@@ -250,35 +268,51 @@ def bench_clip(name: str, data: Path, out: Path, args, env) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA, help="shared data folder")
-    ap.add_argument("--out", type=Path, default=Path(tempfile.gettempdir()) / "contours_real",
-                    help="folder for the overlay images")
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=Path(tempfile.gettempdir()) / "contours_real",
+        help="folder for the overlay images",
+    )
     ap.add_argument("--clips", default="davis-libby,dancer", help="comma-separated clips")
-    ap.add_argument("--spacing", type=float, default=6.0,
-                    help="seed point spacing along the outline, px (6)")
+    ap.add_argument("--spacing", type=float, default=6.0, help="seed point spacing along the outline, px (6)")
     ap.add_argument("--points-per-snake", type=int, default=16, help="points per snake (16)")
-    ap.add_argument("--border", type=float, default=2.0,
-                    help="seed points this close to the image border are dropped, px (2)")
-    ap.add_argument("--propagation", default="",
-                    help="fauna:propagation of every snake (default: the schema's)")
+    ap.add_argument(
+        "--border",
+        type=float,
+        default=2.0,
+        help="seed points this close to the image border are dropped, px (2)",
+    )
+    ap.add_argument(
+        "--propagation", default="", help="fauna:propagation of every snake (default: the schema's)"
+    )
     args = ap.parse_args(argv)
-    need = {"davis-libby": args.data / "video" / "davis-libby" / "masks",
-            "dancer": args.data / "video" / "dancer.avi"}
+    need = {
+        "davis-libby": args.data / "video" / "davis-libby" / "masks",
+        "dancer": args.data / "video" / "dancer.avi",
+    }
     clips = [c for c in args.clips.split(",") if c]
     missing = [c for c in clips if c not in need or not need[c].exists()]
     if missing:
-        print(f"contours_real: no data for {', '.join(missing)} under {args.data} "
-              "(see the docstring); nothing measured")
+        print(
+            f"contours_real: no data for {', '.join(missing)} under {args.data} "
+            "(see the docstring); nothing measured"
+        )
         return 0
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
     env.setdefault("PYOPENGL_PLATFORM", "egl")
     rows = [bench_clip(c, args.data, args.out, args, env) for c in clips]
-    print(f"{'clip':12s} {'frames':>10s} {'pts':>4s} | {'mean px':>8s} {'<=3px':>6s} | "
-          f"{'LK px':>7s} {'<=3px':>6s} | {'still px':>8s} {'<=3px':>6s} | {'ms/frame':>8s}")
+    print(
+        f"{'clip':12s} {'frames':>10s} {'pts':>4s} | {'mean px':>8s} {'<=3px':>6s} | "
+        f"{'LK px':>7s} {'<=3px':>6s} | {'still px':>8s} {'<=3px':>6s} | {'ms/frame':>8s}"
+    )
     for r in rows:
-        print(f"{r['clip']:12s} {r['frames']:>10s} {r['points']:4d} | {r['ours'][0]:8.1f} "
-              f"{100 * r['ours'][1]:5.0f}% | {r['lk'][0]:7.1f} {100 * r['lk'][1]:5.0f}% | "
-              f"{r['still'][0]:8.1f} {100 * r['still'][1]:5.0f}% | {r['ms']:8.1f}")
+        print(
+            f"{r['clip']:12s} {r['frames']:>10s} {r['points']:4d} | {r['ours'][0]:8.1f} "
+            f"{100 * r['ours'][1]:5.0f}% | {r['lk'][0]:7.1f} {100 * r['lk'][1]:5.0f}% | "
+            f"{r['still'][0]:8.1f} {100 * r['still'][1]:5.0f}% | {r['ms']:8.1f}"
+        )
     print(f"overlays in {args.out}")
     return 0
 

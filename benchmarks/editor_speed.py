@@ -13,6 +13,7 @@ the first pass mostly finds them made), and the time to make one proxy (decode
 the 1920x1080 PNG, reduce to 960x540, encode JPEG). Prints a Markdown table and
 writes it to --out.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -27,10 +28,16 @@ from pathlib import Path
 
 import numpy as np
 
-CHROMIUM = next((p for p in ("/usr/bin/chromium", "/usr/lib/chromium/chromium")
-                 if os.access(p, os.X_OK)), None)
-ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
-        "--disable-component-update", "--disable-sync"]
+CHROMIUM = next(
+    (p for p in ("/usr/bin/chromium", "/usr/lib/chromium/chromium") if os.access(p, os.X_OK)), None
+)
+ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
 
 
 def make_shot(folder: Path, frames: int) -> Path:
@@ -49,16 +56,20 @@ def make_shot(folder: Path, frames: int) -> Path:
         cv2.imwrite(str(plates / f"f.{k + 1:04d}.png"), img)
     shot = folder / "sh"
     ingest(plates / "f.####.png", shot, model="human", fps=24)
-    subprocess.run([sys.executable, "-m", "fauna_usd", "key", str(shot), "--frame", "1"], check=True,
-                   capture_output=True)
+    subprocess.run(
+        [sys.executable, "-m", "fauna_usd", "key", str(shot), "--frame", "1"], check=True, capture_output=True
+    )
     return shot
 
 
 def measure(shot: Path, frames: int) -> dict:
     from playwright.sync_api import sync_playwright
 
-    proc = subprocess.Popen([sys.executable, "-m", "fauna_usd", "edit", str(shot), "--no-browser"],
-                            stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "fauna_usd", "edit", str(shot), "--no-browser"],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     url = next(line.strip() for line in proc.stdout if "?token=" in line)
     out = {}
     try:
@@ -67,13 +78,15 @@ def measure(shot: Path, frames: int) -> dict:
             pg = b.new_context(viewport={"width": 1280, "height": 1000}, bypass_csp=True).new_page()
             t0 = time.perf_counter()
             pg.goto(url)
-            pg.wait_for_function("window.editor && window.editor.ready && editor.plateDrawn === 1",
-                                 timeout=60000)
+            pg.wait_for_function(
+                "window.editor && window.editor.ready && editor.plateDrawn === 1", timeout=60000
+            )
             out["page load (s)"] = time.perf_counter() - t0
             k = pg.evaluate("editor.info.segments.findIndex(s => s.name === 'upperArmL')")
             trips = []
             for i in range(15):
-                trips.append(pg.evaluate(f"""(async () => {{
+                trips.append(
+                    pg.evaluate(f"""(async () => {{
                     const s = editor.data.segments[{k}], a = {0.05 * (i + 1)};
                     const d = [s.end[0] - s.joint[0], s.end[1] - s.joint[1]];
                     const to = [s.joint[0] + Math.cos(a) * d[0] - Math.sin(a) * d[1],
@@ -85,7 +98,8 @@ def measure(shot: Path, frames: int) -> dict:
                         body: JSON.stringify({{frame: editor.frame, segment: 'upperArmL', to}})}});
                     editor.data = await r.json();
                     return performance.now() - t0;
-                }})()"""))
+                }})()""")
+                )
             out["drag round trip (ms, median of 15)"] = statistics.median(trips)
             for label in ("scrub, first pass (fps)", "scrub, second pass (fps)"):
                 t0 = time.perf_counter()
@@ -110,7 +124,6 @@ def main(argv=None) -> int:
         print("chromium is not installed (apt-get install chromium)", file=sys.stderr)
         return 1
     import fauna_usd.stage  # noqa: F401  (the schema before any stage)
-
     from fauna_usd.editor.proxies import make_proxy
     from fauna_usd.stage.shot import Shot
 
@@ -121,16 +134,20 @@ def main(argv=None) -> int:
         times = []
         for f in range(1, 6):
             t0 = time.perf_counter()
-            make_proxy(f, sh.frame_path(f), Path(tmp) / f"p{f}.jpg", sh.read_frame,
-                       plate_width=sh.plane.width)
+            make_proxy(
+                f, sh.frame_path(f), Path(tmp) / f"p{f}.jpg", sh.read_frame, plate_width=sh.plane.width
+            )
             times.append(1000 * (time.perf_counter() - t0))
         res["one proxy, 1920x1080 PNG (ms, median of 5)"] = statistics.median(times)
     cpu = platform.processor() or platform.machine()
-    lines = [f"# Editor speed\n\nWritten by `python benchmarks/editor_speed.py` on "
-             f"{time.strftime('%Y-%m-%d')}; {os.cpu_count()} cores ({cpu}), Python "
-             f"{platform.python_version()}, Debian chromium headless; a 1920x1080 PNG shot of "
-             f"{a.frames} frames (built-in human), proxies 960x540 JPEG.\n",
-             "| measure | value |", "|---|---|"]
+    lines = [
+        f"# Editor speed\n\nWritten by `python benchmarks/editor_speed.py` on "
+        f"{time.strftime('%Y-%m-%d')}; {os.cpu_count()} cores ({cpu}), Python "
+        f"{platform.python_version()}, Debian chromium headless; a 1920x1080 PNG shot of "
+        f"{a.frames} frames (built-in human), proxies 960x540 JPEG.\n",
+        "| measure | value |",
+        "|---|---|",
+    ]
     lines += [f"| {k} | {v:.2f} |" for k, v in res.items()]
     text = "\n".join(lines) + "\n"
     Path(a.out).write_text(text)

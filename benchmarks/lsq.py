@@ -2,6 +2,7 @@
 ``scipy.optimize.least_squares`` over the same residuals (projected anchor
 minus contour point), every joint with three rotation parameters and the root
 with an image-plane translation. World-segment points are not handled."""
+
 from __future__ import annotations
 
 from types import SimpleNamespace
@@ -13,9 +14,22 @@ from fauna_usd import rotations as rot
 from fauna_usd.kinematics import forward_kinematics
 
 
-def least_squares_solve(hierarchy, rotations, root_translation, segments, local, targets, *,
-                        translate=True, in_plane=True, out_of_plane=False, weights=None,
-                        options=None, max_nfev=None, prior=None):
+def least_squares_solve(
+    hierarchy,
+    rotations,
+    root_translation,
+    segments,
+    local,
+    targets,
+    *,
+    translate=True,
+    in_plane=True,
+    out_of_plane=False,
+    weights=None,
+    options=None,
+    max_nfev=None,
+    prior=None,
+):
     """Same signature and result fields as :func:`fauna_usd.solve.solve_frame`
     (plus ``nfev``); ``weights`` scale the residuals like the closed form's.
     ``prior`` (the key prior of the closed-form solve) is accepted and not used: this is the
@@ -35,9 +49,16 @@ def least_squares_solve(hierarchy, rotations, root_translation, segments, local,
         wr, wp = forward_kinematics(hierarchy, q, t)
         return np.einsum("pij,pj->pi", wr[segments], local)[:, :2] + wp[segments, :2]
 
-    sol = least_squares(lambda x: ((anchors(x) - targets) * w[:, None]).ravel(),
-                        np.zeros(2 + 3 * n), max_nfev=max_nfev)
+    sol = least_squares(
+        lambda x: ((anchors(x) - targets) * w[:, None]).ravel(), np.zeros(2 + 3 * n), max_nfev=max_nfev
+    )
     q, t = pose(sol.x)
-    return SimpleNamespace(rotations=q, root_translation=t, world_translation=None,
-                           world_rotation=None, nfev=sol.nfev, weights=w ** 2,
-                           residuals=np.linalg.norm(anchors(sol.x) - targets, axis=1))
+    return SimpleNamespace(
+        rotations=q,
+        root_translation=t,
+        world_translation=None,
+        world_rotation=None,
+        nfev=sol.nfev,
+        weights=w**2,
+        residuals=np.linalg.norm(anchors(sol.x) - targets, axis=1),
+    )

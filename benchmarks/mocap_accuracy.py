@@ -24,6 +24,7 @@ Then the same for the three ``sample_stages`` (:data:`samples_accuracy.SAMPLES`,
 copies the same way; ``benchmarks/samples_accuracy.py`` has the other variants) unless
 ``--no-samples``.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -59,8 +60,13 @@ def _env() -> dict:
 
 
 def _fauna(*args, cwd=None) -> str:
-    out = subprocess.run([sys.executable, "-m", "fauna_usd", *map(str, args)], env=_env(),
-                         capture_output=True, text=True, cwd=cwd)
+    out = subprocess.run(
+        [sys.executable, "-m", "fauna_usd", *map(str, args)],
+        env=_env(),
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+    )
     if out.returncode:
         raise RuntimeError(f"fauna-usd {' '.join(map(str, args))} failed:\n{out.stderr}")
     return out.stdout
@@ -115,8 +121,7 @@ def measure(name: str, shot: Path, work: Path, track_args: list, depth: bool = T
     report = run_dir / "eval.json"
     _fauna("eval", run_dir, "--truth", run_dir / "truth.usda", "--json", report)
     r = json.loads(report.read_text())
-    res = {"track": r["track"]["overall"], "keys": r["keys"]["overall"], "fps": fps,
-           "wall": wall}
+    res = {"track": r["track"]["overall"], "keys": r["keys"]["overall"], "fps": fps, "wall": wall}
     if depth:
         res["depth"] = root_depth_error_mm(run_dir)
     return res
@@ -125,10 +130,12 @@ def measure(name: str, shot: Path, work: Path, track_args: list, depth: bool = T
 def _line(name: str, r: dict) -> str:
     t, k = r["track"], r["keys"]
     depth = f"  depth floor {r['depth']:5.0f} mm" if "depth" in r else ""
-    return (f"{name:10s} track {t['position_mm']:6.1f} mm {t['angle_deg']:5.1f} deg | "
-            f"keys {k['position_mm']:6.1f} mm {k['angle_deg']:5.1f} deg | "
-            f"ratio {t['position_mm'] / k['position_mm']:.2f} pos {t['angle_deg'] / k['angle_deg']:.2f}"
-            f" ang | {r['fps']:5.1f} fps{depth}")
+    return (
+        f"{name:10s} track {t['position_mm']:6.1f} mm {t['angle_deg']:5.1f} deg | "
+        f"keys {k['position_mm']:6.1f} mm {k['angle_deg']:5.1f} deg | "
+        f"ratio {t['position_mm'] / k['position_mm']:.2f} pos {t['angle_deg'] / k['angle_deg']:.2f}"
+        f" ang | {r['fps']:5.1f} fps{depth}"
+    )
 
 
 def main(argv=None) -> int:
@@ -145,8 +152,11 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         work = a.work or Path(tmp)
         work.mkdir(parents=True, exist_ok=True)
-        print(f"fauna-usd track {' '.join(track_args) or '(defaults)'}; "
-              "mean over joints and frames (fauna-usd eval)", flush=True)
+        print(
+            f"fauna-usd track {' '.join(track_args) or '(defaults)'}; "
+            "mean over joints and frames (fauna-usd eval)",
+            flush=True,
+        )
         if not a.only_samples:
             if not a.data.is_dir():
                 print(f"no motion capture at {a.data}: takes skipped")
@@ -159,8 +169,7 @@ def main(argv=None) -> int:
             from samples_accuracy import SAMPLES
 
             for name in SAMPLES:
-                results[name] = measure(name, ROOT / "sample_stages" / name, work, track_args,
-                                        depth=False)
+                results[name] = measure(name, ROOT / "sample_stages" / name, work, track_args, depth=False)
                 print(_line(name, results[name]), flush=True)
     return 0
 

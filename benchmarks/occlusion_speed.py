@@ -12,6 +12,7 @@ and their ratio, all measured in this run. Usage::
 
     PYTHONPATH=. python benchmarks/occlusion_speed.py [--frames 60] [--anchors 100]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -31,9 +32,10 @@ def poses(model, frames):
     _, q = h.rest_pose()
     q = np.repeat(q[None], frames, axis=0)
     theta = np.radians(np.linspace(0.0, 150.0, frames))
-    q[:, h.index("upperArmR")] = rot.multiply(rot.from_axis_angle(np.array([0.0, 1, 0]), theta),
-                                              rot.from_axis_angle(np.array([0.0, 0, 1]),
-                                                                  np.radians(30.0)))
+    q[:, h.index("upperArmR")] = rot.multiply(
+        rot.from_axis_angle(np.array([0.0, 1, 0]), theta),
+        rot.from_axis_angle(np.array([0.0, 0, 1]), np.radians(30.0)),
+    )
     return forward_kinematics(h, q, np.tile([0.0, -0.9, 0.0], (frames, 1)))
 
 
@@ -73,20 +75,27 @@ def main(argv=None) -> int:
     renderer = occ.VisibilityRenderer(model, plane)
     setup_ms = (time.perf_counter() - t0) * 1e3
     with renderer:
-        renderer.visibility(wr[0], wp[0], segs, pts[0])           # warm-up: shaders, buffers
-        ms_render = per_frame_ms(lambda f: renderer.visibility(wr[f], wp[f], segs, pts[f]),
-                                 args.frames)
+        renderer.visibility(wr[0], wp[0], segs, pts[0])  # warm-up: shaders, buffers
+        ms_render = per_frame_ms(lambda f: renderer.visibility(wr[f], wp[f], segs, pts[f]), args.frames)
         ms_full = per_frame_ms(lambda f: renderer.surface_image(wr[f], wp[f]), args.frames)
-        agree = np.mean([np.mean(renderer.visibility(wr[f], wp[f], segs, pts[f])
-                                 == occ.analytic_visibility(model, wr[f], wp[f], plane, segs,
-                                                            pts[f]))
-                         for f in range(args.frames)])
+        agree = np.mean(
+            [
+                np.mean(
+                    renderer.visibility(wr[f], wp[f], segs, pts[f])
+                    == occ.analytic_visibility(model, wr[f], wp[f], plane, segs, pts[f])
+                )
+                for f in range(args.frames)
+            ]
+        )
     ms_analytic = per_frame_ms(
-        lambda f: occ.analytic_visibility(model, wr[f], wp[f], plane, segs, pts[f]), args.frames)
-    print(f"human, {len(model.anatomy)} ellipsoids, {plane.width}x{plane.height} plate, "
-          f"{args.anchors} anchors, {args.frames} frames; icosphere subdivisions "
-          f"{renderer.subdivisions} (tessellation error {renderer.error_pixels:.2f} px); "
-          f"renderer setup {setup_ms:.0f} ms")
+        lambda f: occ.analytic_visibility(model, wr[f], wp[f], plane, segs, pts[f]), args.frames
+    )
+    print(
+        f"human, {len(model.anatomy)} ellipsoids, {plane.width}x{plane.height} plate, "
+        f"{args.anchors} anchors, {args.frames} frames; icosphere subdivisions "
+        f"{renderer.subdivisions} (tessellation error {renderer.error_pixels:.2f} px); "
+        f"renderer setup {setup_ms:.0f} ms"
+    )
     print(f"rendered visibility (render + anchor readback): {ms_render:7.2f} ms/frame")
     print(f"rendered full ID + depth image (preview):       {ms_full:7.2f} ms/frame")
     print(f"analytic ray/ellipsoid visibility:              {ms_analytic:7.2f} ms/frame")

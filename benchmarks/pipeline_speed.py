@@ -10,6 +10,7 @@ prints frames per second, milliseconds per frame for each stage (decode,
 prepare, propagate, occlusion, snap, solve, author) with its share, and, as
 the baseline measured in the same run, the time to decode the frames alone.
 """
+
 from __future__ import annotations
 
 import platform
@@ -50,15 +51,19 @@ def main(argv=None) -> int:
         summary = track(shot)
         n = len(summary.frames)
         total = sum(summary.timings.values())
-        print(f"machine: {platform.processor() or platform.machine()}, {platform.python_implementation()} "
-              f"{platform.python_version()}; shot {shot.plane.width}x{shot.plane.height}, {n} frames, "
-              f"{len(shot.snake_prims())} snakes, {len(shot.model.hierarchy)} segments, "
-              f"occlusion {summary.occlusion_method}")
+        print(
+            f"machine: {platform.processor() or platform.machine()}, {platform.python_implementation()} "
+            f"{platform.python_version()}; shot {shot.plane.width}x{shot.plane.height}, {n} frames, "
+            f"{len(shot.snake_prims())} snakes, {len(shot.model.hierarchy)} segments, "
+            f"occlusion {summary.occlusion_method}"
+        )
         print(f"pipeline: {summary.fps:.1f} frames/s ({1000 * summary.wall / n:.1f} ms/frame)")
         for k, v in summary.timings.items():
             print(f"  {k:10s} {1000 * v / n:7.2f} ms/frame  {100 * v / total:5.1f} %")
-        print(f"baseline, decode alone: {1000 * decode:.2f} ms/frame "
-              f"(pipeline / decode = {summary.wall / n / decode:.1f}x)")
+        print(
+            f"baseline, decode alone: {1000 * decode:.2f} ms/frame "
+            f"(pipeline / decode = {summary.wall / n / decode:.1f}x)"
+        )
     return 0
 
 

@@ -20,6 +20,7 @@ still gets wrong is what the anchored solve cannot observe or fit (twist,
 out-of-plane turns, depth under the orthographic plate, hidden anchors);
 the gap to the default track is what contour tracking costs.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -46,8 +47,7 @@ def kept_sections(path: Path) -> str:
     if not path.is_file():
         return ""
     text = path.read_text()
-    return "".join(m.group(0) + "\n" for m in
-                   re.finditer(r"<!-- (\w+) -->.*?<!-- /\1 -->", text, flags=re.S))
+    return "".join(m.group(0) + "\n" for m in re.finditer(r"<!-- (\w+) -->.*?<!-- /\1 -->", text, flags=re.S))
 
 
 def machine() -> str:
@@ -100,12 +100,22 @@ def truth_contours(shot_dir: Path) -> None:
     for prim in S.snake_prims(shot.stage):
         snake = S.read_snake(prim)
         names.append(snake.segment or prim.GetName())
-        settings[prim.GetName()] = {"translate": snake.translate, "in_plane": snake.in_plane,
-                                    "out_of_plane": snake.out_of_plane}
+        settings[prim.GetName()] = {
+            "translate": snake.translate,
+            "in_plane": snake.in_plane,
+            "out_of_plane": snake.out_of_plane,
+        }
         anchor_frames |= set(read_anchor_frames(shot.stage, prim.GetName(), index))
     poses = {f: (wr[k], wp[k]) for k, f in enumerate(frames)}
-    written = place_snakes(shot, "corrections", poses, anchor_frames=sorted(anchor_frames),
-                           segments=names, max_snakes=len(names), settings=settings)
+    written = place_snakes(
+        shot,
+        "corrections",
+        poses,
+        anchor_frames=sorted(anchor_frames),
+        segments=names,
+        max_snakes=len(names),
+        settings=settings,
+    )
     if sorted(written) != sorted(names):
         raise RuntimeError(f"{shot_dir}: re-planned snakes {written} differ from the sample's {names}")
     shot.save("corrections")
@@ -115,11 +125,17 @@ def truth_contours(shot_dir: Path) -> None:
 VARIANTS = {
     "track": ({}, "`fauna-usd track` with its default options (closed-form solve, one way)"),
     "two-way": ({"both_ways": True}, "`track --both-ways`: a backward pass blended in"),
-    "least squares": ({"solver": "lsq"}, "the default track with scipy.optimize.least_squares "
-                      "over the same residuals in place of the closed-form solve (at most "
-                      f"{MAX_NFEV} evaluations a frame, Jacobians by finite differences)"),
-    "truth contours": ({"oracle": True}, "the default track with every snake's points on the "
-                       "true silhouette edges in every frame (no contour tracking)"),
+    "least squares": (
+        {"solver": "lsq"},
+        "the default track with scipy.optimize.least_squares "
+        "over the same residuals in place of the closed-form solve (at most "
+        f"{MAX_NFEV} evaluations a frame, Jacobians by finite differences)",
+    ),
+    "truth contours": (
+        {"oracle": True},
+        "the default track with every snake's points on the "
+        "true silhouette edges in every frame (no contour tracking)",
+    ),
 }
 
 
@@ -130,8 +146,9 @@ def run(name: str, tmp: Path, solver=None, oracle: bool = False, both_ways: bool
 
     if solver == "lsq":
         solver = least_squares_solver
-    tag = ("_lsq" if solver else "") + ("_truth_contours" if oracle else "") + \
-        ("_two_way" if both_ways else "")
+    tag = (
+        ("_lsq" if solver else "") + ("_truth_contours" if oracle else "") + ("_two_way" if both_ways else "")
+    )
     shot_dir = tmp / (name + tag)
     shutil.copytree(ROOT / "sample_stages" / name, shot_dir)
     if oracle:
@@ -166,64 +183,83 @@ def main(argv=None) -> int:
                 n = len(r["summary"].frames)
                 acc[label].append(_figures(r["report"]["track"]["overall"]))
                 fps[label].append(f"{n / r['wall']:.2f}")
-                solve_ms[label].append(
-                    f"{1000 * r['summary'].timings.get('solve', 0.0) / max(n, 1):.1f}")
-                print(f"{name:10s} {label:15s} {acc[label][-1]}  {fps[label][-1]} frames/s, "
-                      f"solve {solve_ms[label][-1]} ms/frame", flush=True)
+                solve_ms[label].append(f"{1000 * r['summary'].timings.get('solve', 0.0) / max(n, 1):.1f}")
+                print(
+                    f"{name:10s} {label:15s} {acc[label][-1]}  {fps[label][-1]} frames/s, "
+                    f"solve {solve_ms[label][-1]} ms/frame",
+                    flush=True,
+                )
                 if label == "track":
                     frames.append(n)
                     acc["key interpolation"].append(_figures(r["report"]["keys"]["overall"]))
                     s = r["summary"]
                     total = sum(s.timings.values()) or 1.0
-                    stages.append(f"| {name} | " + " | ".join(
-                        f"{1000 * s.timings.get(k, 0.0) / n:.1f} "
-                        f"({100 * s.timings.get(k, 0.0) / total:.0f}%)"
-                        for k in ("decode", "prepare", "propagate", "occlusion", "snap", "solve",
-                                  "author")) + " |")
+                    stages.append(
+                        f"| {name} | "
+                        + " | ".join(
+                            f"{1000 * s.timings.get(k, 0.0) / n:.1f} "
+                            f"({100 * s.timings.get(k, 0.0) / total:.0f}%)"
+                            for k in (
+                                "decode",
+                                "prepare",
+                                "propagate",
+                                "occlusion",
+                                "snap",
+                                "solve",
+                                "author",
+                            )
+                        )
+                        + " |"
+                    )
     head = "| | " + " | ".join(f"{n} ({f} frames)" for n, f in zip(names, frames)) + " |"
     rule = "|---|" + "---|" * len(names)
-    text = "\n".join([
-        "# Benchmarks",
-        "",
-        f"Written by `python benchmarks/samples_accuracy.py` on {time.strftime('%Y-%m-%d')}; "
-        f"machine: {machine()}; offscreen GL through EGL (Mesa llvmpipe).",
-        "",
-        "## Accuracy on the samples",
-        "",
-        "Mean over joints and frames: 3D joint position (mm) / joint angle (degrees) / 2D joint "
-        "position (pixels), against the sample's truth.usda (`fauna-usd eval`).",
-        "",
-        *[f"- **{label}**: {desc}" for label, (_, desc) in VARIANTS.items()],
-        "- **key interpolation**: the key poses alone (the baseline)",
-        "",
-        "The truth-contours error is what the anchored solve cannot observe or fit (twist, "
-        "out-of-plane turns, depth under the orthographic plate, hidden anchors); its gap to "
-        "the default track is what contour tracking costs.",
-        "",
-        head, rule,
-        *[f"| {label} | " + " | ".join(v) + " |" for label, v in acc.items()],
-        "",
-        "## Speed (frames per second, the whole track)",
-        "",
-        head, rule,
-        *[f"| {label} | " + " | ".join(v) + " |" for label, v in fps.items()],
-        "",
-        "## Solve time (ms per frame; the two-way track solves the frames before the last key "
-        "or user-point frame twice)",
-        "",
-        head, rule,
-        *[f"| {label} | " + " | ".join(v) + " |" for label, v in solve_ms.items()],
-        "",
-        "## Time per frame and stage of the default track (ms, share)",
-        "",
-        "| sample | decode | prepare | propagate | occlusion | snap | solve | author |",
-        "|---|---|---|---|---|---|---|---|",
-        *stages,
-        "",
-        "Per-frame solver comparisons on the solver's own problems: "
-        "`benchmarks/solver_vs_least_squares.py`.",
-        "",
-    ])
+    text = "\n".join(
+        [
+            "# Benchmarks",
+            "",
+            f"Written by `python benchmarks/samples_accuracy.py` on {time.strftime('%Y-%m-%d')}; "
+            f"machine: {machine()}; offscreen GL through EGL (Mesa llvmpipe).",
+            "",
+            "## Accuracy on the samples",
+            "",
+            "Mean over joints and frames: 3D joint position (mm) / joint angle (degrees) / 2D joint "
+            "position (pixels), against the sample's truth.usda (`fauna-usd eval`).",
+            "",
+            *[f"- **{label}**: {desc}" for label, (_, desc) in VARIANTS.items()],
+            "- **key interpolation**: the key poses alone (the baseline)",
+            "",
+            "The truth-contours error is what the anchored solve cannot observe or fit (twist, "
+            "out-of-plane turns, depth under the orthographic plate, hidden anchors); its gap to "
+            "the default track is what contour tracking costs.",
+            "",
+            head,
+            rule,
+            *[f"| {label} | " + " | ".join(v) + " |" for label, v in acc.items()],
+            "",
+            "## Speed (frames per second, the whole track)",
+            "",
+            head,
+            rule,
+            *[f"| {label} | " + " | ".join(v) + " |" for label, v in fps.items()],
+            "",
+            "## Solve time (ms per frame; the two-way track solves the frames before the last key "
+            "or user-point frame twice)",
+            "",
+            head,
+            rule,
+            *[f"| {label} | " + " | ".join(v) + " |" for label, v in solve_ms.items()],
+            "",
+            "## Time per frame and stage of the default track (ms, share)",
+            "",
+            "| sample | decode | prepare | propagate | occlusion | snap | solve | author |",
+            "|---|---|---|---|---|---|---|---|",
+            *stages,
+            "",
+            "Per-frame solver comparisons on the solver's own problems: "
+            "`benchmarks/solver_vs_least_squares.py`.",
+            "",
+        ]
+    )
     kept = kept_sections(a.out)
     a.out.write_text(text + ("\n" + kept if kept else ""))
     print(f"wrote {a.out}")

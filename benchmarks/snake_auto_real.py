@@ -31,6 +31,7 @@ these clips: the parameters are the documented defaults.
 
     python benchmarks/snake_auto_real.py [--data ../shared/data] [--skip-track]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -45,8 +46,10 @@ import cv2
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-DEFAULT_DATA = next((p for p in (REPO.parent / "shared" / "data", REPO.parents[1] / "shared" / "data")
-                     if p.exists()), REPO.parent / "shared" / "data")
+DEFAULT_DATA = next(
+    (p for p in (REPO.parent / "shared" / "data", REPO.parents[1] / "shared" / "data") if p.exists()),
+    REPO.parent / "shared" / "data",
+)
 FRAMES = 90
 #: The rough key pose at frame 1 (user input, by eye): root position (metres from
 #: the plate centre) and upper-arm rotations (Euler XYZ degrees in the parent).
@@ -89,13 +92,15 @@ def sample(img: np.ndarray, pts: np.ndarray) -> np.ndarray:
     y = np.clip(pts[:, 1] - 0.5, 0, h - 1.001)
     x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
     fx, fy = x - x0, y - y0
-    return ((1 - fy) * ((1 - fx) * img[y0, x0] + fx * img[y0, x0 + 1])
-            + fy * ((1 - fx) * img[y0 + 1, x0] + fx * img[y0 + 1, x0 + 1]))
+    return (1 - fy) * ((1 - fx) * img[y0, x0] + fx * img[y0, x0 + 1]) + fy * (
+        (1 - fx) * img[y0 + 1, x0] + fx * img[y0 + 1, x0 + 1]
+    )
 
 
 def run(cmd: list, env) -> str:
-    r = subprocess.run([sys.executable, "-m", "fauna_usd", *map(str, cmd)], capture_output=True,
-                       text=True, env=env)
+    r = subprocess.run(
+        [sys.executable, "-m", "fauna_usd", *map(str, cmd)], capture_output=True, text=True, env=env
+    )
     if r.returncode != 0:
         raise SystemExit(f"fauna-usd {' '.join(map(str, cmd))} failed:\n{r.stdout}\n{r.stderr}")
     return r.stdout
@@ -103,10 +108,12 @@ def run(cmd: list, env) -> str:
 
 def set_side_weight(shot: Path, weight: float, env) -> None:
     """Author ``fauna:weight:side = weight`` on every snake of the shot (setup layer)."""
-    code = ("import sys; from fauna_usd.stage.shot import Shot; from fauna_usd.stage.snakes import "
-            "snake_prims\nshot = Shot.open(sys.argv[1])\nwith shot.editing('setup'):\n"
-            "    for p in snake_prims(shot.stage): "
-            "p.GetAttribute('fauna:weight:side').Set(float(sys.argv[2]))\nshot.save('setup')")
+    code = (
+        "import sys; from fauna_usd.stage.shot import Shot; from fauna_usd.stage.snakes import "
+        "snake_prims\nshot = Shot.open(sys.argv[1])\nwith shot.editing('setup'):\n"
+        "    for p in snake_prims(shot.stage): "
+        "p.GetAttribute('fauna:weight:side').Set(float(sys.argv[2]))\nshot.save('setup')"
+    )
     subprocess.run([sys.executable, "-c", code, str(shot), str(weight)], check=True, env=env)
 
 
@@ -146,13 +153,16 @@ def dancer(data: Path, work: Path, env, *, track: bool) -> None:
         run(["key", base, "--frame", 1, "--segment", seg, "--rotate", r], env)
     check = [1] + list(range(10, FRAMES + 1, 10))
     rows = {}
-    for name, auto, snap in (("old", ["--on-model"], ["--side-weight", "0"]), ("new", [], []),
-                             ("new-0", [], [])):
+    for name, auto, snap in (
+        ("old", ["--on-model"], ["--side-weight", "0"]),
+        ("new", [], []),
+        ("new-0", [], []),
+    ):
         shot = work / f"dancer_{name}"
         subprocess.run(["cp", "-r", str(base), str(shot)], check=True)
         out = run(["snake", "auto", shot, "--frame", 1, *auto], env)
         run(["snake", "snap", shot, "--all", "--frame", 1, *snap], env)
-        if name == "new-0":   # placed the new way, tracked without the side term
+        if name == "new-0":  # placed the new way, tracked without the side term
             set_side_weight(shot, 0.0, env)
         if track:
             run(["track", shot], env)
@@ -170,8 +180,9 @@ def dancer(data: Path, work: Path, env, *, track: bool) -> None:
         print(f"  {name:5s}  " + "  ".join(f"{100 * s:5.1f}% ({m:5.1f}, {n:3d})" for _, s, m, n in row))
 
 
-def outline_snakes(mask: np.ndarray, *, spacing: float = 6.0, per_snake: int = 16,
-                   border: float = 2.0) -> list:
+def outline_snakes(
+    mask: np.ndarray, *, spacing: float = 6.0, per_snake: int = 16, border: float = 2.0
+) -> list:
     """Snakes of ``per_snake`` points ``spacing`` px apart along the mask's outline."""
     cs, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     c = max(cs, key=cv2.contourArea).reshape(-1, 2).astype(float) + 0.5
@@ -180,11 +191,10 @@ def outline_snakes(mask: np.ndarray, *, spacing: float = 6.0, per_snake: int = 1
     t = np.arange(0, s[-1] - spacing / 2, spacing)
     pts = np.stack([np.interp(t, s, c[:, 0]), np.interp(t, s, c[:, 1])], axis=1)
     h, w = mask.shape
-    ok = (pts[:, 0] > border) & (pts[:, 0] < w - border) & (pts[:, 1] > border) \
-        & (pts[:, 1] < h - border)
+    ok = (pts[:, 0] > border) & (pts[:, 0] < w - border) & (pts[:, 1] > border) & (pts[:, 1] < h - border)
     out = []
     for i in range(0, len(pts), per_snake):
-        piece = pts[i:i + per_snake][ok[i:i + per_snake]]
+        piece = pts[i : i + per_snake][ok[i : i + per_snake]]
         if len(piece) >= 4:
             out.append(piece)
     return out
@@ -200,30 +210,35 @@ def libby(data: Path) -> None:
     bgr = cv2.imread(str(d / "frames" / "00000.jpg"))
     mask = cv2.imread(str(d / "masks" / "00000.png"), cv2.IMREAD_GRAYSCALE) > 127
     dist = boundary_distance(mask)
-    prep = prepare(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB).astype(np.float32) / 255.0,
-                   PrepSettings())
+    prep = prepare(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB).astype(np.float32) / 255.0, PrepSettings())
     snakes = outline_snakes(mask)
     print(f"libby frame 0: {len(snakes)} snakes, {sum(map(len, snakes))} points on the mask outline")
-    print("  start            old                 side 1, learned     side 1, learned     "
-          "side 0.5, learned")
-    print("                                      at the start        on the outline      "
-          "on the outline")
+    print("  start            old                 side 1, learned     side 1, learned     side 0.5, learned")
+    print("                                      at the start        on the outline      on the outline")
     h, w = mask.shape
-    outward = []   # +1 where the polyline normals point out of the mask
+    outward = []  # +1 where the polyline normals point out of the mask
     for s in snakes:
         q = np.clip(s + 3.0 * polyline_normals(s), 0, [w - 1, h - 1]).astype(int)
         outward.append(-1.0 if mask[q[:, 1], q[:, 0]].mean() > 0.5 else 1.0)
-    for label, off in (("on the outline", 0.0), ("2 px outside", 2.0), ("2 px inside", -2.0),
-                       ("4 px outside", 4.0), ("4 px inside", -4.0)):
+    for label, off in (
+        ("on the outline", 0.0),
+        ("2 px outside", 2.0),
+        ("2 px inside", -2.0),
+        ("4 px outside", 4.0),
+        ("4 px inside", -4.0),
+    ):
         res = []
-        for params, learn_on_outline in ((SnakeParams(), False), (SnakeParams(side=1.0), False),
-                                         (SnakeParams(side=1.0), True),
-                                         (SnakeParams(side=0.5), True)):
+        for params, learn_on_outline in (
+            (SnakeParams(), False),
+            (SnakeParams(side=1.0), False),
+            (SnakeParams(side=1.0), True),
+            (SnakeParams(side=0.5), True),
+        ):
             ds = []
             for s, sign in zip(snakes, outward):
                 start = np.clip(s + sign * off * polyline_normals(s), 0, [w, h])
                 ref = None
-                if learn_on_outline:   # as in a track: learned at the reference frame
+                if learn_on_outline:  # as in a track: learned at the reference frame
                     r0 = Reference.from_points(s, prep, params=params)
                     ref = Reference.from_points(start, prep, params=params)
                     ref = Reference(ref.lengths, ref.angles, ref.hues, sides=r0.sides)

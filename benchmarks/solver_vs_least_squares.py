@@ -23,6 +23,7 @@ tracker does.
 
 Run: ``PYTHONPATH=. python benchmarks/solver_vs_least_squares.py [--frames 12]``
 """
+
 from __future__ import annotations
 
 import argparse
@@ -42,8 +43,7 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from lsq import least_squares_solve  # noqa: E402
-from solve_helpers import (anchored_problem, angle_diff, axis_angles, human,  # noqa: E402
-                           random_problem, tracking_sequence)
+from solve_helpers import anchored_problem, angle_diff, axis_angles, human, random_problem, tracking_sequence  # noqa: E402
 
 from fauna_usd.solve import SolveOptions, solve_frame  # noqa: E402
 from fauna_usd.track import TrackOptions  # noqa: E402
@@ -55,8 +55,7 @@ CLOSED_OPTIONS = SolveOptions(tolerance=TrackOptions.solve_tolerance * PX)
 
 def closed_solve(h, q, t, seg, loc, tgt):
     """The closed form (paper 3.5), default options but the tracker's tolerance in pixels."""
-    r = solve_frame(h, q, t, seg, loc, tgt, translate=seg == 0, out_of_plane=True,
-                    options=CLOSED_OPTIONS)
+    r = solve_frame(h, q, t, seg, loc, tgt, translate=seg == 0, out_of_plane=True, options=CLOSED_OPTIONS)
     return r.rotations, r.root_translation, r.residuals
 
 
@@ -88,7 +87,7 @@ def record(out, key, h, q_true, t_true, q, t, res, dt):
     e_in, e_out = errors(h, q_true, t_true, q, t)
     out[key][0].append(e_in)
     out[key][1].append(e_out)
-    out[key][2].append(np.sqrt(np.mean(res ** 2)) / PX)
+    out[key][2].append(np.sqrt(np.mean(res**2)) / PX)
     out[key][3].append(dt)
 
 
@@ -103,14 +102,14 @@ def run(frames: int, noise_px: float, influence: str | None, repeats: int):
         for key, solver in SOLVERS.items():
             (q, t, res), dt = timed(solver, repeats, h, q1, t1, seg, loc, tgt)
             record(out, key, h, q2, t2, q, t, res, dt)
-    return _print(f"recovery, noise {noise_px:g} px, influence {influence or 'built-in'}",
-                  frames, out)
+    return _print(f"recovery, noise {noise_px:g} px, influence {influence or 'built-in'}", frames, out)
 
 
 def run_tracking(frames: int, noise_px: float, influence: str | None, repeats: int):
     h, base = human(influence)
-    seg, loc, q0, t0, seq = tracking_sequence(h, np.random.default_rng(11), frames, base=base,
-                                              noise=noise_px * PX)
+    seg, loc, q0, t0, seq = tracking_sequence(
+        h, np.random.default_rng(11), frames, base=base, noise=noise_px * PX
+    )
     state = {key: (q0, t0) for key in SOLVERS}
     out = {key: [[], [], [], []] for key in SOLVERS}
     for q_true, t_true, tgt in seq:
@@ -118,8 +117,7 @@ def run_tracking(frames: int, noise_px: float, influence: str | None, repeats: i
             (q, t, res), dt = timed(solver, repeats, h, *state[key], seg, loc, tgt)
             state[key] = (q, t)
             record(out, key, h, q_true, t_true, q, t, res, dt)
-    return _print(f"tracking, noise {noise_px:g} px, influence {influence or 'built-in'}",
-                  frames, out)
+    return _print(f"tracking, noise {noise_px:g} px, influence {influence or 'built-in'}", frames, out)
 
 
 #: Accuracy floors (degrees) below which errors count as equal: the exact-recovery
@@ -135,15 +133,19 @@ def _stats(e):
 
 def _print(label, frames, out):
     print(f"\n{label}, {frames} frames")
-    print(f"{'solver':<22}{'in-plane med/p90/max deg':>28}{'out-of-plane med/p90/max':>28}"
-          f"{'rms px':>10}{'ms/frame':>10}")
+    print(
+        f"{'solver':<22}{'in-plane med/p90/max deg':>28}{'out-of-plane med/p90/max':>28}"
+        f"{'rms px':>10}{'ms/frame':>10}"
+    )
     stats = {}
     for key, name in (("closed", "closed form (paper)"), ("lsq", "least_squares 2-point")):
         e_in, e_out = np.concatenate(out[key][0]), np.concatenate(out[key][1])
         stats[key] = (_stats(e_in), _stats(e_out), 1e3 * np.mean(out[key][3]))
         f = lambda e: "{:7.3f} {:7.3f} {:8.3f}".format(*_stats(e))
-        print(f"{name:<22}{f(e_in):>28}{f(e_out):>28}{np.median(out[key][2]):10.3f}"
-              f"{1e3 * np.mean(out[key][3]):10.1f}")
+        print(
+            f"{name:<22}{f(e_in):>28}{f(e_out):>28}{np.median(out[key][2]):10.3f}"
+            f"{1e3 * np.mean(out[key][3]):10.1f}"
+        )
     ratio = np.mean(out["lsq"][3]) / np.mean(out["closed"][3])
     print(f"time ratio least_squares / closed form: {ratio:.1f}x")
     return label, ratio, stats
@@ -161,16 +163,20 @@ def comparable(stats) -> bool:
 
 
 def summary(rows):
-    print(f"\nsummary (comparable: closed-form p90 and max errors within {COMPARABLE:g}x of "
-          f"least_squares', or under {FLOORS[0]:g} / {FLOORS[1]:g} deg)")
+    print(
+        f"\nsummary (comparable: closed-form p90 and max errors within {COMPARABLE:g}x of "
+        f"least_squares', or under {FLOORS[0]:g} / {FLOORS[1]:g} deg)"
+    )
     for label, ratio, stats in rows:
         c, ls = stats["closed"], stats["lsq"]
         ok = comparable(stats)
-        print(f"{label}: closed {c[2]:.1f} ms, least_squares {ls[2]:.1f} ms, {ratio:.1f}x faster; "
-              f"p90/max in-plane {c[0][1]:.2f}/{c[0][2]:.2f} vs {ls[0][1]:.2f}/{ls[0][2]:.2f}, "
-              f"out-of-plane {c[1][1]:.2f}/{c[1][2]:.2f} vs {ls[1][1]:.2f}/{ls[1][2]:.2f} deg; "
-              f"accuracy {'comparable' if ok else 'NOT comparable'}; "
-              f"target (>= 10x, comparable) {'met' if ok and ratio >= 10 else 'NOT met'}")
+        print(
+            f"{label}: closed {c[2]:.1f} ms, least_squares {ls[2]:.1f} ms, {ratio:.1f}x faster; "
+            f"p90/max in-plane {c[0][1]:.2f}/{c[0][2]:.2f} vs {ls[0][1]:.2f}/{ls[0][2]:.2f}, "
+            f"out-of-plane {c[1][1]:.2f}/{c[1][2]:.2f} vs {ls[1][1]:.2f}/{ls[1][2]:.2f} deg; "
+            f"accuracy {'comparable' if ok else 'NOT comparable'}; "
+            f"target (>= 10x, comparable) {'met' if ok and ratio >= 10 else 'NOT met'}"
+        )
 
 
 #: Influence of every segment: its own points, the paper's "any distal points" (the
@@ -182,8 +188,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=12)
     ap.add_argument("--track-frames", type=int, default=30)
-    ap.add_argument("--repeats", type=int, default=3,
-                    help="time of a solve: the best of this many runs (default 3)")
+    ap.add_argument(
+        "--repeats", type=int, default=3, help="time of a solve: the best of this many runs (default 3)"
+    )
     args = ap.parse_args(argv)
     rows = []
     for noise in (0.0, 1.0):

@@ -25,6 +25,7 @@ is left is the proportions and the lens).
 Every shot is made and tracked in a temporary folder through the CLI, as a
 user would; nothing is tuned to the take.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -37,18 +38,27 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The shared data sit beside the repository (or its worktree's parent).
-MOTION = next((p for p in (ROOT.parent / "shared", ROOT.parent.parent / "shared")
-               if (p / "data").is_dir()), ROOT.parent / "shared") / "data/mocap/cmu/01_01.bvh"
+MOTION = (
+    next(
+        (p for p in (ROOT.parent / "shared", ROOT.parent.parent / "shared") if (p / "data").is_dir()),
+        ROOT.parent / "shared",
+    )
+    / "data/mocap/cmu/01_01.bvh"
+)
 MARK = "synth_honest"
-ROWS = (("plain", [], False), ("prop", ["--proportions", "0.1"], False),
-        ("prop, fit", ["--proportions", "0.1"], True),
-        ("prop+persp", ["--proportions", "0.1", "--perspective", "35"], False),
-        ("prop+persp, fit", ["--proportions", "0.1", "--perspective", "35"], True))
+ROWS = (
+    ("plain", [], False),
+    ("prop", ["--proportions", "0.1"], False),
+    ("prop, fit", ["--proportions", "0.1"], True),
+    ("prop+persp", ["--proportions", "0.1", "--perspective", "35"], False),
+    ("prop+persp, fit", ["--proportions", "0.1", "--perspective", "35"], True),
+)
 
 
 def cli(*args) -> str:
-    proc = subprocess.run([sys.executable, "-m", "fauna_usd", *map(str, args)],
-                          capture_output=True, text=True, cwd=ROOT)
+    proc = subprocess.run(
+        [sys.executable, "-m", "fauna_usd", *map(str, args)], capture_output=True, text=True, cwd=ROOT
+    )
     if proc.returncode != 0:
         raise SystemExit(f"fauna-usd {' '.join(map(str, args))} failed:\n{proc.stderr[-2000:]}")
     return proc.stdout
@@ -60,8 +70,7 @@ def main(argv=None) -> int:
     p.add_argument("--frames", type=int, default=150)
     p.add_argument("--only", help="run only the row with this label")
     p.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "BENCHMARKS.md")
-    p.add_argument("--write", action="store_true",
-                   help="put the table into --out (its own marked section)")
+    p.add_argument("--write", action="store_true", help="put the table into --out (its own marked section)")
     a = p.parse_args(argv)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -69,8 +78,22 @@ def main(argv=None) -> int:
             if a.only and label != a.only:
                 continue
             shot = Path(tmp) / f"shot{len(rows)}"
-            cli("synth", "--motion", a.motion, "--out", shot, "--count", a.frames, "--step", 4,
-                "--keys-every", 30, "--size", "320x240", *synth_args)
+            cli(
+                "synth",
+                "--motion",
+                a.motion,
+                "--out",
+                shot,
+                "--count",
+                a.frames,
+                "--step",
+                4,
+                "--keys-every",
+                30,
+                "--size",
+                "320x240",
+                *synth_args,
+            )
             fit_text = ""
             if fit:
                 out = cli("model", shot, "--fit", 1, "--reanchor")
@@ -86,26 +109,35 @@ def main(argv=None) -> int:
             keyed = [k for k, f in enumerate(rep["keys"]["frames"]) if (f - 1) % 30 == 0]
             row["at_keys"] = sum(rep["keys"]["per_frame"]["position_mm"][k] for k in keyed) / len(keyed)
             rows.append(row)
-            print(f"{label:<16} keys {row['keys'][0]:6.1f} mm {row['keys'][1]:5.1f} deg   "
-                  f"track {row['track'][0]:6.1f} mm {row['track'][1]:5.1f} deg   "
-                  f"(x{row['track'][0] / row['keys'][0]:.2f})  keys at key frames "
-                  f"{row['at_keys']:.1f} mm  {row['fps']:.1f} fps  {fit_text}",
-                  flush=True)
-    lines = [f"<!-- {MARK} -->", "## Honest synthetic shots (body not the model, perspective lens)", "",
-             f"Written by `python benchmarks/synth_honest.py` on {time.strftime('%Y-%m-%d')}: "
-             f"{Path(a.motion).name}, {a.frames} frames at 30 fps, a key every 30 frames, auto "
-             "snakes, default track, `fauna-usd eval` (mean per-joint position mm / angle deg). "
-             "prop: `synth --proportions 0.1`; persp: `--perspective 35`; fit: `fauna-usd model "
-             "--fit 1 --reanchor` before the track.", "",
-             "\"at key frames\": the keys' position error on the key frames alone, where the "
-             "pose is true and only the proportions (and the lens) are wrong.", "",
-             "| shot | keys mm | keys deg | track mm | track deg | track / keys (mm) | "
-             "keys mm at key frames |",
-             "|---|---|---|---|---|---|---|"]
+            print(
+                f"{label:<16} keys {row['keys'][0]:6.1f} mm {row['keys'][1]:5.1f} deg   "
+                f"track {row['track'][0]:6.1f} mm {row['track'][1]:5.1f} deg   "
+                f"(x{row['track'][0] / row['keys'][0]:.2f})  keys at key frames "
+                f"{row['at_keys']:.1f} mm  {row['fps']:.1f} fps  {fit_text}",
+                flush=True,
+            )
+    lines = [
+        f"<!-- {MARK} -->",
+        "## Honest synthetic shots (body not the model, perspective lens)",
+        "",
+        f"Written by `python benchmarks/synth_honest.py` on {time.strftime('%Y-%m-%d')}: "
+        f"{Path(a.motion).name}, {a.frames} frames at 30 fps, a key every 30 frames, auto "
+        "snakes, default track, `fauna-usd eval` (mean per-joint position mm / angle deg). "
+        "prop: `synth --proportions 0.1`; persp: `--perspective 35`; fit: `fauna-usd model "
+        "--fit 1 --reanchor` before the track.",
+        "",
+        '"at key frames": the keys\' position error on the key frames alone, where the '
+        "pose is true and only the proportions (and the lens) are wrong.",
+        "",
+        "| shot | keys mm | keys deg | track mm | track deg | track / keys (mm) | keys mm at key frames |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
-        lines.append(f"| {r['label']} | {r['keys'][0]:.1f} | {r['keys'][1]:.1f} | "
-                     f"{r['track'][0]:.1f} | {r['track'][1]:.1f} | "
-                     f"{r['track'][0] / r['keys'][0]:.2f} | {r['at_keys']:.1f} |")
+        lines.append(
+            f"| {r['label']} | {r['keys'][0]:.1f} | {r['keys'][1]:.1f} | "
+            f"{r['track'][0]:.1f} | {r['track'][1]:.1f} | "
+            f"{r['track'][0] / r['keys'][0]:.2f} | {r['at_keys']:.1f} |"
+        )
     lines.append(f"<!-- /{MARK} -->")
     block = "\n".join(lines)
     print("\n" + block)

@@ -1,4 +1,5 @@
 """``python -m fauna_usd`` runs the ``fauna-usd`` command."""
+
 import sys
 
 from .cli import main

@@ -10,6 +10,7 @@ next anchor frame. Points can also be anchored to the world (camera)
 segment :data:`WORLD` (section 3.6): their anchor is the point itself,
 ``(X, Y, 0)`` in world coordinates.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -28,14 +29,17 @@ def _check_frames(hierarchy: Hierarchy, world_rot, world_pos):
     world_rot = np.asarray(world_rot, dtype=float)
     world_pos = np.asarray(world_pos, dtype=float)
     if world_rot.shape != (n, 3, 3) or world_pos.shape != (n, 3):
-        raise InputError(f"segment frames must have shapes ({n}, 3, 3) and ({n}, 3) "
-                         f"(forward_kinematics of one pose), got {world_rot.shape} and "
-                         f"{world_pos.shape}")
+        raise InputError(
+            f"segment frames must have shapes ({n}, 3, 3) and ({n}, 3) "
+            f"(forward_kinematics of one pose), got {world_rot.shape} and "
+            f"{world_pos.shape}"
+        )
     return world_rot, world_pos
 
 
-def axis_segments(hierarchy: Hierarchy, world_rot: np.ndarray, world_pos: np.ndarray
-                  ) -> tuple[np.ndarray, np.ndarray]:
+def axis_segments(
+    hierarchy: Hierarchy, world_rot: np.ndarray, world_pos: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """World start and end points ``(N, 3)`` of every longitudinal axis.
 
     The axis of segment ``s`` runs from its origin ``O_s`` to
@@ -59,9 +63,14 @@ def _project_on_axes(starts, ends, points_xy):
     return t, dist
 
 
-def make_anchors(hierarchy: Hierarchy, world_rot: np.ndarray, world_pos: np.ndarray,
-                 points_xy: np.ndarray, *, designated: np.ndarray | None = None
-                 ) -> tuple[np.ndarray, np.ndarray]:
+def make_anchors(
+    hierarchy: Hierarchy,
+    world_rot: np.ndarray,
+    world_pos: np.ndarray,
+    points_xy: np.ndarray,
+    *,
+    designated: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Anchor contour points to segments in an anchor frame (section 3.4).
 
     Parameters
@@ -107,8 +116,7 @@ def make_anchors(hierarchy: Hierarchy, world_rot: np.ndarray, world_pos: np.ndar
             raise InputError(f"designated has {len(seg)} entries for {p} points")
         bad = seg[(seg < NEAREST) | (seg >= n)]
         if len(bad):
-            raise InputError(f"designated segment {bad[0]} is not in [0, {n}), WORLD (-1) "
-                             "or NEAREST (-2)")
+            raise InputError(f"designated segment {bad[0]} is not in [0, {n}), WORLD (-1) or NEAREST (-2)")
     starts, ends = axis_segments(hierarchy, world_rot, world_pos)
     t, dist = _project_on_axes(starts, ends, pts)
     nearest = seg == NEAREST
@@ -129,9 +137,15 @@ def make_anchors(hierarchy: Hierarchy, world_rot: np.ndarray, world_pos: np.ndar
     return seg, local
 
 
-def anchor_world(hierarchy: Hierarchy, world_rot: np.ndarray, world_pos: np.ndarray,
-                 segments: np.ndarray, local: np.ndarray, *,
-                 world_motion: tuple | None = None) -> np.ndarray:
+def anchor_world(
+    hierarchy: Hierarchy,
+    world_rot: np.ndarray,
+    world_pos: np.ndarray,
+    segments: np.ndarray,
+    local: np.ndarray,
+    *,
+    world_motion: tuple | None = None,
+) -> np.ndarray:
     """World positions ``(P, 3)`` of anchors at a pose.
 
     Parameters
@@ -152,8 +166,10 @@ def anchor_world(hierarchy: Hierarchy, world_rot: np.ndarray, world_pos: np.ndar
     seg = np.asarray(segments, dtype=int).reshape(-1)
     loc = np.asarray(local, dtype=float).reshape(len(seg), 3)
     if np.any((seg < WORLD) | (seg >= len(hierarchy))):
-        raise InputError(f"anchor segments must be in [-1, {len(hierarchy)}), got "
-                         f"{seg[(seg < WORLD) | (seg >= len(hierarchy))][0]}")
+        raise InputError(
+            f"anchor segments must be in [-1, {len(hierarchy)}), got "
+            f"{seg[(seg < WORLD) | (seg >= len(hierarchy))][0]}"
+        )
     out = loc.copy()
     m = seg >= 0
     out[m] = np.einsum("pij,pj->pi", world_rot[seg[m]], loc[m]) + world_pos[seg[m]]

@@ -33,6 +33,7 @@ Planning is pure numpy. :func:`place_snakes` authors plans in a shot and
 (:mod:`fauna_usd.stage`) and the visibility (:mod:`fauna_usd.occlusion`)
 through imports inside them, so importing this module loads neither.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -102,8 +103,7 @@ def model_height(model: Model) -> float:
     return float(np.max(pts.max(axis=0) - pts.min(axis=0)))
 
 
-def default_segments(model: Model, *, min_length_fraction: float = DEFAULT_MIN_LENGTH_FRACTION
-                     ) -> list:
+def default_segments(model: Model, *, min_length_fraction: float = DEFAULT_MIN_LENGTH_FRACTION) -> list:
     """Segments worth a snake: those that carry an ellipsoid along their axis and
     are longer than ``min_length_fraction`` of :func:`model_height`.
 
@@ -141,21 +141,28 @@ def _inside_own(model, world_rot, world_pos, plane, seg, px):
     if not len(e):
         return np.zeros(px.shape[:-1], bool)
     centers, axes = ellipsoid_world(model, world_rot, world_pos)
-    xy = plane.pixels_to_world(px)[..., :2]                    # (..., 2)
+    xy = plane.pixels_to_world(px)[..., :2]  # (..., 2)
     inside = np.zeros(px.shape[:-1], bool)
-    for k in e:   # a segment has one or a few ellipsoids
-        m_inv = np.linalg.inv(axes[k] * a.radii[k][None, :])   # world -> unit sphere
+    for k in e:  # a segment has one or a few ellipsoids
+        m_inv = np.linalg.inv(axes[k] * a.radii[k][None, :])  # world -> unit sphere
         # the unit-sphere point of (x, y, z = centre z); the min over z below does not depend on it
         v = np.einsum("ij,...j->...i", m_inv[:, :2], xy - centers[k][:2])
-        w = m_inv[:, 2]                                         # d/dz of the unit-sphere point
+        w = m_inv[:, 2]  # d/dz of the unit-sphere point
         # min over z of |v + z w|^2 = |v|^2 - (v.w)^2 / |w|^2
         d2 = np.sum(v * v, axis=-1) - np.einsum("...i,i->...", v, w) ** 2 / (w @ w)
         inside |= d2 <= 1.0
     return inside
 
 
-def edge_points(model: Model, world_rot: np.ndarray, world_pos: np.ndarray, plane: ImagePlane,
-                plan: SnakePlan, *, step: float = 0.25) -> np.ndarray:
+def edge_points(
+    model: Model,
+    world_rot: np.ndarray,
+    world_pos: np.ndarray,
+    plane: ImagePlane,
+    plan: SnakePlan,
+    *,
+    step: float = 0.25,
+) -> np.ndarray:
     """Pixel positions ``(P, 2)`` of a plan's points at a pose (the silhouette edge).
 
     Parameters
@@ -177,8 +184,8 @@ def edge_points(model: Model, world_rot: np.ndarray, world_pos: np.ndarray, plan
     a = model.anatomy
     reach = 2.0 * float(a.radii[a.segments == seg].max(initial=0.0)) / plane.units_per_pixel + 2.0
     steps = np.arange(0.0, reach + step, step)
-    base = p0 + np.outer(plan.fractions, p1 - p0)               # (P, 2)
-    walk = base[:, None, :] + steps[None, :, None] * n          # (P, S, 2)
+    base = p0 + np.outer(plan.fractions, p1 - p0)  # (P, 2)
+    walk = base[:, None, :] + steps[None, :, None] * n  # (P, S, 2)
     inside = _inside_own(model, world_rot, world_pos, plane, seg, walk)
     ok = inside[:, 0]
     # first sample outside after the start (the start is inside when ok)
@@ -190,9 +197,17 @@ def edge_points(model: Model, world_rot: np.ndarray, world_pos: np.ndarray, plan
     return pts
 
 
-def visible_on_edge(segment_image: np.ndarray, plan: SnakePlan, points: np.ndarray,
-                    model: Model, world_rot, world_pos, plane: ImagePlane, *,
-                    probe: float = 1.5) -> np.ndarray:
+def visible_on_edge(
+    segment_image: np.ndarray,
+    plan: SnakePlan,
+    points: np.ndarray,
+    model: Model,
+    world_rot,
+    world_pos,
+    plane: ImagePlane,
+    *,
+    probe: float = 1.5,
+) -> np.ndarray:
     """Which points ``(P, 2)`` lie on a visible edge of their segment in ``segment_image``.
 
     ``probe`` pixels inside along the walk (at most half the way back to the
@@ -207,8 +222,13 @@ def visible_on_edge(segment_image: np.ndarray, plan: SnakePlan, points: np.ndarr
 
     def sample(p):
         ij = np.floor(p).astype(int)
-        good = np.all(np.isfinite(p), axis=1) & (ij[:, 0] >= 0) & (ij[:, 0] < wid) \
-            & (ij[:, 1] >= 0) & (ij[:, 1] < hgt)
+        good = (
+            np.all(np.isfinite(p), axis=1)
+            & (ij[:, 0] >= 0)
+            & (ij[:, 0] < wid)
+            & (ij[:, 1] >= 0)
+            & (ij[:, 1] < hgt)
+        )
         out = np.full(len(p), -2, int)
         out[good] = segment_image[ij[good, 1], ij[good, 0]]
         return out, good
@@ -222,11 +242,20 @@ def visible_on_edge(segment_image: np.ndarray, plan: SnakePlan, points: np.ndarr
     return g1 & g2 & (inner == seg) & (outer != seg)
 
 
-def plan_snakes(model: Model, world_rot: np.ndarray, world_pos: np.ndarray, plane: ImagePlane,
-                segment_image: np.ndarray, *, segments=None, max_snakes: int | None = None,
-                spacing: float = DEFAULT_SPACING, span: tuple = DEFAULT_SPAN,
-                min_points: int = DEFAULT_MIN_POINTS,
-                min_length_fraction: float = DEFAULT_MIN_LENGTH_FRACTION) -> list:
+def plan_snakes(
+    model: Model,
+    world_rot: np.ndarray,
+    world_pos: np.ndarray,
+    plane: ImagePlane,
+    segment_image: np.ndarray,
+    *,
+    segments=None,
+    max_snakes: int | None = None,
+    spacing: float = DEFAULT_SPACING,
+    span: tuple = DEFAULT_SPAN,
+    min_points: int = DEFAULT_MIN_POINTS,
+    min_length_fraction: float = DEFAULT_MIN_LENGTH_FRACTION,
+) -> list:
     """Choose automatic snakes at a pose (an anchor frame).
 
     Parameters
@@ -264,8 +293,10 @@ def plan_snakes(model: Model, world_rot: np.ndarray, world_pos: np.ndarray, plan
     h = model.hierarchy
     segment_image = np.asarray(segment_image)
     if segment_image.shape != (plane.height, plane.width):
-        raise InputError(f"segment image is {segment_image.shape[1]}x{segment_image.shape[0]}, "
-                         f"expected the plate's {plane.width}x{plane.height}")
+        raise InputError(
+            f"segment image is {segment_image.shape[1]}x{segment_image.shape[0]}, "
+            f"expected the plate's {plane.width}x{plane.height}"
+        )
     if not spacing > 0:
         raise InputError(f"spacing must be positive pixels, got {spacing}")
     if not 0.0 <= span[0] < span[1] <= 1.0:
@@ -332,8 +363,15 @@ class EdgeSearch:
     step: float = 0.5
 
 
-def find_image_edge(search: EdgeSearch, model: Model, world_rot, world_pos, plane: ImagePlane,
-                    plan: SnakePlan, points: np.ndarray):
+def find_image_edge(
+    search: EdgeSearch,
+    model: Model,
+    world_rot,
+    world_pos,
+    plane: ImagePlane,
+    plan: SnakePlan,
+    points: np.ndarray,
+):
     """Search along the normals of a plan's model-outline points for the subject's edge.
 
     The subject's colour at point ``i`` is learned on the body by the model:
@@ -363,28 +401,37 @@ def find_image_edge(search: EdgeSearch, model: Model, world_rot, world_pos, plan
     seg = plan.segment
     _, _, p0, p1 = _axis_pixels(model, world_rot, world_pos, plane, seg)
     d = (p1 - p0) / max(np.linalg.norm(p1 - p0), 1e-9)
-    n = np.array([-d[1], d[0]]) * plan.side                    # outward
-    base = p0 + np.outer(plan.fractions, p1 - p0)              # axis points
-    depth = np.maximum((pts - base) @ n, 0.0)                  # axis to outline, pixels
+    n = np.array([-d[1], d[0]]) * plan.side  # outward
+    base = p0 + np.outer(plan.fractions, p1 - p0)  # axis points
+    depth = np.maximum((pts - base) @ n, 0.0)  # axis to outline, pixels
     k = len(pts)
     # The subject's colour per point: the body strip between the axis and halfway out.
     frac = np.linspace(0.0, 0.5, 6)
     body = base[:, None, :] + (frac[None, :, None] * depth[:, None, None]) * n
     row = np.clip(np.floor(body[..., 1]).astype(int), 0, prep.shape[0] - 1)
     col = np.clip(np.floor(body[..., 0]).astype(int), 0, prep.shape[1] - 1)
-    c = F.colour_features(prep, row, col)                      # (P, 6, 3)
+    c = F.colour_features(prep, row, col)  # (P, 6, 3)
     m_in = c.mean(axis=1)
     spread = np.sqrt(np.mean(np.sum((c - m_in[:, None]) ** 2, axis=-1), axis=1))
-    means = np.stack([m_in, m_in], axis=1)                     # side 0: inward (the subject)
+    means = np.stack([m_in, m_in], axis=1)  # side 0: inward (the subject)
     spreads = np.stack([spread, spread], axis=1)
     offsets = np.arange(-search.band, search.band + 1e-9, search.step)
-    cand = pts[:, None, :] + offsets[None, :, None] * n        # (P, M, 2)
-    inward = np.broadcast_to(-n, (k, 2))                       # side 0 = along -n = inside
-    match = F.side_match(prep, cand, inward, means, spreads, np.zeros(k, int),
-                         width=params.side_width, sigma=params.side_sigma, outside="unlike")
+    cand = pts[:, None, :] + offsets[None, :, None] * n  # (P, M, 2)
+    inward = np.broadcast_to(-n, (k, 2))  # side 0 = along -n = inside
+    match = F.side_match(
+        prep,
+        cand,
+        inward,
+        means,
+        spreads,
+        np.zeros(k, int),
+        width=params.side_width,
+        sigma=params.side_sigma,
+        outside="unlike",
+    )
     energy, _ = F.bilinear_gradient(prep.energy, cand.reshape(-1, 2))
     score = energy.reshape(k, -1) * match
-    score[offsets[None, :] <= -depth[:, None] + 1.0] = 0.0     # not past the axis
+    score[offsets[None, :] <= -depth[:, None] + 1.0] = 0.0  # not past the axis
     hw, hh = prep.shape[1], prep.shape[0]
     off_plate = (cand[..., 0] < 0) | (cand[..., 0] > hw) | (cand[..., 1] < 0) | (cand[..., 1] > hh)
     score[off_plate] = 0.0
@@ -393,7 +440,7 @@ def find_image_edge(search: EdgeSearch, model: Model, world_rot, world_pos, plan
     t = offsets[best]
     if found.sum() >= 3:
         idx = np.flatnonzero(found)
-        med = np.array([np.median(t[idx[max(0, j - 2):j + 3]]) for j in range(len(idx))])
+        med = np.array([np.median(t[idx[max(0, j - 2) : j + 3]]) for j in range(len(idx))])
         found[idx[np.abs(t[idx] - med) > search.max_jump]] = False
     moved = pts + t[:, None] * n
     moved[~found] = np.nan
@@ -420,8 +467,9 @@ def _on_image_edges(search: EdgeSearch, model, wr, wp, plane, plans, min_points)
     return out
 
 
-def place_points(model: Model, world_rot: np.ndarray, world_pos: np.ndarray, plane: ImagePlane,
-                 plan: SnakePlan) -> np.ndarray:
+def place_points(
+    model: Model, world_rot: np.ndarray, world_pos: np.ndarray, plane: ImagePlane, plan: SnakePlan
+) -> np.ndarray:
     """Points ``(P, 2)`` of ``plan`` at another pose: the same places on the body.
 
     Points are on the segment's silhouette whether or not another part hides
@@ -430,8 +478,14 @@ def place_points(model: Model, world_rot: np.ndarray, world_pos: np.ndarray, pla
     return edge_points(model, world_rot, world_pos, plane, plan)
 
 
-def designated_anchors(model: Model, world_rot: np.ndarray, world_pos: np.ndarray,
-                       plane: ImagePlane, points_xy: np.ndarray, segment: int) -> np.ndarray:
+def designated_anchors(
+    model: Model,
+    world_rot: np.ndarray,
+    world_pos: np.ndarray,
+    plane: ImagePlane,
+    points_xy: np.ndarray,
+    segment: int,
+) -> np.ndarray:
     """Anchors of contour points designated to ``segment`` (section 3.4).
 
     The anchor takes its point's world X and Y; its Z is that of the nearest
@@ -447,9 +501,19 @@ def designated_anchors(model: Model, world_rot: np.ndarray, world_pos: np.ndarra
     return to_local(world_rot, world_pos, np.full(len(p), segment), p)
 
 
-def place_snakes(shot, layer_name: str, poses: dict, *, anchor_frames, segments=None,
-                 max_snakes=None, settings=None, edges: EdgeSearch | None = None, body=None,
-                 to_plate=None) -> list:
+def place_snakes(
+    shot,
+    layer_name: str,
+    poses: dict,
+    *,
+    anchor_frames,
+    segments=None,
+    max_snakes=None,
+    settings=None,
+    edges: EdgeSearch | None = None,
+    body=None,
+    to_plate=None,
+) -> list:
     """Plan snakes at the first anchor frame and author them in the shot's layer ``layer_name``.
 
     Parameters
@@ -493,8 +557,7 @@ def place_snakes(shot, layer_name: str, poses: dict, *, anchor_frames, segments=
     vis = make_visibility(bmodel, plane)
     try:
         seg_img = vis.segment_image(wr0, wp0)
-        plans = plan_snakes(bmodel, wr0, wp0, plane, seg_img, segments=segments,
-                            max_snakes=max_snakes)
+        plans = plan_snakes(bmodel, wr0, wp0, plane, seg_img, segments=segments, max_snakes=max_snakes)
     finally:
         vis.close()
     if edges is not None:
@@ -513,14 +576,15 @@ def place_snakes(shot, layer_name: str, poses: dict, *, anchor_frames, segments=
                 bwr, bwp = bposes[f]
                 pts = pts0 if f == f0 else place_points(bmodel, bwr, bwp, plane, plan)
                 if not np.all(np.isfinite(pts)):
-                    continue          # foreshortened here: a user would place no points
+                    continue  # foreshortened here: a user would place no points
                 if to_plate is not None:
                     pts = to_plate(pts, bwr, bwp, plan.segment)
                 pts = np.clip(pts, 0.0, [plane.width, plane.height])
                 write_snake_frame(shot, layer, sname, f, pts, segment=sname, switches=opts)
                 if edges is not None:
-                    set_snake_params(layer, sname, side=edges.side_weight,
-                                     inside_side="left" if plan.side > 0 else "right")
+                    set_snake_params(
+                        layer, sname, side=edges.side_weight, inside_side="left" if plan.side > 0 else "right"
+                    )
                 if f in anchor_frames:
                     anc = designated_anchors(model, wr, wp, plane, pts, plan.segment)
                     set_anchors(layer, sname, f, np.full(len(pts), h.index(sname)), anc, h.names)
@@ -535,8 +599,9 @@ def keyed_pose(shot, frame: int):
     model = shot.model
     rk, tk = read_key_poses(shot.stage, shot.segment_paths)
     if not rk and tk is None:
-        raise InputError(f"{shot.root_path}: the shot has no key poses; key a pose at frame "
-                         f"{frame} first (fauna-usd key)")
+        raise InputError(
+            f"{shot.root_path}: the shot has no key poses; key a pose at frame {frame} first (fauna-usd key)"
+        )
     rest = model.hierarchy.rest_offsets[0]
     tkeys = None if tk is None else (tk[0], tk[1] - rest)
     trans, rots = interpolate_pose(model.hierarchy, rk, tkeys, [frame])
@@ -544,9 +609,16 @@ def keyed_pose(shot, frame: int):
     return wr, wp
 
 
-def auto_snakes(shot_path, frame: int, *, segments=None, max_snakes: int | None = None,
-                layer: str = "setup", band: float | None = DEFAULT_BAND,
-                side_weight: float = DEFAULT_SIDE_WEIGHT) -> list:
+def auto_snakes(
+    shot_path,
+    frame: int,
+    *,
+    segments=None,
+    max_snakes: int | None = None,
+    layer: str = "setup",
+    band: float | None = DEFAULT_BAND,
+    side_weight: float = DEFAULT_SIDE_WEIGHT,
+) -> list:
     """``fauna-usd snake-auto``: snakes on the visible edges of the keyed pose at ``frame``.
 
     User points and anchors (designated segment = the snake's segment) are
@@ -574,7 +646,8 @@ def auto_snakes(shot_path, frame: int, *, segments=None, max_snakes: int | None 
     if band is not None:
         prepared = prepare(shot.read_frame(f), prep_settings(shot.plate_prim))
         edges = EdgeSearch(prepared, band=float(band), side_weight=float(side_weight))
-    names = place_snakes(shot, layer, {f: (wr, wp)}, anchor_frames=[f], segments=segments,
-                         max_snakes=max_snakes, edges=edges)
+    names = place_snakes(
+        shot, layer, {f: (wr, wp)}, anchor_frames=[f], segments=segments, max_snakes=max_snakes, edges=edges
+    )
     shot.save(layer)
     return names

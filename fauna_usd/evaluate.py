@@ -13,6 +13,7 @@ Figures, per frame and joint, then averaged:
 The same figures for the poses interpolated from the key poses alone
 (section 3.3) are the baseline a tracker has to beat. Pure numpy.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -28,12 +29,20 @@ METRICS = {"position_mm": "mm", "angle_deg": "deg", "pixels": "px"}
 
 def world_frames(model: Model, root_xform: np.ndarray, rotations: np.ndarray):
     """FK from root xformOp:translate values ``(T, 3)`` (rest offset included)."""
-    return forward_kinematics(model.hierarchy, rotations,
-                              np.asarray(root_xform, float) - model.hierarchy.rest_offsets[0])
+    return forward_kinematics(
+        model.hierarchy, rotations, np.asarray(root_xform, float) - model.hierarchy.rest_offsets[0]
+    )
 
 
-def pose_errors(est_rot: np.ndarray, est_pos: np.ndarray, true_rot: np.ndarray,
-                true_pos: np.ndarray, plane: ImagePlane, *, meters_per_unit: float = 1.0) -> dict:
+def pose_errors(
+    est_rot: np.ndarray,
+    est_pos: np.ndarray,
+    true_rot: np.ndarray,
+    true_pos: np.ndarray,
+    plane: ImagePlane,
+    *,
+    meters_per_unit: float = 1.0,
+) -> dict:
     """Per-frame, per-joint errors between two pose sequences given as world frames.
 
     Parameters
@@ -54,8 +63,9 @@ def pose_errors(est_rot: np.ndarray, est_pos: np.ndarray, true_rot: np.ndarray,
     """
     shapes = {est_rot.shape, true_rot.shape}
     if len(shapes) != 1 or est_pos.shape != true_pos.shape or est_pos.shape[:2] != est_rot.shape[:2]:
-        raise InputError(f"pose shapes differ: {est_rot.shape}, {true_rot.shape}, "
-                         f"{est_pos.shape}, {true_pos.shape}")
+        raise InputError(
+            f"pose shapes differ: {est_rot.shape}, {true_rot.shape}, {est_pos.shape}, {true_pos.shape}"
+        )
     if not meters_per_unit > 0:
         raise InputError(f"metersPerUnit must be positive, got {meters_per_unit}")
     pos = np.linalg.norm(est_pos - true_pos, axis=-1) * meters_per_unit * 1000.0
@@ -89,8 +99,12 @@ def plot_errors(report: dict, path) -> None:
         for label, style in (("keys", "--"), ("track", "-"), ("filtered", ":")):
             part = report.get(label)
             if part:
-                ax.plot(part["frames"], part["per_frame"][k], style,
-                        label=f"{label} (mean {part['overall'][k]:.3g} {unit})")
+                ax.plot(
+                    part["frames"],
+                    part["per_frame"][k],
+                    style,
+                    label=f"{label} (mean {part['overall'][k]:.3g} {unit})",
+                )
         ax.set_ylabel(f"{k.split('_')[0]} [{unit}]")
         ax.legend(loc="upper left", fontsize=8)
         ax.grid(alpha=0.3)

@@ -9,6 +9,7 @@ averaged with the filter's weights and mapped back. Translations are
 filtered per component. Curves are ``(T, ...)`` arrays over frames; the
 window shrinks at the ends of the shot (no padding values are invented).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -46,8 +47,9 @@ def gaussian_weights(sigma: float) -> np.ndarray:
 def savgol_weights(width: int, order: int) -> np.ndarray:
     """Savitzky-Golay smoothing weights (centre value of a least-squares polynomial fit)."""
     if width < 3 or width % 2 == 0 or not 0 <= order < width:
-        raise InputError(f"Savitzky-Golay needs an odd width >= 3 and order < width, "
-                         f"got width={width} order={order}")
+        raise InputError(
+            f"Savitzky-Golay needs an odd width >= 3 and order < width, got width={width} order={order}"
+        )
     r = width // 2
     x = np.arange(-r, r + 1, dtype=float)
     a = np.vander(x, order + 1, increasing=True)
@@ -65,7 +67,7 @@ def _windows(n: int, weights: np.ndarray):
     for t in range(n):
         k = min(r, t, n - 1 - t)
         idx = np.arange(t - k, t + k + 1)
-        w = weights[r - k:r + k + 1]
+        w = weights[r - k : r + k + 1]
         if k < r and np.any(weights < 0):
             w = np.ones(len(idx))
         yield t, idx, w / w.sum()

@@ -8,6 +8,7 @@ every EGL context of the process shares, breaking every other live
 renderer: :func:`close_offscreen` destroys only its own context while
 other renderers are open.
 """
+
 from __future__ import annotations
 
 import os
@@ -30,14 +31,17 @@ def import_pyrender():
     platform = os.environ.get("PYOPENGL_PLATFORM")
     if platform is None:
         if "OpenGL" in sys.modules:
-            raise RuntimeError("PyOpenGL was imported before fauna_usd set "
-                               "PYOPENGL_PLATFORM=egl, so EGL can no longer be selected")
+            raise RuntimeError(
+                "PyOpenGL was imported before fauna_usd set "
+                "PYOPENGL_PLATFORM=egl, so EGL can no longer be selected"
+            )
         os.environ["PYOPENGL_PLATFORM"] = platform = "egl"
     if platform != "egl":
         raise RuntimeError(f"PYOPENGL_PLATFORM is {platform!r}, not 'egl'")
-    if not hasattr(np, "infty"):        # pyrender 0.1.45 still uses the numpy 1 name
+    if not hasattr(np, "infty"):  # pyrender 0.1.45 still uses the numpy 1 name
         np.infty = np.inf
     import pyrender
+
     return pyrender
 
 
@@ -61,8 +65,9 @@ def close_offscreen(owner, gl) -> None:
     finally:
         if OPEN_RENDERERS:
             from OpenGL.EGL import eglDestroyContext
+
             eglDestroyContext(platform._egl_display, platform._egl_context)
             platform._egl_context = platform._egl_display = None
         else:
             platform.delete_context()
-        gl._renderer = gl._platform = None     # its __del__ then has nothing to free
+        gl._renderer = gl._platform = None  # its __del__ then has nothing to free

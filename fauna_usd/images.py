@@ -4,6 +4,7 @@ Images are float32 arrays ``(H, W, 3)``, RGB, 0..1, rows top to bottom
 (image y down). Video files are decoded with OpenCV (FFmpeg backend);
 OpenImageIO reads and writes every still format (PNG, EXR, JPEG, TIFF ...).
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -37,8 +38,9 @@ def read_image(path: str | Path) -> np.ndarray:
         raise PlateError(f"{path}: frame file does not exist")
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
-        raise PlateError(f"{path}: not a readable image "
-                         f"({' '.join(oiio.geterror().split()) or 'unknown format'})")
+        raise PlateError(
+            f"{path}: not a readable image ({' '.join(oiio.geterror().split()) or 'unknown format'})"
+        )
     try:
         spec = inp.spec()
         pixels = inp.read_image(0, 0, 0, min(spec.nchannels, 3), "float")

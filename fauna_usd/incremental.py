@@ -12,6 +12,7 @@ from the state the previous run had (as ``--resume`` restores it).
 Pure Python and numpy; the record is plain dicts, strings and ints (it is
 stored in solve.usda's customLayerData).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -91,8 +92,12 @@ def _decode(text: str) -> list:
 def _snake_parts(s: TrackSnake, frames: range) -> dict:
     user = s.user
     users = sorted(user)
-    parts = {f"user points of snake {s.name}": [], f"anchors of snake {s.name}": [],
-             f"enable flags of snake {s.name}": [], f"settings of snake {s.name}": []}
+    parts = {
+        f"user points of snake {s.name}": [],
+        f"anchors of snake {s.name}": [],
+        f"enable flags of snake {s.name}": [],
+        f"settings of snake {s.name}": [],
+    }
     names = list(parts)
     settings = _digest(s.params, s.translate, s.in_plane, s.out_of_plane)
     for f in frames:
@@ -101,8 +106,15 @@ def _snake_parts(s: TrackSnake, frames: range) -> dict:
         after = [u for u in users if u > f]
         nxt = after[0] if after and s.params.propagation == "interpolate" else None
         rf = s.reference_frame(f)
-        parts[names[0]].append(_digest(user.get(f), nxt, None if nxt is None else user[nxt],
-                                       rf if active else None, user[rf] if active else None))
+        parts[names[0]].append(
+            _digest(
+                user.get(f),
+                nxt,
+                None if nxt is None else user[nxt],
+                rf if active else None,
+                user[rf] if active else None,
+            )
+        )
         parts[names[1]].append(_digest(s.anchors_at(f) if active else None))
         parts[names[2]].append(_digest(enabled))
         parts[names[3]].append(_digest(settings, rf) if active else _digest(None))
@@ -126,21 +138,30 @@ def input_record(inputs: TrackInputs, frames: range, plane: ImagePlane) -> dict:
         "frames": {part: run-length coded per-frame digests}}``; ``lastReset``
         is the last key or user-point frame in ``frames`` (``first - 1`` when none).
     """
-    glob = {"the model": _digest(inputs.model, inputs.solve_options),
-            "the plate settings": _digest(inputs.prep, inputs.plate_depth, plane.width,
-                                          plane.height, plane.units_per_pixel),
-            "the snakes": _digest([s.name for s in inputs.snakes])}
+    glob = {
+        "the model": _digest(inputs.model, inputs.solve_options),
+        "the plate settings": _digest(
+            inputs.prep, inputs.plate_depth, plane.width, plane.height, plane.units_per_pixel
+        ),
+        "the snakes": _digest([s.name for s in inputs.snakes]),
+    }
     parts = {}
     if inputs.model is not None:
         keys = KeyPoses(inputs.model.hierarchy, inputs.rotation_keys, inputs.translation_keys)
-        parts["key poses"] = [_digest(*keys.pose(f), keys.rotation_keyed_at(f),
-                                      keys.translation_keyed_at(f)) for f in frames]
+        parts["key poses"] = [
+            _digest(*keys.pose(f), keys.rotation_keyed_at(f), keys.translation_keyed_at(f)) for f in frames
+        ]
     for s in inputs.snakes:
         parts.update(_snake_parts(s, frames))
     resets = reset_frames(inputs, frames)
-    return {"version": VERSION, "first": int(frames.start), "last": int(frames.stop - 1),
-            "lastReset": int(resets[-1]) if len(resets) else int(frames.start - 1),
-            "global": glob, "frames": {k: _encode(v) for k, v in parts.items()}}
+    return {
+        "version": VERSION,
+        "first": int(frames.start),
+        "last": int(frames.stop - 1),
+        "lastReset": int(resets[-1]) if len(resets) else int(frames.start - 1),
+        "global": glob,
+        "frames": {k: _encode(v) for k, v in parts.items()},
+    }
 
 
 @dataclass
@@ -162,8 +183,7 @@ class Plan:
     reason: str
 
 
-def plan(previous: dict | None, current: dict, *, options_changed: bool,
-         two_way: bool) -> Plan:
+def plan(previous: dict | None, current: dict, *, options_changed: bool, two_way: bool) -> Plan:
     """Where to restart a track whose last run recorded ``previous`` (:func:`input_record`).
 
     Parameters
@@ -185,6 +205,7 @@ def plan(previous: dict | None, current: dict, *, options_changed: bool,
     Plan
     """
     first = current["first"]
+
     def full(why: str) -> Plan:
         return Plan(first, True, why)
 
@@ -219,12 +240,17 @@ def plan(previous: dict | None, current: dict, *, options_changed: bool,
     if earliest is None:
         return Plan(None, False, "no input changed since the last track")
     # A snake switched on or off there reads (or stops reading) all its inputs: name the flag.
-    flagged = {p[len("enable flags of "):] for p in why if p.startswith("enable flags of ")}
-    why = [p for p in why if p.startswith(("enable flags of ", "key poses"))
-           or p.split(" of ", 1)[1] not in flagged]
+    flagged = {p[len("enable flags of ") :] for p in why if p.startswith("enable flags of ")}
+    why = [
+        p
+        for p in why
+        if p.startswith(("enable flags of ", "key poses")) or p.split(" of ", 1)[1] not in flagged
+    ]
     reason = ", ".join(why) + " changed"
     last_reset = max(int(old["lastReset"]), int(current["lastReset"]))
     if two_way and earliest < last_reset + 2 and earliest > first:
-        return full(f"{reason} at frame {earliest}; with --both-ways that reaches the backward "
-                    f"pass from frame {last_reset}")
+        return full(
+            f"{reason} at frame {earliest}; with --both-ways that reaches the backward "
+            f"pass from frame {last_reset}"
+        )
     return Plan(earliest, earliest == first, reason)

@@ -10,6 +10,7 @@ The shot is built in a temporary folder beside ``SHOT_DIR`` and moved into
 place only when complete, so a failure leaves nothing half-written. An
 existing ``corrections.usda`` is always carried over, never replaced.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -72,7 +73,7 @@ def select_frames(seq: PlateSequence, frames: tuple[int, int]) -> PlateSequence:
     last = seq.first + len(seq.files) - 1
     if a < seq.first or b > last:
         raise InputError(f"--frames {a}:{b}: the plate has frames {seq.first}..{last}")
-    return PlateSequence(files=seq.files[a - seq.first:b - seq.first + 1], first=a)
+    return PlateSequence(files=seq.files[a - seq.first : b - seq.first + 1], first=a)
 
 
 def _pattern_regex(name: str) -> re.Pattern:
@@ -82,9 +83,9 @@ def _pattern_regex(name: str) -> re.Pattern:
         width = len(_HASHES.search(name).group(0))
     else:
         m = _PRINTF.search(name)
-        parts = [name[:m.start()], name[m.end():]]
+        parts = [name[: m.start()], name[m.end() :]]
         width = int(m.group(1) or 1)
-    digits = r"(\d{%d,})" % width if width > 1 else r"(\d+)"
+    digits = rf"(\d{{{width},}})" if width > 1 else r"(\d+)"
     return re.compile(re.escape(parts[0]) + digits + re.escape(parts[1]) + r"$")
 
 
@@ -129,8 +130,10 @@ def find_plates(plates: str | Path) -> PlateSequence:
         numbered = max(shapes.values(), key=len)
         if sum(len(v) for v in shapes.values()) != len(numbered):
             other = [f.name for v in shapes.values() if v is not numbered for f in v.values()]
-            raise PlateError(f"{p}: frames of more than one sequence in the folder "
-                             f"(for example {other[0]}); pass a pattern like f.####.png")
+            raise PlateError(
+                f"{p}: frames of more than one sequence in the folder "
+                f"(for example {other[0]}); pass a pattern like f.####.png"
+            )
     elif p.is_file():
         if p.suffix.lower() in VIDEO_SUFFIXES:
             if p.stat().st_size == 0:
@@ -138,8 +141,10 @@ def find_plates(plates: str | Path) -> PlateSequence:
             return PlateSequence(files=[], first=1, video=p)
         if p.suffix.lower() in IMAGE_SUFFIXES:
             return PlateSequence(files=[p], first=1)
-        raise PlateError(f"{p}: not an image sequence or a video "
-                         f"(suffix {p.suffix!r}; expected one of {', '.join(VIDEO_SUFFIXES + IMAGE_SUFFIXES)})")
+        raise PlateError(
+            f"{p}: not an image sequence or a video "
+            f"(suffix {p.suffix!r}; expected one of {', '.join(VIDEO_SUFFIXES + IMAGE_SUFFIXES)})"
+        )
     elif not text:
         raise PlateError("no plate path given")
     else:
@@ -147,8 +152,10 @@ def find_plates(plates: str | Path) -> PlateSequence:
     nums = sorted(numbered)
     missing = sorted(set(range(nums[0], nums[-1] + 1)) - set(nums))
     if missing:
-        raise PlateError(f"{text}: gap in the frame sequence: frame {missing[0]} is missing "
-                         f"(found {nums[0]}..{nums[-1]}, {len(missing)} missing)")
+        raise PlateError(
+            f"{text}: gap in the frame sequence: frame {missing[0]} is missing "
+            f"(found {nums[0]}..{nums[-1]}, {len(missing)} missing)"
+        )
     return PlateSequence(files=[numbered[n] for n in nums], first=nums[0])
 
 
@@ -199,14 +206,24 @@ def _check_frames(seq: PlateSequence) -> tuple[int, int]:
         if size is None:
             size = s
         elif s != size:
-            raise PlateError(f"{f}: frame {seq.first + k} is {s[0]}x{s[1]}, expected "
-                             f"{size[0]}x{size[1]} like the first frame {seq.files[0].name}")
+            raise PlateError(
+                f"{f}: frame {seq.first + k} is {s[0]}x{s[1]}, expected "
+                f"{size[0]}x{size[1]} like the first frame {seq.files[0].name}"
+            )
     return size
 
 
-def ingest(plates: str | Path, out: str | Path, *, model: str = "human", fps: float | None = None,
-           units_per_pixel: float | None = None, frames: tuple[int, int] | None = None,
-           force: bool = False, progress=None) -> Path:
+def ingest(
+    plates: str | Path,
+    out: str | Path,
+    *,
+    model: str = "human",
+    fps: float | None = None,
+    units_per_pixel: float | None = None,
+    frames: tuple[int, int] | None = None,
+    force: bool = False,
+    progress=None,
+) -> Path:
     """Create the shot ``out`` from ``plates``.
 
     Frame numbers follow the module's rule: a sequence keeps its file
@@ -243,8 +260,9 @@ def ingest(plates: str | Path, out: str | Path, *, model: str = "human", fps: fl
     out = Path(out)
     asset = asset_path(model)  # unknown model -> InputError before any work
     if out.exists() and not force:
-        raise InputError(f"{out}: shot folder already exists (use --force to rebuild it; "
-                         "its corrections.usda is kept)")
+        raise InputError(
+            f"{out}: shot folder already exists (use --force to rebuild it; its corrections.usda is kept)"
+        )
     if fps is not None and not 0 < fps < float("inf"):
         raise InputError(f"--fps must be positive and finite, got {fps}")
     seq = find_plates(plates)
@@ -261,8 +279,7 @@ def ingest(plates: str | Path, out: str | Path, *, model: str = "human", fps: fl
             fps = fps or (vfps if vfps > 0 else 24.0)
             size = None
             total = None if seq.last is None else seq.last - seq.first + 1
-            for k, frame in enumerate(iter_video(seq.video, start=seq.first - 1,
-                                                 stop=seq.last)):
+            for k, frame in enumerate(iter_video(seq.video, start=seq.first - 1, stop=seq.last)):
                 s = (frame.shape[1], frame.shape[0])
                 size = size or s
                 name = f"plates/{seq.video.stem}.{seq.first + k:04d}.png"
@@ -272,10 +289,11 @@ def ingest(plates: str | Path, out: str | Path, *, model: str = "human", fps: fl
                     progress(k + 1, total)
             if total is not None and len(names) < total:
                 end = seq.first + len(names) - 1
-                raise InputError(f"--frames {seq.first}:{seq.last}: {seq.video} ends at frame "
-                                 f"{end}" if names else
-                                 f"--frames {seq.first}:{seq.last}: {seq.video} has fewer than "
-                                 f"{seq.first} frames")
+                raise InputError(
+                    f"--frames {seq.first}:{seq.last}: {seq.video} ends at frame {end}"
+                    if names
+                    else f"--frames {seq.first}:{seq.last}: {seq.video} has fewer than {seq.first} frames"
+                )
         else:
             fps = fps or 24.0
             size = _check_frames(seq)
@@ -294,6 +312,14 @@ def ingest(plates: str | Path, out: str | Path, *, model: str = "human", fps: fl
         upp = DEFAULT_PLATE_HEIGHT / h if units_per_pixel is None else float(units_per_pixel)
         if not 0 < upp < float("inf"):
             raise InputError(f"--units-per-pixel must be positive, got {upp}")
-        create_shot(tmp, names, width=w, height=h, fps=fps, model_asset=asset,
-                    units_per_pixel=upp, first_frame=seq.first)
+        create_shot(
+            tmp,
+            names,
+            width=w,
+            height=h,
+            fps=fps,
+            model_asset=asset,
+            units_per_pixel=upp,
+            first_frame=seq.first,
+        )
     return out / "shot.usda"

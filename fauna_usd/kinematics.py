@@ -9,6 +9,7 @@ its parent frame). The segment frame maps to its parent by
 the world and the offset is ``rest_offset + root_translation``. World is
 Y up, Z toward the viewer (the plate normal).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -96,8 +97,7 @@ class Hierarchy:
         try:
             return self._index[name]
         except KeyError:
-            raise InputError(f"unknown segment {name!r}; segments are: "
-                             f"{', '.join(self.names)}") from None
+            raise InputError(f"unknown segment {name!r}; segments are: {', '.join(self.names)}") from None
 
     def depths(self) -> np.ndarray:
         """Joints between each segment and the root, ``(N,)`` int (the root: 0)."""
@@ -179,8 +179,9 @@ class Model:
     anatomy: Anatomy
 
 
-def forward_kinematics(hierarchy: Hierarchy, rotations: np.ndarray,
-                       root_translation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def forward_kinematics(
+    hierarchy: Hierarchy, rotations: np.ndarray, root_translation: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """World frames of every segment at a pose (vectorised over leading axes).
 
     Parameters
@@ -213,12 +214,14 @@ def forward_kinematics(hierarchy: Hierarchy, rotations: np.ndarray,
         p = hierarchy.parents[i]
         world_rot[..., i, :, :] = world_rot[..., p, :, :] @ local[..., i, :, :]
         world_pos[..., i, :] = world_pos[..., p, :] + np.einsum(
-            "...ij,j->...i", world_rot[..., p, :, :], hierarchy.rest_offsets[i])
+            "...ij,j->...i", world_rot[..., p, :, :], hierarchy.rest_offsets[i]
+        )
     return world_rot, world_pos
 
 
-def to_world(world_rot: np.ndarray, world_pos: np.ndarray, segments: np.ndarray,
-             local_points: np.ndarray) -> np.ndarray:
+def to_world(
+    world_rot: np.ndarray, world_pos: np.ndarray, segments: np.ndarray, local_points: np.ndarray
+) -> np.ndarray:
     """World positions of points given in their segments' frames.
 
     Parameters
@@ -233,16 +236,18 @@ def to_world(world_rot: np.ndarray, world_pos: np.ndarray, segments: np.ndarray,
     return np.einsum("pij,pj->pi", world_rot[segments], local_points) + world_pos[segments]
 
 
-def to_local(world_rot: np.ndarray, world_pos: np.ndarray, segments: np.ndarray,
-             world_points: np.ndarray) -> np.ndarray:
+def to_local(
+    world_rot: np.ndarray, world_pos: np.ndarray, segments: np.ndarray, world_points: np.ndarray
+) -> np.ndarray:
     """Inverse of :func:`to_world`: world points into their segments' frames."""
     segments = np.asarray(segments, dtype=int)
     d = np.asarray(world_points, dtype=float) - world_pos[segments]
     return np.einsum("pji,pj->pi", world_rot[segments], d)
 
 
-def ellipsoid_world(model: Model, world_rot: np.ndarray, world_pos: np.ndarray
-                    ) -> tuple[np.ndarray, np.ndarray]:
+def ellipsoid_world(
+    model: Model, world_rot: np.ndarray, world_pos: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """World centres ``(E, 3)`` and axis matrices ``(E, 3, 3)`` of the anatomy.
 
     The axis matrix maps the ellipsoid's own frame to world (columns are the
@@ -263,8 +268,7 @@ def _hermite_tangents(times: np.ndarray, values: np.ndarray) -> np.ndarray:
     return m
 
 
-def interpolate_translation(key_times: np.ndarray, key_values: np.ndarray,
-                            times: np.ndarray) -> np.ndarray:
+def interpolate_translation(key_times: np.ndarray, key_values: np.ndarray, times: np.ndarray) -> np.ndarray:
     """Smooth root-translation curve through key positions (section 3.3).
 
     Cubic Hermite spline with Catmull-Rom tangents (zero at the first and
@@ -301,8 +305,7 @@ def interpolate_translation(key_times: np.ndarray, key_values: np.ndarray,
     return h00 * kv[k] + h10 * h[:, None] * m[k] + h01 * kv[k + 1] + h11 * h[:, None] * m[k + 1]
 
 
-def interpolate_rotation(key_times: np.ndarray, key_quats: np.ndarray,
-                         times: np.ndarray) -> np.ndarray:
+def interpolate_rotation(key_times: np.ndarray, key_quats: np.ndarray, times: np.ndarray) -> np.ndarray:
     """Slerp between the keyed rotations around each time; held outside the keys.
 
     Returns
@@ -322,8 +325,9 @@ def interpolate_rotation(key_times: np.ndarray, key_quats: np.ndarray,
     return rot.slerp(kq[k], kq[k + 1], s)
 
 
-def interpolate_pose(hierarchy: Hierarchy, rotation_keys: dict, translation_keys: tuple | None,
-                     times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def interpolate_pose(
+    hierarchy: Hierarchy, rotation_keys: dict, translation_keys: tuple | None, times: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Initial pose per frame from sparse per-segment keys (section 3.3).
 
     Parameters

@@ -5,6 +5,7 @@ translation relative to the root's rest offset, world units, and local joint
 rotations as quaternions (x, y, z, w) in hierarchy order
 (:mod:`fauna_usd.kinematics`).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -67,8 +68,7 @@ class KeyPoses:
 
     def translation_keyed_at(self, f: int) -> bool:
         """Whether the root translation has a key at frame ``f``."""
-        return self.translation_keys is not None and bool(
-            np.any(np.asarray(self.translation_keys[0]) == f))
+        return self.translation_keys is not None and bool(np.any(np.asarray(self.translation_keys[0]) == f))
 
     def pins(self, f: int) -> Pins | None:
         """What the user keyed at ``f``, or None when nothing is keyed there.
@@ -87,9 +87,15 @@ class KeyPoses:
         return Pins(idx, key_r[idx], key_t if t_keyed else None)
 
 
-def predict_pose(keys: KeyPoses, f: int, prev_pose: tuple | None = None,
-                 prev2_pose: tuple | None = None, *, direction: int = 1,
-                 velocity: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+def predict_pose(
+    keys: KeyPoses,
+    f: int,
+    prev_pose: tuple | None = None,
+    prev2_pose: tuple | None = None,
+    *,
+    direction: int = 1,
+    velocity: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
     """Predicted pose at frame ``f`` from the keys and the previous solves.
 
     The solve's correction of the key pose, ``c = key^-1 * solve`` per joint

@@ -23,6 +23,7 @@ Images are OpenCV-style arrays indexed ``[row, col]`` = ``[y, x]``; the hue
 channel is in degrees, 0..360, circular (red 0, green 120, blue 240).
 Pure numpy + OpenCV, no USD.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -76,20 +77,24 @@ class PrepSettings:
             raise InputError(f"fauna:prep:edges: got {self.edges!r}, expected one of {EDGES}")
         m = int(self.median)
         if m != self.median or m < 0 or (m > 1 and m % 2 == 0):
-            raise InputError(f"fauna:prep:median: got {self.median!r}, expected 0, 1 or an odd "
-                             "aperture in pixels")
+            raise InputError(
+                f"fauna:prep:median: got {self.median!r}, expected 0, 1 or an odd aperture in pixels"
+            )
         if not (np.isfinite(self.blur_sigma) and self.blur_sigma >= 0):
             raise InputError(f"fauna:prep:blurSigma: got {self.blur_sigma!r}, expected >= 0 pixels")
         lo, hi = (float(v) for v in self.levels)
         if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
-            raise InputError(f"fauna:prep:levels: got {tuple(self.levels)!r}, expected "
-                             "(black, white) with black < white")
+            raise InputError(
+                f"fauna:prep:levels: got {tuple(self.levels)!r}, expected (black, white) with black < white"
+            )
         if not (np.isfinite(self.gamma) and self.gamma > 0):
             raise InputError(f"fauna:prep:gamma: got {self.gamma!r}, expected > 0")
         t0, t1 = (float(v) for v in self.canny_thresholds)
         if not (0 <= t0 <= t1):
-            raise InputError(f"fauna:prep:cannyThresholds: got {tuple(self.canny_thresholds)!r}, "
-                             "expected 0 <= low <= high on the 0..255 scale")
+            raise InputError(
+                f"fauna:prep:cannyThresholds: got {tuple(self.canny_thresholds)!r}, "
+                "expected 0 <= low <= high on the 0..255 scale"
+            )
 
 
 @dataclass(frozen=True)
@@ -151,8 +156,9 @@ def _median(img: np.ndarray, k: int) -> np.ndarray:
 def _blur(img: np.ndarray, sigma: float) -> np.ndarray:
     if sigma <= 0:
         return img
-    return cv2.GaussianBlur(img, (0, 0), sigmaX=float(sigma), sigmaY=float(sigma),
-                            borderType=cv2.BORDER_REFLECT)
+    return cv2.GaussianBlur(
+        img, (0, 0), sigmaX=float(sigma), sigmaY=float(sigma), borderType=cv2.BORDER_REFLECT
+    )
 
 
 def prepare(rgb: np.ndarray, settings: PrepSettings = PrepSettings()) -> Prepared:
@@ -207,5 +213,6 @@ def prepare(rgb: np.ndarray, settings: PrepSettings = PrepSettings()) -> Prepare
     energy = (energy / max(float(energy.max()), ENERGY_FLOOR)).astype(np.float32)
     hue = np.mod(hsv[..., 0], 360.0).astype(np.float32)
     grey = np.round(grey_f * 255.0).astype(np.uint8)
-    return Prepared(intensity=img, energy=energy, hue=hue,
-                    saturation=hsv[..., 1].astype(np.float32), grey=grey)
+    return Prepared(
+        intensity=img, energy=energy, hue=hue, saturation=hsv[..., 1].astype(np.float32), grey=grey
+    )

@@ -7,6 +7,7 @@ paper's Figure 3), hidden points marked with a cross and lost points
 (low confidence) with a hollow ring. Pixels: x right,
 y down. No pxr here: the CLI verb reads the stage and passes arrays.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -16,8 +17,9 @@ from .kinematics import Model, ellipsoid_world
 from .projection import ImagePlane
 
 
-def ellipse_outlines(model: Model, world_rot: np.ndarray, world_pos: np.ndarray,
-                     plane: ImagePlane, samples: int = 48) -> np.ndarray:
+def ellipse_outlines(
+    model: Model, world_rot: np.ndarray, world_pos: np.ndarray, plane: ImagePlane, samples: int = 48
+) -> np.ndarray:
     """Silhouette outlines of every ellipsoid, pixels ``(E, samples, 2)``.
 
     Under orthographic projection along Z the silhouette of the ellipsoid
@@ -25,13 +27,13 @@ def ellipse_outlines(model: Model, world_rot: np.ndarray, world_pos: np.ndarray,
     ``L = (P M P M^T)^(1/2)``, ``P`` dropping Z.
     """
     centers, axes = ellipsoid_world(model, world_rot, world_pos)
-    m = axes * model.anatomy.radii[:, None, :]             # (E, 3, 3) unit sphere -> world
-    pm = m[:, :2, :]                                        # (E, 2, 3)
-    cov = pm @ np.swapaxes(pm, 1, 2)                        # (E, 2, 2)
+    m = axes * model.anatomy.radii[:, None, :]  # (E, 3, 3) unit sphere -> world
+    pm = m[:, :2, :]  # (E, 2, 3)
+    cov = pm @ np.swapaxes(pm, 1, 2)  # (E, 2, 2)
     w, v = np.linalg.eigh(cov)
-    l_mat = v * np.sqrt(np.clip(w, 0, None))[:, None, :]    # (E, 2, 2)
+    l_mat = v * np.sqrt(np.clip(w, 0, None))[:, None, :]  # (E, 2, 2)
     t = np.linspace(0, 2 * np.pi, samples, endpoint=False)
-    circle = np.stack([np.cos(t), np.sin(t)])               # (2, S)
+    circle = np.stack([np.cos(t), np.sin(t)])  # (2, S)
     pts = centers[:, None, :2] + np.einsum("eij,js->esi", l_mat, circle)
     return plane.world_to_pixels(pts)
 
@@ -53,9 +55,16 @@ def nearest_axis_points(world_rot, world_pos, hierarchy, segments, anchors_world
     return out
 
 
-def draw_overlay(image: np.ndarray, *, plane: ImagePlane, outlines: np.ndarray | None = None,
-                 outline_colors: np.ndarray | None = None, snakes: dict | None = None,
-                 anchors: dict | None = None, label: str = "") -> np.ndarray:
+def draw_overlay(
+    image: np.ndarray,
+    *,
+    plane: ImagePlane,
+    outlines: np.ndarray | None = None,
+    outline_colors: np.ndarray | None = None,
+    snakes: dict | None = None,
+    anchors: dict | None = None,
+    label: str = "",
+) -> np.ndarray:
     """Draw an overlay on a copy of ``image`` (float RGB 0..1), return uint8 RGB.
 
     Parameters
@@ -85,17 +94,16 @@ def draw_overlay(image: np.ndarray, *, plane: ImagePlane, outlines: np.ndarray |
         for e, poly in enumerate(outlines):
             c = (255, 255, 255) if outline_colors is None else tuple(int(255 * v) for v in outline_colors[e])
             cv2.polylines(img, [ip(poly)], True, c, 1, cv2.LINE_AA, sh)
-    for name, (a_px, axis_px) in (anchors or {}).items():
+    for _name, (a_px, axis_px) in (anchors or {}).items():
         for a, b in zip(a_px, axis_px):
             cv2.line(img, tuple(ip(a)), tuple(ip(b)), (80, 200, 255), 1, cv2.LINE_AA, sh)
-    for name, drawn in (snakes or {}).items():
+    for _name, drawn in (snakes or {}).items():
         pts, vis = drawn[0], drawn[1]
         lost = drawn[2] if len(drawn) > 2 else None
         pts = np.asarray(pts, float)
         cv2.polylines(img, [ip(pts)], False, (255, 230, 0), 1, cv2.LINE_AA, sh)
         vis = np.ones(len(pts), bool) if vis is None else np.asarray(vis, bool)
-        lost = np.zeros(len(pts), bool) if lost is None or len(lost) != len(pts) \
-            else np.asarray(lost, bool)
+        lost = np.zeros(len(pts), bool) if lost is None or len(lost) != len(pts) else np.asarray(lost, bool)
         for p, v, gone in zip(pts, vis, lost):
             q = tuple(ip(p))
             if gone:  # lost: a hollow ring
@@ -122,8 +130,7 @@ def plot_curves(frames: np.ndarray, curves: dict, out_path, *, title: str, ylabe
     for label, (values, channels, style) in curves.items():
         values = np.asarray(values, float).reshape(len(frames), -1)
         for c in range(values.shape[1]):
-            ax.plot(frames, values[:, c], style, lw=1.0, color=f"C{c}",
-                    label=f"{channels[c]} {label}")
+            ax.plot(frames, values[:, c], style, lw=1.0, color=f"C{c}", label=f"{channels[c]} {label}")
     ax.set_title(title)
     ax.set_xlabel("frame")
     ax.set_ylabel(ylabel)

@@ -5,6 +5,7 @@ plate is centred on the world Z axis. Pixels: x right, y down, origin at the
 top-left corner of the top-left pixel (pixel (0, 0) has its centre at
 (0.5, 0.5)). World: X right, Y up, units of the stage. Pure numpy.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -48,14 +49,14 @@ class ImagePlane:
         """Pixel positions ``(..., 2)`` of world points ``(..., 2 or 3)`` (Z dropped)."""
         p = np.asarray(p, dtype=float)
         s = self.units_per_pixel
-        return np.stack([p[..., 0] / s + 0.5 * self.width,
-                         0.5 * self.height - p[..., 1] / s], axis=-1)
+        return np.stack([p[..., 0] / s + 0.5 * self.width, 0.5 * self.height - p[..., 1] / s], axis=-1)
 
     def contains(self, px: np.ndarray) -> np.ndarray:
         """Whether pixel positions ``(..., 2)`` lie inside the plate."""
         px = np.asarray(px, dtype=float)
-        return ((px[..., 0] >= 0) & (px[..., 0] <= self.width)
-                & (px[..., 1] >= 0) & (px[..., 1] <= self.height))
+        return (
+            (px[..., 0] >= 0) & (px[..., 0] <= self.width) & (px[..., 1] >= 0) & (px[..., 1] <= self.height)
+        )
 
     @property
     def world_size(self) -> tuple[float, float]:

@@ -29,6 +29,7 @@ or ``fauna-usd anchor``).
 Pure numpy; :mod:`fauna_usd.stage.proportions_io` reads and writes the
 scales as ``fauna:lengthScale`` / ``fauna:widthScale`` opinions.
 """
+
 from __future__ import annotations
 
 import re
@@ -52,8 +53,9 @@ def check_scales(length: np.ndarray, width: np.ndarray, n: int) -> tuple[np.ndar
     for what, v in (("length", length), ("width", width)):
         bad = ~(np.isfinite(v) & (v >= lo) & (v <= hi))
         if np.any(bad):
-            raise InputError(f"{what} scale {v[bad][0]!r} (segment {int(np.flatnonzero(bad)[0])}) "
-                             f"is outside {lo}..{hi}")
+            raise InputError(
+                f"{what} scale {v[bad][0]!r} (segment {int(np.flatnonzero(bad)[0])}) is outside {lo}..{hi}"
+            )
     return length, width
 
 
@@ -64,14 +66,13 @@ def stretch_matrices(hierarchy: Hierarchy, length: np.ndarray, width: np.ndarray
     return width[:, None, None] * eye + (length - width)[:, None, None] * np.einsum("ni,nj->nij", a, a)
 
 
-def _stretch_ellipsoid(s: np.ndarray, orient: np.ndarray, radii: np.ndarray
-                       ) -> tuple[np.ndarray, np.ndarray]:
+def _stretch_ellipsoid(s: np.ndarray, orient: np.ndarray, radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Image of the ellipsoid ``(orientation quat, radii)`` under the linear map ``s``."""
     o = rot.to_matrix(orient)
-    m = s @ o * radii[None, :]                       # columns: stretched semi-axes
+    m = s @ o * radii[None, :]  # columns: stretched semi-axes
     g = m.T @ m
     off = g - np.diag(np.diag(g))
-    if np.abs(off).max() <= 1e-12 * np.trace(g):      # axes stay orthogonal: keep them
+    if np.abs(off).max() <= 1e-12 * np.trace(g):  # axes stay orthogonal: keep them
         return orient.copy(), np.sqrt(np.diag(g))
     u, sig, _ = np.linalg.svd(m)
     # Keep each original axis's slot: match the new axes to the old ones.
@@ -122,16 +123,23 @@ def scale_model(model: Model, length, width=1.0) -> Model:
     offsets = h.rest_offsets.copy()
     for j in range(1, len(h)):
         offsets[j] = s[h.parents[j]] @ h.rest_offsets[j]
-    hier = Hierarchy(names=h.names, parents=h.parents, rest_offsets=offsets, axes=h.axes,
-                     lengths=h.lengths * length, chains=h.chains, influence=h.influence,
-                     limits_enabled=h.limits_enabled, limits_min=h.limits_min,
-                     limits_max=h.limits_max)
+    hier = Hierarchy(
+        names=h.names,
+        parents=h.parents,
+        rest_offsets=offsets,
+        axes=h.axes,
+        lengths=h.lengths * length,
+        chains=h.chains,
+        influence=h.influence,
+        limits_enabled=h.limits_enabled,
+        limits_min=h.limits_min,
+        limits_max=h.limits_max,
+    )
     centers = np.einsum("eij,ej->ei", s[a.segments], a.centers) if len(a) else a.centers
     orients, radii = a.orientations.copy(), a.radii.copy()
     for e in range(len(a)):
         orients[e], radii[e] = _stretch_ellipsoid(s[a.segments[e]], a.orientations[e], a.radii[e])
-    anat = Anatomy(segments=a.segments, centers=centers, radii=radii, orientations=orients,
-                   names=a.names)
+    anat = Anatomy(segments=a.segments, centers=centers, radii=radii, orientations=orients, names=a.names)
     return Model(name=model.name, hierarchy=hier, anatomy=anat)
 
 
@@ -148,13 +156,15 @@ def mirror_name(name: str) -> str | None:
         if b in name:
             return name.replace(b, a)
     swap = {"L": "R", "R": "L", "l": "r", "r": "l"}
-    m = re.match(r"^([LRlr])(?=[A-Z]|femur|tibia|foot|toes|humerus|radius|wrist|hand|"
-                 r"fingers|thumb|clavicle|hip)(.*)$", name)
+    m = re.match(
+        r"^([LRlr])(?=[A-Z]|femur|tibia|foot|toes|humerus|radius|wrist|hand|"
+        r"fingers|thumb|clavicle|hip)(.*)$",
+        name,
+    )
     if m:
         return swap[m.group(1)] + m.group(2)
     m = re.match(r"^(.*?)(_?)([LRlr])(\d*)$", name)
-    if m and (m.group(2) or m.group(3).isupper()) and m.group(1) and not m.group(1).endswith(
-            ("L", "R")):
+    if m and (m.group(2) or m.group(3).isupper()) and m.group(1) and not m.group(1).endswith(("L", "R")):
         return m.group(1) + m.group(2) + swap[m.group(3)] + m.group(4)
     return None
 

@@ -31,6 +31,7 @@ Points that belong to no particular segment (the outline of a matte, when
 the shot has one) take segment :data:`ANY`: their residual is the distance
 to the nearest ellipse outline of the whole model.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -78,8 +79,13 @@ class FitResult:
     points: int
 
 
-def outline_distances(model: Model, root_translation: np.ndarray, rotations: np.ndarray,
-                      points_xy: np.ndarray, segments: np.ndarray) -> np.ndarray:
+def outline_distances(
+    model: Model,
+    root_translation: np.ndarray,
+    rotations: np.ndarray,
+    points_xy: np.ndarray,
+    segments: np.ndarray,
+) -> np.ndarray:
     """Signed distance of each point to its segment's projected outline, world units.
 
     Parameters
@@ -103,22 +109,33 @@ def outline_distances(model: Model, root_translation: np.ndarray, rotations: np.
     centers, axes = ellipsoid_world(model, wr, wp)
     a = axes * model.anatomy.radii[:, None, :]
     axy = a[:, :2, :]
-    minv = np.linalg.inv(axy @ np.swapaxes(axy, 1, 2))          # (E, 2, 2)
-    d = points_xy[:, None, :] - centers[None, :, :2]             # (P, E, 2)
+    minv = np.linalg.inv(axy @ np.swapaxes(axy, 1, 2))  # (E, 2, 2)
+    d = points_xy[:, None, :] - centers[None, :, :2]  # (P, E, 2)
     n = np.linalg.norm(d, axis=-1)
     v = np.where(n[..., None] > 1e-12, d / np.maximum(n, 1e-12)[..., None], np.array([1.0, 0.0]))
     rho = 1.0 / np.sqrt(np.einsum("pei,eij,pej->pe", v, minv, v))
     dist = n - rho
     own = (model.anatomy.segments[None, :] == np.asarray(segments)[:, None]) | (
-        np.asarray(segments)[:, None] == ANY)
+        np.asarray(segments)[:, None] == ANY
+    )
     return np.where(own, dist, np.inf).min(axis=1)
 
 
-def fit_proportions(model: Model, poses: list, points_xy: list, segments: list, *,
-                    units_per_pixel: float, length=1.0, width=1.0, fit_width: bool = True,
-                    symmetric: bool = True, bounds: tuple = FIT_BOUNDS,
-                    robust_scale: float = ROBUST_SCALE, prior_weight: float = PRIOR_WEIGHT
-                    ) -> FitResult:
+def fit_proportions(
+    model: Model,
+    poses: list,
+    points_xy: list,
+    segments: list,
+    *,
+    units_per_pixel: float,
+    length=1.0,
+    width=1.0,
+    fit_width: bool = True,
+    symmetric: bool = True,
+    bounds: tuple = FIT_BOUNDS,
+    robust_scale: float = ROBUST_SCALE,
+    prior_weight: float = PRIOR_WEIGHT,
+) -> FitResult:
     """Length and width scales that put the points on their segments' outlines.
 
     Parameters
@@ -161,8 +178,7 @@ def fit_proportions(model: Model, poses: list, points_xy: list, segments: list, 
     if not 0 < lo < 1 < hi:
         raise InputError(f"fit bounds must satisfy 0 < low < 1 < high, got {bounds}")
     if not (units_per_pixel > 0 and robust_scale > 0 and prior_weight >= 0):
-        raise InputError("units_per_pixel and robust_scale must be positive, prior_weight "
-                         "not negative")
+        raise InputError("units_per_pixel and robust_scale must be positive, prior_weight not negative")
     if not (len(poses) == len(points_xy) == len(segments)) or not poses:
         raise InputError("give one pose, one point array and one segment array per key frame")
     pts = [np.asarray(p, float).reshape(-1, 2) for p in points_xy]
@@ -190,7 +206,7 @@ def fit_proportions(model: Model, poses: list, points_xy: list, segments: list, 
         else:
             group[i] = count
             count += 1
-    for i, j in pairs.items():          # a pair is fitted when either side is reached
+    for i, j in pairs.items():  # a pair is fitted when either side is reached
         if group[i] >= 0 and group[j] < 0:
             group[j] = group[i]
     fitted = group >= 0
@@ -206,8 +222,11 @@ def fit_proportions(model: Model, poses: list, points_xy: list, segments: list, 
     def residuals(x):
         L, W = expand(x)
         m = scale_model(model, L, W)
-        out = [outline_distances(m, t, r, p, s) / units_per_pixel
-               for (t, r), p, s in zip(poses, pts, segs) if len(p)]
+        out = [
+            outline_distances(m, t, r, p, s) / units_per_pixel
+            for (t, r), p, s in zip(poses, pts, segs)
+            if len(p)
+        ]
         r = np.concatenate(out)
         r = np.where(np.isfinite(r), r, 0.0)
         return np.concatenate([r, prior_weight * (x - 1.0)])
@@ -219,9 +238,16 @@ def fit_proportions(model: Model, poses: list, points_xy: list, segments: list, 
             x0[group[i] * per + 1] = width[i]
     x0 = np.clip(x0, lo + 1e-9, hi - 1e-9)
     r0 = residuals(x0)[:total]
-    sol = least_squares(residuals, x0, bounds=(lo, hi), loss="soft_l1", f_scale=robust_scale,
-                        x_scale=0.1, diff_step=1e-4)
+    sol = least_squares(
+        residuals, x0, bounds=(lo, hi), loss="soft_l1", f_scale=robust_scale, x_scale=0.1, diff_step=1e-4
+    )
     L, W = expand(sol.x)
     r1 = residuals(sol.x)[:total]
-    return FitResult(length=L, width=W, fitted=fitted, rms_before=float(np.sqrt(np.mean(r0**2))),
-                     rms_after=float(np.sqrt(np.mean(r1**2))), points=int(total))
+    return FitResult(
+        length=L,
+        width=W,
+        fitted=fitted,
+        rms_before=float(np.sqrt(np.mean(r0**2))),
+        rms_after=float(np.sqrt(np.mean(r1**2))),
+        points=int(total),
+    )

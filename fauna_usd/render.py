@@ -8,6 +8,7 @@ ellipsoids get a flat, distinct colour lit by a key and a fill light, so
 the silhouettes carry both intensity and hue edges, as in real footage of
 a figure against a background.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -18,7 +19,6 @@ from .errors import InputError
 from .gl import close_offscreen, import_pyrender, open_offscreen
 from .kinematics import Model, ellipsoid_world
 from .projection import ImagePlane
-
 
 #: Width of the 35 mm film frame, millimetres (a "35 mm-equivalent" focal length
 #: gives the horizontal field of view of a lens of that focal length on it).
@@ -48,8 +48,7 @@ class PerspectiveLens:
 
     def __post_init__(self):
         if not (np.isfinite(self.focal_mm) and self.focal_mm > 0):
-            raise InputError(f"focal length must be a positive number of millimetres, got "
-                             f"{self.focal_mm}")
+            raise InputError(f"focal length must be a positive number of millimetres, got {self.focal_mm}")
 
     @property
     def distance(self) -> float:
@@ -82,8 +81,13 @@ class ShadedRenderer:
         Render through this lens instead of the orthographic plate camera.
     """
 
-    def __init__(self, model: Model, plane: ImagePlane, colors: np.ndarray | None = None,
-                 lens: PerspectiveLens | None = None):
+    def __init__(
+        self,
+        model: Model,
+        plane: ImagePlane,
+        colors: np.ndarray | None = None,
+        lens: PerspectiveLens | None = None,
+    ):
         import trimesh
 
         from .stage.model_io import segment_colors  # colour table only
@@ -95,9 +99,10 @@ class ShadedRenderer:
         self.scene = pr.Scene(bg_color=[0, 0, 0, 0], ambient_light=[0.35, 0.35, 0.35])
         sphere = trimesh.creation.icosphere(subdivisions=3)
         self.nodes = []
-        for e, s in enumerate(model.anatomy.segments):
-            mat = pr.MetallicRoughnessMaterial(baseColorFactor=[*colors[s], 1.0], metallicFactor=0.0,
-                                               roughnessFactor=0.8)
+        for _e, s in enumerate(model.anatomy.segments):
+            mat = pr.MetallicRoughnessMaterial(
+                baseColorFactor=[*colors[s], 1.0], metallicFactor=0.0, roughnessFactor=0.8
+            )
             mesh = pr.Mesh.from_trimesh(sphere, material=mat, smooth=True)
             self.nodes.append(self.scene.add(mesh))
         hw, hh = 0.5 * np.array(plane.world_size)
@@ -106,8 +111,9 @@ class ShadedRenderer:
             cam = pr.OrthographicCamera(xmag=hw, ymag=hh, znear=0.01, zfar=2.0 * self.reach)
             self.camera = self.scene.add(cam, pose=self._cam_pose())
         else:
-            cam = pr.PerspectiveCamera(yfov=lens.yfov, aspectRatio=hw / hh,
-                                       znear=0.01 * lens.distance, zfar=10.0 * lens.distance)
+            cam = pr.PerspectiveCamera(
+                yfov=lens.yfov, aspectRatio=hw / hh, znear=0.01 * lens.distance, zfar=10.0 * lens.distance
+            )
             pose = np.eye(4)
             pose[2, 3] = lens.distance
             self.camera = self.scene.add(cam, pose=pose)
@@ -169,18 +175,34 @@ def cluttered_background(width: int, height: int, *, seed: int = 0, shapes: int 
 
     rng = np.random.default_rng(seed)
     yy, xx = np.mgrid[0:height, 0:width].astype(np.float32)
-    base = np.stack([0.35 + 0.15 * np.sin(xx / (width / 3.0) + k) * np.cos(yy / (height / 2.5) + 2 * k)
-                     for k in range(3)], axis=-1)
+    base = np.stack(
+        [
+            0.35 + 0.15 * np.sin(xx / (width / 3.0) + k) * np.cos(yy / (height / 2.5) + 2 * k)
+            for k in range(3)
+        ],
+        axis=-1,
+    )
     img = np.ascontiguousarray(base.astype(np.float32))
     for _ in range(shapes):
         c = tuple(float(v) for v in rng.uniform(0.15, 0.6, 3))
         if rng.random() < 0.5:
             x0, y0 = rng.integers(0, width), rng.integers(0, height)
-            cv2.rectangle(img, (int(x0), int(y0)),
-                          (int(x0 + rng.integers(5, width // 4)), int(y0 + rng.integers(5, height // 4))),
-                          c, -1, cv2.LINE_AA)
+            cv2.rectangle(
+                img,
+                (int(x0), int(y0)),
+                (int(x0 + rng.integers(5, width // 4)), int(y0 + rng.integers(5, height // 4))),
+                c,
+                -1,
+                cv2.LINE_AA,
+            )
         else:
-            cv2.circle(img, (int(rng.integers(0, width)), int(rng.integers(0, height))),
-                       int(rng.integers(3, max(4, height // 10))), c, -1, cv2.LINE_AA)
+            cv2.circle(
+                img,
+                (int(rng.integers(0, width)), int(rng.integers(0, height))),
+                int(rng.integers(3, max(4, height // 10))),
+                c,
+                -1,
+                cv2.LINE_AA,
+            )
     img += rng.normal(0.0, 0.02, img.shape).astype(np.float32)
     return np.clip(cv2.GaussianBlur(img, (0, 0), 0.7), 0.0, 1.0)

@@ -5,6 +5,7 @@ writes and reads them. Pixels are image pixels (x right, y down, origin at the
 top-left corner of the top-left pixel); world units and axes are those of
 :mod:`fauna_usd.projection` (X right, Y up, Z toward the viewer).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field

@@ -50,6 +50,7 @@ tracker stay orthographic. The user points are the body's orthographic edge
 points lifted to the depth of their segment's axis and projected through the
 lens (where a user would see those edges). The truth stays the 3D joints.
 """
+
 from __future__ import annotations
 
 import tempfile
@@ -84,8 +85,9 @@ def choose_view(positions_m: np.ndarray) -> str:
     return min(spread, key=spread.get)
 
 
-def placement(positions_m: np.ndarray, width: int, height: int, *, pad: float = 0.0,
-              margin: float = DEFAULT_MARGIN) -> tuple[float, np.ndarray]:
+def placement(
+    positions_m: np.ndarray, width: int, height: int, *, pad: float = 0.0, margin: float = DEFAULT_MARGIN
+) -> tuple[float, np.ndarray]:
     """Units per pixel and world offset that fit joints ``(F, J, 3)`` (viewed frame) in the plate.
 
     See the module notes. Returns ``(units_per_pixel, offset (3,))``.
@@ -102,8 +104,9 @@ def placement(positions_m: np.ndarray, width: int, height: int, *, pad: float = 
     return upp, offset
 
 
-def motion_poses(motion, model: Model, frames: np.ndarray, view_deg: float, offset: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray]:
+def motion_poses(
+    motion, model: Model, frames: np.ndarray, view_deg: float, offset: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """True poses of ``model`` at motion ``frames``, placed in the shot's world.
 
     Returns ``(root xformOp:translate (T, 3), rotations (T, N, 4))``: the root's
@@ -122,23 +125,42 @@ def motion_poses(motion, model: Model, frames: np.ndarray, view_deg: float, offs
 
 def fk_root(model: Model, root_xform: np.ndarray, rotations: np.ndarray):
     """Forward kinematics from root xformOp:translate values (rest offset included)."""
-    return forward_kinematics(model.hierarchy, rotations,
-                              np.asarray(root_xform) - model.hierarchy.rest_offsets[0])
+    return forward_kinematics(
+        model.hierarchy, rotations, np.asarray(root_xform) - model.hierarchy.rest_offsets[0]
+    )
 
 
 def _source_names(source: str) -> str:
     return " + ".join(Path(s.strip()).name for s in source.split(" + "))
 
 
-def synth(motion, out, *, start: int = 0, count: int | None = None, step: int = 1,
-          size: tuple = (320, 240), keys_every: int | None = None, snakes: str = "auto",
-          snake_segments=None, max_snakes: int | None = None, snake_every: int | None = None,
-          snake_settings: dict | None = None, view: str = "front",
-          margin: float = DEFAULT_MARGIN, blur: float = DEFAULT_BLUR,
-          noise: float = DEFAULT_NOISE, seed: int = 0, name: str = "creature",
-          model: Model | None = None, force: bool = False, progress=None,
-          plate_format: str = "png", proportions: float = 0.0,
-          perspective: float | None = None) -> Path:
+def synth(
+    motion,
+    out,
+    *,
+    start: int = 0,
+    count: int | None = None,
+    step: int = 1,
+    size: tuple = (320, 240),
+    keys_every: int | None = None,
+    snakes: str = "auto",
+    snake_segments=None,
+    max_snakes: int | None = None,
+    snake_every: int | None = None,
+    snake_settings: dict | None = None,
+    view: str = "front",
+    margin: float = DEFAULT_MARGIN,
+    blur: float = DEFAULT_BLUR,
+    noise: float = DEFAULT_NOISE,
+    seed: int = 0,
+    name: str = "creature",
+    model: Model | None = None,
+    force: bool = False,
+    progress=None,
+    plate_format: str = "png",
+    proportions: float = 0.0,
+    perspective: float | None = None,
+) -> Path:
     """Write a synthetic shot ``out`` from ``motion`` (a :class:`fauna_usd.mocap.Motion`).
 
     Parameters
@@ -213,8 +235,7 @@ def synth(motion, out, *, start: int = 0, count: int | None = None, step: int = 
     avail = (motion.n_frames - 1 - start) // step + 1
     count = avail if count is None else int(count)
     if not 1 <= count <= avail:
-        raise InputError(f"--count {count}: from frame {start} every {step} the motion has "
-                         f"{avail} frames")
+        raise InputError(f"--count {count}: from frame {start} every {step} the motion has {avail} frames")
     if keys_every is not None and keys_every < 1:
         raise InputError(f"--keys-every must be at least 1, got {keys_every}")
     if snake_every is not None and snake_every < 1:
@@ -225,23 +246,25 @@ def synth(motion, out, *, start: int = 0, count: int | None = None, step: int = 
         try:
             float(view)
         except (TypeError, ValueError):
-            raise InputError(f"--view must be front, side, auto or an angle in degrees; "
-                             f"got {view!r}") from None
+            raise InputError(
+                f"--view must be front, side, auto or an angle in degrees; got {view!r}"
+            ) from None
     if blur < 0 or noise < 0:
         raise InputError(f"blur and noise must not be negative, got {blur}, {noise}")
     if not 0.0 <= proportions < 1.0:
         raise InputError(f"--proportions must be a fraction in [0, 1), got {proportions}")
     if perspective is not None and not perspective > 0:
-        raise InputError(f"--perspective must be a focal length in millimetres > 0, got "
-                         f"{perspective}")
+        raise InputError(f"--perspective must be a focal length in millimetres > 0, got {perspective}")
     if out.exists() and not force:
-        raise InputError(f"{out}: shot folder already exists (use --force to rebuild it; "
-                         "its corrections.usda is kept)")
+        raise InputError(
+            f"{out}: shot folder already exists (use --force to rebuild it; its corrections.usda is kept)"
+        )
 
     model = model or model_from_motion(motion, name=name)
     if len(model.hierarchy) != len(motion):
-        raise InputError(f"model {model.name!r} has {len(model.hierarchy)} segments, the motion "
-                         f"{len(motion)} joints")
+        raise InputError(
+            f"model {model.name!r} has {len(model.hierarchy)} segments, the motion {len(motion)} joints"
+        )
     mframes = start + step * np.arange(count)
     shot_frames = 1 + np.arange(count)
     pos_m = joint_positions(motion, mframes, metres=True)
@@ -262,39 +285,84 @@ def synth(motion, out, *, start: int = 0, count: int | None = None, step: int = 
     root_x, rots = motion_poses(motion, model, mframes, view_deg, offset)
 
     key_frames = shot_frames[::keys_every] if keys_every else shot_frames[:1]
-    snake_frames = sorted(set(key_frames.tolist()) | (
-        set(shot_frames[::snake_every].tolist()) if snake_every else set()))
+    snake_frames = sorted(
+        set(key_frames.tolist()) | (set(shot_frames[::snake_every].tolist()) if snake_every else set())
+    )
 
     from .ingest import building_shot
     from .stage.synth_io import write_truth
 
     with building_shot(out, "synth") as tmp:
         (tmp / "plates").mkdir()
-        names = _render_plates(body, root_x, rots, tmp, width, height, upp, blur=blur,
-                               noise=noise, seed=seed, progress=progress, ext=plate_format,
-                               focal_mm=perspective)
-        _write_shot(tmp, names, model, width=width, height=height, fps=motion.fps / step,
-                    upp=upp)
-        info = {"sourceFile": _source_names(motion.source), "start": int(start),
-                "step": int(step), "count": int(count), "offset": [float(v) for v in offset],
-                "scale": float(motion.unit_scale), "view": view_name,
-                "viewAngleDegrees": float(view_deg)}
+        names = _render_plates(
+            body,
+            root_x,
+            rots,
+            tmp,
+            width,
+            height,
+            upp,
+            blur=blur,
+            noise=noise,
+            seed=seed,
+            progress=progress,
+            ext=plate_format,
+            focal_mm=perspective,
+        )
+        _write_shot(tmp, names, model, width=width, height=height, fps=motion.fps / step, upp=upp)
+        info = {
+            "sourceFile": _source_names(motion.source),
+            "start": int(start),
+            "step": int(step),
+            "count": int(count),
+            "offset": [float(v) for v in offset],
+            "scale": float(motion.unit_scale),
+            "view": view_name,
+            "viewAngleDegrees": float(view_deg),
+        }
         if scales is not None:
-            info.update(proportions=float(proportions),
-                        lengthScales=[float(v) for v in scales[0]],
-                        widthScales=[float(v) for v in scales[1]])
+            info.update(
+                proportions=float(proportions),
+                lengthScales=[float(v) for v in scales[0]],
+                widthScales=[float(v) for v in scales[1]],
+            )
         if perspective is not None:
             info["perspectiveMm"] = float(perspective)
-        write_truth(tmp / "truth.usda", body, shot_frames, root_x, rots, fps=motion.fps / step,
-                    info=info)
-        _setup_shot(tmp, model, shot_frames, root_x, rots, key_frames, snake_frames,
-                    snakes=snakes, snake_segments=snake_segments, max_snakes=max_snakes,
-                    snake_settings=snake_settings or {}, body=body, focal_mm=perspective)
+        write_truth(tmp / "truth.usda", body, shot_frames, root_x, rots, fps=motion.fps / step, info=info)
+        _setup_shot(
+            tmp,
+            model,
+            shot_frames,
+            root_x,
+            rots,
+            key_frames,
+            snake_frames,
+            snakes=snakes,
+            snake_segments=snake_segments,
+            max_snakes=max_snakes,
+            snake_settings=snake_settings or {},
+            body=body,
+            focal_mm=perspective,
+        )
     return out / "shot.usda"
 
 
-def _render_plates(model, root_x, rots, folder, width, height, upp, *, blur, noise, seed,
-                   progress, ext: str = "png", focal_mm: float | None = None) -> list:
+def _render_plates(
+    model,
+    root_x,
+    rots,
+    folder,
+    width,
+    height,
+    upp,
+    *,
+    blur,
+    noise,
+    seed,
+    progress,
+    ext: str = "png",
+    focal_mm: float | None = None,
+) -> list:
     import cv2
 
     from .images import write_image
@@ -330,8 +398,17 @@ def _write_shot(folder: Path, names, model, *, width, height, fps, upp) -> None:
     with tempfile.TemporaryDirectory() as td:
         asset = Path(td) / "model.usda"
         write_model_asset(model, asset)
-        create_shot(folder, names, width=width, height=height, fps=fps, model_asset=asset,
-                    units_per_pixel=upp, first_frame=1, meters_per_unit=1.0)
+        create_shot(
+            folder,
+            names,
+            width=width,
+            height=height,
+            fps=fps,
+            model_asset=asset,
+            units_per_pixel=upp,
+            first_frame=1,
+            meters_per_unit=1.0,
+        )
 
 
 def _perspective_points(body, plane, focal_mm):
@@ -351,8 +428,22 @@ def _perspective_points(body, plane, focal_mm):
     return to_plate
 
 
-def _setup_shot(folder, model, frames, root_x, rots, key_frames, snake_frames, *, snakes,
-                snake_segments, max_snakes, snake_settings, body=None, focal_mm=None) -> None:
+def _setup_shot(
+    folder,
+    model,
+    frames,
+    root_x,
+    rots,
+    key_frames,
+    snake_frames,
+    *,
+    snakes,
+    snake_segments,
+    max_snakes,
+    snake_settings,
+    body=None,
+    focal_mm=None,
+) -> None:
     from .autosnakes import place_snakes
     from .stage.shot import Shot
     from .stage.synth_io import write_key_poses
@@ -370,8 +461,14 @@ def _setup_shot(folder, model, frames, root_x, rots, key_frames, snake_frames, *
             extra["body"] = (body, {f: (bwr[fidx[f]], bwp[fidx[f]]) for f in snake_frames})
         if focal_mm is not None:
             extra["to_plate"] = _perspective_points(body or model, shot.plane, focal_mm)
-        place_snakes(shot, "setup", {f: (wr[fidx[f]], wp[fidx[f]]) for f in snake_frames},
-                     anchor_frames=[int(f) for f in key_frames if int(f) in snake_frames],
-                     segments=snake_segments, max_snakes=max_snakes, settings=snake_settings,
-                     **extra)
+        place_snakes(
+            shot,
+            "setup",
+            {f: (wr[fidx[f]], wp[fidx[f]]) for f in snake_frames},
+            anchor_frames=[int(f) for f in key_frames if int(f) in snake_frames],
+            segments=snake_segments,
+            max_snakes=max_snakes,
+            settings=snake_settings,
+            **extra,
+        )
     shot.save("setup")

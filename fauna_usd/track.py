@@ -21,6 +21,7 @@ keeping its results in memory, and blends them into solve.usda frame by frame
 (:mod:`fauna_usd.two_way`). A run killed during the backward pass resumes it
 from the start of that pass.
 """
+
 from __future__ import annotations
 
 import math
@@ -41,8 +42,7 @@ if TYPE_CHECKING:
     from .stage.solve_io import SolveWriter
     from .stage.track_inputs import TrackInputs
 
-__all__ = ["ROBUST_FLOOR_PX", "TrackOptions", "TrackSummary", "forward_weights", "reset_frames",
-           "track"]
+__all__ = ["ROBUST_FLOOR_PX", "TrackOptions", "TrackSummary", "forward_weights", "reset_frames", "track"]
 
 
 def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> TrackSummary:
@@ -73,7 +73,7 @@ def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> Tra
     for f in (frames.start, frames.stop - 1):
         shot.check_frame(f)
     start = frames.start
-    recover_journal(shot)   # an interrupted run's checkpoints, as if saved in solve.usda
+    recover_journal(shot)  # an interrupted run's checkpoints, as if saved in solve.usda
     if options.resume:
         prog = read_progress(shot)
         if prog is None:
@@ -84,24 +84,31 @@ def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> Tra
         summary.resumed_from = start
     tol = options.solve_tolerance
     if tol is not None and not (math.isfinite(tol) and tol > 0):
-        where = ("the interrupted track's recorded solveTolerance" if options.resume
-                 else "--solve-tolerance")
+        where = "the interrupted track's recorded solveTolerance" if options.resume else "--solve-tolerance"
         raise InputError(f"{where} must be a positive number of pixels, got {tol}")
     inputs = read_track_inputs(shot, model=not options.snakes_only)
     if not inputs.snakes:
-        raise StageError(f"{shot.root_path}: the shot has no snakes to track "
-                         "(add one with fauna-usd snake add)")
+        raise StageError(
+            f"{shot.root_path}: the shot has no snakes to track (add one with fauna-usd snake add)"
+        )
     writer = SolveWriter(shot, [s.name for s in inputs.snakes], snakes_only=options.snakes_only)
     if options.resume:
         writer.continue_journal()
     two_way = options.both_ways and not options.snakes_only
     # What this track reads, per frame; a resumed run keeps the record of the run it continues.
     record = prog.get("inputs") if options.resume else input_record(inputs, frames, shot.plane)
-    previous = read_progress(shot) if options.incremental and options.frames is None \
-        and not options.resume and options.solver is None else None
+    previous = (
+        read_progress(shot)
+        if options.incremental and options.frames is None and not options.resume and options.solver is None
+        else None
+    )
     if previous is not None:
-        summary.plan = plan(previous, record, two_way=two_way,
-                            options_changed=dict(previous.get("options", {})) != options.record())
+        summary.plan = plan(
+            previous,
+            record,
+            two_way=two_way,
+            options_changed=dict(previous.get("options", {})) != options.record(),
+        )
         if summary.plan.start is None:
             return summary
         start = summary.plan.start
@@ -112,7 +119,7 @@ def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> Tra
         writer.clear()
     else:
         writer.clear(range(start, frames.stop))
-        if options.frames is None:   # an incremental track: leave what a full one leaves
+        if options.frames is None:  # an incremental track: leave what a full one leaves
             writer.drop_others()
     writer.make_specs()
 
@@ -123,11 +130,13 @@ def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> Tra
     inside = resets[(resets >= frames.start) & (resets < frames.stop)]
     back = range(int(inside[-1]) - 1, frames.start - 1, -1) if len(inside) else range(0)
     if summary.plan is not None and not summary.plan.full:
-        back = range(0)   # the change comes after the backward pass's frames (plan())
+        back = range(0)  # the change comes after the backward pass's frames (plan())
     elif two_way and not len(back):
-        warnings.warn(f"--both-ways: no key-pose or user-point frame after frame {frames.start} "
-                      f"in {frames.start}..{frames.stop - 1}; nothing to track backward",
-                      stacklevel=2)
+        warnings.warn(
+            f"--both-ways: no key-pose or user-point frame after frame {frames.start} "
+            f"in {frames.start}..{frames.stop - 1}; nothing to track backward",
+            stacklevel=2,
+        )
     total = len(todo) + len(back)
     t_wall = time.perf_counter()
     state = TrackState(inputs, shot, options, writer, summary)
@@ -138,21 +147,40 @@ def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> Tra
             done_all = f == frames.stop - 1
             if (k + 1) % options.checkpoint_every == 0 or done_all:
                 with state.timer("author"):
-                    writer.checkpoint(first=frames.start, last=frames.stop - 1, done=f,
-                                      options=options.record(), inputs=record,
-                                      complete=False if two_way else None)
+                    writer.checkpoint(
+                        first=frames.start,
+                        last=frames.stop - 1,
+                        done=f,
+                        options=options.record(),
+                        inputs=record,
+                        complete=False if two_way else None,
+                    )
             if progress:
                 r = summary.mean_residual.get(f)
                 progress(k + 1, total, "" if r is None else f"residual {r:5.2f}px")
     finally:
         state.close()
     if two_way:
-        _track_backward(shot, inputs, options, writer, summary, frames, resets, back,
-                        progress=None if progress is None else
-                        (lambda k: progress(len(todo) + k, total, "backward")))
+        _track_backward(
+            shot,
+            inputs,
+            options,
+            writer,
+            summary,
+            frames,
+            resets,
+            back,
+            progress=None if progress is None else (lambda k: progress(len(todo) + k, total, "backward")),
+        )
         with Timer(summary.timings)("author"):
-            writer.checkpoint(first=frames.start, last=frames.stop - 1, done=frames.stop - 1,
-                              options=options.record(), inputs=record, complete=True)
+            writer.checkpoint(
+                first=frames.start,
+                last=frames.stop - 1,
+                done=frames.stop - 1,
+                options=options.record(),
+                inputs=record,
+                complete=True,
+            )
     summary.wall = time.perf_counter() - t_wall
     return summary
 
@@ -167,9 +195,17 @@ class _Collector:
         self.frames[int(frame)] = result
 
 
-def _track_backward(shot: Shot, inputs: TrackInputs, options: TrackOptions, writer: SolveWriter,
-                    summary: TrackSummary, frames: range, resets: np.ndarray, back: range,
-                    progress) -> None:
+def _track_backward(
+    shot: Shot,
+    inputs: TrackInputs,
+    options: TrackOptions,
+    writer: SolveWriter,
+    summary: TrackSummary,
+    frames: range,
+    resets: np.ndarray,
+    back: range,
+    progress,
+) -> None:
     """The backward pass of a two-way track, blended into solve.usda (``TrackOptions.both_ways``).
 
     The pass starts from the forward result at the last reset frame and runs
@@ -200,9 +236,16 @@ def _track_backward(shot: Shot, inputs: TrackInputs, options: TrackOptions, writ
             if fwd is None or w >= 1.0 or bwd.rotations is None:
                 continue
             anchors = {name: inputs.snake(name).anchors_at(int(f)) for name in fwd.snakes}
-            blended = blend_frame(fwd, bwd, w, inputs.model.hierarchy, anchors, shot.plane,
-                                  plate_depth=inputs.plate_depth,
-                                  across_edges=options.across_edges)
+            blended = blend_frame(
+                fwd,
+                bwd,
+                w,
+                inputs.model.hierarchy,
+                anchors,
+                shot.plane,
+                plate_depth=inputs.plate_depth,
+                across_edges=options.across_edges,
+            )
             writer.write_frame(int(f), blended)
             if blended.mean_residual is not None:
                 summary.mean_residual[int(f)] = blended.mean_residual

@@ -4,6 +4,7 @@ Pure Python; :func:`fauna_usd.track.track` takes the one and returns the other.
 The options that shape the result are recorded in solve.usda
 (:meth:`TrackOptions.record`), so ``--resume`` continues with them.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -137,13 +138,22 @@ class TrackOptions:
     solver: Callable | None = None
     incremental: bool = False
 
-    _RECORD: ClassVar[dict] = {"snakesOnly": "snakes_only", "occlusion": "occlusion", "velocity": "velocity",
-               "acrossEdges": "across_edges", "acrossIterations": "across_iterations",
-               "acrossTolerance": "across_tolerance", "tangentWeight": "tangent_weight",
-               "subpixel": "subpixel", "adjacentOcclusion": "adjacent_occlusion",
-               "solveTolerance": "solve_tolerance", "bothWays": "both_ways",
-               "keyPrior": "key_prior", "keyPriorTranslation": "key_prior_translation",
-               "keyPriorTurn": "key_prior_turn"}
+    _RECORD: ClassVar[dict] = {
+        "snakesOnly": "snakes_only",
+        "occlusion": "occlusion",
+        "velocity": "velocity",
+        "acrossEdges": "across_edges",
+        "acrossIterations": "across_iterations",
+        "acrossTolerance": "across_tolerance",
+        "tangentWeight": "tangent_weight",
+        "subpixel": "subpixel",
+        "adjacentOcclusion": "adjacent_occlusion",
+        "solveTolerance": "solve_tolerance",
+        "bothWays": "both_ways",
+        "keyPrior": "key_prior",
+        "keyPriorTranslation": "key_prior_translation",
+        "keyPriorTurn": "key_prior_turn",
+    }
 
     def with_record(self, record: dict) -> TrackOptions:
         """These options with the result-shaping ones of ``record`` (a resumed run's)."""

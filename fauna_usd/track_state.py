@@ -7,6 +7,7 @@ keeps the last two frames of state; :func:`fauna_usd.track.track` runs it
 frame after frame. Frames run forward (``direction=1``) or, in the backward
 pass of a two-way track, backward (``direction=-1``).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -54,8 +55,15 @@ class Timer:
 class TrackState:
     """What carries from one frame to the next (bounded: the last two frames), and one frame's steps."""
 
-    def __init__(self, inputs: TrackInputs, shot: Shot, options: TrackOptions, writer,
-                 summary: TrackSummary, direction: int = 1):
+    def __init__(
+        self,
+        inputs: TrackInputs,
+        shot: Shot,
+        options: TrackOptions,
+        writer,
+        summary: TrackSummary,
+        direction: int = 1,
+    ):
         #: +1: frames in increasing order (the track); -1: the backward pass of
         #: ``TrackOptions.both_ways`` ("previous" is then the next frame).
         self.direction = int(direction)
@@ -66,19 +74,26 @@ class TrackState:
         self.summary = summary
         self.timer = Timer(summary.timings)
         self.plane = shot.plane
-        self.keys = None if inputs.model is None else KeyPoses(
-            inputs.model.hierarchy, inputs.rotation_keys, inputs.translation_keys)
-        self.across = AcrossEdgeOptions(enabled=options.across_edges,
-                                        iterations=options.across_iterations,
-                                        tolerance=options.across_tolerance,
-                                        tangent_weight=options.tangent_weight)
+        self.keys = (
+            None
+            if inputs.model is None
+            else KeyPoses(inputs.model.hierarchy, inputs.rotation_keys, inputs.translation_keys)
+        )
+        self.across = AcrossEdgeOptions(
+            enabled=options.across_edges,
+            iterations=options.across_iterations,
+            tolerance=options.across_tolerance,
+            tangent_weight=options.tangent_weight,
+        )
         #: The solver's options with the tolerance and robust floor in world units.
         self.solve_options = inputs.solve_options
         if self.solve_options is not None and options.solve_tolerance is not None:
             upp = self.plane.units_per_pixel
             self.solve_options = dataclasses.replace(
-                self.solve_options, tolerance=options.solve_tolerance * upp,
-                robust_min_scale=ROBUST_FLOOR_PX * upp)
+                self.solve_options,
+                tolerance=options.solve_tolerance * upp,
+                robust_min_scale=ROBUST_FLOOR_PX * upp,
+            )
         self.tracked = {s.name: {} for s in inputs.snakes}
         self.prev_grey = None
         self.prev_frame = None
@@ -95,8 +110,12 @@ class TrackState:
         if not options.snakes_only and options.occlusion != "none" and inputs.anchored_any:
             from .occlusion import make_visibility
 
-            self.visibility = make_visibility(inputs.model, self.plane, prefer=options.occlusion,
-                                              adjacent_occlude=options.adjacent_occlusion)
+            self.visibility = make_visibility(
+                inputs.model,
+                self.plane,
+                prefer=options.occlusion,
+                adjacent_occlude=options.adjacent_occlusion,
+            )
             summary.occlusion_method = self.visibility.method
         else:
             summary.occlusion_method = "none"
@@ -147,7 +166,7 @@ class TrackState:
             return
         h = self.inputs.model.hierarchy
         self.prev_pose = (got.root_translate - h.rest_offsets[0], got.rotations)
-        keyed = self.keys.pins(f) is not None   # the forward pass wrote the keyed pose there
+        keyed = self.keys.pins(f) is not None  # the forward pass wrote the keyed pose there
         wr, wp = forward_kinematics(h, self.prev_pose[1], self.prev_pose[0])
         for name, result in got.snakes.items():
             pts = result.points
@@ -157,12 +176,14 @@ class TrackState:
                 # A key frame the snake has no user points in: its points start where the
                 # keyed pose puts its anchors (P = A, as in an anchor frame), not where the
                 # forward pass's contour has drifted to by then.
-                pts = np.clip(self.plane.world_to_pixels(self._anchor_world(wr, wp, *a)),
-                              0.0, [self.plane.width, self.plane.height])
+                pts = np.clip(
+                    self.plane.world_to_pixels(self._anchor_world(wr, wp, *a)),
+                    0.0,
+                    [self.plane.width, self.plane.height],
+                )
             self.tracked[name][f] = pts
         nxt = writer.read_frame(f + 1) if f + 1 <= last else None
-        self.prev2_pose = None if nxt is None else (nxt.root_translate - h.rest_offsets[0],
-                                                    nxt.rotations)
+        self.prev2_pose = None if nxt is None else (nxt.root_translate - h.rest_offsets[0], nxt.rotations)
         self.prev_grey = prepare(self.shot.read_frame(f), self.inputs.prep).grey_u8
         self.prev_frame = f
 
@@ -183,9 +204,14 @@ class TrackState:
             grey = prepared.grey_u8
         pose = pred_frames = prev_frames = None
         if not self.options.snakes_only:
-            pose = predict_pose(self.keys, f,
-                                self.prev_pose if self.prev_frame == f - d else None,
-                                self.prev2_pose, direction=d, velocity=self.options.velocity)
+            pose = predict_pose(
+                self.keys,
+                f,
+                self.prev_pose if self.prev_frame == f - d else None,
+                self.prev2_pose,
+                direction=d,
+                velocity=self.options.velocity,
+            )
             h = inp.model.hierarchy
             pred_frames = forward_kinematics(h, pose[1], pose[0])
             if self.prev_pose is not None and self.prev_frame == f - d:
@@ -198,30 +224,40 @@ class TrackState:
                 if not s.enabled_at(f):
                     continue
                 prev_ok = self.prev_frame == f - d
-                carry = None if dense is None else (
-                    lambda p, n=s.name: flows.setdefault(n, dense.carry(p)))
+                carry = None if dense is None else (lambda p, n=s.name: flows.setdefault(n, dense.carry(p)))
                 if d > 0:
                     pts, source = initial_points(
-                        f, s.params.propagation, tracked=self.tracked[s.name], user=s.user,
-                        rigid=s.params.rigid, prev_grey=self.prev_grey if prev_ok else None,
-                        cur_grey=grey, dense=carry)
+                        f,
+                        s.params.propagation,
+                        tracked=self.tracked[s.name],
+                        user=s.user,
+                        rigid=s.params.rigid,
+                        prev_grey=self.prev_grey if prev_ok else None,
+                        cur_grey=grey,
+                        dense=carry,
+                    )
                 elif not any(u <= f for u in s.user):
-                    continue      # the forward track has no points here either
-                else:             # time mirrored: "earlier" frames are the later ones
+                    continue  # the forward track has no points here either
+                else:  # time mirrored: "earlier" frames are the later ones
                     pts, source = initial_points(
-                        -f, s.params.propagation,
+                        -f,
+                        s.params.propagation,
                         tracked={-k: v for k, v in self.tracked[s.name].items()},
-                        user={-k: v for k, v in s.user.items()}, rigid=s.params.rigid,
-                        prev_grey=self.prev_grey if prev_ok else None, cur_grey=grey,
-                        dense=carry)
+                        user={-k: v for k, v in s.user.items()},
+                        rigid=s.params.rigid,
+                        prev_grey=self.prev_grey if prev_ok else None,
+                        cur_grey=grey,
+                        dense=carry,
+                    )
                 if pts is None:
                     continue
                 fc = flows.get(s.name) if source == "dense" else None
-                carried = self._carry(s, f, prev_frames, pred_frames,
-                                      pts if source in ("flow", "dense") else None, fc)
+                carried = self._carry(
+                    s, f, prev_frames, pred_frames, pts if source in ("flow", "dense") else None, fc
+                )
                 if carried is not None:
                     pts, source = carried, "model"
-                elif source == "dense":    # no model: lost points follow the found ones
+                elif source == "dense":  # no model: lost points follow the found ones
                     pts = self._follow_found(s, f, pts, fc)
                 active.append(s)
                 # Propagation (flow) may carry points off the plate: keep them on it.
@@ -243,7 +279,7 @@ class TrackState:
                 vis, k = {}, 0
                 for n in anchors:
                     m = len(anchors[n][0])
-                    vis[n] = vis_all[k:k + m]
+                    vis[n] = vis_all[k : k + m]
                     k += m
             else:
                 vis = {n: np.ones(len(anchors[n][0]), bool) for n in anchors}
@@ -255,12 +291,16 @@ class TrackState:
             if idx:
                 refs = [self._reference(active[i], f, prepared) for i in idx]
                 masks = [vis.get(active[i].name) for i in idx]
-                snapped = snap_frame([starts[i] for i in idx], prepared,
-                                     [active[i].params for i in idx], refs, masks)
+                snapped = snap_frame(
+                    [starts[i] for i in idx], prepared, [active[i].params for i in idx], refs, masks
+                )
                 if self.options.subpixel:
                     prm = [active[i].params for i in idx]
-                    side = (lambda pl, off: side_weights(pl, prepared, prm, refs, off)) \
-                        if any(p.side > 0 for p in prm) else None
+                    side = (
+                        (lambda pl, off: side_weights(pl, prepared, prm, refs, off))
+                        if any(p.side > 0 for p in prm)
+                        else None
+                    )
                     snapped = refine_across(snapped, prepared.energy, masks, weights=side)
                 for i, p in zip(idx, snapped):
                     starts[i] = p
@@ -269,34 +309,53 @@ class TrackState:
                     self._reference(s, f, prepared)
         points = {s.name: as_stored(p) for s, p in zip(active, starts)}
         confidence, lost = self._confidence(active, sources, points, flows, prepared)
-        vis_seen = vis     # anchors seen; the solve also drops lost points (weight 0)
-        vis = {n: v & ~lost[n] if n in lost and len(lost[n]) == len(v) else v
-               for n, v in vis.items()}
+        vis_seen = vis  # anchors seen; the solve also drops lost points (weight 0)
+        vis = {n: v & ~lost[n] if n in lost and len(lost[n]) == len(v) else v for n, v in vis.items()}
         # Solve.
         residual_px = {}
         world = None
         mean_res = None
         if pose is not None:
             with tm("solve"):
-                freedoms = {n: (inp.snake(n).translate, inp.snake(n).in_plane,
-                                inp.snake(n).out_of_plane) for n in anchors}
-                fit = solve_snakes(inp.model.hierarchy, pose, anchors, points, vis, freedoms,
-                                   self.plane, plate_depth=inp.plate_depth, across=self.across,
-                                   solve_options=self.solve_options, pins=self.keys.pins(f),
-                                   solver=self.options.solver, prior=self._prior(f),
-                                   prior_turn=self.options.key_prior_turn)
-                pose, residual_px, world = (fit.root_translation, fit.rotations), fit.residuals, \
-                    fit.world
+                freedoms = {
+                    n: (inp.snake(n).translate, inp.snake(n).in_plane, inp.snake(n).out_of_plane)
+                    for n in anchors
+                }
+                fit = solve_snakes(
+                    inp.model.hierarchy,
+                    pose,
+                    anchors,
+                    points,
+                    vis,
+                    freedoms,
+                    self.plane,
+                    plate_depth=inp.plate_depth,
+                    across=self.across,
+                    solve_options=self.solve_options,
+                    pins=self.keys.pins(f),
+                    solver=self.options.solver,
+                    prior=self._prior(f),
+                    prior_turn=self.options.key_prior_turn,
+                )
+                pose, residual_px, world = (fit.root_translation, fit.rotations), fit.residuals, fit.world
             if residual_px:
                 allv = np.concatenate([residual_px[n][vis[n]] for n in residual_px])
                 mean_res = float(allv.mean()) if len(allv) else float("nan")
                 self.summary.mean_residual[f] = mean_res
         # Author.
         with tm("author"):
-            result = FrameResult(snakes={s.name: SnakeResult(points[s.name], vis_seen.get(s.name),
-                                                             residual_px.get(s.name),
-                                                             confidence[s.name], lost[s.name])
-                                         for s in active})
+            result = FrameResult(
+                snakes={
+                    s.name: SnakeResult(
+                        points[s.name],
+                        vis_seen.get(s.name),
+                        residual_px.get(s.name),
+                        confidence[s.name],
+                        lost[s.name],
+                    )
+                    for s in active
+                }
+            )
             if pose is not None:
                 t, r = pose
                 r = as_stored(rot.normalize(r))
@@ -327,8 +386,7 @@ class TrackState:
         if o.key_prior <= 0:
             return None
         key_t, key_r = self.keys.pose(f)
-        return KeyPrior(key_r, key_t, weight=o.key_prior,
-                        translation_weight=o.key_prior_translation)
+        return KeyPrior(key_r, key_t, weight=o.key_prior, translation_weight=o.key_prior_translation)
 
     def _dense_flow(self, f: int, grey):
         """The dense flow (:class:`fauna_usd.contours.dense.DenseFlow`) from the
@@ -338,31 +396,44 @@ class TrackState:
 
         if self.prev_frame != f - self.direction or self.prev_grey is None:
             return None
-        prev = [self.tracked[s.name].get(f - self.direction, s.user.get(f - self.direction))
-                for s in self.inputs.snakes if s.params.propagation == "dense"]
+        prev = [
+            self.tracked[s.name].get(f - self.direction, s.user.get(f - self.direction))
+            for s in self.inputs.snakes
+            if s.params.propagation == "dense"
+        ]
         prev = [p for p in prev if p is not None]
         return DenseFlow(self.prev_grey, grey, prev, settings=self.flow_settings) if prev else None
 
-    def _carry(self, snake: TrackSnake, f: int, prev_frames, pred_frames, flow_points,
-               flow=None):
+    def _carry(self, snake: TrackSnake, f: int, prev_frames, pred_frames, flow_points, flow=None):
         """Points of ``snake`` at ``f`` carried with the model
         (:func:`fauna_usd.contours.carry.carry_with_model`; ``flow``: the dense
         flow's :class:`~fauna_usd.contours.dense.FlowCarry`, fused by its
         consistency), or None when the snake does not propagate by "model" or
         "dense", has user points at ``f``, or lacks anchors or a previous solve
         (flow or the other propagation is used alone then)."""
-        if (pred_frames is None or prev_frames is None
-                or snake.params.propagation not in ("model", "dense") or f in snake.user):
+        if (
+            pred_frames is None
+            or prev_frames is None
+            or snake.params.propagation not in ("model", "dense")
+            or f in snake.user
+        ):
             return None
         prev = self.tracked[snake.name].get(f - self.direction)
         a = snake.anchors_at(f, later=self.direction < 0)
         if prev is None or a is None or len(a[0]) != len(prev):
             return None
         lost = self.lost.get(snake.name)
-        return carry_with_model(prev, a, prev_frames, pred_frames, self.plane,
-                                plate_depth=self.inputs.plate_depth, flow_points=flow_points,
-                                flow_error=None if flow is None else flow.error,
-                                lost=lost if lost is not None and len(lost) == len(prev) else None)
+        return carry_with_model(
+            prev,
+            a,
+            prev_frames,
+            pred_frames,
+            self.plane,
+            plate_depth=self.inputs.plate_depth,
+            flow_points=flow_points,
+            flow_error=None if flow is None else flow.error,
+            lost=lost if lost is not None and len(lost) == len(prev) else None,
+        )
 
     def _follow_found(self, snake: TrackSnake, f: int, pts, flow):
         """Without a model, the points lost at the previous frame take the motion of
@@ -389,10 +460,11 @@ class TrackState:
                 conf[s.name], lost[s.name] = np.ones(len(p)), np.zeros(len(p), bool)
                 continue
             fc = flows.get(s.name)
-            c = point_confidence(None if fc is None or len(fc.confidence) != len(p)
-                                 else fc.confidence,
-                                 edge_confidence(prepared.energy, p),
-                                 self.side_confidence(s, p, prepared))
+            c = point_confidence(
+                None if fc is None or len(fc.confidence) != len(p) else fc.confidence,
+                edge_confidence(prepared.energy, p),
+                self.side_confidence(s, p, prepared),
+            )
             conf[s.name] = as_stored(c)
             lost[s.name] = lost_points(c, s.params.lost_threshold)
         return conf, lost
@@ -414,11 +486,11 @@ class TrackState:
         if pts is None:
             raise StageError(f"{snake.path}: reference frame {rf} has no user points")
         img = prepared if rf == f else _prepare_frame(self.shot, rf, self.inputs.prep)
-        ref = Reference.from_points(np.asarray(pts, float), img, frame=rf, params=snake.params,
-                                    inside=self._inside(snake, rf, pts))
+        ref = Reference.from_points(
+            np.asarray(pts, float), img, frame=rf, params=snake.params, inside=self._inside(snake, rf, pts)
+        )
         self.references[snake.name] = (rf, ref)
         return ref
-
 
     def _inside(self, snake: TrackSnake, rf: int, pts):
         """Side of the snake toward its anchor segments' axes at the key pose of ``rf``
@@ -426,8 +498,7 @@ class TrackState:
         off, ``fauna:insideSide`` set, or no anchors or model (the image decides)."""
         p = snake.params
         a = snake.anchors_at(rf)
-        if p.side <= 0 or p.inside_side != "auto" or self.keys is None or a is None \
-                or len(a[0]) != len(pts):
+        if p.side <= 0 or p.inside_side != "auto" or self.keys is None or a is None or len(a[0]) != len(pts):
             return None
         from .contours.params import inside_toward
 
@@ -437,8 +508,7 @@ class TrackState:
         h = self.inputs.model.hierarchy
         wr, wp = forward_kinematics(h, *predict_pose(self.keys, rf)[::-1])
         tips = wp[segs] + np.einsum("kij,kj->ki", wr[segs], h.axes[segs] * h.lengths[segs, None])
-        return inside_toward(pts, self.plane.world_to_pixels(wp[segs]),
-                             self.plane.world_to_pixels(tips))
+        return inside_toward(pts, self.plane.world_to_pixels(wp[segs]), self.plane.world_to_pixels(tips))
 
 
 def _prepare_frame(shot: Shot, frame: int, settings):

@@ -6,6 +6,7 @@ first, and blends the two frame by frame so neither pass's drift reaches the
 far end of an interval between resets. Pure numpy; pixels are image pixels
 (x right, y down), world units those of :mod:`fauna_usd.kinematics`.
 """
+
 from __future__ import annotations
 
 from typing import TYPE_CHECKING
@@ -71,9 +72,9 @@ def forward_weights(frames: np.ndarray, resets: np.ndarray) -> np.ndarray:
     resets = np.asarray(resets, dtype=int)
     if len(resets) == 0:
         return np.ones(len(frames))
-    i = np.searchsorted(resets, frames, side="right")          # resets[i - 1] <= f < resets[i]
+    i = np.searchsorted(resets, frames, side="right")  # resets[i - 1] <= f < resets[i]
     a = np.where(i > 0, frames - resets[np.maximum(i - 1, 0)], np.inf)
-    j = np.searchsorted(resets, frames, side="left")           # resets[j] >= f
+    j = np.searchsorted(resets, frames, side="left")  # resets[j] >= f
     b = np.where(j < len(resets), resets[np.minimum(j, len(resets) - 1)] - frames, np.inf)
     w = np.ones(len(frames))
     both = np.isfinite(a) & np.isfinite(b) & (a + b > 0)
@@ -82,9 +83,17 @@ def forward_weights(frames: np.ndarray, resets: np.ndarray) -> np.ndarray:
     return w
 
 
-def blend_frame(fwd: FrameResult, bwd: FrameResult, w: float, hierarchy: Hierarchy,
-                anchors: dict, plane: ImagePlane, *, plate_depth: float,
-                across_edges: bool = False) -> FrameResult:
+def blend_frame(
+    fwd: FrameResult,
+    bwd: FrameResult,
+    w: float,
+    hierarchy: Hierarchy,
+    anchors: dict,
+    plane: ImagePlane,
+    *,
+    plate_depth: float,
+    across_edges: bool = False,
+) -> FrameResult:
     """One frame of a two-way track: the weighted mean of its forward and backward results.
 
     The pose by normalised linear interpolation of quaternions on one
@@ -126,10 +135,11 @@ def blend_frame(fwd: FrameResult, bwd: FrameResult, w: float, hierarchy: Hierarc
     world = fwd.world
     if world is not None and bwd.world is not None:
         turn = float(bwd.world.rotation) - world.rotation
-        turn = (turn + np.pi) % (2.0 * np.pi) - np.pi      # the shorter way round
-        world = WorldMotion(w * world.translation
-                            + (1.0 - w) * np.asarray(bwd.world.translation, float),
-                            world.rotation + (1.0 - w) * turn)
+        turn = (turn + np.pi) % (2.0 * np.pi) - np.pi  # the shorter way round
+        world = WorldMotion(
+            w * world.translation + (1.0 - w) * np.asarray(bwd.world.translation, float),
+            world.rotation + (1.0 - w) * turn,
+        )
     wr, wp = forward_kinematics(h, rots, root - h.rest_offsets[0])
     snakes, anchors_world, res_all = {}, {}, []
     for name, sf in fwd.snakes.items():
@@ -137,11 +147,11 @@ def blend_frame(fwd: FrameResult, bwd: FrameResult, w: float, hierarchy: Hierarc
         got = bwd.snakes.get(name)
         conf, lost = sf.confidence, sf.lost
         if got is None or len(got.points) != len(p_f):
-            pts, vis = p_f, v_f          # only the forward pass tracked it here
+            pts, vis = p_f, v_f  # only the forward pass tracked it here
         else:
             pts = w * p_f + (1.0 - w) * np.asarray(got.points, float)
             vis = v_f if w >= 0.5 else got.visible
-            if w < 0.5:                  # confidence and loss: the dominant pass's, like vis
+            if w < 0.5:  # confidence and loss: the dominant pass's, like vis
                 conf, lost = got.confidence, got.lost
         res = None
         a = anchors.get(name)
@@ -149,17 +159,22 @@ def blend_frame(fwd: FrameResult, bwd: FrameResult, w: float, hierarchy: Hierarc
             aw = anchor_world(wr, wp, *a, plate_depth=plate_depth)
             anchors_world[name] = aw
             diff = pts - plane.world_to_pixels(aw)
-            if across_edges:   # the across-edge residual, as the solve reports it
+            if across_edges:  # the across-edge residual, as the solve reports it
                 res = np.abs(np.sum(diff * polyline_normals(pts), axis=1))
             else:
                 res = np.linalg.norm(diff, axis=1)
-            if world is not None:   # world anchors are seen moved by the world motion
+            if world is not None:  # world anchors are seen moved by the world motion
                 body = np.asarray(a[0]) >= 0
                 seen = rotate(aw[~body, :2], world.rotation) + world.translation
                 res[~body] = np.linalg.norm(plane.world_to_pixels(seen) - pts[~body], axis=1)
             res_all.append(res if vis is None else res[np.asarray(vis, bool)])
         snakes[name] = SnakeResult(pts, vis, res, conf, lost)
-    mean_res = float(np.concatenate(res_all).mean()) if res_all and \
-        sum(len(r) for r in res_all) else None
-    return FrameResult(snakes=snakes, rotations=as_stored(rots), root_translate=root, world=world,
-                       anchors_world=anchors_world, mean_residual=mean_res)
+    mean_res = float(np.concatenate(res_all).mean()) if res_all and sum(len(r) for r in res_all) else None
+    return FrameResult(
+        snakes=snakes,
+        rotations=as_stored(rots),
+        root_translate=root,
+        world=world,
+        anchors_world=anchors_world,
+        mean_residual=mean_res,
+    )

@@ -1,4 +1,5 @@
 """Shared test fixtures: paths, generated plates, the CLI as a subprocess."""
+
 from __future__ import annotations
 
 import os
@@ -27,15 +28,15 @@ def shared_data(*parts: str) -> Path:
 
 def run_cli(*args: str, cwd: Path | None = None, check: bool | None = None) -> subprocess.CompletedProcess:
     """Run ``fauna-usd ARGS`` as a user would, in a subprocess."""
-    proc = subprocess.run([sys.executable, "-m", "fauna_usd", *map(str, args)],
-                          capture_output=True, text=True, cwd=cwd)
+    proc = subprocess.run(
+        [sys.executable, "-m", "fauna_usd", *map(str, args)], capture_output=True, text=True, cwd=cwd
+    )
     if check and proc.returncode != 0:
         raise AssertionError(f"fauna-usd {' '.join(map(str, args))} failed:\n{proc.stdout}\n{proc.stderr}")
     return proc
 
 
-def write_plates(folder: Path, count: int, size=(64, 48), seed=0, pattern="f.{:04d}.png",
-                 first=1) -> list:
+def write_plates(folder: Path, count: int, size=(64, 48), seed=0, pattern="f.{:04d}.png", first=1) -> list:
     """Write ``count`` noisy frames with a moving bright disc; return their paths."""
     from fauna_usd.images import write_image
 

@@ -1,10 +1,12 @@
 """A small real shot for the contours room's USD and CLI tests: the generated
 ellipse sequence written as PNG frames and ingested with fauna_usd.ingest."""
+
 from __future__ import annotations
 
 from pathlib import Path
 
 import contours_synth as S
+
 from fauna_usd.images import write_image
 from fauna_usd.ingest import ingest
 from fauna_usd.stage.shot import Shot

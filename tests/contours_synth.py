@@ -1,6 +1,7 @@
 """Generated test sequences for the contours room: a bright ellipse that
 translates, rotates and deforms over a textured, noisy background, with its
 true edge known analytically. Pixels: x right, y down, origin top-left corner."""
+
 from __future__ import annotations
 
 import cv2
@@ -41,8 +42,9 @@ def texture(rng, shape=(H, W)) -> np.ndarray:
     return 0.3 + 0.04 * up
 
 
-def frame(f: int, *, seed: int = 0, n_frames: int = 30, noise: float = 0.03,
-          fg=(0.9, 0.75, 0.6), hue_bg=False) -> np.ndarray:
+def frame(
+    f: int, *, seed: int = 0, n_frames: int = 30, noise: float = 0.03, fg=(0.9, 0.75, 0.6), hue_bg=False
+) -> np.ndarray:
     """RGB float32 (H, W, 3) frame f."""
     rng = np.random.default_rng(seed)  # same background every frame
     bg = texture(rng)

@@ -1,4 +1,5 @@
 """Helpers of the editor tests: a copy of the quadruped sample shot, a client, layer reads."""
+
 from __future__ import annotations
 
 import shutil

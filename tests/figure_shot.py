@@ -8,6 +8,7 @@ interpolation alone misses the bend in between), and snakes at frame 1 run
 around the free ends and along the middle segment (:data:`SNAKES`), anchored
 there to their segments.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -17,17 +18,17 @@ from pxr import Gf, Vt
 
 from fauna_usd import rotations as rot
 from fauna_usd.contours.snap import snap_to_edges
-from fauna_usd.prep import prepare
-from fauna_usd.stage.snakes import prep_settings
 from fauna_usd.images import write_image
 from fauna_usd.ingest import ingest
 from fauna_usd.kinematics import forward_kinematics
 from fauna_usd.models import model_from_table
+from fauna_usd.prep import prepare
 from fauna_usd.projection import ImagePlane
 from fauna_usd.render import ShadedRenderer, cluttered_background
 from fauna_usd.stage import snakes as S
 from fauna_usd.stage.model_io import write_model_asset
 from fauna_usd.stage.shot import Shot, anchors_path
+from fauna_usd.stage.snakes import prep_settings
 
 W, H, UPP = 320, 240, 0.00625
 # name, parent, offset, axis, length, chain, influence, radii (across, along, across)
@@ -47,9 +48,14 @@ def true_motion(n: int):
     that are far from linear in time, so key interpolation misses them."""
     t = np.linspace(0.0, 1.0, n)
     trans = np.stack([0.15 * t, 0.05 * np.sin(np.pi * t), np.zeros(n)], axis=1)
-    ang = np.stack([8.0 * np.sin(np.pi * t),             # root turns and comes back
-                    25.0 * np.sin(np.pi * t),            # b bends up to 25 degrees mid-shot
-                    -20.0 * np.sin(np.pi * t)], 1)       # c bends the other way
+    ang = np.stack(
+        [
+            8.0 * np.sin(np.pi * t),  # root turns and comes back
+            25.0 * np.sin(np.pi * t),  # b bends up to 25 degrees mid-shot
+            -20.0 * np.sin(np.pi * t),
+        ],
+        1,
+    )  # c bends the other way
     z = np.tile([0.0, 0.0, 1.0], (n, 3, 1))
     return trans, rot.from_axis_angle(z, np.radians(ang)), ang
 
@@ -69,10 +75,10 @@ def outline_points(model, wr, wp, plane: ImagePlane, segment: int, u_deg: np.nda
 #: Snakes of the figure: (name, segment, outline angles). Only free ends are wrapped:
 #: where two segments meet, their outlines overlap and hide each other.
 SNAKES = [
-    ("a_end", 0, np.linspace(60.0, 300.0, 11)),      # around the root's free end
-    ("b_top", 1, np.linspace(125.0, 55.0, 6)),        # the middle segment's two sides
+    ("a_end", 0, np.linspace(60.0, 300.0, 11)),  # around the root's free end
+    ("b_top", 1, np.linspace(125.0, 55.0, 6)),  # the middle segment's two sides
     ("b_bottom", 1, np.linspace(-125.0, -55.0, 6)),
-    ("c_end", 2, np.linspace(-120.0, 120.0, 11)),    # around the free tip
+    ("c_end", 2, np.linspace(-120.0, 120.0, 11)),  # around the free tip
 ]
 
 
@@ -105,9 +111,11 @@ def build(folder: Path, n: int = 24, *, seed: int = 0) -> Path:
             for i, p in enumerate(shot.segment_paths):
                 q = rots[f - 1, i]
                 stage.GetPrimAtPath(p).GetAttribute("fauna:keyRotation").Set(
-                    Gf.Quatf(*map(float, (q[3], q[0], q[1], q[2]))), f)
+                    Gf.Quatf(*map(float, (q[3], q[0], q[1], q[2]))), f
+                )
             stage.GetPrimAtPath(shot.segment_paths[0]).GetAttribute("fauna:keyTranslation").Set(
-                Gf.Vec3f(*map(float, trans[f - 1] + h.rest_offsets[0])), f)
+                Gf.Vec3f(*map(float, trans[f - 1] + h.rest_offsets[0])), f
+            )
     wr, wp = forward_kinematics(h, rots[0], trans[0])
     from fauna_usd.anchoring import make_anchors
 
@@ -118,12 +126,22 @@ def build(folder: Path, n: int = 24, *, seed: int = 0) -> Path:
             # (sub-pixel), as fauna-usd snake snap does.
             px = outline_points(model, wr, wp, plane, i, u)
             px = snap_to_edges(px, prepare(shot.read_frame(1), prep_settings(shot.plate_prim)))
-            S.add_snake(stage, setup, sname, 1, px, plate_size=(W, H), frames=shot.frames,
-                        units_per_pixel=UPP, segment=name)
+            S.add_snake(
+                stage,
+                setup,
+                sname,
+                1,
+                px,
+                plate_size=(W, H),
+                frames=shot.frames,
+                units_per_pixel=UPP,
+                segment=name,
+            )
             with shot.editing("setup"):  # only the root's snakes translate (paper 3.5.1)
                 stage.GetPrimAtPath(f"/Shot/Snakes/{sname}").GetAttribute("fauna:translate").Set(i == 0)
-            segs, local = make_anchors(h, wr, wp, plane.pixels_to_world(px)[:, :2],
-                                       designated=np.full(len(px), i))
+            segs, local = make_anchors(
+                h, wr, wp, plane.pixels_to_world(px)[:, :2], designated=np.full(len(px), i)
+            )
             with shot.editing("setup"):
                 anc = stage.DefinePrim(anchors_path(sname), "FaunaAnchors")
                 anc.CreateRelationship("fauna:snake").SetTargets([f"/Shot/Snakes/{sname}"])

@@ -1,4 +1,5 @@
 """Shared helpers of the mocap tests: where the real data lives, an independent BVH reader."""
+
 from __future__ import annotations
 
 from pathlib import Path

@@ -1,4 +1,5 @@
 """Shared helpers of the solver tests: known poses, synthetic contours, angle read-outs."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -10,10 +11,16 @@ from fauna_usd.kinematics import Hierarchy, forward_kinematics
 
 def figure1(influence=("own", "own", "own"), chains=("", "arm", "arm"), **kw) -> Hierarchy:
     """A three-segment chain like the paper's Figure 1 (a root, b, c), metres."""
-    return Hierarchy(names=("a", "b", "c"), parents=(-1, 0, 1),
-                     rest_offsets=((0.0, 0.0, 0.0), (0.5, 0.0, 0.0), (0.4, 0.0, 0.0)),
-                     axes=((1, 0, 0), (1, 0, 0), (1, 0, 0)), lengths=(0.5, 0.4, 0.3),
-                     chains=chains, influence=influence, **kw)
+    return Hierarchy(
+        names=("a", "b", "c"),
+        parents=(-1, 0, 1),
+        rest_offsets=((0.0, 0.0, 0.0), (0.5, 0.0, 0.0), (0.4, 0.0, 0.0)),
+        axes=((1, 0, 0), (1, 0, 0), (1, 0, 0)),
+        lengths=(0.5, 0.4, 0.3),
+        chains=chains,
+        influence=influence,
+        **kw,
+    )
 
 
 def human(influence=None):
@@ -76,8 +83,9 @@ def move_pose(hierarchy, rotations, translation, shift, theta_deg, phi_deg):
     return q, tr
 
 
-def contour_points(hierarchy, rotations, translation, *, per_segment=6, half_width=0.05,
-                   segments=None, return_owner=False):
+def contour_points(
+    hierarchy, rotations, translation, *, per_segment=6, half_width=0.05, segments=None, return_owner=False
+):
     """Contour points on both sides of each segment's projected axis (world X, Y)."""
     wr, wp = forward_kinematics(hierarchy, rotations, translation)
     pts, owner = [], []
@@ -139,8 +147,7 @@ def pose_from_directions(hierarchy, base_rotations, translation, azimuth, elevat
     return q
 
 
-def random_problem(hierarchy, rng, *, base=None, shift=0.1, max_in=30.0, max_out=20.0,
-                   elev=(30.0, 45.0)):
+def random_problem(hierarchy, rng, *, base=None, shift=0.1, max_in=30.0, max_out=20.0, elev=(30.0, 45.0)):
     """Pose 1 with every segment 30-45 degrees out of the plate, pose 2 turned from it
     by up to ``max_in`` degrees in the plate and ``max_out`` out of it, root shifted."""
     n = len(hierarchy)
@@ -156,8 +163,9 @@ def random_problem(hierarchy, rng, *, base=None, shift=0.1, max_in=30.0, max_out
     return q1, t1, q2, t2
 
 
-def tracking_sequence(hierarchy, rng, frames, *, base=None, noise=0.0, step_in=3.0,
-                      step_out=2.0, shift=0.01, min_elev=15.0):
+def tracking_sequence(
+    hierarchy, rng, frames, *, base=None, noise=0.0, step_in=3.0, step_out=2.0, shift=0.01, min_elev=15.0
+):
     """A tracked shot: anchors made at a random first pose, then ``frames`` frames of
     small motion (per segment up to ``step_in`` degrees in the plate and ``step_out``
     out of it, the root up to ``shift`` world units), segments kept at least

@@ -1,18 +1,18 @@
 """Anchoring contour points to segments (paper section 3.4)."""
+
 import numpy as np
 import pytest
+from solve_helpers import figure1
 
 from fauna_usd import rotations as rot
 from fauna_usd.anchoring import NEAREST, WORLD, anchor_world, axis_segments, make_anchors
 from fauna_usd.errors import InputError
 from fauna_usd.kinematics import Hierarchy, forward_kinematics
-from solve_helpers import figure1
 
 
 def _tilted_pose(h):
     # a: along +X tilted 30 degrees toward the viewer; b turned 40 degrees in the plate.
-    q = np.stack([rot.from_euler_xyz([0, -30, 0]), rot.from_euler_xyz([0, 30, 40]),
-                  rot.IDENTITY])
+    q = np.stack([rot.from_euler_xyz([0, -30, 0]), rot.from_euler_xyz([0, 30, 40]), rot.IDENTITY])
     return q, np.array([0.1, 0.2, 0.0])
 
 
@@ -25,7 +25,7 @@ def test_nearest_segment_and_z_of_the_nearest_axis_location():
     fr = np.array([0.2, 0.5, 0.8])
     pts, owner, zs = [], [], []
     for s in range(3):
-        d = (ends[s] - starts[s])
+        d = ends[s] - starts[s]
         perp = np.array([-d[1], d[0]]) / np.hypot(d[0], d[1])
         for k, f in enumerate(fr):
             pts.append(starts[s, :2] + f * d[:2] + (0.03 if k % 2 else -0.03) * perp)
@@ -83,8 +83,13 @@ def test_designated_segments_and_world():
 
 
 def test_zero_length_segments_are_never_nearest():
-    h = Hierarchy(names=("root", "tip"), parents=(-1, 0), rest_offsets=((0, 0, 0), (1, 0, 0)),
-                  axes=((1, 0, 0), (1, 0, 0)), lengths=(1.0, 0.0))
+    h = Hierarchy(
+        names=("root", "tip"),
+        parents=(-1, 0),
+        rest_offsets=((0, 0, 0), (1, 0, 0)),
+        axes=((1, 0, 0), (1, 0, 0)),
+        lengths=(1.0, 0.0),
+    )
     wr, wp = forward_kinematics(h, np.tile(rot.IDENTITY, (2, 1)), np.zeros(3))
     seg, _ = make_anchors(h, wr, wp, np.array([[1.0, 0.0], [1.2, 0.0]]))
     assert list(seg) == [0, 0]

@@ -5,6 +5,7 @@ points every 8 frames); the CLI as a subprocess like a user would run it, a
 two-worker local cluster, and a scheduler and workers started apart as a
 studio would run them.
 """
+
 from __future__ import annotations
 
 import os
@@ -71,7 +72,7 @@ def table(out: str) -> dict:
     rows = {}
     lines = out.splitlines()
     start = next(k for k, ln in enumerate(lines) if ln.split()[:4] == ["shot", "frames", "fps", "result"])
-    for ln in lines[start + 1:]:
+    for ln in lines[start + 1 :]:
         m = re.match(r"(\S+)\s+(\d+)\s+(\S+)\s+(.*)$", ln)
         if m:
             rows[m.group(1)] = (int(m.group(2)), m.group(3), m.group(4))
@@ -96,18 +97,34 @@ def first_batch(tmp_path_factory):
     cut_shot(shots / "sh_bad", 10)
     (shots / "sh_bad" / "plates" / "f.0004.png").write_bytes(b"not a png")
     cut_shot(shots / "sh_corrupt", 10)
-    (shots / "sh_corrupt" / "corrections.usda").write_text("#usda 1.0\ndef Xform \"Shot\" {\n")
+    (shots / "sh_corrupt" / "corrections.usda").write_text('#usda 1.0\ndef Xform "Shot" {\n')
     for name in ("sh_a", "sh_b"):
         shutil.copytree(shots / name, ref / name)
     t0 = time.perf_counter()
-    proc = subprocess.Popen([sys.executable, "-m", "fauna_usd", "batch", "sh_a", "sh_b", "sh_bad",
-                             "sh_corrupt", "--workers", "2"], cwd=shots, text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "fauna_usd",
+            "batch",
+            "sh_a",
+            "sh_b",
+            "sh_bad",
+            "sh_corrupt",
+            "--workers",
+            "2",
+        ],
+        cwd=shots,
+        text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     for name in ("sh_a", "sh_b"):
         run_cli("track", ref / name, check=True)
     out, err = proc.communicate(timeout=600)
-    return SimpleNamespace(shots=shots, ref=ref, rc=proc.returncode, out=out, err=err,
-                           seconds=time.perf_counter() - t0)
+    return SimpleNamespace(
+        shots=shots, ref=ref, rc=proc.returncode, out=out, err=err, seconds=time.perf_counter() - t0
+    )
 
 
 def test_batch_equals_track_one_shot_at_a_time(first_batch):
@@ -123,7 +140,7 @@ def test_a_broken_shot_fails_alone(first_batch):
     assert set(rows) == {"sh_a", "sh_b", "sh_bad", "sh_corrupt"}
     assert rows["sh_bad"][2].startswith("failed: ") and "f.0004.png" in rows["sh_bad"][2]
     assert rows["sh_corrupt"][2].startswith("failed: ") and "corrections.usda" in rows["sh_corrupt"][2]
-    assert len(first_batch.out.strip().splitlines()) == 5     # the header and one line a shot
+    assert len(first_batch.out.strip().splitlines()) == 5  # the header and one line a shot
     assert "2 of 4 shots failed" in first_batch.err
     assert "Traceback" not in first_batch.err
 
@@ -131,7 +148,7 @@ def test_a_broken_shot_fails_alone(first_batch):
 def test_a_rerun_skips_unchanged_shots(first_batch):
     shots = first_batch.shots
     with open(shots / "sh_b" / "corrections.usda", "a") as fh:
-        fh.write("\n")                          # the user saved the layer again: sh_b runs
+        fh.write("\n")  # the user saved the layer again: sh_b runs
     proc = batch("sh_a", "sh_b", "sh_bad", "--workers", "2", cwd=shots)
     rows = table(proc.stdout)
     assert rows["sh_a"][2].startswith("skipped: unchanged since its last batch"), proc.stdout
@@ -146,15 +163,29 @@ def test_split_shot_equals_a_whole_track(tmp_path):
     """Cut at frame 17 (every segment and the root keyed, every snake has user points):
     the two intervals tracked apart and joined give the whole track's solve.usda, byte for byte."""
     split, whole = cut_shot(tmp_path / "split", 20), cut_shot(tmp_path / "whole", 20)
-    proc = subprocess.Popen([sys.executable, "-m", "fauna_usd", "batch", str(split), "--split",
-                             "--workers", "2", "--occlusion", "analytic"], text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "fauna_usd",
+            "batch",
+            str(split),
+            "--split",
+            "--workers",
+            "2",
+            "--occlusion",
+            "analytic",
+        ],
+        text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     run_cli("track", whole, "--occlusion", "analytic", check=True)
     out, err = proc.communicate(timeout=600)
     assert proc.returncode == 0, out + err
     assert table(out)["split"][2] == "ok: track (2 intervals joined)", out
     same_layer(split, whole)
-    assert not list(tmp_path.glob(".split.batch-*"))            # scratch copies removed
+    assert not list(tmp_path.glob(".split.batch-*"))  # scratch copies removed
     again = run_cli("track", split, "--occlusion", "analytic", check=True).stdout
     assert "nothing to re-track" in again
 
@@ -168,14 +199,31 @@ def test_ctrl_c_stops_cleanly(tmp_path):
 
     short, long_ = cut_shot(tmp_path / "short", 4), tmp_path / "long"
     shutil.copytree(SAMPLE, long_)
-    proc = subprocess.Popen([sys.executable, "-m", "fauna_usd", "batch", "short", "long",
-                             "--workers", "2", "--checkpoint-every", "2"], cwd=tmp_path, text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "fauna_usd",
+            "batch",
+            "short",
+            "long",
+            "--workers",
+            "2",
+            "--checkpoint-every",
+            "2",
+        ],
+        cwd=tmp_path,
+        text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     try:
         t0 = time.monotonic()
-        while not ((short / ".fauna-batch.json").exists()
-                   and "lastFrame" in (long_ / "solve.usda").read_text()):
+        while not (
+            (short / ".fauna-batch.json").exists() and "lastFrame" in (long_ / "solve.usda").read_text()
+        ):
             assert proc.poll() is None and time.monotonic() - t0 < 300, proc.communicate()
             time.sleep(0.2)
         os.killpg(proc.pid, signal.SIGINT)
@@ -188,7 +236,7 @@ def test_ctrl_c_stops_cleanly(tmp_path):
     assert rows["short"][2] in ("ok: track", "ok: finished (reported by its record after Ctrl-C)")
     assert rows["long"][2].startswith("interrupted"), out
     assert "Traceback" not in err, err
-    for _ in range(50):          # the workers end with the cluster
+    for _ in range(50):  # the workers end with the cluster
         try:
             os.killpg(proc.pid, 0)
         except ProcessLookupError:
@@ -201,8 +249,13 @@ def test_ctrl_c_stops_cleanly(tmp_path):
 
 
 def _start(args: list) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "dask", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "dask", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
 
 
 def _stop(proc: subprocess.Popen | None) -> None:
@@ -235,11 +288,11 @@ def test_a_scheduler_and_workers_started_apart(tmp_path):
     shot, ref = cut_shot(tmp_path / "sh_ext", 10), cut_shot(tmp_path / "ref", 10)
     sched = workers = None
     try:
-        sched = _start(["scheduler", "--host", "127.0.0.1", "--port", "0",
-                        "--no-dashboard"])
+        sched = _start(["scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard"])
         addr = _scheduler_address(sched)
-        workers = _start(["worker", addr, "--nworkers", "2", "--nthreads", "1",
-                          "--no-dashboard", "--host", "127.0.0.1"])
+        workers = _start(
+            ["worker", addr, "--nworkers", "2", "--nthreads", "1", "--no-dashboard", "--host", "127.0.0.1"]
+        )
         run_cli("track", ref, "--occlusion", "analytic", check=True)
         seen = {}
 
@@ -247,9 +300,9 @@ def test_a_scheduler_and_workers_started_apart(tmp_path):
             client.wait_for_workers(2, timeout=120)
             seen.update(client.run(lambda: __import__("fauna_usd").__file__))
 
-        results, interrupted = run_batch([shot, tmp_path / "nowhere"],
-                                         BatchOptions(occlusion="analytic"), scheduler=addr,
-                                         on_cluster=look)
+        results, interrupted = run_batch(
+            [shot, tmp_path / "nowhere"], BatchOptions(occlusion="analytic"), scheduler=addr, on_cluster=look
+        )
     finally:
         _stop(workers)
         _stop(sched)
@@ -270,10 +323,14 @@ def test_steps_are_checked():
 
 def test_intervals_cut_at_allowed_frames_nearest_even_parts():
     assert choose_intervals(range(1, 33), [17], 2) == [range(1, 17), range(17, 33)]
-    assert choose_intervals(range(1, 33), [5, 9, 17, 25], 4) == [range(1, 9), range(9, 17),
-                                                                  range(17, 25), range(25, 33)]
+    assert choose_intervals(range(1, 33), [5, 9, 17, 25], 4) == [
+        range(1, 9),
+        range(9, 17),
+        range(17, 25),
+        range(25, 33),
+    ]
     assert choose_intervals(range(1, 33), [], 4) == [range(1, 33)]
-    assert choose_intervals(range(1, 33), [32], 2) == [range(1, 33)]    # too short an interval
+    assert choose_intervals(range(1, 33), [32], 2) == [range(1, 33)]  # too short an interval
 
 
 def test_clean_split_frames_of_the_quadruped():
@@ -282,9 +339,9 @@ def test_clean_split_frames_of_the_quadruped():
 
     shot = Shot.open(SAMPLE)
     inputs = read_track_inputs(shot)
-    assert clean_split_frames(inputs, shot.frames).tolist() == [17]     # keys 1, 17; users 1, 9, 17, 25
+    assert clean_split_frames(inputs, shot.frames).tolist() == [17]  # keys 1, 17; users 1, 9, 17, 25
     assert clean_split_frames(inputs, shot.frames, velocity=1.0).tolist() == []
-    del inputs.snakes[0].input.user[17]                                  # a snake carries over 17
+    del inputs.snakes[0].input.user[17]  # a snake carries over 17
     assert clean_split_frames(inputs, shot.frames).tolist() == []
 
 
@@ -320,17 +377,24 @@ def test_the_probe_names_the_worker_that_lacks_the_package_or_a_shot():
     here = _probe_function()(["/no/such/shot", str(SAMPLE)])
     assert here["version"] == __version__ and here["missing"] == ["/no/such/shot"]
     good = {"host": "h1", "python": "py", "version": __version__, "package": "p", "missing": []}
-    lacks = {"host": "h2", "python": "py", "error": "ModuleNotFoundError: No module named 'fauna_usd'",
-             "missing": []}
+    lacks = {
+        "host": "h2",
+        "python": "py",
+        "error": "ModuleNotFoundError: No module named 'fauna_usd'",
+        "missing": [],
+    }
     with pytest.raises(ClusterError, match=r"worker tcp://b .*host h2.* cannot import fauna_usd"):
         check_workers(_FakeClient({"tcp://a": good, "tcp://b": lacks}), [], same_package=False)
     blind = dict(good, host="h3", missing=["/shots/sh010"])
-    with pytest.raises(ClusterError, match=r"worker tcp://c \(host h3\) does not see shot "
-                                           r"/shots/sh010.*same path"):
-        check_workers(_FakeClient({"tcp://a": good, "tcp://c": blind}), ["/shots/sh010"],
-                      same_package=False)
-    nowhere = check_workers(_FakeClient({"tcp://a": blind, "tcp://c": blind}), ["/shots/sh010"],
-                            same_package=False)
+    with pytest.raises(
+        ClusterError,
+        match=r"worker tcp://c \(host h3\) does not see shot "
+        r"/shots/sh010.*same path",
+    ):
+        check_workers(_FakeClient({"tcp://a": good, "tcp://c": blind}), ["/shots/sh010"], same_package=False)
+    nowhere = check_workers(
+        _FakeClient({"tcp://a": blind, "tcp://c": blind}), ["/shots/sh010"], same_package=False
+    )
     assert nowhere == {"/shots/sh010"}
 
 
@@ -358,11 +422,16 @@ def test_an_error_that_does_not_pickle_travels_as_one_line(tmp_path, monkeypatch
     result = finish_shot(str(shot), BatchOptions(), Prepared(str(shot), "run"))
     assert pickle.loads(pickle.dumps(result)) == result
     assert (result.status, result.message) == (
-        "failed", "_GLError: GLError(err=1282, description='invalid operation')")
+        "failed",
+        "_GLError: GLError(err=1282, description='invalid operation')",
+    )
 
 
 def test_options_are_checked():
     with pytest.raises(ValueError, match="mean, gaussian, savgol"):
         BatchOptions(filter="median:3")
     assert BatchOptions(steps=("track", "filter")).record() == {
-        "steps": ["track", "filter"], "occlusion": "egl", "filter": "mean:3"}
+        "steps": ["track", "filter"],
+        "occlusion": "egl",
+        "filter": "mean:3",
+    }

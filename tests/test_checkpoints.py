@@ -2,6 +2,7 @@
 SIGKILL at random moments and during saves, then --resume, equals an uninterrupted run exactly;
 no orphan file survives the next run; a full disk is one line; chunk bytes are flat in the frame
 index."""
+
 import errno
 import os
 import resource
@@ -29,8 +30,7 @@ EVERY = "2"
 
 
 def _track_cmd(shot_dir, *extra):
-    return [sys.executable, "-m", "fauna_usd", "track", str(shot_dir), "--checkpoint-every", EVERY,
-            *extra]
+    return [sys.executable, "-m", "fauna_usd", "track", str(shot_dir), "--checkpoint-every", EVERY, *extra]
 
 
 @pytest.fixture(scope="module")
@@ -62,8 +62,7 @@ def _finish(d: Path) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_sigkill_at_a_random_moment_then_resume_equals_an_uninterrupted_run(reference, tmp_path,
-                                                                           seed):
+def test_sigkill_at_a_random_moment_then_resume_equals_an_uninterrupted_run(reference, tmp_path, seed):
     ref, wall = reference
     d = tmp_path / "shot"
     shutil.copytree(SAMPLE, d)
@@ -90,8 +89,7 @@ def test_sigkill_during_a_save_then_resume_equals_an_uninterrupted_run(reference
         skip = attempt % 3
         temps = []
         while proc.poll() is None:
-            temps = [p for p in (list(d.glob(".solve.usda.tmp*"))
-                                 + list((d / JOURNAL_DIR).glob(".*.tmp*")))]
+            temps = [p for p in (list(d.glob(".solve.usda.tmp*")) + list((d / JOURNAL_DIR).glob(".*.tmp*")))]
             if temps:
                 if skip == 0:
                     proc.send_signal(signal.SIGKILL)
@@ -101,7 +99,7 @@ def test_sigkill_during_a_save_then_resume_equals_an_uninterrupted_run(reference
                     pass
         proc.wait()
         if proc.returncode != -signal.SIGKILL:
-            continue   # it finished first
+            continue  # it finished first
         left = [p for p in temps if p.exists()]
         caught += bool(left)
         out = _finish(d)
@@ -115,8 +113,8 @@ def test_orphans_of_killed_saves_and_stale_chunks_are_cleaned_by_the_next_run(re
     ref, _ = reference
     d = tmp_path / "shot"
     shutil.copytree(SAMPLE, d)
-    (d / ".solve.usda.tmp99999.usda").write_text("#usda 1.0\n(")   # a killed save's half file
-    (d / ".solve.usda.tmp12345.usda").write_bytes(b"")             # a full disk's empty one
+    (d / ".solve.usda.tmp99999.usda").write_text("#usda 1.0\n(")  # a killed save's half file
+    (d / ".solve.usda.tmp12345.usda").write_bytes(b"")  # a full disk's empty one
     (d / JOURNAL_DIR).mkdir()
     (d / JOURNAL_DIR / "0123456789abcdef.000001_000002.npz").write_bytes(b"PK")  # another run's
     (d / JOURNAL_DIR / ".x.npz.tmp4242.npz").write_bytes(b"")
@@ -155,8 +153,13 @@ def small_disk(tmp_path):
     """An 8 MB tmpfs (root only; skipped where mounting is not allowed)."""
     mnt = tmp_path / "disk"
     mnt.mkdir()
-    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=8m", "tmpfs",
-                                            str(mnt)], capture_output=True).returncode != 0:
+    if (
+        os.geteuid() != 0
+        or subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", "size=8m", "tmpfs", str(mnt)], capture_output=True
+        ).returncode
+        != 0
+    ):
         pytest.skip("a real full disk needs a tmpfs mount (root)")
     try:
         yield mnt
@@ -170,7 +173,7 @@ def test_a_real_full_disk_is_one_line_and_resumes_once_freed(reference, small_di
     shutil.copytree(SAMPLE, d)
     st = os.statvfs(small_disk)
     filler = small_disk / "filler"
-    filler.write_bytes(b"\0" * (st.f_bavail * st.f_frsize - 150_000))   # ~150 KB left
+    filler.write_bytes(b"\0" * (st.f_bavail * st.f_frsize - 150_000))  # ~150 KB left
     out = subprocess.run(_track_cmd(d), capture_output=True, text=True)
     assert out.returncode == 1 and "Traceback" not in out.stderr
     lines = [ln for ln in out.stderr.strip().splitlines() if not ln.startswith("track [")]
@@ -196,8 +199,9 @@ def test_enospc_during_a_layer_save_removes_the_temp_file(tmp_path, monkeypatch)
     monkeypatch.setattr(shot_mod.os, "fsync", full)
     with pytest.raises(StageError) as e:
         save_layer_atomically(layer)
-    assert str(e.value) == (f"{tmp_path / 'a.usda'}: could not write it (No space left on "
-                            "device); nothing was changed")
+    assert str(e.value) == (
+        f"{tmp_path / 'a.usda'}: could not write it (No space left on device); nothing was changed"
+    )
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.usda"]
     assert "first" in (tmp_path / "a.usda").read_text()
 
@@ -218,8 +222,8 @@ def test_checkpoint_bytes_do_not_grow_with_the_frame_index(tmp_path):
     track(Shot.open(d), TrackOptions(checkpoint_every=10, occlusion="analytic"), progress=watch)
     assert _own_files(d) == []
     chunks = [sizes[k] for k in sorted(sizes)]
-    assert len(chunks) == n // 10 - 2   # the first and last checkpoints save solve.usda whole
+    assert len(chunks) == n // 10 - 2  # the first and last checkpoints save solve.usda whole
     assert max(chunks) <= 1.05 * min(chunks), chunks
     assert chunks[-1] <= 1.05 * chunks[0], chunks
     whole = (d / "solve.usda").stat().st_size
-    assert chunks[-1] < 0.2 * whole   # ten of 120 frames, not the whole layer
+    assert chunks[-1] < 0.2 * whole  # ten of 120 frames, not the whole layer

@@ -4,6 +4,7 @@ Every case runs ``python -m fauna_usd ...`` on a copy of sample_stages/quadruped
 must end in exit 1 with exactly one line on stderr, ``fauna-usd VERB: error: ...``
 naming the problem, and leave every file of the shot byte-identical.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -18,8 +19,11 @@ SAMPLE = REPO / "sample_stages" / "quadruped"
 
 def _digest(root) -> dict:
     """Hashes of every file the user or the tracker authored (the shot lock's own file aside)."""
-    return {p.relative_to(root).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(root.rglob("*")) if p.is_file() and p.name != ".fauna.lock"}
+    return {
+        p.relative_to(root).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file() and p.name != ".fauna.lock"
+    }
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +33,8 @@ def shot(tmp_path_factory):
     shutil.copytree(SAMPLE, root)
     (root.parent / "nan.bvh").write_text(
         "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 3 Xrotation Yrotation Zrotation\n"
-        "End Site\n{\nOFFSET 0 1 0\n}\n}\nMOTION\nFrames: 1\nFrame Time: 0.04\nnan 0 0\n")
+        "End Site\n{\nOFFSET 0 1 0\n}\n}\nMOTION\nFrames: 1\nFrame Time: 0.04\nnan 0 0\n"
+    )
     return root
 
 
@@ -68,26 +73,35 @@ VALUES = [
     (["key", "{S}", "--frame", "1", "--translate", "0,nan,0"], "key", "--translate"),
     (["key", "{S}", "--frame", "1", "--segment", "spine0", "--rotate", "1,2"], "key", "--rotate"),
     (["key", "{S}", "--frame", "1", "--from-bvh", "{D}/nan.bvh"], "key", "nan.bvh", "finite"),
-    (["key", "{S}", "--frame", "1", "--from-bvh", "{D}/o.bvh", "--bvh-frame", "-1"], "key",
-     "--bvh-frame"),
+    (["key", "{S}", "--frame", "1", "--from-bvh", "{D}/o.bvh", "--bvh-frame", "-1"], "key", "--bvh-frame"),
     (["key", "{S}", "--frame", "99999999999"], "key", "--frame"),
     (["key", "{S}", "--frame", "999"], "key", "outside"),
-    (["snake", "move", "{S}", "--name", "spine0", "--frame", "1", "--point", "-1", "--to", "1,1"],
-     "snake move", "--point"),
-    (["snake", "move", "{S}", "--name", "spine0", "--frame", "1", "--point", "5", "--to", "1,1"],
-     "snake", "--point 5", "0..4"),
-    (["snake", "move", "{S}", "--name", "spine0", "--frame", "1", "--by", "inf,0"],
-     "snake move", "--by"),
-    (["snake", "move", "{S}", "--name", "spine0", "--frame", "1", "--by", "1,1", "--rotate", "nan"],
-     "snake move", "--rotate"),
-    (["snake", "add", "{S}", "--name", "q", "--frame", "1", "--points", "1,1 2,2",
-      "--segment", "noSuch"], "snake", "'noSuch'", "not a segment"),
-    (["snake", "add", "{S}", "--name", "q", "--frame", "1", "--points", "1,1 1e300,2"],
-     "snake", "--points"),
-    (["ingest", "{S}/plates", "--out", "{D}/N1", "--units-per-pixel", "0"], "ingest",
-     "--units-per-pixel"),
-    (["ingest", "{S}/plates", "--out", "{D}/N1", "--units-per-pixel", "inf"], "ingest",
-     "--units-per-pixel"),
+    (
+        ["snake", "move", "{S}", "--name", "spine0", "--frame", "1", "--point", "-1", "--to", "1,1"],
+        "snake move",
+        "--point",
+    ),
+    (
+        ["snake", "move", "{S}", "--name", "spine0", "--frame", "1", "--point", "5", "--to", "1,1"],
+        "snake",
+        "--point 5",
+        "0..4",
+    ),
+    (["snake", "move", "{S}", "--name", "spine0", "--frame", "1", "--by", "inf,0"], "snake move", "--by"),
+    (
+        ["snake", "move", "{S}", "--name", "spine0", "--frame", "1", "--by", "1,1", "--rotate", "nan"],
+        "snake move",
+        "--rotate",
+    ),
+    (
+        ["snake", "add", "{S}", "--name", "q", "--frame", "1", "--points", "1,1 2,2", "--segment", "noSuch"],
+        "snake",
+        "'noSuch'",
+        "not a segment",
+    ),
+    (["snake", "add", "{S}", "--name", "q", "--frame", "1", "--points", "1,1 1e300,2"], "snake", "--points"),
+    (["ingest", "{S}/plates", "--out", "{D}/N1", "--units-per-pixel", "0"], "ingest", "--units-per-pixel"),
+    (["ingest", "{S}/plates", "--out", "{D}/N1", "--units-per-pixel", "inf"], "ingest", "--units-per-pixel"),
     (["ingest", "{S}/plates", "--out", "{D}/N1", "--fps", "inf"], "ingest", "--fps"),
     (["ingest", "{S}/plates", "--out", "{D}/N1", "--fps", "0"], "ingest", "--fps"),
     (["ingest", "{S}/plates", "--out", "{D}/N1", "--frames", "5:2"], "ingest", "--frames"),
@@ -99,8 +113,7 @@ VALUES = [
     (["snake-auto", "{S}", "--frame", "1", "--max-snakes", "0"], "snake-auto", "--max-snakes"),
     (["synth", "--motion", "{D}/nan.bvh", "--out", "{D}/N2", "--size", "1x1"], "synth", "--size"),
     (["synth", "--motion", "{D}/nan.bvh", "--out", "{D}/N2", "--seed", "-1"], "synth", "--seed"),
-    (["synth", "--motion", "{D}/nan.bvh", "--out", "{D}/N2", "--margin", "0.5"], "synth",
-     "--margin"),
+    (["synth", "--motion", "{D}/nan.bvh", "--out", "{D}/N2", "--margin", "0.5"], "synth", "--margin"),
     (["synth", "--motion", "{D}/nan.bvh", "--out", "{D}/N2", "--view", "inf"], "synth", "--view"),
     (["synth", "--motion", "{D}/nan.bvh", "--out", "{D}/N2", "--noise", "-1"], "synth", "--noise"),
     (["synth", "--motion", "{D}/nan.bvh", "--out", "{D}/N2"], "synth", "nan.bvh", "finite"),
@@ -111,9 +124,11 @@ VALUES = [
 ]
 
 
-@pytest.mark.parametrize("args, verb, expect", [(a, v, tuple(e)) for a, v, *e in VALUES],
-                         ids=[" ".join(v[0]).replace("{S}", "S").replace("{D}/", "")
-                              for v in VALUES])
+@pytest.mark.parametrize(
+    "args, verb, expect",
+    [(a, v, tuple(e)) for a, v, *e in VALUES],
+    ids=[" ".join(v[0]).replace("{S}", "S").replace("{D}/", "") for v in VALUES],
+)
 def test_bad_value_is_one_line_and_exit_1(shot, args, verb, expect):
     _run_refused(shot, args, verb, *expect)
 
@@ -126,31 +141,30 @@ OUTPUTS = [
     (["export", "{S}", "--bvh", "{S}/model.usda"], "export", "model asset"),
     (["export", "{S}", "--bvh", "{S}/plates/f.0003.png"], "export", "plate frame 3"),
     (["export", "{S}", "--bvh", "{S}/plates/../solve.usda"], "export", "solve layer"),
-    (["export", "{S}", "--bvh", "S/solve.usda"], "export", "solve layer"),        # relative
+    (["export", "{S}", "--bvh", "S/solve.usda"], "export", "solve layer"),  # relative
     (["export", "{S}", "--skel", "{D}/link.usda"], "export", "corrections layer"),  # symlink
     (["export", "{S}", "--bvh", "{S}"], "export", "is a folder"),
     (["export", "{S}", "--bvh", "{D}/no/such/o.bvh"], "export", "does not exist"),
     (["export", "{S}", "--bvh", "{S}/shot.usda/o.bvh"], "export", "not a folder"),
     (["snake", "points", "{S}", "--json", "{S}/setup.usda"], "snake", "setup layer"),
     (["snake", "points", "{S}", "--json", "/nonexistent/d/o.json"], "snake", "does not exist"),
-    (["eval", "{S}", "--truth", "{S}/truth.usda", "--json", "{S}/solve.usda"], "eval",
-     "solve layer"),
-    (["eval", "{S}", "--truth", "{S}/truth.usda", "--plot", "{S}/truth.usda"], "eval",
-     "--truth layer"),
+    (["eval", "{S}", "--truth", "{S}/truth.usda", "--json", "{S}/solve.usda"], "eval", "solve layer"),
+    (["eval", "{S}", "--truth", "{S}/truth.usda", "--plot", "{S}/truth.usda"], "eval", "--truth layer"),
     (["preview", "{S}", "--out", "{S}/plates"], "preview", "plate folder"),
     (["preview", "{S}", "--out", "{S}/shot.usda"], "preview", "root layer"),
     (["ingest", "{S}/plates", "--out", "{S}"], "ingest", "already exists"),
     (["ingest", "{S}/plates", "--out", "{S}/shot.usda", "--force"], "ingest", "is a file"),
     (["ingest", "{S}/plates", "--out", "{S}/plates", "--force"], "ingest", "not a shot folder"),
     (["synth", "--motion", "{D}/nan.bvh", "--out", "{S}"], "synth", "already exists"),
-    (["synth", "--motion", "{D}/nan.bvh", "--out", "{S}/corrections.usda", "--force"], "synth",
-     "is a file"),
+    (["synth", "--motion", "{D}/nan.bvh", "--out", "{S}/corrections.usda", "--force"], "synth", "is a file"),
 ]
 
 
-@pytest.mark.parametrize("args, verb, expect", [(a, v, tuple(e)) for a, v, *e in OUTPUTS],
-                         ids=[" ".join(v[0]).replace("{S}", "S").replace("{D}/", "")
-                              for v in OUTPUTS])
+@pytest.mark.parametrize(
+    "args, verb, expect",
+    [(a, v, tuple(e)) for a, v, *e in OUTPUTS],
+    ids=[" ".join(v[0]).replace("{S}", "S").replace("{D}/", "") for v in OUTPUTS],
+)
 def test_output_onto_the_shot_is_refused(shot, args, verb, expect):
     link = shot.parent / "link.usda"
     if not link.is_symlink():
@@ -164,7 +178,7 @@ def test_export_to_a_free_file_still_works(shot, tmp_path):
     assert proc.returncode in (0, 1), proc.stderr
     if proc.returncode == 0:
         assert (tmp_path / "o.bvh").is_file() and (tmp_path / "new" / "o.usda").is_file()
-    else:   # the sample has no solve yet: one line saying so
+    else:  # the sample has no solve yet: one line saying so
         _one_error_line(proc, "export", "no solved frames")
     assert _digest(shot) == before
 
@@ -182,8 +196,9 @@ def test_truncated_shot_usda_is_one_line(tmp_path):
 def test_disk_full_is_one_line(shot):
     if not os.path.exists("/dev/full"):
         pytest.skip("no /dev/full")
-    _one_error_line(run_cli("snake", "points", shot, "--json", "/dev/full"), "snake",
-                    "No space left on device")
+    _one_error_line(
+        run_cli("snake", "points", shot, "--json", "/dev/full"), "snake", "No space left on device"
+    )
 
 
 def test_read_only_shot_is_one_line(tmp_path):
@@ -208,8 +223,7 @@ def test_bvh_with_3000_nested_joints_is_one_line(tmp_path):
     lines += ["MOTION", "Frames: 1", "Frame Time: 0.04", " ".join(["0"] * (3 * 3001))]
     bvh = tmp_path / "deep.bvh"
     bvh.write_text("\n".join(lines) + "\n")
-    _one_error_line(run_cli("synth", "--motion", bvh, "--out", tmp_path / "D"), "synth",
-                    "nested", "deep")
+    _one_error_line(run_cli("synth", "--motion", bvh, "--out", tmp_path / "D"), "synth", "nested", "deep")
 
 
 def test_argparse_errors_are_one_line_and_exit_1(shot):

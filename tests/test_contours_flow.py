@@ -2,18 +2,18 @@
 generated clips that are hard the way real footage is: 20 px a frame of motion,
 an occluder crossing the contour, motion blur. Truth is analytic (the drawn
 ellipse); pixels x right, y down, origin at the top-left corner."""
+
 import json
 
+import contours_shot
+import contours_synth as SY
 import cv2
 import numpy as np
 import pytest
 
-import contours_shot
-import contours_synth as SY
 from fauna_usd.contours import Reference, SnakeParams, snap_frame
 from fauna_usd.contours.carry import flow_weight
-from fauna_usd.contours.confidence import (edge_confidence, follow_found, lost_points,
-                                           point_confidence)
+from fauna_usd.contours.confidence import edge_confidence, follow_found, lost_points, point_confidence
 from fauna_usd.contours.dense import DenseFlow, FlowSettings, dense_carry, flow_confidence
 from fauna_usd.contours.propagate import initial_points
 from fauna_usd.errors import InputError
@@ -37,19 +37,31 @@ def draw(e, occluder=None, seed=0):
     cx, cy, a, b, th = e
     mask = np.zeros((H * SUPER, W * SUPER), np.uint8)
     k = 1 << 8
-    cv2.ellipse(mask, (int(round((cx * SUPER - 0.5) * k)), int(round((cy * SUPER - 0.5) * k))),
-                (int(round(a * SUPER * k)), int(round(b * SUPER * k))), np.degrees(th), 0, 360,
-                255, -1, cv2.LINE_8, 8)
+    cv2.ellipse(
+        mask,
+        (int(round((cx * SUPER - 0.5) * k)), int(round((cy * SUPER - 0.5) * k))),
+        (int(round(a * SUPER * k)), int(round(b * SUPER * k))),
+        np.degrees(th),
+        0,
+        360,
+        255,
+        -1,
+        cv2.LINE_8,
+        8,
+    )
     m = cv2.resize(mask.astype(np.float32) / 255.0, (W, H), interpolation=cv2.INTER_AREA)
     # texture on the subject too, so that dense flow has something to hold
-    fg = 0.8 + 0.06 * cv2.resize(np.random.default_rng(seed + 1).normal(
-        size=(H // 6 + 2, W // 6 + 2)).astype(np.float32), (W, H), interpolation=cv2.INTER_CUBIC)
+    fg = 0.8 + 0.06 * cv2.resize(
+        np.random.default_rng(seed + 1).normal(size=(H // 6 + 2, W // 6 + 2)).astype(np.float32),
+        (W, H),
+        interpolation=cv2.INTER_CUBIC,
+    )
     shift = np.float32([[1, 0, cx - 70.0], [0, 1, cy - 80.0]])
     fg = cv2.warpAffine(fg, shift, (W, H), borderMode=cv2.BORDER_REFLECT)
     img = bg * (1 - m) + fg * m
     if occluder is not None:
         x0, y0, x1, y1 = occluder
-        img[int(y0):int(y1), int(x0):int(x1)] = 0.12
+        img[int(y0) : int(y1), int(x0) : int(x1)] = 0.12
     return np.repeat(img[..., None], 3, axis=2)
 
 
@@ -58,8 +70,7 @@ def frame(f, speed, *, blur=0, occluder=None, noise=0.02):
     (the mean of sub-frame renders)."""
     if blur:
         subs = np.linspace(-0.5, 0.5, 9) * blur / speed
-        img = np.mean([draw(ellipse(f + s, speed), occluder(f) if occluder else None)
-                       for s in subs], axis=0)
+        img = np.mean([draw(ellipse(f + s, speed), occluder(f) if occluder else None) for s in subs], axis=0)
     else:
         img = draw(ellipse(f, speed), occluder(f) if occluder else None)
     img = img + np.random.default_rng(100 + f).normal(0, noise, img.shape)
@@ -130,13 +141,17 @@ def test_occluder_points_are_lost_then_found():
     n, speed = 12, 8.0
     frames = [frame(f, speed, occluder=occluder_at) for f in range(n)]
     r = run(frames, speed, n=n)
-    covered = []   # (frame index in r, point) under the bar
+    covered = []  # (frame index in r, point) under the bar
     for f in range(1, n):
         box = occluder_at(f)
         if box is not None:
             q = r["points"][f]
-            inside = ((q[:, 0] > box[0] - 1) & (q[:, 0] < box[2] + 1) & (q[:, 1] > box[1] - 1)
-                      & (q[:, 1] < box[3] + 1))
+            inside = (
+                (q[:, 0] > box[0] - 1)
+                & (q[:, 0] < box[2] + 1)
+                & (q[:, 1] > box[1] - 1)
+                & (q[:, 1] < box[3] + 1)
+            )
             covered += [(f - 1, i) for i in np.nonzero(inside)[0]]
     assert covered, "the bar never covered a point: the test would prove nothing"
     conf_covered = np.mean([r["conf"][k, i] for k, i in covered])
@@ -144,9 +159,11 @@ def test_occluder_points_are_lost_then_found():
     free = np.ones(r["conf"].shape, bool)
     for k, i in covered:
         free[k, i] = False
-    print(f"\noccluder: confidence under it {conf_covered:.2f} vs {r['conf'][free].mean():.2f} "
-          f"elsewhere; {100 * lost_covered:.0f} % of covered points lost; last frames' error "
-          f"{r['err'][-3:].mean():.2f} px, lost {r['lost'][-3:].mean():.2f}")
+    print(
+        f"\noccluder: confidence under it {conf_covered:.2f} vs {r['conf'][free].mean():.2f} "
+        f"elsewhere; {100 * lost_covered:.0f} % of covered points lost; last frames' error "
+        f"{r['err'][-3:].mean():.2f} px, lost {r['lost'][-3:].mean():.2f}"
+    )
     assert conf_covered < 0.5 * r["conf"][free].mean()
     assert lost_covered > 0.5
     # after the bar has gone: found again, on the true edge
@@ -167,8 +184,7 @@ def test_forward_backward_error_is_zero_for_pure_translation():
 
 def test_flow_region_is_around_the_points_not_the_frame():
     a = np.zeros((400, 600), np.uint8)
-    d = DenseFlow(a, a, [np.array([[100.0, 100.0], [140.0, 120.0]])],
-                  settings=FlowSettings(pad=20))
+    d = DenseFlow(a, a, [np.array([[100.0, 100.0], [140.0, 120.0]])], settings=FlowSettings(pad=20))
     assert d.box == (80, 80, 160, 140)
     assert d.forward.shape[:2] == (60, 80)
 
@@ -197,8 +213,9 @@ def test_follow_found_moves_lost_points_with_their_snake():
 
 def test_dense_is_a_propagation_mode_and_bad_settings_are_refused():
     a = np.zeros((40, 40), np.uint8)
-    p, src = initial_points(1, "dense", tracked={0: np.array([[10.0, 10], [20, 20]])}, user={},
-                            prev_grey=a, cur_grey=a)
+    p, src = initial_points(
+        1, "dense", tracked={0: np.array([[10.0, 10], [20, 20]])}, user={}, prev_grey=a, cur_grey=a
+    )
     assert src == "dense" and p.shape == (2, 2)
     with pytest.raises(InputError, match="flow method"):
         FlowSettings(method="lk")
@@ -239,8 +256,8 @@ def test_preview_draws_lost_points_as_hollow_rings():
     img = np.zeros((60, 80, 3), np.float32)
     pts = np.array([[20.5, 30.5], [60.5, 30.5]])
     over = draw_overlay(img, plane=plane, snakes={"s": (pts, None, np.array([False, True]))})
-    assert tuple(over[30, 20]) == (255, 60, 60)          # found: a filled dot
+    assert tuple(over[30, 20]) == (255, 60, 60)  # found: a filled dot
     near_lost = over[26:35, 56:65].reshape(-1, 3).astype(int)
-    assert not np.any(np.all(near_lost == (255, 60, 60), axis=1))   # lost: no dot ...
-    ring = over[27, 60].astype(int)                                  # ... a grey ring
+    assert not np.any(np.all(near_lost == (255, 60, 60), axis=1))  # lost: no dot ...
+    ring = over[27, 60].astype(int)  # ... a grey ring
     assert ring.min() > 60 and ring.max() - ring.min() < 30

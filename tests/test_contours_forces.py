@@ -1,4 +1,5 @@
 """Each force of paper section 3.2 alone does what the paper says."""
+
 import numpy as np
 import pytest
 
@@ -19,7 +20,7 @@ def flat_prepared(h=60, w=80, value=0.5):
 def line_prepared(x=40.0, h=60, w=80, sigma=2.0):
     """Energy is a vertical ridge at x (the edge the intensity force climbs)."""
     img = np.full((h, w, 3), 0.2, np.float32)
-    img[:, int(x):] = 0.8
+    img[:, int(x) :] = 0.8
     return prepare(img, PrepSettings(blur_sigma=sigma))
 
 
@@ -72,13 +73,13 @@ def test_hue_force_pulls_toward_the_initial_hue():
     hsv[..., 1] = 1.0
     hsv[..., 2] = 0.8
     import cv2
+
     rgb = cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
     prep = prepare(rgb, PrepSettings(blur_sigma=0))
     x_target = 30.5  # pixel column 30: hue 300 * 30 / 89
     target_hue = prep.hue[10, 30]
     pts = np.array([[50.5, 8.0], [12.5, 12.0]])
-    ref = Reference(lengths=edge_lengths(pts), angles=np.zeros(0),
-                    hues=np.array([target_hue, target_hue]))
+    ref = Reference(lengths=edge_lengths(pts), angles=np.zeros(0), hues=np.array([target_hue, target_hue]))
     # a gentle ramp (3.4 degrees a pixel) gives a small force: a large weight
     params = SnakeParams(**{**ONLY, "hue": 40.0})
     out = snap_frame([pts], prep, [params], [ref], max_iterations=60)[0]
@@ -100,8 +101,9 @@ def test_gravity_moves_one_pixel_per_iteration_along_its_direction():
     prep = flat_prepared()
     pts = np.array([[20.0, 20.0], [30.0, 20.0], [40.0, 25.0]])
     params = SnakeParams(**{**ONLY, "gravity": 5.0, "gravity_direction": (3.0, 4.0)})
-    out, it = snap_frame([pts], prep, [params], [Reference.from_points(pts)],
-                         max_iterations=7, return_iterations=True)
+    out, it = snap_frame(
+        [pts], prep, [params], [Reference.from_points(pts)], max_iterations=7, return_iterations=True
+    )
     np.testing.assert_allclose(out[0] - pts, np.tile([0.6 * 7, 0.8 * 7], (3, 1)), atol=1e-9)
     assert it[0] == 7
 
@@ -143,8 +145,7 @@ def test_length_force_restores_absolute_lengths():
     ref = Reference.from_points(ref_pts)
     stretched = ref_pts * [1.4, 1.0] + [0, 0]
     params = SnakeParams(**{**ONLY, "length": 0.3})
-    out = snap_frame([stretched], flat_prepared(), [params], [ref], max_iterations=200,
-                     tolerance=1e-4)[0]
+    out = snap_frame([stretched], flat_prepared(), [params], [ref], max_iterations=200, tolerance=1e-4)[0]
     np.testing.assert_allclose(edge_lengths(out), ref.lengths, atol=0.02)
     # equal and opposite: the centroid does not move
     np.testing.assert_allclose(out.mean(axis=0), stretched.mean(axis=0), atol=1e-9)
@@ -155,8 +156,9 @@ def test_relative_length_keeps_ratios_not_sizes():
     ref = Reference.from_points(ref_pts)
     e = pack([4])
     scaled = (ref_pts - 30) * 1.5 + 30
-    f = F.length_force(scaled, e.edges, ref.lengths, mode="relative",
-                       prev_edge=e.prev_edge, next_edge=e.next_edge)
+    f = F.length_force(
+        scaled, e.edges, ref.lengths, mode="relative", prev_edge=e.prev_edge, next_edge=e.next_edge
+    )
     np.testing.assert_allclose(f, 0, atol=1e-12)  # uniform scale keeps every ratio
     bad = scaled.copy()
     bad[2, 0] += 6.0  # middle edge too long for its neighbours
@@ -190,8 +192,7 @@ def test_coincident_points_give_no_nan():
     out = snap_frame([pts], prep, [params], [ref], max_iterations=20)[0]
     assert np.all(np.isfinite(out))
     ref2 = Reference.from_points(np.array([[30.0, 20], [35, 20], [40, 20], [45, 20]]))
-    out = snap_frame([pts], prep, [SnakeParams(length=1.0, angle=1.0)], [ref2],
-                     max_iterations=20)[0]
+    out = snap_frame([pts], prep, [SnakeParams(length=1.0, angle=1.0)], [ref2], max_iterations=20)[0]
     assert np.all(np.isfinite(out))
 
 
@@ -201,8 +202,10 @@ def test_each_point_moves_at_most_one_pixel_per_iteration_and_is_deterministic()
     prep = prepare(img, PrepSettings(blur_sigma=1.0))
     pts = [rng.uniform(10, 50, (6, 2)), rng.uniform(10, 50, (4, 2))]
     refs = [Reference.from_points(p * 0.5 + 5, prep) for p in pts]
-    params = [SnakeParams(intensity=50, length=5, angle=5, hue=3),
-              SnakeParams(gravity=9, length_mode="relative")]
+    params = [
+        SnakeParams(intensity=50, length=5, angle=5, hue=3),
+        SnakeParams(gravity=9, length_mode="relative"),
+    ]
     one = snap_frame(pts, prep, params, refs, max_iterations=1)
     for a, b in zip(pts, one):
         assert np.linalg.norm(b - a, axis=1).max() <= 1.0 + 1e-12

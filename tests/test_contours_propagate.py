@@ -1,10 +1,18 @@
 """Carrying snakes across frames (section 3.2) and moving them."""
+
 import cv2
 import numpy as np
 import pytest
 
-from fauna_usd.contours import (extrapolate, flow, initial_points, interpolate, move_point,
-                                move_rigid, rigid_fit)
+from fauna_usd.contours import (
+    extrapolate,
+    flow,
+    initial_points,
+    interpolate,
+    move_point,
+    move_rigid,
+    rigid_fit,
+)
 from fauna_usd.contours.propagate import rotate
 from fauna_usd.errors import InputError
 

@@ -1,6 +1,7 @@
 """Side appearance (issue 14 item 2): a snake learns the colour of its two
 sides and snaps to the subject's edge, not to a background edge a few pixels
 away. Generated images with analytic truth; pixels x right, y down."""
+
 import numpy as np
 import pytest
 
@@ -12,8 +13,8 @@ from fauna_usd.errors import InputError
 from fauna_usd.prep import PrepSettings, prepare
 
 H, W = 80, 120
-SUBJECT = (0.8, 0.5, 0.35)     # a warm subject, luma ~0.57
-NEAR_BG, FAR_BG = 0.45, 0.08   # grey background with a strong dark stripe edge
+SUBJECT = (0.8, 0.5, 0.35)  # a warm subject, luma ~0.57
+NEAR_BG, FAR_BG = 0.45, 0.08  # grey background with a strong dark stripe edge
 PREP = PrepSettings(blur_sigma=1.5)
 YS = np.linspace(15, 65, 8)
 
@@ -22,7 +23,7 @@ def scene(x_edge=50.0, x_bg=55.0, subject=SUBJECT, noise=0.0, seed=0):
     """RGB: the subject left of ``x_edge``, background right of it with a
     stronger edge at ``x_bg`` (parallel, a few pixels away)."""
     col = np.arange(W, dtype=float)[None, :, None]
-    inside = np.clip(x_edge - col, 0, 1)           # pixel coverage: anti-aliased, exact edges
+    inside = np.clip(x_edge - col, 0, 1)  # pixel coverage: anti-aliased, exact edges
     near = np.clip(x_bg - col, 0, 1)
     bg = FAR_BG + (NEAR_BG - FAR_BG) * near
     img = inside * np.asarray(subject, float) + (1 - inside) * bg
@@ -38,13 +39,14 @@ def on_edge(x):
 
 def snap(points, prep, params, ref):
     out = snap_frame([points], prep, [params], [ref])
-    return refine_across(out, prep.energy,
-                         weights=lambda pl, off: side_weights(pl, prep, [params], [ref], off))[0]
+    return refine_across(
+        out, prep.energy, weights=lambda pl, off: side_weights(pl, prep, [params], [ref], off)
+    )[0]
 
 
 def test_the_learned_sides_are_the_subject_and_the_background():
     prep = prepare(scene(), PREP)
-    pts = on_edge(50.0)                      # walking down: +normal points to -x (the subject)
+    pts = on_edge(50.0)  # walking down: +normal points to -x (the subject)
     sides = SideModel.learn(prep, pts, width=4)
     assert np.allclose(polyline_normals(pts), [-1, 0])
     subject = F.colour_features(prep, np.array([40]), np.array([20]))[0]
@@ -60,7 +62,7 @@ def test_the_learned_sides_are_the_subject_and_the_background():
 def test_auto_inside_is_the_uniform_side_or_toward_the_centroid():
     img = scene(x_bg=200)
     rng = np.random.default_rng(3)
-    img[:, 50:] = rng.uniform(0.1, 0.9, (H, W - 50, 3))     # cluttered background
+    img[:, 50:] = rng.uniform(0.1, 0.9, (H, W - 50, 3))  # cluttered background
     prep = prepare(img.astype(np.float32), PREP)
     assert SideModel.learn(prep, on_edge(50.0)).inside == 0  # the subject, +normal
     t = np.linspace(0, 2 * np.pi, 24, endpoint=False)
@@ -76,12 +78,27 @@ def test_weight_zero_is_the_papers_intensity_force_exactly():
     learned = Reference.from_points(on_edge(50.0), prep, params=SnakeParams(side=1.0))
     off = snap_frame([pts], prep, [SnakeParams(side=0.0)], [learned])[0]
     np.testing.assert_array_equal(plain, off)
-    m = F.side_match(prep, pts[:, None, :] + [[[0, 0]]], polyline_normals(pts),
-                     learned.sides.means, learned.sides.spreads,
-                     np.zeros(len(pts), int), width=4, sigma=0.08)
-    e0 = F.side_intensity_force(prep, pts, polyline_normals(pts), learned.sides.means,
-                                learned.sides.spreads, np.zeros(len(pts), int), weight=0.0,
-                                width=4, sigma=0.08)
+    m = F.side_match(
+        prep,
+        pts[:, None, :] + [[[0, 0]]],
+        polyline_normals(pts),
+        learned.sides.means,
+        learned.sides.spreads,
+        np.zeros(len(pts), int),
+        width=4,
+        sigma=0.08,
+    )
+    e0 = F.side_intensity_force(
+        prep,
+        pts,
+        polyline_normals(pts),
+        learned.sides.means,
+        learned.sides.spreads,
+        np.zeros(len(pts), int),
+        weight=0.0,
+        width=4,
+        sigma=0.08,
+    )
     _, g = F.bilinear_gradient(prep.energy, pts)
     np.testing.assert_allclose(e0, g, atol=1e-12)
     assert m.shape == (len(pts), 1) and np.all((0 <= m) & (m <= 1))
@@ -98,7 +115,7 @@ def test_a_background_edge_a_few_pixels_away_does_not_take_the_snake(start):
     old = SnakeParams()
     new = SnakeParams(side=1.0)
     jumped = snap(truth + [start, 0], prep, old, Reference.from_points(truth, prep, params=old))
-    assert np.all(np.abs(jumped[:, 0] - 55.0) < 1.0)       # today's snap: on the background
+    assert np.all(np.abs(jumped[:, 0] - 55.0) < 1.0)  # today's snap: on the background
     kept = snap(truth + [start, 0], prep, new, Reference.from_points(truth, prep, params=new))
     assert np.all(np.abs(kept[:, 0] - 50.0) < 1.0)
 
@@ -120,12 +137,12 @@ def test_a_slowly_changing_subject_still_matches_its_learned_sides():
         colour = tuple(np.array(SUBJECT) * (1 - s) + np.array([0.85, 0.65, 0.55]) * s)
         x = x0 + 0.375 * f
         prep = prepare(scene(x_edge=x, x_bg=56.0, subject=colour, noise=0.01, seed=f), PREP)
-        pts = snap(pts + [1.5, 0], prep, new, ref)       # carried a little too far each frame
+        pts = snap(pts + [1.5, 0], prep, new, ref)  # carried a little too far each frame
         worst = max(worst, float(np.abs(pts[:, 0] - x).max()))
     assert worst < 1.0
     truth = on_edge(x)
     factor = side_weights([truth], prep, [new], [ref], [0.0])[0]
-    assert np.all(factor > 0.5)            # the drifted subject still matches what was learned
+    assert np.all(factor > 0.5)  # the drifted subject still matches what was learned
 
 
 def test_snap_to_edges_learns_where_it_starts():
@@ -142,8 +159,10 @@ def test_packed_normals_are_each_snakes_polyline_normals():
     np.testing.assert_allclose(got, np.concatenate([polyline_normals(a), polyline_normals(b)]))
 
 
-@pytest.mark.parametrize("bad", [dict(side=1.5), dict(side=-0.1), dict(side_width=0.5),
-                                 dict(side_sigma=0.0), dict(inside_side="inner")])
+@pytest.mark.parametrize(
+    "bad",
+    [dict(side=1.5), dict(side=-0.1), dict(side_width=0.5), dict(side_sigma=0.0), dict(inside_side="inner")],
+)
 def test_bad_side_parameters_are_refused(bad):
     with pytest.raises(InputError, match="fauna:"):
         SnakeParams(**bad)
@@ -156,11 +175,10 @@ def test_the_side_parameters_are_read_from_the_stage(tmp_path):
     from fauna_usd.stage import snakes as S
 
     d = contours_shot.build_shot(tmp_path / "shot", n_frames=3, first=1)
-    assert cli.main(["add", str(d), "--name", "edge", "--frame", "1",
-                     "--points", "40,30 44,40 48,50"]) == 0
+    assert cli.main(["add", str(d), "--name", "edge", "--frame", "1", "--points", "40,30 44,40 48,50"]) == 0
     shot = contours_shot.open_shot(d)
     prim = S.find_snake(shot.stage, "edge")
-    p, d0 = S.snake_params(prim), SnakeParams()              # schema fallbacks = the defaults
+    p, d0 = S.snake_params(prim), SnakeParams()  # schema fallbacks = the defaults
     assert (p.side, p.side_width, p.inside_side) == (d0.side, d0.side_width, d0.inside_side)
     assert p.side_sigma == pytest.approx(d0.side_sigma)
     prim.GetAttribute("fauna:weight:side").Set(0.7)
@@ -176,6 +194,7 @@ def test_the_side_parameters_are_read_from_the_stage(tmp_path):
 
 
 # -- snake auto on image edges (issue 14 item 5) ------------------------------------------
+
 
 def figure_offset_from_model(plane, half_width=0.2, blob=True, seed=0):
     """The image of the two-limb model's limb drawn twice as wide as the model
@@ -209,11 +228,11 @@ def test_snake_auto_moves_points_from_the_models_outline_onto_the_image_edge():
     wr, wp = pose(model)
     seg = analytic_segment_image(model, wr, wp, PLANE)
     plans = plan_snakes(model, wr, wp, PLANE, seg, segments=["limb"], spacing=5.0)
-    (plan0, on_model), = plans
-    assert plan0.side == 1                                         # the +x side
+    ((plan0, on_model),) = plans
+    assert plan0.side == 1  # the +x side
     prep = prepare(figure_offset_from_model(PLANE), PrepSettings(blur_sigma=1.0))
     world0 = PLANE.pixels_to_world(on_model)
-    (plan, pts), = _on_image_edges(EdgeSearch(prep, band=20.0), model, wr, wp, PLANE, plans, 3)
+    ((plan, pts),) = _on_image_edges(EdgeSearch(prep, band=20.0), model, wr, wp, PLANE, plans, 3)
     world = PLANE.pixels_to_world(pts)
     # the model's outline is ~10 px inside the image's
     t = np.linspace(0, 2 * np.pi, 20000)
@@ -223,8 +242,10 @@ def test_snake_auto_moves_points_from_the_models_outline_onto_the_image_edge():
     assert np.median(dist_px(world0[~blob_rows])) > 7.0
     # found points end on the image edge within 1 px ...
     assert np.all(dist_px(world) < 1.0), dist_px(world)
-    print(f"model outline {np.median(dist_px(world0[~blob_rows])):.1f} px off the image's; "
-          f"{len(pts)}/{len(on_model)} points kept, worst {dist_px(world).max():.2f} px")
+    print(
+        f"model outline {np.median(dist_px(world0[~blob_rows])):.1f} px off the image's; "
+        f"{len(pts)}/{len(on_model)} points kept, worst {dist_px(world).max():.2f} px"
+    )
     # ... and those level with the block (no edge within the band) are left out
     kept_y = world[:, 1]
     assert not np.any((kept_y > 0.12) & (kept_y < 0.28))
@@ -243,18 +264,34 @@ def test_snake_auto_verb_writes_the_models_inside_side_and_the_side_weight(tmp_p
     from fauna_usd.synth import synth
 
     out = tmp_path / "s"
-    synth(load_motion(data_file("cmu/01_01.bvh")), out, start=1, count=3, size=(160, 120),
-          keys_every=2, snakes="none")
-    proc = run_cli("snake-auto", out, "--frame", 2, "--segments", "LeftUpLeg,RightLeg",
-                   "--band", "8", "--side-weight", "0.6")
+    synth(
+        load_motion(data_file("cmu/01_01.bvh")),
+        out,
+        start=1,
+        count=3,
+        size=(160, 120),
+        keys_every=2,
+        snakes="none",
+    )
+    proc = run_cli(
+        "snake-auto",
+        out,
+        "--frame",
+        2,
+        "--segments",
+        "LeftUpLeg,RightLeg",
+        "--band",
+        "8",
+        "--side-weight",
+        "0.6",
+    )
     assert proc.returncode == 0, proc.stderr
     shot = Shot.open(out)
     for prim in shot.snake_prims():
         p = S.snake_params(prim)
         assert p.side == pytest.approx(0.6) and p.inside_side in ("left", "right")
     # placed again on the model's outline: the new point count replaces the snake
-    proc = run_cli("snake-auto", out, "--frame", 2, "--segments", "LeftUpLeg,RightLeg",
-                   "--on-model")
+    proc = run_cli("snake-auto", out, "--frame", 2, "--segments", "LeftUpLeg,RightLeg", "--on-model")
     assert proc.returncode == 0, proc.stderr
     proc = run_cli("snake-auto", out, "--frame", 2, "--band", "-3")
     assert proc.returncode == 1 and "--band" in proc.stderr
@@ -263,9 +300,9 @@ def test_snake_auto_verb_writes_the_models_inside_side_and_the_side_weight(tmp_p
 def test_inside_toward_the_anchor_segments_axis():
     from fauna_usd.contours.params import inside_toward
 
-    pts = on_edge(50.0)                     # walking down: the normals point to -x
+    pts = on_edge(50.0)  # walking down: the normals point to -x
     axis_left = np.tile([[40.0, 10.0]], (len(pts), 1)), np.tile([[40.0, 70.0]], (len(pts), 1))
     assert inside_toward(pts, *axis_left) == 1
     axis_right = (axis_left[0] + [20, 0], axis_left[1] + [20, 0])
     assert inside_toward(pts, *axis_right) == -1
-    assert inside_toward(pts[::-1], *axis_right) == 1     # reversing the points flips the normals
+    assert inside_toward(pts[::-1], *axis_right) == 1  # reversing the points flips the normals

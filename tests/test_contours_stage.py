@@ -1,13 +1,14 @@
 """The contours room on a real shot on disk: snake prims, the snake verb,
 and tracking with no model into solve.usda."""
+
 import json
 
+import contours_shot
+import contours_synth as SY
 import numpy as np
 import pytest
 from pxr import Sdf, Usd
 
-import contours_shot
-import contours_synth as SY
 from fauna_usd.cli import snake as cli
 from fauna_usd.errors import InputError, StageError
 from fauna_usd.stage import snakes as S
@@ -23,8 +24,10 @@ def track_snakes(shot, frames, progress=None):
     frames = range(frames.start, frames.stop)
     track(shot, TrackOptions(frames=frames, snakes_only=True), progress=progress)
     reread = contours_shot.open_shot(shot.dir)
-    return {p.GetName(): {f: v for f, v in S.tracked_points(p).items() if f in frames}
-            for p in S.snake_prims(reread.stage)}
+    return {
+        p.GetName(): {f: v for f, v in S.tracked_points(p).items() if f in frames}
+        for p in S.snake_prims(reread.stage)
+    }
 
 
 def pts_arg(p):
@@ -41,8 +44,24 @@ def seed(i=0, k=14):
 
 
 def test_add_creates_a_basis_curves_snake_in_setup(shot_dir):
-    assert cli.main(["add", str(shot_dir), "--name", "body", "--frame", "1",
-                     "--points", pts_arg(seed()), "--rigid", "--segment", "chest"]) == 0
+    assert (
+        cli.main(
+            [
+                "add",
+                str(shot_dir),
+                "--name",
+                "body",
+                "--frame",
+                "1",
+                "--points",
+                pts_arg(seed()),
+                "--rigid",
+                "--segment",
+                "chest",
+            ]
+        )
+        == 0
+    )
     shot = contours_shot.open_shot(shot_dir)
     prim = shot.stage.GetPrimAtPath("/Shot/Snakes/body")
     assert prim.GetTypeName() == "FaunaSnake" and prim.IsA(Usd.Typed)
@@ -81,38 +100,61 @@ def test_bad_input_gives_clear_errors(shot_dir):
     with pytest.raises(InputError, match="no points at frame 5"):
         cli.main(["move", str(shot_dir), "--name", "s", "--frame", "5", "--by", "1,1"])
     with pytest.raises(InputError, match="index"):
-        cli.main(["move", str(shot_dir), "--name", "s", "--frame", "1", "--point", "3",
-                  "--to", "1,1"])
+        cli.main(["move", str(shot_dir), "--name", "s", "--frame", "1", "--point", "3", "--to", "1,1"])
     with pytest.raises(SystemExit):
         cli.main(["move", str(shot_dir), "--name", "s", "--frame", "1", "--point", "1"])
 
 
 def test_move_writes_sparse_user_points_to_the_chosen_layer(shot_dir):
-    cli.main(["add", str(shot_dir), "--name", "s", "--frame", "1",
-              "--points", "10,10 20,10 30,10"])
-    cli.main(["move", str(shot_dir), "--name", "s", "--frame", "1", "--by", "5,2",
-              "--layer", "corrections"])
+    cli.main(["add", str(shot_dir), "--name", "s", "--frame", "1", "--points", "10,10 20,10 30,10"])
+    cli.main(["move", str(shot_dir), "--name", "s", "--frame", "1", "--by", "5,2", "--layer", "corrections"])
     shot = contours_shot.open_shot(shot_dir)
     prim = S.find_snake(shot.stage, "s")
     np.testing.assert_allclose(S.user_points(prim)[1], [[15, 12], [25, 12], [35, 12]])
     setup = Sdf.Layer.FindOrOpen(str(shot_dir / "setup.usda"))
     attr = setup.GetAttributeAtPath("/Shot/Snakes/s.fauna:userPoints")
-    np.testing.assert_allclose(np.array(setup.QueryTimeSample(attr.path, 1.0)),
-                               [[10, 10], [20, 10], [30, 10]])  # setup untouched
-    cli.main(["move", str(shot_dir), "--name", "s", "--frame", "1", "--by", "0,0",
-              "--rotate", "90"])  # setup (default) is weaker: corrections still win
-    cli.main(["move", str(shot_dir), "--name", "s", "--frame", "1", "--point", "2",
-              "--to", "40,40", "--layer", "corrections"])
+    np.testing.assert_allclose(
+        np.array(setup.QueryTimeSample(attr.path, 1.0)), [[10, 10], [20, 10], [30, 10]]
+    )  # setup untouched
+    cli.main(
+        ["move", str(shot_dir), "--name", "s", "--frame", "1", "--by", "0,0", "--rotate", "90"]
+    )  # setup (default) is weaker: corrections still win
+    cli.main(
+        [
+            "move",
+            str(shot_dir),
+            "--name",
+            "s",
+            "--frame",
+            "1",
+            "--point",
+            "2",
+            "--to",
+            "40,40",
+            "--layer",
+            "corrections",
+        ]
+    )
     shot = contours_shot.open_shot(shot_dir)
-    np.testing.assert_allclose(S.user_points(S.find_snake(shot.stage, "s"))[1],
-                               [[15, 12], [25, 12], [40, 40]])
+    np.testing.assert_allclose(
+        S.user_points(S.find_snake(shot.stage, "s"))[1], [[15, 12], [25, 12], [40, 40]]
+    )
 
 
 def test_track_snakes_follows_the_edge_and_writes_only_solve(shot_dir, capsys):
-    cli.main(["add", str(shot_dir), "--name", "ring", "--frame", "1", "--points",
-              pts_arg(seed())])
-    cli.main(["add", str(shot_dir), "--name", "arc", "--frame", "1", "--points",
-              pts_arg(SY.ellipse_points(SY.ellipse_at(0, N), np.linspace(0.2, 1.8, 6)))])
+    cli.main(["add", str(shot_dir), "--name", "ring", "--frame", "1", "--points", pts_arg(seed())])
+    cli.main(
+        [
+            "add",
+            str(shot_dir),
+            "--name",
+            "arc",
+            "--frame",
+            "1",
+            "--points",
+            pts_arg(SY.ellipse_points(SY.ellipse_at(0, N), np.linspace(0.2, 1.8, 6))),
+        ]
+    )
     before = {n: (shot_dir / f"{n}.usda").read_text() for n in ("setup", "corrections")}
     shot = contours_shot.open_shot(shot_dir)
     seen = []
@@ -130,13 +172,14 @@ def test_track_snakes_follows_the_edge_and_writes_only_solve(shot_dir, capsys):
             assert np.all(np.isfinite(p)) and vis.all()
             errors.append(SY.edge_distance(SY.ellipse_at(f - FIRST, N), p).mean())
         world = np.array(prim.GetAttribute("points").Get(5))
-        np.testing.assert_allclose(world[:, :2], shot.plane.pixels_to_world(tracked[5][0])[:, :2],
-                                   atol=1e-5)
+        np.testing.assert_allclose(world[:, :2], shot.plane.pixels_to_world(tracked[5][0])[:, :2], atol=1e-5)
         assert np.all(world[:, 2] > shot.plate_prim.GetAttribute("fauna:depth").Get())
         np.testing.assert_allclose(results[name][5][0], tracked[5][0], atol=1e-4)
     with capsys.disabled():
-        print(f"\nUSD track (flow, {N} frames, 4 px/frame): mean edge error "
-              f"{np.mean(errors):.3f} px, worst {np.max(errors):.3f} px")
+        print(
+            f"\nUSD track (flow, {N} frames, 4 px/frame): mean edge error "
+            f"{np.mean(errors):.3f} px, worst {np.max(errors):.3f} px"
+        )
     assert np.mean(errors) < 1.5
     solve = Sdf.Layer.FindOrOpen(str(shot_dir / "solve.usda"))
     assert solve.GetPrimAtPath("/Shot/Snakes/ring").specifier == Sdf.SpecifierOver
@@ -152,13 +195,24 @@ def test_track_snakes_follows_the_edge_and_writes_only_solve(shot_dir, capsys):
 
 
 def test_a_one_frame_correction_changes_that_frame_and_hides_nothing(shot_dir):
-    cli.main(["add", str(shot_dir), "--name", "ring", "--frame", "1", "--points",
-              pts_arg(seed())])
+    cli.main(["add", str(shot_dir), "--name", "ring", "--frame", "1", "--points", pts_arg(seed())])
     shot = contours_shot.open_shot(shot_dir)
     first = track_snakes(shot, range(1, N + 1))["ring"]
     fix = seed(6) + 0.25
-    cli.main(["add", str(shot_dir), "--name", "ring", "--frame", "7", "--points",
-              pts_arg(fix), "--layer", "corrections"])
+    cli.main(
+        [
+            "add",
+            str(shot_dir),
+            "--name",
+            "ring",
+            "--frame",
+            "7",
+            "--points",
+            pts_arg(fix),
+            "--layer",
+            "corrections",
+        ]
+    )
     shot = contours_shot.open_shot(shot_dir)
     prim = S.find_snake(shot.stage, "ring")
     assert sorted(S.user_points(prim)) == [1, 7]  # setup's frame 1 is not hidden
@@ -167,13 +221,11 @@ def test_a_one_frame_correction_changes_that_frame_and_hides_nothing(shot_dir):
     for f in range(1, 7):
         np.testing.assert_allclose(second[f][0], first[f][0])
     shot = contours_shot.open_shot(shot_dir)
-    np.testing.assert_allclose(S.resolved_points(S.find_snake(shot.stage, "ring"))[7][0], fix,
-                               atol=1e-3)
+    np.testing.assert_allclose(S.resolved_points(S.find_snake(shot.stage, "ring"))[7][0], fix, atol=1e-3)
 
 
 def test_partial_range_keeps_other_frames_and_seeds_from_them(shot_dir):
-    cli.main(["add", str(shot_dir), "--name", "ring", "--frame", "1", "--points",
-              pts_arg(seed())])
+    cli.main(["add", str(shot_dir), "--name", "ring", "--frame", "1", "--points", pts_arg(seed())])
     shot = contours_shot.open_shot(shot_dir)
     full = track_snakes(shot, range(1, N + 1))["ring"]
     shot = contours_shot.open_shot(shot_dir)
@@ -188,8 +240,7 @@ def test_partial_range_keeps_other_frames_and_seeds_from_them(shot_dir):
 
 
 def test_disabled_frames_get_no_points(shot_dir):
-    cli.main(["add", str(shot_dir), "--name", "ring", "--frame", "1", "--points",
-              pts_arg(seed())])
+    cli.main(["add", str(shot_dir), "--name", "ring", "--frame", "1", "--points", pts_arg(seed())])
     shot = contours_shot.open_shot(shot_dir)
     prim = S.find_snake(shot.stage, "ring")
     with shot.editing("setup"):
@@ -203,8 +254,7 @@ def test_disabled_frames_get_no_points(shot_dir):
 
 def test_non_finite_points_are_never_written(shot_dir):
     # coincident user points (a degenerate edge) track to finite points
-    cli.main(["add", str(shot_dir), "--name", "d", "--frame", "1", "--points",
-              "40,40 40,40 60,50 60,50"])
+    cli.main(["add", str(shot_dir), "--name", "d", "--frame", "1", "--points", "40,40 40,40 60,50 60,50"])
     res = track_snakes(contours_shot.open_shot(shot_dir), range(1, 4))["d"]
     assert all(np.all(np.isfinite(p)) for p, _ in res.values())
     from fauna_usd.results import FrameResult, SnakeResult
@@ -214,16 +264,29 @@ def test_non_finite_points_are_never_written(shot_dir):
     writer = SolveWriter(shot, ["d"], snakes_only=True)
     before = np.array(shot.layer("solve").QueryTimeSample("/Shot/Snakes/d.fauna:points", 2.0))
     with pytest.raises(StageError, match="not finite"):
-        writer.write_frame(2, FrameResult(snakes={"d": SnakeResult(
-            np.array([[np.nan, 1.0], [2, 2], [3, 3], [4, 4]]))}))
+        writer.write_frame(
+            2, FrameResult(snakes={"d": SnakeResult(np.array([[np.nan, 1.0], [2, 2], [3, 3], [4, 4]]))})
+        )
     after = np.array(shot.layer("solve").QueryTimeSample("/Shot/Snakes/d.fauna:points", 2.0))
     np.testing.assert_array_equal(after, before)
 
 
 def test_remove_deletes_the_snake_from_every_layer(shot_dir):
     cli.main(["add", str(shot_dir), "--name", "a", "--frame", "1", "--points", "10,10 20,20"])
-    cli.main(["add", str(shot_dir), "--name", "a", "--frame", "2", "--points", "11,10 21,20",
-              "--layer", "corrections"])
+    cli.main(
+        [
+            "add",
+            str(shot_dir),
+            "--name",
+            "a",
+            "--frame",
+            "2",
+            "--points",
+            "11,10 21,20",
+            "--layer",
+            "corrections",
+        ]
+    )
     cli.main(["add", str(shot_dir), "--name", "b", "--frame", "1", "--points", "10,10 20,20"])
     shot = contours_shot.open_shot(shot_dir)
     track_snakes(shot, range(1, 4))
@@ -236,8 +299,7 @@ def test_remove_deletes_the_snake_from_every_layer(shot_dir):
 def test_tracked_stage_validates(shot_dir):
     from fauna_usd.stage.validate import validate_stage
 
-    cli.main(["add", str(shot_dir), "--name", "ring", "--frame", "1", "--points",
-              pts_arg(seed())])
+    cli.main(["add", str(shot_dir), "--name", "ring", "--frame", "1", "--points", pts_arg(seed())])
     track_snakes(contours_shot.open_shot(shot_dir), range(1, 5))
     shot = contours_shot.open_shot(shot_dir)
     findings = [f for f in validate_stage(shot.stage) if f.severity == "error"]
@@ -247,11 +309,9 @@ def test_tracked_stage_validates(shot_dir):
 def test_snake_verb_as_a_subprocess(shot_dir, tmp_path):
     from conftest import run_cli
 
-    ok = run_cli("snake", "add", shot_dir, "--name", "arm", "--frame", "2",
-                 "--points", "10,10 30,12 50,20")
+    ok = run_cli("snake", "add", shot_dir, "--name", "arm", "--frame", "2", "--points", "10,10 30,12 50,20")
     assert ok.returncode == 0, ok.stderr
-    bad = run_cli("snake", "add", shot_dir, "--name", "leg", "--frame", "2",
-                  "--points", "10,10 300,12")
+    bad = run_cli("snake", "add", shot_dir, "--name", "leg", "--frame", "2", "--points", "10,10 300,12")
     assert bad.returncode == 1
     assert bad.stderr.strip().count("\n") == 0 and "outside the 160x120 plate" in bad.stderr
     listing = run_cli("snake", "list", shot_dir)
@@ -259,15 +319,23 @@ def test_snake_verb_as_a_subprocess(shot_dir, tmp_path):
     out = tmp_path / "p.json"
     assert run_cli("snake", "points", shot_dir, "--name", "arm", "--json", out).returncode == 0
     assert json.loads(out.read_text()) == {
-        "arm": {"2": {"points": [[10, 10], [30, 12], [50, 20]], "visible": [True] * 3,
-                      "confidence": [1.0] * 3, "lost": [False] * 3}}}
+        "arm": {
+            "2": {
+                "points": [[10, 10], [30, 12], [50, 20]],
+                "visible": [True] * 3,
+                "confidence": [1.0] * 3,
+                "lost": [False] * 3,
+            }
+        }
+    }
     assert "points" in run_cli("snake", "--help").stdout
 
 
 def test_read_snake_gives_the_tracker_its_inputs(shot_dir):
     for f in (1, 5, 9):
-        cli.main(["add", str(shot_dir), "--name", "s", "--frame", str(f), "--points",
-                  f"{10 + f},10 30,12 50,20"])
+        cli.main(
+            ["add", str(shot_dir), "--name", "s", "--frame", str(f), "--points", f"{10 + f},10 30,12 50,20"]
+        )
     shot = contours_shot.open_shot(shot_dir)
     prim = S.find_snake(shot.stage, "s")
     with shot.editing("setup"):

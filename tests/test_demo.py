@@ -1,4 +1,5 @@
 """The README's main job, `fauna-usd demo`, runs end to end on the bundled dancer sample."""
+
 import json
 
 from conftest import REPO, run_cli

@@ -4,6 +4,7 @@ Most tests drive the app in-process (Starlette's TestClient, Host 127.0.0.1:PORT
 the server tests start the real uvicorn server on 127.0.0.1 and talk to it over
 HTTP. Every test works on its own copy of sample_stages/quadruped.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -71,13 +72,21 @@ def test_foreign_host_or_origin_is_refused(shot):
 def test_no_path_reaches_a_file_outside_the_shot(shot, tmp_path):
     (tmp_path / "secret.txt").write_text("TOP-SECRET-CONTENT")
     c = client(shot)
-    for path in ("/static/../../secret.txt", "/static/%2e%2e%2fsecret.txt", "/static/index.html",
-                 "/static/..%2f..%2fsetup.usda", "/../secret.txt", "/api/plate/..%2f..%2fsecret.txt",
-                 "/api/frame/..%2fsecret.txt", "/shot.usda", "/setup.usda"):
+    for path in (
+        "/static/../../secret.txt",
+        "/static/%2e%2e%2fsecret.txt",
+        "/static/index.html",
+        "/static/..%2f..%2fsetup.usda",
+        "/../secret.txt",
+        "/api/plate/..%2f..%2fsecret.txt",
+        "/api/frame/..%2fsecret.txt",
+        "/shot.usda",
+        "/setup.usda",
+    ):
         r = c.get(path)
         assert r.status_code in (400, 404), path
         assert b"TOP-SECRET" not in r.content and b"#usda" not in r.content, path
-    assert c.get("/api/plate/0").status_code == 400          # outside the frame range
+    assert c.get("/api/plate/0").status_code == 400  # outside the frame range
     assert c.get("/api/plate/1").headers["content-type"] == "image/jpeg"
 
 
@@ -131,7 +140,7 @@ def test_info_and_frame_describe_the_shot(shot):
     assert info["frames"] == [1, 32] and info["plate"]["width"] == 320
     assert info["timeline"]["keys"] == [1, 17]
     assert info["timeline"]["user"] == [1, 9, 17, 25]
-    assert info["layer"] == "setup"                       # nothing solved yet
+    assert info["layer"] == "setup"  # nothing solved yet
     assert len(info["segments"]) == 23 and info["segments"][0]["parent"] == -1
     f9 = c.get("/api/frame/9").json()
     assert f9["source"] == "keys"
@@ -139,7 +148,7 @@ def test_info_and_frame_describe_the_shot(shot):
     snakes = {s["name"]: s for s in f9["snakes"]}
     assert snakes["left_forearm"]["kind"] == "user" and len(snakes["left_forearm"]["points"]) == 5
     assert {a["snake"] for a in f9["anchors"]} >= {"left_forearm"}
-    assert c.get("/api/frame/5").json()["snakes"] == []   # no user or tracked points there
+    assert c.get("/api/frame/5").json()["snakes"] == []  # no user or tracked points there
     assert c.get("/api/frame/99").status_code == 400
 
 
@@ -167,7 +176,9 @@ def test_snake_edits_land_in_setup_and_solve_is_untouched(shot):
     r = c.post("/api/snake/add", json={"name": "ear", "frame": 5, "points": [[100, 80], [110, 84]]})
     assert r.status_code == 200, r.text
     assert r.json()["layer"] == "setup"
-    assert c.post("/api/snake/append", json={"name": "ear", "frame": 5, "point": [120, 90]}).status_code == 200
+    assert (
+        c.post("/api/snake/append", json={"name": "ear", "frame": 5, "point": [120, 90]}).status_code == 200
+    )
     r = c.post("/api/snake/point", json={"name": "ear", "frame": 5, "index": 0, "to": [98, 79]})
     assert r.status_code == 200
     np.testing.assert_allclose(user_points(shot, "ear")[5], [[98, 79], [110, 84], [120, 90]])
@@ -179,13 +190,16 @@ def test_snake_edits_land_in_setup_and_solve_is_untouched(shot):
 def test_an_edit_goes_to_the_layer_asked_for(shot):
     setup = _digest(shot / "setup.usda")
     c = client(shot)
-    r = c.post("/api/snake/point", json={"name": "tail1", "frame": 9, "index": 2, "to": [50, 60],
-                                         "layer": "corrections"})
+    r = c.post(
+        "/api/snake/point",
+        json={"name": "tail1", "frame": 9, "index": 2, "to": [50, 60], "layer": "corrections"},
+    )
     assert r.status_code == 200, r.text
     assert layer_user_frames(shot, "corrections", "tail1") == [9]
     assert _digest(shot / "setup.usda") == setup
-    r = c.post("/api/snake/point", json={"name": "tail1", "frame": 9, "index": 2, "to": [50, 60],
-                                         "layer": "solve"})
+    r = c.post(
+        "/api/snake/point", json={"name": "tail1", "frame": 9, "index": 2, "to": [50, 60], "layer": "solve"}
+    )
     assert r.status_code == 400 and "setup, corrections" in r.json()["error"]
 
 
@@ -277,12 +291,12 @@ def test_turn_then_key_writes_the_rotation_key(shot):
     k = [s["name"] for s in f["segments"]].index(seg)
     joint = np.array(f["segments"][k]["joint"])
     length = np.linalg.norm(np.array(f["segments"][k]["end"]) - joint)
-    target = joint + length * np.array([1.0, 0.0])        # point it to the right
+    target = joint + length * np.array([1.0, 0.0])  # point it to the right
     r = c.post("/api/pose/turn", json={"frame": 5, "segment": seg, "to": target.tolist()})
     assert r.status_code == 200 and r.json()["source"] == "draft"
     end = np.array(r.json()["segments"][k]["end"])
     d = end - joint
-    assert abs(np.degrees(np.arctan2(d[1], d[0]))) < 0.01      # now pointing right, exactly
+    assert abs(np.degrees(np.arctan2(d[1], d[0]))) < 0.01  # now pointing right, exactly
     shot_obj = fresh_shot(shot)
     path = str(shot_obj.segment_paths[k])
     assert key_frames(shot, "setup", path) == [1, 17]
@@ -341,8 +355,13 @@ def test_undo_and_redo_every_kind_of_edit(shot):
     c.post("/api/snake/snap", json={"frame": 9})
     c.post("/api/snake/remove", json={"name": "spine0"})
     undo = c.get("/api/info").json()["undo"]
-    assert undo == ["add snake ear", "add a point to ear", "move point 0 of tail1",
-                    "snap 8 snakes", "remove snake spine0"]
+    assert undo == [
+        "add snake ear",
+        "add a point to ear",
+        "move point 0 of tail1",
+        "snap 8 snakes",
+        "remove snake spine0",
+    ]
     for label in reversed(undo):
         r = c.post("/api/undo", json={})
         assert r.status_code == 200 and r.json() == label
@@ -369,19 +388,27 @@ def test_undo_keeps_a_cli_edit_made_in_between(shot):
     moved17 = user_points(shot, "tail1")[17]
     assert c.post("/api/undo", json={}).status_code == 200
     pts = user_points(shot, "tail1")
-    np.testing.assert_array_equal(pts[9], original[9])     # the page's edit is undone
-    np.testing.assert_array_equal(pts[17], moved17)        # the CLI's stays
+    np.testing.assert_array_equal(pts[9], original[9])  # the page's edit is undone
+    np.testing.assert_array_equal(pts[17], moved17)  # the CLI's stays
 
 
 # --- the lock ---------------------------------------------------------------------------
 def test_an_edit_while_another_process_holds_the_lock_is_refused_clearly(shot):
-    holder = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            textwrap.dedent(f"""
         import sys, time
         from fauna_usd.stage.lock import shot_lock
         with shot_lock({str(shot)!r}, "track"):
             print("held", flush=True)
             time.sleep(60)
-        """)], stdout=subprocess.PIPE, text=True)
+        """),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert holder.stdout.readline().strip() == "held"
         setup = _digest(shot / "setup.usda")
@@ -391,7 +418,7 @@ def test_an_edit_while_another_process_holds_the_lock_is_refused_clearly(shot):
         msg = r.json()["error"]
         assert "being written by `fauna-usd track`" in msg and f"pid {holder.pid}" in msg
         assert _digest(shot / "setup.usda") == setup
-        assert c.get("/api/frame/9").status_code == 200     # reading never waits for the lock
+        assert c.get("/api/frame/9").status_code == 200  # reading never waits for the lock
     finally:
         holder.kill()
         holder.wait()
@@ -454,4 +481,4 @@ def test_cancel_a_track(shot):
     assert r.json()["state"] == "cancelled"
     assert c.post("/api/track/cancel", json={}).status_code == 400
     r = c.post("/api/snake/point", json={"name": "tail1", "frame": 9, "index": 0, "to": [40, 40]})
-    assert r.status_code == 200, r.text                   # the lock went with the process
+    assert r.status_code == 200, r.text  # the lock went with the process

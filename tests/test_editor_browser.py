@@ -7,6 +7,7 @@ and what it did is read back from the layers on disk. Skipped only when chromium
 or playwright is absent (tools/setup.sh installs both; ``playwright install``
 cannot download browsers here, so Debian's chromium is used through executable_path).
 """
+
 from __future__ import annotations
 
 import os
@@ -23,12 +24,20 @@ sync_api = pytest.importorskip("playwright.sync_api", reason="the browser tests 
 
 from editor_shot import copy_sample, fresh_shot, key_frames, user_points  # noqa: E402
 
-CHROMIUM = next((p for p in ("/usr/bin/chromium", "/usr/lib/chromium/chromium") if os.access(p, os.X_OK)),
-                None)
-pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed "
-                                "(apt-get install chromium; tools/setup.sh does it as root)")
-ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
-        "--disable-component-update", "--disable-sync"]
+CHROMIUM = next(
+    (p for p in ("/usr/bin/chromium", "/usr/lib/chromium/chromium") if os.access(p, os.X_OK)), None
+)
+pytestmark = pytest.mark.skipif(
+    CHROMIUM is None,
+    reason="Debian's chromium is not installed (apt-get install chromium; tools/setup.sh does it as root)",
+)
+ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
 #: Where the README's screenshot is written when FAUNA_UPDATE_SCREENSHOT=1.
 SCREENSHOT = Path(__file__).resolve().parents[1] / "docs" / "images" / "editor.png"
 
@@ -45,8 +54,11 @@ class _Served:
     """``fauna-usd edit SHOT --no-browser`` running as its own process, as a user starts it."""
 
     def __init__(self, shot: Path):
-        self.proc = subprocess.Popen([sys.executable, "-m", "fauna_usd", "edit", str(shot),
-                                      "--no-browser"], stdout=subprocess.PIPE, text=True)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "fauna_usd", "edit", str(shot), "--no-browser"],
+            stdout=subprocess.PIPE,
+            text=True,
+        )
         lines = []
         for line in self.proc.stdout:
             lines.append(line)
@@ -119,8 +131,8 @@ def test_the_page_loads_and_draws_the_plate(page):
     pg, shot, srv = page
     assert pg.evaluate("editor.plateDrawn") == 1
     mean, _, w, h = _canvas_stats(pg)
-    assert (w, h) == (960, 720)                 # the 320x240 plate, shown 3x
-    assert mean > 20                            # the plate is drawn, not a black canvas
+    assert (w, h) == (960, 720)  # the 320x240 plate, shown 3x
+    assert mean > 20  # the plate is drawn, not a black canvas
     assert pg.locator("#shot-name").inner_text() == "shot"
     assert "frames 1..32" in pg.locator("#status").inner_text()
     _frame(pg, 9)
@@ -139,7 +151,7 @@ def test_scrubbing_changes_the_frame(page):
     assert pg.locator("#frame").input_value() == "12"
     assert pg.locator("#view").get_attribute("data-frame") == "12"
     assert _canvas_stats(pg)[1] != before[1]
-    pg.locator("#view").click(position={"x": 5, "y": 5})   # focus the page, not an input
+    pg.locator("#view").click(position={"x": 5, "y": 5})  # focus the page, not an input
     pg.keyboard.press("ArrowRight")
     pg.wait_for_function("editor.data.frame === 13")
     assert pg.locator("#scrub").input_value() == "13"
@@ -153,8 +165,12 @@ def test_clicking_adds_snake_points_that_land_in_the_stage(page):
     for k, (x, y) in enumerate(clicks):
         pg.mouse.click(*_client(pg, x, y))
         if k:  # from the second click on, the snake is on the stage
-            _wait(lambda k=k: "snake1" in _snake_names(shot) and
-                  len(user_points(shot, "snake1").get(5, [])) == k + 1, f"point {k + 1} of snake1")
+            _wait(
+                lambda k=k: (
+                    "snake1" in _snake_names(shot) and len(user_points(shot, "snake1").get(5, [])) == k + 1
+                ),
+                f"point {k + 1} of snake1",
+            )
     pts = user_points(shot, "snake1")
     assert sorted(pts) == [5]
     np.testing.assert_allclose(pts[5], clicks, atol=0.5)
@@ -165,8 +181,10 @@ def test_clicking_adds_snake_points_that_land_in_the_stage(page):
     assert "snake1:user" in names
     # Dragging the line between two points moves the whole snake.
     _drag(pg, (70.0, 53.0), (73.0, 55.0), steps=3)
-    _wait(lambda: np.allclose(user_points(shot, "snake1")[5], np.add(clicks, [3.0, 2.0]), atol=0.5),
-          "the whole snake moved")
+    _wait(
+        lambda: np.allclose(user_points(shot, "snake1")[5], np.add(clicks, [3.0, 2.0]), atol=0.5),
+        "the whole snake moved",
+    )
 
 
 def _snake_names(shot):
@@ -192,8 +210,9 @@ def test_dragging_a_segment_end_then_key_writes_a_key(page):
     seg = "right_forearm"
     segs = pg.evaluate("editor.info.segments.map(s => s.name)")
     k = segs.index(seg)
-    joint, end = (np.array(v) for v in pg.evaluate(
-        f"[editor.data.segments[{k}].joint, editor.data.segments[{k}].end]"))
+    joint, end = (
+        np.array(v) for v in pg.evaluate(f"[editor.data.segments[{k}].joint, editor.data.segments[{k}].end]")
+    )
     # Turn the segment by 40 degrees about its joint (screen: clockwise).
     d = end - joint
     c, s = np.cos(np.radians(40)), np.sin(np.radians(40))
@@ -205,7 +224,7 @@ def test_dragging_a_segment_end_then_key_writes_a_key(page):
     new_end = np.array(pg.evaluate(f"editor.data.segments[{k}].end"))
     got = np.degrees(np.arctan2(*(new_end - joint)[::-1]) - np.arctan2(*d[::-1]))
     assert abs((got + 180) % 360 - 180 - 40) < 1.0
-    assert key_frames(shot, "setup", path) == before          # a draft until keyed
+    assert key_frames(shot, "setup", path) == before  # a draft until keyed
     pg.locator("#key").click()
     _wait(lambda: 5 in key_frames(shot, "setup", path), "the key at frame 5 in setup.usda")
     pg.wait_for_function("editor.data.source === 'keys'")
@@ -239,8 +258,9 @@ def test_track_from_the_page_shows_progress_and_results(page):
     pg.locator("#track-first").fill("1")
     pg.locator("#track-last").fill("3")
     pg.locator("#track").click()
-    pg.wait_for_function("document.getElementById('status').textContent.startsWith('track done')",
-                         timeout=90000)
+    pg.wait_for_function(
+        "document.getElementById('status').textContent.startsWith('track done')", timeout=90000
+    )
     assert solved_frames(fresh_shot(shot)) == [1, 2, 3]
     assert pg.evaluate("editor.track.done") == 3 and pg.evaluate("editor.track.total") == 3
     assert pg.locator("#track-progress").get_attribute("max") == "3"
@@ -255,13 +275,21 @@ def test_the_page_says_who_holds_the_lock(page):
     pg, shot, srv = page
     _frame(pg, 9)
     before = user_points(shot, "tail1")[9]
-    holder = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            textwrap.dedent(f"""
         import time
         from fauna_usd.stage.lock import shot_lock
         with shot_lock({str(shot)!r}, "track"):
             print("held", flush=True)
             time.sleep(60)
-        """)], stdout=subprocess.PIPE, text=True)
+        """),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert holder.stdout.readline().strip() == "held"
         _drag(pg, before[1], before[1] + [5.0, 5.0], steps=3)
@@ -270,8 +298,9 @@ def test_the_page_says_who_holds_the_lock(page):
         assert "being written by `fauna-usd track`" in msg and f"pid {holder.pid}" in msg
         np.testing.assert_array_equal(user_points(shot, "tail1")[9], before)
         # the page shows the stage as it is: the point goes back
-        pg.wait_for_function(f"Math.abs(editor.data.snakes.find(s => s.name === 'tail1').points[1][0] "
-                             f"- {before[1][0]}) < 1e-3")
+        pg.wait_for_function(
+            f"Math.abs(editor.data.snakes.find(s => s.name === 'tail1').points[1][0] - {before[1][0]}) < 1e-3"
+        )
     finally:
         holder.kill()
         holder.wait()

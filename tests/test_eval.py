@@ -1,10 +1,13 @@
 """fauna-usd eval: known errors written into solve.usda come back as figures."""
+
 from __future__ import annotations
 
 import json
 
 import numpy as np
 import pytest
+from conftest import run_cli
+from mocap_data import data_file
 from pxr import Usd
 
 from fauna_usd import rotations as rot
@@ -15,15 +18,20 @@ from fauna_usd.stage.model_io import find_model_prim, read_model, read_poses, wr
 from fauna_usd.stage.shot import Shot
 from fauna_usd.synth import synth
 
-from conftest import run_cli
-from mocap_data import data_file
-
 
 @pytest.fixture(scope="module")
 def shot_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("eval") / "shot"
-    synth(load_motion(data_file("cmu/01_01.bvh")), out, start=200, count=10, step=6,
-          size=(160, 120), keys_every=9, snakes="none")
+    synth(
+        load_motion(data_file("cmu/01_01.bvh")),
+        out,
+        start=200,
+        count=10,
+        step=6,
+        size=(160, 120),
+        keys_every=9,
+        snakes="none",
+    )
     return out
 
 
@@ -45,11 +53,12 @@ def write_solve(shot_dir, frames, root_x, rots):
 def test_eval_known_translation_and_rotation(shot_dir, tmp_path):
     tr, q = truth_poses(shot_dir)
     frames = np.arange(2, 9)
-    d = np.array([0.03, -0.04, 0.12])                  # metres: |d| = 130 mm, |d_xy| = 50 mm
+    d = np.array([0.03, -0.04, 0.12])  # metres: |d| = 130 mm, |d_xy| = 50 mm
     write_solve(shot_dir, frames, tr[frames - 1] + d, q[frames - 1])
     out = tmp_path / "r.json"
-    proc = run_cli("eval", shot_dir, "--truth", shot_dir / "truth.usda", "--json", out,
-                   "--plot", tmp_path / "r.png")
+    proc = run_cli(
+        "eval", shot_dir, "--truth", shot_dir / "truth.usda", "--json", out, "--plot", tmp_path / "r.png"
+    )
     assert proc.returncode == 0, proc.stderr
     print(proc.stdout)
     r = json.loads(out.read_text())
@@ -57,7 +66,7 @@ def test_eval_known_translation_and_rotation(shot_dir, tmp_path):
     t = r["track"]
     assert t["frames"] == frames.tolist()
     assert t["overall"]["position_mm"] == pytest.approx(130.0, abs=1e-3)
-    assert t["overall"]["angle_deg"] == pytest.approx(0.0, abs=0.05)   # float32 quaternions
+    assert t["overall"]["angle_deg"] == pytest.approx(0.0, abs=0.05)  # float32 quaternions
     assert t["overall"]["pixels"] == pytest.approx(0.05 / upp, rel=1e-5)
     assert (tmp_path / "r.png").stat().st_size > 1000
     # Keys at 1 and 10 only: exact there, worse in between; evaluated on the solved frames.
@@ -73,16 +82,15 @@ def test_eval_known_translation_and_rotation(shot_dir, tmp_path):
     r = json.loads(out.read_text())
     ang = np.array(list(r["track"]["per_joint"]["angle_deg"].values()))
     np.testing.assert_allclose(ang, 7.0, atol=0.01)
-    assert r["track"]["per_joint"]["position_mm"][r["joints"][0]] < 1e-3   # root stays
-    assert r["keys"]["per_frame"]["position_mm"][0] < 1e-3                 # key frame 1 exact
-    assert r["keys"]["per_frame"]["position_mm"][-1] < 1e-3                # key frame 10 exact
+    assert r["track"]["per_joint"]["position_mm"][r["joints"][0]] < 1e-3  # root stays
+    assert r["keys"]["per_frame"]["position_mm"][0] < 1e-3  # key frame 1 exact
+    assert r["keys"]["per_frame"]["position_mm"][-1] < 1e-3  # key frame 10 exact
     assert max(r["keys"]["per_frame"]["position_mm"][1:-1]) > 1.0
 
 
 def test_eval_without_solve_reports_keys_only(tmp_path):
     out = tmp_path / "s"
-    synth(load_motion(data_file("cmu/01_01.bvh")), out, start=1, count=3, size=(64, 48),
-          snakes="none")
+    synth(load_motion(data_file("cmu/01_01.bvh")), out, start=1, count=3, size=(64, 48), snakes="none")
     proc = run_cli("eval", out, "--truth", out / "truth.usda", "--json", tmp_path / "r.json")
     assert proc.returncode == 0, proc.stderr
     r = json.loads((tmp_path / "r.json").read_text())
@@ -98,9 +106,9 @@ def test_pose_errors_units():
     wp = np.zeros((2, 3, 3))
     wp2 = wp.copy()
     wp2[1, 2] = [0.3, 0.4, 0.0]
-    e = pose_errors(wr, wp2, wr, wp, plane, meters_per_unit=0.01)    # centimetre stage
-    assert e["position_mm"][1, 2] == pytest.approx(5.0)              # 0.5 cm
-    assert e["pixels"][1, 2] == pytest.approx(25.0)                  # 0.5 / 0.02
+    e = pose_errors(wr, wp2, wr, wp, plane, meters_per_unit=0.01)  # centimetre stage
+    assert e["position_mm"][1, 2] == pytest.approx(5.0)  # 0.5 cm
+    assert e["pixels"][1, 2] == pytest.approx(25.0)  # 0.5 / 0.02
     assert e["position_mm"].sum() == pytest.approx(5.0)
 
 

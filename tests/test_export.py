@@ -1,4 +1,5 @@
 """UsdSkel and BVH hand-off read back by independent readers (UsdSkel.Cache, bvhio)."""
+
 import numpy as np
 import pytest
 from pxr import Usd, UsdGeom, UsdSkel
@@ -45,8 +46,15 @@ def test_usdskel_joint_positions_match(tmp_path, motion):
     assert ts == anim.GetRotationsAttr().GetTimeSamples() == anim.GetScalesAttr().GetTimeSamples()
     assert ts == list(times)
     # Quaternions are unit and sign-continuous frame to frame.
-    qs = np.array([[[r.GetImaginary()[0], r.GetImaginary()[1], r.GetImaginary()[2], r.GetReal()]
-                    for r in anim.GetRotationsAttr().Get(t)] for t in ts])
+    qs = np.array(
+        [
+            [
+                [r.GetImaginary()[0], r.GetImaginary()[1], r.GetImaginary()[2], r.GetReal()]
+                for r in anim.GetRotationsAttr().Get(t)
+            ]
+            for t in ts
+        ]
+    )
     assert np.allclose(np.linalg.norm(qs, axis=-1), 1, atol=1e-5)
     assert np.all(np.sum(qs[1:] * qs[:-1], axis=-1) >= 0)
     assert skel.GetRestTransformsAttr().HasAuthoredValue() and skel.GetBindTransformsAttr().HasAuthoredValue()
@@ -81,12 +89,15 @@ def test_usdskel_skinning_moves_meshes_rigidly(tmp_path, motion):
     xforms = query.ComputeSkinningTransforms(t)
     pts = np.array(pts0, dtype=np.float32).copy()
     from pxr import Vt
+
     vpts = Vt.Vec3fArray.FromNumpy(pts)
     assert head.ComputeSkinnedPoints(xforms, vpts, t)
     moved = np.array(vpts)
     # The mesh centroid moves with the head segment: centroid - joint is rotated rigidly.
     i = m.hierarchy.index("head")
-    wr_rest, wp_rest = forward_kinematics(m.hierarchy, np.tile(rot.IDENTITY, (len(m.hierarchy), 1)), np.zeros(3))
+    wr_rest, wp_rest = forward_kinematics(
+        m.hierarchy, np.tile(rot.IDENTITY, (len(m.hierarchy), 1)), np.zeros(3)
+    )
     wr_t, wp_t = forward_kinematics(m.hierarchy, q[2], tr[2] - m.hierarchy.rest_offsets[0])
     want = (wr_t[i] @ wr_rest[i].T @ (pts0 - wp_rest[i]).T).T + wp_t[i]
     np.testing.assert_allclose(moved, want, atol=1e-4)

@@ -1,11 +1,19 @@
 """Motion-curve filters: the paper's mean filter and filtering on the rotation group."""
+
 import numpy as np
 import pytest
 
 from fauna_usd import rotations as rot
 from fauna_usd.errors import InputError
-from fauna_usd.filters import (filter_rotations, filter_rotations_componentwise, filter_translations,
-                               gaussian_weights, make_weights, mean_weights, savgol_weights)
+from fauna_usd.filters import (
+    filter_rotations,
+    filter_rotations_componentwise,
+    filter_translations,
+    gaussian_weights,
+    make_weights,
+    mean_weights,
+    savgol_weights,
+)
 
 
 def test_weights():
@@ -14,8 +22,12 @@ def test_weights():
     w = savgol_weights(7, 2)
     x = np.arange(-3, 4)
     assert w.sum() == pytest.approx(1.0) and w @ x**2 == pytest.approx(0.0, abs=1e-12)
-    for bad in (lambda: mean_weights(4), lambda: gaussian_weights(0), lambda: savgol_weights(5, 5),
-                lambda: make_weights("median")):
+    for bad in (
+        lambda: mean_weights(4),
+        lambda: gaussian_weights(0),
+        lambda: savgol_weights(5, 5),
+        lambda: make_weights("median"),
+    ):
         with pytest.raises(InputError):
             bad()
 

@@ -13,6 +13,7 @@
 Seeded (``derandomize``) and small (``max_examples``) so the file runs in well under a
 minute; raise FAUNA_FUZZ_EXAMPLES for a longer hunt.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -36,6 +37,7 @@ EXAMPLES = int(os.environ.get("FAUNA_FUZZ_EXAMPLES", "0")) or None
 
 
 # --- (a) the option value types ------------------------------------------------------------------
+
 
 class _Captured(Exception):
     def __init__(self, parser):
@@ -99,22 +101,54 @@ def test_every_verb_is_seen():
 def test_every_valued_option_has_a_checked_type(verb, opt, action):
     if action.choices is not None or (verb, opt) in FREE_TEXT:
         return
-    assert action.type not in (None, int, float, str), \
+    assert action.type not in (None, int, float, str), (
         f"fauna-usd {verb} {opt}: parsed with {action.type!r}, not a checked type"
+    )
 
 
 NUMBERISH = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True).map(repr),
-    st.integers(min_value=-10**30, max_value=10**30).map(str),
-    st.sampled_from(["nan", "inf", "-inf", "1e308", "-1e308", "1e309", "0", "-0", "", " ",
-                     "1:2", "2:1", "-5:-1", "1,2", "1,2,3", "nan,0,0", "0,1e308,0", "320x240",
-                     "0x0", "99999x99999", "a,b", "front", "auto", "1e-320", "0x10", "٣"]))
-TEXT = st.one_of(NUMBERISH, st.text(max_size=30),
-                 st.lists(NUMBERISH, min_size=1, max_size=4).map(",".join))
+    st.integers(min_value=-(10**30), max_value=10**30).map(str),
+    st.sampled_from(
+        [
+            "nan",
+            "inf",
+            "-inf",
+            "1e308",
+            "-1e308",
+            "1e309",
+            "0",
+            "-0",
+            "",
+            " ",
+            "1:2",
+            "2:1",
+            "-5:-1",
+            "1,2",
+            "1,2,3",
+            "nan,0,0",
+            "0,1e308,0",
+            "320x240",
+            "0x0",
+            "99999x99999",
+            "a,b",
+            "front",
+            "auto",
+            "1e-320",
+            "0x10",
+            "٣",
+        ]
+    ),
+)
+TEXT = st.one_of(NUMBERISH, st.text(max_size=30), st.lists(NUMBERISH, min_size=1, max_size=4).map(",".join))
 
 
-@settings(max_examples=EXAMPLES or 300, deadline=None, derandomize=True,
-          suppress_health_check=[HealthCheck.too_slow])
+@settings(
+    max_examples=EXAMPLES or 300,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.too_slow],
+)
 @given(which=st.integers(min_value=0, max_value=len(OPTIONS) - 1), text=TEXT)
 def test_value_types_end_in_a_value_or_an_argparse_error(which, text):
     verb, opt, action = OPTIONS[which]
@@ -124,13 +158,14 @@ def test_value_types_end_in_a_value_or_an_argparse_error(which, text):
         v = action.type(text)
     except (argparse.ArgumentTypeError, TypeError, ValueError):
         return  # what argparse turns into "argument OPT: ..." and exit 1
-    for x in (v if isinstance(v, (tuple, list)) else [v]):
+    for x in v if isinstance(v, (tuple, list)) else [v]:
         if isinstance(x, float):
             assert math.isfinite(x), (verb, opt, text, v)
 
 
-@settings(max_examples=EXAMPLES or 60, deadline=None, derandomize=True,
-          suppress_health_check=[HealthCheck.too_slow])
+@settings(
+    max_examples=EXAMPLES or 60, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow]
+)
 @given(which=st.integers(min_value=0, max_value=len(OPTIONS) - 1), text=TEXT)
 def test_parsers_exit_1_with_one_line(which, text):
     """Through the real parser: a namespace, or SystemExit(1) with one line on stderr."""
@@ -158,6 +193,7 @@ def test_parsers_exit_1_with_one_line(which, text):
 
 # --- (b) hostile values in corrections.usda --------------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def fuzz_shot(tmp_path_factory):
     """A copy of the quadruped sample, its pristine layer bytes, and its typed attributes."""
@@ -167,18 +203,21 @@ def fuzz_shot(tmp_path_factory):
 
     root = tmp_path_factory.mktemp("fuzz") / "S"
     shutil.copytree(SAMPLE, root)
-    pristine = {n: (root / n).read_bytes() for n in ("corrections.usda", "solve.usda",
-                                                        "setup.usda")}
+    pristine = {n: (root / n).read_bytes() for n in ("corrections.usda", "solve.usda", "setup.usda")}
     stage = Usd.Stage.Open(str(root / "shot.usda"))
-    attrs = sorted({(str(p.GetPath()), a.GetName(), str(a.GetTypeName()))
-                    for p in stage.Traverse() if p.GetTypeName().startswith("Fauna")
-                    for a in p.GetAttributes()
-                    if a.GetName().startswith("fauna:") or a.GetName().startswith("xformOp:")})
+    attrs = sorted(
+        {
+            (str(p.GetPath()), a.GetName(), str(a.GetTypeName()))
+            for p in stage.Traverse()
+            if p.GetTypeName().startswith("Fauna")
+            for a in p.GetAttributes()
+            if a.GetName().startswith("fauna:") or a.GetName().startswith("xformOp:")
+        }
+    )
     # One segment, one ellipsoid, one snake, one anchor set: the rest repeat their types.
     keep, seen = [], set()
     for path, name, tn in attrs:
-        kind = (path.split("/")[2] if path.count("/") > 1 else path,
-                path.count("/"), name)
+        kind = (path.split("/")[2] if path.count("/") > 1 else path, path.count("/"), name)
         if kind in seen and "Plate" not in path and "spine0" not in path:
             continue
         seen.add(kind)
@@ -188,23 +227,36 @@ def fuzz_shot(tmp_path_factory):
 
 
 def _value_strategy():
-    floats = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
-                       st.sampled_from([0.0, -1.0, 1.0, 1e30, -1e30, 1e300, math.nan, math.inf,
-                                        -math.inf, 2e9]))
+    floats = st.one_of(
+        st.floats(allow_nan=True, allow_infinity=True),
+        st.sampled_from([0.0, -1.0, 1.0, 1e30, -1e30, 1e300, math.nan, math.inf, -math.inf, 2e9]),
+    )
     return {
-        "float": floats, "int": st.one_of(st.integers(-2**31, 2**31 - 1),
-                                          st.sampled_from([0, -1, 2_000_000_000])),
-        "bool": st.booleans(), "str": st.text(alphabet=st.characters(blacklist_categories=("Cs",),
-                                                                      blacklist_characters="\x00"),
-                                              max_size=12),
+        "float": floats,
+        "int": st.one_of(st.integers(-(2**31), 2**31 - 1), st.sampled_from([0, -1, 2_000_000_000])),
+        "bool": st.booleans(),
+        "str": st.text(
+            alphabet=st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00"), max_size=12
+        ),
     }
 
 
 #: Element constructors: type name -> (kind, dimension).
-ELEMENTS = {"float": ("float", 1), "double": ("float", 1), "half": ("float", 1),
-            "int": ("int", 1), "bool": ("bool", 1), "token": ("str", 1), "string": ("str", 1),
-            "asset": ("str", 1), "float2": ("float", 2), "float3": ("float", 3),
-            "double3": ("float", 3), "int2": ("int", 2), "quatf": ("float", 4)}
+ELEMENTS = {
+    "float": ("float", 1),
+    "double": ("float", 1),
+    "half": ("float", 1),
+    "int": ("int", 1),
+    "bool": ("bool", 1),
+    "token": ("str", 1),
+    "string": ("str", 1),
+    "asset": ("str", 1),
+    "float2": ("float", 2),
+    "float3": ("float", 3),
+    "double3": ("float", 3),
+    "int2": ("int", 2),
+    "quatf": ("float", 4),
+}
 
 
 @st.composite
@@ -212,8 +264,7 @@ def hostile_edit(draw, attrs):
     path, name, tn = draw(st.sampled_from(attrs))
     base = tn[:-2] if tn.endswith("[]") else tn
     is_array = tn.endswith("[]")
-    how = draw(st.sampled_from(["same", "same", "string", "wrong_size", "empty", "huge",
-                                "scalar_for_array"]))
+    how = draw(st.sampled_from(["same", "same", "string", "wrong_size", "empty", "huge", "scalar_for_array"]))
     if how == "string":
         base, is_array = "string", False
     elif how == "wrong_size":
@@ -279,7 +330,7 @@ def _author(root, pristine, edits) -> None:
         if when == "default":
             attr.default = v
         else:
-            for t in ((1.0,) if when == "frame 1" else (1.0, 2.0)):
+            for t in (1.0,) if when == "frame 1" else (1.0, 2.0):
                 layer.SetTimeSample(attr.path, t, v)
     (root / "corrections.usda").write_text(layer.ExportToString())
 
@@ -302,8 +353,11 @@ def _run_in_process(argv, seconds: float):
     from fauna_usd.cli import main
 
     out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), \
-            _time_limit(seconds, " ".join(argv)):
+    with (
+        contextlib.redirect_stdout(out),
+        contextlib.redirect_stderr(err),
+        _time_limit(seconds, " ".join(argv)),
+    ):
         rc = main(argv)
     return rc, out.getvalue(), err.getvalue()
 
@@ -320,8 +374,7 @@ def _check(verb, rc, out, err, edits):
 COMMANDS = {
     "validate": (["validate", "{S}", "--quiet"], 20),
     "info": (["info", "{S}"], 20),
-    "track": (["track", "{S}", "--frames", "1:2", "--occlusion", "analytic",
-               "--checkpoint-every", "1"], 40),
+    "track": (["track", "{S}", "--frames", "1:2", "--occlusion", "analytic", "--checkpoint-every", "1"], 40),
 }
 
 
@@ -331,10 +384,17 @@ def test_hostile_corrections_end_in_exit_0_or_one_line(fuzz_shot, verb):
     argv, seconds = COMMANDS[verb]
     argv = [a.replace("{S}", str(root)) for a in argv]
 
-    @settings(max_examples=EXAMPLES or (20 if verb == "track" else 40), deadline=None,
-              derandomize=True, database=None,
-              suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
-                                     HealthCheck.function_scoped_fixture])
+    @settings(
+        max_examples=EXAMPLES or (20 if verb == "track" else 40),
+        deadline=None,
+        derandomize=True,
+        database=None,
+        suppress_health_check=[
+            HealthCheck.too_slow,
+            HealthCheck.data_too_large,
+            HealthCheck.function_scoped_fixture,
+        ],
+    )
     @given(edits=st.lists(hostile_edit(attrs), min_size=1, max_size=2))
     def run(edits):
         _author(root, pristine, edits)

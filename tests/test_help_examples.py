@@ -15,6 +15,7 @@ shortest form: ``[optional]`` groups dropped and ``SHOT`` replaced by
 ``shots/sh010``; any other placeholder left (``F``, ``A:B``, ``OUT.usda``) fails
 the test, so examples stay concrete. Every example must exit 0.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -26,12 +27,25 @@ import time
 
 import numpy as np
 import pytest
-
 from conftest import run_cli, write_plates
 
 #: Verbs in the order a shot is made; a verb missing here runs last.
-ORDER = ["ingest", "info", "validate", "key", "snake", "snake-auto", "anchor", "track", "filter",
-         "export", "preview", "synth", "eval", "demo"]
+ORDER = [
+    "ingest",
+    "info",
+    "validate",
+    "key",
+    "snake",
+    "snake-auto",
+    "anchor",
+    "track",
+    "filter",
+    "export",
+    "preview",
+    "synth",
+    "eval",
+    "demo",
+]
 SHOT = "shots/sh010"
 _PLACEHOLDER = re.compile(r"^[A-Z][A-Z_]*(?:[:.,][A-Za-z_]+)*$")
 
@@ -59,9 +73,11 @@ def test_examples_parse():
   fauna-usd snake add SHOT --points "1,2 3,4"
  (`fauna-usd info` prints it)
 """
-    assert examples(text) == [["ingest", "plates/f.####.png", "--out", "shots/a"],
-                              ["track", SHOT],
-                              ["snake", "add", SHOT, "--points", "1,2 3,4"]]
+    assert examples(text) == [
+        ["ingest", "plates/f.####.png", "--out", "shots/a"],
+        ["track", SHOT],
+        ["snake", "add", SHOT, "--points", "1,2 3,4"],
+    ]
 
 
 def help_text(*argv: str) -> str:
@@ -98,8 +114,14 @@ def _workspace(tmp_path) -> None:
     h = human.hierarchy
     t = np.linspace(0, 1, 24)
     euler = np.zeros((24, len(h), 3))
-    for name, amp in (("upperArmL", 40), ("upperArmR", -40), ("thighL", 20), ("thighR", -20),
-                      ("lowerArmL", 30), ("shinR", 25)):
+    for name, amp in (
+        ("upperArmL", 40),
+        ("upperArmR", -40),
+        ("thighL", 20),
+        ("thighR", -20),
+        ("lowerArmL", 30),
+        ("shinR", 25),
+    ):
         euler[:, h.index(name), 2 if "Arm" in name else 0] = amp * np.sin(2 * np.pi * t)
     trans = h.rest_offsets[0] + np.outer(t, [0.2, 0.0, 0.0])
     export_bvh(human, trans, rot.from_euler_xyz(euler), tmp_path / "take.bvh", fps=24.0)
@@ -112,8 +134,9 @@ def test_every_help_example_runs(tmp_path):
     for verb in _verbs():
         helps = [help_text(verb)]
         if verb == "snake":  # its actions' own help, too
-            helps += [help_text("snake", action)
-                      for action in ("add", "move", "snap", "list", "remove", "points")]
+            helps += [
+                help_text("snake", action) for action in ("add", "move", "snap", "list", "remove", "points")
+            ]
         cmds = [c for text in helps for c in examples(text)]
         if not cmds:
             empty.append(verb)
@@ -126,8 +149,9 @@ def test_every_help_example_runs(tmp_path):
             proc = run_cli(*args, cwd=tmp_path)
             ran.append(line)
             if proc.returncode != 0:
-                failed.append(f"{line}\n  exit {proc.returncode}\n{proc.stdout[-2000:]}"
-                              f"\n{proc.stderr[-2000:]}")
+                failed.append(
+                    f"{line}\n  exit {proc.returncode}\n{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}"
+                )
     assert not failed, f"{len(failed)} of {len(ran)} --help examples failed:\n" + "\n".join(failed)
     assert not empty, f"verbs whose --help has no example: {empty}"
     assert len(ran) >= 30, ran

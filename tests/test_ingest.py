@@ -1,12 +1,13 @@
 """fauna-usd ingest / info / validate on generated plates, and every bad input."""
+
 import json
 
 import cv2
 import numpy as np
 import pytest
+from conftest import run_cli, write_plates
 from pxr import Usd, UsdGeom
 
-from conftest import run_cli, write_plates
 from fauna_usd.errors import InputError, PlateError
 from fauna_usd.ingest import ingest
 from fauna_usd.stage.shot import Shot
@@ -98,9 +99,15 @@ def test_bad_plates_fail_cleanly(tmp_path, case):
     # One line from fauna-usd (image libraries may print their own diagnostics too).
     err = [ln for ln in proc.stderr.splitlines() if ln.startswith("fauna-usd")]
     assert len(err) == 1 and "error:" in err[0] and "Traceback" not in proc.stderr
-    expect = {"missing": "does not exist", "empty": "no image frames", "gap": "frame 4 is missing",
-              "truncated": "f.0003.png", "sizes": "f.0004.png", "video": "broken.mp4",
-              "suffix": "notes.txt"}[case]
+    expect = {
+        "missing": "does not exist",
+        "empty": "no image frames",
+        "gap": "frame 4 is missing",
+        "truncated": "f.0003.png",
+        "sizes": "f.0004.png",
+        "video": "broken.mp4",
+        "suffix": "notes.txt",
+    }[case]
     assert expect in err[0]
     assert not (tmp_path / "shot").exists() and _no_leftovers(tmp_path)
 

@@ -1,9 +1,10 @@
 """ingest --frames A:B and the one frame-numbering rule, on generated sequences and videos."""
+
 import cv2
 import numpy as np
 import pytest
-
 from conftest import run_cli, write_plates
+
 from fauna_usd.errors import InputError
 from fauna_usd.images import read_image
 from fauna_usd.ingest import ingest
@@ -32,8 +33,7 @@ def test_help_states_the_numbering_rule():
 
 
 def test_sequence_keeps_its_numbers_and_range_is_inclusive(tmp_path, plates12):
-    run_cli("ingest", plates12 / "f.####.png", "--out", tmp_path / "shot", "--frames", "3:7",
-            check=True)
+    run_cli("ingest", plates12 / "f.####.png", "--out", tmp_path / "shot", "--frames", "3:7", check=True)
     frames, shot = _frames(tmp_path / "shot")
     assert frames == [3, 4, 5, 6, 7]
     assert shot.frame_path(3).name == "f.0003.png"
@@ -61,6 +61,7 @@ def test_video_starts_at_one_and_range_keeps_its_numbers(tmp_path):
         np.testing.assert_array_equal(shot.read_frame(f), whole.read_frame(f))
         assert np.abs(shot.read_frame(f) - whole.read_frame(f - 1)).mean() > 0.02
 
+
 def test_video_is_not_read_past_the_range(tmp_path, monkeypatch):
     clip = _video(tmp_path / "clip.mp4", 20)
     counts = {"grab": 0, "read": 0}
@@ -86,15 +87,18 @@ def test_video_is_not_read_past_the_range(tmp_path, monkeypatch):
     assert counts == {"grab": 4, "read": 8}  # frames 1-4 grabbed, not converted; nothing after 12
 
 
-@pytest.mark.parametrize("plate, frames, expect", [
-    ("seq", "0:3", "the plate has frames 1..12"),
-    ("seq", "10:13", "the plate has frames 1..12"),
-    ("seq", "7:3", "the last frame comes before the first"),
-    ("seq", "3-7", "expected A:B"),
-    ("video", "15:30", "ends at frame 20"),
-    ("video", "25:30", "fewer than 25 frames"),
-    ("video", "0:4", "a video's frames start at 1"),
-])
+@pytest.mark.parametrize(
+    "plate, frames, expect",
+    [
+        ("seq", "0:3", "the plate has frames 1..12"),
+        ("seq", "10:13", "the plate has frames 1..12"),
+        ("seq", "7:3", "the last frame comes before the first"),
+        ("seq", "3-7", "expected A:B"),
+        ("video", "15:30", "ends at frame 20"),
+        ("video", "25:30", "fewer than 25 frames"),
+        ("video", "0:4", "a video's frames start at 1"),
+    ],
+)
 def test_ranges_outside_the_plate_fail_cleanly(tmp_path, plates12, plate, frames, expect):
     src = plates12 / "f.####.png" if plate == "seq" else _video(tmp_path / "clip.mp4", 20)
     proc = run_cli("ingest", src, "--out", tmp_path / "shot", "--frames", frames)

@@ -5,26 +5,32 @@ points), the twist the plate does not show follows the keys, and end to end the 
 beats key interpolation on 3D joint position by a margin and is not worse on joint angles, on
 a motion generated here (always run) and on a CMU take (skipped without ../shared).
 """
+
 from __future__ import annotations
 
 import json
 
 import numpy as np
 import pytest
-
 from conftest import run_cli
+from mocap_data import data_file
+
 from fauna_usd import rotations as rot
 from fauna_usd.errors import InputError
 from fauna_usd.kinematics import Hierarchy, forward_kinematics
 from fauna_usd.solve import KeyPrior, SolveOptions, solve_frame
-from mocap_data import data_file
 
 
 def _chain():
     """Root at the origin with one 1-unit segment along +X, "own" influence, no limits."""
-    return Hierarchy(names=["root", "arm"], parents=np.array([-1, 0]),
-                     rest_offsets=np.array([[0.0, 0, 0], [1.0, 0, 0]]), axes=np.array([[1.0, 0, 0], [1.0, 0, 0]]),
-                     lengths=np.array([1.0, 1.0]), influence=["own", "own"])
+    return Hierarchy(
+        names=["root", "arm"],
+        parents=np.array([-1, 0]),
+        rest_offsets=np.array([[0.0, 0, 0], [1.0, 0, 0]]),
+        axes=np.array([[1.0, 0, 0], [1.0, 0, 0]]),
+        lengths=np.array([1.0, 1.0]),
+        influence=["own", "own"],
+    )
 
 
 def _solve_arm(n_points: int, weight: float, target_deg: float = 40.0, key_deg: float = 0.0):
@@ -37,10 +43,18 @@ def _solve_arm(n_points: int, weight: float, target_deg: float = 40.0, key_deg: 
     tgt = np.column_stack([1.0 + (x - 1.0) * np.cos(a), (x - 1.0) * np.sin(a)])
     key = q.copy()
     key[1] = rot.from_rotvec(np.array([0, 0, np.radians(key_deg)]))
-    prior = None if weight is None else KeyPrior(key, np.zeros(3), weight=weight,
-                                                 translation_weight=0.0)
-    res = solve_frame(h, q, np.zeros(3), np.ones(n_points, int), local, tgt, translate=False,
-                      options=SolveOptions(robust=None), prior=prior)
+    prior = None if weight is None else KeyPrior(key, np.zeros(3), weight=weight, translation_weight=0.0)
+    res = solve_frame(
+        h,
+        q,
+        np.zeros(3),
+        np.ones(n_points, int),
+        local,
+        tgt,
+        translate=False,
+        options=SolveOptions(robust=None),
+        prior=prior,
+    )
     return np.degrees(rot.to_rotvec(res.rotations[1])[2])
 
 
@@ -70,9 +84,17 @@ def test_twist_follows_the_keys():
     # the points are seen turned 30 degrees about Z around the joint
     c, s = np.cos(np.radians(30)), np.sin(np.radians(30))
     tgt = np.column_stack([c * pts[:, 0] - s * pts[:, 1], s * pts[:, 0] + c * pts[:, 1]])
-    res = solve_frame(h, q, np.zeros(3), np.array([1, 1]), local, tgt, translate=False,
-                      options=SolveOptions(robust=None),
-                      prior=KeyPrior(key, np.zeros(3), weight=1e-6, translation_weight=0.0))
+    res = solve_frame(
+        h,
+        q,
+        np.zeros(3),
+        np.array([1, 1]),
+        local,
+        tgt,
+        translate=False,
+        options=SolveOptions(robust=None),
+        prior=KeyPrior(key, np.zeros(3), weight=1e-6, translation_weight=0.0),
+    )
     sw = rot.to_matrix(res.rotations[1])
     k = rot.to_matrix(key[1])
     ax_new, ax_key = sw @ [1.0, 0, 0], k @ [1.0, 0, 0]
@@ -91,16 +113,24 @@ def test_key_prior_rejects_bad_weights():
 
 # --- end to end ----------------------------------------------------------------------------
 #: Joints of the generated motion: (name, parent, offset (cm)).
-_JOINTS = [("Hips", None, (0, 0, 0)), ("Spine", "Hips", (0, 10, 0)), ("Neck", "Spine", (0, 45, 0)),
-           ("Head", "Neck", (0, 10, 0)),
-           ("LeftArm", "Spine", (18, 40, 0)), ("LeftForeArm", "LeftArm", (28, 0, 0)),
-           ("LeftHand", "LeftForeArm", (25, 0, 0)),
-           ("RightArm", "Spine", (-18, 40, 0)), ("RightForeArm", "RightArm", (-28, 0, 0)),
-           ("RightHand", "RightForeArm", (-25, 0, 0)),
-           ("LeftUpLeg", "Hips", (10, -5, 0)), ("LeftLeg", "LeftUpLeg", (0, -42, 0)),
-           ("LeftFoot", "LeftLeg", (0, -40, 0)),
-           ("RightUpLeg", "Hips", (-10, -5, 0)), ("RightLeg", "RightUpLeg", (0, -42, 0)),
-           ("RightFoot", "RightLeg", (0, -40, 0))]
+_JOINTS = [
+    ("Hips", None, (0, 0, 0)),
+    ("Spine", "Hips", (0, 10, 0)),
+    ("Neck", "Spine", (0, 45, 0)),
+    ("Head", "Neck", (0, 10, 0)),
+    ("LeftArm", "Spine", (18, 40, 0)),
+    ("LeftForeArm", "LeftArm", (28, 0, 0)),
+    ("LeftHand", "LeftForeArm", (25, 0, 0)),
+    ("RightArm", "Spine", (-18, 40, 0)),
+    ("RightForeArm", "RightArm", (-28, 0, 0)),
+    ("RightHand", "RightForeArm", (-25, 0, 0)),
+    ("LeftUpLeg", "Hips", (10, -5, 0)),
+    ("LeftLeg", "LeftUpLeg", (0, -42, 0)),
+    ("LeftFoot", "LeftLeg", (0, -40, 0)),
+    ("RightUpLeg", "Hips", (-10, -5, 0)),
+    ("RightLeg", "RightUpLeg", (0, -42, 0)),
+    ("RightFoot", "RightLeg", (0, -40, 0)),
+]
 
 
 def _write_bvh(path, n: int = 61, fps: float = 30.0) -> None:
@@ -133,7 +163,7 @@ def _write_bvh(path, n: int = 61, fps: float = 30.0) -> None:
     for k in range(n):
         s = np.sin(2 * np.pi * 0.9 * t[k])
         c2 = np.sin(2 * np.pi * 1.3 * t[k] + 0.4)
-        vals = {j[0]: [0.0, 0.0, 0.0] for j in _JOINTS}        # Z, X, Y degrees
+        vals = {j[0]: [0.0, 0.0, 0.0] for j in _JOINTS}  # Z, X, Y degrees
         vals["LeftArm"] = [-30 + 55 * s, 20 * c2, 15 * s]
         vals["RightArm"] = [30 - 55 * s, -20 * c2, -15 * s]
         vals["LeftForeArm"] = [10 + 35 * c2, 0, 25 * s]
@@ -152,11 +182,23 @@ def _write_bvh(path, n: int = 61, fps: float = 30.0) -> None:
 
 def _track_vs_keys(tmp_path, motion_args, count, keys_every, size="320x240"):
     shot = tmp_path / "shot"
-    run_cli("synth", *motion_args, "--out", shot, "--count", count, "--keys-every", keys_every,
-            "--snakes", "auto", "--size", size, check=True)
+    run_cli(
+        "synth",
+        *motion_args,
+        "--out",
+        shot,
+        "--count",
+        count,
+        "--keys-every",
+        keys_every,
+        "--snakes",
+        "auto",
+        "--size",
+        size,
+        check=True,
+    )
     run_cli("track", shot, check=True)
-    run_cli("eval", shot, "--truth", shot / "truth.usda", "--json", tmp_path / "e.json",
-            check=True)
+    run_cli("eval", shot, "--truth", shot / "truth.usda", "--json", tmp_path / "e.json", check=True)
     r = json.loads((tmp_path / "e.json").read_text())
     return r["track"]["overall"], r["keys"]["overall"]
 
@@ -165,8 +207,10 @@ def test_default_track_beats_the_keys_on_generated_motion(tmp_path):
     bvh = tmp_path / "jacks.bvh"
     _write_bvh(bvh)
     t, k = _track_vs_keys(tmp_path, ["--motion", bvh], 61, 20)
-    print(f"\ngenerated: track {t['position_mm']:.1f} mm {t['angle_deg']:.2f} deg; keys "
-          f"{k['position_mm']:.1f} mm {k['angle_deg']:.2f} deg")
+    print(
+        f"\ngenerated: track {t['position_mm']:.1f} mm {t['angle_deg']:.2f} deg; keys "
+        f"{k['position_mm']:.1f} mm {k['angle_deg']:.2f} deg"
+    )
     assert t["position_mm"] < 0.9 * k["position_mm"]
     assert t["angle_deg"] <= 1.02 * k["angle_deg"]
 
@@ -179,7 +223,9 @@ def test_default_track_beats_the_keys_on_a_cmu_take(tmp_path):
     """
     bvh = data_file("cmu/131_01.bvh")
     t, k = _track_vs_keys(tmp_path, ["--motion", bvh, "--step", "4"], 61, 30)
-    print(f"\n131_01: track {t['position_mm']:.1f} mm {t['angle_deg']:.2f} deg; keys "
-          f"{k['position_mm']:.1f} mm {k['angle_deg']:.2f} deg")
+    print(
+        f"\n131_01: track {t['position_mm']:.1f} mm {t['angle_deg']:.2f} deg; keys "
+        f"{k['position_mm']:.1f} mm {k['angle_deg']:.2f} deg"
+    )
     assert t["position_mm"] < 0.95 * k["position_mm"]
     assert t["angle_deg"] <= 1.10 * k["angle_deg"]

@@ -1,11 +1,18 @@
 """Forward kinematics against UsdGeom.XformCache, quaternions, key interpolation."""
+
 import numpy as np
 import pytest
 from pxr import Usd, UsdGeom
 
 from fauna_usd import rotations as rot
-from fauna_usd.kinematics import (forward_kinematics, interpolate_pose, interpolate_rotation,
-                                  interpolate_translation, to_local, to_world)
+from fauna_usd.kinematics import (
+    forward_kinematics,
+    interpolate_pose,
+    interpolate_rotation,
+    interpolate_translation,
+    to_local,
+    to_world,
+)
 from fauna_usd.models import builtin_model
 from fauna_usd.stage.model_io import read_model, write_model, write_poses
 
@@ -40,7 +47,7 @@ def test_fk_matches_xform_cache(tmp_path, name):
             s = model.anatomy.segments[e]
             ep = paths[s].AppendChild(name_e)
             m = np.array(cache.GetLocalToWorldTransform(stage.GetPrimAtPath(ep)))
-            want = to_world(wr[k], wp[k], [s], model.anatomy.centers[e:e + 1])[0]
+            want = to_world(wr[k], wp[k], [s], model.anatomy.centers[e : e + 1])[0]
             np.testing.assert_allclose(m[3, :3], want, atol=1e-5)
 
 

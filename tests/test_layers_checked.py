@@ -2,6 +2,7 @@
 
 The CLI runs as a subprocess on copies of sample_stages/quadruped, like a user would.
 """
+
 from __future__ import annotations
 
 import shutil
@@ -36,11 +37,14 @@ def add_sublayer(layer_file, sub: str) -> None:
     layer.Save()
 
 
-@pytest.mark.parametrize("content", ["garbage {{{\n", "#usda 1.0\n( doc = \"unterminated\n"],
-                         ids=["not-usda", "truncated"])
-@pytest.mark.parametrize("verb", [("info",), ("validate",), ("track", "--occlusion", "none"),
-                                  ("export", "--bvh", "{tmp}/out.bvh")],
-                         ids=lambda v: v[0])
+@pytest.mark.parametrize(
+    "content", ["garbage {{{\n", '#usda 1.0\n( doc = "unterminated\n'], ids=["not-usda", "truncated"]
+)
+@pytest.mark.parametrize(
+    "verb",
+    [("info",), ("validate",), ("track", "--occlusion", "none"), ("export", "--bvh", "{tmp}/out.bvh")],
+    ids=lambda v: v[0],
+)
 def test_corrupt_corrections_is_an_error_naming_it(shot, tmp_path, content, verb):
     (shot / "corrections.usda").write_text(content)
     before = (shot / "solve.usda").read_bytes()

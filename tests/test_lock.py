@@ -2,6 +2,7 @@
 
 The CLI runs as a subprocess like a user would, on copies of the bundled samples.
 """
+
 from __future__ import annotations
 
 import json
@@ -28,8 +29,12 @@ def copy_sample(tmp_path: Path, name: str) -> Path:
 
 
 def start_cli(*args) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "fauna_usd", *map(str, args)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "fauna_usd", *map(str, args)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def wait_for_holder(shot: Path, proc: subprocess.Popen, timeout: float = 120.0) -> dict:
@@ -125,23 +130,28 @@ def test_stale_lock_of_a_killed_track_is_reclaimed(tmp_path):
     assert (shot / LOCK_NAME).read_text() == ""
 
 
-@pytest.mark.parametrize("argv", [
-    ("key", "{shot}", "--frame", "5"),
-    ("snake", "remove", "{shot}", "--name", "spine0"),
-    ("snake", "add", "{shot}", "--name", "extra", "--frame", "1", "--points", "10,10 20,20"),
-    ("anchor", "{shot}", "--frame", "1"),
-    ("ingest", "{shot}/plates", "--out", "{shot}", "--force"),
-], ids=lambda a: " ".join(a[:2]).replace("{shot}", "").strip())
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ("key", "{shot}", "--frame", "5"),
+        ("snake", "remove", "{shot}", "--name", "spine0"),
+        ("snake", "add", "{shot}", "--name", "extra", "--frame", "1", "--points", "10,10 20,20"),
+        ("anchor", "{shot}", "--frame", "1"),
+        ("ingest", "{shot}/plates", "--out", "{shot}", "--force"),
+    ],
+    ids=lambda a: " ".join(a[:2]).replace("{shot}", "").strip(),
+)
 def test_every_writer_is_refused_while_another_holds_the_lock(tmp_path, argv):
     shot = copy_sample(tmp_path, "quadruped")
     before = {p.name: p.read_bytes() for p in shot.glob("*.usda")}
-    code = ("import sys, time\n"
-            "from fauna_usd.stage.lock import shot_lock\n"
-            "with shot_lock(sys.argv[1], 'track'):\n"
-            "    print('held', flush=True)\n"
-            "    time.sleep(120)\n")
-    holder = subprocess.Popen([sys.executable, "-c", code, str(shot)], stdout=subprocess.PIPE,
-                              text=True)
+    code = (
+        "import sys, time\n"
+        "from fauna_usd.stage.lock import shot_lock\n"
+        "with shot_lock(sys.argv[1], 'track'):\n"
+        "    print('held', flush=True)\n"
+        "    time.sleep(120)\n"
+    )
+    holder = subprocess.Popen([sys.executable, "-c", code, str(shot)], stdout=subprocess.PIPE, text=True)
     try:
         assert holder.stdout.readline().strip() == "held"
         r = run_cli(*(a.replace("{shot}", str(shot)) for a in argv))
@@ -169,8 +179,14 @@ def test_lock_refuses_a_writer_that_read_a_shot_changed_meanwhile(tmp_path):
     other = Shot.open(shot_dir)
     with shot_lock(other, "key"):
         other.save("setup")
-    with pytest.raises(ShotBusyError, match=r"changed on disk after this command read it "
-                                            r"\(setup.usda"), shot_lock(shot, "key"):
+    with (
+        pytest.raises(
+            ShotBusyError,
+            match=r"changed on disk after this command read it "
+            r"\(setup.usda",
+        ),
+        shot_lock(shot, "key"),
+    ):
         pass
 
 

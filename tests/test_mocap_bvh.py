@@ -1,19 +1,23 @@
 """BVH reader: real files against bvhio, hand-derived answers, bad input."""
+
 from __future__ import annotations
 
 import time
 
 import numpy as np
 import pytest
+from mocap_data import bvhio_world_positions, data_file
 
 from fauna_usd.errors import InputError
 from fauna_usd.mocap import joint_positions, load_motion, read_bvh
 from fauna_usd.mocap.motion import end_site_positions
 
-from mocap_data import bvhio_world_positions, data_file
-
-ALL_BVH = ["cmu/01_01.bvh", "cmu/131_01.bvh", "parser-tests/test_freebvh.bvh",
-           "parser-tests/test_mocapbank.bvh"]
+ALL_BVH = [
+    "cmu/01_01.bvh",
+    "cmu/131_01.bvh",
+    "parser-tests/test_freebvh.bvh",
+    "parser-tests/test_mocapbank.bvh",
+]
 EXPECTED = {  # frames, joints, fps, metres per unit: from the data README and the headers
     "cmu/01_01.bvh": (2752, 31, 120.0, 0.0254 / 0.45),
     "cmu/131_01.bvh": (994, 31, 120.0, 0.0254 / 0.45),
@@ -30,7 +34,7 @@ def test_real_bvh_parse(rel):
     assert m.unit_scale == pytest.approx(scale), m.unit_note
     assert m.rotations.shape == (frames, joints, 4)
     np.testing.assert_allclose(np.linalg.norm(m.rotations, axis=-1), 1.0, atol=1e-12)
-    assert m.translations is None    # only the root has position channels in these files
+    assert m.translations is None  # only the root has position channels in these files
     if "freebvh" in rel:
         assert m.names[0] == "mixamorig:Hips"
         assert all(n.startswith("mixamorig:") for n in m.names)
@@ -48,7 +52,7 @@ def test_bvh_joint_positions_match_bvhio(rel):
     print(f"{rel}: max |ours - bvhio| = {diff:.3g} file units over frames {frames.tolist()}")
     # bvhio computes in float32 (PyGLM); 1e-4 file units is 0.6 um (CMU) / 1 um (cm).
     assert diff < 1e-4
-    assert np.abs(ours).max() > 10.0   # not a degenerate comparison
+    assert np.abs(ours).max() > 10.0  # not a degenerate comparison
 
 
 def test_read_speed_01_01():
@@ -172,8 +176,11 @@ def test_wrong_channel_count(tmp_path):
         read_bvh(_write(tmp_path, bad))
     extra = HAND.replace("5 0 0 0\n", "5 0 0 0 1\n")
     line = HAND.splitlines().index("10 20 30 0 0 0 0 0 0 5 0 0 0") + 1
-    with pytest.raises(InputError, match=rf"clip\.bvh:{line}: frame 0 has 14 values, the hierarchy "
-                                         r"declares 13"):
+    with pytest.raises(
+        InputError,
+        match=rf"clip\.bvh:{line}: frame 0 has 14 values, the hierarchy "
+        r"declares 13",
+    ):
         read_bvh(_write(tmp_path, extra))
     unknown = HAND.replace("Xrotation Zrotation Yrotation", "Xrotation Zrotation Wrotation")
     line = HAND.splitlines().index("    CHANNELS 3 Xrotation Zrotation Yrotation") + 1

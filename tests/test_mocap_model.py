@@ -1,23 +1,37 @@
 """Models and poses from motion skeletons; DeepMimic reader."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from mocap_data import data_file
 from pxr import Sdf, Usd
 
 from fauna_usd.errors import InputError
 from fauna_usd.kinematics import ellipsoid_world, forward_kinematics
-from fauna_usd.mocap import (joint_name_map, joint_positions, limb_chain, load_motion,
-                             model_from_motion, pose_from_motion, read_deepmimic,
-                             segment_names)
+from fauna_usd.mocap import (
+    joint_name_map,
+    joint_positions,
+    limb_chain,
+    load_motion,
+    model_from_motion,
+    pose_from_motion,
+    read_deepmimic,
+    segment_names,
+)
 from fauna_usd.mocap.motion import end_site_positions
 from fauna_usd.stage.model_io import read_model, write_model
 
-from mocap_data import data_file
-
-FILES = ["cmu/01_01.bvh", "cmu/131_01.bvh", "parser-tests/test_freebvh.bvh",
-         "parser-tests/test_mocapbank.bvh", "cmu/01_01.amc", "cmu/05_02.amc",
-         "deepmimic/motions/dog3d_trot.txt", "deepmimic/motions/humanoid3d_dance_a.txt"]
+FILES = [
+    "cmu/01_01.bvh",
+    "cmu/131_01.bvh",
+    "parser-tests/test_freebvh.bvh",
+    "parser-tests/test_mocapbank.bvh",
+    "cmu/01_01.amc",
+    "cmu/05_02.amc",
+    "deepmimic/motions/dog3d_trot.txt",
+    "deepmimic/motions/humanoid3d_dance_a.txt",
+]
 
 
 @pytest.mark.parametrize("rel", FILES)
@@ -66,10 +80,11 @@ def test_bone_ellipsoid_geometry():
     np.testing.assert_allclose(a.radii[e], [max(0.2 * L, 0.02), L / 2, max(0.2 * L, 0.02)])
     # The ellipsoid's long axis (+Y) points along the bone.
     from fauna_usd import rotations as rot
+
     np.testing.assert_allclose(rot.rotate(a.orientations[e], [0, 1, 0]), bone / L, atol=1e-12)
     # Zero-length bones (CMU hips children at offset 0) carry no ellipsoid.
     assert h.index("Hips") not in a.segments
-    assert 0.4 < L < 0.5     # a human thigh in metres: the CMU unit guess holds
+    assert 0.4 < L < 0.5  # a human thigh in metres: the CMU unit guess holds
 
 
 def test_names_sanitised_and_written_to_usd(tmp_path):
@@ -87,18 +102,28 @@ def test_names_sanitised_and_written_to_usd(tmp_path):
     back, paths = read_model(reopened.GetPrimAtPath(prim_path))
     assert paths[12].name == "mixamorig_LeftHand"
     assert back.hierarchy.names == names
-    np.testing.assert_allclose(back.hierarchy.rest_offsets, model.hierarchy.rest_offsets,
-                               atol=1e-6)
+    np.testing.assert_allclose(back.hierarchy.rest_offsets, model.hierarchy.rest_offsets, atol=1e-6)
     assert segment_names(["a b", "a:b", "1x", ""]) == ("a_b", "a_b_2", "_1x", "joint")
 
 
-@pytest.mark.parametrize("name, chain", [
-    ("LeftUpLeg", ("leg", "L")), ("LHipJoint", ("leg", "L")), ("lfemur", ("leg", "L")),
-    ("rhumerus", ("arm", "R")), ("Bip01 L Thigh", ("leg", "L")), ("thigh_r", ("leg", "R")),
-    ("mixamorig:RightHandIndex1", ("arm", "R")), ("Spine1", ("spine", "")),
-    ("lowerback", ("spine", "")), ("Head", ("", "")), ("Hips", ("spine", "")),
-    ("front_left_knee", ("leg", "FL")), ("tail1", ("tail", "")),
-])
+@pytest.mark.parametrize(
+    "name, chain",
+    [
+        ("LeftUpLeg", ("leg", "L")),
+        ("LHipJoint", ("leg", "L")),
+        ("lfemur", ("leg", "L")),
+        ("rhumerus", ("arm", "R")),
+        ("Bip01 L Thigh", ("leg", "L")),
+        ("thigh_r", ("leg", "R")),
+        ("mixamorig:RightHandIndex1", ("arm", "R")),
+        ("Spine1", ("spine", "")),
+        ("lowerback", ("spine", "")),
+        ("Head", ("", "")),
+        ("Hips", ("spine", "")),
+        ("front_left_knee", ("leg", "FL")),
+        ("tail1", ("tail", "")),
+    ],
+)
 def test_limb_chain_names(name, chain):
     assert limb_chain(name) == chain
 
@@ -113,8 +138,9 @@ def test_chains_of_cmu_model():
 
 
 def test_dog_deepmimic():
-    m = read_deepmimic(data_file("deepmimic/motions/dog3d_trot.txt"),
-                       data_file("deepmimic/characters/dog3d.txt"))
+    m = read_deepmimic(
+        data_file("deepmimic/motions/dog3d_trot.txt"), data_file("deepmimic/characters/dog3d.txt")
+    )
     assert (m.n_frames, len(m), m.fps, m.unit_scale) == (32, 23, 60.0, 1.0)
     p = joint_positions(m)
     toes = [m.index(n) for n in ("left_toe", "right_toe", "left_finger", "right_finger")]
@@ -134,17 +160,25 @@ def test_dog_deepmimic():
     # The dog stands on its "arms": they are its front legs.
     by = dict(zip(m.names, model.hierarchy.chains))
     assert (by["left_forearm"], by["right_hand"], by["left_leg"], by["right_toe"]) == (
-        "legFL", "legFR", "legHL", "legHR")
+        "legFL",
+        "legFR",
+        "legHL",
+        "legHR",
+    )
     assert by["tail0"] == "tail" and by["spine1"] == "spine"
 
 
 def test_animated_joint_translation_refused(tmp_path):
     from test_mocap_bvh import HAND
+
     p = tmp_path / "slide.bvh"
     p.write_text(HAND)
     m = load_motion(p, unit_scale=0.01)
-    with pytest.raises(InputError, match=r"slide\.bvh: non-root joints are translated by up "
-                                         r"to 6 file units"):
+    with pytest.raises(
+        InputError,
+        match=r"slide\.bvh: non-root joints are translated by up "
+        r"to 6 file units",
+    ):
         pose_from_motion(m, [0, 1])
     # The humans keep arms and legs.
     h = model_from_motion(load_motion(data_file("cmu/01_01.bvh")), name="h").hierarchy
@@ -155,8 +189,11 @@ def test_bad_deepmimic(tmp_path):
     char = data_file("deepmimic/characters/dog3d.txt")
     bad = tmp_path / "dog3d_bad.txt"
     bad.write_text('{"Loop": "wrap", "Frames": [[0.0166, 0, 0, 0, 1, 0, 0, 0]]}')
-    with pytest.raises(InputError, match=r"dog3d_bad\.txt: frames have 8 values, character "
-                                         r"dog3d\.txt needs 84"):
+    with pytest.raises(
+        InputError,
+        match=r"dog3d_bad\.txt: frames have 8 values, character "
+        r"dog3d\.txt needs 84",
+    ):
         read_deepmimic(bad, char)
     broken = tmp_path / "dog3d_broken.txt"
     broken.write_text('{"Loop": "wrap",\n "Frames": [[0.1, 2,]\n')
@@ -170,6 +207,7 @@ def test_bad_deepmimic(tmp_path):
 def test_model_fk_matches_bvhio():
     """The synthetic-shot truth criterion: model FK vs an independent BVH reader."""
     from mocap_data import bvhio_world_positions
+
     path = data_file("cmu/131_01.bvh")
     m = load_motion(path)
     model = model_from_motion(m, name="walk")

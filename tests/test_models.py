@@ -1,18 +1,20 @@
 """Built-in models: shipped assets are current and have the expected anatomy."""
+
 import subprocess
 import sys
 
 import numpy as np
+from conftest import REPO
 from pxr import Usd
 
-from conftest import REPO
 from fauna_usd.models import asset_path, builtin_model
 from fauna_usd.stage.model_io import find_model_prim, read_model
 
 
 def test_assets_are_current():
-    proc = subprocess.run([sys.executable, str(REPO / "tools" / "build_models.py"), "--check"],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, str(REPO / "tools" / "build_models.py"), "--check"], capture_output=True, text=True
+    )
     assert proc.returncode == 0, proc.stderr
 
 
@@ -20,8 +22,19 @@ def test_human_hierarchy():
     m = builtin_model("human")
     h = m.hierarchy
     assert len(h) >= 18 and h.names[0] == "pelvis" and h.parents[0] == -1
-    for n in ("abdomen", "chest", "neck", "head", "clavicleL", "upperArmL", "lowerArmL", "handL",
-              "thighR", "shinR", "footR"):
+    for n in (
+        "abdomen",
+        "chest",
+        "neck",
+        "head",
+        "clavicleL",
+        "upperArmL",
+        "lowerArmL",
+        "handL",
+        "thighR",
+        "shinR",
+        "footR",
+    ):
         h.index(n)
     assert set(h.chains) >= {"spine", "armL", "armR", "legL", "legR"}
     assert h.names[h.parents[h.index("handL")]] == "lowerArmL"

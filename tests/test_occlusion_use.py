@@ -1,5 +1,6 @@
 """Hidden anchors stop pulling (paper 3.6): a point the rendered anatomy hides does not
 move the solved pose and does not feel the image force."""
+
 import numpy as np
 
 from fauna_usd import occlusion as occ
@@ -19,8 +20,9 @@ Y, Z = np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])
 
 def arm_across_chest(h):
     _, q = h.rest_pose()
-    q[h.index("upperArmR")] = rot.multiply(rot.from_axis_angle(Y, np.radians(120)),
-                                           rot.from_axis_angle(Z, np.radians(30)))
+    q[h.index("upperArmR")] = rot.multiply(
+        rot.from_axis_angle(Y, np.radians(120)), rot.from_axis_angle(Z, np.radians(30))
+    )
     q[h.index("lowerArmR")] = rot.from_axis_angle(Y, np.radians(36))
     return q, np.array([0.0, -0.9, 0.0])
 
@@ -53,7 +55,7 @@ def test_hidden_points_do_not_move_the_solved_pose():
     targets = to_world(wr2, wp2, segs, local)[:, :2]
     base = solve_frame(h, q, t, segs, local, targets, weights=vis)
     wild = targets.copy()
-    wild[~vis] += [0.4, -0.3]   # 20 px and more off: a hidden point lost its edge
+    wild[~vis] += [0.4, -0.3]  # 20 px and more off: a hidden point lost its edge
     moved = solve_frame(h, q, t, segs, local, wild, weights=vis)
     np.testing.assert_allclose(moved.rotations, base.rotations, atol=1e-12)
     np.testing.assert_allclose(moved.root_translation, base.root_translation, atol=1e-12)
@@ -82,5 +84,5 @@ def test_hidden_points_feel_no_image_force():
     bent = pts + rng.normal(scale=1.0, size=pts.shape)
     f_all = total_force(bent, packed, prepared, [params], [ref], vis)
     f_int = total_force(bent, packed, prepared, [internal_only], [ref], np.ones(len(pts), bool))
-    np.testing.assert_allclose(f_all[~vis], f_int[~vis], atol=1e-12)   # only the neighbours pull
-    assert np.abs(f_all[vis] - f_int[vis]).max() > 1e-3                 # the visible feel the image
+    np.testing.assert_allclose(f_all[~vis], f_int[~vis], atol=1e-12)  # only the neighbours pull
+    assert np.abs(f_all[vis] - f_int[vis]).max() > 1e-3  # the visible feel the image

@@ -4,6 +4,7 @@ Real EGL renders through pyrender on this machine (Mesa llvmpipe); the analytic
 ray/ellipsoid intersection is the reference. Scene: the built-in human whose
 right arm swings across the front of the torso over 20 frames, 160x120 plate.
 """
+
 from __future__ import annotations
 
 import os
@@ -65,17 +66,22 @@ def anchors(model, rng):
         n = 60 if name in TORSO else 20
         u = rng.normal(size=(n, 3))
         u /= np.linalg.norm(u, axis=1, keepdims=True)
-        u[:, 2] = np.abs(u[:, 2])                       # front hemisphere: on the surface
+        u[:, 2] = np.abs(u[:, 2])  # front hemisphere: on the surface
         if name in TORSO:
-            u[n // 2:, 2] = 0.0                         # half of them in the mid plane, inside
-            u[n // 2:, :2] *= rng.uniform(0.0, 0.95, size=(n - n // 2, 1))
+            u[n // 2 :, 2] = 0.0  # half of them in the mid plane, inside
+            u[n // 2 :, :2] *= rng.uniform(0.0, 0.95, size=(n - n // 2, 1))
         ell = rot.rotate(a.orientations[e], u * a.radii[e]) + a.centers[e]
         segs += [s] * n
         local.append(ell)
     w, hgt = PLANE.world_size
     n = 80
-    world = np.column_stack([rng.uniform(-w / 2, w / 2, n), rng.uniform(-hgt / 2, hgt / 2, n),
-                             np.where(np.arange(n) % 2 == 0, 3.0, -3.0)])
+    world = np.column_stack(
+        [
+            rng.uniform(-w / 2, w / 2, n),
+            rng.uniform(-hgt / 2, hgt / 2, n),
+            np.where(np.arange(n) % 2 == 0, 3.0, -3.0),
+        ]
+    )
     segs += [-1] * n
     local.append(world)
     return np.array(segs), np.concatenate(local)
@@ -102,7 +108,7 @@ def near_edge(ids, pixels):
     near = np.zeros_like(edge)
     for oy in range(3):
         for ox in range(3):
-            near |= p[oy:oy + h, ox:ox + w]
+            near |= p[oy : oy + h, ox : ox + w]
     return near[pixels[:, 1], pixels[:, 0]]
 
 
@@ -131,10 +137,12 @@ def test_arm_in_front_of_torso_rendered_agrees_with_analytic(human, renderer):
             ok = near_edge(ids_a, pixels[differ]) & inside[differ]
             bad_far_from_edge += [(f, int(i)) for i in np.flatnonzero(differ)[~ok]]
     rate = agree / total
-    print(f"\nagreement {agree}/{total} = {100 * rate:.2f}%, torso anchors hidden by the arm "
-          f"per frame: {hidden_by_arm}")
-    assert hidden_by_arm[0] == 0               # arm out to the side: nothing hidden by it
-    assert max(hidden_by_arm) >= 20            # arm across the chest: many torso anchors hidden
+    print(
+        f"\nagreement {agree}/{total} = {100 * rate:.2f}%, torso anchors hidden by the arm "
+        f"per frame: {hidden_by_arm}"
+    )
+    assert hidden_by_arm[0] == 0  # arm out to the side: nothing hidden by it
+    assert max(hidden_by_arm) >= 20  # arm across the chest: many torso anchors hidden
     assert rate >= 0.99
     assert not bad_far_from_edge, f"disagreements away from a silhouette edge: {bad_far_from_edge}"
 
@@ -159,19 +167,21 @@ def test_rendered_id_and_depth_images_match_ray_intersection(human, renderer):
 
 
 def one_ellipsoid_model(radius):
-    hier = Hierarchy(names=["body"], parents=[-1], rest_offsets=[[0, 0, 0]], axes=[[0, 1, 0]],
-                     lengths=[1.0])
-    anatomy = Anatomy(segments=[0], centers=[[0, 0, 0]], radii=[[radius] * 3],
-                      orientations=[[0, 0, 0, 1]])
+    hier = Hierarchy(names=["body"], parents=[-1], rest_offsets=[[0, 0, 0]], axes=[[0, 1, 0]], lengths=[1.0])
+    anatomy = Anatomy(segments=[0], centers=[[0, 0, 0]], radii=[[radius] * 3], orientations=[[0, 0, 0, 1]])
     return Model("dot", hier, anatomy)
 
 
 def test_camera_is_pixel_exact():
     plane = ImagePlane(64, 48, 0.01)
-    model = one_ellipsoid_model(0.3 * plane.units_per_pixel)    # smaller than a pixel
+    model = one_ellipsoid_model(0.3 * plane.units_per_pixel)  # smaller than a pixel
     rng = np.random.default_rng(1)
-    pixels = np.vstack([[[0, 0], [63, 0], [0, 47], [63, 47], [32, 24]],
-                        np.column_stack([rng.integers(0, 64, 6), rng.integers(0, 48, 6)])])
+    pixels = np.vstack(
+        [
+            [[0, 0], [63, 0], [0, 47], [63, 47], [32, 24]],
+            np.column_stack([rng.integers(0, 64, 6), rng.integers(0, 48, 6)]),
+        ]
+    )
     with occ.VisibilityRenderer(model, plane) as r:
         for x, y in pixels:
             centre = plane.pixels_to_world(np.array([x + 0.5, y + 0.5]), z=0.2)
@@ -180,8 +190,9 @@ def test_camera_is_pixel_exact():
             assert np.array_equal(np.argwhere(ids == 0), [[y, x]]), (x, y)
             assert np.all(np.floor(plane.world_to_pixels(centre)) == [x, y])
             # The anchor on the world segment behind the dot is hidden; in front it is not.
-            vis = r.visibility(wr, wp, np.array([-1, -1]), np.array([centre - [0, 0, 1.0],
-                                                                     centre + [0, 0, 1.0]]))
+            vis = r.visibility(
+                wr, wp, np.array([-1, -1]), np.array([centre - [0, 0, 1.0], centre + [0, 0, 1.0]])
+            )
             assert vis.tolist() == [False, True]
 
 
@@ -212,8 +223,9 @@ def test_world_anchors_hidden_only_behind_the_creature(human, renderer):
 def test_anchors_off_the_plate_are_visible(human, renderer):
     wr, wp = swing_poses(human)
     w, h = PLANE.world_size
-    pts = np.array([[w, 0.0, -5.0], [0.0, h, -5.0], [-w / 2 - 1e-3, 0.0, -5.0],
-                    [w / 2, 0.0, -5.0]])                      # x = w/2 is the right border
+    pts = np.array(
+        [[w, 0.0, -5.0], [0.0, h, -5.0], [-w / 2 - 1e-3, 0.0, -5.0], [w / 2, 0.0, -5.0]]
+    )  # x = w/2 is the right border
     segs = np.array([-1, 0, 3, -1])
     assert renderer.visibility(wr[10], wp[10], segs, pts).all()
     assert occ.analytic_visibility(human, wr[10], wp[10], PLANE, segs, pts).all()
@@ -262,16 +274,18 @@ def test_factory_falls_back_with_one_warning_line(human, monkeypatch):
 
 def test_factory_falls_back_when_platform_is_not_egl(tmp_path):
     """A real failure in a fresh interpreter: PYOPENGL_PLATFORM names another platform."""
-    code = ("import warnings; warnings.simplefilter('always')\n"
-            "from fauna_usd.models import builtin_model\n"
-            "from fauna_usd.projection import ImagePlane\n"
-            "from fauna_usd.occlusion import make_visibility\n"
-            "v = make_visibility(builtin_model('human'), ImagePlane(32, 24, 0.1))\n"
-            "print('METHOD', v.method)\n")
-    env = dict(os.environ, PYOPENGL_PLATFORM="osmesa",
-               PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                         cwd=tmp_path, timeout=120)
+    code = (
+        "import warnings; warnings.simplefilter('always')\n"
+        "from fauna_usd.models import builtin_model\n"
+        "from fauna_usd.projection import ImagePlane\n"
+        "from fauna_usd.occlusion import make_visibility\n"
+        "v = make_visibility(builtin_model('human'), ImagePlane(32, 24, 0.1))\n"
+        "print('METHOD', v.method)\n"
+    )
+    env = dict(os.environ, PYOPENGL_PLATFORM="osmesa", PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, cwd=tmp_path, timeout=120
+    )
     assert out.returncode == 0, out.stderr
     assert "METHOD analytic" in out.stdout
     lines = [ln for ln in out.stderr.splitlines() if "OcclusionFallbackWarning" in ln]

@@ -1,4 +1,5 @@
 """Tests of fauna_usd.prep: the preprocessing chain on generated images."""
+
 import numpy as np
 import pytest
 
@@ -37,7 +38,7 @@ def test_none_edges_is_the_intensity():
 def test_levels_and_gamma_map_intensity():
     img = np.full((4, 4, 3), 0.5, np.float32)
     p = prepare(img, PrepSettings(blur_sigma=0, levels=(0.25, 0.75), gamma=2.0))
-    assert p.intensity[0, 0] == pytest.approx(0.5 ** 0.5, abs=1e-5)
+    assert p.intensity[0, 0] == pytest.approx(0.5**0.5, abs=1e-5)
     p = prepare(img, PrepSettings(blur_sigma=0, levels=(0.0, 0.4)))
     assert p.intensity[0, 0] == pytest.approx(1.0)  # clipped
 
@@ -62,8 +63,12 @@ def test_colour_sources_and_hue_unit():
     img[:, 4:6] = (0, 0, 1)
     p = prepare(img, PrepSettings(blur_sigma=0, edges="none"))
     np.testing.assert_allclose(p.hue[0, [0, 2, 4]], [0, 120, 240], atol=1e-3)
-    for color, expect in (("red", [1, 0, 0]), ("green", [0, 1, 0]), ("blue", [0, 0, 1]),
-                          ("value", [1, 1, 1])):
+    for color, expect in (
+        ("red", [1, 0, 0]),
+        ("green", [0, 1, 0]),
+        ("blue", [0, 0, 1]),
+        ("value", [1, 1, 1]),
+    ):
         q = prepare(img, PrepSettings(color=color, blur_sigma=0, edges="none"))
         np.testing.assert_allclose(q.intensity[0, [0, 2, 4]], expect, atol=1e-6)
     grey = prepare(img, PrepSettings(blur_sigma=0, edges="none"))

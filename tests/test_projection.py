@@ -1,4 +1,5 @@
 """Orthographic pixel <-> world mapping of the plate."""
+
 import numpy as np
 import pytest
 

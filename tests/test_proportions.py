@@ -1,10 +1,11 @@
 """Segment proportions: the stretch (pure numpy), the opinions on a real shot, the CLI."""
+
 import hashlib
 
 import numpy as np
 import pytest
-
 from conftest import run_cli, write_plates
+
 from fauna_usd import rotations as rot
 from fauna_usd.errors import InputError
 from fauna_usd.kinematics import ellipsoid_world, forward_kinematics
@@ -70,10 +71,20 @@ def test_bad_scale_is_refused():
         scale_model(m, 0.0)
 
 
-@pytest.mark.parametrize("name, other", [("LeftUpLeg", "RightUpLeg"), ("LHipJoint", "RHipJoint"),
-                                         ("thighL", "thighR"), ("lfemur", "rfemur"),
-                                         ("foot_l", "foot_r"), ("LThumb", "RThumb"),
-                                         ("LowerBack", None), ("Spine1", None), ("pelvis", None)])
+@pytest.mark.parametrize(
+    "name, other",
+    [
+        ("LeftUpLeg", "RightUpLeg"),
+        ("LHipJoint", "RHipJoint"),
+        ("thighL", "thighR"),
+        ("lfemur", "rfemur"),
+        ("foot_l", "foot_r"),
+        ("LThumb", "RThumb"),
+        ("LowerBack", None),
+        ("Spine1", None),
+        ("pelvis", None),
+    ],
+)
 def test_mirror_names(name, other):
     assert mirror_name(name) == other
 
@@ -111,14 +122,15 @@ def test_cli_scale_authors_sparse_opinions_and_readers_see_them(shot):
     setup = (shot / "setup.usda").read_text()
     assert "uniform float fauna:lengthScale = 1.2" in setup
     assert setup.count("fauna:lengthScale") == 2 and setup.count("fauna:widthScale") == 1
-    assert _md5(shot / "model.usda") == asset              # the asset is never touched
+    assert _md5(shot / "model.usda") == asset  # the asset is never touched
     sh = Shot.open(shot)
     base = read_model(sh.model_prim, proportions=False)[0]
     h, h0 = sh.model.hierarchy, base.hierarchy
     i = h.index("thighL")
     assert h.lengths[i] == pytest.approx(1.2 * h0.lengths[i], rel=1e-6)
-    np.testing.assert_allclose(h.rest_offsets[h.index("shinL")],
-                               1.2 * h0.rest_offsets[h.index("shinL")], rtol=1e-6)
+    np.testing.assert_allclose(
+        h.rest_offsets[h.index("shinL")], 1.2 * h0.rest_offsets[h.index("shinL")], rtol=1e-6
+    )
     j = h.index("upperArmR")
     e = list(sh.model.anatomy.segments).index(j)
     ax = h0.axes[j]
@@ -153,13 +165,11 @@ def test_cli_scale_goes_to_corrections_after_a_track_and_reanchors(shot):
     from fauna_usd.stage.model_io import write_poses
     from fauna_usd.stage.shot import Shot
 
-    run_cli("snake", "add", shot, "--frame", 1, "--name", "legL", "--points",
-            "50,40 50,50 50,60", check=True)
+    run_cli("snake", "add", shot, "--frame", 1, "--name", "legL", "--points", "50,40 50,50 50,60", check=True)
     run_cli("anchor", shot, "--frame", 1, check=True)
-    sh = Shot.open(shot)                     # a solved frame, as a track leaves it
+    sh = Shot.open(shot)  # a solved frame, as a track leaves it
     n = len(sh.segment_paths)
-    write_poses(sh.layer("solve"), sh.segment_paths, [2], np.zeros((1, 3)),
-                np.tile(rot.IDENTITY, (1, n, 1)))
+    write_poses(sh.layer("solve"), sh.segment_paths, [2], np.zeros((1, 3)), np.tile(rot.IDENTITY, (1, n, 1)))
     sh.save("solve")
     setup = (shot / "setup.usda").read_text()
     proc = run_cli("model", shot, "--segment", "thighL", "--scale", "1.3", check=True)
@@ -172,10 +182,12 @@ def test_cli_scale_goes_to_corrections_after_a_track_and_reanchors(shot):
 
 
 def test_cli_scale_errors(shot):
-    for args, msg in ((["--segment", "tail", "--scale", "1.1"], "unknown segment"),
-                      (["--segment", "thighL", "--scale", "big"], "expected L or L,W"),
-                      (["--scale", "1.1"], "--segment S or --all"),
-                      (["--all", "--scale", "20"], "outside")):
+    for args, msg in (
+        (["--segment", "tail", "--scale", "1.1"], "unknown segment"),
+        (["--segment", "thighL", "--scale", "big"], "expected L or L,W"),
+        (["--scale", "1.1"], "--segment S or --all"),
+        (["--all", "--scale", "20"], "outside"),
+    ):
         proc = run_cli("model", shot, *args)
         assert proc.returncode == 1 and msg in proc.stderr, (args, proc.stderr)
 
@@ -200,7 +212,7 @@ def test_exports_carry_the_scaled_lengths(shot, tmp_path):
     sh.save("solve")
     _, want = forward_kinematics(h, q, tr - h.rest_offsets[0])
     _, unscaled = forward_kinematics(builtin_model("human").hierarchy, q, tr - h.rest_offsets[0])
-    assert np.abs(want - unscaled).max() > 0.05        # the scales matter here
+    assert np.abs(want - unscaled).max() > 0.05  # the scales matter here
     skel, bvh = tmp_path / "out.usda", tmp_path / "out.bvh"
     run_cli("export", shot, "--skel", skel, "--bvh", bvh, check=True)
     stage = Usd.Stage.Open(str(skel))
@@ -224,8 +236,7 @@ def test_cli_units_per_pixel_keeps_keys_and_setup(shot):
 
     run_cli("key", shot, "--frame", 3, "--translate", "0.2,0.1,0", check=True)
     run_cli("key", shot, "--frame", 3, "--segment", "upperArmL", "--rotate", "0,0,-40", check=True)
-    run_cli("snake", "add", shot, "--frame", 1, "--name", "legL", "--points",
-            "50,40 50,50 50,60", check=True)
+    run_cli("snake", "add", shot, "--frame", 1, "--name", "legL", "--points", "50,40 50,50 50,60", check=True)
     run_cli("anchor", shot, "--frame", 1, check=True)
     before = Shot.open(shot)
     old_upp = before.plane.units_per_pixel

@@ -19,6 +19,7 @@ The rule, precisely:
   TfTypes but no prim definitions); importing ``fauna_usd.stage`` then raises
   :class:`fauna_usd.errors.SchemaError` saying what to do.
 """
+
 from __future__ import annotations
 
 import ast
@@ -51,20 +52,29 @@ def _outside_rooms() -> list:
 
 
 def _run(code: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True,
-                          text=True, cwd=REPO)
+    return subprocess.run(
+        [sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True, cwd=REPO
+    )
 
 
 def test_discovery_sees_the_core_and_the_cli():
     names = set(_outside_rooms())
-    for must in ("fauna_usd.kinematics", "fauna_usd.anchoring", "fauna_usd.filters",
-                 "fauna_usd.contours", "fauna_usd.cli", "fauna_usd.cli.track",
-                 "fauna_usd.cli.export", "fauna_usd.cli.key", "fauna_usd.synth",
-                 "fauna_usd.occlusion", "fauna_usd.autosnakes"):
+    for must in (
+        "fauna_usd.kinematics",
+        "fauna_usd.anchoring",
+        "fauna_usd.filters",
+        "fauna_usd.contours",
+        "fauna_usd.cli",
+        "fauna_usd.cli.track",
+        "fauna_usd.cli.export",
+        "fauna_usd.cli.key",
+        "fauna_usd.synth",
+        "fauna_usd.occlusion",
+        "fauna_usd.autosnakes",
+    ):
         assert must in names
     assert any(n == "fauna_usd.solve" or n.startswith("fauna_usd.solve.") for n in names)
-    assert not any(n.startswith(("fauna_usd.stage", "fauna_usd.schema", "fauna_usd.export"))
-                   for n in names)
+    assert not any(n.startswith(("fauna_usd.stage", "fauna_usd.schema", "fauna_usd.export")) for n in names)
 
 
 def test_importing_modules_outside_the_rooms_does_not_load_pxr():
@@ -86,10 +96,15 @@ def _pxr_imports(path: Path) -> list:
     found = []
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
-            found += [(node.lineno, a.name) for a in node.names
-                      if a.name == "pxr" or a.name.startswith("pxr.")]
-        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module and (
-                node.module == "pxr" or node.module.startswith("pxr.")):
+            found += [
+                (node.lineno, a.name) for a in node.names if a.name == "pxr" or a.name.startswith("pxr.")
+            ]
+        elif (
+            isinstance(node, ast.ImportFrom)
+            and node.level == 0
+            and node.module
+            and (node.module == "pxr" or node.module.startswith("pxr."))
+        ):
             found.append((node.lineno, f"from {node.module}"))
     return found
 
@@ -100,8 +115,7 @@ def test_no_source_file_outside_the_rooms_imports_pxr():
         rel = path.relative_to(PACKAGE)
         if rel.parts[0] in PXR_ROOMS:
             continue
-        offenders += [f"fauna_usd/{rel.as_posix()}:{line}: {what}"
-                      for line, what in _pxr_imports(path)]
+        offenders += [f"fauna_usd/{rel.as_posix()}:{line}: {what}" for line, what in _pxr_imports(path)]
     assert not offenders, "pxr imported outside stage/, schema/, export/:\n" + "\n".join(offenders)
 
 
@@ -154,12 +168,22 @@ def test_plugin_path_in_the_environment_needs_no_import_order(tmp_path):
 
     model = PACKAGE / "models" / "human.usda"
     env = dict(os.environ, PXR_PLUGINPATH_NAME=str(plugin_path()))
-    proc = subprocess.run([sys.executable, "-c", textwrap.dedent(f"""
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            textwrap.dedent(f"""
         from pxr import Usd
         stage = Usd.Stage.Open({str(model)!r})
         import fauna_usd.stage
         print(stage.GetDefaultPrim().GetPrimTypeInfo().GetSchemaTypeName())
-        """)], capture_output=True, text=True, cwd=REPO, env=env)
+        """),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        env=env,
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert proc.stdout.strip() == "FaunaModel"
 

@@ -8,6 +8,7 @@ text after `` # `` is a comment; ``[optional]`` groups are dropped. A
 placeholder left in a command (``SHOT``, ``A:B``) fails the test: README
 examples stay concrete.
 """
+
 from __future__ import annotations
 
 import re
@@ -37,8 +38,10 @@ def readme_commands(text: str) -> list[list[str]]:
 
 
 def test_readme_commands_parse():
-    text = "x\n```bash\nfauna-usd info s ; fauna-usd validate s  # both\nls\n" \
-           "fauna-usd track s [--frames A:B]\n```\n```python\nfauna-usd no\n```\n"
+    text = (
+        "x\n```bash\nfauna-usd info s ; fauna-usd validate s  # both\nls\n"
+        "fauna-usd track s [--frames A:B]\n```\n```python\nfauna-usd no\n```\n"
+    )
     assert readme_commands(text) == [["info", "s"], ["validate", "s"], ["track", "s"]]
 
 

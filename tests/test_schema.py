@@ -1,17 +1,21 @@
 """The codeless schemas: shipped files match the source, types register, docs exist."""
+
 import subprocess
 import sys
 
 import pytest
+from conftest import REPO
 from pxr import Sdf, Usd, UsdGeom
 
-from conftest import REPO
 from fauna_usd.schema import TYPE_NAMES, plugin_path
 
 
 def test_shipped_schema_files_match_source():
-    proc = subprocess.run([sys.executable, str(REPO / "tools" / "generate_schema.py"), "--check"],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, str(REPO / "tools" / "generate_schema.py"), "--check"],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stderr
 
 

@@ -1,18 +1,26 @@
 """Influence modes, root-outward order, joint limits, camera segment, robust weights."""
+
 import numpy as np
 import pytest
+from solve_helpers import (
+    anchored_problem,
+    angle_diff,
+    axis_angles,
+    figure1,
+    pose_from_directions,
+    random_problem,
+)
 
 from fauna_usd import rotations as rot
 from fauna_usd.anchoring import WORLD, make_anchors
 from fauna_usd.errors import InputError
 from fauna_usd.kinematics import forward_kinematics
 from fauna_usd.solve import SolveOptions, fit_world_motion, solve_frame
-from solve_helpers import (anchored_problem, angle_diff, axis_angles, figure1,
-                           pose_from_directions, random_problem)
 
 PX = 0.005
-FLAT = np.stack([rot.from_euler_xyz([0, 0, 10]), rot.from_euler_xyz([0, 0, -20]),
-                 rot.from_euler_xyz([0, 0, 15])])
+FLAT = np.stack(
+    [rot.from_euler_xyz([0, 0, 10]), rot.from_euler_xyz([0, 0, -20]), rot.from_euler_xyz([0, 0, 15])]
+)
 
 
 def turned(h, q, t, deg, shift=(0.0, 0.0)):
@@ -110,8 +118,7 @@ def test_joint_limits_clamp():
     lim_min = np.full((3, 3), -180.0)
     lim_max = np.full((3, 3), 180.0)
     lim_min[1, 2], lim_max[1, 2] = -30.0, -10.0  # b rests at -20
-    h = figure1(limits_enabled=np.array([False, True, False]), limits_min=lim_min,
-                limits_max=lim_max)
+    h = figure1(limits_enabled=np.array([False, True, False]), limits_min=lim_min, limits_max=lim_max)
     t1 = np.zeros(3)
     q2, t2 = turned(h, FLAT, t1, [0, 30, 0])
     seg, loc, pts, tgt = anchored_problem(h, FLAT, t1, q2, t2, designated="owner")
@@ -119,8 +126,7 @@ def test_joint_limits_clamp():
     e = rot.to_euler_xyz(r.rotations[1])
     assert abs(e[2] - (-10.0)) < 1e-6
     assert r.residuals[seg == 1].max() > 0.02  # b's points cannot be met, b being held
-    free = solve_frame(h, FLAT, t1, seg, loc, tgt, translate=False,
-                       options=SolveOptions(joint_limits=False))
+    free = solve_frame(h, FLAT, t1, seg, loc, tgt, translate=False, options=SolveOptions(joint_limits=False))
     assert abs(rot.to_euler_xyz(free.rotations[1])[2] - 10.0) < 1e-6
     assert free.residuals.max() < 1e-9
 
@@ -149,8 +155,7 @@ def test_camera_segment(pan, angle_deg):
     all_seg = np.concatenate([seg, wseg])
     all_loc = np.concatenate([loc, wloc])
     all_tgt = np.concatenate([seen(tgt), seen(bg)])
-    r = solve_frame(h, q1, t1, all_seg, all_loc, all_tgt, translate=all_seg <= 0,
-                    out_of_plane=all_seg >= 0)
+    r = solve_frame(h, q1, t1, all_seg, all_loc, all_tgt, translate=all_seg <= 0, out_of_plane=all_seg >= 0)
     np.testing.assert_allclose(r.world_translation, pan, atol=1e-9)
     assert abs(r.world_rotation - ang) < 1e-9
     a2, ar = axis_angles(h, q2, t2), axis_angles(h, r.rotations, r.root_translation)
@@ -206,8 +211,18 @@ def test_invisible_points_do_not_pull():
     hidden[[1, 8, 14]] = True
     tgt[hidden] += 0.3
     for w in (~hidden, (~hidden).astype(float)):
-        r = solve_frame(h, q1, t1, seg, loc, tgt, translate=seg == 0, out_of_plane=True,
-                        weights=w, options=SolveOptions(robust=None))
+        r = solve_frame(
+            h,
+            q1,
+            t1,
+            seg,
+            loc,
+            tgt,
+            translate=seg == 0,
+            out_of_plane=True,
+            weights=w,
+            options=SolveOptions(robust=None),
+        )
         assert r.residuals[~hidden].max() < 0.05 * PX
         assert np.all(r.residuals[hidden] > 0.2)
         assert np.all(r.weights[hidden] == 0)

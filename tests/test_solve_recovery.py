@@ -10,11 +10,10 @@ plate (in-plane) and its elevation out of it.
 
 import numpy as np
 import pytest
+from solve_helpers import anchored_problem, angle_diff, axis_angles, figure1, human, random_problem
 
 from fauna_usd.projection import ImagePlane
 from fauna_usd.solve import SolveOptions, solve_frame
-from solve_helpers import (anchored_problem, angle_diff, axis_angles, figure1, human,
-                           random_problem)
 
 #: 640 x 480 plate, 2.4 m high: 200 px a metre (a 1.8 m human is 360 px tall).
 PLANE = ImagePlane(640, 480, 2.4 / 480)
@@ -28,8 +27,7 @@ def errors(h, q_true, t_true, result):
 
 
 def solve(h, q1, t1, seg, loc, tgt, oop=True, **kw):
-    return solve_frame(h, q1, t1, seg, loc, tgt, translate=seg == 0, in_plane=True,
-                       out_of_plane=oop, **kw)
+    return solve_frame(h, q1, t1, seg, loc, tgt, translate=seg == 0, in_plane=True, out_of_plane=oop, **kw)
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -46,8 +44,7 @@ def test_figure1_chain_exact(seed):
     np.testing.assert_allclose(r.root_translation[:2], t2[:2], atol=0.05 * PX)
 
 
-@pytest.mark.parametrize("influence, seed", [("own", s) for s in range(6)]
-                         + [(None, s) for s in range(8)])
+@pytest.mark.parametrize("influence, seed", [("own", s) for s in range(6)] + [(None, s) for s in range(8)])
 def test_human_exact(influence, seed):
     """Every segment with its own points ("own"), and the built-in human (spine as an IK
     chain, influence None). In built-in seed 5 the chain overshoots in its first pass and
@@ -76,7 +73,7 @@ def _noisy(h, base, seeds, oop):
         a, b = errors(h, q2, t2, r)
         e_in.append(a)
         e_out.append(b)
-        rms.append(np.sqrt(np.mean(r.residuals ** 2)) / PX)
+        rms.append(np.sqrt(np.mean(r.residuals**2)) / PX)
     return np.concatenate(e_in), np.concatenate(e_out), np.array(rms)
 
 
@@ -124,13 +121,13 @@ def test_paper_pivot_converges_slower():
     seg, loc, pts, tgt = anchored_problem(h, q1, t1, q2, t2)
     plain = dict(acceleration=None, max_passes=400)
     fast = solve(h, q1, t1, seg, loc, tgt, oop=False, options=SolveOptions(**plain))
-    slow = solve(h, q1, t1, seg, loc, tgt, oop=False,
-                 options=SolveOptions(root_pivot="origin", **plain))
+    slow = solve(h, q1, t1, seg, loc, tgt, oop=False, options=SolveOptions(root_pivot="origin", **plain))
     assert fast.passes <= 3 and fast.residuals.max() < 1e-9
     assert slow.passes > 10 * fast.passes
     assert slow.residuals.max() < 0.05 * PX
-    acc = solve(h, q1, t1, seg, loc, tgt, oop=False,
-                options=SolveOptions(root_pivot="origin", max_passes=400))
+    acc = solve(
+        h, q1, t1, seg, loc, tgt, oop=False, options=SolveOptions(root_pivot="origin", max_passes=400)
+    )
     assert acc.converged and acc.passes < slow.passes / 3
     assert acc.residuals.max() < 0.05 * PX
     np.testing.assert_allclose(acc.root_translation, slow.root_translation, atol=1e-4)

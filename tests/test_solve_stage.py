@@ -1,10 +1,11 @@
 """USD side of the solver room: key poses and anchors on real shot stages, and the
 ``key`` / ``anchor`` verbs run as a user would."""
+
 import numpy as np
 import pytest
+from conftest import run_cli, write_plates
 from pxr import Sdf
 
-from conftest import run_cli, write_plates
 from fauna_usd import rotations as rot
 from fauna_usd.anchoring import WORLD, anchor_world, make_anchors
 from fauna_usd.errors import InputError, StageError
@@ -12,9 +13,9 @@ from fauna_usd.export.bvh import export_bvh
 from fauna_usd.ingest import ingest
 from fauna_usd.kinematics import forward_kinematics
 from fauna_usd.solve import solve_frame
-from fauna_usd.stage.model_io import quatf
 from fauna_usd.stage import anchors as AN
 from fauna_usd.stage import keys as K
+from fauna_usd.stage.model_io import quatf
 from fauna_usd.stage.shot import Shot
 
 
@@ -38,10 +39,12 @@ def test_keys_merge_across_layers(shot_dir):
     arm = h.index("upperArmL")
     q1 = rot.from_euler_xyz([0, 0, 30])
     q5 = rot.from_euler_xyz([0, 0, -40])
-    K.write_key(shot.layer("setup"), paths, 1, rotations={arm: q1},
-                root_translate=h.rest_offsets[0] + [0.1, 0, 0])
-    K.write_key(shot.layer("setup"), paths, 5, rotations={arm: q5},
-                root_translate=h.rest_offsets[0] + [0.5, 0, 0])
+    K.write_key(
+        shot.layer("setup"), paths, 1, rotations={arm: q1}, root_translate=h.rest_offsets[0] + [0.1, 0, 0]
+    )
+    K.write_key(
+        shot.layer("setup"), paths, 5, rotations={arm: q5}, root_translate=h.rest_offsets[0] + [0.5, 0, 0]
+    )
     # A one-frame correction: overrides frame 5, hides nothing of setup.
     q5c = rot.from_euler_xyz([0, 0, -60])
     K.write_key(shot.layer("corrections"), paths, 5, rotations={arm: q5c})
@@ -104,8 +107,19 @@ def test_unknown_anchor_segment_is_reported(shot_dir):
 def test_cli_key_segment_root_whole_and_list(shot_dir):
     run_cli("key", shot_dir, "--frame", 2, "--segment", "upperArmL", "--rotate", "0,0,45", check=True)
     run_cli("key", shot_dir, "--frame", 2, "--translate", "0.2,1.0,0", check=True)
-    run_cli("key", shot_dir, "--frame", 4, "--segment", "upperArmL", "--rotate", "0,0,-45",
-            "--layer", "corrections", check=True)
+    run_cli(
+        "key",
+        shot_dir,
+        "--frame",
+        4,
+        "--segment",
+        "upperArmL",
+        "--rotate",
+        "0,0,-45",
+        "--layer",
+        "corrections",
+        check=True,
+    )
     run_cli("key", shot_dir, "--frame", 6, check=True)  # whole pose shown at 6 (the keys)
     shot = Shot.open(shot_dir)
     h = shot.model.hierarchy
@@ -142,9 +156,15 @@ def test_cli_key_from_bvh(shot_dir, tmp_path):
     np.testing.assert_allclose(tk[1][0], trans[1], atol=1e-4)
     # a skeleton that is not the model's
     from fauna_usd.models import builtin_model
+
     dog = builtin_model("quadruped")
-    export_bvh(dog, np.zeros((1, 3)), np.tile(rot.IDENTITY, (1, len(dog.hierarchy), 1)),
-               tmp_path / "dog.bvh", fps=24.0)
+    export_bvh(
+        dog,
+        np.zeros((1, 3)),
+        np.tile(rot.IDENTITY, (1, len(dog.hierarchy), 1)),
+        tmp_path / "dog.bvh",
+        fps=24.0,
+    )
     bad = run_cli("key", shot_dir, "--frame", 3, "--from-bvh", tmp_path / "dog.bvh")
     assert bad.returncode == 1 and "does not match the model" in bad.stderr
 
@@ -155,8 +175,7 @@ def test_cli_anchor_then_solve(shot_dir):
     shot = Shot.open(shot_dir)
     h, plane = shot.model.hierarchy, shot.plane
     arm = h.index("upperArmL")
-    run_cli("key", shot_dir, "--frame", 1, "--segment", "upperArmL", "--rotate", "0,-35,20",
-            check=True)
+    run_cli("key", shot_dir, "--frame", 1, "--segment", "upperArmL", "--rotate", "0,-35,20", check=True)
     shot = reopen(shot_dir)
     t1, q1, source = K.current_pose(shot, 1)
     assert source == "keys"
@@ -167,8 +186,20 @@ def test_cli_anchor_then_solve(shot_dir):
     xy = wp[arm, :2] + f[:, None] * L[:2] + 0.04 * perp
     px = plane.world_to_pixels(np.column_stack([xy, np.zeros(5)]))
     pts = " ".join(f"{x:.4f},{y:.4f}" for x, y in px)
-    run_cli("snake", "add", shot_dir, "--name", "armL", "--frame", 1, "--points", pts,
-            "--segment", "upperArmL", check=True)
+    run_cli(
+        "snake",
+        "add",
+        shot_dir,
+        "--name",
+        "armL",
+        "--frame",
+        1,
+        "--points",
+        pts,
+        "--segment",
+        "upperArmL",
+        check=True,
+    )
     out = run_cli("anchor", shot_dir, "--frame", 1, check=True).stdout
     assert "upperArmL 5" in out
     shot = reopen(shot_dir)
@@ -176,6 +207,7 @@ def test_cli_anchor_then_solve(shot_dir):
     segs, local = frames[1]
     assert np.all(segs == arm)
     from fauna_usd.stage.track_inputs import read_track_inputs
+
     seen = read_track_inputs(shot).snake("armL").anchors_at(1)
     np.testing.assert_array_equal(seen[0], segs)  # the tracker reads what anchor wrote
     np.testing.assert_allclose(seen[1], local)
@@ -198,12 +230,11 @@ def test_current_pose_prefers_keys_at_their_frame_over_the_solve(shot_dir):
     arm, head = h.index("upperArmL"), h.index("head")
     q_solved = rot.from_euler_xyz([0, 0, 10])
     with Sdf.ChangeBlock():
-        for i, p in enumerate(paths):
+        for _i, p in enumerate(paths):
             spec = Sdf.CreatePrimInLayer(solve, p)
             a = Sdf.AttributeSpec(spec, "xformOp:orient", Sdf.ValueTypeNames.Quatf)
             solve.SetTimeSample(a.path, 2.0, quatf(q_solved))
-        a = Sdf.AttributeSpec(solve.GetPrimAtPath(paths[0]), "xformOp:translate",
-                              Sdf.ValueTypeNames.Double3)
+        a = Sdf.AttributeSpec(solve.GetPrimAtPath(paths[0]), "xformOp:translate", Sdf.ValueTypeNames.Double3)
         solve.SetTimeSample(a.path, 2.0, tuple(h.rest_offsets[0] + [0.3, 0, 0]))
     K.write_key(shot.layer("corrections"), paths, 2, rotations={arm: rot.IDENTITY})
     K.write_key(shot.layer("setup"), paths, 4, rotations={head: rot.IDENTITY})

@@ -8,11 +8,18 @@ plus 1 px of noise (the benchmark's tracking setting,
 
 import numpy as np
 import pytest
+from solve_helpers import (
+    anchored_problem,
+    angle_diff,
+    axis_angles,
+    direction_gap,
+    human,
+    random_problem,
+    tracking_sequence,
+)
 
 from fauna_usd.solve import SolveOptions, robust_weights, solve_frame
 from fauna_usd.solve._robust import _GroupedScale
-from solve_helpers import (anchored_problem, angle_diff, axis_angles, direction_gap, human,
-                           random_problem, tracking_sequence)
 
 PX = 2.4 / 480  # 640 x 480 plate, 2.4 m high
 
@@ -20,8 +27,7 @@ PX = 2.4 / 480  # 640 x 480 plate, 2.4 m high
 def track(h, base, frames, **kw):
     """Errors (degrees) per frame and segment: in-plane, out-of-plane, and the
     solved and true elevations."""
-    seg, loc, q, t, seq = tracking_sequence(h, np.random.default_rng(11), frames, base=base,
-                                            noise=PX)
+    seg, loc, q, t, seq = tracking_sequence(h, np.random.default_rng(11), frames, base=base, noise=PX)
     e_in, e_out, el_true, el_got = [], [], [], []
     for q_true, t_true, tgt in seq:
         r = solve_frame(h, q, t, seg, loc, tgt, translate=seg == 0, out_of_plane=True, **kw)
@@ -76,10 +82,10 @@ def test_acceleration_reaches_the_plain_passes_fixed_point(influence, accelerati
         seg, loc, pts, tgt = anchored_problem(h, q1, t1, q2, t2, designated="owner")
         tgt = tgt + rng.normal(0.0, PX, tgt.shape)
         kw = dict(translate=seg == 0, out_of_plane=True)
-        plain = solve_frame(h, q1, t1, seg, loc, tgt, **kw,
-                            options=SolveOptions(acceleration=None, max_passes=1000))
-        acc = solve_frame(h, q1, t1, seg, loc, tgt, **kw,
-                          options=SolveOptions(acceleration=acceleration))
+        plain = solve_frame(
+            h, q1, t1, seg, loc, tgt, **kw, options=SolveOptions(acceleration=None, max_passes=1000)
+        )
+        acc = solve_frame(h, q1, t1, seg, loc, tgt, **kw, options=SolveOptions(acceleration=acceleration))
         assert plain.converged and acc.converged
         gap_in, gap_out = direction_gap(h, plain, acc)
         assert gap_in < 0.01 and gap_out < 0.01
@@ -100,12 +106,19 @@ def test_newton_reaches_the_distal_fixed_point_in_few_passes():
     6 passes; plain passes 538 to a 0.001 px step, still 0.47 degrees away, and
     3773 to a 1e-5 px step, 0.003 degrees away)."""
     h, base = human("distal")
-    seg, loc, q, t, seq = tracking_sequence(h, np.random.default_rng(11), 1, base=base,
-                                            noise=PX)
+    seg, loc, q, t, seq = tracking_sequence(h, np.random.default_rng(11), 1, base=base, noise=PX)
     tgt = seq[0][2]
     kw = dict(translate=seg == 0, out_of_plane=True)
-    plain = solve_frame(h, q, t, seg, loc, tgt, **kw, options=SolveOptions(
-        acceleration=None, max_passes=6000, tolerance=1e-5 * PX))
+    plain = solve_frame(
+        h,
+        q,
+        t,
+        seg,
+        loc,
+        tgt,
+        **kw,
+        options=SolveOptions(acceleration=None, max_passes=6000, tolerance=1e-5 * PX),
+    )
     fast = solve_frame(h, q, t, seg, loc, tgt, **kw, options=SolveOptions(tolerance=1e-3 * PX))
     assert plain.converged and fast.converged
     assert fast.passes <= 12 and plain.passes > 1000
@@ -129,10 +142,26 @@ def test_newton_step_that_makes_things_worse_is_undone(seed):
     seg, loc, _, tgt = anchored_problem(h, q1, t1, q2, t2, designated="owner")
     tgt = tgt + rng.normal(0.0, PX, tgt.shape)
     kw = dict(translate=seg == 0, out_of_plane=True)
-    plain = solve_frame(h, q1, t1, seg, loc, tgt, **kw, options=SolveOptions(
-        acceleration=None, tolerance=1e-5 * PX, max_passes=5000))
-    newton = solve_frame(h, q1, t1, seg, loc, tgt, **kw, options=SolveOptions(
-        acceleration="newton", tolerance=1e-5 * PX, max_passes=400))
+    plain = solve_frame(
+        h,
+        q1,
+        t1,
+        seg,
+        loc,
+        tgt,
+        **kw,
+        options=SolveOptions(acceleration=None, tolerance=1e-5 * PX, max_passes=5000),
+    )
+    newton = solve_frame(
+        h,
+        q1,
+        t1,
+        seg,
+        loc,
+        tgt,
+        **kw,
+        options=SolveOptions(acceleration="newton", tolerance=1e-5 * PX, max_passes=400),
+    )
     assert plain.converged and newton.converged
     assert newton.passes < plain.passes / 4
     gap_in, gap_out = direction_gap(h, plain, newton)
@@ -146,8 +175,7 @@ def test_newton_leaves_out_segments_no_point_pulls():
     Newton off: 55 passes), and the solve is the one with the three points weighted
     0 by the user."""
     h, base = human("distal")
-    seg, loc, q, t, seq = tracking_sequence(h, np.random.default_rng(11), 1, base=base,
-                                            noise=PX)
+    seg, loc, q, t, seq = tracking_sequence(h, np.random.default_rng(11), 1, base=base, noise=PX)
     tgt = seq[0][2].copy()
     hand = np.flatnonzero(seg == h.index("handL"))
     keep = np.ones(len(seg), bool)
@@ -179,19 +207,26 @@ def test_newton_holds_segments_at_their_joint_limits(seed):
     from fauna_usd import rotations as rot
 
     h0, base = human("distal")
-    seg, loc, q, t, seq = tracking_sequence(h0, np.random.default_rng(seed), 1, base=base,
-                                            noise=PX)
+    seg, loc, q, t, seq = tracking_sequence(h0, np.random.default_rng(seed), 1, base=base, noise=PX)
     tgt = seq[0][2]
     e0 = rot.to_euler_xyz(rot.normalize(q))
     lim = np.ones(len(h0), bool)
     lim[0] = False
-    h = dataclasses.replace(h0, limits_enabled=lim, limits_min=e0 - 1.0, limits_max=e0 + 1.0,
-                            _index=None)
+    h = dataclasses.replace(h0, limits_enabled=lim, limits_min=e0 - 1.0, limits_max=e0 + 1.0, _index=None)
     kw = dict(translate=seg == 0, out_of_plane=True)
-    plain = solve_frame(h, q, t, seg, loc, tgt, **kw, options=SolveOptions(
-        acceleration=None, max_passes=2000, tolerance=1e-5 * PX))
-    newton = solve_frame(h, q, t, seg, loc, tgt, **kw, options=SolveOptions(
-        acceleration="newton", tolerance=0.01 * PX))
+    plain = solve_frame(
+        h,
+        q,
+        t,
+        seg,
+        loc,
+        tgt,
+        **kw,
+        options=SolveOptions(acceleration=None, max_passes=2000, tolerance=1e-5 * PX),
+    )
+    newton = solve_frame(
+        h, q, t, seg, loc, tgt, **kw, options=SolveOptions(acceleration="newton", tolerance=0.01 * PX)
+    )
     assert plain.converged and newton.converged
     e = rot.to_euler_xyz(newton.rotations)
     assert np.all(e[1:] >= e0[1:] - 1.0 - 1e-3) and np.all(e[1:] <= e0[1:] + 1.0 + 1e-3)

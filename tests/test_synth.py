@@ -1,4 +1,5 @@
 """Synthetic shots: truth against independent readers of the motion files, validity, no leak."""
+
 from __future__ import annotations
 
 import re
@@ -6,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import run_cli
+from mocap_data import bvhio_world_positions, data_file
 from pxr import Usd
 
 from fauna_usd import rotations as rot
@@ -19,8 +22,6 @@ from fauna_usd.stage.synth_io import read_truth_info
 from fauna_usd.stage.validate import validate_stage
 from fauna_usd.synth import fk_root, synth, view_quaternion
 
-from conftest import run_cli
-from mocap_data import bvhio_world_positions, data_file
 
 def errors_of(stage) -> list:
     return [f for f in validate_stage(stage) if f.severity == "error"]
@@ -42,13 +43,30 @@ def layer_texts(shot_dir: Path) -> str:
 def test_synth_bvh_truth_matches_bvhio(tmp_path):
     path = data_file("cmu/01_01.bvh")
     out = tmp_path / "jump"
-    proc = run_cli("synth", "--motion", path, "--out", out, "--start", 40, "--count", 9,
-                   "--step", 7, "--size", "160x120", "--keys-every", 4, "--view", "side",
-                   "--snake-every", 2)
+    proc = run_cli(
+        "synth",
+        "--motion",
+        path,
+        "--out",
+        out,
+        "--start",
+        40,
+        "--count",
+        9,
+        "--step",
+        7,
+        "--size",
+        "160x120",
+        "--keys-every",
+        4,
+        "--view",
+        "side",
+        "--snake-every",
+        2,
+    )
     assert proc.returncode == 0, proc.stderr
     info = read_truth_info(out / "truth.usda")
-    assert (info["sourceFile"], info["start"], info["step"], info["view"]) == (
-        "01_01.bvh", 40, 7, "side")
+    assert (info["sourceFile"], info["start"], info["step"], info["view"]) == ("01_01.bvh", 40, 7, "side")
     model, frames, wr, wp = truth_world(out / "truth.usda")
     assert frames == list(range(1, 10))
     mframes = 40 + 7 * np.arange(9)
@@ -69,7 +87,7 @@ def test_synth_bvh_truth_matches_bvhio(tmp_path):
     assert shot.fps == pytest.approx(120.0 / 7)
     img = read_image(shot.frame_path(1))
     assert img.shape == (120, 160, 3)
-    assert np.abs(img - read_image(shot.frame_path(9))).mean() > 0.005   # the figure moves
+    assert np.abs(img - read_image(shot.frame_path(9))).mean() > 0.005  # the figure moves
     # Every joint (and so the figure) is inside the plate at every frame.
     px = shot.plane.world_to_pixels(wp)
     assert np.all(shot.plane.contains(px))
@@ -84,7 +102,7 @@ def test_synth_bvh_truth_matches_bvhio(tmp_path):
     for s in snakes:
         user = sparse_samples(s.GetAttribute("fauna:userPoints"))
         assert set(user) <= {1.0, 3.0, 5.0, 7.0, 9.0} and 1.0 in user
-        assert len({len(v) for v in user.values()}) == 1           # same points every frame
+        assert len({len(v) for v in user.values()}) == 1  # same points every frame
         anchors = shot.stage.GetPrimAtPath(anchors_path(s.GetName()))
         assert sorted(sparse_samples(anchors.GetAttribute("fauna:positions"))) == [1.0, 5.0, 9.0]
         assert s.GetAttribute("fauna:segment").Get() == s.GetName()
@@ -94,6 +112,7 @@ def test_synth_bvh_truth_matches_bvhio(tmp_path):
 
 
 # --- an independent Acclaim ASF/AMC forward kinematics (only for this test) -----------
+
 
 def _rx(a):
     c, s = np.cos(a), np.sin(a)
@@ -134,8 +153,12 @@ def acclaim_bone_starts(asf: Path, amc: Path, frames) -> tuple[list, np.ndarray,
             if t and t[0] in ("name", "direction", "length", "axis", "dof"):
                 b[t[0]] = t[1:]
         assert b["axis"][3] == "XYZ"
-        bones[b["name"][0]] = dict(dir=np.array(b["direction"], float), len=float(b["length"][0]),
-                                   C=_xyz(np.array(b["axis"][:3], float)), dof=b.get("dof", []))
+        bones[b["name"][0]] = dict(
+            dir=np.array(b["direction"], float),
+            len=float(b["length"][0]),
+            C=_xyz(np.array(b["axis"][:3], float)),
+            dof=b.get("dof", []),
+        )
     children = {}
     for line in text.split(":hierarchy")[1].split("begin")[1].split("end")[0].splitlines():
         t = line.split()
@@ -185,22 +208,48 @@ def test_independent_acclaim_fk_matches_bvh_of_same_take():
     # Compare the joints the BVH converter did not move: it re-attached the neck and
     # clavicles (and everything below them) at the thorax's start (see the AMC reader's
     # test), so root, legs and spine only.
-    pairs = {"root": "Hips", "lfemur": "LeftUpLeg", "ltibia": "LeftLeg", "lfoot": "LeftFoot",
-             "ltoes": "LeftToeBase", "rfemur": "RightUpLeg", "rtibia": "RightLeg",
-             "rfoot": "RightFoot", "lowerback": "LowerBack", "upperback": "Spine",
-             "thorax": "Spine1"}
+    pairs = {
+        "root": "Hips",
+        "lfemur": "LeftUpLeg",
+        "ltibia": "LeftLeg",
+        "lfoot": "LeftFoot",
+        "ltoes": "LeftToeBase",
+        "rfemur": "RightUpLeg",
+        "rtibia": "RightLeg",
+        "rfoot": "RightFoot",
+        "lowerback": "LowerBack",
+        "upperback": "Spine",
+        "thorax": "Spine1",
+    }
     a = pos[:, [order.index(k) for k in pairs]]
     b = ref[:, [names.index(v) for v in pairs.values()]]
     err = np.abs(a - b).max()
     print(f"test's Acclaim FK vs bvhio on 01_01: max |diff| = {err:.3g} file units")
-    assert err < 2e-3          # the BVH is written with 4 decimals
+    assert err < 2e-3  # the BVH is written with 4 decimals
 
 
 def test_synth_asf_amc_truth_matches_independent_fk(tmp_path):
     asf, amc = data_file("cmu/05.asf"), data_file("cmu/05_02.amc")
     out = tmp_path / "dance"
-    proc = run_cli("synth", "--motion", amc, "--skeleton", asf, "--out", out, "--start", 100,
-                   "--count", 8, "--step", 30, "--size", "160x120", "--keys-every", 7)
+    proc = run_cli(
+        "synth",
+        "--motion",
+        amc,
+        "--skeleton",
+        asf,
+        "--out",
+        out,
+        "--start",
+        100,
+        "--count",
+        8,
+        "--step",
+        30,
+        "--size",
+        "160x120",
+        "--keys-every",
+        7,
+    )
     assert proc.returncode == 0, proc.stderr
     info = read_truth_info(out / "truth.usda")
     assert info["sourceFile"] == "05.asf + 05_02.amc" and info["view"] == "front"
@@ -208,7 +257,7 @@ def test_synth_asf_amc_truth_matches_independent_fk(tmp_path):
     order, pos, scale = acclaim_bone_starts(asf, amc, 100 + 30 * np.arange(8))
     assert info["scale"] == pytest.approx(scale, rel=1e-9)
     idx = [order.index(n) for n in model.hierarchy.names]
-    want = pos[:, idx] * scale + np.array(info["offset"])     # front view: no rotation
+    want = pos[:, idx] * scale + np.array(info["offset"])  # front view: no rotation
     err = np.abs(wp - want).max()
     print(f"05_02 truth vs the test's Acclaim FK: max |diff| = {err:.3g} m")
     assert err < 1e-4

@@ -1,18 +1,19 @@
 """Honest synthetic shots: a body with other proportions than the model, a perspective lens."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import run_cli
+from mocap_data import data_file
 from pxr import Usd
 
-from conftest import run_cli
 from fauna_usd.images import read_image
 from fauna_usd.mocap import load_motion, model_from_motion
 from fauna_usd.proportions import mirror_pairs
 from fauna_usd.stage.model_io import find_model_prim, read_model
 from fauna_usd.stage.shot import Shot
 from fauna_usd.stage.synth_io import read_truth_info
-from mocap_data import data_file
 
 SYNTH = ("--start", 40, "--count", 4, "--step", 5, "--size", "160x120", "--keys-every", 3)
 
@@ -25,8 +26,7 @@ def _truth_model(shot_dir):
 def test_synth_proportions_truth_has_the_scaled_body(tmp_path):
     path = data_file("cmu/01_01.bvh")
     out = tmp_path / "prop"
-    run_cli("synth", "--motion", path, "--out", out, *SYNTH, "--proportions", 0.1, "--seed", 3,
-            check=True)
+    run_cli("synth", "--motion", path, "--out", out, *SYNTH, "--proportions", 0.1, "--seed", 3, check=True)
     info = read_truth_info(out / "truth.usda")
     length, width = np.array(info["lengthScales"]), np.array(info["widthScales"])
     assert info["proportions"] == pytest.approx(0.1)
@@ -59,8 +59,8 @@ def test_synth_perspective_renders_differently_and_tracks(tmp_path):
     a = read_image(ortho / "plates" / "f.0001.png")
     b = read_image(persp / "plates" / "f.0001.png")
     diff = np.abs(a - b).max(axis=-1) > 0.1
-    assert diff.mean() > 0.005, diff.mean()            # the body moved on the plate
-    assert diff.mean() < 0.2                           # same shot, same background
+    assert diff.mean() > 0.005, diff.mean()  # the body moved on the plate
+    assert diff.mean() < 0.2  # same shot, same background
     assert read_truth_info(persp / "truth.usda")["perspectiveMm"] == 35.0
     assert "orthographic" in (persp / "setup.usda").read_text()  # the shot's camera stays
     proc = run_cli("track", persp)
@@ -71,8 +71,7 @@ def test_synth_perspective_renders_differently_and_tracks(tmp_path):
 
 def test_synth_refuses_bad_honest_values(tmp_path):
     path = data_file("cmu/01_01.bvh")
-    for args, msg in ((["--proportions", 1.5], "--proportions"),
-                      (["--perspective", -35], "--perspective")):
+    for args, msg in ((["--proportions", 1.5], "--proportions"), (["--perspective", -35], "--perspective")):
         proc = run_cli("synth", "--motion", path, "--out", tmp_path / "bad", *SYNTH, *args)
         assert proc.returncode == 1 and msg in proc.stderr, proc.stderr
 
@@ -84,8 +83,24 @@ def test_model_fit_recovers_known_proportions(tmp_path):
 
     path = data_file("cmu/01_01.bvh")
     out = tmp_path / "fit"
-    run_cli("synth", "--motion", path, "--out", out, "--start", 40, "--count", 1, "--size", "320x240",
-            "--proportions", 0.1, "--seed", 11, check=True)
+    run_cli(
+        "synth",
+        "--motion",
+        path,
+        "--out",
+        out,
+        "--start",
+        40,
+        "--count",
+        1,
+        "--size",
+        "320x240",
+        "--proportions",
+        0.1,
+        "--seed",
+        11,
+        check=True,
+    )
     info = read_truth_info(out / "truth.usda")
     true_l, true_w = np.array(info["lengthScales"]), np.array(info["widthScales"])
     before = run_cli("eval", out, "--truth", out / "truth.usda", check=True).stdout
@@ -97,10 +112,12 @@ def test_model_fit_recovers_known_proportions(tmp_path):
     snaked = [h.index(p.GetName()) for p in sh.snake_prims()]
     assert len(snaked) >= 8
     err_l, err_w = np.abs(length - true_l)[snaked], np.abs(width - true_w)[snaked]
-    print(f"fit vs truth on {len(snaked)} segments with snakes: length mean {err_l.mean():.4f} "
-          f"max {err_l.max():.4f}, width mean {err_w.mean():.4f} max {err_w.max():.4f}; "
-          f"unfitted mean {np.abs(1 - true_l)[snaked].mean():.4f} / "
-          f"{np.abs(1 - true_w)[snaked].mean():.4f}")
+    print(
+        f"fit vs truth on {len(snaked)} segments with snakes: length mean {err_l.mean():.4f} "
+        f"max {err_l.max():.4f}, width mean {err_w.mean():.4f} max {err_w.max():.4f}; "
+        f"unfitted mean {np.abs(1 - true_l)[snaked].mean():.4f} / "
+        f"{np.abs(1 - true_w)[snaked].mean():.4f}"
+    )
     # widths are a few pixels here (a shin ~8 px), the snake points on 0.25 px steps
     assert err_l.mean() < 0.02 and err_w.mean() < 0.03
     assert err_l.max() < 0.08 and err_w.max() < 0.08

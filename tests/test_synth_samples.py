@@ -1,4 +1,5 @@
 """The committed sample stages: valid, small, set up as documented, truth beside them."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -12,13 +13,15 @@ from fauna_usd.stage.validate import validate_stage
 
 SAMPLES = Path(__file__).resolve().parents[1] / "sample_stages"
 # name: (frames, key frames, snakes, frames with user points)
-EXPECTED = {"dancer": (150, [1], 11, 15), "playground": (64, [1, 22, 43, 64], 5, 4),
-            "quadruped": (32, [1, 17], 8, 4)}
+EXPECTED = {
+    "dancer": (150, [1], 11, 15),
+    "playground": (64, [1, 22, 43, 64], 5, 4),
+    "quadruped": (32, [1, 17], 8, 4),
+}
 
 
 def test_samples_are_small():
-    total = sum(p.stat().st_size for name in EXPECTED for p in (SAMPLES / name).rglob("*")
-                if p.is_file())
+    total = sum(p.stat().st_size for name in EXPECTED for p in (SAMPLES / name).rglob("*") if p.is_file())
     print(f"sample stages: {total / 2**20:.1f} MiB")
     assert total < 20 * 2**20
 
@@ -39,9 +42,8 @@ def test_sample_setup(name):
     assert all(shot.frame_path(f).is_file() for f in (shot.frames[0], shot.frames[-1]))
     truth = Usd.Stage.Open(str(SAMPLES / name / "truth.usda"))
     assert (truth.GetStartTimeCode(), truth.GetEndTimeCode()) == (1, frames)
-    assert truth.GetRootLayer().identifier not in [
-        layer.identifier for layer in shot.stage.GetLayerStack()]
-    if name == "dancer":      # only the neck chain does inverse kinematics
+    assert truth.GetRootLayer().identifier not in [layer.identifier for layer in shot.stage.GetLayerStack()]
+    if name == "dancer":  # only the neck chain does inverse kinematics
         h = shot.model.hierarchy
         ik = sorted(n for n, m in zip(h.names, h.influence) if m != "own")
         assert ik == ["lowerneck", "upperneck"]

@@ -1,12 +1,13 @@
 """Two-way tracking (TrackOptions.both_ways): a backward pass blended into the forward one."""
+
 import shutil
 
+import figure_shot
 import numpy as np
 import pytest
+from conftest import run_cli
 from pxr import Sdf
 
-import figure_shot
-from conftest import run_cli
 from fauna_usd import rotations as rot
 from fauna_usd.stage.model_io import read_poses
 from fauna_usd.stage.shot import Shot
@@ -23,8 +24,9 @@ def test_forward_weights_fall_linearly_between_resets():
     w = forward_weights(np.arange(1, 11), np.array([1, 5, 8]))
     np.testing.assert_allclose(w, [1, 3 / 4, 2 / 4, 1 / 4, 1, 2 / 3, 1 / 3, 1, 1, 1])
     # Before the first reset only the backward pass has started afresh.
-    np.testing.assert_allclose(forward_weights(np.arange(1, 8), np.array([3, 6])),
-                               [0, 0, 1, 2 / 3, 1 / 3, 1, 1])
+    np.testing.assert_allclose(
+        forward_weights(np.arange(1, 8), np.array([3, 6])), [0, 0, 1, 2 / 3, 1 / 3, 1, 1]
+    )
     assert forward_weights(np.arange(3), np.zeros(0, int)).tolist() == [1, 1, 1]
 
 
@@ -35,8 +37,8 @@ def test_backward_pass_holds_the_later_anchors():
     a10 = (np.array([1, 1]), np.ones((2, 3)))
     snake = TrackSnake(input=None, anchors={1: a1, 10: a10})
     assert snake.anchors_at(0) is None and snake.anchors_at(5)[1][0, 0] == 0.0
-    assert snake.anchors_at(5, later=True)[1][0, 0] == 1.0       # the next anchor frame
-    assert snake.anchors_at(12, later=True)[1][0, 0] == 1.0      # none later: the held ones
+    assert snake.anchors_at(5, later=True)[1][0, 0] == 1.0  # the next anchor frame
+    assert snake.anchors_at(12, later=True)[1][0, 0] == 1.0  # none later: the held ones
     assert snake.anchors_at(0, later=True)[1][0, 0] == 0.0
 
 
@@ -64,14 +66,16 @@ def _angle_errors(built, shot_dir):
 def test_two_way_track_is_at_least_as_good_and_consistent(built, tmp_path):
     shot = Shot.open(built / "shot")
     resets = reset_frames(read_track_inputs(shot), shot.frames)
-    assert resets.tolist() == [1, N]               # keys at the first and last frame
+    assert resets.tolist() == [1, N]  # keys at the first and last frame
     one_dir, one = _tracked(built, tmp_path, "one", **FIGURE)
     two_dir, two = _tracked(built, tmp_path, "two", both_ways=True, **FIGURE)
     e1, r1 = _angle_errors(built, one_dir)
     e2, r2 = _angle_errors(built, two_dir)
-    print(f"\nfigure shot: one-way mean {e1.mean(0).round(2)} max {e1.max(0).round(2)}; "
-          f"two-way mean {e2.mean(0).round(2)} max {e2.max(0).round(2)} deg; residual "
-          f"{one.overall_residual():.3f} / {two.overall_residual():.3f} px")
+    print(
+        f"\nfigure shot: one-way mean {e1.mean(0).round(2)} max {e1.max(0).round(2)}; "
+        f"two-way mean {e2.mean(0).round(2)} max {e2.max(0).round(2)} deg; residual "
+        f"{one.overall_residual():.3f} / {two.overall_residual():.3f} px"
+    )
     assert e2.mean() <= 1.05 * e1.mean() and e2.max() < 3.0
     # The backward pass changed the frames between the resets, not the resets themselves
     # (frame 1 is keyed and has user points; frame 24 is keyed).
@@ -132,6 +136,8 @@ def test_two_way_track_starts_backward_from_the_key_not_the_drift(tmp_path):
         _, rots = read_poses(shot.stage, shot.segment_paths, range(1, 13))
         errors.append(np.abs(np.degrees(rot.to_rotvec(rots)[..., 2]) - truth["angles"]))
     one, two = errors
-    print(f"\n12-frame figure shot: one-way mean {one.mean(0).round(2)} max {one.max(0).round(2)}; "
-          f"two-way mean {two.mean(0).round(2)} max {two.max(0).round(2)} deg")
+    print(
+        f"\n12-frame figure shot: one-way mean {one.mean(0).round(2)} max {one.max(0).round(2)}; "
+        f"two-way mean {two.mean(0).round(2)} max {two.max(0).round(2)} deg"
+    )
     assert two.mean() < 0.75 * one.mean() and two.max() < one.max()

@@ -1,25 +1,26 @@
 """The tracker end to end on a generated shot with known motion (paper Figure 1):
 accuracy against key interpolation, corrections as layers, kill and resume,
 filtering, hand-off and review."""
+
 import shutil
 import signal
 import subprocess
 import sys
 import time
 
+import figure_shot
 import numpy as np
 import pytest
+from conftest import run_cli
 from pxr import Sdf, Usd, UsdGeom, UsdSkel
 
-import figure_shot
-from conftest import run_cli
 from fauna_usd import rotations as rot
 from fauna_usd.errors import InputError
 from fauna_usd.kinematics import forward_kinematics, interpolate_pose
+from fauna_usd.stage.keys import read_key_poses
 from fauna_usd.stage.model_io import read_poses
 from fauna_usd.stage.shot import Shot
 from fauna_usd.stage.solve_io import journal_progress
-from fauna_usd.stage.keys import read_key_poses
 from fauna_usd.track import TrackOptions, track
 
 N = 24
@@ -73,9 +74,11 @@ def test_track_recovers_the_motion_far_better_than_key_interpolation(built, trac
     _, krots = interpolate_pose(shot.model.hierarchy, rk, tk, np.arange(1, N + 1))
     key_err = np.abs(in_plane_angles(krots) - truth["angles"])
     with capsys.disabled():
-        print(f"\nfigure shot, {N} frames: joint angle error, track mean {err.mean(axis=0).round(2)} "
-              f"max {err.max(axis=0).round(2)} deg; key interpolation max {key_err.max(axis=0).round(1)} deg; "
-              f"mean residual {summary.overall_residual():.3f} px")
+        print(
+            f"\nfigure shot, {N} frames: joint angle error, track mean {err.mean(axis=0).round(2)} "
+            f"max {err.max(axis=0).round(2)} deg; key interpolation max {key_err.max(axis=0).round(1)} deg; "
+            f"mean residual {summary.overall_residual():.3f} px"
+        )
     assert key_err.max() > 10.0
     assert err.mean() < 1.0 and np.all(err.mean(axis=0) < 2.0)
     assert err.max() < 3.0
@@ -108,8 +111,20 @@ def test_one_frame_correction_changes_that_frame_and_after_and_hides_nothing(tra
     shot = Shot.open(ref_dir)
     pts = np.array(shot.stage.GetPrimAtPath("/Shot/Snakes/c_end").GetAttribute("fauna:points").Get(12))
     moved = " ".join(f"{x:.3f},{y + 2.0:.3f}" for x, y in pts)
-    run_cli("snake", "add", shot_dir, "--name", "c_end", "--frame", "12", "--points", moved,
-            "--layer", "corrections", check=True)
+    run_cli(
+        "snake",
+        "add",
+        shot_dir,
+        "--name",
+        "c_end",
+        "--frame",
+        "12",
+        "--points",
+        moved,
+        "--layer",
+        "corrections",
+        check=True,
+    )
     setup_text = (shot_dir / "setup.usda").read_text()
     track(Shot.open(shot_dir), TrackOptions(across_edges=True, velocity=1.0))
     assert (shot_dir / "setup.usda").read_text() == setup_text
@@ -122,8 +137,8 @@ def test_one_frame_correction_changes_that_frame_and_after_and_hides_nothing(tra
     assert sorted(user_points(find_snake(shot.stage, "c_end"))) == [1, 12]
     after_t, after_r = solved(shot_dir)
     ang_b, ang_a = in_plane_angles(before_r), in_plane_angles(after_r)
-    np.testing.assert_allclose(ang_a[:11], ang_b[:11], atol=1e-4)   # frames 1..11 unchanged
-    assert np.abs(ang_a[11] - ang_b[11]).max() > 0.5                # frame 12 follows the correction
+    np.testing.assert_allclose(ang_a[:11], ang_b[:11], atol=1e-4)  # frames 1..11 unchanged
+    assert np.abs(ang_a[11] - ang_b[11]).max() > 0.5  # frame 12 follows the correction
     got = np.array(shot.stage.GetPrimAtPath("/Shot/Snakes/c_end").GetAttribute("fauna:points").Get(12))
     np.testing.assert_allclose(got, pts + [0.0, 2.0], atol=1e-3)
 
@@ -135,8 +150,18 @@ def _progress(solve_path):
 
 def test_killed_track_resumes_to_the_same_result(tracked, shot_dir):
     ref_dir, _ = tracked
-    cmd = [sys.executable, "-m", "fauna_usd", "track", str(shot_dir), "--checkpoint-every", "3",
-           "--across-edges", "--velocity", "1"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "fauna_usd",
+        "track",
+        str(shot_dir),
+        "--checkpoint-every",
+        "3",
+        "--across-edges",
+        "--velocity",
+        "1",
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
     try:
@@ -232,22 +257,37 @@ def test_solve_tolerance_is_pixels_on_the_plate(shot_dir):
 
         def recording(*args, options=None, **kw):
             res = solve_frame(*args, options=options, **kw)
-            calls.append((options.tolerance, options.robust_min_scale, res.passes))
+            calls.append((options.tolerance, options.robust_min_scale, res.passes))  # noqa: B023 - called in this iteration
             return res
 
-        track(Shot.open(shot_dir), TrackOptions(frames=range(1, 7), occlusion="analytic",
-                                                solve_tolerance=px, solver=recording))
+        track(
+            Shot.open(shot_dir),
+            TrackOptions(frames=range(1, 7), occlusion="analytic", solve_tolerance=px, solver=recording),
+        )
         assert calls and all(tol == pytest.approx(px * upp) for tol, _, _ in calls)
         assert all(floor == pytest.approx(ROBUST_FLOOR_PX * upp) for _, floor, _ in calls)
     assert len(passes[0.001]) == len(passes[0.5])
     assert sum(n for _, _, n in passes[0.5]) < sum(n for _, _, n in passes[0.001])
-    run_cli("track", shot_dir, "--frames", "1:3", "--occlusion", "analytic",
-            "--solve-tolerance", "0.25", check=True)
+    run_cli(
+        "track",
+        shot_dir,
+        "--frames",
+        "1:3",
+        "--occlusion",
+        "analytic",
+        "--solve-tolerance",
+        "0.25",
+        check=True,
+    )
     assert read_progress(Shot.open(shot_dir))["options"]["solveTolerance"] == 0.25
     for value in ("0", "inf"):
         bad = run_cli("track", shot_dir, "--solve-tolerance", value)
-        assert bad.returncode == 1 and "--solve-tolerance" in bad.stderr \
-            and "positive number" in bad.stderr and bad.stderr.count("\n") == 1
+        assert (
+            bad.returncode == 1
+            and "--solve-tolerance" in bad.stderr
+            and "positive number" in bad.stderr
+            and bad.stderr.count("\n") == 1
+        )
 
 
 def _interrupt(shot_dir, last_frame, edit_options):
@@ -280,8 +320,7 @@ def test_resume_of_a_track_recorded_before_the_solve_tolerance(shot_dir):
 
     track(Shot.open(shot_dir), TrackOptions(frames=range(1, 7), occlusion="analytic"))
     _interrupt(shot_dir, 3, lambda o: o.pop("solveTolerance"))
-    summary = track(Shot.open(shot_dir), TrackOptions(resume=True, solve_tolerance=0.3,
-                                                      solver=recording))
+    summary = track(Shot.open(shot_dir), TrackOptions(resume=True, solve_tolerance=0.3, solver=recording))
     # two solves a frame: the key prior's first solve measures the points' misfit
     assert summary.resumed_from == 4 and len(seen) == 2 * 3
     assert all(t == (None, None) for t in seen)

@@ -1,6 +1,7 @@
 """`fauna-usd track SHOT` re-tracks from the earliest frame whose inputs changed, with the
 result of a full track; `--all` re-tracks every frame. Real shots on disk, the CLI as a
 subprocess."""
+
 import re
 import shutil
 
@@ -85,9 +86,21 @@ def test_nothing_changed_nothing_retracked(tracked, tmp_path):
 
 def test_a_correction_retracks_from_its_frame_with_the_full_result(tracked, tmp_path):
     def correct(shot_dir):
-        run_cli("filter", shot_dir, "--mean", "3", check=True)   # derived from the old solve
-        run_cli("snake", "move", shot_dir, "--name", "b_top", "--frame", "16", "--by", "1,0",
-                "--layer", "corrections", check=True)
+        run_cli("filter", shot_dir, "--mean", "3", check=True)  # derived from the old solve
+        run_cli(
+            "snake",
+            "move",
+            shot_dir,
+            "--name",
+            "b_top",
+            "--frame",
+            "16",
+            "--by",
+            "1,0",
+            "--layer",
+            "corrections",
+            check=True,
+        )
 
     out, n = _both(tracked, tmp_path, correct)
     assert "re-tracking from frame 16 (user points of snake b_top changed)" in out
@@ -98,8 +111,7 @@ def test_a_key_change_retracks_from_after_the_previous_key(tracked, tmp_path):
     seg = Shot.open(tracked).model.hierarchy.names[2]
 
     def rekey(shot_dir):
-        run_cli("key", shot_dir, "--frame", str(N), "--segment", seg, "--rotate", "0,0,5",
-                check=True)
+        run_cli("key", shot_dir, "--frame", str(N), "--segment", seg, "--rotate", "0,0,5", check=True)
 
     out, n = _both(tracked, tmp_path, rekey)
     # Slerp changes the poses after the previous key (12) only. The key pose at 12 itself may
@@ -125,8 +137,20 @@ def test_a_changed_option_or_setting_retracks_everything(tracked, tmp_path):
 def test_two_way_change_before_the_last_reset_retracks_everything(tracked, tmp_path):
     shot_dir = _copy(tracked, tmp_path, "both")
     run_cli("track", shot_dir, *OPTS, "--both-ways", check=True)
-    run_cli("snake", "move", shot_dir, "--name", "b_top", "--frame", "16", "--by", "1,0",
-            "--layer", "corrections", check=True)
+    run_cli(
+        "snake",
+        "move",
+        shot_dir,
+        "--name",
+        "b_top",
+        "--frame",
+        "16",
+        "--by",
+        "1,0",
+        "--layer",
+        "corrections",
+        check=True,
+    )
     out, n = _track(shot_dir, "--both-ways")
     assert n == N and "reaches the backward pass from frame 24" in out
 

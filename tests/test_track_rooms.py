@@ -1,4 +1,5 @@
 """The pure rooms the tracker sequences: known answers on small hand-made inputs."""
+
 import numpy as np
 import pytest
 
@@ -13,9 +14,13 @@ from fauna_usd.solve import solve_snakes
 
 
 def _chain():
-    return Hierarchy(names=("root", "arm"), parents=np.array([-1, 0]),
-                     rest_offsets=np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]),
-                     axes=np.array([[1.0, 0.0, 0.0]] * 2), lengths=np.ones(2))
+    return Hierarchy(
+        names=("root", "arm"),
+        parents=np.array([-1, 0]),
+        rest_offsets=np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]),
+        axes=np.array([[1.0, 0.0, 0.0]] * 2),
+        lengths=np.ones(2),
+    )
 
 
 def test_polyline_normals_of_a_horizontal_line_point_down_the_image():
@@ -26,8 +31,9 @@ def test_polyline_normals_of_a_horizontal_line_point_down_the_image():
 
 def test_anchor_world_puts_world_anchors_on_the_plate():
     wr, wp = forward_kinematics(_chain(), np.tile(rot.IDENTITY, (2, 1)), np.zeros(3))
-    aw = anchor_world(wr, wp, np.array([1, -1]), np.array([[0.5, 0.0, 0.0], [2.0, 3.0, 9.0]]),
-                      plate_depth=-4.0)
+    aw = anchor_world(
+        wr, wp, np.array([1, -1]), np.array([[0.5, 0.0, 0.0], [2.0, 3.0, 9.0]]), plate_depth=-4.0
+    )
     np.testing.assert_allclose(aw, [[1.5, 0.0, 0.0], [2.0, 3.0, -4.0]])
 
 
@@ -36,7 +42,7 @@ def test_carry_with_model_moves_points_with_their_anchors():
     plane = ImagePlane(100, 80, 0.1)
     ident = np.tile(rot.IDENTITY, (2, 1))
     prev = forward_kinematics(h, ident, np.zeros(3))
-    pred = forward_kinematics(h, ident, np.array([0.2, 0.0, 0.0]))   # 2 px to the right
+    pred = forward_kinematics(h, ident, np.array([0.2, 0.0, 0.0]))  # 2 px to the right
     pts = np.array([[40.0, 30.0], [45.0, 30.0]])
     anchors = (np.array([0, 1]), np.zeros((2, 3)))
     got = carry_with_model(pts, anchors, prev, pred, plane, plate_depth=0.0)
@@ -82,13 +88,16 @@ def test_frame_result_round_trips_through_solve_usda(tmp_path):
     shot = contours_shot.open_shot(shot_dir)
     writer = SolveWriter(shot, ["a"], snakes_only=True)
     pts = np.array([[10.25, 10.5], [20.0, 20.0], [30.0, 25.125]])
-    writer.write_frame(2, FrameResult(snakes={"a": SnakeResult(pts, np.array([True, False, True]),
-                                                               np.array([0.5, 1.0, 0.25]))}))
+    writer.write_frame(
+        2,
+        FrameResult(
+            snakes={"a": SnakeResult(pts, np.array([True, False, True]), np.array([0.5, 1.0, 0.25]))}
+        ),
+    )
     layer = shot.layer("solve")
-    np.testing.assert_array_equal(np.array(layer.QueryTimeSample("/Shot/Snakes/a.fauna:points", 2.0)),
-                                  pts)
+    np.testing.assert_array_equal(np.array(layer.QueryTimeSample("/Shot/Snakes/a.fauna:points", 2.0)), pts)
     assert list(layer.QueryTimeSample("/Shot/Snakes/a.fauna:visible", 2.0)) == [True, False, True]
-    assert writer.read_frame(2) is None   # snakes only: no solved pose
+    assert writer.read_frame(2) is None  # snakes only: no solved pose
     with pytest.raises(Exception, match="not finite"):
         writer.write_frame(3, FrameResult(snakes={"a": SnakeResult(pts * np.nan)}))
 
@@ -97,22 +106,24 @@ def test_plan_restarts_at_the_earliest_changed_frame_and_says_why():
     from fauna_usd.incremental import _encode, plan
 
     def record(user, keys, last_reset=10):
-        return {"version": 1, "first": 1, "last": 10, "lastReset": last_reset,
-                "global": {"the model": "m"},
-                "frames": {"key poses": _encode(keys), "user points of snake a": _encode(user)}}
+        return {
+            "version": 1,
+            "first": 1,
+            "last": 10,
+            "lastReset": last_reset,
+            "global": {"the model": "m"},
+            "frames": {"key poses": _encode(keys), "user points of snake a": _encode(user)},
+        }
 
     old = {"complete": True, "inputs": record(list("uuuuuuuuuu"), list("kkkkkkkkkk"))}
-    same = plan(old, record(list("uuuuuuuuuu"), list("kkkkkkkkkk")), options_changed=False,
-                two_way=False)
+    same = plan(old, record(list("uuuuuuuuuu"), list("kkkkkkkkkk")), options_changed=False, two_way=False)
     assert same.start is None and "no input changed" in same.reason
-    p = plan(old, record(list("uuuuuvuuuu"), list("kkkkkkkjjj")), options_changed=False,
-             two_way=False)
+    p = plan(old, record(list("uuuuuvuuuu"), list("kkkkkkkjjj")), options_changed=False, two_way=False)
     assert (p.start, p.full, p.reason) == (6, False, "user points of snake a changed")
-    assert plan(old, record(list("uuuuuvuuuu"), list("kkkkkkkkkk")), options_changed=True,
-                two_way=False).full
+    assert plan(old, record(list("uuuuuvuuuu"), list("kkkkkkkkkk")), options_changed=True, two_way=False).full
     # Two-way: a change before the last reset + 2 reaches the blended backward pass.
-    two = plan(old, record(list("uuuuuvuuuu"), list("kkkkkkkkkk")), options_changed=False,
-               two_way=True)
+    two = plan(old, record(list("uuuuuvuuuu"), list("kkkkkkkkkk")), options_changed=False, two_way=True)
     assert two.full and "backward pass from frame 10" in two.reason
-    assert plan({"complete": False, "inputs": old["inputs"]}, old["inputs"],
-                options_changed=False, two_way=False).full
+    assert plan(
+        {"complete": False, "inputs": old["inputs"]}, old["inputs"], options_changed=False, two_way=False
+    ).full

@@ -7,6 +7,7 @@ Usage::
     python tools/build_models.py           # rewrite the assets
     python tools/build_models.py --check   # exit 1 when an asset is stale
 """
+
 from __future__ import annotations
 
 import argparse
@@ -36,8 +37,7 @@ def main(argv=None) -> int:
                 target.write_text(out.read_text())
                 print(f"wrote {target}")
     if stale:
-        print(f"stale model assets: {', '.join(stale)}; run python tools/build_models.py",
-              file=sys.stderr)
+        print(f"stale model assets: {', '.join(stale)}; run python tools/build_models.py", file=sys.stderr)
         return 1
     return 0
 

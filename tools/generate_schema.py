@@ -12,6 +12,7 @@ Usage::
     python tools/generate_schema.py           # regenerate the shipped files
     python tools/generate_schema.py --check   # exit 1 if they are out of date
 """
+
 from __future__ import annotations
 
 import argparse
@@ -60,12 +61,16 @@ def main(argv: list[str] | None = None) -> int:
         tmp_dir = Path(tmp)
         generate(tmp_dir)
         if args.check:
-            stale = [f for f in FILES
-                     if not (SHIPPED / f).exists()
-                     or (SHIPPED / f).read_text() != (tmp_dir / f).read_text()]
+            stale = [
+                f
+                for f in FILES
+                if not (SHIPPED / f).exists() or (SHIPPED / f).read_text() != (tmp_dir / f).read_text()
+            ]
             if stale:
-                print(f"stale generated schema files: {', '.join(stale)}; "
-                      f"run python tools/generate_schema.py", file=sys.stderr)
+                print(
+                    f"stale generated schema files: {', '.join(stale)}; run python tools/generate_schema.py",
+                    file=sys.stderr,
+                )
                 return 1
             return 0
         SHIPPED.mkdir(parents=True, exist_ok=True)

@@ -35,6 +35,7 @@ dancer; PNG without added noise for the others; blur 1 px, so all samples
 stay well under 20 MB. The dancer's trunk, neck and head get adult widths
 (:data:`ADULT_WIDTHS`), as a user sizes the model to the image (paper 3.3).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -56,8 +57,9 @@ def with_influence(model, chains: dict, chain_influence: set):
     h = model.hierarchy
     new_chains = tuple(chains.get(n, c) for n, c in zip(h.names, h.chains))
     infl = tuple("chain" if c in chain_influence and c else "own" for c in new_chains)
-    return dataclasses.replace(model, hierarchy=dataclasses.replace(
-        h, chains=new_chains, influence=infl, _index=None))
+    return dataclasses.replace(
+        model, hierarchy=dataclasses.replace(h, chains=new_chains, influence=infl, _index=None)
+    )
 
 
 def with_widths(model, widths: dict):
@@ -76,22 +78,61 @@ def with_widths(model, widths: dict):
 
 
 #: Trunk, neck and head widths of an adult (cross radii, metres: across, depth).
-ADULT_WIDTHS = {"lowerback": (0.13, 0.10), "upperback": (0.14, 0.10), "thorax": (0.15, 0.11),
-                "lowerneck": (0.05, 0.05), "upperneck": (0.05, 0.05), "head": (0.085, 0.10)}
+ADULT_WIDTHS = {
+    "lowerback": (0.13, 0.10),
+    "upperback": (0.14, 0.10),
+    "thorax": (0.15, 0.11),
+    "lowerneck": (0.05, 0.05),
+    "upperneck": (0.05, 0.05),
+    "head": (0.085, 0.10),
+}
 
 
 def dancer(data: Path, out: Path) -> Path:
     m = load_motion(data / "mocap/cmu/05_02.amc", data / "mocap/cmu/05.asf")
-    model = with_influence(with_widths(model_from_motion(m, name="dancer"), ADULT_WIDTHS),
-                           {"lowerneck": "neck", "upperneck": "neck"}, {"neck"})
-    segs = ["lowerback", "lowerneck", "head", "lhumerus", "lradius", "rhumerus", "rradius",
-            "lfemur", "ltibia", "rfemur", "rtibia",
-            # spares in case one of the above shows no visible edge at frame 1
-            "upperback", "thorax", "upperneck", "lfoot", "rfoot"]
-    return synth(m, out / "dancer", start=0, count=150, step=4, size=(384, 288),
-                 keys_every=None, snake_segments=segs, max_snakes=11, snake_every=10,
-                 view="front", noise=0.01, blur=1.0, name="dancer", model=model, force=True,
-                 plate_format="jpg")
+    model = with_influence(
+        with_widths(model_from_motion(m, name="dancer"), ADULT_WIDTHS),
+        {"lowerneck": "neck", "upperneck": "neck"},
+        {"neck"},
+    )
+    segs = [
+        "lowerback",
+        "lowerneck",
+        "head",
+        "lhumerus",
+        "lradius",
+        "rhumerus",
+        "rradius",
+        "lfemur",
+        "ltibia",
+        "rfemur",
+        "rtibia",
+        # spares in case one of the above shows no visible edge at frame 1
+        "upperback",
+        "thorax",
+        "upperneck",
+        "lfoot",
+        "rfoot",
+    ]
+    return synth(
+        m,
+        out / "dancer",
+        start=0,
+        count=150,
+        step=4,
+        size=(384, 288),
+        keys_every=None,
+        snake_segments=segs,
+        max_snakes=11,
+        snake_every=10,
+        view="front",
+        noise=0.01,
+        blur=1.0,
+        name="dancer",
+        model=model,
+        force=True,
+        plate_format="jpg",
+    )
 
 
 def playground(data: Path, out: Path) -> Path:
@@ -99,16 +140,43 @@ def playground(data: Path, out: Path) -> Path:
     model = with_influence(model_from_motion(m, name="child"), {}, {"armL"})
     segs = ["Spine", "LeftUpLeg", "LeftLeg", "RightUpLeg", "LeftForeArm"]
     settings = {"Spine": {"translate": True}}
-    return synth(m, out / "playground", start=700, count=64, step=8, size=(320, 240),
-                 keys_every=21, snake_segments=segs, max_snakes=5, snake_settings=settings,
-                 view="-60", noise=0.0, blur=1.0, name="child", model=model, force=True)
+    return synth(
+        m,
+        out / "playground",
+        start=700,
+        count=64,
+        step=8,
+        size=(320, 240),
+        keys_every=21,
+        snake_segments=segs,
+        max_snakes=5,
+        snake_settings=settings,
+        view="-60",
+        noise=0.0,
+        blur=1.0,
+        name="child",
+        model=model,
+        force=True,
+    )
 
 
 def quadruped(data: Path, out: Path) -> Path:
     m = load_motion(data / "mocap/deepmimic/motions/dog3d_trot.txt")
-    return synth(m, out / "quadruped", start=0, step=1, size=(320, 240), keys_every=16,
-                 max_snakes=8, snake_every=8, view="front", noise=0.0, blur=1.0, name="dog",
-                 force=True)
+    return synth(
+        m,
+        out / "quadruped",
+        start=0,
+        step=1,
+        size=(320, 240),
+        keys_every=16,
+        max_snakes=8,
+        snake_every=8,
+        view="front",
+        noise=0.0,
+        blur=1.0,
+        name="dog",
+        force=True,
+    )
 
 
 def _shared_data() -> Path:
@@ -131,7 +199,7 @@ def main(argv=None) -> int:
     for name, make in SAMPLES.items():
         if a.only and name != a.only:
             continue
-        (a.out / name / "corrections.usda").unlink(missing_ok=True)   # samples ship clean
+        (a.out / name / "corrections.usda").unlink(missing_ok=True)  # samples ship clean
         root = make(a.data, a.out)
         shutil.rmtree(root.parent / "__pycache__", ignore_errors=True)
         print(f"wrote {root}")

@@ -8,6 +8,7 @@
 Importing this package loads neither Dask nor USD; :func:`run_batch` imports
 Dask and says how to install it when it is missing.
 """
+
 from .plan import STEPS, BatchOptions, ClusterError, ShotResult, parse_steps
 from .run import run_batch
 

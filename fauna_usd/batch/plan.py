@@ -7,6 +7,7 @@ result of one whole track (:func:`clean_split_frames`), and the intervals
 chosen among them (:func:`choose_intervals`); the result of one shot
 (:class:`ShotResult`).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -16,8 +17,16 @@ import numpy as np
 
 from ..errors import FaunaError, InputError
 
-__all__ = ["STEPS", "BatchOptions", "ClusterError", "ShotResult", "choose_intervals",
-           "clean_split_frames", "one_line", "parse_steps"]
+__all__ = [
+    "STEPS",
+    "BatchOptions",
+    "ClusterError",
+    "ShotResult",
+    "choose_intervals",
+    "clean_split_frames",
+    "one_line",
+    "parse_steps",
+]
 
 #: The steps a batch can run on a shot, in the order they run.
 STEPS = ("track", "filter", "export", "preview")
@@ -41,8 +50,7 @@ def parse_steps(text: str) -> tuple:
     names = [s.strip() for s in str(text).split(",") if s.strip()]
     bad = [s for s in names if s not in STEPS]
     if bad or not names:
-        raise InputError(f"--steps {text!r}: expected a comma-separated list of "
-                         f"{', '.join(STEPS)}")
+        raise InputError(f"--steps {text!r}: expected a comma-separated list of {', '.join(STEPS)}")
     return tuple(s for s in STEPS if s in names)
 
 
@@ -56,8 +64,10 @@ def parse_filter(text: str) -> list:
     """
     kind, _, value = str(text).partition(":")
     if kind not in FILTERS or not value:
-        raise InputError(f"--filter {text!r}: expected KIND:VALUE with KIND one of "
-                         f"{', '.join(FILTERS)} (mean:3, gaussian:1.5, savgol:5,2)")
+        raise InputError(
+            f"--filter {text!r}: expected KIND:VALUE with KIND one of "
+            f"{', '.join(FILTERS)} (mean:3, gaussian:1.5, savgol:5,2)"
+        )
     return [FILTERS[kind], value]
 
 
@@ -207,11 +217,15 @@ def clean_split_frames(inputs, frames: range, *, velocity: float = 0.0) -> np.nd
         for s in inputs.snakes:
             users = sorted(int(u) for u in s.user)
             if not users or users[0] > k:
-                continue          # not started yet: nothing carried
+                continue  # not started yet: nothing carried
             if k not in s.user:
                 ok = False
-            elif s.params.propagation == "extrapolate" and (k - 1) not in s.user \
-                    and (k + 1) not in s.user and k + 1 < frames.stop:
+            elif (
+                s.params.propagation == "extrapolate"
+                and (k - 1) not in s.user
+                and (k + 1) not in s.user
+                and k + 1 < frames.stop
+            ):
                 ok = False
             if not ok:
                 break
@@ -246,8 +260,11 @@ def choose_intervals(frames: range, cuts, parts: int, *, min_length: int = 2) ->
     n = len(frames)
     for k in range(1, max(int(parts), 1)):
         ideal = frames.start + k * n / parts
-        free = [c for c in cuts if c not in chosen
-                and all(abs(c - o) >= min_length for o in [frames.start, frames.stop, *chosen])]
+        free = [
+            c
+            for c in cuts
+            if c not in chosen and all(abs(c - o) >= min_length for o in [frames.start, frames.stop, *chosen])
+        ]
         if free:
             chosen.append(min(free, key=lambda c: (abs(c - ideal), c)))
     edges = [frames.start, *sorted(chosen), frames.stop]

@@ -10,6 +10,7 @@ user edited no layer, no plate changed, nobody re-tracked the shot since,
 and the outputs are still there. Otherwise the steps run again (the track
 itself re-tracks only from the earliest frame whose inputs changed).
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -21,8 +22,7 @@ from pathlib import Path
 
 from .. import __version__
 
-__all__ = ["RECORD_NAME", "clear_record", "inputs_digest", "read_record", "unchanged",
-           "write_record"]
+__all__ = ["RECORD_NAME", "clear_record", "inputs_digest", "read_record", "unchanged", "write_record"]
 
 #: Name of the record file, in the shot folder.
 RECORD_NAME = ".fauna-batch.json"
@@ -81,9 +81,15 @@ def unchanged(shot_dir, record: dict | None, inputs: str, options: dict) -> bool
 def write_record(shot_dir, *, inputs: str, options: dict, frames: int, outputs: list) -> dict:
     """Record a successful batch of the shot (atomically: temporary file, then rename)."""
     shot_dir = Path(shot_dir)
-    rec = {"inputs": inputs, "options": options, "solve": file_digest(shot_dir / "solve.usda"),
-           "frames": int(frames), "outputs": [str(p) for p in outputs],
-           "finished": time.time(), "version": __version__}
+    rec = {
+        "inputs": inputs,
+        "options": options,
+        "solve": file_digest(shot_dir / "solve.usda"),
+        "frames": int(frames),
+        "outputs": [str(p) for p in outputs],
+        "finished": time.time(),
+        "version": __version__,
+    }
     tmp = shot_dir / f"{RECORD_NAME}.tmp-{os.getpid()}"
     tmp.write_text(json.dumps(rec, indent=1, sort_keys=True) + "\n")
     os.replace(tmp, shot_dir / RECORD_NAME)

@@ -10,6 +10,7 @@ finish task (join, steps, record), all submitted at once; the client waits
 on them with a short timeout, drawing the progress bar from the workers'
 events meanwhile.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -33,15 +34,16 @@ def import_distributed():
     try:
         import distributed
     except ImportError:
-        raise ClusterError("fauna-usd batch needs Dask distributed, which is not installed: "
-                           "pip install fauna_usd[batch]") from None
+        raise ClusterError(
+            "fauna-usd batch needs Dask distributed, which is not installed: pip install fauna_usd[batch]"
+        ) from None
     return distributed
 
 
 def _probe_function():
     """The probe, defined outside any module so Dask sends it by value (:data:`PROBE_SOURCE`)."""
     ns = {"__name__": "fauna_batch_probe"}
-    exec(PROBE_SOURCE, ns)   # noqa: S102  (our own constant source)
+    exec(PROBE_SOURCE, ns)  # noqa: S102  (our own constant source)
     return ns["probe"]
 
 
@@ -72,24 +74,29 @@ def check_workers(client, shots: list, *, same_package: bool) -> set:
     for addr, info in sorted(found.items()):
         who = f"worker {addr} (host {info.get('host')}, {info.get('python')})"
         if "error" in info:
-            problems.append(f"{who} cannot import fauna_usd ({info['error']}); install it on "
-                            "every worker: pip install fauna_usd[batch]")
+            problems.append(
+                f"{who} cannot import fauna_usd ({info['error']}); install it on "
+                "every worker: pip install fauna_usd[batch]"
+            )
         elif info.get("version") != __version__:
-            problems.append(f"{who} has fauna_usd {info.get('version')}, this client "
-                            f"{__version__}; install the same version on every worker")
+            problems.append(
+                f"{who} has fauna_usd {info.get('version')}, this client "
+                f"{__version__}; install the same version on every worker"
+            )
         elif same_package and info.get("package") != here:
-            problems.append(f"{who} imports fauna_usd from {info.get('package')}, this client "
-                            f"from {here}")
+            problems.append(f"{who} imports fauna_usd from {info.get('package')}, this client from {here}")
     if problems:
         raise ClusterError(problems[0] + (f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""))
     nowhere = set.intersection(*(set(i["missing"]) for i in found.values()))
     for addr, info in sorted(found.items()):
         lack = [s for s in info["missing"] if s not in nowhere]
         if lack:
-            raise ClusterError(f"worker {addr} (host {info.get('host')}) does not see shot {lack[0]}"
-                               f"{f' (and {len(lack) - 1} more)' if len(lack) > 1 else ''}, which "
-                               "other workers see: the shots must be on a filesystem every "
-                               "worker mounts at the same path")
+            raise ClusterError(
+                f"worker {addr} (host {info.get('host')}) does not see shot {lack[0]}"
+                f"{f' (and {len(lack) - 1} more)' if len(lack) > 1 else ''}, which "
+                "other workers see: the shots must be on a filesystem every "
+                "worker mounts at the same path"
+            )
     return nowhere
 
 
@@ -98,9 +105,9 @@ class _Progress:
 
     def __init__(self, estimate: dict):
         self.lock = threading.Lock()
-        self.estimate = dict(estimate)            # shot -> frames (before its first event)
-        self.parts: dict = {}                     # (shot, part) -> (done, total)
-        self.final: dict = {}                     # shot -> frames done when finished
+        self.estimate = dict(estimate)  # shot -> frames (before its first event)
+        self.parts: dict = {}  # (shot, part) -> (done, total)
+        self.final: dict = {}  # shot -> frames done when finished
 
     def event(self, ev) -> None:
         _, msg = ev
@@ -126,8 +133,15 @@ class _Progress:
             return done, total
 
 
-def run_batch(shots: list, options: BatchOptions, *, workers: int | None = None,
-              scheduler: str | None = None, progress=None, on_cluster=None) -> tuple:
+def run_batch(
+    shots: list,
+    options: BatchOptions,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress=None,
+    on_cluster=None,
+) -> tuple:
     """Run ``options.steps`` on every shot on a Dask cluster.
 
     Parameters
@@ -181,21 +195,30 @@ def run_batch(shots: list, options: BatchOptions, *, workers: int | None = None,
                 client.wait_for_workers(1, timeout=60)
             except (TimeoutError, OSError):
                 client.close()
-                raise ClusterError(f"the Dask scheduler at {scheduler} has no worker (none joined "
-                                   f"within 60 s): start some with `dask worker {scheduler} "
-                                   "--nthreads 1`") from None
+                raise ClusterError(
+                    f"the Dask scheduler at {scheduler} has no worker (none joined "
+                    f"within 60 s): start some with `dask worker {scheduler} "
+                    "--nthreads 1`"
+                ) from None
         else:
             n = workers or os.cpu_count() or 1
-            if not options.split:   # one task a shot can run at once
+            if not options.split:  # one task a shot can run at once
                 n = min(n, len(paths))
             n = max(1, n)
             import dask
 
-            with dask.config.set({"distributed.worker.multiprocessing-method": "spawn"}), \
-                    _workers_ignore_ctrl_c():
+            with (
+                dask.config.set({"distributed.worker.multiprocessing-method": "spawn"}),
+                _workers_ignore_ctrl_c(),
+            ):
                 cluster = distributed.LocalCluster(
-                    n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                    dashboard_address=None, silence_logs=logging.ERROR)
+                    n_workers=n,
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address=None,
+                    silence_logs=logging.ERROR,
+                )
             client = distributed.Client(cluster, set_as_default=False)
         try:
             if on_cluster is not None:
@@ -204,8 +227,7 @@ def run_batch(shots: list, options: BatchOptions, *, workers: int | None = None,
             options = options.replace(topic=topic, parts=options.parts or max(2, nthreads))
             nowhere = check_workers(client, paths, same_package=cluster is not None)
             for p in nowhere:
-                results[p] = ShotResult(p, "failed", f"{p}: no shot here (expected a folder "
-                                        "with shot.usda)")
+                results[p] = ShotResult(p, "failed", f"{p}: no shot here (expected a folder with shot.usda)")
             todo = [p for p in paths if results[p] is None]
             bar = _Progress({p: 0 for p in todo})
             client.subscribe_topic(topic, bar.event)
@@ -222,7 +244,7 @@ def run_batch(shots: list, options: BatchOptions, *, workers: int | None = None,
                 _stop_workers(cluster)
             try:
                 cluster.close(timeout=10)
-            except Exception:     # noqa: BLE001  (closing after Ctrl-C: nothing left to save)
+            except Exception:  # noqa: BLE001  (closing after Ctrl-C: nothing left to save)
                 pass
     out = [results[p] or _unreported(p, t_start) for p in paths]
     return out, interrupted
@@ -242,19 +264,23 @@ def _unreported(shot: str, since: float) -> ShotResult:
     """A shot whose result did not reach the client (Ctrl-C): finished if its record says so."""
     rec = read_record(shot)
     if rec and float(rec.get("finished", 0)) >= since:
-        return ShotResult(shot, "ok", "finished (reported by its record after Ctrl-C)",
-                          frames=int(rec.get("frames", 0)))
-    return ShotResult(shot, "interrupted", "interrupted; its last checkpoint is kept and the "
-                      "next batch resumes it")
+        return ShotResult(
+            shot, "ok", "finished (reported by its record after Ctrl-C)", frames=int(rec.get("frames", 0))
+        )
+    return ShotResult(
+        shot, "interrupted", "interrupted; its last checkpoint is kept and the next batch resumes it"
+    )
 
 
-def _drive(distributed, client, shots: list, options: BatchOptions, bar: _Progress,
-           results: dict, progress) -> bool:
+def _drive(
+    distributed, client, shots: list, options: BatchOptions, bar: _Progress, results: dict, progress
+) -> bool:
     """Submit every shot's tasks and collect their results; True when Ctrl-C stopped it."""
     kinds = {}
     for shot in shots:
-        fut = client.submit(prepare_shot, shot, options, pure=False,
-                            key=f"prepare-{Path(shot).name}-{uuid.uuid4().hex[:8]}")
+        fut = client.submit(
+            prepare_shot, shot, options, pure=False, key=f"prepare-{Path(shot).name}-{uuid.uuid4().hex[:8]}"
+        )
         kinds[fut] = ("prepare", shot)
     pending = set(kinds)
     try:
@@ -267,7 +293,7 @@ def _drive(distributed, client, shots: list, options: BatchOptions, bar: _Progre
                 kind, shot = kinds.pop(fut)
                 try:
                     value = fut.result()
-                except Exception as exc:   # noqa: BLE001  (a worker died: KilledWorker ...)
+                except Exception as exc:  # noqa: BLE001  (a worker died: KilledWorker ...)
                     value = exc
                 if kind == "prepare":
                     pending |= _after_prepare(client, shot, value, options, bar, results, kinds)
@@ -286,22 +312,33 @@ def _drive(distributed, client, shots: list, options: BatchOptions, bar: _Progre
     return False
 
 
-def _after_prepare(client, shot: str, value, options: BatchOptions, bar: _Progress,
-                   results: dict, kinds: dict) -> set:
+def _after_prepare(
+    client, shot: str, value, options: BatchOptions, bar: _Progress, results: dict, kinds: dict
+) -> set:
     """Submit the rest of a prepared shot's tasks; record it when it is skipped or failed."""
     if isinstance(value, BaseException):
         value = Prepared(shot, "failed", one_line(value))
     if value.status != "run":
-        results[shot] = ShotResult(shot, "skipped" if value.status == "skip" else "failed",
-                                   value.message)
+        results[shot] = ShotResult(shot, "skipped" if value.status == "skip" else "failed", value.message)
         bar.finish(shot, 0)
         return set()
     name = Path(shot).name
     bar.estimate[shot] = value.frames if "track" in options.steps else 0
-    parts = [client.submit(track_interval, shot, a, b, scratch, options, pure=False,
-                           key=f"track-{name}-{a}-{b}-{uuid.uuid4().hex[:8]}")
-             for a, b, scratch in value.intervals]
-    fut = client.submit(finish_shot, shot, options, value, *parts, pure=False,
-                        key=f"finish-{name}-{uuid.uuid4().hex[:8]}")
+    parts = [
+        client.submit(
+            track_interval,
+            shot,
+            a,
+            b,
+            scratch,
+            options,
+            pure=False,
+            key=f"track-{name}-{a}-{b}-{uuid.uuid4().hex[:8]}",
+        )
+        for a, b, scratch in value.intervals
+    ]
+    fut = client.submit(
+        finish_shot, shot, options, value, *parts, pure=False, key=f"finish-{name}-{uuid.uuid4().hex[:8]}"
+    )
     kinds[fut] = ("finish", shot)
     return {fut}

@@ -10,6 +10,7 @@ that runs the task (an EGL context belongs to the thread that made it).
 Progress goes to the client as Dask events (``Worker.log_event`` on
 :attr:`BatchOptions.topic <fauna_usd.batch.plan.BatchOptions.topic>`).
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -23,13 +24,12 @@ from pathlib import Path
 from .plan import BatchOptions, ShotResult, choose_intervals, clean_split_frames, one_line, parse_filter
 from .record import clear_record, inputs_digest, read_record, unchanged, write_record
 
-__all__ = ["PROBE_SOURCE", "IntervalResult", "Prepared", "finish_shot", "prepare_shot",
-           "track_interval"]
+__all__ = ["PROBE_SOURCE", "IntervalResult", "Prepared", "finish_shot", "prepare_shot", "track_interval"]
 
 #: Source of the function each worker runs first (``Client.run``). It is sent by value
 #: (defined outside any module), so it runs on a worker that cannot import fauna_usd and
 #: says so.
-PROBE_SOURCE = '''
+PROBE_SOURCE = """
 def probe(shots):
     import os, socket, sys
     out = {"host": socket.gethostname(), "pid": os.getpid(), "python": sys.executable}
@@ -42,7 +42,7 @@ def probe(shots):
         out["error"] = f"{type(exc).__name__}: {exc}"
     out["missing"] = [s for s in shots if not os.path.isfile(os.path.join(s, "shot.usda"))]
     return out
-'''
+"""
 
 
 @dataclass
@@ -50,10 +50,10 @@ class Prepared:
     """A shot looked at before its steps run (:func:`prepare_shot`)."""
 
     shot: str
-    status: str                     # "run", "skip" or "failed"
+    status: str  # "run", "skip" or "failed"
     message: str = ""
-    frames: int = 0                 # frames of the shot (the progress bar's estimate)
-    digest: str = ""                # inputs_digest when looked at
+    frames: int = 0  # frames of the shot (the progress bar's estimate)
+    digest: str = ""  # inputs_digest when looked at
     #: ``(first, last, scratch folder)`` of each interval of a split track; empty: not split.
     intervals: list = field(default_factory=list)
 
@@ -82,8 +82,16 @@ def _reporter(topic: str, shot: str, part: str):
 
     def report(done, total=None, extra=""):
         with contextlib.suppress(Exception):
-            worker.log_event(topic, {"shot": shot, "part": part, "done": int(done),
-                                     "total": None if total is None else int(total)})
+            worker.log_event(
+                topic,
+                {
+                    "shot": shot,
+                    "part": part,
+                    "done": int(done),
+                    "total": None if total is None else int(total),
+                },
+            )
+
     return report
 
 
@@ -91,8 +99,7 @@ def track_options(options: BatchOptions, **kw):
     """The :class:`~fauna_usd.track.TrackOptions` of the batch's track step."""
     from ..track import TrackOptions
 
-    return TrackOptions(occlusion=options.occlusion, checkpoint_every=options.checkpoint_every,
-                        **kw)
+    return TrackOptions(occlusion=options.occlusion, checkpoint_every=options.checkpoint_every, **kw)
 
 
 # -- scratch copies of a split shot ------------------------------------------------------
@@ -114,7 +121,7 @@ def _make_scratch(shot_dir: Path, frames: range) -> Path:
     dst.mkdir()
     for p in shot_dir.iterdir():
         if p.name.startswith("."):
-            continue                     # the lock, the batch record
+            continue  # the lock, the batch record
         if p.is_dir():
             (dst / p.name).symlink_to(p.resolve(), target_is_directory=True)
         else:
@@ -137,10 +144,14 @@ def _split(shot, options: BatchOptions) -> list:
         inputs = read_track_inputs(shot)
         previous = read_progress(shot)
         if previous is not None:
-            p = plan(previous, input_record(inputs, shot.frames, shot.plane), two_way=False,
-                     options_changed=dict(previous.get("options", {})) != topts.record())
+            p = plan(
+                previous,
+                input_record(inputs, shot.frames, shot.plane),
+                two_way=False,
+                options_changed=dict(previous.get("options", {})) != topts.record(),
+            )
             if not p.full:
-                return []       # nothing, or only the end, to re-track: one incremental track
+                return []  # nothing, or only the end, to re-track: one incremental track
         cuts = clean_split_frames(inputs, shot.frames, velocity=topts.velocity)
         intervals = choose_intervals(shot.frames, cuts, options.parts)
         if len(intervals) < 2:
@@ -160,16 +171,20 @@ def prepare_shot(shot: str, options: BatchOptions) -> Prepared:
         prev = read_record(s.dir)
         if unchanged(s.dir, prev, digest, record):
             when = time.strftime("%Y-%m-%d %H:%M", time.localtime(float(prev.get("finished", 0))))
-            return Prepared(shot, "skip", f"skipped: unchanged since its last batch ({when})",
-                            frames=len(s.frames), digest=digest)
+            return Prepared(
+                shot,
+                "skip",
+                f"skipped: unchanged since its last batch ({when})",
+                frames=len(s.frames),
+                digest=digest,
+            )
         intervals = _split(s, options) if options.split and "track" in options.steps else []
         return Prepared(shot, "run", frames=len(s.frames), digest=digest, intervals=intervals)
-    except Exception as exc:     # noqa: BLE001  (the shot fails alone, with its message)
+    except Exception as exc:  # noqa: BLE001  (the shot fails alone, with its message)
         return Prepared(shot, "failed", one_line(exc))
 
 
-def track_interval(shot: str, first: int, last: int, scratch: str,
-                   options: BatchOptions) -> IntervalResult:
+def track_interval(shot: str, first: int, last: int, scratch: str, options: BatchOptions) -> IntervalResult:
     """Track frames ``first..last`` of a split shot in its scratch copy, starting afresh."""
     from ..stage.shot import Shot
     from ..stage.solve_join import start_empty
@@ -179,13 +194,16 @@ def track_interval(shot: str, first: int, last: int, scratch: str,
     try:
         s = Shot.open(scratch)
         start_empty(s)
-        summary = track(s, track_options(options, frames=range(first, last + 1)),
-                        progress=_reporter(options.topic, shot, f"{first}-{last}"))
-        return IntervalResult(first, last, True, frames=len(summary.frames), started=t0,
-                              ended=time.time())
-    except Exception as exc:     # noqa: BLE001
-        return IntervalResult(first, last, False, f"frames {first}..{last}: {one_line(exc)}",
-                              started=t0, ended=time.time())
+        summary = track(
+            s,
+            track_options(options, frames=range(first, last + 1)),
+            progress=_reporter(options.topic, shot, f"{first}-{last}"),
+        )
+        return IntervalResult(first, last, True, frames=len(summary.frames), started=t0, ended=time.time())
+    except Exception as exc:  # noqa: BLE001
+        return IntervalResult(
+            first, last, False, f"frames {first}..{last}: {one_line(exc)}", started=t0, ended=time.time()
+        )
 
 
 def _verb(name: str, argv: list) -> str:
@@ -200,7 +218,7 @@ def _verb(name: str, argv: list) -> str:
     try:
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
             rc = int(mod.main([str(a) for a in argv]) or 0)
-    except SystemExit as exc:     # argparse
+    except SystemExit as exc:  # argparse
         rc = exc.code if isinstance(exc.code, int) else 1
     lines = (out.getvalue() + err.getvalue()).strip().splitlines()
     if rc:
@@ -226,8 +244,9 @@ def _resumable(shot, options: BatchOptions) -> bool:
     return dict(prog["inputs"]) == current
 
 
-def finish_shot(shot: str, options: BatchOptions, prepared: Prepared,
-                *intervals: IntervalResult) -> ShotResult:
+def finish_shot(
+    shot: str, options: BatchOptions, prepared: Prepared, *intervals: IntervalResult
+) -> ShotResult:
     """Run the steps of ``shot`` (joining its tracked intervals when split) and record them."""
     from ..errors import StageError
     from ..incremental import input_record
@@ -251,12 +270,16 @@ def finish_shot(shot: str, options: BatchOptions, prepared: Prepared,
                 raise RuntimeError(bad[0].message)
             with shot_lock(s, "batch"):
                 if inputs_digest(s, record) != prepared.digest:
-                    raise StageError(f"{shot}: the shot changed while its intervals were "
-                                     "tracked; run the batch again")
+                    raise StageError(
+                        f"{shot}: the shot changed while its intervals were tracked; run the batch again"
+                    )
                 inputs = read_track_inputs(s)
-                join_solved(s, [(r[2], range(r[0], r[1] + 1)) for r in prepared.intervals],
-                            options=track_options(options).record(),
-                            inputs=input_record(inputs, s.frames, s.plane))
+                join_solved(
+                    s,
+                    [(r[2], range(r[0], r[1] + 1)) for r in prepared.intervals],
+                    options=track_options(options).record(),
+                    inputs=input_record(inputs, s.frames, s.plane),
+                )
             remove_scratch(shot_dir)
             result.frames = sum(r.frames for r in intervals)
             result.seconds = max(r.ended for r in intervals) - min(r.started for r in intervals)
@@ -265,13 +288,20 @@ def finish_shot(shot: str, options: BatchOptions, prepared: Prepared,
             with shot_lock(s, "batch"):
                 require_ready_for_track(s.stage, shot)
                 resume = _resumable(s, options)
-                summary = track(s, track_options(options, incremental=not resume, resume=resume),
-                                progress=_reporter(options.topic, shot, ""))
+                summary = track(
+                    s,
+                    track_options(options, incremental=not resume, resume=resume),
+                    progress=_reporter(options.topic, shot, ""),
+                )
             result.frames, result.seconds = len(summary.frames), summary.wall
             plan = summary.plan
-            done.append("track (nothing to re-track)" if plan is not None and plan.start is None
-                        else f"track (resumed at frame {summary.resumed_from})" if resume
-                        else "track")
+            done.append(
+                "track (nothing to re-track)"
+                if plan is not None and plan.start is None
+                else f"track (resumed at frame {summary.resumed_from})"
+                if resume
+                else "track"
+            )
             if summary.frames and summary.occlusion_method not in (options.occlusion, "none"):
                 done[-1] += f" (occlusion {summary.occlusion_method}: no GL context on the worker)"
         outputs = []
@@ -282,8 +312,17 @@ def finish_shot(shot: str, options: BatchOptions, prepared: Prepared,
             out = shot_dir / "export"
             out.mkdir(exist_ok=True)
             files = [out / f"{shot_dir.name}_skel.usda", out / f"{shot_dir.name}.bvh"]
-            _verb("export", [shot, "--skel", files[0], "--bvh", files[1],
-                             *(["--filtered"] if "filter" in options.steps else [])])
+            _verb(
+                "export",
+                [
+                    shot,
+                    "--skel",
+                    files[0],
+                    "--bvh",
+                    files[1],
+                    *(["--filtered"] if "filter" in options.steps else []),
+                ],
+            )
             outputs += [p.relative_to(shot_dir) for p in files]
             done.append("export")
         if "preview" in options.steps:
@@ -291,11 +330,12 @@ def finish_shot(shot: str, options: BatchOptions, prepared: Prepared,
             outputs.append(Path("preview"))
             done.append("preview")
         s = Shot.open(shot)
-        if inputs_digest(s, record) == prepared.digest:   # else: changed meanwhile, rerun next time
-            write_record(shot_dir, inputs=prepared.digest, options=record, frames=result.frames,
-                         outputs=outputs)
+        if inputs_digest(s, record) == prepared.digest:  # else: changed meanwhile, rerun next time
+            write_record(
+                shot_dir, inputs=prepared.digest, options=record, frames=result.frames, outputs=outputs
+            )
         result.message = ", ".join(done)
-    except Exception as exc:     # noqa: BLE001  (the shot fails alone, with its message)
+    except Exception as exc:  # noqa: BLE001  (the shot fails alone, with its message)
         result.status, result.message = "failed", one_line(exc)
         if intervals:
             remove_scratch(shot_dir)

@@ -12,6 +12,7 @@ permission denied, disk full, read-only), input nested too deeply
 memory exhaustion. A bad option value is an argparse error: one line, exit 1.
 Anything else is a bug and keeps its traceback.
 """
+
 from __future__ import annotations
 
 import importlib
@@ -90,8 +91,7 @@ def main(argv=None) -> int:
         return 0
     verb = argv[0]
     if verb not in table:
-        print(f"fauna-usd: unknown verb {verb!r}; verbs are: {', '.join(sorted(table))}",
-              file=sys.stderr)
+        print(f"fauna-usd: unknown verb {verb!r}; verbs are: {', '.join(sorted(table))}", file=sys.stderr)
         return 1
     mod = importlib.import_module(table[verb])
     return run_verb(verb, mod.main, argv[1:])

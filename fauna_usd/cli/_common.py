@@ -6,6 +6,7 @@ above where a huge value would hang or exhaust memory. A bad value is an
 argparse error: one line ``fauna-usd VERB: error: argument --opt: ...`` and
 exit 1 (see :meth:`ArgumentParser.error`).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -118,16 +119,20 @@ def _range_words(lo, hi, lo_open: bool) -> str:
     return ""
 
 
-def bounded_float(*, min: float | None = None, max: float | None = None,
-                  min_open: bool = False, what: str = "a finite number"):
+def bounded_float(
+    *,
+    min: float | None = None,
+    max: float | None = None,
+    min_open: bool = False,
+    what: str = "a finite number",
+):
     """An argparse type: a finite float in ``[min, max]`` (``(min, max]`` with ``min_open``)."""
     rng = _range_words(min, max, min_open)
     expected = f"{what} {rng}".strip()
 
     def parse(text) -> float:
         v = _float(text, expected)
-        if (min is not None and (v <= min if min_open else v < min)) or (
-                max is not None and v > max):
+        if (min is not None and (v <= min if min_open else v < min)) or (max is not None and v > max):
             raise _bad(text, expected)
         return v
 
@@ -244,9 +249,11 @@ def parser(module_name: str, doc: str) -> ArgumentParser:
     verb = module_name.rsplit(".", 1)[-1].replace("_", "-")
     lines = (doc or "").strip().splitlines()
     return ArgumentParser(
-        prog=f"fauna-usd {verb}", description=lines[0] if lines else None,
+        prog=f"fauna-usd {verb}",
+        description=lines[0] if lines else None,
         epilog="\n".join(lines[1:]).strip("\n").rstrip() or None,
-        formatter_class=argparse.RawDescriptionHelpFormatter)
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
 
 
 def add_shot(p: argparse.ArgumentParser) -> None:
@@ -254,8 +261,12 @@ def add_shot(p: argparse.ArgumentParser) -> None:
 
 
 def add_layer(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--layer", choices=("setup", "corrections"), default="setup",
-                   help="layer that receives the edit (default: setup)")
+    p.add_argument(
+        "--layer",
+        choices=("setup", "corrections"),
+        default="setup",
+        help="layer that receives the edit (default: setup)",
+    )
 
 
 class Progress:

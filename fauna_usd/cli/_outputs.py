@@ -8,6 +8,7 @@ given where a folder is expected, nor the reverse. Paths are compared after
 resolving ``~``, ``..``, relative paths and symlinks. Every refusal is an
 :class:`~fauna_usd.errors.InputError` naming the option, the path and why.
 """
+
 from __future__ import annotations
 
 import os
@@ -116,10 +117,14 @@ def check_new_shot_dir(path, *, option: str = "--out", force: bool = False) -> P
         if not real.is_dir():
             raise InputError(f"{option} {path} is a file; expected a shot folder to create")
         if not force:
-            raise InputError(f"{path}: shot folder already exists (use --force to rebuild it; "
-                             "its corrections.usda is kept)")
+            raise InputError(
+                f"{path}: shot folder already exists (use --force to rebuild it; "
+                "its corrections.usda is kept)"
+            )
         if not (real / "shot.usda").is_file() and any(real.iterdir()):
-            raise InputError(f"{option} {path} exists and is not a shot folder (no shot.usda); "
-                             "--force rebuilds shots only, choose another folder")
+            raise InputError(
+                f"{option} {path} exists and is not a shot folder (no shot.usda); "
+                "--force rebuilds shots only, choose another folder"
+            )
     _check_folder(real.parent, option, path, create=True)
     return real

@@ -14,6 +14,7 @@ anchors are written as one sample at F of <snake>/Anchors (FaunaAnchors) and
 hold until the next anchor frame. Without --name every snake with points at
 F is anchored.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -60,8 +61,7 @@ def anchor_frame(shot, frame: int, layer_name: str, name: str | None = None) -> 
         px = S.current_points(prim, f)
         if px is None:
             if name:
-                raise InputError(f"snake {name} has no points at frame {f} (neither "
-                                 "user-placed nor tracked)")
+                raise InputError(f"snake {name} has no points at frame {f} (neither user-placed nor tracked)")
             continue
         xy = shot.plane.pixels_to_world(px)[:, :2]
         seg_attr = prim.GetAttribute("fauna:segment")
@@ -70,8 +70,7 @@ def anchor_frame(shot, frame: int, layer_name: str, name: str | None = None) -> 
         segs, local = make_anchors(h, wr, wp, xy, designated=designated)
         path = AN.write_anchors(layer, prim.GetName(), f, segs, local, h.names)
         counts = np.unique(segs, return_counts=True)
-        where = ", ".join(f"{AN.WORLD_NAME if s == WORLD else h.names[s]} {c}"
-                          for s, c in zip(*counts))
+        where = ", ".join(f"{AN.WORLD_NAME if s == WORLD else h.names[s]} {c}" for s, c in zip(*counts))
         lines.append(f"{path}: {len(segs)} anchors at frame {f} ({where}); pose from {source}")
     return lines
 
@@ -83,7 +82,9 @@ def main(argv=None) -> int:
     p = parser(__name__, __doc__)
     add_shot(p)
     p.add_argument("--frame", type=frame_number, required=True, help="the anchor frame")
-    p.add_argument("--name", type=name_arg, help="the snake to anchor (default: every snake with points at F)")
+    p.add_argument(
+        "--name", type=name_arg, help="the snake to anchor (default: every snake with points at F)"
+    )
     add_layer(p)
     a = p.parse_args(argv)
     shot = Shot.open(a.shot)

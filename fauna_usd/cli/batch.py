@@ -28,6 +28,7 @@ Ctrl-C stops the batch: finished shots are intact; a shot stopped mid-track
 keeps its last checkpoint, and the next batch (or `fauna-usd track --resume
 SHOT`) resumes it with the result of an uninterrupted track.
 """
+
 from __future__ import annotations
 
 import sys
@@ -61,6 +62,7 @@ def _progress():
         if bar is None:
             bar = Progress("batch")
         bar(done, total, extra)
+
     return show
 
 
@@ -70,33 +72,68 @@ def main(argv=None) -> int:
 
     p = parser(__name__, __doc__)
     p.add_argument("shots", nargs="+", metavar="SHOT", help="shot folders (or their shot.usda)")
-    p.add_argument("--steps", default="track", metavar="track,filter,export,preview",
-                   help="steps to run on each shot, in this order (default: track)")
-    p.add_argument("--workers", type=int, metavar="N",
-                   help="worker processes of the local cluster (default: one per CPU)")
-    p.add_argument("--scheduler", metavar="ADDR",
-                   help="a running Dask scheduler (tcp://host:8786) instead of a local cluster")
-    p.add_argument("--split", action="store_true",
-                   help="track a long shot as intervals in parallel, cut at its clean split frames")
-    p.add_argument("--occlusion", choices=("egl", "analytic", "none"), default="egl",
-                   help="the track's visibility method (as fauna-usd track; default egl)")
-    p.add_argument("--filter", default="mean:3", metavar="KIND:VALUE",
-                   help="the filter step: mean:K, gaussian:SIGMA or savgol:W,P (default mean:3)")
-    p.add_argument("--checkpoint-every", type=int, default=10, metavar="N",
-                   help="the track saves solve.usda every N frames (default 10)")
+    p.add_argument(
+        "--steps",
+        default="track",
+        metavar="track,filter,export,preview",
+        help="steps to run on each shot, in this order (default: track)",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        metavar="N",
+        help="worker processes of the local cluster (default: one per CPU)",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDR",
+        help="a running Dask scheduler (tcp://host:8786) instead of a local cluster",
+    )
+    p.add_argument(
+        "--split",
+        action="store_true",
+        help="track a long shot as intervals in parallel, cut at its clean split frames",
+    )
+    p.add_argument(
+        "--occlusion",
+        choices=("egl", "analytic", "none"),
+        default="egl",
+        help="the track's visibility method (as fauna-usd track; default egl)",
+    )
+    p.add_argument(
+        "--filter",
+        default="mean:3",
+        metavar="KIND:VALUE",
+        help="the filter step: mean:K, gaussian:SIGMA or savgol:W,P (default mean:3)",
+    )
+    p.add_argument(
+        "--checkpoint-every",
+        type=int,
+        default=10,
+        metavar="N",
+        help="the track saves solve.usda every N frames (default 10)",
+    )
     a = p.parse_args(argv)
     if a.workers is not None and a.workers < 1:
         p.error(f"--workers must be at least 1, got {a.workers}")
     parse_filter(a.filter)
-    options = BatchOptions(steps=parse_steps(a.steps), occlusion=a.occlusion,
-                           checkpoint_every=a.checkpoint_every, filter=a.filter, split=a.split)
-    results, interrupted = run_batch(a.shots, options, workers=a.workers, scheduler=a.scheduler,
-                                     progress=_progress())
+    options = BatchOptions(
+        steps=parse_steps(a.steps),
+        occlusion=a.occlusion,
+        checkpoint_every=a.checkpoint_every,
+        filter=a.filter,
+        split=a.split,
+    )
+    results, interrupted = run_batch(
+        a.shots, options, workers=a.workers, scheduler=a.scheduler, progress=_progress()
+    )
     print(_table(results))
     failed = sum(r.status == "failed" for r in results)
     if interrupted:
-        print("fauna-usd batch: interrupted; finished shots are intact, a rerun continues the "
-              "others", file=sys.stderr)
+        print(
+            "fauna-usd batch: interrupted; finished shots are intact, a rerun continues the others",
+            file=sys.stderr,
+        )
         return 130
     if failed:
         print(f"{failed} of {len(results)} shots failed", file=sys.stderr)

@@ -10,6 +10,7 @@ motion-curve plots) and eval (errors against the sample's ground truth,
 with key-pose interpolation alone as the baseline). Prints a summary and
 the paths of everything it wrote.
 """
+
 from __future__ import annotations
 
 import shutil
@@ -28,15 +29,20 @@ def main(argv=None) -> int:
     from . import export, filter, info, preview, track, validate
 
     p = parser(__name__, __doc__)
-    p.add_argument("--sample", type=name_arg, default="dancer", help="sample under sample_stages/ (default dancer)")
+    p.add_argument(
+        "--sample", type=name_arg, default="dancer", help="sample under sample_stages/ (default dancer)"
+    )
     p.add_argument("--out", type=path_text, default="fauna_demo", help="output folder (default ./fauna_demo)")
     p.add_argument("--frames", type=frame_range, metavar="A:B", help="track only these frames")
     a = p.parse_args(argv)
     frames = f"{a.frames[0]}:{a.frames[1]}" if a.frames else None
     sample = SAMPLES / a.sample
     if not (sample / "shot.usda").is_file():
-        have = sorted(d.name for d in SAMPLES.iterdir() if (d / "shot.usda").is_file()) \
-            if SAMPLES.is_dir() else []
+        have = (
+            sorted(d.name for d in SAMPLES.iterdir() if (d / "shot.usda").is_file())
+            if SAMPLES.is_dir()
+            else []
+        )
         raise InputError(f"no sample shot {a.sample!r} under {SAMPLES}; samples: {have}")
     out = check_output_dir(a.out, option="--out", create=True)
     shot = out / a.sample
@@ -50,26 +56,56 @@ def main(argv=None) -> int:
         ("info", info.main, [str(shot)]),
         ("track", track.main, [str(shot)] + (["--frames", frames] if frames else [])),
         ("filter", filter.main, [str(shot), "--gaussian", "1.5"]),
-        ("export", export.main, [str(shot), "--skel", str(out / f"{a.sample}_skel.usda"),
-                                 "--bvh", str(out / f"{a.sample}.bvh"), "--filtered"]),
-        ("preview", preview.main, [str(shot), "--out", str(out / "preview")]
-         + (["--frames", frames] if frames else [])),
+        (
+            "export",
+            export.main,
+            [
+                str(shot),
+                "--skel",
+                str(out / f"{a.sample}_skel.usda"),
+                "--bvh",
+                str(out / f"{a.sample}.bvh"),
+                "--filtered",
+            ],
+        ),
+        (
+            "preview",
+            preview.main,
+            [str(shot), "--out", str(out / "preview")] + (["--frames", frames] if frames else []),
+        ),
     ]
     if (shot / "truth.usda").is_file():
-        steps.append(("eval", eval_verb.main, [str(shot), "--truth", str(shot / "truth.usda"),
-                                               "--json", str(out / "eval.json"),
-                                               "--plot", str(out / "eval.png")]))
+        steps.append(
+            (
+                "eval",
+                eval_verb.main,
+                [
+                    str(shot),
+                    "--truth",
+                    str(shot / "truth.usda"),
+                    "--json",
+                    str(out / "eval.json"),
+                    "--plot",
+                    str(out / "eval.png"),
+                ],
+            )
+        )
     for name, fn, args in steps:
         print(f"\n== {name}")
         rc = fn(args)
         if rc:
             print(f"demo: {name} failed (exit {rc})")
             return rc
-    print(f"\ndemo done in {time.perf_counter() - t0:.0f} s. Wrote:\n"
-          f"  {shot}/shot.usda   (open in usdview; solve.usda holds the track)\n"
-          f"  {out / (a.sample + '_skel.usda')}   (UsdSkel for Blender, Maya, Houdini)\n"
-          f"  {out / (a.sample + '.bvh')}\n"
-          f"  {out / 'preview'}/   (overlay.####.png, overlay.mp4, curves_*.png)\n"
-          + (f"  {out / 'eval.json'}, {out / 'eval.png'}   (accuracy against the truth)\n"
-             if (shot / "truth.usda").is_file() else ""))
+    print(
+        f"\ndemo done in {time.perf_counter() - t0:.0f} s. Wrote:\n"
+        f"  {shot}/shot.usda   (open in usdview; solve.usda holds the track)\n"
+        f"  {out / (a.sample + '_skel.usda')}   (UsdSkel for Blender, Maya, Houdini)\n"
+        f"  {out / (a.sample + '.bvh')}\n"
+        f"  {out / 'preview'}/   (overlay.####.png, overlay.mp4, curves_*.png)\n"
+        + (
+            f"  {out / 'eval.json'}, {out / 'eval.png'}   (accuracy against the truth)\n"
+            if (shot / "truth.usda").is_file()
+            else ""
+        )
+    )
     return 0

@@ -22,6 +22,7 @@ cover every edit. The page never writes solve.usda; its Track button runs
 --check starts the server, fetches the shot's overview through it (token
 included) and exits 0: a test that the editor can run here.
 """
+
 from __future__ import annotations
 
 import json
@@ -37,25 +38,28 @@ def main(argv=None) -> int:
     add_shot(p)
     p.add_argument("--port", type=int, default=0, help="port on 127.0.0.1 (default: a free one)")
     p.add_argument("--no-browser", action="store_true", help="do not open the page in a browser")
-    p.add_argument("--check", action="store_true",
-                   help="start, serve one request (the shot's overview) and exit")
+    p.add_argument(
+        "--check", action="store_true", help="start, serve one request (the shot's overview) and exit"
+    )
     a = p.parse_args(argv)
     server = EditorServer(a.shot, port=a.port)
     if a.check:
         server.start()
         try:
-            req = urllib.request.Request(f"http://127.0.0.1:{server.port}/api/info",
-                                         headers={"X-Fauna-Token": server.token})
+            req = urllib.request.Request(
+                f"http://127.0.0.1:{server.port}/api/info", headers={"X-Fauna-Token": server.token}
+            )
             with urllib.request.urlopen(req, timeout=30) as resp:
                 info = json.loads(resp.read())
         finally:
             server.stop()
         f0, f1 = info["frames"]
-        print(f"editor ok on 127.0.0.1:{server.port}: {info['name']}, frames {f0}..{f1}, "
-              f"{len(info['segments'])} segments, {len(info['snakes'])} snakes")
+        print(
+            f"editor ok on 127.0.0.1:{server.port}: {info['name']}, frames {f0}..{f1}, "
+            f"{len(info['segments'])} segments, {len(info['snakes'])} snakes"
+        )
         return 0
-    print(f"fauna-usd edit: serving {server.session.dir} at\n  {server.url}\n(Ctrl-C to stop)",
-          flush=True)
+    print(f"fauna-usd edit: serving {server.session.dir} at\n  {server.url}\n(Ctrl-C to stop)", flush=True)
     if not a.no_browser:
         import webbrowser
 

@@ -11,6 +11,7 @@ also for the filtered curves (what export --filtered hands off). --json writes e
 figure (overall, maxima, per frame, per joint); --plot a PNG of the per-frame
 errors, track against keys.
 """
+
 from __future__ import annotations
 
 import json
@@ -48,14 +49,20 @@ def main(argv=None) -> int:
         part = report[label]
         if part is None:
             if label == "filtered" and report.get("filter") == "stale":
-                print("filtered stale: frames were tracked again after fauna-usd filter; "
-                      "run it again to measure the filtered curves")
+                print(
+                    "filtered stale: frames were tracked again after fauna-usd filter; "
+                    "run it again to measure the filtered curves"
+                )
             elif label != "filtered":
-                print(f"{label:8s} no "
-                      f"{'solved frames (run fauna-usd track)' if label == 'track' else 'key poses'}")
+                print(
+                    f"{label:8s} no "
+                    f"{'solved frames (run fauna-usd track)' if label == 'track' else 'key poses'}"
+                )
             continue
-        figs = "  ".join(f"{k.split('_')[0]} {part['overall'][k]:8.3f} {u} (max {part['max'][k]:.3g})"
-                         for k, u in METRICS.items())
+        figs = "  ".join(
+            f"{k.split('_')[0]} {part['overall'][k]:8.3f} {u} (max {part['max'][k]:.3g})"
+            for k, u in METRICS.items()
+        )
         extra = f"  ({report['filter']})" if label == "filtered" else ""
         print(f"{label:8s} {len(part['frames']):4d} frames  {figs}{extra}")
     if a.json:

@@ -11,6 +11,7 @@ proportions (fauna-usd model --scale / --fit): joint offsets, end sites and
 meshes are the scaled model's, so the exported joints are where the tracked
 model's joints are.
 """
+
 from __future__ import annotations
 
 from ..errors import InputError
@@ -34,14 +35,21 @@ def main(argv=None) -> int:
     p.add_argument("--skel", type=path_text, metavar="OUT.usda", help="UsdSkel file to write")
     p.add_argument("--bvh", type=path_text, metavar="OUT.bvh", help="BVH file to write")
     p.add_argument("--filtered", action="store_true", help="export the filtered curves")
-    p.add_argument("--bvh-scale", type=positive_float(max=MAX_BVH_SCALE), default=1.0,
-                   help="factor on BVH lengths (100 turns metres into centimetres; default 1)")
+    p.add_argument(
+        "--bvh-scale",
+        type=positive_float(max=MAX_BVH_SCALE),
+        default=1.0,
+        help="factor on BVH lengths (100 turns metres into centimetres; default 1)",
+    )
     a = p.parse_args(argv)
     if not a.skel and not a.bvh:
         raise InputError("nothing to export: give --skel OUT.usda and/or --bvh OUT.bvh")
     shot = Shot.open(a.shot)
-    outs = [check_output_file(path, option=opt, shot=shot, create_parent=opt == "--skel")
-            for opt, path in (("--skel", a.skel), ("--bvh", a.bvh)) if path]
+    outs = [
+        check_output_file(path, option=opt, shot=shot, create_parent=opt == "--skel")
+        for opt, path in (("--skel", a.skel), ("--bvh", a.bvh))
+        if path
+    ]
     if len(set(outs)) < len(outs):
         raise InputError(f"--skel {a.skel} and --bvh {a.bvh} are the same file")
     frames = solved_frames(shot)
@@ -50,9 +58,16 @@ def main(argv=None) -> int:
     trans, rots = read_poses(shot.stage, shot.segment_paths, frames, filtered=a.filtered)
     model = shot.model
     if a.skel:
-        export_usdskel(model, frames, trans, rots, a.skel, fps=shot.fps,
-                       meters_per_unit=meters_per_unit(shot.stage),
-                       name=shot.model_prim.GetName())
+        export_usdskel(
+            model,
+            frames,
+            trans,
+            rots,
+            a.skel,
+            fps=shot.fps,
+            meters_per_unit=meters_per_unit(shot.stage),
+            name=shot.model_prim.GetName(),
+        )
         print(f"wrote {a.skel} ({len(frames)} frames, {len(model.hierarchy)} joints)")
     if a.bvh:
         export_bvh(model, trans, rots, a.bvh, fps=shot.fps, scale=a.bvh_scale)

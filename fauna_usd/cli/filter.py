@@ -11,6 +11,7 @@ sign-continuous quaternions), translations per component. Results go to
 fauna:filtered:orient / fauna:filtered:translate in solve.usda; the raw
 solve is untouched. export --filtered uses them.
 """
+
 from __future__ import annotations
 
 from ..filters import make_weights
@@ -45,9 +46,15 @@ def main(argv=None) -> int:
     p = parser(__name__, __doc__)
     add_shot(p)
     g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument("--mean", type=positive_int(max=MAX_WINDOW), metavar="K", help="mean filter of K frames (odd)")
-    g.add_argument("--gaussian", type=positive_float(max=MAX_SIGMA), metavar="SIGMA", help="Gaussian, sigma in frames")
-    g.add_argument("--savgol", type=savgol_spec, metavar="W,P", help="Savitzky-Golay window and polynomial order")
+    g.add_argument(
+        "--mean", type=positive_int(max=MAX_WINDOW), metavar="K", help="mean filter of K frames (odd)"
+    )
+    g.add_argument(
+        "--gaussian", type=positive_float(max=MAX_SIGMA), metavar="SIGMA", help="Gaussian, sigma in frames"
+    )
+    g.add_argument(
+        "--savgol", type=savgol_spec, metavar="W,P", help="Savitzky-Golay window and polynomial order"
+    )
     a = p.parse_args(argv)
     if a.mean is not None:
         w, desc = make_weights("mean", width=a.mean), f"mean width={a.mean}"

@@ -1,8 +1,9 @@
 """Print a summary of a shot: frames, plate size, rate, model, snakes and keys.
 
-  fauna-usd info shots/sh010
-  fauna-usd info shots/sh010 --json
+fauna-usd info shots/sh010
+fauna-usd info shots/sh010 --json
 """
+
 from __future__ import annotations
 
 import json
@@ -67,7 +68,9 @@ def main(argv=None) -> int:
     print(f"keys      {len(s['key_frames'])} key frames {s['key_frames'][:10]}")
     print(f"snakes    {len(s['snakes'])}")
     for name, d in s["snakes"].items():
-        print(f"  {name:16s} {d['points']} points, user frames {d['user_frames'][:8]}, "
-              f"{d['tracked_frames']} tracked frames")
+        print(
+            f"  {name:16s} {d['points']} points, user frames {d['user_frames'][:8]}, "
+            f"{d['tracked_frames']} tracked frames"
+        )
     print(f"solved    {s['solved_frames']} frames")
     return 0

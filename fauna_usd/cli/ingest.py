@@ -16,6 +16,7 @@ inclusive in these numbers, like track --frames, and the shot keeps them
 (a video's --frames 5:12 gives shot frames 5..12). Frames after B are
 never read; a video's frames before A are decoded but not converted or written.
 """
+
 from __future__ import annotations
 
 from ..ingest import ingest
@@ -28,20 +29,42 @@ MAX_FPS = 1000.0
 
 def main(argv=None) -> int:
     p = parser(__name__, __doc__)
-    p.add_argument("plates", type=path_text, metavar="PLATES", help="image-sequence pattern, folder or video file")
+    p.add_argument(
+        "plates", type=path_text, metavar="PLATES", help="image-sequence pattern, folder or video file"
+    )
     p.add_argument("--out", type=path_text, required=True, metavar="SHOT_DIR", help="shot folder to create")
-    p.add_argument("--model", type=path_text, default="human",
-                   help="built-in model (human, quadruped) or path of a model asset (default human)")
+    p.add_argument(
+        "--model",
+        type=path_text,
+        default="human",
+        help="built-in model (human, quadruped) or path of a model asset (default human)",
+    )
     p.add_argument("--fps", type=positive_float(max=MAX_FPS), help="frame rate (default: the video's, or 24)")
-    p.add_argument("--units-per-pixel", type=bounded_float(min=1e-6, max=100.0),
-                   help="world units (metres) per pixel (default: plate 2.4 m tall)")
-    p.add_argument("--frames", type=frame_range, metavar="A:B",
-                   help="only frames A..B, inclusive, in the plate's numbering (default: all)")
-    p.add_argument("--force", action="store_true",
-                   help="rebuild an existing shot folder (its corrections.usda is kept)")
+    p.add_argument(
+        "--units-per-pixel",
+        type=bounded_float(min=1e-6, max=100.0),
+        help="world units (metres) per pixel (default: plate 2.4 m tall)",
+    )
+    p.add_argument(
+        "--frames",
+        type=frame_range,
+        metavar="A:B",
+        help="only frames A..B, inclusive, in the plate's numbering (default: all)",
+    )
+    p.add_argument(
+        "--force", action="store_true", help="rebuild an existing shot folder (its corrections.usda is kept)"
+    )
     a = p.parse_args(argv)
     check_new_shot_dir(a.out, option="--out", force=a.force)
-    root = ingest(a.plates, a.out, model=a.model, fps=a.fps, units_per_pixel=a.units_per_pixel,
-                  frames=a.frames, force=a.force, progress=Progress("ingest"))
+    root = ingest(
+        a.plates,
+        a.out,
+        model=a.model,
+        fps=a.fps,
+        units_per_pixel=a.units_per_pixel,
+        frames=a.frames,
+        force=a.force,
+        progress=Progress("ingest"),
+    )
     print(f"wrote {root}")
     return 0

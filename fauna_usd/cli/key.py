@@ -35,6 +35,7 @@ fauna_usd.mocap.segment_names, same parents, offsets within 2 % of the
 largest offset); its unit is fitted to the model's offsets unless --bvh-unit
 (metres per file unit) is given.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -75,9 +76,11 @@ def bvh_pose(path, bvh_frame: int, hierarchy, *, scale: float | None = None):
     missing = [n for n in hierarchy.names if n not in seg_of]
     extra = [n for n in seg_of if n not in hierarchy.names]
     if missing or extra:
-        raise InputError(f"{path}: its skeleton does not match the model: model segments "
-                         f"missing from the file: {_few(missing)}; joints the model lacks: "
-                         f"{_few(extra)}")
+        raise InputError(
+            f"{path}: its skeleton does not match the model: model segments "
+            f"missing from the file: {_few(missing)}; joints the model lacks: "
+            f"{_few(extra)}"
+        )
     idx = np.array([seg_of[n] for n in hierarchy.names])
     par = np.array([-1 if motion.parents[j] < 0 else motion.parents[j] for j in idx])
     want = np.array([-1 if p < 0 else idx[p] for p in hierarchy.parents])
@@ -95,9 +98,11 @@ def bvh_pose(path, bvh_frame: int, hierarchy, *, scale: float | None = None):
     dev = np.linalg.norm(off[1:] - hierarchy.rest_offsets[1:], axis=1)
     if len(dev) and dev.max() > tol:
         bad = hierarchy.names[1 + int(np.argmax(dev))]
-        raise InputError(f"{path}: joint {bad}'s offset differs from the model's by "
-                         f"{dev.max():.4g} world units (tolerance {tol:.4g}); the skeleton "
-                         "does not match the model")
+        raise InputError(
+            f"{path}: joint {bad}'s offset differs from the model's by "
+            f"{dev.max():.4g} world units (tolerance {tol:.4g}); the skeleton "
+            "does not match the model"
+        )
     k = int(bvh_frame)
     if not 0 <= k < motion.n_frames:
         raise InputError(f"--bvh-frame {bvh_frame}: {path} has frames 0..{motion.n_frames - 1}")
@@ -107,8 +112,10 @@ def bvh_pose(path, bvh_frame: int, hierarchy, *, scale: float | None = None):
     if np.any(np.linalg.norm(q, axis=1) < 1e-6):
         raise InputError(f"{path}: frame {k} has a zero rotation")
     if np.abs(root).max() > MAX_WORLD:
-        raise InputError(f"{path}: frame {k} puts the root {np.abs(root).max():.4g} world units "
-                         f"from the origin (at most {MAX_WORLD:g}); check --bvh-unit")
+        raise InputError(
+            f"{path}: frame {k} puts the root {np.abs(root).max():.4g} world units "
+            f"from the origin (at most {MAX_WORLD:g}); check --bvh-unit"
+        )
     rots = {i: rot.normalize(q[i]) for i in range(len(idx))}
     return rots, root, scale
 
@@ -149,17 +156,28 @@ def main(argv=None) -> int:
     add_shot(p)
     p.add_argument("--frame", type=frame_number, help="frame (time code) of the key")
     p.add_argument("--segment", type=name_arg, help="segment to key (default: the whole pose)")
-    p.add_argument("--rotate", type=float_tuple(3, max_abs=MAX_DEGREES, what="degrees"),
-                   metavar="RX,RY,RZ",
-                   help="Euler XYZ degrees of the segment in its parent (R = Rz Ry Rx)")
-    p.add_argument("--translate", type=float_tuple(3, max_abs=MAX_WORLD, what="world units"),
-                   metavar="X,Y,Z",
-                   help="world position of the root joint, metres from the plate centre "
-                        "(X right, Y up, Z toward the viewer)")
+    p.add_argument(
+        "--rotate",
+        type=float_tuple(3, max_abs=MAX_DEGREES, what="degrees"),
+        metavar="RX,RY,RZ",
+        help="Euler XYZ degrees of the segment in its parent (R = Rz Ry Rx)",
+    )
+    p.add_argument(
+        "--translate",
+        type=float_tuple(3, max_abs=MAX_WORLD, what="world units"),
+        metavar="X,Y,Z",
+        help="world position of the root joint, metres from the plate centre "
+        "(X right, Y up, Z toward the viewer)",
+    )
     p.add_argument("--from-bvh", dest="bvh", type=path_text, help="BVH file whose skeleton matches the model")
-    p.add_argument("--bvh-frame", type=nonneg_int(max=MAX_FRAME), default=0, help="0-based frame of --from-bvh")
-    p.add_argument("--bvh-unit", type=positive_float(max=1e3), help="metres per BVH file unit (default: "
-                   "fitted to the model's offsets)")
+    p.add_argument(
+        "--bvh-frame", type=nonneg_int(max=MAX_FRAME), default=0, help="0-based frame of --from-bvh"
+    )
+    p.add_argument(
+        "--bvh-unit",
+        type=positive_float(max=1e3),
+        help="metres per BVH file unit (default: fitted to the model's offsets)",
+    )
     p.add_argument("--list", action="store_true", help="print the key poses and exit")
     add_layer(p)
     a = p.parse_args(argv)
@@ -173,8 +191,9 @@ def main(argv=None) -> int:
     rotations, translate, what = {}, None, ""
     if a.bvh:
         if a.segment or a.rotate or a.translate:
-            raise InputError("--from-bvh keys the whole pose; do not combine it with "
-                             "--segment, --rotate or --translate")
+            raise InputError(
+                "--from-bvh keys the whole pose; do not combine it with --segment, --rotate or --translate"
+            )
         scale = None
         if a.bvh_unit is not None:
             scale = a.bvh_unit / meters_per_unit(shot.stage)
@@ -188,8 +207,7 @@ def main(argv=None) -> int:
             what = f"{a.segment} rotation"
         if a.translate:
             if a.segment and h.index(a.segment) != 0 and not a.rotate:
-                raise InputError(f"--translate: only the root ({h.names[0]}) translates, "
-                                 f"not {a.segment}")
+                raise InputError(f"--translate: only the root ({h.names[0]}) translates, not {a.segment}")
             translate = np.array(a.translate)
             what = (what + " and " if what else "") + f"{h.names[0]} position"
     elif a.segment:
@@ -200,8 +218,9 @@ def main(argv=None) -> int:
         translate = t + h.rest_offsets[0]
         what = f"whole pose ({source})"
     with shot_lock(shot, "key"):
-        n = K.write_key(shot.layer(a.layer), shot.segment_paths, f, rotations=rotations,
-                        root_translate=translate)
+        n = K.write_key(
+            shot.layer(a.layer), shot.segment_paths, f, rotations=rotations, root_translate=translate
+        )
         shot.save(a.layer)
     print(f"key at frame {f}: {what}, {n} samples in {a.layer}.usda")
     return 0

@@ -40,6 +40,7 @@ without re-ingesting: the plate, its camera, and the root's translation keys
 updated; keys, snakes, user points and every other setup stay. Solved frames
 are stale afterwards: track again.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -54,8 +55,9 @@ def parse_scale(text: str) -> tuple[float, float | None]:
     try:
         vals = [float(v) for v in parts]
     except ValueError:
-        raise InputError(f"--scale {text!r}: expected L or L,W (numbers, for example "
-                         "1.1 or 1.1,0.9)") from None
+        raise InputError(
+            f"--scale {text!r}: expected L or L,W (numbers, for example 1.1 or 1.1,0.9)"
+        ) from None
     if len(vals) not in (1, 2):
         raise InputError(f"--scale {text!r}: expected L or L,W (one or two numbers)")
     return vals[0], (vals[1] if len(vals) == 2 else None)
@@ -92,8 +94,10 @@ def show(shot) -> int:
     where = authored_in(shot.stage, shot.segment_paths)
     print(f"{'segment':<16} {'length':>7} {'width':>7} {'length (world units)':>22}  authored in")
     for i, name in enumerate(h.names):
-        print(f"{name:<16} {length[i]:7.3f} {width[i]:7.3f} "
-              f"{base.lengths[i]:10.4f} -> {h.lengths[i]:8.4f}  {', '.join(where.get(i, [])) or '-'}")
+        print(
+            f"{name:<16} {length[i]:7.3f} {width[i]:7.3f} "
+            f"{base.lengths[i]:10.4f} -> {h.lengths[i]:8.4f}  {', '.join(where.get(i, [])) or '-'}"
+        )
     print(f"plate: {shot.plane.units_per_pixel:.6g} world units per pixel")
     return 0
 
@@ -120,9 +124,11 @@ def after_change(shot_path, layer: str, reanchor: bool) -> None:
     if not frames:
         return
     if not reanchor:
-        print(f"note: anchors at frames {', '.join(map(str, frames))} were made with the old "
-              "proportions and do not stretch; re-anchor them (--reanchor, or fauna-usd anchor "
-              "SHOT --frame F)")
+        print(
+            f"note: anchors at frames {', '.join(map(str, frames))} were made with the old "
+            "proportions and do not stretch; re-anchor them (--reanchor, or fauna-usd anchor "
+            "SHOT --frame F)"
+        )
         return
     for f in frames:
         for line in anchor_frame(shot, f, layer):
@@ -138,28 +144,44 @@ def main(argv=None) -> int:
     add_shot(p)
     p.add_argument("--segment", type=name_arg, help="segment whose scales --scale sets")
     p.add_argument("--all", action="store_true", help="--scale sets every segment")
-    p.add_argument("--scale", type=_scale_arg, metavar="L[,W]",
-                   help="length scale along the axis [and width scale across it], e.g. 1.1 or 1.1,0.9")
+    p.add_argument(
+        "--scale",
+        type=_scale_arg,
+        metavar="L[,W]",
+        help="length scale along the axis [and width scale across it], e.g. 1.1 or 1.1,0.9",
+    )
     p.add_argument("--show", action="store_true", help="print the current scales and exit")
-    p.add_argument("--fit", type=path_text, metavar="FRAME[,FRAME...]",
-                   help="fit the scales at key frames from the snakes' user points there")
+    p.add_argument(
+        "--fit",
+        type=path_text,
+        metavar="FRAME[,FRAME...]",
+        help="fit the scales at key frames from the snakes' user points there",
+    )
     p.add_argument("--no-width", action="store_true", help="with --fit: fit lengths only")
     p.add_argument("--dry-run", action="store_true", help="with --fit: print, author nothing")
-    p.add_argument("--units-per-pixel", type=bounded_float(min=1e-6, max=100.0), metavar="U",
-                   help="new plate scale, world units per pixel (keeps keys and setup)")
-    p.add_argument("--reanchor", action="store_true",
-                   help="anchor every anchor frame again with the new proportions")
-    p.add_argument("--layer", choices=("setup", "corrections"),
-                   help="layer that receives the opinions (default: setup before the first "
-                        "track, corrections after it)")
+    p.add_argument(
+        "--units-per-pixel",
+        type=bounded_float(min=1e-6, max=100.0),
+        metavar="U",
+        help="new plate scale, world units per pixel (keeps keys and setup)",
+    )
+    p.add_argument(
+        "--reanchor", action="store_true", help="anchor every anchor frame again with the new proportions"
+    )
+    p.add_argument(
+        "--layer",
+        choices=("setup", "corrections"),
+        help="layer that receives the opinions (default: setup before the first track, corrections after it)",
+    )
     a = p.parse_args(argv)
     shot = Shot.open(a.shot)
-    actions = [x for x in (a.scale is not None, a.fit is not None, a.units_per_pixel is not None)
-               if x]
+    actions = [x for x in (a.scale is not None, a.fit is not None, a.units_per_pixel is not None) if x]
     if a.show or not actions:
         if not a.show:
-            raise InputError("nothing to do: give --show, --segment S --scale L[,W], --all "
-                             "--scale L[,W], --fit FRAME or --units-per-pixel U")
+            raise InputError(
+                "nothing to do: give --show, --segment S --scale L[,W], --all "
+                "--scale L[,W], --fit FRAME or --units-per-pixel U"
+            )
         return show(shot)
     if len(actions) > 1:
         raise InputError("give one of --scale, --fit and --units-per-pixel at a time")
@@ -182,8 +204,7 @@ def _scale(shot, a, layer: str) -> int:
     h = shot.model.hierarchy
     targets = range(len(h)) if a.all else [h.index(a.segment)]
     check_scales(length, 1.0 if width is None else width, 1)
-    n = write_scales(shot.layer(layer), shot.segment_paths,
-                     {i: (length, width) for i in targets})
+    n = write_scales(shot.layer(layer), shot.segment_paths, {i: (length, width) for i in targets})
     shot.save(layer)
     what = "every segment" if a.all else a.segment
     ws = "" if width is None else f", width {width:g}"
@@ -198,8 +219,9 @@ def _fit(shot, a, layer: str) -> int:
     from ..stage.proportions_io import fit_inputs, read_scales, write_scales
 
     if a.segment or a.all:
-        raise InputError("--fit fits every segment it has points for; do not combine it with "
-                         "--segment or --all")
+        raise InputError(
+            "--fit fits every segment it has points for; do not combine it with --segment or --all"
+        )
     try:
         frames = [int(v) for v in str(a.fit).replace(" ", "").split(",") if v]
     except ValueError:
@@ -208,12 +230,22 @@ def _fit(shot, a, layer: str) -> int:
         raise InputError("--fit needs a frame")
     poses, pts, segs, counts = fit_inputs(shot, frames)
     if not sum(len(p) for p in pts):
-        raise InputError(f"no snake has user points at frame(s) {a.fit}; place snakes there "
-                         "first (fauna-usd snake add / snake-auto)")
+        raise InputError(
+            f"no snake has user points at frame(s) {a.fit}; place snakes there "
+            "first (fauna-usd snake add / snake-auto)"
+        )
     base = read_model(shot.model_prim, proportions=False)[0]
     length, width = read_scales(segment_prims(shot.model_prim))
-    res = fit_proportions(base, poses, pts, segs, units_per_pixel=shot.plane.units_per_pixel,
-                          length=length, width=width, fit_width=not a.no_width)
+    res = fit_proportions(
+        base,
+        poses,
+        pts,
+        segs,
+        units_per_pixel=shot.plane.units_per_pixel,
+        length=length,
+        width=width,
+        fit_width=not a.no_width,
+    )
     h = base.hierarchy
     used = ", ".join(f"{n} {c}" for fc in counts for n, c in fc.items())
     print(f"fit at frame(s) {', '.join(map(str, frames))}: {res.points} points ({used})")
@@ -223,9 +255,11 @@ def _fit(shot, a, layer: str) -> int:
     print(f"outline residual rms {res.rms_before:.2f} px -> {res.rms_after:.2f} px")
     if a.dry_run:
         return 0
-    n = write_scales(shot.layer(layer), shot.segment_paths,
-                     {int(i): (res.length[i], None if a.no_width else res.width[i])
-                      for i in np.flatnonzero(res.fitted)})
+    n = write_scales(
+        shot.layer(layer),
+        shot.segment_paths,
+        {int(i): (res.length[i], None if a.no_width else res.width[i]) for i in np.flatnonzero(res.fitted)},
+    )
     shot.save(layer)
     print(f"{n} opinions in {layer}.usda")
     after_change(shot.root_path, layer, a.reanchor)
@@ -237,15 +271,16 @@ def _units_per_pixel(shot, a, layer: str) -> int:
     from ..stage.plate_scale import set_units_per_pixel
 
     if a.segment or a.all:
-        raise InputError("--units-per-pixel changes the plate; do not combine it with "
-                         "--segment or --all")
+        raise InputError("--units-per-pixel changes the plate; do not combine it with --segment or --all")
     stale = solved_frames(shot)
     done = set_units_per_pixel(shot, layer, a.units_per_pixel)
     shot.save("setup")
     shot.save("corrections")
-    print(f"plate: {done['old']:.6g} -> {done['new']:.6g} world units per pixel (x{done['factor']:.6g}) "
-          f"in {layer}.usda; {done['keys']} root translation key samples and "
-          f"{done['anchors']} world anchor frames scaled alike; keys, snakes and anchors kept")
+    print(
+        f"plate: {done['old']:.6g} -> {done['new']:.6g} world units per pixel (x{done['factor']:.6g}) "
+        f"in {layer}.usda; {done['keys']} root translation key samples and "
+        f"{done['anchors']} world anchor frames scaled alike; keys, snakes and anchors kept"
+    )
     if stale:
         print(f"note: solve.usda holds {len(stale)} frames solved at the old scale: track again")
     return 0

@@ -11,6 +11,7 @@ so a key pose can be checked before any snake or track exists.
 DIR/overlay.mp4: the same as a video (mp4v). DIR/curves_<segment>.png: joint
 angles (raw, and filtered when fauna-usd filter has run); DIR/root.png.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -42,7 +43,9 @@ def main(argv=None) -> int:
     p = parser(__name__, __doc__)
     add_shot(p)
     p.add_argument("--out", type=path_text, required=True, metavar="DIR")
-    p.add_argument("--frames", type=frame_range, metavar="A:B", help="frame range, inclusive (default: the shot)")
+    p.add_argument(
+        "--frames", type=frame_range, metavar="A:B", help="frame range, inclusive (default: the shot)"
+    )
     p.add_argument("--no-video", action="store_true", help="skip the mp4")
     a = p.parse_args(argv)
     shot = Shot.open(a.shot)
@@ -95,14 +98,24 @@ def main(argv=None) -> int:
                     segs = np.array([seg_index.get(str(n), -1) for n in seg_names])
                     near = nearest_axis_points(wr, wp, h, segs, aw)
                     anchors[s.GetName()] = (plane.world_to_pixels(aw), plane.world_to_pixels(near))
-        over = draw_overlay(img, plane=plane, outlines=outlines, outline_colors=colors,
-                            snakes=snake_draw, anchors=anchors,
-                            label=f"frame {f} {source}".strip())
+        over = draw_overlay(
+            img,
+            plane=plane,
+            outlines=outlines,
+            outline_colors=colors,
+            snakes=snake_draw,
+            anchors=anchors,
+            label=f"frame {f} {source}".strip(),
+        )
         write_image(out / f"overlay.{f:04d}.png", over)
         if not a.no_video:
             if writer is None:
-                writer = cv2.VideoWriter(str(out / "overlay.mp4"), cv2.VideoWriter_fourcc(*"mp4v"),
-                                         shot.fps, (over.shape[1], over.shape[0]))
+                writer = cv2.VideoWriter(
+                    str(out / "overlay.mp4"),
+                    cv2.VideoWriter_fourcc(*"mp4v"),
+                    shot.fps,
+                    (over.shape[1], over.shape[0]),
+                )
             writer.write(cv2.cvtColor(over, cv2.COLOR_RGB2BGR))
         prog(k + 1, len(frames))
     if writer is not None:
@@ -111,8 +124,11 @@ def main(argv=None) -> int:
     if solved:
         sf = np.array(sorted(solved))
         tr, rots = read_poses(shot.stage, shot.segment_paths, sf)
-        has_filtered = shot.stage.GetPrimAtPath(shot.segment_paths[0]).GetAttribute(
-            "fauna:filtered:orient").HasAuthoredValue()
+        has_filtered = (
+            shot.stage.GetPrimAtPath(shot.segment_paths[0])
+            .GetAttribute("fauna:filtered:orient")
+            .HasAuthoredValue()
+        )
         if has_filtered:
             ftr, frots = read_poses(shot.stage, shot.segment_paths, sf, filtered=True)
         curves = {"raw": (tr, "XYZ", "-")}
@@ -124,8 +140,11 @@ def main(argv=None) -> int:
             c = {"raw": (euler_curves(rots[:, i]), "XYZ", "-")}
             if has_filtered:
                 c["filtered"] = (euler_curves(frots[:, i]), "XYZ", "--")
-            plot_curves(sf, c, out / f"curves_{name}.png", title=f"{name} joint angles (Rz Ry Rx)",
-                        ylabel="degrees")
+            plot_curves(
+                sf, c, out / f"curves_{name}.png", title=f"{name} joint angles (Rz Ry Rx)", ylabel="degrees"
+            )
             plots += 1
-    print(f"wrote {len(frames)} overlays{'' if a.no_video else ' and overlay.mp4'} and {plots} plots to {out}")
+    print(
+        f"wrote {len(frames)} overlays{'' if a.no_video else ' and overlay.mp4'} and {plots} plots to {out}"
+    )
     return 0

@@ -31,6 +31,7 @@ corrections and (its stale tracked points) solve. --rotate is in degrees,
 positive from +x toward +y (clockwise on screen), about the snake's centroid.
 Values may start with a minus sign as typed (--by -2,1).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -67,26 +68,30 @@ def parse_points(text: str, *, what: str = "--points") -> np.ndarray:
     for item in items:
         parts = item.split(",")
         if len(parts) != 2:
-            raise InputError(f"{what}: {item!r} is not a point; expected \"x,y x,y ...\"")
+            raise InputError(f'{what}: {item!r} is not a point; expected "x,y x,y ..."')
         try:
             xy = [float(v) for v in parts]
         except ValueError:
-            raise InputError(f"{what}: {item!r} is not numeric; expected \"x,y x,y ...\"") from None
+            raise InputError(f'{what}: {item!r} is not numeric; expected "x,y x,y ..."') from None
         if not all(np.isfinite(xy)) or max(abs(v) for v in xy) > MAX_PIXELS:
-            raise InputError(f"{what}: {item!r} is not a finite pixel position "
-                             f"(each coordinate within +-{MAX_PIXELS:g})")
+            raise InputError(
+                f"{what}: {item!r} is not a finite pixel position (each coordinate within +-{MAX_PIXELS:g})"
+            )
         out.append(xy)
         if len(out) > MAX_POINTS:
             raise InputError(f"{what}: more than {MAX_POINTS} points")
     if not out:
-        raise InputError(f"{what}: no points given; expected \"x,y x,y ...\"")
+        raise InputError(f'{what}: no points given; expected "x,y x,y ..."')
     return np.array(out, dtype=float)
 
 
 def _plate(shot):
     plane = shot.plane
-    return dict(plate_size=(plane.width, plane.height), frames=list(shot.frames),
-                units_per_pixel=plane.units_per_pixel)
+    return dict(
+        plate_size=(plane.width, plane.height),
+        frames=list(shot.frames),
+        units_per_pixel=plane.units_per_pixel,
+    )
 
 
 def _add(shot, a) -> int:
@@ -98,11 +103,21 @@ def _add(shot, a) -> int:
 
         known = list(shot.model.hierarchy.names)
         if a.segment not in known and a.segment != WORLD_NAME:
-            raise InputError(f"--segment {a.segment!r} is not a segment of the model; expected "
-                             f"one of {', '.join(known)} or {WORLD_NAME}")
+            raise InputError(
+                f"--segment {a.segment!r} is not a segment of the model; expected "
+                f"one of {', '.join(known)} or {WORLD_NAME}"
+            )
     layer = shot.layer(a.layer)
-    path = S.add_snake(shot.stage, layer, a.name, a.frame, pts, rigid=True if a.rigid else None,
-                       segment=a.segment, **_plate(shot))
+    path = S.add_snake(
+        shot.stage,
+        layer,
+        a.name,
+        a.frame,
+        pts,
+        rigid=True if a.rigid else None,
+        segment=a.segment,
+        **_plate(shot),
+    )
     shot.save(a.layer)
     print(f"{path}: {len(pts)} user points at frame {a.frame} in {a.layer}.usda")
     return 0
@@ -115,14 +130,17 @@ def _move(shot, a) -> int:
     shot.check_frame(a.frame)
     pts = S.current_points(prim, a.frame)
     if pts is None:
-        raise InputError(f"snake {a.name} has no points at frame {a.frame} (neither user-placed "
-                         "nor tracked); add them with `snake add` or track first")
+        raise InputError(
+            f"snake {a.name} has no points at frame {a.frame} (neither user-placed "
+            "nor tracked); add them with `snake add` or track first"
+        )
     if a.by is not None:
         new = move_rigid(pts, np.array(a.by), a.rotate)
     else:
         if a.point >= len(pts):
-            raise InputError(f"--point {a.point}: snake {a.name} has {len(pts)} points, "
-                             f"index 0..{len(pts) - 1}")
+            raise InputError(
+                f"--point {a.point}: snake {a.name} has {len(pts)} points, index 0..{len(pts) - 1}"
+            )
         new = move_point(pts, a.point, np.array(a.to))
     S.set_user_points(shot.stage, shot.layer(a.layer), a.name, a.frame, new, **_plate(shot))
     shot.save(a.layer)
@@ -133,12 +151,19 @@ def _move(shot, a) -> int:
 def _snap(shot, a) -> int:
     from ..stage import snakes as S
 
-    snapped = S.snap_snakes(shot, shot.layer(a.layer), a.frame, None if a.all else [a.name],
-                            side_weight=1.0 if a.side_weight is None else a.side_weight)
+    snapped = S.snap_snakes(
+        shot,
+        shot.layer(a.layer),
+        a.frame,
+        None if a.all else [a.name],
+        side_weight=1.0 if a.side_weight is None else a.side_weight,
+    )
     for path, pts, new in snapped:
         moved = np.linalg.norm(new - pts, axis=1)
-        print(f"{path}: snapped {len(new)} points at frame {a.frame} (moved "
-              f"{moved.mean():.2f} px on average, at most {moved.max():.2f}) in {a.layer}.usda")
+        print(
+            f"{path}: snapped {len(new)} points at frame {a.frame} (moved "
+            f"{moved.mean():.2f} px on average, at most {moved.max():.2f}) in {a.layer}.usda"
+        )
     shot.save(a.layer)
     return 0
 
@@ -154,9 +179,11 @@ def _list(shot, a) -> int:
         user = sorted(S.user_points(prim))
         tracked = S.tracked_points(prim)
         seg = prim.GetAttribute("fauna:segment").Get() or "-"
-        print(f"{prim.GetName()}: {S.point_count(prim)} points, "
-              f"{'rigid' if p.rigid else 'non-rigid'}, propagation {p.propagation}, "
-              f"segment {seg}, user frames {user}, tracked frames {len(tracked)}")
+        print(
+            f"{prim.GetName()}: {S.point_count(prim)} points, "
+            f"{'rigid' if p.rigid else 'non-rigid'}, propagation {p.propagation}, "
+            f"segment {seg}, user frames {user}, tracked frames {len(tracked)}"
+        )
     return 0
 
 
@@ -185,8 +212,9 @@ def _points(shot, a) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = ArgumentParser(prog="fauna-usd snake", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = ArgumentParser(
+        prog="fauna-usd snake", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     sub = parser.add_subparsers(dest="action", required=True)
 
     def common(p, layer=True):
@@ -200,8 +228,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frame", type=frame_number, required=True)
     p.add_argument("--points", required=True, help='"x,y x,y ..." pixels')
     p.add_argument("--rigid", action="store_true", help="carry it as one rotation + translation")
-    p.add_argument("--segment", default=None,
-                   help="segment of the model to anchor to, or world (empty: nearest)")
+    p.add_argument(
+        "--segment", default=None, help="segment of the model to anchor to, or world (empty: nearest)"
+    )
     p.set_defaults(run=_add)
 
     pixels = float_tuple(2, max_abs=MAX_PIXELS, what="pixels")
@@ -211,10 +240,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frame", type=frame_number, required=True)
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--by", type=pixels, help="dx,dy pixels (rigid move)")
-    g.add_argument("--point", type=nonneg_int(max=MAX_POINTS - 1),
-                   help="index of the point to move, 0-based")
-    p.add_argument("--rotate", type=bounded_float(min=-3600.0, max=3600.0), default=0.0,
-                   help="degrees, with --by")
+    g.add_argument("--point", type=nonneg_int(max=MAX_POINTS - 1), help="index of the point to move, 0-based")
+    p.add_argument(
+        "--rotate", type=bounded_float(min=-3600.0, max=3600.0), default=0.0, help="degrees, with --by"
+    )
     p.add_argument("--to", type=pixels, help="x,y pixels, with --point")
     p.set_defaults(run=_move)
 
@@ -224,10 +253,14 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--name", type=name_arg, help="the snake to snap")
     g.add_argument("--all", action="store_true", help="every snake with points at the frame")
     p.add_argument("--frame", type=frame_number, required=True)
-    p.add_argument("--side-weight", type=bounded_float(min=0.0, max=1.0), default=None,
-                   help="weight 0..1 of the side term (default 1: prefer edges whose two "
-                        "sides look like the snake's sides where it was placed; 0: the paper's "
-                        "plain snap)")
+    p.add_argument(
+        "--side-weight",
+        type=bounded_float(min=0.0, max=1.0),
+        default=None,
+        help="weight 0..1 of the side term (default 1: prefer edges whose two "
+        "sides look like the snake's sides where it was placed; 0: the paper's "
+        "plain snap)",
+    )
     p.set_defaults(run=_snap)
 
     p = sub.add_parser("list", help="list the snakes")

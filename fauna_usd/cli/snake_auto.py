@@ -24,6 +24,7 @@ snake is snapped with the side term (--side-weight, default 1, written as the
 snakes' fauna:weight:side; fauna:insideSide is the model's side). Points that
 find no edge in the band are left out, not placed inside the body.
 """
+
 from __future__ import annotations
 
 from ._common import (
@@ -47,16 +48,34 @@ def main(argv=None) -> int:
     p.add_argument("--frame", type=frame_number, required=True, help="anchor frame")
     p.add_argument("--segments", type=name_list, help="comma-separated segment names (default: automatic)")
     p.add_argument("--max-snakes", type=positive_int(max=1000), help="at most this many snakes")
-    p.add_argument("--band", type=positive_float(max=1000.0), default=30.0,
-                   help="half-width of the edge search along the normals, pixels (default 30)")
-    p.add_argument("--side-weight", type=bounded_float(min=0.0, max=1.0), default=1.0,
-                   help="side-term weight of the snap and of the snakes, 0..1 (default 1)")
-    p.add_argument("--on-model", action="store_true",
-                   help="keep the points on the model's outline (no edge search, no snap)")
+    p.add_argument(
+        "--band",
+        type=positive_float(max=1000.0),
+        default=30.0,
+        help="half-width of the edge search along the normals, pixels (default 30)",
+    )
+    p.add_argument(
+        "--side-weight",
+        type=bounded_float(min=0.0, max=1.0),
+        default=1.0,
+        help="side-term weight of the snap and of the snakes, 0..1 (default 1)",
+    )
+    p.add_argument(
+        "--on-model",
+        action="store_true",
+        help="keep the points on the model's outline (no edge search, no snap)",
+    )
     add_layer(p)
     a = p.parse_args(argv)
     with shot_lock(a.shot, "snake auto"):
-        names = auto_snakes(a.shot, a.frame, segments=a.segments, max_snakes=a.max_snakes, layer=a.layer,
-                            band=None if a.on_model else a.band, side_weight=a.side_weight)
+        names = auto_snakes(
+            a.shot,
+            a.frame,
+            segments=a.segments,
+            max_snakes=a.max_snakes,
+            layer=a.layer,
+            band=None if a.on_model else a.band,
+            side_weight=a.side_weight,
+        )
     print(f"placed {len(names)} snakes at frame {a.frame}: {', '.join(names) or '(none)'}")
     return 0

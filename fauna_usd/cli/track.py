@@ -22,6 +22,7 @@ against its snake's points by their expected errors (the keys'
 keys where its snake says little; its twist follows the keys; --key-prior 0
 gives the paper's solve.
 """
+
 from __future__ import annotations
 
 from typing import TYPE_CHECKING
@@ -66,26 +67,38 @@ def print_summary(summary, *, solved: bool) -> None:
         print(f"nothing to re-track: {plan.reason} (--all re-tracks every frame)")
         return
     if plan is not None:
-        print(f"re-tracking all frames ({plan.reason})" if plan.full
-              else f"re-tracking from frame {plan.start} ({plan.reason})")
+        print(
+            f"re-tracking all frames ({plan.reason})"
+            if plan.full
+            else f"re-tracking from frame {plan.start} ({plan.reason})"
+        )
     if summary.resumed_from is not None and not summary.frames and not summary.backward_frames:
         print("nothing to resume: the last track finished")
         return
     if summary.resumed_from is not None:
         print(f"resumed at frame {summary.resumed_from}")
     n = len(summary.frames)
-    two_way = f", two-way ({summary.backward_frames} frames tracked backward)" \
-        if summary.backward_frames else ""
-    print(f"tracked {n} frames in {summary.wall:.1f} s ({summary.fps:.1f} fps), "
-          f"occlusion: {summary.occlusion_method}{two_way}")
+    two_way = (
+        f", two-way ({summary.backward_frames} frames tracked backward)" if summary.backward_frames else ""
+    )
+    print(
+        f"tracked {n} frames in {summary.wall:.1f} s ({summary.fps:.1f} fps), "
+        f"occlusion: {summary.occlusion_method}{two_way}"
+    )
     if solved and summary.mean_residual:
-        print(f"mean residual {summary.overall_residual():.3f} px; worst frames: "
-              + ", ".join(f"{f} ({r:.2f} px)" for f, r in summary.worst()))
+        print(
+            f"mean residual {summary.overall_residual():.3f} px; worst frames: "
+            + ", ".join(f"{f} ({r:.2f} px)" for f, r in summary.worst())
+        )
     if summary.timings:
         total = sum(summary.timings.values()) or 1.0
-        print("time per stage: " + ", ".join(
-            f"{k} {1000 * v / max(n, 1):.1f} ms ({100 * v / total:.0f}%)"
-            for k, v in summary.timings.items()))
+        print(
+            "time per stage: "
+            + ", ".join(
+                f"{k} {1000 * v / max(n, 1):.1f} ms ({100 * v / total:.0f}%)"
+                for k, v in summary.timings.items()
+            )
+        )
 
 
 def main(argv=None) -> int:
@@ -95,59 +108,115 @@ def main(argv=None) -> int:
 
     p = parser(__name__, __doc__)
     add_shot(p)
-    p.add_argument("--frames", type=frame_range, metavar="A:B", help="frame range, inclusive (default: the shot)")
-    p.add_argument("--all", action="store_true",
-                   help="re-track every frame, even those whose inputs did not change; an unreadable "
-                        "solve.usda is kept aside and regenerated")
+    p.add_argument(
+        "--frames", type=frame_range, metavar="A:B", help="frame range, inclusive (default: the shot)"
+    )
+    p.add_argument(
+        "--all",
+        action="store_true",
+        help="re-track every frame, even those whose inputs did not change; an unreadable "
+        "solve.usda is kept aside and regenerated",
+    )
     p.add_argument("--resume", action="store_true", help="continue an interrupted track")
     p.add_argument("--snakes-only", action="store_true", help="track the snakes only, no model")
-    p.add_argument("--checkpoint-every", type=positive_int(max=MAX_FRAME), default=10, metavar="N",
-                   help="checkpoint every N frames (default 10): the frames since the last checkpoint go to a journal beside solve.usda")
-    p.add_argument("--occlusion", choices=("egl", "analytic", "none"), default="egl",
-                   help="visibility of anchors: pyrender render (default), analytic, or off")
-    p.add_argument("--velocity", type=bounded_float(min=0.0, max=10.0), default=0.0,
-                   help="factor on the extrapolated velocity of the solve's correction in the "
-                        "pose prediction (default 0: keys plus the last correction)")
-    p.add_argument("--across-edges", action="store_true",
-                   help="points pull their anchors mostly across their snake (point-to-edge fit); "
-                        "best when snakes wrap the free ends of segments")
-    p.add_argument("--adjacent-occlusion", action="store_true",
-                   help="a segment's parent and children may hide its anchors too (the plain "
-                        "rule; by default their overlap at the joint does not)")
-    p.add_argument("--both-ways", action="store_true",
-                   help="two-way track: a backward pass from each key or user-point frame, blended "
-                        "with the forward one so neither drifts far (twice the time)")
-    p.add_argument("--solve-tolerance", type=positive_float(max=1000.0), default=0.01, metavar="PX",
-                   help="each frame's solve stops when no anchor moves by more than this, pixels "
-                        "(default 0.01)")
-    p.add_argument("--key-prior", type=bounded_float(min=0.0, max=1000.0), default=1.0, metavar="W",
-                   help="pull of each tracked segment toward its key pose: a factor on the "
-                        "weights --key-prior-turn gives (default 1), or with --fixed-key-prior "
-                        "the weight of a contour point at its tip; 0: no prior (the paper's solve)")
-    p.add_argument("--key-prior-translation", type=bounded_float(min=0.0, max=1000.0), default=1.0, metavar="W",
-                   help="pull of the root toward its key position, in translate points "
-                        "(default 1; 0: none)")
-    p.add_argument("--key-prior-turn", type=positive_float(max=3.2), default=0.25, metavar="RAD",
-                   help="expected error of the key poses, radians (default 0.25): the keys and "
-                        "each segment's points are weighed by their expected errors, the points' "
-                        "measured as their misfit without the prior")
-    p.add_argument("--fixed-key-prior", action="store_true",
-                   help="--key-prior is a fixed weight (contour points at each segment's tip) "
-                        "instead of a factor on the expected-error weights")
+    p.add_argument(
+        "--checkpoint-every",
+        type=positive_int(max=MAX_FRAME),
+        default=10,
+        metavar="N",
+        help="checkpoint every N frames (default 10): the frames since the last checkpoint go to a journal beside solve.usda",
+    )
+    p.add_argument(
+        "--occlusion",
+        choices=("egl", "analytic", "none"),
+        default="egl",
+        help="visibility of anchors: pyrender render (default), analytic, or off",
+    )
+    p.add_argument(
+        "--velocity",
+        type=bounded_float(min=0.0, max=10.0),
+        default=0.0,
+        help="factor on the extrapolated velocity of the solve's correction in the "
+        "pose prediction (default 0: keys plus the last correction)",
+    )
+    p.add_argument(
+        "--across-edges",
+        action="store_true",
+        help="points pull their anchors mostly across their snake (point-to-edge fit); "
+        "best when snakes wrap the free ends of segments",
+    )
+    p.add_argument(
+        "--adjacent-occlusion",
+        action="store_true",
+        help="a segment's parent and children may hide its anchors too (the plain "
+        "rule; by default their overlap at the joint does not)",
+    )
+    p.add_argument(
+        "--both-ways",
+        action="store_true",
+        help="two-way track: a backward pass from each key or user-point frame, blended "
+        "with the forward one so neither drifts far (twice the time)",
+    )
+    p.add_argument(
+        "--solve-tolerance",
+        type=positive_float(max=1000.0),
+        default=0.01,
+        metavar="PX",
+        help="each frame's solve stops when no anchor moves by more than this, pixels (default 0.01)",
+    )
+    p.add_argument(
+        "--key-prior",
+        type=bounded_float(min=0.0, max=1000.0),
+        default=1.0,
+        metavar="W",
+        help="pull of each tracked segment toward its key pose: a factor on the "
+        "weights --key-prior-turn gives (default 1), or with --fixed-key-prior "
+        "the weight of a contour point at its tip; 0: no prior (the paper's solve)",
+    )
+    p.add_argument(
+        "--key-prior-translation",
+        type=bounded_float(min=0.0, max=1000.0),
+        default=1.0,
+        metavar="W",
+        help="pull of the root toward its key position, in translate points (default 1; 0: none)",
+    )
+    p.add_argument(
+        "--key-prior-turn",
+        type=positive_float(max=3.2),
+        default=0.25,
+        metavar="RAD",
+        help="expected error of the key poses, radians (default 0.25): the keys and "
+        "each segment's points are weighed by their expected errors, the points' "
+        "measured as their misfit without the prior",
+    )
+    p.add_argument(
+        "--fixed-key-prior",
+        action="store_true",
+        help="--key-prior is a fixed weight (contour points at each segment's tip) "
+        "instead of a factor on the expected-error weights",
+    )
     a = p.parse_args(argv)
     shot = Shot.open(a.shot, quarantine_corrupt_solve=a.all)
     if shot.quarantined_solve is not None:
         print(f"solve.usda could not be read: kept aside as {shot.quarantined_solve}; tracking every frame")
     if a.resume and a.frames:
         raise InputError("--resume continues the interrupted range; do not pass --frames with it")
-    opts = TrackOptions(frames=parse_frames(a.frames, shot), snakes_only=a.snakes_only,
-                        resume=a.resume, checkpoint_every=a.checkpoint_every, occlusion=a.occlusion,
-                        velocity=a.velocity, across_edges=a.across_edges,
-                        adjacent_occlusion=a.adjacent_occlusion, both_ways=a.both_ways,
-                        solve_tolerance=a.solve_tolerance, key_prior=a.key_prior,
-                        key_prior_translation=a.key_prior_translation,
-                        key_prior_turn=None if a.fixed_key_prior else a.key_prior_turn,
-                        incremental=not a.all)
+    opts = TrackOptions(
+        frames=parse_frames(a.frames, shot),
+        snakes_only=a.snakes_only,
+        resume=a.resume,
+        checkpoint_every=a.checkpoint_every,
+        occlusion=a.occlusion,
+        velocity=a.velocity,
+        across_edges=a.across_edges,
+        adjacent_occlusion=a.adjacent_occlusion,
+        both_ways=a.both_ways,
+        solve_tolerance=a.solve_tolerance,
+        key_prior=a.key_prior,
+        key_prior_translation=a.key_prior_translation,
+        key_prior_turn=None if a.fixed_key_prior else a.key_prior_turn,
+        incremental=not a.all,
+    )
     with shot_lock(shot, "track"):
         require_ready_for_track(shot.stage, a.shot)  # validate is the gate
         summary = track(shot, opts, progress=Progress("track"))

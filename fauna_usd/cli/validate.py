@@ -8,6 +8,7 @@ exits 1 when any is an error. The same rules, but OpenUSD's, gate `track`:
 it refuses a shot they find errors in (fauna_usd.stage.validate.RULE_DOCS
 lists them).
 """
+
 from __future__ import annotations
 
 from ._common import add_shot, parser

@@ -4,6 +4,7 @@ Pure numpy. Pixels are image pixels (x right, y down, origin at the top-left
 corner of the top-left pixel); world positions are those of
 :mod:`fauna_usd.kinematics` (X right, Y up, Z toward the viewer).
 """
+
 from __future__ import annotations
 
 from typing import TYPE_CHECKING
@@ -34,13 +35,14 @@ def flow_weight(flow_error, model_sigma) -> np.ndarray:
     the model's ``model_sigma**2`` (pixels).
     """
     e = np.asarray(flow_error, float)
-    vf = FLOW_FLOOR_PX ** 2 + np.where(np.isfinite(e), e, np.inf) ** 2
+    vf = FLOW_FLOOR_PX**2 + np.where(np.isfinite(e), e, np.inf) ** 2
     vm = np.asarray(model_sigma, float) ** 2
     return np.where(np.isfinite(vf), vm / (vm + vf), 0.0)
 
 
-def anchor_world(world_rot: np.ndarray, world_pos: np.ndarray, segments, local, *,
-                 plate_depth: float) -> np.ndarray:
+def anchor_world(
+    world_rot: np.ndarray, world_pos: np.ndarray, segments, local, *, plate_depth: float
+) -> np.ndarray:
     """World positions of anchors at a pose (paper section 3.4).
 
     Parameters
@@ -69,12 +71,19 @@ def anchor_world(world_rot: np.ndarray, world_pos: np.ndarray, segments, local, 
     return out
 
 
-def carry_with_model(prev_points: np.ndarray, anchors: tuple, prev_frames: tuple,
-                     pred_frames: tuple, plane: ImagePlane, *, plate_depth: float,
-                     flow_points: np.ndarray | None = None,
-                     flow_error: np.ndarray | None = None,
-                     model_sigma=MODEL_SIGMA_PX,
-                     lost: np.ndarray | None = None) -> np.ndarray:
+def carry_with_model(
+    prev_points: np.ndarray,
+    anchors: tuple,
+    prev_frames: tuple,
+    pred_frames: tuple,
+    plane: ImagePlane,
+    *,
+    plate_depth: float,
+    flow_points: np.ndarray | None = None,
+    flow_error: np.ndarray | None = None,
+    model_sigma=MODEL_SIGMA_PX,
+    lost: np.ndarray | None = None,
+) -> np.ndarray:
     """A snake's points carried from the previous frame by its anchors' motion.
 
     Optical flow is reliable only across an edge (the aperture problem): along
@@ -135,8 +144,11 @@ def carry_with_model(prev_points: np.ndarray, anchors: tuple, prev_frames: tuple
         if flow_error is not None:
             w = flow_weight(flow_error, model_sigma)
             across = w * across + (1.0 - w) * np.sum(d_model * normal, axis=1)
-        moved = (prev_points + across[:, None] * normal
-                 + np.sum(d_model * tangent, axis=1, keepdims=True) * tangent)
+        moved = (
+            prev_points
+            + across[:, None] * normal
+            + np.sum(d_model * tangent, axis=1, keepdims=True) * tangent
+        )
     if lost is not None and np.any(lost):
         lost = np.asarray(lost, bool)
         moved[lost] = a1[lost]

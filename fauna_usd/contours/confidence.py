@@ -21,6 +21,7 @@ then snapped; it is found again when the evidence returns.
 Points are image pixels (x right, y down, origin at the top-left corner of
 the top-left pixel), arrays ``(K, 2)``. Pure numpy.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -70,8 +71,9 @@ def lost_points(confidence: np.ndarray, threshold: float) -> np.ndarray:
     return np.asarray(confidence, float) < float(threshold)
 
 
-def follow_found(prev_points: np.ndarray, moved: np.ndarray, lost: np.ndarray,
-                 weights: np.ndarray | None = None) -> np.ndarray:
+def follow_found(
+    prev_points: np.ndarray, moved: np.ndarray, lost: np.ndarray, weights: np.ndarray | None = None
+) -> np.ndarray:
     """Lost points re-acquired without a model: they move with their snake.
 
     Each point that was lost at the previous frame takes the weighted mean

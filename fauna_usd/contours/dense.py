@@ -13,6 +13,7 @@ Points are image pixels (x right, y down, origin at the top-left corner of
 the top-left pixel), arrays ``(K, 2)``; flow fields are OpenCV's ``(H, W, 2)``
 (dx, dy) per pixel centre, indexed ``[row, col]``. Pure numpy + OpenCV.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -22,8 +23,15 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["FLOW_METHODS", "DenseFlow", "FlowCarry", "FlowSettings", "dense_carry",
-           "flow_confidence", "flow_region"]
+__all__ = [
+    "FLOW_METHODS",
+    "DenseFlow",
+    "FlowCarry",
+    "FlowSettings",
+    "dense_carry",
+    "flow_confidence",
+    "flow_region",
+]
 
 FLOW_METHODS = ("farneback", "dis")
 
@@ -102,8 +110,11 @@ def flow_region(points, shape, pad: float) -> tuple[int, int, int, int]:
     """``(x0, y0, x1, y1)``: pixel columns x0..x1-1 and rows y0..y1-1 covering
     every point of ``points`` (an (K, 2) array or a list of them) padded by
     ``pad`` pixels, within an image of ``shape`` (H, W)."""
-    p = np.concatenate([np.asarray(q, float).reshape(-1, 2) for q in points]) \
-        if isinstance(points, (list, tuple)) else np.asarray(points, float).reshape(-1, 2)
+    p = (
+        np.concatenate([np.asarray(q, float).reshape(-1, 2) for q in points])
+        if isinstance(points, (list, tuple))
+        else np.asarray(points, float).reshape(-1, 2)
+    )
     h, w = shape[:2]
     if not len(p):
         return 0, 0, w, h
@@ -117,8 +128,7 @@ def flow_region(points, shape, pad: float) -> tuple[int, int, int, int]:
 def _field(a: np.ndarray, b: np.ndarray, s: FlowSettings) -> np.ndarray:
     if s.method == "dis":
         return cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM).calc(a, b, None)
-    return cv2.calcOpticalFlowFarneback(a, b, None, 0.5, int(s.levels), int(s.window), 3, 5,
-                                        1.2, 0)
+    return cv2.calcOpticalFlowFarneback(a, b, None, 0.5, int(s.levels), int(s.window), 3, 5, 1.2, 0)
 
 
 def _sample(field: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -128,9 +138,13 @@ def _sample(field: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     x = pts[:, 0] - 0.5
     y = pts[:, 1] - 0.5
     inside = (x >= -0.5) & (x <= w - 0.5) & (y >= -0.5) & (y <= h - 0.5) & np.isfinite(x + y)
-    out = cv2.remap(field, np.where(inside, x, 0).astype(np.float32).reshape(1, -1),
-                    np.where(inside, y, 0).astype(np.float32).reshape(1, -1),
-                    cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).reshape(-1, 2)
+    out = cv2.remap(
+        field,
+        np.where(inside, x, 0).astype(np.float32).reshape(1, -1),
+        np.where(inside, y, 0).astype(np.float32).reshape(1, -1),
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_REPLICATE,
+    ).reshape(-1, 2)
     return out.astype(float), inside
 
 
@@ -147,14 +161,14 @@ class DenseFlow:
     settings : FlowSettings, keyword-only
     """
 
-    def __init__(self, prev_grey: np.ndarray, cur_grey: np.ndarray, points, *,
-                 settings: FlowSettings = FlowSettings()):
+    def __init__(
+        self, prev_grey: np.ndarray, cur_grey: np.ndarray, points, *, settings: FlowSettings = FlowSettings()
+    ):
         for name, img in (("prev_grey", prev_grey), ("cur_grey", cur_grey)):
             if not (isinstance(img, np.ndarray) and img.dtype == np.uint8 and img.ndim == 2):
                 raise InputError(f"dense flow: {name} must be a (H, W) uint8 image")
         if prev_grey.shape != cur_grey.shape:
-            raise InputError(f"dense flow: frames of shapes {prev_grey.shape} and "
-                             f"{cur_grey.shape}")
+            raise InputError(f"dense flow: frames of shapes {prev_grey.shape} and {cur_grey.shape}")
         self.settings = settings
         self.shape = cur_grey.shape
         self.box = flow_region(points, self.shape, settings.pad)
@@ -179,8 +193,13 @@ class DenseFlow:
         return FlowCarry(q, err, flow_confidence(err, self.settings.consistency))
 
 
-def dense_carry(points: np.ndarray, prev_grey: np.ndarray, cur_grey: np.ndarray, *,
-                settings: FlowSettings = FlowSettings()) -> FlowCarry:
+def dense_carry(
+    points: np.ndarray,
+    prev_grey: np.ndarray,
+    cur_grey: np.ndarray,
+    *,
+    settings: FlowSettings = FlowSettings(),
+) -> FlowCarry:
     """Carry one snake's ``points`` (K, 2) from ``prev_grey`` to ``cur_grey`` by
     dense flow over a region padded around them (:class:`DenseFlow`).
 

@@ -10,6 +10,7 @@ Points of many snakes are concatenated into one ``(N, 2)`` array; ``edges``
 :func:`fauna_usd.contours.snap.pack`). Every function returns an ``(N, 2)``
 force (a displacement in pixels before weighting). Pure numpy.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -57,8 +58,9 @@ def _bilinear(e00, e10, e01, e11, fx, fy):
     return value, np.stack([gx, gy], axis=-1).astype(float)
 
 
-def intensity_force(energy: np.ndarray, points: np.ndarray, edges: np.ndarray, *,
-                    samples_per_edge: int = 0) -> np.ndarray:
+def intensity_force(
+    energy: np.ndarray, points: np.ndarray, edges: np.ndarray, *, samples_per_edge: int = 0
+) -> np.ndarray:
     """The intensity force: the gradient of the bilinear edge energy (3.2.1).
 
     Parameters
@@ -126,8 +128,10 @@ def hue_force(hue: np.ndarray, points: np.ndarray, initial_hues: np.ndarray) -> 
     """
     r0, c0, fx, fy = _cells(hue.shape, points)
     h0 = np.asarray(initial_hues, float)
-    corners = [circular_difference(hue[r, c], h0) / 180.0
-               for r, c in ((r0, c0), (r0, c0 + 1), (r0 + 1, c0), (r0 + 1, c0 + 1))]
+    corners = [
+        circular_difference(hue[r, c], h0) / 180.0
+        for r, c in ((r0, c0), (r0, c0 + 1), (r0 + 1, c0), (r0 + 1, c0 + 1))
+    ]
     _, grad = _bilinear(*corners, fx, fy)
     return -grad
 
@@ -137,8 +141,9 @@ def _perp(v):
     return np.stack([-v[:, 1], v[:, 0]], axis=-1)
 
 
-def angle_force(points: np.ndarray, triplets: np.ndarray, ref_angles: np.ndarray,
-                triplet_weights=None) -> np.ndarray:
+def angle_force(
+    points: np.ndarray, triplets: np.ndarray, ref_angles: np.ndarray, triplet_weights=None
+) -> np.ndarray:
     """The angle-preserving force of section 3.2.2, exactly as given.
 
     For each interior point ``P_i`` with neighbours ``P_{i-1}``, ``P_{i+1}``
@@ -173,9 +178,16 @@ def angle_force(points: np.ndarray, triplets: np.ndarray, ref_angles: np.ndarray
     return force
 
 
-def length_force(points: np.ndarray, edges: np.ndarray, ref_lengths: np.ndarray, *,
-                 mode: str = "absolute", prev_edge=None, next_edge=None,
-                 edge_weights=None) -> np.ndarray:
+def length_force(
+    points: np.ndarray,
+    edges: np.ndarray,
+    ref_lengths: np.ndarray,
+    *,
+    mode: str = "absolute",
+    prev_edge=None,
+    next_edge=None,
+    edge_weights=None,
+) -> np.ndarray:
     """The length-preserving force of section 3.2.2.
 
     For each edge from ``P_a`` to ``P_b`` with unit direction ``u`` the
@@ -232,6 +244,7 @@ def length_force(points: np.ndarray, edges: np.ndarray, ref_lengths: np.ndarray,
 
 # -- side appearance (beyond the paper: the hue force's idea for both sides) ----------------
 
+
 def colour_features(prepared, rows, cols) -> np.ndarray:
     """Colour of pixels ``[rows, cols]`` as ``(..., 3)`` features for the side match.
 
@@ -263,8 +276,7 @@ def _strips(prepared, xy, normals, width):
     """Colours ``(..., 2, S, 3)`` of the left (+normal) and right strips of positions ``(..., 2)``."""
     d = _strip_offsets(width)
     side = np.array([1.0, -1.0])
-    pos = (xy[..., None, None, :] + side[:, None, None] * d[None, :, None]
-           * normals[..., None, None, :])
+    pos = xy[..., None, None, :] + side[:, None, None] * d[None, :, None] * normals[..., None, None, :]
     return colour_features(prepared, *_pixel(prepared.shape, pos))
 
 
@@ -293,9 +305,18 @@ def side_colours(prepared, points: np.ndarray, normals: np.ndarray, width: float
     return means, spreads
 
 
-def side_match(prepared, positions: np.ndarray, normals: np.ndarray, means: np.ndarray,
-               spreads: np.ndarray, inside: np.ndarray, *, width: float,
-               sigma, outside: str = "learned") -> np.ndarray:
+def side_match(
+    prepared,
+    positions: np.ndarray,
+    normals: np.ndarray,
+    means: np.ndarray,
+    spreads: np.ndarray,
+    inside: np.ndarray,
+    *,
+    width: float,
+    sigma,
+    outside: str = "learned",
+) -> np.ndarray:
     """How well an edge at each candidate position looks like the learned one, 0..1.
 
     For point ``i`` and candidate ``positions[i, m]``, with the point's unit
@@ -334,12 +355,12 @@ def side_match(prepared, positions: np.ndarray, normals: np.ndarray, means: np.n
     pos = np.asarray(positions, float)
     n = np.asarray(normals, float)
     nb = np.broadcast_to(n[:, None, :], pos.shape)
-    cur = _strips(prepared, pos, nb, width).mean(axis=-2)          # (N, M, 2, 3)
+    cur = _strips(prepared, pos, nb, width).mean(axis=-2)  # (N, M, 2, 3)
     idx = np.arange(len(n))
     ins = np.asarray(inside, np.intp)
     out = 1 - ins
     sig2 = np.asarray(spreads, float) ** 2 + np.asarray(sigma, float).reshape(-1, 1) ** 2
-    m_in, m_out = means[idx, ins], means[idx, out]                  # (N, 3)
+    m_in, m_out = means[idx, ins], means[idx, out]  # (N, 3)
     s_in, s_out = sig2[idx, ins][:, None], sig2[idx, out][:, None]  # (N, 1)
     c_in = np.where(ins[:, None, None] == 0, cur[:, :, 0], cur[:, :, 1])
     c_out = np.where(ins[:, None, None] == 0, cur[:, :, 1], cur[:, :, 0])
@@ -363,8 +384,9 @@ def side_match(prepared, positions: np.ndarray, normals: np.ndarray, means: np.n
     return match * np.where(g > 1e-9, cos, 0.0)
 
 
-def side_intensity_force(prepared, points: np.ndarray, normals: np.ndarray, means, spreads,
-                         inside, *, weight, width: float, sigma) -> np.ndarray:
+def side_intensity_force(
+    prepared, points: np.ndarray, normals: np.ndarray, means, spreads, inside, *, weight, width: float, sigma
+) -> np.ndarray:
     """The intensity force on the edge energy weighted by the side match (N, 2).
 
     The four corner values ``e_ij`` of each point's bilinear cell (3.2.1)

@@ -6,6 +6,7 @@ schemas/schema.usda; :class:`Reference` holds what section 3.2 stores in
 contour point. Points are image pixels (x right, y down, origin at the
 top-left corner of the top-left pixel). Pure numpy.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -24,9 +25,14 @@ MAX_WEIGHT = 1000.0
 #: so this crosses any plate; beyond it a typo (2000000000) would hang a track.
 MAX_SNAP_ITERATIONS = 10000
 #: Inclusive range of every numeric FaunaSnake setting, by SnakeParams field.
-RANGES = {"intensity": (0.0, MAX_WEIGHT), "hue": (0.0, MAX_WEIGHT),
-          "gravity": (0.0, MAX_WEIGHT), "length": (0.0, MAX_WEIGHT),
-          "angle": (0.0, MAX_WEIGHT), "snap_iterations": (0, MAX_SNAP_ITERATIONS)}
+RANGES = {
+    "intensity": (0.0, MAX_WEIGHT),
+    "hue": (0.0, MAX_WEIGHT),
+    "gravity": (0.0, MAX_WEIGHT),
+    "length": (0.0, MAX_WEIGHT),
+    "angle": (0.0, MAX_WEIGHT),
+    "snap_iterations": (0, MAX_SNAP_ITERATIONS),
+}
 INSIDE_SIDES = ("auto", "left", "right")
 
 
@@ -110,8 +116,7 @@ class SnakeParams:
         if not (np.isfinite(self.side_sigma) and self.side_sigma > 0):
             raise InputError(f"fauna:sideSigma: got {self.side_sigma!r}, expected > 0")
         if self.inside_side not in INSIDE_SIDES:
-            raise InputError(f"fauna:insideSide: got {self.inside_side!r}, expected one of "
-                             f"{INSIDE_SIDES}")
+            raise InputError(f"fauna:insideSide: got {self.inside_side!r}, expected one of {INSIDE_SIDES}")
         for name in ("intensity", "hue", "gravity", "length", "angle"):
             v = getattr(self, name)
             lo, hi = RANGES[name]
@@ -120,31 +125,31 @@ class SnakeParams:
             except TypeError:
                 ok = False
             if not ok:
-                raise InputError(f"fauna:weight:{name}: got {v!r}, expected a finite number "
-                                 f"in {lo:g}..{hi:g}")
+                raise InputError(
+                    f"fauna:weight:{name}: got {v!r}, expected a finite number in {lo:g}..{hi:g}"
+                )
         g = np.asarray(self.gravity_direction, dtype=float)
         if g.shape != (2,) or not np.all(np.isfinite(g)):
-            raise InputError(f"fauna:gravityDirection: got {self.gravity_direction!r}, "
-                             "expected two finite numbers")
+            raise InputError(
+                f"fauna:gravityDirection: got {self.gravity_direction!r}, expected two finite numbers"
+            )
         if self.gravity != 0 and not np.any(g):
             raise InputError("fauna:gravityDirection is (0, 0) but fauna:weight:gravity is not 0")
         if self.length_mode not in LENGTH_MODES:
-            raise InputError(f"fauna:lengthMode: got {self.length_mode!r}, expected one of "
-                             f"{LENGTH_MODES}")
+            raise InputError(f"fauna:lengthMode: got {self.length_mode!r}, expected one of {LENGTH_MODES}")
         if self.propagation not in PROPAGATIONS:
-            raise InputError(f"fauna:propagation: got {self.propagation!r}, expected one of "
-                             f"{PROPAGATIONS}")
+            raise InputError(f"fauna:propagation: got {self.propagation!r}, expected one of {PROPAGATIONS}")
         if not (np.isfinite(self.lost_threshold) and 0.0 <= self.lost_threshold <= 1.0):
-            raise InputError(f"fauna:lostThreshold: got {self.lost_threshold!r}, expected a "
-                             "number in [0, 1]")
+            raise InputError(f"fauna:lostThreshold: got {self.lost_threshold!r}, expected a number in [0, 1]")
         lo, hi = RANGES["snap_iterations"]
         try:
             ok = int(self.snap_iterations) == self.snap_iterations and lo <= self.snap_iterations <= hi
         except (TypeError, ValueError, OverflowError):
             ok = False
         if not ok:
-            raise InputError(f"fauna:snapIterations: got {self.snap_iterations!r}, expected an "
-                             f"integer in {lo}..{hi}")
+            raise InputError(
+                f"fauna:snapIterations: got {self.snap_iterations!r}, expected an integer in {lo}..{hi}"
+            )
 
     @property
     def gravity_unit(self) -> np.ndarray:
@@ -154,8 +159,9 @@ class SnakeParams:
         return g / n if n > 0 else np.zeros(2)
 
 
-def check_points(points, *, what: str = "points", min_points: int = 2,
-                 shape: tuple | None = None) -> np.ndarray:
+def check_points(
+    points, *, what: str = "points", min_points: int = 2, shape: tuple | None = None
+) -> np.ndarray:
     """Validate contour points: a finite ``(K, 2)`` array with K >= ``min_points``.
 
     ``shape`` = (width, height) additionally requires every point on the
@@ -176,8 +182,10 @@ def check_points(points, *, what: str = "points", min_points: int = 2,
         bad = np.nonzero((p[:, 0] < 0) | (p[:, 0] > w) | (p[:, 1] < 0) | (p[:, 1] > h))[0]
         if bad.size:
             i = int(bad[0])
-            raise InputError(f"{what}: point {i} at ({p[i, 0]:g}, {p[i, 1]:g}) is outside the "
-                             f"{w}x{h} plate (expected 0 <= x <= {w}, 0 <= y <= {h})")
+            raise InputError(
+                f"{what}: point {i} at ({p[i, 0]:g}, {p[i, 1]:g}) is outside the "
+                f"{w}x{h} plate (expected 0 <= x <= {w}, 0 <= y <= {h})"
+            )
     return p
 
 
@@ -253,9 +261,15 @@ class Reference:
         return int(self.hues.shape[0])
 
     @classmethod
-    def from_points(cls, points, prepared=None, *, frame: int | None = None,
-                    params: SnakeParams | None = None, inside: int | None = None
-                    ) -> Reference:
+    def from_points(
+        cls,
+        points,
+        prepared=None,
+        *,
+        frame: int | None = None,
+        params: SnakeParams | None = None,
+        inside: int | None = None,
+    ) -> Reference:
         """The reference of ``points`` (K, 2), hues sampled from ``prepared.hue``.
 
         The hue is taken at the pixel containing each point (nearest pixel),
@@ -274,10 +288,13 @@ class Reference:
             hues = np.zeros(p.shape[0])
         sides = None
         if prepared is not None and params is not None and params.side > 0:
-            sides = SideModel.learn(prepared, p, width=params.side_width,
-                                    inside=inside if inside is not None else params.inside_side)
-        return cls(lengths=edge_lengths(p), angles=turning_angles(p), hues=hues, frame=frame,
-                   sides=sides)
+            sides = SideModel.learn(
+                prepared,
+                p,
+                width=params.side_width,
+                inside=inside if inside is not None else params.inside_side,
+            )
+        return cls(lengths=edge_lengths(p), angles=turning_angles(p), hues=hues, frame=frame, sides=sides)
 
 
 @dataclass(frozen=True)
@@ -370,4 +387,3 @@ def inside_toward(points, axis_start, axis_end) -> int:
     near = a + t[:, None] * d
     toward = np.einsum("ij,ij->i", polyline_normals(p), near - p).sum()
     return 1 if toward >= 0 else -1
-

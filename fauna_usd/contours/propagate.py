@@ -11,6 +11,7 @@ Points are image pixels (x right, y down, origin at the top-left corner of
 the top-left pixel), arrays ``(K, 2)``. Angles are radians, positive from +x
 toward +y (clockwise on screen, since y points down). Pure numpy + OpenCV.
 """
+
 from __future__ import annotations
 
 import cv2
@@ -43,8 +44,9 @@ def rotate(v: np.ndarray, angle: float) -> np.ndarray:
     return np.stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]], axis=-1)
 
 
-def interpolate(p0: np.ndarray, f0: float, p1: np.ndarray, f1: float, f: float, *,
-                rigid: bool = False) -> np.ndarray:
+def interpolate(
+    p0: np.ndarray, f0: float, p1: np.ndarray, f1: float, f: float, *, rigid: bool = False
+) -> np.ndarray:
     """Points at frame ``f`` between ``p0`` at ``f0`` and ``p1`` at ``f1`` (f0 < f1).
 
     Non-rigid: each point linearly. Rigid: the best rotation + translation
@@ -84,9 +86,16 @@ def extrapolate(p_prev2: np.ndarray, p_prev: np.ndarray, *, rigid: bool = False)
     return rotate(b - cb, angle) + cb + (cb - ca)
 
 
-def flow(points: np.ndarray, prev_grey: np.ndarray, cur_grey: np.ndarray, *,
-         rigid: bool = False, window: int = 21, levels: int = 3,
-         max_error: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+def flow(
+    points: np.ndarray,
+    prev_grey: np.ndarray,
+    cur_grey: np.ndarray,
+    *,
+    rigid: bool = False,
+    window: int = 21,
+    levels: int = 3,
+    max_error: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Carry ``points`` from ``prev_grey`` to ``cur_grey`` by pyramidal Lucas-Kanade.
 
     Parameters
@@ -122,9 +131,9 @@ def flow(points: np.ndarray, prev_grey: np.ndarray, cur_grey: np.ndarray, *,
     # OpenCV's LK works with pixel centres at integer coordinates.
     src = (p - 0.5).astype(np.float32).reshape(-1, 1, 2)
     crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
-    dst, status, err = cv2.calcOpticalFlowPyrLK(prev_grey, cur_grey, src, None,
-                                                winSize=(window, window), maxLevel=levels,
-                                                criteria=crit)
+    dst, status, err = cv2.calcOpticalFlowPyrLK(
+        prev_grey, cur_grey, src, None, winSize=(window, window), maxLevel=levels, criteria=crit
+    )
     dst = dst.reshape(-1, 2).astype(float) + 0.5
     ok = status.reshape(-1).astype(bool) & np.all(np.isfinite(dst), axis=1)
     if max_error is not None:
@@ -141,11 +150,18 @@ def flow(points: np.ndarray, prev_grey: np.ndarray, cur_grey: np.ndarray, *,
     return out, ok
 
 
-def initial_points(frame: int, mode: str, *, tracked: dict, user: dict, rigid: bool = False,
-                   prev_grey: np.ndarray | None = None,
-                   cur_grey: np.ndarray | None = None,
-                   flow_settings: FlowSettings = FlowSettings(),
-                   dense=None) -> tuple[np.ndarray | None, str]:
+def initial_points(
+    frame: int,
+    mode: str,
+    *,
+    tracked: dict,
+    user: dict,
+    rigid: bool = False,
+    prev_grey: np.ndarray | None = None,
+    cur_grey: np.ndarray | None = None,
+    flow_settings: FlowSettings = FlowSettings(),  # noqa: B008 - an immutable settings record
+    dense=None,
+) -> tuple[np.ndarray | None, str]:
     """The points a snake starts from in ``frame`` before snapping.
 
     Parameters
@@ -203,19 +219,22 @@ def initial_points(frame: int, mode: str, *, tracked: dict, user: dict, rigid: b
     if mode == "interpolate":
         after = sorted(f for f in user if f > frame)
         if after:
-            return interpolate(p1, f1, np.asarray(user[after[0]], float), after[0], frame,
-                               rigid=rigid), "interpolate"
+            return interpolate(
+                p1, f1, np.asarray(user[after[0]], float), after[0], frame, rigid=rigid
+            ), "interpolate"
     elif mode == "extrapolate":
         if len(before) >= 2 and f1 == frame - 1 and before[-2] == frame - 2:
-            return extrapolate(np.asarray(known[before[-2]], float), p1, rigid=rigid), \
-                "extrapolate"
+            return extrapolate(np.asarray(known[before[-2]], float), p1, rigid=rigid), "extrapolate"
     elif mode == "flow":
         if prev_grey is not None and cur_grey is not None and f1 == frame - 1:
             return flow(p1, prev_grey, cur_grey, rigid=rigid)[0], "flow"
     elif mode == "dense":
         if prev_grey is not None and cur_grey is not None and f1 == frame - 1:
-            moved = (dense(p1) if dense is not None else
-                     dense_carry(p1, prev_grey, cur_grey, settings=flow_settings)).points
+            moved = (
+                dense(p1)
+                if dense is not None
+                else dense_carry(p1, prev_grey, cur_grey, settings=flow_settings)
+            ).points
             if rigid:
                 angle, cs, cd = rigid_fit(p1, moved)
                 moved = rotate(p1 - cs, angle) + cd
@@ -223,8 +242,7 @@ def initial_points(frame: int, mode: str, *, tracked: dict, user: dict, rigid: b
     return p1.copy(), "copy"
 
 
-def move_rigid(points: np.ndarray, by=(0.0, 0.0), rotate_degrees: float = 0.0,
-               centre=None) -> np.ndarray:
+def move_rigid(points: np.ndarray, by=(0.0, 0.0), rotate_degrees: float = 0.0, centre=None) -> np.ndarray:
     """Move a snake as a rigid body (section 3.2: "adjust an fsnake ... as a rigid body").
 
     Rotation by ``rotate_degrees`` (positive from +x toward +y, clockwise on
@@ -234,8 +252,9 @@ def move_rigid(points: np.ndarray, by=(0.0, 0.0), rotate_degrees: float = 0.0,
     p = check_points(points)
     by = np.asarray(by, float)
     if by.shape != (2,) or not np.all(np.isfinite(by)) or not np.isfinite(rotate_degrees):
-        raise InputError(f"move: got offset {by!r} and rotation {rotate_degrees!r}, expected "
-                         "two finite numbers and one")
+        raise InputError(
+            f"move: got offset {by!r} and rotation {rotate_degrees!r}, expected two finite numbers and one"
+        )
     c = p.mean(axis=0) if centre is None else np.asarray(centre, float)
     return rotate(p - c, np.radians(rotate_degrees)) + c + by
 

@@ -7,6 +7,7 @@ points of all snakes of a frame are concatenated and moved together.
 Pixels, x right, y down, origin at the top-left corner of the top-left
 pixel. Deterministic (no randomness, fixed iteration order). Pure numpy.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -70,9 +71,16 @@ def pack(counts) -> Packed:
     interior = ~first_edge  # an edge that is not first: its start point is interior
     mid = ea[interior]
     triplets = np.stack([mid - 1, mid, mid + 1], axis=1) if mid.size else np.zeros((0, 3), np.intp)
-    return Packed(offsets=offsets, snake_of=snake_of, edges=edges, edge_snake=edge_snake,
-                  prev_edge=prev_edge, next_edge=next_edge, triplets=triplets,
-                  triplet_snake=snake_of[mid] if mid.size else np.zeros(0, np.intp))
+    return Packed(
+        offsets=offsets,
+        snake_of=snake_of,
+        edges=edges,
+        edge_snake=edge_snake,
+        prev_edge=prev_edge,
+        next_edge=next_edge,
+        triplets=triplets,
+        triplet_snake=snake_of[mid] if mid.size else np.zeros(0, np.intp),
+    )
 
 
 def packed_normals(points: np.ndarray, packed: Packed) -> np.ndarray:
@@ -91,9 +99,13 @@ def packed_normals(points: np.ndarray, packed: Packed) -> np.ndarray:
 
 def _side_inputs(params_list, references):
     """Per snake: whether the side term acts (weight > 0 and sides learned)."""
-    return np.array([p.side > 0 and r.sides is not None
-                     and r.sides.means.shape[0] == r.n_points
-                     for p, r in zip(params_list, references)], bool)
+    return np.array(
+        [
+            p.side > 0 and r.sides is not None and r.sides.means.shape[0] == r.n_points
+            for p, r in zip(params_list, references)
+        ],
+        bool,
+    )
 
 
 def side_weights(points_list, prepared, params_list, references, offsets) -> list:
@@ -114,14 +126,30 @@ def side_weights(points_list, prepared, params_list, references, offsets) -> lis
         p, sd = params_list[k], references[k].sides
         nrm = polyline_normals(pts)
         pos = pts[:, None, :] + offsets[None, :, None] * nrm[:, None, :]
-        m = F.side_match(prepared, pos, nrm, sd.means, sd.spreads,
-                         np.full(len(pts), sd.inside), width=sd.width, sigma=p.side_sigma)
+        m = F.side_match(
+            prepared,
+            pos,
+            nrm,
+            sd.means,
+            sd.spreads,
+            np.full(len(pts), sd.inside),
+            width=sd.width,
+            sigma=p.side_sigma,
+        )
         out.append(1.0 - p.side + p.side * m)
     return out
 
 
-def total_force(points: np.ndarray, packed: Packed, prepared, params_list, references,
-                visible: np.ndarray, *, samples_per_edge: int = 0) -> np.ndarray:
+def total_force(
+    points: np.ndarray,
+    packed: Packed,
+    prepared,
+    params_list,
+    references,
+    visible: np.ndarray,
+    *,
+    samples_per_edge: int = 0,
+) -> np.ndarray:
     """Weighted sum of the five forces at every point (N, 2), pixels.
 
     External forces (intensity, hue, gravity) are zero at points that are
@@ -133,12 +161,13 @@ def total_force(points: np.ndarray, packed: Packed, prepared, params_list, refer
     ``samples_per_edge``, keep the plain energy).
     """
     so = packed.snake_of
-    w = {k: np.array([getattr(p, k) for p in params_list], float)
-         for k in ("intensity", "hue", "gravity", "length", "angle")}
+    w = {
+        k: np.array([getattr(p, k) for p in params_list], float)
+        for k in ("intensity", "hue", "gravity", "length", "angle")
+    }
     total = np.zeros_like(points)
     if np.any(w["intensity"]):
-        f_int = F.intensity_force(prepared.energy, points, packed.edges,
-                                  samples_per_edge=samples_per_edge)
+        f_int = F.intensity_force(prepared.energy, points, packed.edges, samples_per_edge=samples_per_edge)
         on = _side_inputs(params_list, references)
         if np.any(on):
             pts_on = on[so]
@@ -154,8 +183,16 @@ def total_force(points: np.ndarray, packed: Packed, prepared, params_list, refer
             for wd in np.unique(widths):
                 m = widths == wd
                 f_side = F.side_intensity_force(
-                    prepared, points[idx[m]], nrm[m], means[m], spreads[m], inside[m],
-                    weight=weight[m], width=float(wd), sigma=sigma[m])
+                    prepared,
+                    points[idx[m]],
+                    nrm[m],
+                    means[m],
+                    spreads[m],
+                    inside[m],
+                    weight=weight[m],
+                    width=float(wd),
+                    sigma=sigma[m],
+                )
                 if samples_per_edge > 0:  # keep the edge samples' share of the plain force
                     _, plain = F.bilinear_gradient(prepared.energy, points[idx[m]])
                     f_side = f_int[idx[m]] + (f_side - plain)
@@ -170,26 +207,44 @@ def total_force(points: np.ndarray, packed: Packed, prepared, params_list, refer
     total = np.where(visible[:, None], total, 0.0)
     if np.any(w["angle"]) and len(packed.triplets):
         ref_angles = np.concatenate([r.angles for r in references])
-        total += F.angle_force(points, packed.triplets, ref_angles,
-                               triplet_weights=w["angle"][packed.triplet_snake])
+        total += F.angle_force(
+            points, packed.triplets, ref_angles, triplet_weights=w["angle"][packed.triplet_snake]
+        )
     if np.any(w["length"]) and len(packed.edges):
         ref_lengths = np.concatenate([r.lengths for r in references])
         modes = np.array([p.length_mode == "relative" for p in params_list])
         ew = w["length"][packed.edge_snake]
         rel = modes[packed.edge_snake]
         if np.any(~rel):
-            total += F.length_force(points, packed.edges, ref_lengths, mode="absolute",
-                                    edge_weights=np.where(rel, 0.0, ew))
+            total += F.length_force(
+                points, packed.edges, ref_lengths, mode="absolute", edge_weights=np.where(rel, 0.0, ew)
+            )
         if np.any(rel):
-            total += F.length_force(points, packed.edges, ref_lengths, mode="relative",
-                                    prev_edge=packed.prev_edge, next_edge=packed.next_edge,
-                                    edge_weights=np.where(rel, ew, 0.0))
+            total += F.length_force(
+                points,
+                packed.edges,
+                ref_lengths,
+                mode="relative",
+                prev_edge=packed.prev_edge,
+                next_edge=packed.next_edge,
+                edge_weights=np.where(rel, ew, 0.0),
+            )
     return total
 
 
-def snap_frame(points_list, prepared, params_list, references, visible_list=None, *,
-               max_step: float = 1.0, tolerance: float = 0.01, samples_per_edge: int = 0,
-               max_iterations: int | None = None, return_iterations: bool = False):
+def snap_frame(
+    points_list,
+    prepared,
+    params_list,
+    references,
+    visible_list=None,
+    *,
+    max_step: float = 1.0,
+    tolerance: float = 0.01,
+    samples_per_edge: int = 0,
+    max_iterations: int | None = None,
+    return_iterations: bool = False,
+):
     """Snap every snake of one frame (section 3.2).
 
     Each iteration computes all forces at the present positions, clips each
@@ -233,8 +288,9 @@ def snap_frame(points_list, prepared, params_list, references, visible_list=None
     """
     s = len(points_list)
     if len(params_list) != s or len(references) != s:
-        raise InputError(f"snap_frame: {s} snakes but {len(params_list)} parameter sets and "
-                         f"{len(references)} references")
+        raise InputError(
+            f"snap_frame: {s} snakes but {len(params_list)} parameter sets and {len(references)} references"
+        )
     if visible_list is None:
         visible_list = [None] * s
     if len(visible_list) != s:
@@ -259,13 +315,15 @@ def snap_frame(points_list, prepared, params_list, references, visible_list=None
     points = np.concatenate(pts).astype(float)
     visible = np.concatenate(vis)
     h, w = prepared.energy.shape
-    limit = np.array([p.snap_iterations if max_iterations is None else max_iterations
-                      for p in params_list], int)
+    limit = np.array(
+        [p.snap_iterations if max_iterations is None else max_iterations for p in params_list], int
+    )
     iterations = np.zeros(s, int)
     active = limit > 0
     while np.any(active):
-        step = total_force(points, packed, prepared, params_list, references, visible,
-                           samples_per_edge=samples_per_edge)
+        step = total_force(
+            points, packed, prepared, params_list, references, visible, samples_per_edge=samples_per_edge
+        )
         norm = np.linalg.norm(step, axis=1)
         scale = np.where(norm > max_step, max_step / np.where(norm > 0, norm, 1.0), 1.0)
         step = step * scale[:, None]
@@ -277,14 +335,21 @@ def snap_frame(points_list, prepared, params_list, references, visible_list=None
         np.maximum.at(moved, packed.snake_of, np.minimum(norm, max_step))
         iterations += active
         active &= (iterations < limit) & (moved >= tolerance)
-    out = [points[packed.offsets[k]:packed.offsets[k + 1]].copy() for k in range(s)]
+    out = [points[packed.offsets[k] : packed.offsets[k + 1]].copy() for k in range(s)]
     if not np.all(np.isfinite(points)):  # defensive: the forces guard every division
         raise InputError("snapping produced non-finite points")
     return (out, iterations) if return_iterations else out
 
 
-def refine_across(points_list, energy: np.ndarray, visible_list=None, *, reach: float = 1.5,
-                  step: float = 0.25, weights=None) -> list:
+def refine_across(
+    points_list,
+    energy: np.ndarray,
+    visible_list=None,
+    *,
+    reach: float = 1.5,
+    step: float = 0.25,
+    weights=None,
+) -> list:
     """Sub-pixel refinement of snapped points across their snake (beyond the paper).
 
     The bilinear energy of section 3.2.1 is piecewise bilinear, so its
@@ -330,7 +395,9 @@ def refine_across(points_list, energy: np.ndarray, visible_list=None, *, reach: 
         rows = np.arange(len(pts))
         y0, y1, y2 = vals[rows, inner - 1], vals[rows, inner], vals[rows, inner + 1]
         denom = y0 - 2 * y1 + y2
-        frac = np.where(np.abs(denom) > 1e-12, 0.5 * (y0 - y2) / np.where(np.abs(denom) > 1e-12, denom, 1.0), 0.0)
+        frac = np.where(
+            np.abs(denom) > 1e-12, 0.5 * (y0 - y2) / np.where(np.abs(denom) > 1e-12, denom, 1.0), 0.0
+        )
         shift = offsets[inner] + np.clip(frac, -0.5, 0.5) * step
         shift = np.where((best == inner) & ok, shift, 0.0)
         if visible_list is not None and visible_list[k] is not None:
@@ -340,8 +407,7 @@ def refine_across(points_list, energy: np.ndarray, visible_list=None, *, reach: 
     return out
 
 
-def snap_to_edges(points: np.ndarray, prepared, params=None, *, reference=None,
-                  inside=None) -> np.ndarray:
+def snap_to_edges(points: np.ndarray, prepared, params=None, *, reference=None, inside=None) -> np.ndarray:
     """Snap one snake's points to the edges of a frame, sub-pixel (``snake snap``).
 
     The points are their own reference shape (the internal forces keep it),
@@ -367,5 +433,6 @@ def snap_to_edges(points: np.ndarray, prepared, params=None, *, reference=None,
     pts = check_points(points)
     ref = reference or Reference.from_points(pts, prepared, params=params, inside=inside)
     snapped = snap_frame([pts], prepared, [params], [ref])
-    return refine_across(snapped, prepared.energy, weights=lambda pl, off: side_weights(
-        pl, prepared, [params], [ref], off))[0]
+    return refine_across(
+        snapped, prepared.energy, weights=lambda pl, off: side_weights(pl, prepared, [params], [ref], off)
+    )[0]

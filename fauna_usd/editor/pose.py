@@ -5,6 +5,7 @@ Y up, Z toward the viewer; rotations are quaternions (x, y, z, w), each segment'
 frame in its parent's frame, the root translation relative to its rest offset
 (the solver's convention, :func:`fauna_usd.kinematics.forward_kinematics`).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -18,19 +19,25 @@ from ..projection import ImagePlane
 MIN_PROJECTED_PIXELS = 1.0
 
 
-def segment_handles(hierarchy: Hierarchy, world_rot: np.ndarray, world_pos: np.ndarray,
-                    plane: ImagePlane) -> tuple[np.ndarray, np.ndarray]:
+def segment_handles(
+    hierarchy: Hierarchy, world_rot: np.ndarray, world_pos: np.ndarray, plane: ImagePlane
+) -> tuple[np.ndarray, np.ndarray]:
     """Joint and far-end pixels of every segment, ``(N, 2)`` each.
 
     The far end is the joint plus the segment's longitudinal axis times its length.
     """
-    ends = world_pos + np.einsum("nij,nj->ni", world_rot,
-                                 hierarchy.axes * hierarchy.lengths[:, None])
+    ends = world_pos + np.einsum("nij,nj->ni", world_rot, hierarchy.axes * hierarchy.lengths[:, None])
     return plane.world_to_pixels(world_pos), plane.world_to_pixels(ends)
 
 
-def turn_in_plane(hierarchy: Hierarchy, rotations: np.ndarray, root_translation: np.ndarray,
-                  segment: int, to_pixel, plane: ImagePlane) -> np.ndarray:
+def turn_in_plane(
+    hierarchy: Hierarchy,
+    rotations: np.ndarray,
+    root_translation: np.ndarray,
+    segment: int,
+    to_pixel,
+    plane: ImagePlane,
+) -> np.ndarray:
     """Turn ``segment`` about its joint, about the view axis, so its far end points at ``to_pixel``.
 
     Only the segment's own rotation changes (its children follow it); its
@@ -59,8 +66,10 @@ def turn_in_plane(hierarchy: Hierarchy, rotations: np.ndarray, root_translation:
     s = int(segment)
     d0, d1 = ends[s] - joints[s], to - joints[s]
     if np.hypot(*d0) < MIN_PROJECTED_PIXELS:
-        raise InputError(f"segment {hierarchy.names[s]} points along the view axis (its axis "
-                         "projects to under a pixel): no direction in the plate to turn")
+        raise InputError(
+            f"segment {hierarchy.names[s]} points along the view axis (its axis "
+            "projects to under a pixel): no direction in the plate to turn"
+        )
     if np.hypot(*d1) < MIN_PROJECTED_PIXELS:
         return rotations
     # Pixels have y down: an angle measured in pixels is the negative of the world angle about +Z.
@@ -73,8 +82,7 @@ def turn_in_plane(hierarchy: Hierarchy, rotations: np.ndarray, root_translation:
     return rotations
 
 
-def move_root(hierarchy: Hierarchy, root_translation: np.ndarray, to_pixel,
-              plane: ImagePlane) -> np.ndarray:
+def move_root(hierarchy: Hierarchy, root_translation: np.ndarray, to_pixel, plane: ImagePlane) -> np.ndarray:
     """Root translation that puts the root joint on ``to_pixel`` (its depth kept)."""
     to = np.asarray(to_pixel, float).reshape(-1)
     if to.shape != (2,) or not np.all(np.isfinite(to)):

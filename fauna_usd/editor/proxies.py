@@ -5,6 +5,7 @@ A proxy is the plate at one frame as JPEG, at most :data:`MAX_WIDTH` pixels wide
 every coordinate stays in plate pixels). The cache file's name carries the
 source file's modification time and size, so a re-ingested plate makes a new one.
 """
+
 from __future__ import annotations
 
 import os
@@ -45,20 +46,27 @@ def plate_source(shot, frame: int) -> Path:
     f = shot.check_frame(frame)
     src = shot.frame_path(f)
     if not inside(src, shot.dir):
-        raise InputError(f"frame {f}: its plate {src} lies outside the shot folder {shot.dir}; "
-                         "the editor serves files of the shot only")
+        raise InputError(
+            f"frame {f}: its plate {src} lies outside the shot folder {shot.dir}; "
+            "the editor serves files of the shot only"
+        )
     return src
 
 
 def cached_proxy(shot_dir: Path, frame: int, src: Path, *, max_width: int = MAX_WIDTH) -> Path:
     """Path of the cache file for ``src`` (it may not exist yet)."""
     st = Path(src).stat()
-    return Path(shot_dir) / CACHE_DIR / "proxies" / \
-        f"f{int(frame):06d}.{st.st_mtime_ns}.{st.st_size}.w{max_width}.jpg"
+    return (
+        Path(shot_dir)
+        / CACHE_DIR
+        / "proxies"
+        / f"f{int(frame):06d}.{st.st_mtime_ns}.{st.st_size}.w{max_width}.jpg"
+    )
 
 
-def make_proxy(frame: int, src: Path, out: Path, read_frame, *, plate_width: int,
-               max_width: int = MAX_WIDTH) -> bytes:
+def make_proxy(
+    frame: int, src: Path, out: Path, read_frame, *, plate_width: int, max_width: int = MAX_WIDTH
+) -> bytes:
     """Decode ``src``, reduce it, encode JPEG, write ``out`` atomically; returns the bytes.
 
     PNG and JPEG plates are decoded by OpenCV as 8-bit (JPEG at half size when the
@@ -105,5 +113,4 @@ def proxy_jpeg(shot, frame: int, *, max_width: int = MAX_WIDTH) -> bytes:
     out = cached_proxy(shot.dir, frame, src, max_width=max_width)
     if out.is_file():
         return out.read_bytes()
-    return make_proxy(frame, src, out, shot.read_frame, plate_width=shot.plane.width,
-                      max_width=max_width)
+    return make_proxy(frame, src, out, shot.read_frame, plate_width=shot.plane.width, max_width=max_width)

@@ -9,6 +9,7 @@ middleware in front of every route (static files included):
 - ``Origin``, when sent, must be ``http://127.0.0.1:PORT`` or ``http://localhost:PORT``
   (another site's page posting to the editor) -> else 403.
 """
+
 from __future__ import annotations
 
 import json
@@ -50,9 +51,16 @@ class Guard:
             return None
         if status:
             body = json.dumps({"error": why}).encode()
-            await send({"type": "http.response.start", "status": status,
-                        "headers": [(b"content-type", b"application/json"),
-                                    (b"content-length", str(len(body)).encode())]})
+            await send(
+                {
+                    "type": "http.response.start",
+                    "status": status,
+                    "headers": [
+                        (b"content-type", b"application/json"),
+                        (b"content-length", str(len(body)).encode()),
+                    ],
+                }
+            )
             await send({"type": "http.response.body", "body": body})
             return None
         return await self.app(scope, receive, send)
@@ -61,15 +69,17 @@ class Guard:
         """``(0, "")`` for an accepted request, else ``(status, reason)``."""
         host = headers.get("host", "")
         if host not in self.hosts:
-            return 403, (f"Host {host!r} refused: the editor answers only to "
-                         f"{' or '.join(sorted(self.hosts))}")
+            return 403, (
+                f"Host {host!r} refused: the editor answers only to {' or '.join(sorted(self.hosts))}"
+            )
         origin = headers.get("origin")
         if origin is not None and origin not in self.origins:
             return 403, f"Origin {origin!r} refused: only {' or '.join(sorted(self.origins))}"
         given = headers.get(TOKEN_HEADER) or (parse_qs(query).get("token") or [None])[0]
         if not given:
-            return 401, ("the editor's token is missing: open the URL `fauna-usd edit` printed "
-                         "(it ends in ?token=...)")
+            return 401, (
+                "the editor's token is missing: open the URL `fauna-usd edit` printed (it ends in ?token=...)"
+            )
         if not secrets.compare_digest(given.encode(), self.token.encode()):
             return 403, "wrong token: open the URL `fauna-usd edit` printed"
         return 0, ""

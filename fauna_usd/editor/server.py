@@ -29,6 +29,7 @@ GET      /api/track                  the track job's state and progress
 POST     /api/track/cancel           {}
 =======  ==========================  ==================================================
 """
+
 from __future__ import annotations
 
 import asyncio
@@ -49,10 +50,12 @@ from .session import BusyError, EditorSession
 STATIC = Path(__file__).resolve().parent / "static"
 #: The only files /static/ serves.
 STATIC_FILES = {"editor.js": "text/javascript", "editor.css": "text/css"}
-_HEADERS = {"Cache-Control": "no-store", "Referrer-Policy": "no-referrer",
-            "X-Content-Type-Options": "nosniff",
-            "Content-Security-Policy": "default-src 'self'; img-src 'self' blob: data:; "
-                                       "frame-ancestors 'none'"}
+_HEADERS = {
+    "Cache-Control": "no-store",
+    "Referrer-Policy": "no-referrer",
+    "X-Content-Type-Options": "nosniff",
+    "Content-Security-Policy": "default-src 'self'; img-src 'self' blob: data:; frame-ancestors 'none'",
+}
 
 
 def _error(exc: Exception) -> JSONResponse:
@@ -112,8 +115,9 @@ def create_app(session: EditorSession, *, token: str, port: int) -> Guard:
             data = await run_in_threadpool(session.plate, f)
         except FaunaError as exc:
             return _error(exc)
-        return Response(data, media_type="image/jpeg",
-                        headers={**_HEADERS, "Cache-Control": "private, max-age=60"})
+        return Response(
+            data, media_type="image/jpeg", headers={**_HEADERS, "Cache-Control": "private, max-age=60"}
+        )
 
     def post(path, fn, names, optional):
         async def handler(request):
@@ -124,11 +128,14 @@ def create_app(session: EditorSession, *, token: str, port: int) -> Guard:
                     raise InputError(f"{request.url.path}: missing {', '.join(missing)}")
                 unknown = set(data) - set(names) - set(optional)
                 if unknown:
-                    raise InputError(f"{request.url.path}: unknown field(s) {', '.join(sorted(unknown))}; "
-                                     f"expected {', '.join(names + optional) or 'none'}")
+                    raise InputError(
+                        f"{request.url.path}: unknown field(s) {', '.join(sorted(unknown))}; "
+                        f"expected {', '.join(names + optional) or 'none'}"
+                    )
             except InputError as exc:
                 return _error(exc)
             return await call(fn, **data)
+
         return Route(path, handler, methods=["POST"])
 
     s = session
@@ -162,13 +169,17 @@ def create_app(session: EditorSession, *, token: str, port: int) -> Guard:
         return JSONResponse({"error": f"no route {request.url.path}"}, status_code=404)
 
     async def server_error(request, exc):
-        return JSONResponse({"error": f"internal error: {type(exc).__name__}: {exc}"},
-                            status_code=500)
+        return JSONResponse({"error": f"internal error: {type(exc).__name__}: {exc}"}, status_code=500)
 
-    routes = [Route("/", index), Route("/static/{name}", static),
-              Route("/api/info", info), Route("/api/frame/{f}", frame),
-              Route("/api/plate/{f}", plate), Route("/api/track", track_status, methods=["GET"]),
-              *routes_post()]
+    routes = [
+        Route("/", index),
+        Route("/static/{name}", static),
+        Route("/api/info", info),
+        Route("/api/frame/{f}", frame),
+        Route("/api/plate/{f}", plate),
+        Route("/api/track", track_status, methods=["GET"]),
+        *routes_post(),
+    ]
     app = Starlette(routes=routes, exception_handlers={404: not_found, 500: server_error})
     return Guard(app, token=token, port=port)
 
@@ -221,7 +232,8 @@ class EditorServer:
     def start(self) -> EditorServer:
         """Serve in a daemon thread; returns once the server accepts requests."""
         self._thread = threading.Thread(
-            target=lambda: asyncio.run(self.server.serve(sockets=[self.sock])), daemon=True)
+            target=lambda: asyncio.run(self.server.serve(sockets=[self.sock])), daemon=True
+        )
         self._thread.start()
         self._warm()
         for _ in range(500):

@@ -12,6 +12,7 @@ The pose being dragged on the page is a *draft* held here per frame (not on the
 stage) until it is keyed. Pixels are plate pixels: x right, y down, origin at the
 top-left corner.
 """
+
 from __future__ import annotations
 
 import re
@@ -74,8 +75,9 @@ def _points(v, what: str = "points") -> np.ndarray:
 
 def _name(v) -> str:
     if not isinstance(v, str) or not _NAME.match(v):
-        raise InputError(f"snake name {v!r}: expected letters, digits and underscores, not "
-                         "starting with a digit")
+        raise InputError(
+            f"snake name {v!r}: expected letters, digits and underscores, not starting with a digit"
+        )
     return v
 
 
@@ -117,8 +119,9 @@ class EditorSession:
             shot = self.shot()
             return "corrections" if shot.segment_paths and solved_frames(shot) else "setup"
         if requested not in EDIT_LAYERS:
-            raise InputError(f"layer {requested!r}: the editor writes only "
-                             f"{', '.join(EDIT_LAYERS)} (or auto)")
+            raise InputError(
+                f"layer {requested!r}: the editor writes only {', '.join(EDIT_LAYERS)} (or auto)"
+            )
         return requested
 
     def info(self) -> dict:
@@ -135,8 +138,10 @@ class EditorSession:
             plane = shot.plane
             h = shot.model.hierarchy
             rk, tk = K.read_key_poses(shot.stage, shot.segment_paths)
-            keys = sorted({int(f) for t, _ in rk.values() for f in t}
-                          | ({int(f) for f in tk[0]} if tk is not None else set()))
+            keys = sorted(
+                {int(f) for t, _ in rk.values() for f in t}
+                | ({int(f) for f in tk[0]} if tk is not None else set())
+            )
             user, anchor, snakes = set(), set(), []
             seg_index = {n: i for i, n in enumerate(h.names)}
             for prim in S.snake_prims(shot.stage):
@@ -145,25 +150,48 @@ class EditorSession:
                 af = sorted(A.read_anchor_frames(shot.stage, prim.GetName(), seg_index))
                 anchor |= set(af)
                 p = S.snake_params(prim)
-                snakes.append({"name": prim.GetName(), "points": S.point_count(prim),
-                               "segment": str(prim.GetAttribute("fauna:segment").Get() or ""),
-                               "rigid": bool(p.rigid), "user_frames": uf, "anchor_frames": af})
+                snakes.append(
+                    {
+                        "name": prim.GetName(),
+                        "points": S.point_count(prim),
+                        "segment": str(prim.GetAttribute("fauna:segment").Get() or ""),
+                        "rigid": bool(p.rigid),
+                        "user_frames": uf,
+                        "anchor_frames": af,
+                    }
+                )
             pw, ph = proxy_size(plane.width, plane.height)
             colors = segment_colors(len(h))
             return {
-                "shot": str(self.dir), "name": self.dir.name,
-                "frames": [shot.frames.start, shot.frames.stop - 1], "fps": shot.fps,
-                "plate": {"width": plane.width, "height": plane.height,
-                          "units_per_pixel": plane.units_per_pixel},
+                "shot": str(self.dir),
+                "name": self.dir.name,
+                "frames": [shot.frames.start, shot.frames.stop - 1],
+                "fps": shot.fps,
+                "plate": {
+                    "width": plane.width,
+                    "height": plane.height,
+                    "units_per_pixel": plane.units_per_pixel,
+                },
                 "proxy": {"width": pw, "height": ph},
-                "segments": [{"name": n, "parent": int(p),
-                              "color": "#" + "".join(f"{int(255 * c):02x}" for c in colors[i])}
-                             for i, (n, p) in enumerate(zip(h.names, h.parents))],
+                "segments": [
+                    {
+                        "name": n,
+                        "parent": int(p),
+                        "color": "#" + "".join(f"{int(255 * c):02x}" for c in colors[i]),
+                    }
+                    for i, (n, p) in enumerate(zip(h.names, h.parents))
+                ],
                 "snakes": snakes,
-                "timeline": {"keys": keys, "user": sorted(user), "anchors": sorted(anchor),
-                             "solved": sorted(solved_frames(shot))},
-                "layer": self.layer_name(None), "layers": list(EDIT_LAYERS),
-                "undo": [e.label for e in self.undo_stack], "redo": [e.label for e in self.redo_stack],
+                "timeline": {
+                    "keys": keys,
+                    "user": sorted(user),
+                    "anchors": sorted(anchor),
+                    "solved": sorted(solved_frames(shot)),
+                },
+                "layer": self.layer_name(None),
+                "layers": list(EDIT_LAYERS),
+                "undo": [e.label for e in self.undo_stack],
+                "redo": [e.label for e in self.redo_stack],
                 "drafts": sorted(self.drafts),
             }
 
@@ -202,15 +230,24 @@ class EditorSession:
                 tracked = S.tracked_points(prim).get(f)
                 if user is not None:
                     pts, kind = user, "user"
-                    vis = tracked[1] if tracked is not None and len(tracked[1]) == len(user) \
+                    vis = (
+                        tracked[1]
+                        if tracked is not None and len(tracked[1]) == len(user)
                         else np.ones(len(user), bool)
+                    )
                 elif tracked is not None:
                     (pts, vis), kind = tracked, "tracked"
                 else:
                     continue
-                snakes.append({"name": name, "kind": kind, "points": np.round(pts, 3).tolist(),
-                               "visible": [bool(v) for v in vis],
-                               "segment": str(prim.GetAttribute("fauna:segment").Get() or "")})
+                snakes.append(
+                    {
+                        "name": name,
+                        "kind": kind,
+                        "points": np.round(pts, 3).tolist(),
+                        "visible": [bool(v) for v in vis],
+                        "segment": str(prim.GetAttribute("fauna:segment").Get() or ""),
+                    }
+                )
                 held = A.held_anchors(A.read_anchor_frames(shot.stage, name, seg_index), f)
                 if held is not None:
                     af, segs, pos = held
@@ -219,16 +256,31 @@ class EditorSession:
                     if np.any(body):
                         world[body] = to_world(wr, wp, segs[body], pos[body])
                     near = nearest_axis_points(wr, wp, h, segs, world)
-                    anchors.append({"snake": name, "frame": int(af),
-                                    "anchors": np.round(plane.world_to_pixels(world), 2).tolist(),
-                                    "axis": np.round(plane.world_to_pixels(near), 2).tolist()})
+                    anchors.append(
+                        {
+                            "snake": name,
+                            "frame": int(af),
+                            "anchors": np.round(plane.world_to_pixels(world), 2).tolist(),
+                            "axis": np.round(plane.world_to_pixels(near), 2).tolist(),
+                        }
+                    )
             return {
-                "frame": f, "source": source,
-                "outlines": [{"segment": int(s), "points": np.round(o, 2).tolist()}
-                             for s, o in zip(model.anatomy.segments, outlines)],
-                "segments": [{"name": n, "joint": np.round(joints[i], 2).tolist(),
-                              "end": np.round(ends[i], 2).tolist()} for i, n in enumerate(h.names)],
-                "snakes": snakes, "anchors": anchors,
+                "frame": f,
+                "source": source,
+                "outlines": [
+                    {"segment": int(s), "points": np.round(o, 2).tolist()}
+                    for s, o in zip(model.anatomy.segments, outlines)
+                ],
+                "segments": [
+                    {
+                        "name": n,
+                        "joint": np.round(joints[i], 2).tolist(),
+                        "end": np.round(ends[i], 2).tolist(),
+                    }
+                    for i, n in enumerate(h.names)
+                ],
+                "snakes": snakes,
+                "anchors": anchors,
             }
 
     def plate(self, frame: int) -> bytes:
@@ -246,6 +298,7 @@ class EditorSession:
         def read(fr):
             with self._mutex:
                 return self.shot().read_frame(fr)
+
         return make_proxy(f, src, out, read, plate_width=width)
 
     def warm_proxies(self, stop: threading.Event) -> None:
@@ -333,8 +386,11 @@ class EditorSession:
 
     def _plate(self, shot) -> dict:
         plane = shot.plane
-        return dict(plate_size=(plane.width, plane.height), frames=list(shot.frames),
-                    units_per_pixel=plane.units_per_pixel)
+        return dict(
+            plate_size=(plane.width, plane.height),
+            frames=list(shot.frames),
+            units_per_pixel=plane.units_per_pixel,
+        )
 
     def _snake_touch(self, layer: str, *names) -> dict:
         """The whole prim spec of each snake in ``layer`` (creation, point count, flags)."""
@@ -355,9 +411,18 @@ class EditorSession:
 
         def run(shot):
             f = shot.check_frame(frame)
-            S.add_snake(shot.stage, shot.layer(ln), name, f, pts, segment=seg,
-                        rigid=None if rigid is None else bool(rigid), **self._plate(shot))
+            S.add_snake(
+                shot.stage,
+                shot.layer(ln),
+                name,
+                f,
+                pts,
+                segment=seg,
+                rigid=None if rigid is None else bool(rigid),
+                **self._plate(shot),
+            )
             return {"snake": name, "frame": f, "layer": ln}
+
         return self._edit(f"add snake {name}", self._snake_touch(ln, name), run)
 
     def move_point(self, name, frame, index, to, *, layer=None) -> dict:
@@ -373,9 +438,11 @@ class EditorSession:
             pts = S.current_points(S.find_snake(shot.stage, name), f)
             if pts is None:
                 raise InputError(f"snake {name} has no points at frame {f}")
-            S.set_user_points(shot.stage, shot.layer(ln), name, f, move_point(pts, index, to),
-                              **self._plate(shot))
+            S.set_user_points(
+                shot.stage, shot.layer(ln), name, f, move_point(pts, index, to), **self._plate(shot)
+            )
             return {"snake": name, "frame": f, "layer": ln}
+
         return self._edit(f"move point {index} of {name}", self._points_touch(ln, frame, name), run)
 
     def move_snake(self, name, frame, by, rotate=0.0, *, layer=None) -> dict:
@@ -391,9 +458,16 @@ class EditorSession:
             pts = S.current_points(S.find_snake(shot.stage, name), f)
             if pts is None:
                 raise InputError(f"snake {name} has no points at frame {f}")
-            S.set_user_points(shot.stage, shot.layer(ln), name, f,
-                              move_rigid(pts, by, float(rotate or 0.0)), **self._plate(shot))
+            S.set_user_points(
+                shot.stage,
+                shot.layer(ln),
+                name,
+                f,
+                move_rigid(pts, by, float(rotate or 0.0)),
+                **self._plate(shot),
+            )
             return {"snake": name, "frame": f, "layer": ln}
+
         return self._edit(f"move snake {name}", self._points_touch(ln, frame, name), run)
 
     def _resize(self, label, name, frame, change, layer) -> dict:
@@ -408,16 +482,23 @@ class EditorSession:
             if pts is None:
                 raise InputError(f"snake {name} has no user points at frame {f}")
             plate = self._plate(shot)
-            S.set_point_count(shot.stage, shot.layer(ln), name, f, change(pts),
-                              plate_size=plate["plate_size"], frames=plate["frames"])
+            S.set_point_count(
+                shot.stage,
+                shot.layer(ln),
+                name,
+                f,
+                change(pts),
+                plate_size=plate["plate_size"],
+                frames=plate["frames"],
+            )
             return {"snake": name, "frame": f, "layer": ln}
+
         return self._edit(label, self._snake_touch(ln, name), run)
 
     def append_point(self, name, frame, point, *, layer=None) -> dict:
         """Add a point at the end of snake ``name`` (a snake being drawn: one user frame)."""
         name, xy = _name(name), _xy(point, "point")
-        return self._resize(f"add a point to {name}", name, frame,
-                            lambda p: np.vstack([p, xy[None]]), layer)
+        return self._resize(f"add a point to {name}", name, frame, lambda p: np.vstack([p, xy[None]]), layer)
 
     def delete_point(self, name, frame, index, *, layer=None) -> dict:
         """Delete point ``index`` of snake ``name`` (a snake being drawn: one user frame)."""
@@ -427,9 +508,11 @@ class EditorSession:
             if not 0 <= index < len(p):
                 raise InputError(f"point index {index} outside 0..{len(p) - 1}")
             if len(p) <= 2:
-                raise InputError(f"snake {name} has 2 points, the fewest a snake has; "
-                                 "remove the snake instead")
+                raise InputError(
+                    f"snake {name} has 2 points, the fewest a snake has; remove the snake instead"
+                )
             return np.delete(p, index, axis=0)
+
         return self._resize(f"delete point {index} of {name}", name, frame, change, layer)
 
     def remove_snake(self, name) -> dict:
@@ -442,6 +525,7 @@ class EditorSession:
             layers = [shot.layer(n) for n in EDIT_LAYERS]
             touched = S.remove_snake(shot.stage, layers, name)
             return {"snake": name, "layers": len(touched)}
+
         touches = {n: ([f"{SNAKES}/{name}"], ()) for n in EDIT_LAYERS}
         return self._edit(f"remove snake {name}", touches, run)
 
@@ -454,8 +538,7 @@ class EditorSession:
             shot = self.shot()
             f = shot.check_frame(frame)
             if names is None:
-                todo = [p.GetName() for p in S.snake_prims(shot.stage)
-                        if S.current_points(p, f) is not None]
+                todo = [p.GetName() for p in S.snake_prims(shot.stage) if S.current_points(p, f) is not None]
             else:
                 todo = [_name(n) for n in names]
             if not todo:
@@ -463,9 +546,19 @@ class EditorSession:
 
             def run(shot):
                 out = S.snap_snakes(shot, shot.layer(ln), f, todo)
-                return {"frame": f, "layer": ln, "snakes": [
-                    {"name": str(p.name), "moved_mean": float(np.linalg.norm(n - o, axis=1).mean()),
-                     "moved_max": float(np.linalg.norm(n - o, axis=1).max())} for p, o, n in out]}
+                return {
+                    "frame": f,
+                    "layer": ln,
+                    "snakes": [
+                        {
+                            "name": str(p.name),
+                            "moved_mean": float(np.linalg.norm(n - o, axis=1).mean()),
+                            "moved_max": float(np.linalg.norm(n - o, axis=1).max()),
+                        }
+                        for p, o, n in out
+                    ],
+                }
+
             label = f"snap {todo[0]}" if len(todo) == 1 else f"snap {len(todo)} snakes"
             return self._edit(label, self._points_touch(ln, f, *todo), run)
 
@@ -483,8 +576,7 @@ class EditorSession:
             shot = self.shot()
             f = shot.check_frame(frame)
             if names is None:
-                todo = [p.GetName() for p in S.snake_prims(shot.stage)
-                        if S.current_points(p, f) is not None]
+                todo = [p.GetName() for p in S.snake_prims(shot.stage) if S.current_points(p, f) is not None]
             else:
                 todo = [_name(n) for n in names]
             if not todo:
@@ -494,10 +586,9 @@ class EditorSession:
                 out = io.StringIO()
                 with contextlib.redirect_stdout(out):  # the verb's report, for the page
                     for n in todo:
-                        anchor_verb.main([str(self.dir), "--frame", str(f), "--name", n,
-                                          "--layer", ln])
-                return {"frame": f, "layer": ln, "snakes": todo,
-                        "lines": out.getvalue().splitlines()}
+                        anchor_verb.main([str(self.dir), "--frame", str(f), "--name", n, "--layer", ln])
+                return {"frame": f, "layer": ln, "snakes": todo, "lines": out.getvalue().splitlines()}
+
             label = f"anchor {todo[0]}" if len(todo) == 1 else f"anchor {len(todo)} snakes"
             return self._edit(label, {ln: ([f"{ANCHORS}/{n}" for n in todo], ())}, run)
 
@@ -509,9 +600,11 @@ class EditorSession:
         ln = self.layer_name(layer)
 
         def run(shot):
-            S.set_snake_segment(shot.stage, shot.layer(ln), name, str(segment or ""),
-                                shot.model.hierarchy.names)
+            S.set_snake_segment(
+                shot.stage, shot.layer(ln), name, str(segment or ""), shot.model.hierarchy.names
+            )
             return {"snake": name, "segment": str(segment or ""), "layer": ln}
+
         return self._edit(f"assign {name} to {segment or 'nearest'}", self._snake_touch(ln, name), run)
 
     # --- pose --------------------------------------------------------------
@@ -533,8 +626,7 @@ class EditorSession:
             shot = self.shot()
             f, s, to = shot.check_frame(frame), self._segment(segment), _xy(to, "to")
             d = self._draft(f)
-            d.rotations = P.turn_in_plane(shot.model.hierarchy, d.rotations, d.translation, s, to,
-                                          shot.plane)
+            d.rotations = P.turn_in_plane(shot.model.hierarchy, d.rotations, d.translation, s, to, shot.plane)
             d.turned.add(s)
             return self.frame(f)
 
@@ -572,19 +664,31 @@ class EditorSession:
             elif d is not None and (d.turned or d.moved):
                 segs, moved = sorted(d.turned), d.moved
             else:
-                raise InputError(f"nothing to key at frame {f}: drag a segment's end or the root "
-                                 "first, or key the whole pose")
+                raise InputError(
+                    f"nothing to key at frame {f}: drag a segment's end or the root "
+                    "first, or key the whole pose"
+                )
             paths = [str(p) for p in shot.segment_paths]
             samples = [(f"{paths[i]}.{K.KEY_ROTATION}", f) for i in segs]
             if moved:
                 samples.append((f"{paths[0]}.{K.KEY_TRANSLATION}", f))
 
             def run(shot):
-                n = K.write_key(shot.layer(ln), shot.segment_paths, f,
-                                rotations={i: r[i] for i in segs},
-                                root_translate=t + h.rest_offsets[0] if moved else None)
-                return {"frame": f, "layer": ln, "samples": n,
-                        "segments": [h.names[i] for i in segs], "root": moved}
+                n = K.write_key(
+                    shot.layer(ln),
+                    shot.segment_paths,
+                    f,
+                    rotations={i: r[i] for i in segs},
+                    root_translate=t + h.rest_offsets[0] if moved else None,
+                )
+                return {
+                    "frame": f,
+                    "layer": ln,
+                    "samples": n,
+                    "segments": [h.names[i] for i in segs],
+                    "root": moved,
+                }
+
             out = self._edit(f"key frame {f}", {ln: ((), samples)}, run)
             self.drafts.pop(f, None)
             return out

@@ -7,6 +7,7 @@ The track takes the shot lock itself: while it runs, the page's edits are refuse
 with the lock's message. Cancel sends SIGTERM to the job (the CLI's checkpoints
 keep what was tracked; the kernel releases the lock).
 """
+
 from __future__ import annotations
 
 import os
@@ -54,8 +55,14 @@ class TrackJob:
     def start(self) -> TrackJob:
         master, slave = os.openpty()
         try:
-            self._proc = subprocess.Popen(self.args, stdin=subprocess.DEVNULL, stdout=slave,
-                                          stderr=slave, close_fds=True, start_new_session=True)
+            self._proc = subprocess.Popen(
+                self.args,
+                stdin=subprocess.DEVNULL,
+                stdout=slave,
+                stderr=slave,
+                close_fds=True,
+                start_new_session=True,
+            )
         finally:
             os.close(slave)
         self.state = "running"
@@ -81,8 +88,7 @@ class TrackJob:
         os.close(fd)
         self.returncode = self._proc.wait()
         self.ended = time.time()
-        self.state = ("cancelled" if self._cancelled else
-                      "done" if self.returncode == 0 else "failed")
+        self.state = "cancelled" if self._cancelled else "done" if self.returncode == 0 else "failed"
 
     def _line(self, line: str) -> None:
         line = line.strip()
@@ -112,7 +118,13 @@ class TrackJob:
     def status(self) -> dict:
         """The job as JSON for the page."""
         end = self.ended or time.time()
-        return {"state": self.state, "done": self.done, "total": self.total,
-                "frames": list(self.frames) if self.frames else None, "log": self.lines[-12:],
-                "returncode": self.returncode, "seconds": round(end - self.started, 2),
-                "command": " ".join(["fauna-usd"] + self.args[3:])}
+        return {
+            "state": self.state,
+            "done": self.done,
+            "total": self.total,
+            "frames": list(self.frames) if self.frames else None,
+            "log": self.lines[-12:],
+            "returncode": self.returncode,
+            "seconds": round(end - self.started, 2),
+            "command": " ".join(["fauna-usd"] + self.args[3:]),
+        }

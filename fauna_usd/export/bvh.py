@@ -8,6 +8,7 @@ proportions applied, :mod:`fauna_usd.proportions`), an End Site
 along the axis of every leaf segment. Lengths are world units times
 ``scale`` (``scale=100`` turns metres into centimetres).
 """
+
 from __future__ import annotations
 
 import os
@@ -25,8 +26,15 @@ def _zyx_degrees(q: np.ndarray) -> np.ndarray:
     return e[..., ::-1]
 
 
-def export_bvh(model: Model, root_translate: np.ndarray, rotations: np.ndarray,
-               out_path: str | Path, *, fps: float, scale: float = 1.0) -> None:
+def export_bvh(
+    model: Model,
+    root_translate: np.ndarray,
+    rotations: np.ndarray,
+    out_path: str | Path,
+    *,
+    fps: float,
+    scale: float = 1.0,
+) -> None:
     """Write a BVH file of the motion (atomically).
 
     Parameters
@@ -78,8 +86,9 @@ def export_bvh(model: Model, root_translate: np.ndarray, rotations: np.ndarray,
 
     walk(0)
     angles = _zyx_degrees(np.asarray(rotations, float))  # (T, N, 3)
-    frames = np.concatenate([np.asarray(root_translate, float) * scale,
-                             angles[:, order].reshape(len(angles), -1)], axis=1)
+    frames = np.concatenate(
+        [np.asarray(root_translate, float) * scale, angles[:, order].reshape(len(angles), -1)], axis=1
+    )
     lines.append("MOTION")
     lines.append(f"Frames: {len(frames)}")
     lines.append(f"Frame Time: {1.0 / fps:.8f}")

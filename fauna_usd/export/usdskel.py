@@ -9,6 +9,7 @@ SkelRoot per creature with each ellipsoid as a rigidly skinned mesh so every
 DCC shows geometry (rest transforms and meshes are the given model's, a
 shot's with its proportions applied); stage metadata (metersPerUnit, upAxis, rates, range).
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -67,9 +68,17 @@ def ellipsoid_mesh(rings: int = 10, segments: int = 16) -> tuple[np.ndarray, lis
     return np.array(pts), counts, idx
 
 
-def export_usdskel(model: Model, times: np.ndarray, root_translate: np.ndarray,
-                   rotations: np.ndarray, out_path: str | Path, *, fps: float,
-                   meters_per_unit: float = 1.0, name: str = "Creature") -> None:
+def export_usdskel(
+    model: Model,
+    times: np.ndarray,
+    root_translate: np.ndarray,
+    rotations: np.ndarray,
+    out_path: str | Path,
+    *,
+    fps: float,
+    meters_per_unit: float = 1.0,
+    name: str = "Creature",
+) -> None:
     """Write ``out_path`` with a SkelRoot holding the skeleton, animation and meshes.
 
     Parameters
@@ -93,8 +102,9 @@ def export_usdskel(model: Model, times: np.ndarray, root_translate: np.ndarray,
     out_path = Path(out_path)
     layer = Sdf.Layer.CreateAnonymous(out_path.suffix)
     stage = Usd.Stage.Open(layer)
-    author_stage_metadata(stage, meters_per_unit=meters_per_unit, fps=fps, start=float(times[0]),
-                          end=float(times[-1]))
+    author_stage_metadata(
+        stage, meters_per_unit=meters_per_unit, fps=fps, start=float(times[0]), end=float(times[-1])
+    )
     root = UsdSkel.Root.Define(stage, f"/{name}")
     stage.SetDefaultPrim(root.GetPrim())
     skel = UsdSkel.Skeleton.Define(stage, f"/{name}/Skeleton")

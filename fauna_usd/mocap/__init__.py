@@ -6,6 +6,7 @@ joint positions by forward kinematics; :func:`model_from_motion` and
 :func:`pose_from_motion` turn a motion's skeleton and frames into a
 :class:`fauna_usd.kinematics.Model` and its poses (metres).
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -15,13 +16,33 @@ from .asf import read_asf_amc
 from .bvh import read_bvh
 from .deepmimic import read_deepmimic
 from .model import joint_name_map, limb_chain, model_from_motion, pose_from_motion, segment_names
-from .motion import (Motion, axis_rotations, end_site_positions, guess_unit_scale,
-                     joint_frames, joint_positions)
+from .motion import (
+    Motion,
+    axis_rotations,
+    end_site_positions,
+    guess_unit_scale,
+    joint_frames,
+    joint_positions,
+)
 
-__all__ = ["Motion", "axis_rotations", "end_site_positions", "guess_unit_scale",
-           "joint_frames", "joint_positions", "read_bvh", "read_asf_amc", "read_deepmimic",
-           "load_motion", "model_from_motion", "pose_from_motion", "segment_names",
-           "joint_name_map", "limb_chain", "SUFFIXES"]
+__all__ = [
+    "Motion",
+    "axis_rotations",
+    "end_site_positions",
+    "guess_unit_scale",
+    "joint_frames",
+    "joint_positions",
+    "read_bvh",
+    "read_asf_amc",
+    "read_deepmimic",
+    "load_motion",
+    "model_from_motion",
+    "pose_from_motion",
+    "segment_names",
+    "joint_name_map",
+    "limb_chain",
+    "SUFFIXES",
+]
 
 #: Motion file suffixes :func:`load_motion` reads.
 SUFFIXES = (".bvh", ".amc", ".txt", ".json")
@@ -31,8 +52,10 @@ def _find_skeleton(path: Path, suffix: str, guesses: list) -> Path:
     for g in guesses:
         if g.is_file():
             return g
-    raise InputError(f"{path}: no skeleton given and none found (looked for "
-                     f"{', '.join(str(g) for g in guesses)}); pass skeleton=<{suffix} file>")
+    raise InputError(
+        f"{path}: no skeleton given and none found (looked for "
+        f"{', '.join(str(g) for g in guesses)}); pass skeleton=<{suffix} file>"
+    )
 
 
 def load_motion(path, skeleton=None, *, unit_scale: float | None = None) -> Motion:
@@ -72,9 +95,12 @@ def load_motion(path, skeleton=None, *, unit_scale: float | None = None) -> Moti
     if suffix in (".txt", ".json"):
         if skeleton is None:
             char = path.stem.split("_")[0]
-            guesses = [path.parent.parent / "characters" / f"{char}{suffix}",
-                       path.parent / "characters" / f"{char}{suffix}"]
+            guesses = [
+                path.parent.parent / "characters" / f"{char}{suffix}",
+                path.parent / "characters" / f"{char}{suffix}",
+            ]
             skeleton = _find_skeleton(path, "character", guesses)
         return read_deepmimic(path, skeleton)
-    raise InputError(f"{path}: unknown motion file suffix {path.suffix!r}; expected one of "
-                     f"{', '.join(SUFFIXES)}")
+    raise InputError(
+        f"{path}: unknown motion file suffix {path.suffix!r}; expected one of {', '.join(SUFFIXES)}"
+    )

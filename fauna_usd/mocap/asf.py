@@ -20,6 +20,7 @@ rotation list is applied in the order written: ``rx ry rz`` and ``XYZ`` mean
 ``Rz @ Ry @ Rx``). Frame ``i`` of the motion is the ``i``-th AMC record
 (labelled ``i + 1`` in CMU files).
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -55,9 +56,16 @@ def _num(path, line_no, tok, what):
 
 def _parse_asf(path: Path) -> dict:
     lines = _read_lines(path, "ASF")
-    asf = {"length": 1.0, "angle": "deg", "root_order": ["TX", "TY", "TZ", "RX", "RY", "RZ"],
-           "root_axis": "XYZ", "root_position": [0.0, 0.0, 0.0],
-           "root_orientation": [0.0, 0.0, 0.0], "bones": {}, "children": {}}
+    asf = {
+        "length": 1.0,
+        "angle": "deg",
+        "root_order": ["TX", "TY", "TZ", "RX", "RY", "RZ"],
+        "root_axis": "XYZ",
+        "root_position": [0.0, 0.0, 0.0],
+        "root_orientation": [0.0, 0.0, 0.0],
+        "bones": {},
+        "children": {},
+    }
     section, bone = None, None
     for k, raw in enumerate(lines):
         line_no = k + 1
@@ -68,7 +76,7 @@ def _parse_asf(path: Path) -> dict:
         if s.startswith(":"):
             section = tok[0][1:].lower()
             if section in ("units",) and len(tok) > 1:
-                tok = tok[1:]   # ":units length 0.45" on one line
+                tok = tok[1:]  # ":units length 0.45" on one line
             else:
                 continue
         if section == "units":
@@ -93,8 +101,15 @@ def _parse_asf(path: Path) -> dict:
         elif section == "bonedata":
             key = tok[0].lower()
             if key == "begin":
-                bone = {"line": line_no, "dof": [], "axis": [0.0, 0.0, 0.0], "order": "XYZ",
-                        "direction": None, "length": None, "name": None}
+                bone = {
+                    "line": line_no,
+                    "dof": [],
+                    "axis": [0.0, 0.0, 0.0],
+                    "order": "XYZ",
+                    "direction": None,
+                    "length": None,
+                    "name": None,
+                }
             elif bone is None:
                 raise InputError(f"{path}:{line_no}: {tok[0]!r} outside a begin/end bone block")
             elif key == "end":
@@ -115,13 +130,11 @@ def _parse_asf(path: Path) -> dict:
                 bone["length"] = _num(path, line_no, tok[1], "length")
             elif key == "axis":
                 if len(tok) != 5:
-                    raise InputError(f"{path}:{line_no}: axis needs 3 angles and an order "
-                                     "like XYZ")
+                    raise InputError(f"{path}:{line_no}: axis needs 3 angles and an order like XYZ")
                 bone["axis"] = [_num(path, line_no, t, "axis") for t in tok[1:4]]
                 bone["order"] = tok[4].upper()
                 if sorted(bone["order"]) != ["X", "Y", "Z"]:
-                    raise InputError(f"{path}:{line_no}: axis order {tok[4]!r} is not a "
-                                     "permutation of XYZ")
+                    raise InputError(f"{path}:{line_no}: axis order {tok[4]!r} is not a permutation of XYZ")
             elif key == "dof":
                 dof = [t.lower() for t in tok[1:]]
                 bad = [d for d in dof if d not in _ROT_DOFS + _TRANS_DOFS + ("l",)]
@@ -171,8 +184,9 @@ def _parse_amc(path: Path, dof_counts: dict) -> tuple:
         if len(tok) == 1 and tok[0].isdigit():
             if n_frames and len(seen) != len(values):
                 missing = sorted(set(values) - seen)
-                raise InputError(f"{path}:{k + 1}: frame {n_frames - 1 + (first or 0)} lacks "
-                                 f"joints {missing}")
+                raise InputError(
+                    f"{path}:{k + 1}: frame {n_frames - 1 + (first or 0)} lacks joints {missing}"
+                )
             first = int(tok[0]) if first is None else first
             n_frames += 1
             seen = set()
@@ -185,8 +199,10 @@ def _parse_amc(path: Path, dof_counts: dict) -> tuple:
         if name in seen:
             raise InputError(f"{path}:{k + 1}: joint {name!r} given twice in one frame")
         if len(tok) - 1 != dof_counts[name]:
-            raise InputError(f"{path}:{k + 1}: joint {name!r} has {len(tok) - 1} values, the "
-                             f"ASF declares {dof_counts[name]} dof")
+            raise InputError(
+                f"{path}:{k + 1}: joint {name!r} has {len(tok) - 1} values, the "
+                f"ASF declares {dof_counts[name]} dof"
+            )
         seen.add(name)
         values[name].append(tok[1:])
         where[name].append(k + 1)
@@ -246,8 +262,10 @@ def read_asf_amc(asf_path, amc_path, *, fps: float = 120.0) -> Motion:
         raise InputError(f"{asf_path}: bones {unplaced} are not in the :hierarchy")
     for name in names[1:]:
         if any(d in _TRANS_DOFS or d == "l" for d in bones[name]["dof"]):
-            raise InputError(f"{asf_path}: bone {name!r} has translation/length dof "
-                             f"{bones[name]['dof']}; only rotations are supported on bones")
+            raise InputError(
+                f"{asf_path}: bone {name!r} has translation/length dof "
+                f"{bones[name]['dof']}; only rotations are supported on bones"
+            )
 
     dof_counts = {"root": len(asf["root_order"])}
     dof_counts.update({b: len(bones[b]["dof"]) for b in names[1:] if bones[b]["dof"]})
@@ -289,13 +307,22 @@ def read_asf_amc(asf_path, amc_path, *, fps: float = 120.0) -> Motion:
         m = _ordered_rotation(to_rad(values[names[i]]), "".join(d[1] for d in b["dof"]))
         c = _ordered_rotation(asf_rad(b["axis"]), b["order"])
         quats[:, i] = _conjugated(c, m)
-    return Motion(names=names, parents=parents, offsets=offsets, end_sites=end_sites,
-                  rotations=quats, root_positions=root_pos, fps=float(fps),
-                  unit_scale=0.0254 / asf["length"], source=f"{asf_path} + {amc_path}",
-                  unit_note=f"ASF :units length {asf['length']} (1/{asf['length']} inch a unit)")
+    return Motion(
+        names=names,
+        parents=parents,
+        offsets=offsets,
+        end_sites=end_sites,
+        rotations=quats,
+        root_positions=root_pos,
+        fps=float(fps),
+        unit_scale=0.0254 / asf["length"],
+        source=f"{asf_path} + {amc_path}",
+        unit_note=f"ASF :units length {asf['length']} (1/{asf['length']} inch a unit)",
+    )
 
 
 def _conjugated(c: np.ndarray, m: np.ndarray) -> np.ndarray:
     """``C M C^-1`` as quaternions (``c`` (4,), ``m`` (F, 4))."""
-    return rot.multiply(rot.multiply(np.broadcast_to(c, m.shape), m),
-                        np.broadcast_to(rot.conjugate(c), m.shape))
+    return rot.multiply(
+        rot.multiply(np.broadcast_to(c, m.shape), m), np.broadcast_to(rot.conjugate(c), m.shape)
+    )

@@ -9,6 +9,7 @@ and braces on the keyword line. BVH states no length unit: pass
 ``unit_scale`` (metres per unit) or let :func:`~.motion.guess_unit_scale`
 guess it from the rest skeleton's height.
 """
+
 from __future__ import annotations
 
 import re
@@ -43,8 +44,8 @@ def _floats(path, line_no, tokens, n, what):
 def _parse_hierarchy(path, lines):
     """Joints, offsets, end sites and channels; returns them and the MOTION line index."""
     names, parents, offsets, channels, end_sites = [], [], [], [], []
-    stack = []          # open items: joint index, or ("end", joint index)
-    pending = None      # item declared, waiting for its "{"
+    stack = []  # open items: joint index, or ("end", joint index)
+    pending = None  # item declared, waiting for its "{"
     for k, raw in enumerate(lines):
         line_no = k + 1
         tokens = raw.split()
@@ -62,7 +63,7 @@ def _parse_hierarchy(path, lines):
         if key in ("ROOT", "JOINT"):
             if pending is not None:
                 _fail(path, line_no, f"{key} before the '{{' of the previous joint")
-            name = raw.strip()[len(tokens[0]):].strip()
+            name = raw.strip()[len(tokens[0]) :].strip()
             opens = name.endswith("{")
             name = name.rstrip("{").strip()
             if not name:
@@ -78,8 +79,12 @@ def _parse_hierarchy(path, lines):
             if name in names:
                 _fail(path, line_no, f"joint name {name!r} is used twice")
             if len(stack) >= MAX_JOINT_DEPTH:
-                _fail(path, line_no, f"joint {name!r} is nested {len(stack) + 1} deep; at most "
-                      f"{MAX_JOINT_DEPTH} levels are supported")
+                _fail(
+                    path,
+                    line_no,
+                    f"joint {name!r} is nested {len(stack) + 1} deep; at most "
+                    f"{MAX_JOINT_DEPTH} levels are supported",
+                )
             names.append(name)
             parents.append(parent)
             offsets.append(None)
@@ -131,14 +136,14 @@ def _parse_hierarchy(path, lines):
                 _fail(path, line_no, "CHANNELS needs a count then the channel names")
             names_ = tokens[2:]
             if len(names_) != n:
-                _fail(path, line_no, f"CHANNELS says {n} channels but names {len(names_)}: "
-                      f"{' '.join(names_)!r}")
+                _fail(
+                    path, line_no, f"CHANNELS says {n} channels but names {len(names_)}: {' '.join(names_)!r}"
+                )
             parsed = []
             for c in names_:
                 m = _CHANNEL.match(c)
                 if not m:
-                    _fail(path, line_no, f"unknown channel {c!r} (expected X/Y/Z + "
-                          "position/rotation)")
+                    _fail(path, line_no, f"unknown channel {c!r} (expected X/Y/Z + position/rotation)")
                 parsed.append((m.group(2).lower(), m.group(1).lower()))
             channels[item] = parsed
         else:
@@ -199,8 +204,7 @@ def read_bvh(path, *, unit_scale: float | None = None) -> Motion:
         raise InputError(f"{path}: MOTION lacks 'Frames:' or 'Frame Time:' (file truncated?)")
     n_frames, frame_time = header["frames"], header["time"]
     if n_frames < 1 or not frame_time > 0:
-        raise InputError(f"{path}: needs Frames >= 1 and Frame Time > 0, "
-                         f"got {n_frames} and {frame_time}")
+        raise InputError(f"{path}: needs Frames >= 1 and Frame Time > 0, got {n_frames} and {frame_time}")
 
     n_ch = sum(len(c) for c in channels)
     data_lines = [(i + 1, s) for i, s in enumerate(lines[j:], start=j) if s.strip()]
@@ -212,21 +216,26 @@ def read_bvh(path, *, unit_scale: float | None = None) -> Motion:
         for f, (line_no, s) in enumerate(data_lines):
             toks = s.split()
             if len(toks) != n_ch:
-                _fail(path, line_no, f"frame {f} has {len(toks)} values, the hierarchy "
-                      f"declares {n_ch} channels")
+                _fail(
+                    path, line_no, f"frame {f} has {len(toks)} values, the hierarchy declares {n_ch} channels"
+                )
             try:
                 [float(t) for t in toks]
             except ValueError:
                 _fail(path, line_no, f"frame {f} has a non-number")
         if len(data_lines) < n_frames:
-            raise InputError(f"{path}: Frames: {n_frames} but only {len(data_lines)} frame "
-                             "lines (file truncated?)")
+            raise InputError(
+                f"{path}: Frames: {n_frames} but only {len(data_lines)} frame lines (file truncated?)"
+            )
         _fail(path, data_lines[n_frames][0], f"more frame lines than Frames: {n_frames}")
     values = values.reshape(n_frames, n_ch)
     bad = np.flatnonzero(~np.all(np.isfinite(values), axis=1))
     if len(bad):
-        _fail(path, data_lines[int(bad[0])][0], f"frame {int(bad[0])} has a value that is not "
-              "a finite number (nan or inf)")
+        _fail(
+            path,
+            data_lines[int(bad[0])][0],
+            f"frame {int(bad[0])} has a value that is not a finite number (nan or inf)",
+        )
     for i, o in enumerate(offsets):
         if not np.all(np.isfinite(o)):
             raise InputError(f"{path}: joint {names[i]!r} has an OFFSET that is not finite")
@@ -262,7 +271,16 @@ def read_bvh(path, *, unit_scale: float | None = None) -> Motion:
     fps = 1.0 / frame_time
     if abs(fps - round(fps)) < 0.01:  # "Frame Time: .0083333" means 120 fps
         fps = float(round(fps))
-    return Motion(names=names, parents=parents, offsets=offsets, end_sites=end_sites,
-                  rotations=quats, root_positions=root_pos, fps=fps,
-                  unit_scale=float(unit_scale), translations=trans, source=str(path),
-                  unit_note=note)
+    return Motion(
+        names=names,
+        parents=parents,
+        offsets=offsets,
+        end_sites=end_sites,
+        rotations=quats,
+        root_positions=root_pos,
+        fps=fps,
+        unit_scale=float(unit_scale),
+        translations=trans,
+        source=str(path),
+        unit_note=note,
+    )

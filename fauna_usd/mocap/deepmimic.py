@@ -14,6 +14,7 @@ joint's end site is taken as twice its body's ``Attach`` offset (the far
 side of a body centred there), none when that is zero. ``AttachTheta``
 must be zero (no DeepMimic character we know uses it).
 """
+
 from __future__ import annotations
 
 import json
@@ -75,14 +76,18 @@ def read_deepmimic(motion_path, character_path) -> Motion:
         except (KeyError, TypeError, ValueError) as e:
             raise InputError(f"{character_path}: joint #{k} lacks or mangles {e}") from None
         if jid != k or (k == 0) != (parent == -1) or parent >= k:
-            raise InputError(f"{character_path}: joint {name!r} has ID {jid} and parent "
-                             f"{parent}; expected IDs 0.. with parents first, root first")
+            raise InputError(
+                f"{character_path}: joint {name!r} has ID {jid} and parent "
+                f"{parent}; expected IDs 0.. with parents first, root first"
+            )
         if kind not in _WIDTH:
-            raise InputError(f"{character_path}: joint {name!r} has type {kind!r}, expected "
-                             f"one of {', '.join(_WIDTH)}")
+            raise InputError(
+                f"{character_path}: joint {name!r} has type {kind!r}, expected one of {', '.join(_WIDTH)}"
+            )
         if any(theta):
-            raise InputError(f"{character_path}: joint {name!r} has a non-zero AttachTheta "
-                             f"{theta}; not supported")
+            raise InputError(
+                f"{character_path}: joint {name!r} has a non-zero AttachTheta {theta}; not supported"
+            )
         names.append(name)
         parents.append(parent)
         offsets.append(off if k else [0.0, 0.0, 0.0])
@@ -106,11 +111,15 @@ def read_deepmimic(motion_path, character_path) -> Motion:
     except (ValueError, TypeError):
         lens = [len(f) if isinstance(f, list) else -1 for f in frames]
         bad = next(i for i, ln in enumerate(lens) if ln != width)
-        raise InputError(f"{motion_path}: frame {bad} has {lens[bad]} values, character "
-                         f"{character_path.name} needs {width}") from None
+        raise InputError(
+            f"{motion_path}: frame {bad} has {lens[bad]} values, character "
+            f"{character_path.name} needs {width}"
+        ) from None
     if data.ndim != 2 or data.shape[1] != width:
-        raise InputError(f"{motion_path}: frames have {data.shape[-1]} values, character "
-                         f"{character_path.name} needs {width}")
+        raise InputError(
+            f"{motion_path}: frames have {data.shape[-1]} values, character "
+            f"{character_path.name} needs {width}"
+        )
     dt = data[:, 0]
     if not np.any(dt > 0):
         raise InputError(f"{motion_path}: no frame has a positive dt")
@@ -126,10 +135,17 @@ def read_deepmimic(motion_path, character_path) -> Motion:
         if kinds[i] == "spherical":
             quats[:, i] = rot.normalize(data[:, [col + 1, col + 2, col + 3, col]])
         elif kinds[i] == "revolute":
-            quats[:, i] = rot.from_axis_angle(np.broadcast_to([0.0, 0.0, 1.0], (n_frames, 3)),
-                                              data[:, col])
+            quats[:, i] = rot.from_axis_angle(np.broadcast_to([0.0, 0.0, 1.0], (n_frames, 3)), data[:, col])
         col += _WIDTH[kinds[i]]
-    return Motion(names=names, parents=parents, offsets=offsets, end_sites=end_sites,
-                  rotations=quats, root_positions=data[:, 1:4], fps=fps, unit_scale=1.0,
-                  source=f"{motion_path} + {character_path}",
-                  unit_note="DeepMimic files are in metres")
+    return Motion(
+        names=names,
+        parents=parents,
+        offsets=offsets,
+        end_sites=end_sites,
+        rotations=quats,
+        root_positions=data[:, 1:4],
+        fps=fps,
+        unit_scale=1.0,
+        source=f"{motion_path} + {character_path}",
+        unit_note="DeepMimic files are in metres",
+    )

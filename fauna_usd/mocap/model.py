@@ -14,6 +14,7 @@ Segment names are the joint names made valid USD prim names by
 ``Bip01 L Thigh`` -> ``Bip01_L_Thigh``); ``joint_name_map(motion)`` gives
 the mapping from file names to segment names.
 """
+
 from __future__ import annotations
 
 import re
@@ -25,10 +26,39 @@ from ..errors import InputError
 from ..kinematics import Anatomy, Hierarchy, Model
 from .motion import Motion
 
-_ARM = ("arm", "shoulder", "clavicle", "collar", "hand", "finger", "thumb", "wrist",
-        "elbow", "humerus", "radius", "index", "middle", "ring", "pinky")
-_LEG = ("leg", "thigh", "femur", "tibia", "knee", "foot", "toe", "ankle", "hip", "calf",
-        "shin", "heel", "paw", "hock")
+_ARM = (
+    "arm",
+    "shoulder",
+    "clavicle",
+    "collar",
+    "hand",
+    "finger",
+    "thumb",
+    "wrist",
+    "elbow",
+    "humerus",
+    "radius",
+    "index",
+    "middle",
+    "ring",
+    "pinky",
+)
+_LEG = (
+    "leg",
+    "thigh",
+    "femur",
+    "tibia",
+    "knee",
+    "foot",
+    "toe",
+    "ankle",
+    "hip",
+    "calf",
+    "shin",
+    "heel",
+    "paw",
+    "hock",
+)
 _SPINE = ("spine", "back", "chest", "thorax", "torso", "abdomen", "waist", "pelvis")
 _TAIL = ("tail",)
 _FRONT = ("front", "fore")
@@ -82,9 +112,8 @@ def limb_chain(name: str) -> tuple[str, str]:
         side = "L"
     elif any(w in ("r", "right") for w in words):
         side = "R"
-    elif words and words[0][:1] in ("l", "r") and any(
-            words[0][1:].startswith(k) for k in _ARM + _LEG):
-        side = words[0][0].upper()      # CMU ASF: lfemur, rhumerus
+    elif words and words[0][:1] in ("l", "r") and any(words[0][1:].startswith(k) for k in _ARM + _LEG):
+        side = words[0][0].upper()  # CMU ASF: lfemur, rhumerus
     limb = ""
     if any(k in joined for k in _TAIL):
         limb = "tail"
@@ -112,10 +141,10 @@ def _chains(motion: Motion) -> list:
         c = limb + side if limb in ("arm", "leg") else limb
         p = motion.parents[i]
         if not c and p >= 0 and chains[p] not in ("", "spine"):
-            c = chains[p]        # fingers, toes, end joints below a limb
+            c = chains[p]  # fingers, toes, end joints below a limb
         chains.append(c)
     if motion.names and chains[0] == "spine":
-        chains[0] = ""           # the root (pelvis) moves the whole body
+        chains[0] = ""  # the root (pelvis) moves the whole body
     return _quadruped_chains(motion, chains)
 
 
@@ -155,14 +184,19 @@ def _axis_quat(axis: np.ndarray) -> np.ndarray:
     c = np.cross(y, axis)
     s = np.linalg.norm(c, axis=-1)
     ang = np.arctan2(s, axis @ y)
-    ax = np.where(s[:, None] > 1e-9, c / np.where(s > 1e-9, s, 1.0)[:, None],
-                  np.array([1.0, 0.0, 0.0]))
+    ax = np.where(s[:, None] > 1e-9, c / np.where(s > 1e-9, s, 1.0)[:, None], np.array([1.0, 0.0, 0.0]))
     return rot.from_axis_angle(ax, ang)
 
 
-def model_from_motion(motion: Motion, *, name: str, scale: float | None = None,
-                      radius_fraction: float = 0.15, min_radius: float = 0.01,
-                      min_bone: float = 1e-6) -> Model:
+def model_from_motion(
+    motion: Motion,
+    *,
+    name: str,
+    scale: float | None = None,
+    radius_fraction: float = 0.15,
+    min_radius: float = 0.01,
+    min_bone: float = 1e-6,
+) -> Model:
     """A :class:`~fauna_usd.kinematics.Model` with one segment per joint of ``motion``.
 
     Parameters
@@ -201,8 +235,10 @@ def model_from_motion(motion: Motion, *, name: str, scale: float | None = None,
         raise InputError(f"model_from_motion needs a Motion, got {type(motion).__name__}")
     s = motion.unit_scale if scale is None else float(scale)
     if not (s > 0 and radius_fraction > 0 and min_radius > 0 and min_bone >= 0):
-        raise InputError("scale, radius_fraction and min_radius must be positive, "
-                         f"got {s}, {radius_fraction}, {min_radius}")
+        raise InputError(
+            "scale, radius_fraction and min_radius must be positive, "
+            f"got {s}, {radius_fraction}, {min_radius}"
+        )
     n = len(motion)
     seg_names = segment_names(motion.names)
     offsets = motion.offsets * s
@@ -230,9 +266,15 @@ def model_from_motion(motion: Motion, *, name: str, scale: float | None = None,
             k = pick[np.argmax(lens[pick])] if len(pick) else int(np.argmax(lens))
             axes[i] = vecs[k] / lens[k]
             lengths[i] = lens[k]
-    hier = Hierarchy(names=seg_names, parents=motion.parents, rest_offsets=offsets, axes=axes,
-                     lengths=lengths, chains=chains,
-                     influence=["chain" if c in ("spine", "tail") else "own" for c in chains])
+    hier = Hierarchy(
+        names=seg_names,
+        parents=motion.parents,
+        rest_offsets=offsets,
+        axes=axes,
+        lengths=lengths,
+        chains=chains,
+        influence=["chain" if c in ("spine", "tail") else "own" for c in chains],
+    )
     if not bone_vec:
         raise InputError(f"{motion.source}: the skeleton has no bone longer than {min_bone}")
     bone_vec = np.array(bone_vec)
@@ -244,13 +286,19 @@ def model_from_motion(motion: Motion, *, name: str, scale: float | None = None,
     for b in bone_seg:
         count[b] = count.get(b, 0) + 1
         enames.append(f"{seg_names[b]}_geo" + ("" if count[b] == 1 else f"{count[b]}"))
-    anatomy = Anatomy(segments=np.array(bone_seg), centers=bone_vec / 2, radii=radii,
-                      orientations=_axis_quat(bone_vec / bl[:, None]), names=enames)
+    anatomy = Anatomy(
+        segments=np.array(bone_seg),
+        centers=bone_vec / 2,
+        radii=radii,
+        orientations=_axis_quat(bone_vec / bl[:, None]),
+        names=enames,
+    )
     return Model(name=name, hierarchy=hier, anatomy=anatomy)
 
 
-def pose_from_motion(motion: Motion, frame, *, scale: float | None = None,
-                     tolerance: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+def pose_from_motion(
+    motion: Motion, frame, *, scale: float | None = None, tolerance: float = 1e-6
+) -> tuple[np.ndarray, np.ndarray]:
     """Pose of :func:`model_from_motion`'s model at a frame (or frames).
 
     Parameters
@@ -280,8 +328,9 @@ def pose_from_motion(motion: Motion, frame, *, scale: float | None = None,
     if motion.translations is not None:
         dev = np.abs(motion.translations[f][..., 1:, :] - motion.offsets[1:]).max(initial=0.0)
         if dev > tolerance:
-            raise InputError(f"{motion.source}: non-root joints are translated by up to "
-                             f"{dev:.4g} file units at frame {frame}; a rigid model cannot "
-                             f"follow (tolerance {tolerance})")
-    return ((motion.root_positions[f] - motion.offsets[0]) * s,
-            motion.rotations[f].copy())
+            raise InputError(
+                f"{motion.source}: non-root joints are translated by up to "
+                f"{dev:.4g} file units at frame {frame}; a rigid model cannot "
+                f"follow (tolerance {tolerance})"
+            )
+    return ((motion.root_positions[f] - motion.offsets[0]) * s, motion.rotations[f].copy())

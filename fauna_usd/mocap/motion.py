@@ -9,6 +9,7 @@ offset (or its animated translation where the file animates it), the same
 convention as :func:`fauna_usd.kinematics.forward_kinematics`. The root's
 parent is the world and its translation is ``root_positions[f]``.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -18,8 +19,7 @@ import numpy as np
 from .. import rotations as rot
 from ..errors import InputError
 
-_AXES = {"x": np.array([1.0, 0.0, 0.0]), "y": np.array([0.0, 1.0, 0.0]),
-         "z": np.array([0.0, 0.0, 1.0])}
+_AXES = {"x": np.array([1.0, 0.0, 0.0]), "y": np.array([0.0, 1.0, 0.0]), "z": np.array([0.0, 0.0, 1.0])}
 
 
 def axis_rotations(angles_rad: np.ndarray, axes: str) -> np.ndarray:
@@ -44,8 +44,7 @@ def axis_rotations(angles_rad: np.ndarray, axes: str) -> np.ndarray:
     a = np.asarray(angles_rad, dtype=float)
     axes = axes.lower()
     if a.shape[-1] != len(axes) or any(c not in _AXES for c in axes):
-        raise InputError(f"axis_rotations needs one angle per axis of {axes!r}, "
-                         f"got shape {a.shape}")
+        raise InputError(f"axis_rotations needs one angle per axis of {axes!r}, got shape {a.shape}")
     q = np.broadcast_to(rot.IDENTITY, a.shape[:-1] + (4,)).copy()
     for k, c in enumerate(axes):
         qk = rot.from_axis_angle(np.broadcast_to(_AXES[c], a.shape[:-1] + (3,)), a[..., k])
@@ -117,13 +116,17 @@ class Motion:
         if len(set(self.names)) != j:
             dup = sorted({n for n in self.names if self.names.count(n) > 1})
             raise InputError(f"{self.source}: joint names are not unique: {dup}")
-        if j == 0 or self.parents[0] != -1 or np.any(self.parents[1:] < 0) or np.any(
-                self.parents[1:] >= np.arange(1, j)):
-            raise InputError(f"{self.source}: joints need one root first and parents "
-                             "before children")
+        if (
+            j == 0
+            or self.parents[0] != -1
+            or np.any(self.parents[1:] < 0)
+            or np.any(self.parents[1:] >= np.arange(1, j))
+        ):
+            raise InputError(f"{self.source}: joints need one root first and parents before children")
         if not (self.fps > 0 and self.unit_scale > 0):
-            raise InputError(f"{self.source}: fps ({self.fps}) and unit_scale "
-                             f"({self.unit_scale}) must be positive")
+            raise InputError(
+                f"{self.source}: fps ({self.fps}) and unit_scale ({self.unit_scale}) must be positive"
+            )
 
     @property
     def n_frames(self) -> int:
@@ -138,21 +141,21 @@ class Motion:
         try:
             return self.names.index(name)
         except ValueError:
-            raise InputError(f"{self.source}: no joint {name!r}; joints are: "
-                             f"{', '.join(self.names)}") from None
+            raise InputError(
+                f"{self.source}: no joint {name!r}; joints are: {', '.join(self.names)}"
+            ) from None
 
 
 def _frames(motion: Motion, frames) -> np.ndarray:
-    f = np.arange(motion.n_frames) if frames is None else np.atleast_1d(
-        np.asarray(frames, dtype=int))
+    f = np.arange(motion.n_frames) if frames is None else np.atleast_1d(np.asarray(frames, dtype=int))
     if f.size and (f.min() < -motion.n_frames or f.max() >= motion.n_frames):
-        raise InputError(f"{motion.source}: frames must lie in 0..{motion.n_frames - 1}, "
-                         f"got {f.min()}..{f.max()}")
+        raise InputError(
+            f"{motion.source}: frames must lie in 0..{motion.n_frames - 1}, got {f.min()}..{f.max()}"
+        )
     return f
 
 
-def joint_frames(motion: Motion, frames=None, *, metres: bool = False
-                 ) -> tuple[np.ndarray, np.ndarray]:
+def joint_frames(motion: Motion, frames=None, *, metres: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """World rotations and positions of every joint (forward kinematics).
 
     Parameters
@@ -198,8 +201,7 @@ def joint_positions(motion: Motion, frames=None, *, metres: bool = False) -> np.
     return joint_frames(motion, frames, metres=metres)[1]
 
 
-def end_site_positions(motion: Motion, frames=None, *, metres: bool = False
-                       ) -> tuple[np.ndarray, np.ndarray]:
+def end_site_positions(motion: Motion, frames=None, *, metres: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """World positions of the end sites: ``(joint indices (E,), positions (F, E, 3))``."""
     wr, wp = joint_frames(motion, frames)
     js = np.flatnonzero(~np.isnan(motion.end_sites[:, 0]))
@@ -208,12 +210,12 @@ def end_site_positions(motion: Motion, frames=None, *, metres: bool = False
 
 
 #: Candidate units tried by :func:`guess_unit_scale` (metres per unit).
-UNIT_CANDIDATES = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254,
-                   "CMU (ASF length 0.45)": 0.0254 / 0.45}
+UNIT_CANDIDATES = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254, "CMU (ASF length 0.45)": 0.0254 / 0.45}
 
 
-def guess_unit_scale(offsets: np.ndarray, parents: np.ndarray, end_sites: np.ndarray, *,
-                     expected_height: float = 1.7) -> tuple[float, str]:
+def guess_unit_scale(
+    offsets: np.ndarray, parents: np.ndarray, end_sites: np.ndarray, *, expected_height: float = 1.7
+) -> tuple[float, str]:
     """Guess metres per unit of a file that states no unit, from its rest skeleton.
 
     The rest pose's vertical (Y) extent, joints and end sites, is compared with
@@ -237,7 +239,7 @@ def guess_unit_scale(offsets: np.ndarray, parents: np.ndarray, end_sites: np.nda
     height = float(np.ptp(pts[:, 1]))
     if not height > 0:
         return 1.0, "rest skeleton has no height: unit taken as metres"
-    name, scale = min(UNIT_CANDIDATES.items(),
-                      key=lambda kv: abs(np.log(height * kv[1] / expected_height)))
-    return scale, (f"guessed {name} from a rest height of {height:.4g} file units "
-                   f"(expected about {expected_height} m)")
+    name, scale = min(UNIT_CANDIDATES.items(), key=lambda kv: abs(np.log(height * kv[1] / expected_height)))
+    return scale, (
+        f"guessed {name} from a rest height of {height:.4g} file units (expected about {expected_height} m)"
+    )

@@ -7,6 +7,7 @@ reference the assets; the tracker reads models back from the stage.
 Lengths are metres (the assets say ``metersPerUnit = 1``); at rest every
 segment frame is aligned with world (Y up, Z toward the viewer).
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -88,14 +89,22 @@ def model_from_table(name: str, table: list) -> Model:
     axes = np.array([r[3] for r in table], float)
     axes /= np.linalg.norm(axes, axis=1, keepdims=True)
     lengths = np.array([r[4] for r in table], float)
-    hier = Hierarchy(names=names, parents=parents,
-                     rest_offsets=[r[2] for r in table], axes=axes, lengths=lengths,
-                     chains=[r[5] for r in table], influence=[r[6] for r in table])
-    anatomy = Anatomy(segments=np.arange(len(table)),
-                      centers=axes * lengths[:, None] * 0.5,
-                      radii=[r[7] for r in table],
-                      orientations=np.array([_axis_quat(a) for a in axes]),
-                      names=[f"{n}_geo" for n in names])
+    hier = Hierarchy(
+        names=names,
+        parents=parents,
+        rest_offsets=[r[2] for r in table],
+        axes=axes,
+        lengths=lengths,
+        chains=[r[5] for r in table],
+        influence=[r[6] for r in table],
+    )
+    anatomy = Anatomy(
+        segments=np.arange(len(table)),
+        centers=axes * lengths[:, None] * 0.5,
+        radii=[r[7] for r in table],
+        orientations=np.array([_axis_quat(a) for a in axes]),
+        names=[f"{n}_geo" for n in names],
+    )
     return Model(name=name, hierarchy=hier, anatomy=anatomy)
 
 
@@ -105,8 +114,9 @@ def builtin_model(name: str) -> Model:
         return model_from_table("human", _HUMAN)
     if name == "quadruped":
         return model_from_table("quadruped", _QUADRUPED)
-    raise InputError(f"unknown model {name!r}; expected one of {', '.join(BUILTIN)} "
-                     "or the path of a .usda model asset")
+    raise InputError(
+        f"unknown model {name!r}; expected one of {', '.join(BUILTIN)} or the path of a .usda model asset"
+    )
 
 
 def asset_path(name_or_path: str) -> Path:
@@ -122,5 +132,7 @@ def asset_path(name_or_path: str) -> Path:
     p = Path(name_or_path)
     if p.suffix in (".usda", ".usdc", ".usd") and p.is_file():
         return p.resolve()
-    raise InputError(f"unknown model {name_or_path!r}; expected one of {', '.join(BUILTIN)} "
-                     "or the path of an existing .usda/.usdc/.usd model asset")
+    raise InputError(
+        f"unknown model {name_or_path!r}; expected one of {', '.join(BUILTIN)} "
+        "or the path of an existing .usda/.usdc/.usd model asset"
+    )

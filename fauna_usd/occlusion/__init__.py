@@ -55,6 +55,7 @@ pyrender is imported only when a renderer is made; if ``PYOPENGL_PLATFORM`` is
 unset then, it is set to ``egl`` (any other value makes :func:`make_visibility`
 fall back, with its warning).
 """
+
 from __future__ import annotations
 
 import warnings
@@ -62,15 +63,28 @@ import warnings
 from ..errors import InputError
 from ..kinematics import Model
 from ..projection import ImagePlane
-from .analytic import (AnalyticVisibility, analytic_segment_image, analytic_surface_image,
-                       analytic_visibility, front_surface)
+from .analytic import (
+    AnalyticVisibility,
+    analytic_segment_image,
+    analytic_surface_image,
+    analytic_visibility,
+    front_surface,
+)
 from .renderer import VisibilityRenderer
 from .rule import anchor_pixels, hidden_mask
 
 __all__ = [
-    "OcclusionFallbackWarning", "anchor_pixels", "front_surface", "hidden_mask",
-    "analytic_visibility", "analytic_surface_image", "analytic_segment_image",
-    "AnalyticVisibility", "VisibilityRenderer", "make_visibility", "EGL_PACKAGES",
+    "OcclusionFallbackWarning",
+    "anchor_pixels",
+    "front_surface",
+    "hidden_mask",
+    "analytic_visibility",
+    "analytic_surface_image",
+    "analytic_segment_image",
+    "AnalyticVisibility",
+    "VisibilityRenderer",
+    "make_visibility",
+    "EGL_PACKAGES",
 ]
 
 #: Debian packages that provide EGL offscreen rendering on Mesa (llvmpipe).
@@ -114,12 +128,13 @@ def make_visibility(model: Model, plane: ImagePlane, *, prefer: str = "egl", **o
             return VisibilityRenderer(model, plane, **options)
         except InputError:
             raise
-        except Exception as exc:     # any failure to make the GL context: fall back
+        except Exception as exc:  # any failure to make the GL context: fall back
             why = " ".join(f"{type(exc).__name__}: {exc}".split())
             warnings.warn(
                 f"occlusion: no EGL/OpenGL context ({why}); using the analytic "
                 f"ray/ellipsoid visibility instead. For rendered visibility install "
                 f"{EGL_PACKAGES} (apt-get install) and set PYOPENGL_PLATFORM=egl.",
-                OcclusionFallbackWarning, stacklevel=2)
-    return AnalyticVisibility(model, plane,
-                              adjacent_occlude=options.get("adjacent_occlude", True))
+                OcclusionFallbackWarning,
+                stacklevel=2,
+            )
+    return AnalyticVisibility(model, plane, adjacent_occlude=options.get("adjacent_occlude", True))

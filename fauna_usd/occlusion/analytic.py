@@ -3,6 +3,7 @@
 Rays run along world Z through pixel centres; see :mod:`fauna_usd.occlusion.rule`
 for the hidden-anchor rule it implements.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -13,8 +14,9 @@ from ..projection import ImagePlane
 from .rule import _check_anchors, _check_pose, _VisibilityBase, anchor_pixels, hidden_mask
 
 
-def front_surface(model: Model, world_rot: np.ndarray, world_pos: np.ndarray,
-                  xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def front_surface(
+    model: Model, world_rot: np.ndarray, world_pos: np.ndarray, xy: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Front surface of the anatomy along view rays, by ray/ellipsoid intersection.
 
     The ray through world ``(x, y)`` runs along Z; with ``M = axes @ diag(radii)``
@@ -44,11 +46,10 @@ def front_surface(model: Model, world_rot: np.ndarray, world_pos: np.ndarray,
     q = xy.reshape(-1, 2)
     centers, axes = ellipsoid_world(model, world_rot, world_pos)
     # B = diag(1/r) @ axes^T maps world offsets into the unit-sphere frame.
-    b = np.swapaxes(axes, -1, -2) / model.anatomy.radii[:, :, None]          # (E, 3, 3)
-    v = b[:, :, 2]                                                           # (E, 3)
-    u0 = (np.einsum("eij,pj->pei", b[:, :, :2], q)
-          - np.einsum("eij,ej->ei", b, centers)[None])                      # (P, E, 3)
-    a = np.einsum("ei,ei->e", v, v)[None]                                   # (1, E)
+    b = np.swapaxes(axes, -1, -2) / model.anatomy.radii[:, :, None]  # (E, 3, 3)
+    v = b[:, :, 2]  # (E, 3)
+    u0 = np.einsum("eij,pj->pei", b[:, :, :2], q) - np.einsum("eij,ej->ei", b, centers)[None]  # (P, E, 3)
+    a = np.einsum("ei,ei->e", v, v)[None]  # (1, E)
     half_b = np.einsum("pei,ei->pe", u0, v)
     c = np.einsum("pei,pei->pe", u0, u0) - 1.0
     disc = half_b * half_b - a * c
@@ -66,9 +67,16 @@ def _pixel_centres(plane: ImagePlane, pixels: np.ndarray) -> np.ndarray:
     return plane.pixels_to_world(pixels + 0.5)[..., :2]
 
 
-def analytic_visibility(model: Model, world_rot: np.ndarray, world_pos: np.ndarray,
-                        plane: ImagePlane, anchor_segments: np.ndarray,
-                        anchor_world: np.ndarray, *, adjacent_occlude: bool = True) -> np.ndarray:
+def analytic_visibility(
+    model: Model,
+    world_rot: np.ndarray,
+    world_pos: np.ndarray,
+    plane: ImagePlane,
+    anchor_segments: np.ndarray,
+    anchor_world: np.ndarray,
+    *,
+    adjacent_occlude: bool = True,
+) -> np.ndarray:
     """Visibility of anchors by ray/ellipsoid intersection (section 3.6), numpy only.
 
     Implements the rule of :mod:`fauna_usd.occlusion.rule`: the ray runs through the centre of
@@ -104,9 +112,9 @@ def analytic_visibility(model: Model, world_rot: np.ndarray, world_pos: np.ndarr
     return visible
 
 
-def analytic_surface_image(model: Model, world_rot: np.ndarray, world_pos: np.ndarray,
-                           plane: ImagePlane, *, rows_per_chunk: int = 64
-                           ) -> tuple[np.ndarray, np.ndarray]:
+def analytic_surface_image(
+    model: Model, world_rot: np.ndarray, world_pos: np.ndarray, plane: ImagePlane, *, rows_per_chunk: int = 64
+) -> tuple[np.ndarray, np.ndarray]:
     """Segment-ID and front-Z images of the anatomy, rays through pixel centres.
 
     Parameters
@@ -136,8 +144,9 @@ def analytic_surface_image(model: Model, world_rot: np.ndarray, world_pos: np.nd
     return seg, z
 
 
-def analytic_segment_image(model: Model, world_rot: np.ndarray, world_pos: np.ndarray,
-                           plane: ImagePlane) -> np.ndarray:
+def analytic_segment_image(
+    model: Model, world_rot: np.ndarray, world_pos: np.ndarray, plane: ImagePlane
+) -> np.ndarray:
     """Segment-ID image ``(H, W)`` int32 (-1: no anatomy), analytic method."""
     return analytic_surface_image(model, world_rot, world_pos, plane)[0]
 
@@ -158,9 +167,15 @@ class AnalyticVisibility(_VisibilityBase):
     def visibility(self, world_rot, world_pos, anchor_segments, anchor_world) -> np.ndarray:
         """See :func:`analytic_visibility`."""
         self._check_open()
-        return analytic_visibility(self.model, world_rot, world_pos, self.plane,
-                                   anchor_segments, anchor_world,
-                                   adjacent_occlude=self.adjacent_occlude)
+        return analytic_visibility(
+            self.model,
+            world_rot,
+            world_pos,
+            self.plane,
+            anchor_segments,
+            anchor_world,
+            adjacent_occlude=self.adjacent_occlude,
+        )
 
     def surface_image(self, world_rot, world_pos) -> tuple[np.ndarray, np.ndarray]:
         """See :func:`analytic_surface_image`."""

@@ -3,6 +3,7 @@
 pyrender (and PyOpenGL, trimesh) are imported only when a
 :class:`VisibilityRenderer` is made (:func:`fauna_usd.gl.import_pyrender`).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -25,7 +26,7 @@ def _decode_colours(rgb: np.ndarray) -> np.ndarray:
     background, is -1)."""
     rgb = np.asarray(rgb)
     if rgb.shape[-1] == 4 and rgb.dtype == np.uint8 and rgb.flags.c_contiguous:
-        packed = rgb.view("<u4")[..., 0] & np.uint32(0xFFFFFF)    # alpha dropped
+        packed = rgb.view("<u4")[..., 0] & np.uint32(0xFFFFFF)  # alpha dropped
         return packed.astype(np.int32) - 1
     rgb = rgb[..., :3].astype(np.int32)
     return rgb[..., 0] + (rgb[..., 1] << 8) + (rgb[..., 2] << 16) - 1
@@ -34,6 +35,7 @@ def _decode_colours(rgb: np.ndarray) -> np.ndarray:
 def _unit_sphere_error(subdivisions: int) -> float:
     """Worst radial error of the balanced icosphere of :func:`_sphere_mesh`, unit radius."""
     import trimesh
+
     ico = trimesh.creation.icosphere(subdivisions=subdivisions)
     d_min = float(np.min(np.einsum("fi,fi->f", ico.face_normals, ico.triangles_center)))
     return (1.0 - d_min) / (1.0 + d_min)
@@ -43,6 +45,7 @@ def _sphere_mesh(pyrender, subdivisions: int):
     """A unit icosphere scaled so its vertices (outside) and facet centres
     (inside) straddle the unit sphere with equal error."""
     import trimesh
+
     ico = trimesh.creation.icosphere(subdivisions=subdivisions)
     d_min = float(np.min(np.einsum("fi,fi->f", ico.face_normals, ico.triangles_center)))
     ico.apply_scale(2.0 / (1.0 + d_min))
@@ -64,7 +67,7 @@ def _id_renderer_class(pyrender):
     from OpenGL import GL
 
     class _IdRenderer(pyrender.renderer.Renderer):
-        read_rect = None        # (x, y, w, h) in GL window coordinates (origin bottom-left)
+        read_rect = None  # (x, y, w, h) in GL window coordinates (origin bottom-left)
 
         def _configure_main_framebuffer(self):
             dims = (self.viewport_width, self.viewport_height)
@@ -78,11 +81,13 @@ def _id_renderer_class(pyrender):
                 GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_DEPTH_COMPONENT24, *dims)
                 self._main_fb = GL.glGenFramebuffers(1)
                 GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, self._main_fb)
-                GL.glFramebufferRenderbuffer(GL.GL_DRAW_FRAMEBUFFER, GL.GL_COLOR_ATTACHMENT0,
-                                             GL.GL_RENDERBUFFER, self._main_cb)
-                GL.glFramebufferRenderbuffer(GL.GL_DRAW_FRAMEBUFFER, GL.GL_DEPTH_ATTACHMENT,
-                                             GL.GL_RENDERBUFFER, self._main_db)
-                self._main_fb_ms = self._main_fb      # the forward pass draws here
+                GL.glFramebufferRenderbuffer(
+                    GL.GL_DRAW_FRAMEBUFFER, GL.GL_COLOR_ATTACHMENT0, GL.GL_RENDERBUFFER, self._main_cb
+                )
+                GL.glFramebufferRenderbuffer(
+                    GL.GL_DRAW_FRAMEBUFFER, GL.GL_DEPTH_ATTACHMENT, GL.GL_RENDERBUFFER, self._main_db
+                )
+                self._main_fb_ms = self._main_fb  # the forward pass draws here
                 self._main_fb_dims = dims
 
         def _delete_main_framebuffer(self):
@@ -96,15 +101,15 @@ def _id_renderer_class(pyrender):
         def _read_main_framebuffer(self, scene, flags):
             x, y, w, h = self.read_rect or (0, 0) + tuple(self._main_fb_dims)
             GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._main_fb)
-            depth = np.frombuffer(GL.glReadPixels(x, y, w, h, GL.GL_DEPTH_COMPONENT,
-                                                  GL.GL_FLOAT), np.float32).reshape(h, w)
-            rgba = np.frombuffer(GL.glReadPixels(x, y, w, h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE),
-                                 np.uint8).reshape(h, w, 4)
-            return rgba[::-1], depth[::-1]          # rows top to bottom
+            depth = np.frombuffer(
+                GL.glReadPixels(x, y, w, h, GL.GL_DEPTH_COMPONENT, GL.GL_FLOAT), np.float32
+            ).reshape(h, w)
+            rgba = np.frombuffer(
+                GL.glReadPixels(x, y, w, h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE), np.uint8
+            ).reshape(h, w, 4)
+            return rgba[::-1], depth[::-1]  # rows top to bottom
 
     return _IdRenderer
-
-
 
 
 class VisibilityRenderer(_VisibilityBase):
@@ -150,15 +155,23 @@ class VisibilityRenderer(_VisibilityBase):
 
     method = "egl"
 
-    def __init__(self, model: Model, plane: ImagePlane, *, subdivisions: int | None = None,
-                 max_error_pixels: float = 0.25, adjacent_occlude: bool = True):
+    def __init__(
+        self,
+        model: Model,
+        plane: ImagePlane,
+        *,
+        subdivisions: int | None = None,
+        max_error_pixels: float = 0.25,
+        adjacent_occlude: bool = True,
+    ):
         super().__init__(model, plane, adjacent_occlude=adjacent_occlude)
-        if subdivisions is not None and not (isinstance(subdivisions, (int, np.integer))
-                                             and 1 <= subdivisions <= 5):
+        if subdivisions is not None and not (
+            isinstance(subdivisions, (int, np.integer)) and 1 <= subdivisions <= 5
+        ):
             raise InputError(f"subdivisions must be an integer in 1..5 or None, got {subdivisions!r}")
         if not max_error_pixels > 0:
             raise InputError(f"max_error_pixels must be positive, got {max_error_pixels}")
-        self._closed = True                     # until the GL context exists
+        self._closed = True  # until the GL context exists
         anatomy = model.anatomy
         r_max = float(anatomy.radii.max()) if len(anatomy) else 0.0
         if subdivisions is None:
@@ -180,8 +193,7 @@ class VisibilityRenderer(_VisibilityBase):
         mesh = _sphere_mesh(pyrender, self.subdivisions)
         self._nodes = [self._scene.add(mesh, name=str(name)) for name in anatomy.names]
         self._seg_map = {node: _segment_colour(s) for node, s in zip(self._nodes, anatomy.segments)}
-        camera = pyrender.OrthographicCamera(xmag=half_w, ymag=half_h,
-                                             znear=self._znear, zfar=self._zfar)
+        camera = pyrender.OrthographicCamera(xmag=half_w, ymag=half_h, znear=self._znear, zfar=self._zfar)
         self._camera = self._scene.add(camera, pose=np.eye(4))
         self._flags = pyrender.RenderFlags.SEG
         self._gl = open_offscreen(self, plane.width, plane.height)
@@ -199,8 +211,7 @@ class VisibilityRenderer(_VisibilityBase):
             path[i] = path[hier.parents[i]] + np.linalg.norm(hier.rest_offsets[i])
         if not len(anatomy):
             return 1.0
-        reach = (path[anatomy.segments] + np.linalg.norm(anatomy.centers, axis=1)
-                 + anatomy.radii.max(axis=1))
+        reach = path[anatomy.segments] + np.linalg.norm(anatomy.centers, axis=1) + anatomy.radii.max(axis=1)
         return float(reach.max())
 
     def _render(self, world_rot, world_pos, rect):

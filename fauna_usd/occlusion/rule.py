@@ -13,6 +13,7 @@ Anchors whose pixel lies outside the plate count as visible. World X right,
 Y up, Z toward the viewer; pixels x right, y down, origin at the top-left
 corner of the top-left pixel; pixel arrays are (column x, row y).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -27,8 +28,10 @@ def _check_pose(model: Model, world_rot, world_pos) -> tuple[np.ndarray, np.ndar
     wr = np.asarray(world_rot, dtype=float)
     wp = np.asarray(world_pos, dtype=float)
     if wr.shape != (n, 3, 3) or wp.shape != (n, 3):
-        raise InputError(f"model {model.name!r} has {n} segments: expected world_rot ({n}, 3, 3) "
-                         f"and world_pos ({n}, 3), got {wr.shape} and {wp.shape}")
+        raise InputError(
+            f"model {model.name!r} has {n} segments: expected world_rot ({n}, 3, 3) "
+            f"and world_pos ({n}, 3), got {wr.shape} and {wp.shape}"
+        )
     if not (np.all(np.isfinite(wr)) and np.all(np.isfinite(wp))):
         raise InputError(f"the pose of model {model.name!r} holds NaN or infinite values")
     return wr, wp
@@ -38,16 +41,19 @@ def _check_anchors(model: Model, anchor_segments, anchor_world) -> tuple[np.ndar
     seg = np.asarray(anchor_segments)
     pts = np.asarray(anchor_world, dtype=float)
     if seg.ndim != 1 or pts.shape != (len(seg), 3):
-        raise InputError(f"expected anchor_segments (P,) and anchor_world (P, 3), "
-                         f"got {seg.shape} and {pts.shape}")
+        raise InputError(
+            f"expected anchor_segments (P,) and anchor_world (P, 3), got {seg.shape} and {pts.shape}"
+        )
     if seg.size and not np.issubdtype(seg.dtype, np.integer):
         raise InputError(f"anchor_segments must be integer segment indices, got dtype {seg.dtype}")
     seg = seg.astype(int)
     n = len(model.hierarchy)
     bad = (seg < -1) | (seg >= n)
     if np.any(bad):
-        raise InputError(f"anchor segment {int(seg[bad][0])} is out of range: model "
-                         f"{model.name!r} has segments 0..{n - 1}, and -1 is the world")
+        raise InputError(
+            f"anchor segment {int(seg[bad][0])} is out of range: model "
+            f"{model.name!r} has segments 0..{n - 1}, and -1 is the world"
+        )
     if not np.all(np.isfinite(pts)):
         raise InputError("anchor_world holds NaN or infinite positions")
     return seg, pts
@@ -72,14 +78,19 @@ def anchor_pixels(plane: ImagePlane, anchor_world: np.ndarray) -> tuple[np.ndarr
         ``0 <= y < height``).
     """
     px = np.floor(plane.world_to_pixels(np.asarray(anchor_world, dtype=float).reshape(-1, 3)))
-    inside = ((px[:, 0] >= 0) & (px[:, 0] < plane.width)
-              & (px[:, 1] >= 0) & (px[:, 1] < plane.height))
+    inside = (px[:, 0] >= 0) & (px[:, 0] < plane.width) & (px[:, 1] >= 0) & (px[:, 1] < plane.height)
     pixels = np.where(inside[:, None], px, 0).astype(int)
     return pixels, inside
 
 
-def hidden_mask(front_segment: np.ndarray, front_z: np.ndarray, anchor_segments: np.ndarray,
-                anchor_z: np.ndarray, *, parents: np.ndarray | None = None) -> np.ndarray:
+def hidden_mask(
+    front_segment: np.ndarray,
+    front_z: np.ndarray,
+    anchor_segments: np.ndarray,
+    anchor_z: np.ndarray,
+    *,
+    parents: np.ndarray | None = None,
+) -> np.ndarray:
     """The hidden-anchor rule (module notes), from the front surface at each anchor.
 
     Hidden iff a surface exists (``front_segment >= 0``), it belongs to another
@@ -90,8 +101,7 @@ def hidden_mask(front_segment: np.ndarray, front_z: np.ndarray, anchor_segments:
     """
     front_segment = np.asarray(front_segment)
     anchor_segments = np.asarray(anchor_segments)
-    hidden = ((front_segment >= 0) & (front_segment != anchor_segments)
-              & (front_z > anchor_z))
+    hidden = (front_segment >= 0) & (front_segment != anchor_segments) & (front_z > anchor_z)
     if parents is not None:
         parents = np.asarray(parents)
         body = (front_segment >= 0) & (anchor_segments >= 0)
@@ -125,8 +135,9 @@ class _VisibilityBase:
 
     def _check_open(self):
         if self._closed:
-            raise FaunaError(f"the {self.method} visibility of model {self.model.name!r} "
-                             "was closed; make a new one")
+            raise FaunaError(
+                f"the {self.method} visibility of model {self.model.name!r} was closed; make a new one"
+            )
 
     def close(self) -> None:
         """Release resources (idempotent)."""

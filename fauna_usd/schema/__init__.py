@@ -7,6 +7,7 @@ with typed prims is opened (or ``Usd.SchemaRegistry()`` is used): importing
 :mod:`fauna_usd.stage` registers them. For usdview or a DCC, add
 :func:`plugin_path` to ``PXR_PLUGINPATH_NAME`` instead.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -14,8 +15,7 @@ from pathlib import Path
 _REGISTERED = False
 
 #: Prim type names of the schema, one per concept of the paper.
-TYPE_NAMES = ("FaunaModel", "FaunaSegment", "FaunaEllipsoid", "FaunaImagePlane",
-              "FaunaSnake", "FaunaAnchors")
+TYPE_NAMES = ("FaunaModel", "FaunaSegment", "FaunaEllipsoid", "FaunaImagePlane", "FaunaSnake", "FaunaAnchors")
 
 
 def plugin_path() -> Path:
@@ -55,5 +55,6 @@ def register() -> None:
             "with typed prims was opened, or Usd.SchemaRegistry() used, before "
             "fauna_usd.stage was imported) and never rebuilds it; import fauna_usd.stage "
             "before opening stages, or set "
-            f"PXR_PLUGINPATH_NAME={plugin_path()} in the environment before starting Python")
+            f"PXR_PLUGINPATH_NAME={plugin_path()} in the environment before starting Python"
+        )
     _REGISTERED = True

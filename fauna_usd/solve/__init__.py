@@ -31,12 +31,22 @@ Modules, in the order a pass uses them:
 - ``across_edges``: the tracker's fit of anchors to their snakes across the edge
   (point-to-line targets, re-projected), on :func:`solve_frame`.
 """
+
 from ._frame import solve_frame
 from ._options import ACCELERATIONS, ROBUST_MODES, KeyPrior, SolveOptions, SolveResult
 from ._robust import robust_weights
 from ._world import fit_world_motion
 from .across_edges import AcrossEdgeOptions, solve_snakes
 
-__all__ = ["ACCELERATIONS", "ROBUST_MODES", "AcrossEdgeOptions", "KeyPrior", "SolveOptions",
-           "SolveResult",
-           "fit_world_motion", "robust_weights", "solve_frame", "solve_snakes"]
+__all__ = [
+    "ACCELERATIONS",
+    "ROBUST_MODES",
+    "AcrossEdgeOptions",
+    "KeyPrior",
+    "SolveOptions",
+    "SolveResult",
+    "fit_world_motion",
+    "robust_weights",
+    "solve_frame",
+    "solve_snakes",
+]

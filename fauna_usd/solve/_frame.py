@@ -1,4 +1,5 @@
 """One frame's solve: the world motion (3.6), then the model (3.5)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -24,10 +25,21 @@ def _as_bool(x, p, name):
     return a.astype(bool)
 
 
-def solve_frame(hierarchy: Hierarchy, rotations: np.ndarray, root_translation: np.ndarray,
-                anchor_segments: np.ndarray, anchor_local: np.ndarray, targets_xy: np.ndarray,
-                *, translate=True, in_plane=True, out_of_plane=False, weights=None,
-                options: SolveOptions | None = None, prior: KeyPrior | None = None) -> SolveResult:
+def solve_frame(
+    hierarchy: Hierarchy,
+    rotations: np.ndarray,
+    root_translation: np.ndarray,
+    anchor_segments: np.ndarray,
+    anchor_local: np.ndarray,
+    targets_xy: np.ndarray,
+    *,
+    translate=True,
+    in_plane=True,
+    out_of_plane=False,
+    weights=None,
+    options: SolveOptions | None = None,
+    prior: KeyPrior | None = None,
+) -> SolveResult:
     """Reposition the model so its anchors meet the contour points (3.5, 3.6).
 
     Parameters
@@ -100,20 +112,29 @@ def solve_frame(hierarchy: Hierarchy, rotations: np.ndarray, root_translation: n
     q = np.array(rotations, dtype=float)
     tr = np.array(root_translation, dtype=float).reshape(-1)
     if q.shape != (n, 4) or tr.shape != (3,):
-        raise InputError(f"rotations must be ({n}, 4) and root_translation (3,), got "
-                         f"{q.shape} and {tr.shape}")
+        raise InputError(
+            f"rotations must be ({n}, 4) and root_translation (3,), got {q.shape} and {tr.shape}"
+        )
     seg = np.asarray(anchor_segments).astype(int).reshape(-1)
     p = len(seg)
     loc = np.asarray(anchor_local, dtype=float)
     tgt = np.asarray(targets_xy, dtype=float)
     if loc.shape != (p, 3) or tgt.shape != (p, 2):
-        raise InputError(f"anchor_local must be ({p}, 3) and targets_xy ({p}, 2) for {p} "
-                         f"anchor segments, got {loc.shape} and {tgt.shape}")
+        raise InputError(
+            f"anchor_local must be ({p}, 3) and targets_xy ({p}, 2) for {p} "
+            f"anchor segments, got {loc.shape} and {tgt.shape}"
+        )
     if np.any((seg < WORLD) | (seg >= n)):
-        raise InputError(f"anchor segment {seg[(seg < WORLD) | (seg >= n)][0]} is not a "
-                         f"segment index in [0, {n}) or WORLD (-1)")
-    if not (np.all(np.isfinite(loc)) and np.all(np.isfinite(tgt)) and np.all(np.isfinite(q))
-            and np.all(np.isfinite(tr))):
+        raise InputError(
+            f"anchor segment {seg[(seg < WORLD) | (seg >= n)][0]} is not a "
+            f"segment index in [0, {n}) or WORLD (-1)"
+        )
+    if not (
+        np.all(np.isfinite(loc))
+        and np.all(np.isfinite(tgt))
+        and np.all(np.isfinite(q))
+        and np.all(np.isfinite(tr))
+    ):
         raise SolveError("solve_frame received non-finite pose, anchors or targets")
     f_t = _as_bool(translate, p, "translate")
     f_in = _as_bool(in_plane, p, "in_plane")
@@ -130,17 +151,26 @@ def solve_frame(hierarchy: Hierarchy, rotations: np.ndarray, root_translation: n
         pq = np.asarray(prior.rotations, dtype=float)
         pt = np.asarray(prior.root_translation, dtype=float).reshape(-1)
         pw = np.broadcast_to(np.asarray(prior.weight, dtype=float), (n,))
-        if pq.shape != (n, 4) or pt.shape != (3,) or not (np.all(np.isfinite(pq))
-                                                         and np.all(np.isfinite(pt))):
-            raise InputError(f"prior rotations must be finite ({n}, 4) and root_translation (3,), "
-                             f"got {pq.shape} and {pt.shape}")
+        if (
+            pq.shape != (n, 4)
+            or pt.shape != (3,)
+            or not (np.all(np.isfinite(pq)) and np.all(np.isfinite(pt)))
+        ):
+            raise InputError(
+                f"prior rotations must be finite ({n}, 4) and root_translation (3,), "
+                f"got {pq.shape} and {pt.shape}"
+            )
         prior = (rot.to_matrix(rot.normalize(pq)), pt, pw.copy(), float(prior.translation_weight))
     tol = options.tolerance
     if tol is None:
         tol = 1e-6 * max(float(np.sum(hierarchy.lengths)), 1e-12)
     min_scale = 10.0 * tol if options.robust_min_scale is None else options.robust_min_scale
-    rkw = {"mode": options.robust, "k": options.robust_k, "min_scale": min_scale,
-           "min_points": options.robust_min_points}
+    rkw = {
+        "mode": options.robust,
+        "k": options.robust_k,
+        "min_scale": min_scale,
+        "min_points": options.robust_min_points,
+    }
 
     # --- world (camera) segment, section 3.6 -------------------------------
     world = seg == WORLD
@@ -150,8 +180,9 @@ def solve_frame(hierarchy: Hierarchy, rotations: np.ndarray, root_translation: n
         aw, pw = loc[world, :2], tgt[world]
         ww = w_user[world]
         use_t, use_r = bool(np.any(f_t[world] & (ww > 0))), bool(np.any(f_in[world] & (ww > 0)))
-        w_t, w_ang = _solve_world(aw, pw, ww, use_t=use_t, use_r=use_r,
-                                  max_passes=options.max_passes, tol=tol, rkw=rkw)
+        w_t, w_ang = _solve_world(
+            aw, pw, ww, use_t=use_t, use_r=use_r, max_passes=options.max_passes, tol=tol, rkw=rkw
+        )
         tgt_model = _rot2(tgt - w_t, -w_ang)
 
     # --- model, section 3.5 -------------------------------------------------
@@ -159,8 +190,21 @@ def solve_frame(hierarchy: Hierarchy, rotations: np.ndarray, root_translation: n
     seg_m = np.where(model, seg, 0)
     m = np.flatnonzero(model)
     q, tr, w_model, passes, converged = _solve_model(
-        hierarchy, q, tr, seg[m], loc[m], tgt_model[m], f_t[m], f_in[m], f_out[m], w_user[m],
-        options, tol, rkw, prior=prior)
+        hierarchy,
+        q,
+        tr,
+        seg[m],
+        loc[m],
+        tgt_model[m],
+        f_t[m],
+        f_in[m],
+        f_out[m],
+        w_user[m],
+        options,
+        tol,
+        rkw,
+        prior=prior,
+    )
     w_eff = np.zeros(p)
     w_eff[m] = w_model
 
@@ -171,9 +215,16 @@ def solve_frame(hierarchy: Hierarchy, rotations: np.ndarray, root_translation: n
     if np.any(world):
         residuals[world] = np.linalg.norm(_rot2(loc[world, :2], w_ang) + w_t - tgt[world], axis=1)
         w_eff = w_eff.copy()
-        w_eff[world] = w_user[world] * robust_weights(residuals[world], np.zeros(world.sum(), int),
-                                                      active=w_user[world] > 0, **rkw)
-    return SolveResult(rotations=q, root_translation=tr, residuals=residuals, weights=w_eff,
-                       passes=passes, converged=converged,
-                       world_translation=None if w_t is None else np.asarray(w_t, float),
-                       world_rotation=w_ang)
+        w_eff[world] = w_user[world] * robust_weights(
+            residuals[world], np.zeros(world.sum(), int), active=w_user[world] > 0, **rkw
+        )
+    return SolveResult(
+        rotations=q,
+        root_translation=tr,
+        residuals=residuals,
+        weights=w_eff,
+        passes=passes,
+        converged=converged,
+        world_translation=None if w_t is None else np.asarray(w_t, float),
+        world_rotation=w_ang,
+    )

@@ -5,6 +5,7 @@ units. A pass translates the root (3.5.1), then updates the segments depth
 after depth from the root (3.5.2 in-plane, then 3.5.3 out-of-plane), each
 update carrying the segment's descendants and their anchors.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -14,7 +15,6 @@ from ..kinematics import Hierarchy
 from ._matrices import _matrix_rotvecs, _mv, _rot_about_xy, _rot_z, _rotvec_matrices
 from ._robust import _GroupedScale
 from ._updates import _canonical_frames, _in_plane_angles, _out_of_plane, _translation
-
 
 #: Smallest squared projected length of a segment, as a fraction of its squared length, in the
 #: key prior's weight (a segment along the view direction counts as this foreshortened).
@@ -52,7 +52,6 @@ def _influence_sets(hierarchy: Hierarchy, seg: np.ndarray) -> list:
     return infl
 
 
-
 class _Level:
     """Index tables of one depth of the hierarchy (siblings never move each other).
 
@@ -80,8 +79,9 @@ class _Level:
         self.moved_pts_lab = pos[anc[seg[self.moved_pts]]]
         ids = [infl[s][pull[infl[s]]] for s in segs]  # weight-0 points never pull
         self.infl = np.concatenate(ids).astype(int) if ids else np.zeros(0, int)
-        self.infl_lab = np.concatenate([np.full(len(x), j) for j, x in enumerate(ids)]) \
-            if ids else np.zeros(0, int)
+        self.infl_lab = (
+            np.concatenate([np.full(len(x), j) for j, x in enumerate(ids)]) if ids else np.zeros(0, int)
+        )
         self.f_in = f_in[self.infl].astype(float)
         self.f_out = f_out[self.infl].astype(float)
         self.in_any = bool(np.any(self.f_in > 0))
@@ -146,8 +146,7 @@ class _ModelSolver:
         tip weights (N,), translation weight)``; None: no prior.
     """
 
-    def __init__(self, h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, rkw,
-                 prior=None):
+    def __init__(self, h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, rkw, prior=None):
         self.h, self.seg, self.loc, self.tgt = h, seg, loc, tgt
         self.w_user, self.options = w_user, options
         self.rkw = {key: v for key, v in rkw.items() if key != "min_points"}
@@ -155,8 +154,10 @@ class _ModelSolver:
         infl = _influence_sets(h, seg)
         depth, anc_at = _depth_tables(h)
         lim_on = h.limits_enabled & bool(options.joint_limits)
-        self.levels = [_Level(h, np.flatnonzero(depth == d), anc_at[d], seg, infl, pull,
-                              f_in, f_out, lim_on) for d in range(depth.max() + 1)]
+        self.levels = [
+            _Level(h, np.flatnonzero(depth == d), anc_at[d], seg, infl, pull, f_in, f_out, lim_on)
+            for d in range(depth.max() + 1)
+        ]
         self.idx_t = np.flatnonzero(f_t & pull)
         self.scale = _GroupedScale(seg, pull, options.robust_min_points)
         self.any_out = any(lv.out_any for lv in self.levels)
@@ -239,8 +240,7 @@ class _ModelSolver:
         if swt > 0:  # 3.5.1 translation of the root, parallel to the image plane.
             F = _translation(wt, self.tgt[idx_t], self.A[idx_t])
             if self.prior_tw > 0:  # the key prior's virtual translate point at the root joint
-                F = (swt * F + self.prior_tw * (self.prior_root - self.wp[0, :2])) / \
-                    (swt + self.prior_tw)
+                F = (swt * F + self.prior_tw * (self.prior_root - self.wp[0, :2])) / (swt + self.prior_tw)
             self.tr[:2] += F
             self.wp[:, :2] += F
             self.A[:, :2] += F
@@ -307,8 +307,7 @@ class _ModelSolver:
                 if L is not None:
                     L = _mv(Rz, L)
             if lv.out_any:  # 3.5.3 out-of-plane rotation about (world Z) x (projected axis)
-                phi, axis = _out_of_plane(group, L, ids, lab, w_out, ctr, Ai, tgt_all,
-                                          self.side0[segs])
+                phi, axis = _out_of_plane(group, L, ids, lab, w_out, ctr, Ai, tgt_all, self.side0[segs])
                 Rn = _rot_about_xy(axis[:, 0], axis[:, 1], np.cos(phi), np.sin(phi))
                 R = Rn @ R
                 t = _mv(Rn, t - ctr) + ctr
@@ -365,8 +364,9 @@ class _ModelSolver:
         or with a key prior the key's, by the shortest turn onto each solved axis."""
         if self.prior_local is not None:
             for lv in self.levels:
-                R, _ = _canonical_frames(lv, self.wr, self.parent_rots(lv), None,
-                                         init=self.prior_local[lv.segs], minimal=True)
+                R, _ = _canonical_frames(
+                    lv, self.wr, self.parent_rots(lv), None, init=self.prior_local[lv.segs], minimal=True
+                )
                 O = self.wp[lv.segs]
                 self.move(lv, R, O - _mv(R, O))
             return

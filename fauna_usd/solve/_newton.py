@@ -3,6 +3,7 @@
 World frame: X right, Y up, Z the plate normal toward the viewer, world
 units; turns in radians.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -50,8 +51,8 @@ class _NewtonStep:
             np.add.at(drive_out, (lv.segs[lv.infl_lab], lv.infl), lv.f_out)
         self.j_in = np.flatnonzero(drive_in.sum(axis=1) > 0)
         self.j_out = np.flatnonzero(drive_out.sum(axis=1) > 0)
-        self.drive_in = drive_in[self.j_in].T      # (P, n_in)
-        self.drive_out = drive_out[self.j_out].T   # (P, n_out)
+        self.drive_in = drive_in[self.j_in].T  # (P, n_in)
+        self.drive_out = drive_out[self.j_out].T  # (P, n_out)
         self.drive_t = np.zeros(p)
         self.drive_t[s.idx_t] = 1.0
         self.n_t = 2 if len(s.idx_t) else 0
@@ -80,21 +81,22 @@ class _NewtonStep:
             return None
         A, tgt = s.A, s.tgt
         piv = self.pivots(s, w)
-        r = A[:, :2] - tgt                                   # (P, 2)
+        r = A[:, :2] - tgt  # (P, 2)
         cols, drive = [], []
         if self.n_t:
             cols.append(np.broadcast_to(np.eye(2), (len(A), 2, 2)))
             drive.append(np.repeat(self.drive_t[:, None], 2, axis=1))
         b_in = None
         if len(self.j_in):
-            a = A[:, None, :2] - piv[None, self.j_in, :2]     # (P, n_in, 2)
+            a = A[:, None, :2] - piv[None, self.j_in, :2]  # (P, n_in, 2)
             m = self.anc[:, self.j_in]
             cols.append(np.stack([-a[..., 1] * m, a[..., 0] * m], axis=1))
             drive.append(self.drive_in)
             # the passes' own in-plane equation: sum w r^2 theta (3.5.2)
             v = tgt[:, None, :] - piv[None, self.j_in, :2]
-            theta = np.arctan2(a[..., 0] * v[..., 1] - a[..., 1] * v[..., 0],
-                               a[..., 0] * v[..., 0] + a[..., 1] * v[..., 1])
+            theta = np.arctan2(
+                a[..., 0] * v[..., 1] - a[..., 1] * v[..., 0], a[..., 0] * v[..., 0] + a[..., 1] * v[..., 1]
+            )
             wd = w[:, None] * self.drive_in
             b_in = -(wd * (a[..., 0] ** 2 + a[..., 1] ** 2) * theta).sum(axis=0)
         if len(self.j_out):
@@ -104,13 +106,13 @@ class _NewtonStep:
             az = (A[:, None, 2] - piv[None, self.j_out, 2]) * self.anc[:, self.j_out]
             cols.append(u.T[None, :, :] * az[:, None, :])
             drive.append(self.drive_out * (lp > 1e-6))
-        J = np.concatenate(cols, axis=2)                     # (P, 2, D)
-        Wd = w[:, None] * np.concatenate(drive, axis=1)      # (P, D)
+        J = np.concatenate(cols, axis=2)  # (P, 2, D)
+        Wd = w[:, None] * np.concatenate(drive, axis=1)  # (P, D)
         Jw = (J * Wd[:, None, :]).reshape(-1, self.dof)
         M = Jw.T @ J.reshape(-1, self.dof)
         b = Jw.T @ r.reshape(-1)
         if b_in is not None:
-            b[self.n_t:self.n_t + len(self.j_in)] = b_in
+            b[self.n_t : self.n_t + len(self.j_in)] = b_in
         diag = np.abs(np.diagonal(M))
         act = diag > 1e-12 * max(float(diag.max()), 1e-300)
         seg_of = self.dof_seg
@@ -134,9 +136,9 @@ class _NewtonStep:
         h = s.h
         n = len(h)
         th = np.zeros(n)
-        th[self.j_in] = delta[self.n_t:self.n_t + len(self.j_in)]
+        th[self.j_in] = delta[self.n_t : self.n_t + len(self.j_in)]
         ph = np.zeros(n)
-        ph[self.j_out] = delta[self.n_t + len(self.j_in):]
+        ph[self.j_out] = delta[self.n_t + len(self.j_in) :]
         piv = self.pivots(s, w)
         L = _mv(s.wr, h.axes)
         lp = np.hypot(L[:, 0], L[:, 1])

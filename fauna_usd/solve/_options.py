@@ -1,4 +1,5 @@
 """Tuning and output records of :func:`fauna_usd.solve.solve_frame`."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -91,11 +92,9 @@ class SolveOptions:
 
     def __post_init__(self):
         if self.acceleration not in ACCELERATIONS:
-            raise InputError(f"acceleration must be one of {ACCELERATIONS}, got "
-                             f"{self.acceleration!r}")
+            raise InputError(f"acceleration must be one of {ACCELERATIONS}, got {self.acceleration!r}")
         if int(self.acceleration_memory) < 1:
-            raise InputError(f"acceleration_memory must be at least 1, got "
-                             f"{self.acceleration_memory}")
+            raise InputError(f"acceleration_memory must be at least 1, got {self.acceleration_memory}")
         if self.root_pivot not in ("centroid", "origin"):
             raise InputError(f"root_pivot must be 'centroid' or 'origin', got {self.root_pivot!r}")
         if self.robust not in ROBUST_MODES:
@@ -196,5 +195,6 @@ class KeyPrior:
             raise InputError(f"KeyPrior weight must be finite and non-negative, got {self.weight}")
         t = float(self.translation_weight)
         if not (t >= 0 and np.isfinite(t)):
-            raise InputError(f"KeyPrior translation_weight must be finite and non-negative, "
-                             f"got {self.translation_weight}")
+            raise InputError(
+                f"KeyPrior translation_weight must be finite and non-negative, got {self.translation_weight}"
+            )

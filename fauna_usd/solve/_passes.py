@@ -4,6 +4,7 @@ Every pass is the paper's (3.5); acceleration only chooses the pose the next
 pass starts from, and the converged and returned poses are always a plain
 pass's result (:attr:`fauna_usd.solve.SolveOptions.acceleration`).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -37,8 +38,7 @@ def _anderson_step(xs: list, fs: list) -> np.ndarray:
     return X[-1] + F[-1] - (dX + dF).T @ gamma
 
 
-def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol, rkw,
-                 prior=None):
+def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol, rkw, prior=None):
     """Passes of section 3.5 on the model's points until no anchor moves by more than ``tol``.
 
     Parameters
@@ -71,8 +71,7 @@ def _solve_model(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, tol
     s = _ModelSolver(h, q, tr, seg, loc, tgt, f_t, f_in, f_out, w_user, options, rkw, prior)
     mode = options.acceleration
     if mode == "auto":
-        mode = "anderson" if prior is not None or all(i == "own" for i in h.influence) \
-            else "newton"
+        mode = "anderson" if prior is not None or all(i == "own" for i in h.influence) else "newton"
     if mode == "newton":
         return _solve_newton(s, _NewtonStep(s), options, tol)
     return _solve_passes(s, options, tol, accel=mode == "anderson")
@@ -114,7 +113,7 @@ def _solve_passes(s: _ModelSolver, options, tol, *, accel: bool, passes: int = 0
             xs, fs = [], []  # the extrapolation did not help: restart from this plain pass
         xs.append(x)
         fs.append(f)
-        del xs[:-(memory + 1)], fs[:-(memory + 1)]
+        del xs[: -(memory + 1)], fs[: -(memory + 1)]
         last_merit = merit
         x = g  # the next pass starts from this pass's result ...
         if len(xs) > 1:  # ... or from the extrapolation
@@ -168,7 +167,7 @@ def _solve_newton(s: _ModelSolver, newton: _NewtonStep, options, tol):
         delta = newton.step(s, w) if undone < 2 else None
         if delta is None:
             return _solve_passes(s, options, tol, accel=True, passes=passes, w=w)
-        turns = np.abs(delta[newton.n_t:])
+        turns = np.abs(delta[newton.n_t :])
         big = float(turns.max()) if len(turns) else 0.0
         if big > limit:
             delta = delta * (limit / big)

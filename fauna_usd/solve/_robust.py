@@ -4,6 +4,7 @@ The one implementation of the solver's robust weights: :class:`_GroupedScale`
 holds the index tables of a grouping (built once per solve),
 :func:`robust_weights` is its one-shot form.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -14,9 +15,16 @@ _DEFAULT_K = {"tukey": 4.685, "huber": 1.345}
 _MAD_TO_SIGMA = 1.4826
 
 
-def robust_weights(residuals: np.ndarray, groups: np.ndarray, *, mode: str | None,
-                   k: float | None = None, min_scale: float = 0.0,
-                   min_points: int = 4, active: np.ndarray | None = None) -> np.ndarray:
+def robust_weights(
+    residuals: np.ndarray,
+    groups: np.ndarray,
+    *,
+    mode: str | None,
+    k: float | None = None,
+    min_scale: float = 0.0,
+    min_points: int = 4,
+    active: np.ndarray | None = None,
+) -> np.ndarray:
     """Robust weights in [0, 1] of residuals, with a scale per group.
 
     Parameters
@@ -55,8 +63,7 @@ def robust_weights(residuals: np.ndarray, groups: np.ndarray, *, mode: str | Non
         return np.ones_like(r)
     groups = np.asarray(groups)
     active = np.ones(len(r), bool) if active is None else np.asarray(active, bool)
-    return _GroupedScale(groups, active, min_points).weights(r, mode=mode, k=k,
-                                                             min_scale=min_scale)
+    return _GroupedScale(groups, active, min_points).weights(r, mode=mode, k=k, min_scale=min_scale)
 
 
 class _GroupedScale:
@@ -89,8 +96,7 @@ class _GroupedScale:
         self.hi = (rows, counts // 2)
         self.small = counts < min_points
 
-    def weights(self, r: np.ndarray, *, mode: str | None, k: float | None,
-                min_scale: float) -> np.ndarray:
+    def weights(self, r: np.ndarray, *, mode: str | None, k: float | None, min_scale: float) -> np.ndarray:
         """Robust weights ``(P,)`` of residuals ``r (P,)`` (world units): 1 for
         inactive points; ``mode``, ``k``, ``min_scale`` as in :func:`robust_weights`."""
         out = np.ones(len(r))

@@ -5,6 +5,7 @@ world units; angles in radians. "Projected" means with Z dropped (the
 paper's superscript ``pw``). Where these depart from the paper's text, see
 ``docs/design_notes/solve.md``.
 """
+
 from __future__ import annotations
 
 import numpy as np

@@ -4,6 +4,7 @@ World frame: X right, Y up, Z the plate normal toward the viewer, world
 units; angles in radians about world Z at the plate origin, positive from
 +X toward +Y.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -12,8 +13,9 @@ from ._matrices import _rot2
 from ._robust import robust_weights
 
 
-def fit_world_motion(anchors_xy: np.ndarray, targets_xy: np.ndarray, weights: np.ndarray, *,
-                     rotate: bool = True) -> tuple[np.ndarray, float]:
+def fit_world_motion(
+    anchors_xy: np.ndarray, targets_xy: np.ndarray, weights: np.ndarray, *, rotate: bool = True
+) -> tuple[np.ndarray, float]:
     """Weighted 2D rigid motion taking world anchors to targets (section 3.6).
 
     Closed form (weighted Procrustes): the angle about world Z at the plate
@@ -56,8 +58,17 @@ def fit_world_motion(anchors_xy: np.ndarray, targets_xy: np.ndarray, weights: np
     return t, ang
 
 
-def _solve_world(aw: np.ndarray, pw: np.ndarray, ww: np.ndarray, *, use_t: bool, use_r: bool,
-                 max_passes: int, tol: float, rkw: dict) -> tuple[np.ndarray, float]:
+def _solve_world(
+    aw: np.ndarray,
+    pw: np.ndarray,
+    ww: np.ndarray,
+    *,
+    use_t: bool,
+    use_r: bool,
+    max_passes: int,
+    tol: float,
+    rkw: dict,
+) -> tuple[np.ndarray, float]:
     """The world motion ``(translation (2,), angle)`` from the world points, robustly.
 
     Repeats :func:`fit_world_motion` with robust weights (one group,
@@ -78,8 +89,7 @@ def _solve_world(aw: np.ndarray, pw: np.ndarray, ww: np.ndarray, *, use_t: bool,
                 s = np.sum(ww * w_rob * (aw[:, 0] * pw[:, 1] - aw[:, 1] * pw[:, 0]))
                 c = np.sum(ww * w_rob * np.sum(aw * pw, axis=1))
                 a_new = float(np.arctan2(s, c))
-        moved = np.max(np.linalg.norm(_rot2(aw, a_new) + t_new - _rot2(aw, w_ang) - w_t,
-                                      axis=1))
+        moved = np.max(np.linalg.norm(_rot2(aw, a_new) + t_new - _rot2(aw, w_ang) - w_t, axis=1))
         w_t, w_ang = t_new, a_new
         if moved <= tol:
             break

@@ -5,6 +5,7 @@ snakes of a frame are given per name; contour points are image pixels (x
 right, y down, origin at the top-left corner of the top-left pixel), anchors
 and poses world units (X right, Y up, Z toward the viewer).
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -77,12 +78,23 @@ class FrameSolve:
     world: WorldMotion | None = None
 
 
-def solve_snakes(hierarchy: Hierarchy, pose: tuple, anchors: dict, points: dict, visible: dict,
-                 freedoms: dict, plane: ImagePlane, *, plate_depth: float,
-                 across: AcrossEdgeOptions = AcrossEdgeOptions(),
-                 solve_options: SolveOptions | None = None, pins: Pins | None = None,
-                 solver: Callable | None = None, prior: KeyPrior | None = None,
-                 prior_turn: float | None = None) -> FrameSolve:
+def solve_snakes(
+    hierarchy: Hierarchy,
+    pose: tuple,
+    anchors: dict,
+    points: dict,
+    visible: dict,
+    freedoms: dict,
+    plane: ImagePlane,
+    *,
+    plate_depth: float,
+    across: AcrossEdgeOptions = AcrossEdgeOptions(),
+    solve_options: SolveOptions | None = None,
+    pins: Pins | None = None,
+    solver: Callable | None = None,
+    prior: KeyPrior | None = None,
+    prior_turn: float | None = None,
+) -> FrameSolve:
     """Solve a frame's pose from its anchored snakes (paper section 3.5).
 
     With ``across.enabled`` a point that slid along a smooth edge says where
@@ -149,8 +161,10 @@ def solve_snakes(hierarchy: Hierarchy, pose: tuple, anchors: dict, points: dict,
     segs = np.concatenate([anchors[n][0] for n in names])
     local = np.concatenate([anchors[n][1] for n in names])
     targets = np.concatenate([plane.pixels_to_world(points[n])[:, :2] for n in names])
-    flags = {k: np.concatenate([np.full(len(anchors[n][0]), freedoms[n][j]) for n in names])
-             for j, k in enumerate(("translate", "in_plane", "out_of_plane"))}
+    flags = {
+        k: np.concatenate([np.full(len(anchors[n][0]), freedoms[n][j]) for n in names])
+        for j, k in enumerate(("translate", "in_plane", "out_of_plane"))
+    }
     weights = np.concatenate([visible[n] for n in names]).astype(float)
     body = segs >= 0
     fit_across = across.enabled and np.any(body)
@@ -167,9 +181,18 @@ def solve_snakes(hierarchy: Hierarchy, pose: tuple, anchors: dict, points: dict,
     extra = {} if prior is None else {"prior": prior}
     if prior is not None and prior_turn is not None and np.any(body):
         first = (solver or solve_frame)(
-            h, r, t, segs, local, targets, translate=flags["translate"],
-            in_plane=flags["in_plane"], out_of_plane=flags["out_of_plane"], weights=weights,
-            options=solve_options)
+            h,
+            r,
+            t,
+            segs,
+            local,
+            targets,
+            translate=flags["translate"],
+            in_plane=flags["in_plane"],
+            out_of_plane=flags["out_of_plane"],
+            weights=weights,
+            options=solve_options,
+        )
         t, r = np.asarray(first.root_translation, float), np.asarray(first.rotations, float)
         w_eff = np.asarray(first.weights, float) * body
         sb = np.where(body, segs, 0)
@@ -177,12 +200,17 @@ def solve_snakes(hierarchy: Hierarchy, pose: tuple, anchors: dict, points: dict,
         miss = np.asarray(first.residuals, float)
         if fit_across:  # the points' misfit across their snakes, as the fit measures it
             miss = np.abs(np.sum((targets - anchors_xy(r, t)) * normals, axis=1))
-        ss = np.bincount(sb, w_eff * miss ** 2, len(h))
+        ss = np.bincount(sb, w_eff * miss**2, len(h))
         var = np.divide(ss, n_s, out=np.zeros(len(h)), where=n_s > 0)
         key_err2 = (np.maximum(h.lengths, 1e-12) * float(prior_turn)) ** 2
-        extra = {"prior": KeyPrior(prior.rotations, prior.root_translation,
-                                   weight=np.asarray(prior.weight, float) * n_s * var / key_err2,
-                                   translation_weight=prior.translation_weight)}
+        extra = {
+            "prior": KeyPrior(
+                prior.rotations,
+                prior.root_translation,
+                weight=np.asarray(prior.weight, float) * n_s * var / key_err2,
+                translation_weight=prior.translation_weight,
+            )
+        }
     for _ in range(across.iterations if fit_across else 1):
         if fit_across:
             a_xy = anchors_xy(r, t)
@@ -191,9 +219,19 @@ def solve_snakes(hierarchy: Hierarchy, pose: tuple, anchors: dict, points: dict,
             d_n = np.sum(diff * normals, axis=1, keepdims=True) * normals
             goal[body] = (a_xy + d_n + across.tangent_weight * (diff - d_n))[body]
         res = (solver or solve_frame)(
-            h, r, t, segs, local, goal, translate=flags["translate"],
-            in_plane=flags["in_plane"], out_of_plane=flags["out_of_plane"],
-            weights=weights, options=solve_options, **extra)
+            h,
+            r,
+            t,
+            segs,
+            local,
+            goal,
+            translate=flags["translate"],
+            in_plane=flags["in_plane"],
+            out_of_plane=flags["out_of_plane"],
+            weights=weights,
+            options=solve_options,
+            **extra,
+        )
         t, r = np.asarray(res.root_translation, float), np.asarray(res.rotations, float)
         if fit_across:
             moved = np.max(np.abs(anchors_xy(r, t) - a_xy))
@@ -216,7 +254,7 @@ def solve_snakes(hierarchy: Hierarchy, pose: tuple, anchors: dict, points: dict,
     residual_px, k = {}, 0
     for n in names:
         m = len(anchors[n][0])
-        residual_px[n] = dist[k:k + m] / upp
+        residual_px[n] = dist[k : k + m] / upp
         k += m
     world = None
     if np.any(~body) and res.world_translation is not None:

@@ -9,6 +9,7 @@ anchors in their segment's frame, world units; world anchors: the world
 position ``(X, Y, 0)``). Anchors are sparse inputs, merged across layers and
 held from their anchor frame until the next one.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -48,12 +49,10 @@ def read_anchor_frames(stage: Usd.Stage, snake_name: str, segment_index: dict) -
     out = {}
     for t, names in segs.items():
         if t not in pos:
-            raise StageError(f"{anc.GetPath()}: frame {t:g} has fauna:segments but no "
-                             "fauna:positions")
+            raise StageError(f"{anc.GetPath()}: frame {t:g} has fauna:segments but no fauna:positions")
         p = np.array(pos[t], float).reshape(-1, 3)
         if len(p) != len(names):
-            raise StageError(f"{anc.GetPath()}: frame {t:g} has {len(names)} segments but "
-                             f"{len(p)} positions")
+            raise StageError(f"{anc.GetPath()}: frame {t:g} has {len(names)} segments but {len(p)} positions")
         idx = np.empty(len(names), int)
         for k, n in enumerate(names):
             n = str(n)
@@ -62,8 +61,10 @@ def read_anchor_frames(stage: Usd.Stage, snake_name: str, segment_index: dict) -
             elif n in segment_index:
                 idx[k] = segment_index[n]
             else:
-                raise StageError(f"{anc.GetPath()}.fauna:segments: unknown segment {n!r} at "
-                                 f"frame {t:g}; segments are {', '.join(segment_index)}")
+                raise StageError(
+                    f"{anc.GetPath()}.fauna:segments: unknown segment {n!r} at "
+                    f"frame {t:g}; segments are {', '.join(segment_index)}"
+                )
         out[int(t)] = (idx, p)
     return out
 
@@ -80,8 +81,9 @@ def held_anchors(anchor_frames: dict, frame: int):
     return (a,) + tuple(anchor_frames[a])
 
 
-def write_anchors(layer: Sdf.Layer, snake_name: str, frame: int, segments: np.ndarray,
-                  positions: np.ndarray, segment_names) -> Sdf.Path:
+def write_anchors(
+    layer: Sdf.Layer, snake_name: str, frame: int, segments: np.ndarray, positions: np.ndarray, segment_names
+) -> Sdf.Path:
     """Author the anchors of one anchor frame in ``layer`` (Sdf, one change block).
 
     Parameters
@@ -107,8 +109,9 @@ def write_anchors(layer: Sdf.Layer, snake_name: str, frame: int, segments: np.nd
     segments = np.asarray(segments, int).reshape(-1)
     positions = np.asarray(positions, float)
     if positions.shape != (len(segments), 3) or not np.all(np.isfinite(positions)):
-        raise InputError(f"anchor positions must be finite, shape ({len(segments)}, 3), "
-                         f"got {positions.shape}")
+        raise InputError(
+            f"anchor positions must be finite, shape ({len(segments)}, 3), got {positions.shape}"
+        )
     n = len(segment_names)
     if np.any((segments < WORLD) | (segments >= n)):
         raise InputError(f"anchor segment indices must be in -1..{n - 1}")
@@ -126,13 +129,14 @@ def write_anchors(layer: Sdf.Layer, snake_name: str, frame: int, segments: np.nd
     if "fauna:snake" not in spec.relationships:
         rel = Sdf.RelationshipSpec(spec, "fauna:snake", custom=False)
         rel.targetPathList.explicitItems = [Sdf.Path(SNAKES_PRIM).AppendChild(snake_name)]
-    for name, tn in (("fauna:segments", Sdf.ValueTypeNames.TokenArray),
-                     ("fauna:positions", Sdf.ValueTypeNames.Float3Array)):
+    for name, tn in (
+        ("fauna:segments", Sdf.ValueTypeNames.TokenArray),
+        ("fauna:positions", Sdf.ValueTypeNames.Float3Array),
+    ):
         if name not in spec.attributes:
             Sdf.AttributeSpec(spec, name, tn, Sdf.VariabilityVarying)
     values = Vt.Vec3fArray.FromNumpy(positions.astype(np.float32))
     with Sdf.ChangeBlock():
-        layer.SetTimeSample(path.AppendProperty("fauna:segments"), float(frame),
-                            Vt.TokenArray(names))
+        layer.SetTimeSample(path.AppendProperty("fauna:segments"), float(frame), Vt.TokenArray(names))
         layer.SetTimeSample(path.AppendProperty("fauna:positions"), float(frame), values)
     return path

@@ -15,6 +15,7 @@ it; opinions the edit did not touch (other frames' keys, other snakes, a CLI
 command's edits made in between) are left alone. Captures never name solve.usda:
 the editor never writes it.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -89,11 +90,11 @@ def restore(layer: Sdf.Layer, opinions: Opinions) -> None:
                 layer.EraseTimeSample(path, t)
             continue
         if layer.GetAttributeAtPath(path) is None:  # removed meanwhile: author it again
-            prim = layer.GetPrimAtPath(path.GetPrimPath()) or Sdf.CreatePrimInLayer(
-                layer, path.GetPrimPath())
+            prim = layer.GetPrimAtPath(path.GetPrimPath()) or Sdf.CreatePrimInLayer(layer, path.GetPrimPath())
             type_name = opinions.types.get(p)
             if type_name is None:
-                raise StageError(f"{layer.identifier}: {path} vanished; cannot restore its "
-                                 f"sample at frame {t:g}")
+                raise StageError(
+                    f"{layer.identifier}: {path} vanished; cannot restore its sample at frame {t:g}"
+                )
             Sdf.AttributeSpec(prim, path.name, type_name, Sdf.VariabilityVarying)
         layer.SetTimeSample(path, t, value)

@@ -1,4 +1,5 @@
 """Reading a shot's solve, its key poses and a truth.usda for :mod:`fauna_usd.evaluate`."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -30,10 +31,13 @@ def evaluate_shot(shot_path, truth_path) -> dict:
     shot = Shot.open(shot_path)
     if not Path(truth_path).is_file():
         raise InputError(f"--truth {truth_path}: no such file")
-    if Path(truth_path).resolve() in {Path(lay.realPath).resolve() for lay in shot.stage.GetUsedLayers()
-                                      if lay.realPath}:
-        raise InputError(f"--truth {truth_path} is a layer of the shot itself; give the "
-                         "truth.usda written by fauna-usd synth")
+    if Path(truth_path).resolve() in {
+        Path(lay.realPath).resolve() for lay in shot.stage.GetUsedLayers() if lay.realPath
+    }:
+        raise InputError(
+            f"--truth {truth_path} is a layer of the shot itself; give the "
+            "truth.usda written by fauna-usd synth"
+        )
     with usd_errors(f"--truth {truth_path}: USD cannot open it"):
         truth = Usd.Stage.Open(str(truth_path))
     if truth is None:
@@ -47,20 +51,27 @@ def evaluate_shot(shot_path, truth_path) -> dict:
     ti = np.array([tmodel.hierarchy.index(n) for n in names])
     mpu = float(UsdGeom.GetStageMetersPerUnit(shot.stage))
     if abs(mpu - UsdGeom.GetStageMetersPerUnit(truth)) > 1e-9:
-        raise StageError(f"{truth_path}: metersPerUnit {UsdGeom.GetStageMetersPerUnit(truth)} "
-                         f"differs from the shot's {mpu}")
+        raise StageError(
+            f"{truth_path}: metersPerUnit {UsdGeom.GetStageMetersPerUnit(truth)} "
+            f"differs from the shot's {mpu}"
+        )
     tstart, tend = int(truth.GetStartTimeCode()), int(truth.GetEndTimeCode())
 
     def against_truth(frames, root_x, rots):
         tr, tq = read_poses(truth, tpaths, frames)
         twr, twp = world_frames(tmodel, tr, tq)
         ewr, ewp = world_frames(model, root_x, rots)
-        e = pose_errors(ewr[:, si], ewp[:, si], twr[:, ti], twp[:, ti], shot.plane,
-                        meters_per_unit=mpu)
+        e = pose_errors(ewr[:, si], ewp[:, si], twr[:, ti], twp[:, ti], shot.plane, meters_per_unit=mpu)
         return summarize(e, frames, names)
 
-    report = {"joints": names, "metersPerUnit": mpu, "track": None, "filtered": None,
-              "filter": None, "keys": None}
+    report = {
+        "joints": names,
+        "metersPerUnit": mpu,
+        "track": None,
+        "filtered": None,
+        "filter": None,
+        "keys": None,
+    }
     solved = [f for f in solved_frames(shot) if tstart <= f <= tend]
     if solved:
         root_x, rots = read_poses(shot.stage, paths, solved)
@@ -73,7 +84,7 @@ def evaluate_shot(shot_path, truth_path) -> dict:
                 root_x, rots = read_poses(shot.stage, paths, solved, filtered=True)
                 report["filtered"] = against_truth(solved, root_x, rots)
                 report["filter"] = str(filt.Get())
-            else:   # a later track re-solved frames the filter has not seen
+            else:  # a later track re-solved frames the filter has not seen
                 report["filter"] = "stale"
     rk, tk = read_key_poses(shot.stage, paths)
     if rk or tk:

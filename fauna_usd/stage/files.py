@@ -1,4 +1,5 @@
 """The files a shot is made of, for the CLI's output guard (:mod:`fauna_usd.cli._outputs`)."""
+
 from __future__ import annotations
 
 from pathlib import Path

@@ -1,4 +1,5 @@
 """Filtered motion curves beside the raw solve (fauna:filtered:* in solve.usda)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -42,7 +43,9 @@ def write_filtered(shot: Shot, weights: np.ndarray, description: str) -> int:
     mp = shot.model_prim.GetPath()
     mspec = layer.GetPrimAtPath(mp) or Sdf.CreatePrimInLayer(layer, mp)
     if "fauna:filter" not in mspec.attributes:
-        Sdf.AttributeSpec(mspec, "fauna:filter", Sdf.ValueTypeNames.String, variability=Sdf.VariabilityUniform)
+        Sdf.AttributeSpec(
+            mspec, "fauna:filter", Sdf.ValueTypeNames.String, variability=Sdf.VariabilityUniform
+        )
     with Sdf.ChangeBlock():
         for i, p in enumerate(paths):
             ap = p.AppendProperty("fauna:filtered:orient")
@@ -50,7 +53,9 @@ def write_filtered(shot: Shot, weights: np.ndarray, description: str) -> int:
                 layer.EraseTimeSample(ap, old)
             for k, f in enumerate(frames):
                 q = fr[k, i]
-                layer.SetTimeSample(ap, float(f), Gf.Quatf(float(q[3]), float(q[0]), float(q[1]), float(q[2])))
+                layer.SetTimeSample(
+                    ap, float(f), Gf.Quatf(float(q[3]), float(q[0]), float(q[1]), float(q[2]))
+                )
         tp = paths[0].AppendProperty("fauna:filtered:translate")
         for k, f in enumerate(frames):
             layer.SetTimeSample(tp, float(f), Gf.Vec3d(*map(float, ft[k])))

@@ -14,6 +14,7 @@ setup.usda and hides none of them. Frames between keys are interpolated by
 :func:`fauna_usd.kinematics.interpolate_pose` (slerp; a smooth curve for
 the root).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -59,8 +60,9 @@ def read_key_poses(stage: Usd.Stage, segment_paths: list) -> tuple[dict, tuple |
     return rot_keys, trans
 
 
-def key_pose(hierarchy: Hierarchy, rotation_keys: dict, translation_keys: tuple | None,
-             frame: float) -> tuple[np.ndarray, np.ndarray]:
+def key_pose(
+    hierarchy: Hierarchy, rotation_keys: dict, translation_keys: tuple | None, frame: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Interpolated key pose at ``frame``: ``(root_translation (3,), rotations (N, 4))``.
 
     ``root_translation`` is relative to the root's rest offset (solver
@@ -68,8 +70,10 @@ def key_pose(hierarchy: Hierarchy, rotation_keys: dict, translation_keys: tuple 
     unkeyed root its rest position.
     """
     if translation_keys is not None:
-        translation_keys = (translation_keys[0],
-                            np.asarray(translation_keys[1], float) - hierarchy.rest_offsets[0])
+        translation_keys = (
+            translation_keys[0],
+            np.asarray(translation_keys[1], float) - hierarchy.rest_offsets[0],
+        )
     t, r = interpolate_pose(hierarchy, rotation_keys, translation_keys, [frame])
     return t[0], r[0]
 
@@ -83,8 +87,9 @@ def _attr_spec(layer: Sdf.Layer, prim_path: Sdf.Path, name: str, type_name) -> S
     return prim_path.AppendProperty(name)
 
 
-def write_key(layer: Sdf.Layer, segment_paths: list, frame: float, *,
-              rotations: dict | None = None, root_translate=None) -> int:
+def write_key(
+    layer: Sdf.Layer, segment_paths: list, frame: float, *, rotations: dict | None = None, root_translate=None
+) -> int:
     """Author key samples at ``frame`` in ``layer`` (Sdf, one change block).
 
     Parameters
@@ -119,8 +124,11 @@ def write_key(layer: Sdf.Layer, segment_paths: list, frame: float, *,
     paths = {}
     for i in rotations:
         paths[i] = _attr_spec(layer, segment_paths[i], KEY_ROTATION, Sdf.ValueTypeNames.Quatf)
-    tpath = (_attr_spec(layer, segment_paths[0], KEY_TRANSLATION, Sdf.ValueTypeNames.Float3)
-             if root_translate is not None else None)
+    tpath = (
+        _attr_spec(layer, segment_paths[0], KEY_TRANSLATION, Sdf.ValueTypeNames.Float3)
+        if root_translate is not None
+        else None
+    )
     with Sdf.ChangeBlock():
         for i, q in rotations.items():
             layer.SetTimeSample(paths[i], float(frame), quatf(rot.normalize(q)))
@@ -129,8 +137,9 @@ def write_key(layer: Sdf.Layer, segment_paths: list, frame: float, *,
     return len(rotations) + (tpath is not None)
 
 
-def solved_pose(stage: Usd.Stage, solve_layer: Sdf.Layer, segment_paths: list,
-                hierarchy: Hierarchy, frame: float):
+def solved_pose(
+    stage: Usd.Stage, solve_layer: Sdf.Layer, segment_paths: list, hierarchy: Hierarchy, frame: float
+):
     """The tracker's pose at ``frame`` from solve.usda, or None when it has none.
 
     Returns ``(root_translation (3,), rotations (N, 4))`` in the solver's
@@ -146,8 +155,9 @@ def solved_pose(stage: Usd.Stage, solve_layer: Sdf.Layer, segment_paths: list,
             rots.append(quat_array(solve_layer.QueryTimeSample(path, float(frame))))
         else:
             rots.append(rot.IDENTITY.copy())
-    t = np.array(solve_layer.QueryTimeSample(segment_paths[0].AppendProperty("xformOp:translate"),
-                                             float(frame)), float)
+    t = np.array(
+        solve_layer.QueryTimeSample(segment_paths[0].AppendProperty("xformOp:translate"), float(frame)), float
+    )
     return t - hierarchy.rest_offsets[0], np.array(rots)
 
 

@@ -17,6 +17,7 @@ flock is advisory and per open file: every fauna_usd writer uses it; other
 programs editing the layers are not stopped. Within one process the lock is
 re-entrant (a verb calling another verb's code on the same shot).
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -132,26 +133,32 @@ def shot_lock(shot, verb: str, *, missing_ok: bool = False):
     try:
         fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
     except OSError as exc:
-        raise StageError(f"{path}: cannot create the shot's lock file ({exc.strerror}); "
-                         "is the shot folder writable?") from None
+        raise StageError(
+            f"{path}: cannot create the shot's lock file ({exc.strerror}); is the shot folder writable?"
+        ) from None
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             info = _read_holder(fd)
-            raise ShotBusyError(f"shot {folder} is being written by {describe_holder(info)}; "
-                                "wait for it or stop it") from None
+            raise ShotBusyError(
+                f"shot {folder} is being written by {describe_holder(info)}; wait for it or stop it"
+            ) from None
         changed = shot.changed_on_disk() if hasattr(shot, "changed_on_disk") else []
         if changed:
-            raise ShotBusyError(f"shot {folder} changed on disk after this command read it "
-                                f"({', '.join(p.name for p in changed)}, written meanwhile by "
-                                "another command); run it again") from None
+            raise ShotBusyError(
+                f"shot {folder} changed on disk after this command read it "
+                f"({', '.join(p.name for p in changed)}, written meanwhile by "
+                "another command); run it again"
+            ) from None
         stale = _read_holder(fd)
         if stale:
-            print(f"fauna-usd {verb}: note: {describe_holder(stale)} ended without releasing "
-                  f"the lock of shot {folder}; taking it over", file=sys.stderr)
-        me = {"pid": os.getpid(), "host": socket.gethostname(), "verb": verb,
-              "started": time.time()}
+            print(
+                f"fauna-usd {verb}: note: {describe_holder(stale)} ended without releasing "
+                f"the lock of shot {folder}; taking it over",
+                file=sys.stderr,
+            )
+        me = {"pid": os.getpid(), "host": socket.gethostname(), "verb": verb, "started": time.time()}
         os.ftruncate(fd, 0)
         os.pwrite(fd, (json.dumps(me) + "\n").encode("utf-8"), 0)
         _HELD[key] = [fd, 1]

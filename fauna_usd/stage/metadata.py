@@ -1,4 +1,5 @@
 """Stage metadata: what every stage fauna_usd writes says about itself, and what the verbs read."""
+
 from __future__ import annotations
 
 from pxr import Usd, UsdGeom
@@ -9,8 +10,14 @@ def meters_per_unit(stage: Usd.Stage) -> float:
     return UsdGeom.GetStageMetersPerUnit(stage)
 
 
-def author_stage_metadata(stage: Usd.Stage, *, meters_per_unit: float = 1.0, fps: float | None = None,
-                          start: float | None = None, end: float | None = None) -> None:
+def author_stage_metadata(
+    stage: Usd.Stage,
+    *,
+    meters_per_unit: float = 1.0,
+    fps: float | None = None,
+    start: float | None = None,
+    end: float | None = None,
+) -> None:
     """Author the metadata every fauna_usd stage carries.
 
     ``upAxis = "Y"`` and ``metersPerUnit`` always; with ``fps``, ``timeCodesPerSecond`` and

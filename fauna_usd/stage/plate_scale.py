@@ -19,6 +19,7 @@ changes it on the open shot instead. With ``k = new / old``:
 The creature keeps its size in world units, so it appears ``1 / k`` times
 as large on the plate.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -105,8 +106,9 @@ def set_units_per_pixel(shot, layer_name: str, units_per_pixel: float) -> dict:
         plate.GetAttribute("fauna:depth").Set(depth * k)
         new_pts = pts * k
         mesh.GetPointsAttr().Set(Vt.Vec3fArray([Gf.Vec3f(*p) for p in new_pts]))
-        mesh.GetExtentAttr().Set(Vt.Vec3fArray([Gf.Vec3f(*new_pts.min(axis=0)),
-                                                Gf.Vec3f(*new_pts.max(axis=0))]))
+        mesh.GetExtentAttr().Set(
+            Vt.Vec3fArray([Gf.Vec3f(*new_pts.min(axis=0)), Gf.Vec3f(*new_pts.max(axis=0))])
+        )
         cam.GetHorizontalApertureAttr().Set(float(hap) * k)
         cam.GetVerticalApertureAttr().Set(float(vap) * k)
         cam.GetClippingRangeAttr().Set(Gf.Vec2f(float(clip[0]) * k, float(clip[1]) * k))
@@ -120,25 +122,26 @@ def set_units_per_pixel(shot, layer_name: str, units_per_pixel: float) -> dict:
             done["keys"] += _scale_samples(layer, root_key, k)
             for scope in (SNAKES_PRIM, ANCHORS_PRIM):
                 spec = layer.GetPrimAtPath(scope)
-                for child in (spec.nameChildren if spec else []):
+                for child in spec.nameChildren if spec else []:
                     _scale_samples(layer, child.path.AppendProperty("points"), k)
             spec = layer.GetPrimAtPath(ANCHORS_PRIM)
-            for child in (spec.nameChildren if spec else []):
+            for child in spec.nameChildren if spec else []:
                 segs_path = child.path.AppendProperty("fauna:segments")
                 pos_path = child.path.AppendProperty("fauna:positions")
                 if layer.GetAttributeAtPath(pos_path) is None:
                     continue
                 seg_times = set(layer.ListTimeSamplesForPath(segs_path))
-                world_times = [t for t in seg_times
-                               if WORLD_NAME in list(layer.QueryTimeSample(segs_path, t))]
+                world_times = [
+                    t for t in seg_times if WORLD_NAME in list(layer.QueryTimeSample(segs_path, t))
+                ]
                 if not world_times:
                     continue
 
-                def mask(t, segs_path=segs_path):
+                def mask(t, segs_path=segs_path, seg_times=seg_times, layer=layer):
                     if t not in seg_times:
                         return np.zeros(0, bool)
-                    return np.array([str(s) == WORLD_NAME
-                                     for s in layer.QueryTimeSample(segs_path, t)])
+                    return np.array([str(s) == WORLD_NAME for s in layer.QueryTimeSample(segs_path, t)])
+
                 done["anchors"] += _scale_samples(layer, pos_path, k, mask=mask)
     shot._plane = None
     return done

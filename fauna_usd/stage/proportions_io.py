@@ -9,6 +9,7 @@ value. :func:`fauna_usd.stage.model_io.read_model` applies them, so every
 reader of a shot's model (the tracker, anchor, key, preview, export, eval)
 sees the scaled creature.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -61,7 +62,7 @@ def write_scales(layer: Sdf.Layer, segment_paths: list, scales: dict) -> int:
         for name, v in ((LENGTH_SCALE, length), (WIDTH_SCALE, width)):
             if v is not None:
                 todo.append((segment_paths[int(i)], name, float(v)))
-    for path, name, _ in todo:   # specs first, values in one change block
+    for path, name, _ in todo:  # specs first, values in one change block
         spec = layer.GetPrimAtPath(path) or Sdf.CreatePrimInLayer(layer, path)
         if name not in spec.attributes:
             Sdf.AttributeSpec(spec, name, Sdf.ValueTypeNames.Float, Sdf.VariabilityUniform)
@@ -111,14 +112,17 @@ def fit_inputs(shot, frames) -> tuple[list, list, list, list]:
     idx = {name: i for i, name in enumerate(h.names)}
     rk, tk = read_key_poses(shot.stage, shot.segment_paths)
     keyed = {int(t) for kt, _ in rk.values() for t in kt} | (
-        {int(t) for t in tk[0]} if tk is not None else set())
+        {int(t) for t in tk[0]} if tk is not None else set()
+    )
     poses, pts, segs, counts = [], [], [], []
     for f in frames:
         f = shot.check_frame(f)
         if f not in keyed:
-            raise InputError(f"frame {f} holds no key pose; key the pose there first "
-                             f"(fauna-usd key SHOT --frame {f}); key frames: "
-                             f"{', '.join(map(str, sorted(keyed))) or 'none'}")
+            raise InputError(
+                f"frame {f} holds no key pose; key the pose there first "
+                f"(fauna-usd key SHOT --frame {f}); key frames: "
+                f"{', '.join(map(str, sorted(keyed))) or 'none'}"
+            )
         t, r = key_pose(h, rk, tk, f)
         wr, wp = forward_kinematics(h, r, t)
         fp, fs, fc = [], [], {}

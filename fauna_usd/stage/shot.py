@@ -15,6 +15,7 @@ Prims: ``/Shot`` (defaultPrim), ``/Shot/Camera`` (orthographic, looking down
 (FaunaModel), ``/Shot/Snakes/<name>`` (FaunaSnake) and
 ``/Shot/Anchors/<name>`` (FaunaAnchors of that snake; Gprims may not nest).
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -40,10 +41,10 @@ SNAKES_PRIM = "/Shot/Snakes"
 ANCHORS_PRIM = "/Shot/Anchors"
 LAYER_DOCS = {
     "solve": "Written only by fauna-usd track: solved poses, tracked points, "
-             "visibility and residuals. Regenerated on every run.",
+    "visibility and residuals. Regenerated on every run.",
     "corrections": "The user's corrections (sparse inputs: key poses, user-placed "
-                   "snake points, anchors, enable flags). fauna-usd track reads it "
-                   "and never writes it.",
+    "snake points, anchors, enable flags). fauna-usd track reads it "
+    "and never writes it.",
 }
 
 
@@ -119,8 +120,7 @@ def write_atomically(path: str | Path, write) -> None:
     except OSError as exc:
         with contextlib.suppress(OSError):
             tmp.unlink()
-        raise StageError(f"{path}: could not write it ({exc.strerror or exc}); "
-                         "nothing was changed") from None
+        raise StageError(f"{path}: could not write it ({exc.strerror or exc}); nothing was changed") from None
 
 
 def _write_error(exc: Exception) -> str:
@@ -144,8 +144,10 @@ def save_layer_atomically(layer: Sdf.Layer, path: str | Path | None = None) -> N
     """
     path = Path(path or layer.realPath)
     if path.exists() and not path.is_file():
-        raise StageError(f"{path}: not a regular file; a layer is saved by writing a temporary file "
-                         "beside it and renaming it over the target, which would replace it")
+        raise StageError(
+            f"{path}: not a regular file; a layer is saved by writing a temporary file "
+            "beside it and renaming it over the target, which would replace it"
+        )
     tmp = temp_path(path)
     why = "USD could not export it"
     try:
@@ -164,9 +166,18 @@ def save_layer_atomically(layer: Sdf.Layer, path: str | Path | None = None) -> N
 
 
 @usd_errors("cannot write the shot")
-def create_shot(shot_dir: Path, frame_files: list, *, width: int, height: int, fps: float,
-                model_asset: Path, units_per_pixel: float, first_frame: int = 1,
-                meters_per_unit: float = 1.0) -> None:
+def create_shot(
+    shot_dir: Path,
+    frame_files: list,
+    *,
+    width: int,
+    height: int,
+    fps: float,
+    model_asset: Path,
+    units_per_pixel: float,
+    first_frame: int = 1,
+    meters_per_unit: float = 1.0,
+) -> None:
     """Write the layer stack of a new shot into ``shot_dir`` (which must exist).
 
     Parameters
@@ -221,8 +232,10 @@ def create_shot(shot_dir: Path, frame_files: list, *, width: int, height: int, f
     root = Sdf.Layer.CreateNew(str(shot_dir / "shot.usda"))
     for name in LAYER_NAMES:
         root.subLayerPaths.append(f"./{name}.usda")
-    root.documentation = ("fauna_usd shot. Sublayers, strongest first: corrections (user), "
-                          "solve (tracker), setup (ingest and setup).")
+    root.documentation = (
+        "fauna_usd shot. Sublayers, strongest first: corrections (user), "
+        "solve (tracker), setup (ingest and setup)."
+    )
     root.Save()
     stage = Usd.Stage.Open(root)
     _author_metadata(stage, start, end, fps, meters_per_unit)
@@ -234,8 +247,7 @@ def _author_metadata(stage: Usd.Stage, start: int, end: int, fps: float, mpu: fl
     author_stage_metadata(stage, meters_per_unit=mpu, fps=fps, start=start, end=end)
 
 
-def _author_plate(stage: Usd.Stage, plane: ImagePlane, frame_files: list, start: int,
-                  fps: float) -> None:
+def _author_plate(stage: Usd.Stage, plane: ImagePlane, frame_files: list, start: int, fps: float) -> None:
     prim = stage.DefinePrim(PLATE_PRIM, "FaunaImagePlane")
     w, h = plane.world_size
     depth = -max(w, h)
@@ -250,8 +262,9 @@ def _author_plate(stage: Usd.Stage, plane: ImagePlane, frame_files: list, start:
     mesh.CreateFaceVertexIndicesAttr(Vt.IntArray([0, 1, 2, 3]))
     mesh.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(-w / 2, -h / 2, depth), Gf.Vec3f(w / 2, h / 2, depth)]))
     mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
-    st = UsdGeom.PrimvarsAPI(prim).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray,
-                                                  UsdGeom.Tokens.vertex)
+    st = UsdGeom.PrimvarsAPI(prim).CreatePrimvar(
+        "st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex
+    )
     st.Set(Vt.Vec2fArray([Gf.Vec2f(0, 0), Gf.Vec2f(1, 0), Gf.Vec2f(1, 1), Gf.Vec2f(0, 1)]))
     frame_attr = prim.CreateAttribute("fauna:frame", Sdf.ValueTypeNames.Asset)
     mat = UsdShade.Material.Define(stage, PLATE_PRIM + "/PlateMaterial")
@@ -262,13 +275,11 @@ def _author_plate(stage: Usd.Stage, plane: ImagePlane, frame_files: list, start:
     reader = UsdShade.Shader.Define(stage, PLATE_PRIM + "/PlateMaterial/StReader")
     reader.CreateIdAttr("UsdPrimvarReader_float2")
     reader.CreateInput("varname", Sdf.ValueTypeNames.String).Set("st")
-    tex.CreateInput("st", Sdf.ValueTypeNames.Float2).ConnectToSource(
-        reader.ConnectableAPI(), "result")
+    tex.CreateInput("st", Sdf.ValueTypeNames.Float2).ConnectToSource(reader.ConnectableAPI(), "result")
     file_in = tex.CreateInput("file", Sdf.ValueTypeNames.Asset)
     tex.CreateInput("sourceColorSpace", Sdf.ValueTypeNames.Token).Set("sRGB")
     tex.CreateOutput("rgb", Sdf.ValueTypeNames.Float3)
-    surf.CreateInput("emissiveColor", Sdf.ValueTypeNames.Color3f).ConnectToSource(
-        tex.ConnectableAPI(), "rgb")
+    surf.CreateInput("emissiveColor", Sdf.ValueTypeNames.Color3f).ConnectToSource(tex.ConnectableAPI(), "rgb")
     surf.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(0, 0, 0))
     mat.CreateSurfaceOutput().ConnectToSource(surf.ConnectableAPI(), "surface")
     UsdShade.MaterialBindingAPI.Apply(prim).Bind(mat)
@@ -312,11 +323,15 @@ def _unreadable_message(path: Path, shot_dir: Path, detail: str, via: str = "") 
     name = _layer_name(path, shot_dir)
     what = f"{path}: USD cannot read this layer ({detail})"
     if name == "solve":
-        return (f"{what}; it holds only the tracker's output: `fauna-usd track --all {shot_dir}` "
-                "regenerates it, keeping the bad file aside")
+        return (
+            f"{what}; it holds only the tracker's output: `fauna-usd track --all {shot_dir}` "
+            "regenerates it, keeping the bad file aside"
+        )
     if name == "corrections":
-        return (f"{what}; it holds the user's corrections, which the shot would silently lose: "
-                "repair it (or move it aside) before using the shot")
+        return (
+            f"{what}; it holds the user's corrections, which the shot would silently lose: "
+            "repair it (or move it aside) before using the shot"
+        )
     return what + (f" (a sublayer of {via})" if via else "")
 
 
@@ -332,11 +347,13 @@ def _open_layer(path: Path, shot_dir: Path, via: str = "") -> Sdf.Layer:
         else:
             layer = Sdf.Layer.FindOrOpen(str(path))
     except Tf.ErrorException as exc:
-        raise LayerError(_unreadable_message(path, shot_dir, _usd_detail(exc), via), path,
-                         _layer_name(path, shot_dir)) from None
+        raise LayerError(
+            _unreadable_message(path, shot_dir, _usd_detail(exc), via), path, _layer_name(path, shot_dir)
+        ) from None
     if layer is None:
-        raise LayerError(_unreadable_message(path, shot_dir, "unknown format", via), path,
-                         _layer_name(path, shot_dir))
+        raise LayerError(
+            _unreadable_message(path, shot_dir, "unknown format", via), path, _layer_name(path, shot_dir)
+        )
     return layer
 
 
@@ -373,9 +390,11 @@ def check_layer_stack(root: str | Path) -> list:
         for sub in layer.subLayerPaths:
             target = Path(layer.ComputeAbsolutePath(sub))
             if not _inside(target, shot_dir):
-                raise LayerError(f"{path}: sublayer @{sub}@ is {target.resolve()}, outside the "
-                                 f"shot folder {shot_dir}; a shot's layers must lie inside it",
-                                 target)
+                raise LayerError(
+                    f"{path}: sublayer @{sub}@ is {target.resolve()}, outside the "
+                    f"shot folder {shot_dir}; a shot's layers must lie inside it",
+                    target,
+                )
             if not target.is_file():
                 raise LayerError(f"{path}: sublayer @{sub}@ does not exist ({target})", target)
             todo.append((target.resolve(), str(path)))
@@ -387,16 +406,15 @@ def check_layer_stack(root: str | Path) -> list:
                 continue
             target = Path(layer.ComputeAbsolutePath(dep))
             if not target.is_file():
-                raise LayerError(f"{path}: referenced layer @{dep}@ does not exist ({target})",
-                                 target)
+                raise LayerError(f"{path}: referenced layer @{dep}@ does not exist ({target})", target)
             try:
                 asset = Sdf.Layer.FindOrOpen(str(target))
             except Tf.ErrorException as exc:
-                raise LayerError(f"{target}: USD cannot read this layer ({_usd_detail(exc)}), "
-                                 f"referenced by {path}", target) from None
+                raise LayerError(
+                    f"{target}: USD cannot read this layer ({_usd_detail(exc)}), referenced by {path}", target
+                ) from None
             if asset is None:
-                raise LayerError(f"{target}: USD cannot read this layer, referenced by {path}",
-                                 target)
+                raise LayerError(f"{target}: USD cannot read this layer, referenced by {path}", target)
     return seen
 
 
@@ -405,17 +423,22 @@ def _check_composed(stage: Usd.Stage, shot_dir: Path) -> None:
     errors = stage.GetCompositionErrors()
     if errors:
         more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
-        raise LayerError(f"{stage.GetRootLayer().realPath}: {' '.join(str(errors[0]).split())}"
-                         f"{more}", Path(stage.GetRootLayer().realPath))
+        raise LayerError(
+            f"{stage.GetRootLayer().realPath}: {' '.join(str(errors[0]).split())}{more}",
+            Path(stage.GetRootLayer().realPath),
+        )
     creature = stage.GetPrimAtPath(CREATURE_PRIM)
     model = {spec.layer.identifier for spec in creature.GetPrimStack()} if creature else set()
     for layer in stage.GetUsedLayers(includeClipLayers=True):
         if layer.anonymous or not layer.realPath or _inside(layer.realPath, shot_dir):
             continue
         if layer.identifier not in model:
-            raise LayerError(f"{layer.realPath}: a layer of the shot's stage outside the shot "
-                             f"folder {shot_dir} (only the model asset /Shot/Creature references "
-                             "may be elsewhere)", Path(layer.realPath))
+            raise LayerError(
+                f"{layer.realPath}: a layer of the shot's stage outside the shot "
+                f"folder {shot_dir} (only the model asset /Shot/Creature references "
+                "may be elsewhere)",
+                Path(layer.realPath),
+            )
 
 
 def _solve_unusable(shot_dir: Path) -> bool:
@@ -492,7 +515,7 @@ class Shot:
         self.quarantined_solve: Path | None = None
 
     @classmethod
-    def open(cls, path: str | Path, *, quarantine_corrupt_solve: bool = False) -> "Shot":
+    def open(cls, path: str | Path, *, quarantine_corrupt_solve: bool = False) -> Shot:
         """Open a shot folder or ``shot.usda``, as its files are on disk now.
 
         Every layer of the stack is checked before the stage is composed
@@ -519,15 +542,15 @@ class Shot:
         p = Path(path)
         root = p / "shot.usda" if p.is_dir() else p
         if not root.is_file():
-            raise StageError(f"{path}: no shot here (expected a folder with shot.usda, "
-                             "or the path of a shot.usda)")
+            raise StageError(
+                f"{path}: no shot here (expected a folder with shot.usda, or the path of a shot.usda)"
+            )
         kept = None
         if quarantine_corrupt_solve and _solve_unusable(root.parent):
             kept = quarantine_solve_layer(root.parent)
         for name in LAYER_NAMES:
             if not (root.parent / f"{name}.usda").is_file():
-                hint = (f"; `fauna-usd track --all {root.parent}` makes a new one"
-                        if name == "solve" else "")
+                hint = f"; `fauna-usd track --all {root.parent}` makes a new one" if name == "solve" else ""
                 raise StageError(f"{root.parent}: layer {name}.usda is missing from the shot{hint}")
         check_layer_stack(root)
         with usd_errors(f"{root}: USD cannot open the shot"):
@@ -650,8 +673,10 @@ class Shot:
         path = self.frame_path(frame)
         img = read_image(path)
         if img.shape[1] != self.plane.width or img.shape[0] != self.plane.height:
-            raise PlateError(f"{path}: frame {frame} is {img.shape[1]}x{img.shape[0]}, expected "
-                             f"{self.plane.width}x{self.plane.height}")
+            raise PlateError(
+                f"{path}: frame {frame} is {img.shape[1]}x{img.shape[0]}, expected "
+                f"{self.plane.width}x{self.plane.height}"
+            )
         return img
 
     # --- creature and snakes -------------------------------------------
@@ -679,5 +704,6 @@ class Shot:
         scope = self.stage.GetPrimAtPath(SNAKES_PRIM)
         if not scope:
             return []
-        return sorted((p for p in scope.GetChildren() if p.GetTypeName() == "FaunaSnake"),
-                      key=lambda p: p.GetName())
+        return sorted(
+            (p for p in scope.GetChildren() if p.GetTypeName() == "FaunaSnake"), key=lambda p: p.GetName()
+        )

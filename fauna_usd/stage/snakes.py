@@ -11,10 +11,10 @@ merged across layers by :func:`fauna_usd.stage.sparse.sparse_samples`);
 tracked points, visibility and the curves' points go to solve.usda only,
 written in bulk through Sdf inside one ``Sdf.ChangeBlock``.
 """
+
 from __future__ import annotations
 
 import dataclasses
-
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -33,36 +33,69 @@ CURVE_WIDTH_PIXELS = 1.5
 #: How far in front of the plate the drawn curves float, in plate pixels.
 FRONT_PIXELS = 2.0
 
-_PREP = {"color": "fauna:prep:color", "median": "fauna:prep:median",
-         "blur_sigma": "fauna:prep:blurSigma", "levels": "fauna:prep:levels",
-         "gamma": "fauna:prep:gamma", "edges": "fauna:prep:edges",
-         "canny_thresholds": "fauna:prep:cannyThresholds"}
-_PARAMS = {"intensity": "fauna:weight:intensity", "hue": "fauna:weight:hue",
-           "gravity": "fauna:weight:gravity", "gravity_direction": "fauna:gravityDirection",
-           "length": "fauna:weight:length", "length_mode": "fauna:lengthMode",
-           "angle": "fauna:weight:angle", "snap_iterations": "fauna:snapIterations",
-           "rigid": "fauna:rigid", "propagation": "fauna:propagation",
-           "side": "fauna:weight:side", "side_width": "fauna:sideWidth",
-           "side_sigma": "fauna:sideSigma", "inside_side": "fauna:insideSide",
-           "lost_threshold": "fauna:lostThreshold"}
+_PREP = {
+    "color": "fauna:prep:color",
+    "median": "fauna:prep:median",
+    "blur_sigma": "fauna:prep:blurSigma",
+    "levels": "fauna:prep:levels",
+    "gamma": "fauna:prep:gamma",
+    "edges": "fauna:prep:edges",
+    "canny_thresholds": "fauna:prep:cannyThresholds",
+}
+_PARAMS = {
+    "intensity": "fauna:weight:intensity",
+    "hue": "fauna:weight:hue",
+    "gravity": "fauna:weight:gravity",
+    "gravity_direction": "fauna:gravityDirection",
+    "length": "fauna:weight:length",
+    "length_mode": "fauna:lengthMode",
+    "angle": "fauna:weight:angle",
+    "snap_iterations": "fauna:snapIterations",
+    "rigid": "fauna:rigid",
+    "propagation": "fauna:propagation",
+    "side": "fauna:weight:side",
+    "side_width": "fauna:sideWidth",
+    "side_sigma": "fauna:sideSigma",
+    "inside_side": "fauna:insideSide",
+    "lost_threshold": "fauna:lostThreshold",
+}
 
 
 def _get(prim: Usd.Prim, name: str):
     attr = prim.GetAttribute(name)
     if not attr:
-        raise StageError(f"{prim.GetPath()}: no attribute {name}; is the fauna_usd schema "
-                         "registered (import fauna_usd.stage before opening the stage)?")
+        raise StageError(
+            f"{prim.GetPath()}: no attribute {name}; is the fauna_usd schema "
+            "registered (import fauna_usd.stage before opening the stage)?"
+        )
     return attr.Get()
 
 
 #: What each setting must be: "number", "integer", "pair" (two numbers), "flag" or "name".
-_KINDS = {"color": "name", "median": "integer", "blur_sigma": "number", "levels": "pair",
-          "gamma": "number", "edges": "name", "canny_thresholds": "pair",
-          "intensity": "number", "hue": "number", "gravity": "number",
-          "gravity_direction": "pair", "length": "number", "length_mode": "name",
-          "angle": "number", "snap_iterations": "integer", "rigid": "flag",
-          "propagation": "name", "side": "number", "side_width": "number", "side_sigma": "number",
-          "inside_side": "name", "lost_threshold": "number"}
+_KINDS = {
+    "color": "name",
+    "median": "integer",
+    "blur_sigma": "number",
+    "levels": "pair",
+    "gamma": "number",
+    "edges": "name",
+    "canny_thresholds": "pair",
+    "intensity": "number",
+    "hue": "number",
+    "gravity": "number",
+    "gravity_direction": "pair",
+    "length": "number",
+    "length_mode": "name",
+    "angle": "number",
+    "snap_iterations": "integer",
+    "rigid": "flag",
+    "propagation": "name",
+    "side": "number",
+    "side_width": "number",
+    "side_sigma": "number",
+    "inside_side": "name",
+    "lost_threshold": "number",
+}
 
 
 def _typed(prim: Usd.Prim, key: str, name: str):
@@ -81,8 +114,9 @@ def _typed(prim: Usd.Prim, key: str, name: str):
             raise StageError(f"{where}: expected true or false, found {v!r}")
         return v
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise StageError(f"{where}: expected {'an integer' if kind == 'integer' else 'a number'}"
-                         f", found {v!r}")
+        raise StageError(
+            f"{where}: expected {'an integer' if kind == 'integer' else 'a number'}, found {v!r}"
+        )
     return v
 
 
@@ -221,21 +255,32 @@ def read_snake(prim: Usd.Prim) -> SnakeInput:
     """
     user = user_points(prim)
     if not user:
-        raise StageError(f"{prim.GetPath()}.fauna:userPoints: the snake has no user points; "
-                         "add them with fauna-usd snake add")
+        raise StageError(
+            f"{prim.GetPath()}.fauna:userPoints: the snake has no user points; "
+            "add them with fauna-usd snake add"
+        )
     counts = {len(p) for p in user.values()}
     k = point_count(prim)
     if len(counts) != 1 or (k is not None and counts != {k}) or min(counts) < 2:
-        raise StageError(f"{prim.GetPath()}.fauna:userPoints: point counts {sorted(counts)} per "
-                         f"frame, expected one count >= 2 (curveVertexCounts {k})")
+        raise StageError(
+            f"{prim.GetPath()}.fauna:userPoints: point counts {sorted(counts)} per "
+            f"frame, expected one count >= 2 (curveVertexCounts {k})"
+        )
     refs = [r for r in reference_frames(prim) if r in user] or [min(user)]
     return SnakeInput(
-        name=prim.GetName(), path=prim.GetPath(), params=snake_params(prim), user=user,
-        count=counts.pop(), reference_frames=refs,
-        translate=bool(_get(prim, "fauna:translate")), in_plane=bool(_get(prim, "fauna:inPlane")),
+        name=prim.GetName(),
+        path=prim.GetPath(),
+        params=snake_params(prim),
+        user=user,
+        count=counts.pop(),
+        reference_frames=refs,
+        translate=bool(_get(prim, "fauna:translate")),
+        in_plane=bool(_get(prim, "fauna:inPlane")),
         out_of_plane=bool(_get(prim, "fauna:outOfPlane")),
         segment=str(_get(prim, "fauna:segment") or ""),
-        enabled_samples=enabled_samples(prim), enabled_default=enabled_default(prim))
+        enabled_samples=enabled_samples(prim),
+        enabled_default=enabled_default(prim),
+    )
 
 
 def read_snake_inputs(stage: Usd.Stage) -> list[SnakeInput]:
@@ -248,8 +293,10 @@ def snake_prims(stage: Usd.Stage) -> list[Usd.Prim]:
     parent = stage.GetPrimAtPath(SNAKES_PATH)
     if not parent:
         return []
-    return sorted((p for p in parent.GetChildren() if p.IsDefined()
-                   and p.GetTypeName() == SNAKE_TYPE), key=lambda p: p.GetName())
+    return sorted(
+        (p for p in parent.GetChildren() if p.IsDefined() and p.GetTypeName() == SNAKE_TYPE),
+        key=lambda p: p.GetName(),
+    )
 
 
 def find_snake(stage: Usd.Stage, name: str) -> Usd.Prim:
@@ -278,8 +325,9 @@ def _ensure_prim(layer: Sdf.Layer, path: Sdf.Path, specifier, type_name: str = "
     return spec
 
 
-def _set_attr(spec: Sdf.PrimSpec, name: str, type_name, value=None, *,
-              variability=Sdf.VariabilityVarying) -> Sdf.AttributeSpec:
+def _set_attr(
+    spec: Sdf.PrimSpec, name: str, type_name, value=None, *, variability=Sdf.VariabilityVarying
+) -> Sdf.AttributeSpec:
     attr = spec.attributes[name] if name in spec.attributes else None
     if attr is None:
         attr = Sdf.AttributeSpec(spec, name, type_name, variability)
@@ -290,22 +338,36 @@ def _set_attr(spec: Sdf.PrimSpec, name: str, type_name, value=None, *,
 
 def _valid_name(name: str) -> str:
     if not name or not Sdf.Path.IsValidIdentifier(name):
-        raise InputError(f"snake name {name!r} is not a valid USD prim name (letters, digits, "
-                         "underscores; not starting with a digit)")
+        raise InputError(
+            f"snake name {name!r} is not a valid USD prim name (letters, digits, "
+            "underscores; not starting with a digit)"
+        )
     return name
 
 
 def _check_frame(frames, frame: int) -> int:
     if int(frame) != frame or frame not in frames:
-        raise InputError(f"frame {frame} is outside the plate's range "
-                         f"{frames[0]}..{frames[-1]}" if len(frames) else
-                         f"frame {frame}: the plate has no frames")
+        raise InputError(
+            f"frame {frame} is outside the plate's range {frames[0]}..{frames[-1]}"
+            if len(frames)
+            else f"frame {frame}: the plate has no frames"
+        )
     return int(frame)
 
 
-def add_snake(stage: Usd.Stage, layer: Sdf.Layer, name: str, frame: int, points, *,
-              plate_size: tuple[int, int], frames, units_per_pixel: float,
-              rigid: bool | None = None, segment: str | None = None) -> Sdf.Path:
+def add_snake(
+    stage: Usd.Stage,
+    layer: Sdf.Layer,
+    name: str,
+    frame: int,
+    points,
+    *,
+    plate_size: tuple[int, int],
+    frames,
+    units_per_pixel: float,
+    rigid: bool | None = None,
+    segment: str | None = None,
+) -> Sdf.Path:
     """Create snake ``name`` (or add a user frame to it) in ``layer``.
 
     A new snake is defined at /Shot/Snakes/<name> as a FaunaSnake whose
@@ -344,39 +406,73 @@ def add_snake(stage: Usd.Stage, layer: Sdf.Layer, name: str, frame: int, points,
     with Sdf.ChangeBlock():
         _ensure_prim(layer, Sdf.Path("/Shot"), Sdf.SpecifierOver)
         scope = stage.GetPrimAtPath(SNAKES_PATH)
-        _ensure_prim(layer, SNAKES_PATH,
-                     Sdf.SpecifierOver if scope and scope.IsDefined() else Sdf.SpecifierDef,
-                     "" if scope and scope.IsDefined() else "Scope")
-        spec = _ensure_prim(layer, path, Sdf.SpecifierOver if exists else Sdf.SpecifierDef,
-                            "" if exists else SNAKE_TYPE)
+        _ensure_prim(
+            layer,
+            SNAKES_PATH,
+            Sdf.SpecifierOver if scope and scope.IsDefined() else Sdf.SpecifierDef,
+            "" if scope and scope.IsDefined() else "Scope",
+        )
+        spec = _ensure_prim(
+            layer, path, Sdf.SpecifierOver if exists else Sdf.SpecifierDef, "" if exists else SNAKE_TYPE
+        )
         if not exists:
-            _set_attr(spec, "type", Sdf.ValueTypeNames.Token, "linear",
-                      variability=Sdf.VariabilityUniform)
+            _set_attr(spec, "type", Sdf.ValueTypeNames.Token, "linear", variability=Sdf.VariabilityUniform)
             _set_attr(spec, "curveVertexCounts", Sdf.ValueTypeNames.IntArray, Vt.IntArray([len(p)]))
-            w = _set_attr(spec, "widths", Sdf.ValueTypeNames.FloatArray,
-                          Vt.FloatArray([CURVE_WIDTH_PIXELS * units_per_pixel]))
+            w = _set_attr(
+                spec,
+                "widths",
+                Sdf.ValueTypeNames.FloatArray,
+                Vt.FloatArray([CURVE_WIDTH_PIXELS * units_per_pixel]),
+            )
             w.SetInfo("interpolation", UsdGeom.Tokens.constant)
         if rigid is not None:
-            _set_attr(spec, "fauna:rigid", Sdf.ValueTypeNames.Bool, bool(rigid),
-                      variability=Sdf.VariabilityUniform)
+            _set_attr(
+                spec, "fauna:rigid", Sdf.ValueTypeNames.Bool, bool(rigid), variability=Sdf.VariabilityUniform
+            )
         if segment is not None:
-            _set_attr(spec, "fauna:segment", Sdf.ValueTypeNames.Token, str(segment),
-                      variability=Sdf.VariabilityUniform)
+            _set_attr(
+                spec,
+                "fauna:segment",
+                Sdf.ValueTypeNames.Token,
+                str(segment),
+                variability=Sdf.VariabilityUniform,
+            )
         attr = _set_attr(spec, "fauna:userPoints", Sdf.ValueTypeNames.Float2Array)
         layer.SetTimeSample(attr.path, float(frame), Vt.Vec2fArray.FromNumpy(p.astype(np.float32)))
     return path
 
 
-def set_user_points(stage: Usd.Stage, layer: Sdf.Layer, name: str, frame: int, points, *,
-                    plate_size, frames, units_per_pixel: float) -> None:
+def set_user_points(
+    stage: Usd.Stage,
+    layer: Sdf.Layer,
+    name: str,
+    frame: int,
+    points,
+    *,
+    plate_size,
+    frames,
+    units_per_pixel: float,
+) -> None:
     """Author user points of an existing snake at ``frame`` in ``layer``."""
     prim = find_snake(stage, name)
-    add_snake(stage, layer, prim.GetName(), frame, points, plate_size=plate_size, frames=frames,
-              units_per_pixel=units_per_pixel)
+    add_snake(
+        stage,
+        layer,
+        prim.GetName(),
+        frame,
+        points,
+        plate_size=plate_size,
+        frames=frames,
+        units_per_pixel=units_per_pixel,
+    )
 
 
-_PARAM_TYPES = {"side": Sdf.ValueTypeNames.Float, "side_width": Sdf.ValueTypeNames.Float,
-                "side_sigma": Sdf.ValueTypeNames.Float, "inside_side": Sdf.ValueTypeNames.Token}
+_PARAM_TYPES = {
+    "side": Sdf.ValueTypeNames.Float,
+    "side_width": Sdf.ValueTypeNames.Float,
+    "side_sigma": Sdf.ValueTypeNames.Float,
+    "inside_side": Sdf.ValueTypeNames.Token,
+}
 
 
 def set_snake_params(layer: Sdf.Layer, name: str, **values) -> None:
@@ -394,9 +490,13 @@ def set_snake_params(layer: Sdf.Layer, name: str, **values) -> None:
     SnakeParams(**values)  # validate
     with Sdf.ChangeBlock():
         for key, v in values.items():
-            _set_attr(spec, _PARAMS[key], _PARAM_TYPES[key],
-                      str(v) if key == "inside_side" else float(v),
-                      variability=Sdf.VariabilityUniform)
+            _set_attr(
+                spec,
+                _PARAMS[key],
+                _PARAM_TYPES[key],
+                str(v) if key == "inside_side" else float(v),
+                variability=Sdf.VariabilityUniform,
+            )
 
 
 def current_points(prim: Usd.Prim, frame: int) -> np.ndarray | None:
@@ -443,9 +543,11 @@ def clear_for_new_count(stage: Usd.Stage, layer: Sdf.Layer, name: str, count: in
                 del parent.nameChildren[name]
     prim = stage.GetPrimAtPath(path)
     if prim and prim.IsDefined() and point_count(prim) not in (None, count):
-        raise InputError(f"snake {name} has {point_count(prim)} points outside "
-                         f"{layer.identifier}; placing it with {count} needs it removed "
-                         "first (fauna-usd snake remove)")
+        raise InputError(
+            f"snake {name} has {point_count(prim)} points outside "
+            f"{layer.identifier}; placing it with {count} needs it removed "
+            "first (fauna-usd snake remove)"
+        )
 
 
 def resolved_points(prim: Usd.Prim) -> dict[int, tuple[np.ndarray, np.ndarray]]:
@@ -495,8 +597,7 @@ def points_json(stage: Usd.Stage, name: str | None = None) -> dict:
         user = user_points(prim)
         frames = {}
         for f, (p, vis) in resolved_points(prim).items():
-            rec = {"points": [[float(x), float(y)] for x, y in p],
-                   "visible": [bool(v) for v in vis]}
+            rec = {"points": [[float(x), float(y)] for x, y in p], "visible": [bool(v) for v in vis]}
             if f in user:
                 rec["confidence"] = [1.0] * len(p)
                 rec["lost"] = [False] * len(p)
@@ -506,8 +607,6 @@ def points_json(stage: Usd.Stage, name: str | None = None) -> dict:
             frames[str(f)] = rec
         out[prim.GetName()] = frames
     return out
-
-
 
 
 def snap_snakes(shot, layer: Sdf.Layer, frame: int, names=None, *, side_weight: float = 1.0) -> list:
@@ -550,8 +649,9 @@ def snap_snakes(shot, layer: Sdf.Layer, frame: int, names=None, *, side_weight: 
         todo = [(p, current_points(p, frame)) for p in snake_prims(shot.stage)]
         todo = [(p, pts) for p, pts in todo if pts is not None]
         if not todo:
-            raise InputError(f"no snake has points at frame {frame}; add them with "
-                             "`fauna-usd snake add` first")
+            raise InputError(
+                f"no snake has points at frame {frame}; add them with `fauna-usd snake add` first"
+            )
     else:
         todo = []
         for name in names:
@@ -562,8 +662,11 @@ def snap_snakes(shot, layer: Sdf.Layer, frame: int, names=None, *, side_weight: 
             todo.append((prim, pts))
     prepared = prepare(shot.read_frame(frame), prep_settings(shot.plate_prim))
     plane = shot.plane
-    plate = dict(plate_size=(plane.width, plane.height), frames=list(shot.frames),
-                 units_per_pixel=plane.units_per_pixel)
+    plate = dict(
+        plate_size=(plane.width, plane.height),
+        frames=list(shot.frames),
+        units_per_pixel=plane.units_per_pixel,
+    )
     out = []
     for prim, pts in todo:
         params = dataclasses.replace(snake_params(prim), side=side_weight)
@@ -573,8 +676,7 @@ def snap_snakes(shot, layer: Sdf.Layer, frame: int, names=None, *, side_weight: 
     return out
 
 
-def set_snake_segment(stage: Usd.Stage, layer: Sdf.Layer, name: str, segment: str,
-                      segment_names) -> Sdf.Path:
+def set_snake_segment(stage: Usd.Stage, layer: Sdf.Layer, name: str, segment: str, segment_names) -> Sdf.Path:
     """Author ``fauna:segment`` of snake ``name`` in ``layer``: "" (nearest), "world" or a segment.
 
     Raises InputError listing the valid choices for anything else.
@@ -582,17 +684,21 @@ def set_snake_segment(stage: Usd.Stage, layer: Sdf.Layer, name: str, segment: st
     prim = find_snake(stage, name)
     segment = str(segment)
     if segment not in ("", "world") and segment not in segment_names:
-        raise InputError(f"segment {segment!r} for snake {name}: expected \"\" (nearest), "
-                         f"\"world\" or one of {', '.join(segment_names)}")
+        raise InputError(
+            f'segment {segment!r} for snake {name}: expected "" (nearest), '
+            f'"world" or one of {", ".join(segment_names)}'
+        )
     with Sdf.ChangeBlock():
         spec = _ensure_prim(layer, prim.GetPath(), Sdf.SpecifierOver)
-        _set_attr(spec, "fauna:segment", Sdf.ValueTypeNames.Token, segment,
-                  variability=Sdf.VariabilityUniform)
+        _set_attr(
+            spec, "fauna:segment", Sdf.ValueTypeNames.Token, segment, variability=Sdf.VariabilityUniform
+        )
     return prim.GetPath()
 
 
-def set_point_count(stage: Usd.Stage, layer: Sdf.Layer, name: str, frame: int, points, *,
-                           plate_size, frames) -> Sdf.Path:
+def set_point_count(
+    stage: Usd.Stage, layer: Sdf.Layer, name: str, frame: int, points, *, plate_size, frames
+) -> Sdf.Path:
     """Give snake ``name`` a new number of points: ``points`` at ``frame``, its only user frame.
 
     A snake's point count is the same in every user frame (and in its anchors),
@@ -609,19 +715,29 @@ def set_point_count(stage: Usd.Stage, layer: Sdf.Layer, name: str, frame: int, p
     user = user_points(prim)
     frame = _check_frame(frames, frame)
     if set(user) - {frame}:
-        raise InputError(f"snake {name} has user points at frames {sorted(user)}: its point "
-                         "count is fixed; move points instead, or remove the snake and draw it again")
+        raise InputError(
+            f"snake {name} has user points at frames {sorted(user)}: its point "
+            "count is fixed; move points instead, or remove the snake and draw it again"
+        )
     path = prim.GetPath()
     spec = layer.GetPrimAtPath(path)
-    if spec is None or spec.specifier != Sdf.SpecifierDef or len(
-            prim.GetAttribute("fauna:userPoints").GetPropertyStack(Usd.TimeCode.Default())) > 1:
-        raise InputError(f"snake {name} is not defined in {_layer_file(layer)} alone: its point "
-                         "count can change only in the layer it was drawn in")
+    if (
+        spec is None
+        or spec.specifier != Sdf.SpecifierDef
+        or len(prim.GetAttribute("fauna:userPoints").GetPropertyStack(Usd.TimeCode.Default())) > 1
+    ):
+        raise InputError(
+            f"snake {name} is not defined in {_layer_file(layer)} alone: its point "
+            "count can change only in the layer it was drawn in"
+        )
     p = check_points(points, what=f"snake {name} points", shape=plate_size)
     with Sdf.ChangeBlock():
         spec.attributes["curveVertexCounts"].default = Vt.IntArray([len(p)])
-        layer.SetTimeSample(path.AppendProperty("fauna:userPoints"), float(frame),
-                            Vt.Vec2fArray.FromNumpy(p.astype(np.float32)))
+        layer.SetTimeSample(
+            path.AppendProperty("fauna:userPoints"),
+            float(frame),
+            Vt.Vec2fArray.FromNumpy(p.astype(np.float32)),
+        )
     return path
 
 

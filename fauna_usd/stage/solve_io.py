@@ -18,6 +18,7 @@ chunks into the in-memory layer, so a resumed (or any later) track sees
 exactly the layer an uninterrupted save of every checkpoint would have left.
 Every file is replaced by a rename, never written in place.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -90,14 +91,21 @@ class SolveWriter:
             if i == 0:
                 out.append((p, "xformOp:translate", T.Double3))
         if self.model_path is not None:
-            out += [(self.model_path, "fauna:world:translation", T.Float3),
-                    (self.model_path, "fauna:world:rotation", T.Float),
-                    (self.model_path, "fauna:meanResidual", T.Float)]
+            out += [
+                (self.model_path, "fauna:world:translation", T.Float3),
+                (self.model_path, "fauna:world:rotation", T.Float),
+                (self.model_path, "fauna:meanResidual", T.Float),
+            ]
         for p in self.snake_paths.values():
-            for name, t in (("fauna:points", T.Float2Array), ("fauna:visible", T.BoolArray),
-                            ("fauna:residual", T.FloatArray), ("fauna:confidence", T.FloatArray),
-                            ("fauna:lost", T.BoolArray), ("points", T.Point3fArray),
-                            ("extent", T.Float3Array)):
+            for name, t in (
+                ("fauna:points", T.Float2Array),
+                ("fauna:visible", T.BoolArray),
+                ("fauna:residual", T.FloatArray),
+                ("fauna:confidence", T.FloatArray),
+                ("fauna:lost", T.BoolArray),
+                ("points", T.Point3fArray),
+                ("extent", T.Float3Array),
+            ):
                 out.append((p, name, t))
         if not self.snakes_only:
             for n in self.snake_paths:
@@ -121,7 +129,7 @@ class SolveWriter:
                 prim = self.layer.GetPrimAtPath(path.GetPrimPath())
                 prim.RemoveProperty(prim.attributes[path.name])
 
-        def prune(spec) -> bool:   # True when the spec is left empty and removed
+        def prune(spec) -> bool:  # True when the spec is left empty and removed
             for c in list(spec.nameChildren):
                 if prune(c):
                     del spec.nameChildren[c.name]
@@ -149,13 +157,18 @@ class SolveWriter:
         """Remove the tracker's samples: all (``frames`` None) or those in ``frames``."""
         if frames is None:
             # Keep the layer's own frame rate: without it USD rescales its time codes.
-            rates = {k: getattr(self.layer, k) for k in ("timeCodesPerSecond", "framesPerSecond")
-                     if getattr(self.layer, "Has" + k[0].upper() + k[1:])()}
+            rates = {
+                k: getattr(self.layer, k)
+                for k in ("timeCodesPerSecond", "framesPerSecond")
+                if getattr(self.layer, "Has" + k[0].upper() + k[1:])()
+            }
             self.layer.Clear()
             for k, v in rates.items():
                 setattr(self.layer, k, v)
-            self.layer.documentation = ("Written only by fauna-usd track and filter: solved poses, "
-                                        "tracked points, visibility and residuals.")
+            self.layer.documentation = (
+                "Written only by fauna-usd track and filter: solved poses, "
+                "tracked points, visibility and residuals."
+            )
             self._specs_made = False
             return
         lo, hi = frames.start, frames.stop - 1
@@ -187,19 +200,26 @@ class SolveWriter:
         with Sdf.ChangeBlock():
             if result.rotations is not None:
                 for i, p in enumerate(self.segment_paths):
-                    lay.SetTimeSample(p.AppendProperty("xformOp:orient"), t,
-                                      quatf(result.rotations[i]))
-                lay.SetTimeSample(self.segment_paths[0].AppendProperty("xformOp:translate"), t,
-                                  Gf.Vec3d(*map(float, result.root_translate)))
+                    lay.SetTimeSample(p.AppendProperty("xformOp:orient"), t, quatf(result.rotations[i]))
+                lay.SetTimeSample(
+                    self.segment_paths[0].AppendProperty("xformOp:translate"),
+                    t,
+                    Gf.Vec3d(*map(float, result.root_translate)),
+                )
             if result.world is not None and self.model_path is not None:
                 tr, ang = result.world.translation, result.world.rotation
-                lay.SetTimeSample(self.model_path.AppendProperty("fauna:world:translation"), t,
-                                  Gf.Vec3f(float(tr[0]), float(tr[1]), 0.0))
-                lay.SetTimeSample(self.model_path.AppendProperty("fauna:world:rotation"), t,
-                                  float(np.degrees(ang)))
+                lay.SetTimeSample(
+                    self.model_path.AppendProperty("fauna:world:translation"),
+                    t,
+                    Gf.Vec3f(float(tr[0]), float(tr[1]), 0.0),
+                )
+                lay.SetTimeSample(
+                    self.model_path.AppendProperty("fauna:world:rotation"), t, float(np.degrees(ang))
+                )
             if result.mean_residual is not None and self.model_path is not None:
-                lay.SetTimeSample(self.model_path.AppendProperty("fauna:meanResidual"), t,
-                                  float(result.mean_residual))
+                lay.SetTimeSample(
+                    self.model_path.AppendProperty("fauna:meanResidual"), t, float(result.mean_residual)
+                )
             for name, sr in result.snakes.items():
                 sp = self.snake_paths[name]
                 pts = np.asarray(sr.points, np.float32).reshape(-1, 2)
@@ -209,20 +229,31 @@ class SolveWriter:
                 lay.SetTimeSample(sp.AppendProperty("fauna:points"), t, Vt.Vec2fArray.FromNumpy(pts))
                 world_pts = plane.pixels_to_world(pts.astype(float), z=self.curve_z).astype(np.float32)
                 lay.SetTimeSample(sp.AppendProperty("points"), t, Vt.Vec3fArray.FromNumpy(world_pts))
-                lay.SetTimeSample(sp.AppendProperty("extent"), t, Vt.Vec3fArray.FromNumpy(
-                    np.stack([world_pts.min(axis=0), world_pts.max(axis=0)])))
+                lay.SetTimeSample(
+                    sp.AppendProperty("extent"),
+                    t,
+                    Vt.Vec3fArray.FromNumpy(np.stack([world_pts.min(axis=0), world_pts.max(axis=0)])),
+                )
                 if vis is not None:
-                    lay.SetTimeSample(sp.AppendProperty("fauna:visible"), t,
-                                      Vt.BoolArray([bool(v) for v in vis]))
+                    lay.SetTimeSample(
+                        sp.AppendProperty("fauna:visible"), t, Vt.BoolArray([bool(v) for v in vis])
+                    )
                 if res is not None:
-                    lay.SetTimeSample(sp.AppendProperty("fauna:residual"), t,
-                                      Vt.FloatArray.FromNumpy(np.asarray(res, np.float32)))
+                    lay.SetTimeSample(
+                        sp.AppendProperty("fauna:residual"),
+                        t,
+                        Vt.FloatArray.FromNumpy(np.asarray(res, np.float32)),
+                    )
                 if sr.confidence is not None:
-                    lay.SetTimeSample(sp.AppendProperty("fauna:confidence"), t,
-                                      Vt.FloatArray.FromNumpy(np.asarray(sr.confidence, np.float32)))
+                    lay.SetTimeSample(
+                        sp.AppendProperty("fauna:confidence"),
+                        t,
+                        Vt.FloatArray.FromNumpy(np.asarray(sr.confidence, np.float32)),
+                    )
                 if sr.lost is not None:
-                    lay.SetTimeSample(sp.AppendProperty("fauna:lost"), t,
-                                      Vt.BoolArray([bool(v) for v in sr.lost]))
+                    lay.SetTimeSample(
+                        sp.AppendProperty("fauna:lost"), t, Vt.BoolArray([bool(v) for v in sr.lost])
+                    )
             for name, aw in result.anchors_world.items():
                 ap = anchors_path(name).AppendProperty("points")
                 lay.SetTimeSample(ap, t, Vt.Vec3fArray.FromNumpy(np.asarray(aw, np.float32)))
@@ -235,7 +266,7 @@ class SolveWriter:
         """
         lay, t = self.layer, float(frame)
 
-        def sample(path):   # None where the frame has no sample (no listing: linear in frames)
+        def sample(path):  # None where the frame has no sample (no listing: linear in frames)
             return lay.QueryTimeSample(path, t)
 
         if not self.segment_paths:
@@ -245,9 +276,10 @@ class SolveWriter:
             return None
         from .model_io import quat_array
 
-        out = FrameResult(rotations=np.array([quat_array(q) for q in orients]),
-                          root_translate=np.array(sample(
-                              self.segment_paths[0].AppendProperty("xformOp:translate")), float))
+        out = FrameResult(
+            rotations=np.array([quat_array(q) for q in orients]),
+            root_translate=np.array(sample(self.segment_paths[0].AppendProperty("xformOp:translate")), float),
+        )
         wt = sample(self.model_path.AppendProperty("fauna:world:translation"))
         if wt is not None:
             ang = sample(self.model_path.AppendProperty("fauna:world:rotation"))
@@ -261,11 +293,13 @@ class SolveWriter:
             res = sample(sp.AppendProperty("fauna:residual"))
             conf = sample(sp.AppendProperty("fauna:confidence"))
             lost = sample(sp.AppendProperty("fauna:lost"))
-            out.snakes[name] = SnakeResult(np.array(pts, float).reshape(-1, 2),
-                                           None if vis is None else np.array(vis, bool),
-                                           None if res is None else np.array(res, float),
-                                           None if conf is None else np.array(conf, float),
-                                           None if lost is None else np.array(lost, bool))
+            out.snakes[name] = SnakeResult(
+                np.array(pts, float).reshape(-1, 2),
+                None if vis is None else np.array(vis, bool),
+                None if res is None else np.array(res, float),
+                None if conf is None else np.array(conf, float),
+                None if lost is None else np.array(lost, bool),
+            )
         return out
 
     # -- progress ------------------------------------------------------------
@@ -274,8 +308,16 @@ class SolveWriter:
         rec = self.layer.customLayerData.get(PROGRESS_KEY) or {}
         self.journal_id = rec.get("journal") or None
 
-    def checkpoint(self, *, first: int, last: int, done: int, options: dict,
-                   inputs: dict | None = None, complete: bool | None = None) -> None:
+    def checkpoint(
+        self,
+        *,
+        first: int,
+        last: int,
+        done: int,
+        options: dict,
+        inputs: dict | None = None,
+        complete: bool | None = None,
+    ) -> None:
         """Record progress (frames ``first..done`` of ``first..last`` finished) and save.
 
         ``complete`` (default: ``done >= last``) says whether the whole track
@@ -289,8 +331,13 @@ class SolveWriter:
         solve.usda is saved whole and the journal's chunks are removed.
         """
         complete = bool(done >= last) if complete is None else bool(complete)
-        rec = {"first": int(first), "last": int(last), "lastFrame": int(done),
-               "complete": complete, "options": options}
+        rec = {
+            "first": int(first),
+            "last": int(last),
+            "lastFrame": int(done),
+            "complete": complete,
+            "options": options,
+        }
         if inputs is not None:
             rec["inputs"] = inputs
         if self.journal_id is not None and done < last:
@@ -315,8 +362,14 @@ class SolveWriter:
         """The frames since the last checkpoint as one journal chunk (atomically)."""
         frames = sorted(self._pending)
         index, blob = _pack(encode_frames({f: self._pending[f] for f in frames}))
-        meta = {"version": CHUNK_VERSION, "journal": self.journal_id, "frames": frames,
-                "lastFrame": rec["lastFrame"], "complete": rec["complete"], "index": index}
+        meta = {
+            "version": CHUNK_VERSION,
+            "journal": self.journal_id,
+            "frames": frames,
+            "lastFrame": rec["lastFrame"],
+            "complete": rec["complete"],
+            "index": index,
+        }
         folder = journal_dir(self.shot)
         folder.mkdir(exist_ok=True)
         lo, hi = (frames[0], frames[-1]) if frames else (rec["lastFrame"], rec["lastFrame"])
@@ -366,7 +419,7 @@ def _pack(arrays: dict) -> tuple:
     not hundreds: numpy's savez costs about 0.3 ms an entry)."""
     index, parts, offset = [], [], 0
     for key, a in arrays.items():
-        a = np.asarray(a)   # tobytes() is C order; ascontiguousarray would make 0-d 1-d
+        a = np.asarray(a)  # tobytes() is C order; ascontiguousarray would make 0-d 1-d
         index.append([key, a.dtype.str, list(a.shape), offset])
         parts.append(a.tobytes())
         offset += a.nbytes
@@ -425,7 +478,7 @@ def _chunks(shot, journal_id: str | None) -> tuple:
             stale.append(p)
     try:
         usable.sort(key=lambda p: int(p.name.split(".")[1].split("_")[0]))
-    except ValueError:   # a name this writer did not make: the journal is not usable
+    except ValueError:  # a name this writer did not make: the journal is not usable
         return [], stale + usable
     return usable, stale
 
@@ -478,13 +531,13 @@ def recover_journal(shot: Shot) -> int:
     for k, path in enumerate(usable):
         got = _read_chunk(path)
         if got is None or (got[1] and min(got[1]) != int(done) + 1):
-            stale += usable[k:]   # a gap or a damaged chunk: nothing after it counts
+            stale += usable[k:]  # a gap or a damaged chunk: nothing after it counts
             break
         meta, frames = got
         if writer is None:
             names = sorted({n for r in frames.values() for n in r.snakes})
             writer = SolveWriter(shot, names, snakes_only=bool(rec["options"].get("snakesOnly")))
-            writer._specs_made = True   # solve.usda has every spec since the run's first save
+            writer._specs_made = True  # solve.usda has every spec since the run's first save
             writer._record_pending = False
         for f, r in frames.items():
             writer.write_frame(f, r)
@@ -506,8 +559,7 @@ def read_lost(shot: Shot, snake_names, frame: int) -> dict:
     (``fauna:lost`` in solve.usda; snakes without a sample there are left out)."""
     layer, out = shot.layer("solve"), {}
     for n in snake_names:
-        v = layer.QueryTimeSample(Sdf.Path(f"/Shot/Snakes/{n}").AppendProperty("fauna:lost"),
-                                  float(frame))
+        v = layer.QueryTimeSample(Sdf.Path(f"/Shot/Snakes/{n}").AppendProperty("fauna:lost"), float(frame))
         if v is not None:
             out[n] = np.array(v, bool)
     return out

@@ -8,6 +8,7 @@ is what a whole track of the shot writes (when the intervals start at clean
 split frames, :func:`fauna_usd.batch.plan.clean_split_frames`) and the
 next ``fauna-usd track`` finds nothing to re-track.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -72,10 +73,11 @@ def join_solved(shot: Shot, parts: list, *, options: dict, inputs: dict) -> int:
     for folder, frames in parts:
         source = Sdf.Layer.OpenAsAnonymous(str(Path(folder) / "solve.usda"))
         specs = _attr_specs(source)
-        for a in specs:   # attributes the writer does not make (none today), before the block
+        for a in specs:  # attributes the writer does not make (none today), before the block
             if target.GetAttributeAtPath(a.path) is None:
-                prim = target.GetPrimAtPath(a.path.GetPrimPath()) or \
-                    Sdf.CreatePrimInLayer(target, a.path.GetPrimPath())
+                prim = target.GetPrimAtPath(a.path.GetPrimPath()) or Sdf.CreatePrimInLayer(
+                    target, a.path.GetPrimPath()
+                )
                 Sdf.AttributeSpec(prim, a.name, a.typeName)
         lo, hi = frames.start, frames.stop - 1
         with Sdf.ChangeBlock():

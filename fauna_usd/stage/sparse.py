@@ -7,6 +7,7 @@ enable flags, anchors) are therefore read by merging the samples of every
 spec in the attribute's property stack, the stronger spec winning at equal
 time codes. Layer offsets of sublayers and references are applied.
 """
+
 from __future__ import annotations
 
 from pxr import Usd

@@ -6,6 +6,7 @@ Thin wrappers over the one writer of each input: whole key poses through
 :func:`fauna_usd.stage.anchors.write_anchors`. :func:`write_truth` and
 :func:`read_truth_info` write and read a synthetic shot's ``truth.usda``.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -23,8 +24,9 @@ from .snakes import add_snake
 from .usd_errors import usd_errors
 
 
-def write_key_poses(layer: Sdf.Layer, paths: list, times, root_positions: np.ndarray,
-                    rotations: np.ndarray, segments=None) -> None:
+def write_key_poses(
+    layer: Sdf.Layer, paths: list, times, root_positions: np.ndarray, rotations: np.ndarray, segments=None
+) -> None:
     """Whole key poses at ``times`` in ``layer`` (:func:`fauna_usd.stage.keys.write_key`).
 
     ``root_positions`` ``(K, 3)`` are the root's xformOp:translate values;
@@ -32,32 +34,60 @@ def write_key_poses(layer: Sdf.Layer, paths: list, times, root_positions: np.nda
     """
     segs = range(len(paths)) if segments is None else segments
     for k, t in enumerate(times):
-        write_key(layer, paths, float(t), rotations={i: rotations[k, i] for i in segs},
-                  root_translate=root_positions[k])
+        write_key(
+            layer,
+            paths,
+            float(t),
+            rotations={i: rotations[k, i] for i in segs},
+            root_translate=root_positions[k],
+        )
 
 
-def write_snake_frame(shot: Shot, layer: Sdf.Layer, name: str, frame: int, points_xy, *,
-                      segment: str | None = None, switches: dict | None = None) -> None:
+def write_snake_frame(
+    shot: Shot,
+    layer: Sdf.Layer,
+    name: str,
+    frame: int,
+    points_xy,
+    *,
+    segment: str | None = None,
+    switches: dict | None = None,
+) -> None:
     """User points of snake ``name`` at ``frame`` (creating the snake), pixels ``(P, 2)``.
 
     ``switches`` sets ``fauna:translate`` / ``fauna:inPlane`` / ``fauna:outOfPlane``
     from the keys ``translate``, ``in_plane``, ``out_of_plane``.
     """
-    add_snake(shot.stage, layer, name, frame, points_xy,
-              plate_size=(shot.plane.width, shot.plane.height), frames=list(shot.frames),
-              units_per_pixel=shot.plane.units_per_pixel, segment=segment)
+    add_snake(
+        shot.stage,
+        layer,
+        name,
+        frame,
+        points_xy,
+        plate_size=(shot.plane.width, shot.plane.height),
+        frames=list(shot.frames),
+        units_per_pixel=shot.plane.units_per_pixel,
+        segment=segment,
+    )
     if switches:
         spec = layer.GetPrimAtPath(Sdf.Path(SNAKES_PRIM).AppendChild(name))
-        for key, attr in (("translate", "fauna:translate"), ("in_plane", "fauna:inPlane"),
-                          ("out_of_plane", "fauna:outOfPlane")):
+        for key, attr in (
+            ("translate", "fauna:translate"),
+            ("in_plane", "fauna:inPlane"),
+            ("out_of_plane", "fauna:outOfPlane"),
+        ):
             if key in switches:
-                a = spec.attributes[attr] if attr in spec.attributes else Sdf.AttributeSpec(
-                    spec, attr, Sdf.ValueTypeNames.Bool, Sdf.VariabilityUniform)
+                a = (
+                    spec.attributes[attr]
+                    if attr in spec.attributes
+                    else Sdf.AttributeSpec(spec, attr, Sdf.ValueTypeNames.Bool, Sdf.VariabilityUniform)
+                )
                 a.default = bool(switches[key])
 
 
-def set_anchors(layer: Sdf.Layer, snake_name: str, frame: int, segments, positions: np.ndarray,
-                segment_names) -> Sdf.Path:
+def set_anchors(
+    layer: Sdf.Layer, snake_name: str, frame: int, segments, positions: np.ndarray, segment_names
+) -> Sdf.Path:
     """Anchors of ``snake_name`` at anchor frame ``frame`` in ``layer``
     (:func:`fauna_usd.stage.anchors.write_anchors`)."""
     return write_anchors(layer, snake_name, frame, segments, positions, segment_names)
@@ -99,8 +129,10 @@ def write_truth(path: Path, model, frames, root_x, rots, *, fps, info: dict) -> 
         if k in info:
             info[k] = Vt.DoubleArray([float(v) for v in info[k]])
     layer.customLayerData = {"fauna:truth": info}
-    layer.documentation = ("Ground truth of a synthetic fauna_usd shot (fauna-usd synth): the "
-                           "model's poses at every shot frame. Not part of the shot's layer stack.")
+    layer.documentation = (
+        "Ground truth of a synthetic fauna_usd shot (fauna-usd synth): the "
+        "model's poses at every shot frame. Not part of the shot's layer stack."
+    )
     layer.Save()
 
 

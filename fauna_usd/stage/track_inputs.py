@@ -4,6 +4,7 @@ Sparse inputs (keys, user points, enable flags, anchors) are merged across
 layers (:mod:`fauna_usd.stage.sparse`); anchors are held from their anchor
 frame until the next one.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -20,8 +21,15 @@ if TYPE_CHECKING:
     from ..prep import PrepSettings
     from ..solve import SolveOptions
 
-__all__ = ["SolvedFrame", "TrackInputs", "TrackSnake", "read_anchor_frames", "read_key_poses",
-           "read_solved_frame", "read_track_inputs"]
+__all__ = [
+    "SolvedFrame",
+    "TrackInputs",
+    "TrackSnake",
+    "read_anchor_frames",
+    "read_key_poses",
+    "read_solved_frame",
+    "read_track_inputs",
+]
 
 
 @dataclass
@@ -111,9 +119,11 @@ def read_track_inputs(shot, *, model: bool = True) -> TrackInputs:
     from .snakes import prep_settings
 
     plate = shot.plate_prim
-    inputs = TrackInputs(snakes=[TrackSnake(s) for s in read_snake_inputs(shot.stage)],
-                         prep=prep_settings(plate),
-                         plate_depth=float(plate.GetAttribute("fauna:depth").Get()))
+    inputs = TrackInputs(
+        snakes=[TrackSnake(s) for s in read_snake_inputs(shot.stage)],
+        prep=prep_settings(plate),
+        plate_depth=float(plate.GetAttribute("fauna:depth").Get()),
+    )
     if model:
         inputs.model = shot.model
         seg_index = {n: i for i, n in enumerate(inputs.model.hierarchy.names)}
@@ -150,10 +160,14 @@ def read_solved_frame(shot, inputs: TrackInputs, frame: int) -> SolvedFrame:
     for s in inputs.snakes:
         ap = s.path.AppendProperty("fauna:points")
         times = set(layer.ListTimeSamplesForPath(ap))
-        pts[s.name] = (np.array(layer.QueryTimeSample(ap, float(frame)), float)
-                       if float(frame) in times else None)
-        before[s.name] = (np.array(layer.QueryTimeSample(ap, float(frame - 1)), float)
-                          if float(frame - 1) in times else None)
+        pts[s.name] = (
+            np.array(layer.QueryTimeSample(ap, float(frame)), float) if float(frame) in times else None
+        )
+        before[s.name] = (
+            np.array(layer.QueryTimeSample(ap, float(frame - 1)), float)
+            if float(frame - 1) in times
+            else None
+        )
     pose = None
     if inputs.model is not None:
         pose = solved_pose(shot.stage, layer, shot.segment_paths, inputs.model.hierarchy, frame)

@@ -6,6 +6,7 @@ there) or a save fails (read-only folder, full disk). The stage layer wraps
 every open and save in :func:`usd_errors`, so callers outside it (the CLI)
 see one error class they know, with a one-line message naming the file.
 """
+
 from __future__ import annotations
 
 import contextlib

@@ -11,6 +11,7 @@ turns its errors into one line. Each finding names the prim or attribute
 (``site``) and, for time-sampled values, the frame. Rule names (the finding
 classes) are listed in :data:`RULE_DOCS`.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -30,34 +31,37 @@ MAX_PER_SITE = 5
 #: Upper bounds the gate adds to :class:`fauna_usd.prep.PrepSettings` (which checks the
 #: lower ones), by ``fauna:prep:*`` attribute: beyond them a typo would make every frame's
 #: preparation crawl (a median aperture of 10001 px) or wash the image out.
-PREP_MAX = {"fauna:prep:median": 255, "fauna:prep:blurSigma": 100.0,
-            "fauna:prep:gamma": 100.0, "fauna:prep:cannyThresholds": 1000.0}
+PREP_MAX = {
+    "fauna:prep:median": 255,
+    "fauna:prep:blurSigma": 100.0,
+    "fauna:prep:gamma": 100.0,
+    "fauna:prep:cannyThresholds": 1000.0,
+}
 
 #: The finding classes (rule names) of fauna_usd and what each checks.
 RULE_DOCS = {
     "metadata": "upAxis Y, metersPerUnit, timeCodesPerSecond = framesPerSecond, start/end "
-                "time codes and defaultPrim authored",
+    "time codes and defaultPrim authored",
     "plate": "/Shot/Plate is a FaunaImagePlane: resolution > 0, unitsPerPixel finite > 0, "
-             "framesPerSecond = the stage's, depth finite, one fauna:frame sample per frame",
+    "framesPerSecond = the stage's, depth finite, one fauna:frame sample per frame",
     "prep": "fauna:prep:* settings of the plate in range (fauna_usd.prep.PrepSettings, and "
-            "the upper bounds PREP_MAX)",
+    "the upper bounds PREP_MAX)",
     "frames": "every frame file exists, is not empty, opens, is fauna:resolution in size and is "
-              "not truncated (PNG ends with IEND, JPEG with EOI, other formats decode)",
+    "not truncated (PNG ends with IEND, JPEG with EOI, other formats decode)",
     "model": "one FaunaModel with one root FaunaSegment, unique names, unit finite axes, finite "
-             "rest offsets, finite lengths >= 0, [translate, orient] ops, only the root translates",
+    "rest offsets, finite lengths >= 0, [translate, orient] ops, only the root translates",
     "rotation": "finite unit quaternions: segment xformOp:orient, ellipsoid fauna:orientation, "
-                "every fauna:keyRotation sample (a zero quaternion is no rotation)",
+    "every fauna:keyRotation sample (a zero quaternion is no rotation)",
     "key": "fauna:keyTranslation samples finite",
     "radii": "ellipsoid fauna:radii finite and > 0, xformOp:scale equal to them",
     "limits": "enabled joint limits finite and ordered (fauna:limits:min <= fauna:limits:max)",
     "snake-type": "every prim defined under /Shot/Snakes is a FaunaSnake (the tracker skips "
-                  "others) and under /Shot/Anchors a FaunaAnchors",
+    "others) and under /Shot/Anchors a FaunaAnchors",
     "snake-settings": "fauna:weight:* 0..MAX_WEIGHT, fauna:snapIterations 0..MAX_SNAP_ITERATIONS, "
-                      "gravity direction, lengthMode, propagation (fauna_usd.contours.params.RANGES)",
+    "gravity direction, lengthMode, propagation (fauna_usd.contours.params.RANGES)",
     "snake": "user points: finite, two or more, one count per snake, on the plate; fauna:segment "
-             "empty, 'world' or a segment of the model",
-    "anchors": "anchors of a known snake, naming known segments, finite positions, as many as "
-               "the segments",
+    "empty, 'world' or a segment of the model",
+    "anchors": "anchors of a known snake, naming known segments, finite positions, as many as the segments",
     "tracked": "tracked points in solve.usda finite (output of track; not part of the gate)",
 }
 
@@ -113,16 +117,22 @@ def _metadata_rule(stage: Usd.Stage) -> list:
     out = []
     site = stage.GetRootLayer().identifier
     if UsdGeom.GetStageUpAxis(stage) != UsdGeom.Tokens.y or not stage.HasAuthoredMetadata("upAxis"):
-        out.append(Finding("error", "metadata", site, "upAxis must be authored as \"Y\""))
+        out.append(Finding("error", "metadata", site, 'upAxis must be authored as "Y"'))
     if not stage.HasAuthoredMetadata("metersPerUnit"):
         out.append(Finding("error", "metadata", site, "metersPerUnit is not authored"))
     for key in ("timeCodesPerSecond", "framesPerSecond", "startTimeCode", "endTimeCode"):
         if not stage.HasAuthoredMetadata(key):
             out.append(Finding("error", "metadata", site, f"{key} is not authored"))
     if stage.GetTimeCodesPerSecond() != stage.GetFramesPerSecond():
-        out.append(Finding("error", "metadata", site,
-                           f"timeCodesPerSecond {stage.GetTimeCodesPerSecond()} differs from "
-                           f"framesPerSecond {stage.GetFramesPerSecond()}"))
+        out.append(
+            Finding(
+                "error",
+                "metadata",
+                site,
+                f"timeCodesPerSecond {stage.GetTimeCodesPerSecond()} differs from "
+                f"framesPerSecond {stage.GetFramesPerSecond()}",
+            )
+        )
     if not stage.GetDefaultPrim():
         out.append(Finding("error", "metadata", site, "defaultPrim is not set"))
     return out
@@ -162,8 +172,7 @@ def _quat_problem(q) -> str | None:
         return f"quaternion {_fmt(a)} (x, y, z, w) is not finite"
     n = float(np.linalg.norm(a))
     if abs(n - 1.0) > UNIT_TOLERANCE:
-        return (f"quaternion {_fmt(a)} (x, y, z, w) has norm {n:.6g}, expected 1 "
-                f"(within {UNIT_TOLERANCE:g})")
+        return f"quaternion {_fmt(a)} (x, y, z, w) has norm {n:.6g}, expected 1 (within {UNIT_TOLERANCE:g})"
     return None
 
 
@@ -173,10 +182,10 @@ def _from_error(rule: str, prim_path, exc: Exception) -> Finding:
 
     site, msg = str(prim_path), str(exc)
     if msg.startswith(site):
-        msg = msg[len(site):].lstrip(".: ")
+        msg = msg[len(site) :].lstrip(".: ")
     m = re.match(r"(fauna(?::\w+)+):\s+", msg)
     if m:
-        site, msg = f"{site}.{m.group(1)}", msg[m.end():]
+        site, msg = f"{site}.{m.group(1)}", msg[m.end() :]
     f = re.search(r"\bframe (-?\d+)\b", msg)
     return _error(rule, site, msg or str(exc), int(f.group(1)) if f else None)
 
@@ -205,38 +214,69 @@ def _plate_rule(stage: Usd.Stage) -> list:
     out = []
     res = prim.GetAttribute("fauna:resolution").Get()
     if res is None or res[0] <= 0 or res[1] <= 0:
-        out.append(_error("plate", f"{PLATE_PRIM}.fauna:resolution",
-                          f"is {None if res is None else tuple(res)}, expected width, height > 0"))
+        out.append(
+            _error(
+                "plate",
+                f"{PLATE_PRIM}.fauna:resolution",
+                f"is {None if res is None else tuple(res)}, expected width, height > 0",
+            )
+        )
     upp = _finite(prim.GetAttribute("fauna:unitsPerPixel").Get())
     if upp is None or not np.isfinite(upp) or upp <= 0:
-        out.append(_error("plate", f"{PLATE_PRIM}.fauna:unitsPerPixel",
-                          f"is {prim.GetAttribute('fauna:unitsPerPixel').Get()}, expected a finite "
-                          "number > 0"))
+        out.append(
+            _error(
+                "plate",
+                f"{PLATE_PRIM}.fauna:unitsPerPixel",
+                f"is {prim.GetAttribute('fauna:unitsPerPixel').Get()}, expected a finite number > 0",
+            )
+        )
     depth = _finite(prim.GetAttribute("fauna:depth").Get())
     if depth is None or not np.isfinite(depth):
         out.append(_error("plate", f"{PLATE_PRIM}.fauna:depth", "is not a finite number"))
     fps = prim.GetAttribute("fauna:framesPerSecond").Get()
     if fps != stage.GetTimeCodesPerSecond():
-        out.append(_error("plate", f"{PLATE_PRIM}.fauna:framesPerSecond",
-                          f"{fps} differs from the stage's timeCodesPerSecond "
-                          f"{stage.GetTimeCodesPerSecond()}"))
+        out.append(
+            _error(
+                "plate",
+                f"{PLATE_PRIM}.fauna:framesPerSecond",
+                f"{fps} differs from the stage's timeCodesPerSecond {stage.GetTimeCodesPerSecond()}",
+            )
+        )
     attr = prim.GetAttribute("fauna:frame")
     times = attr.GetTimeSamples()
     start, end = int(stage.GetStartTimeCode()), int(stage.GetEndTimeCode())
     if [int(t) for t in times] != list(range(start, end + 1)) or any(t != int(t) for t in times):
-        out.append(_error("plate", attr.GetPath(),
-                          f"time samples {list(times[:3])}... do not cover every frame "
-                          f"{start}..{end}, one sample each"))
+        out.append(
+            _error(
+                "plate",
+                attr.GetPath(),
+                f"time samples {list(times[:3])}... do not cover every frame {start}..{end}, one sample each",
+            )
+        )
     wrong = [t for t in times if attr.Get(t) is not None and not isinstance(attr.Get(t), Sdf.AssetPath)]
     if wrong:
-        return out + [Finding("error", "frames", f"{prim.GetPath()}.fauna:frame",
-                              f"expected an asset path, found {attr.Get(wrong[0])!r}", int(wrong[0]))]
-    missing = [t for t in times if attr.Get(t) is not None
-               and not Path(attr.Get(t).resolvedPath or "").is_file()]
+        return out + [
+            Finding(
+                "error",
+                "frames",
+                f"{prim.GetPath()}.fauna:frame",
+                f"expected an asset path, found {attr.Get(wrong[0])!r}",
+                int(wrong[0]),
+            )
+        ]
+    missing = [
+        t for t in times if attr.Get(t) is not None and not Path(attr.Get(t).resolvedPath or "").is_file()
+    ]
     if missing:
-        out.append(_error("frames", attr.GetPath(),
-                          f"{len(missing)} frame files do not exist (first at frame "
-                          f"{int(missing[0])}: {attr.Get(missing[0]).path})", missing[0]))
+        out.append(
+            _error(
+                "frames",
+                attr.GetPath(),
+                f"{len(missing)} frame files do not exist (first at frame "
+                f"{int(missing[0])}: {attr.Get(missing[0]).path})",
+                missing[0],
+            )
+        )
     return out
 
 
@@ -255,8 +295,7 @@ def _prep_rule(stage: Usd.Stage) -> list:
     for name, hi in PREP_MAX.items():
         v = _finite(prim.GetAttribute(name).Get())
         if v is not None and np.any(v > hi):
-            out.append(_error("prep", f"{PLATE_PRIM}.{name}",
-                              f"got {_fmt(v)}, expected at most {hi:g}"))
+            out.append(_error("prep", f"{PLATE_PRIM}.{name}", f"got {_fmt(v)}, expected at most {hi:g}"))
     return out
 
 
@@ -281,8 +320,10 @@ def frame_problem(path: Path, width: int, height: int) -> str | None:
     spec = inp.spec()
     inp.close()
     if (spec.width, spec.height) != (width, height):
-        return f"{path}: the frame is {spec.width}x{spec.height}, expected {width}x{height} " \
-               "(the plate's fauna:resolution)"
+        return (
+            f"{path}: the frame is {spec.width}x{spec.height}, expected {width}x{height} "
+            "(the plate's fauna:resolution)"
+        )
     suffix = path.suffix.lower()
     if suffix in (".png", ".jpg", ".jpeg"):
         with open(path, "rb") as fh:
@@ -332,8 +373,14 @@ def _model_rule(stage: Usd.Stage) -> list:
         return [_error("model", "/", "no FaunaModel prim")]
     out = []
     if len(models) > 1:
-        out.append(_error("model", "/", f"{len(models)} FaunaModel prims, expected one: "
-                          + ", ".join(str(m.GetPath()) for m in models)))
+        out.append(
+            _error(
+                "model",
+                "/",
+                f"{len(models)} FaunaModel prims, expected one: "
+                + ", ".join(str(m.GetPath()) for m in models),
+            )
+        )
     for m in models:
         segs = segment_prims(m)
         site = str(m.GetPath())
@@ -356,55 +403,94 @@ def _segment_findings(s: Usd.Prim, *, is_root: bool) -> list:
     sp = str(s.GetPath())
     out = []
     axis = _finite(s.GetAttribute("fauna:axis").Get())
-    if axis is None or axis.shape != (3,) or not np.all(np.isfinite(axis)) \
-            or abs(np.linalg.norm(axis) - 1.0) > 1e-3:
-        out.append(_error("model", f"{sp}.fauna:axis",
-                          f"{None if axis is None else _fmt(axis)} is not a finite unit vector"))
+    if (
+        axis is None
+        or axis.shape != (3,)
+        or not np.all(np.isfinite(axis))
+        or abs(np.linalg.norm(axis) - 1.0) > 1e-3
+    ):
+        out.append(
+            _error(
+                "model",
+                f"{sp}.fauna:axis",
+                f"{None if axis is None else _fmt(axis)} is not a finite unit vector",
+            )
+        )
     off = _finite(s.GetAttribute("fauna:restOffset").Get())
     if off is None or not np.all(np.isfinite(off)):
         out.append(_error("model", f"{sp}.fauna:restOffset", f"{off} is not finite"))
     length = _finite(s.GetAttribute("fauna:length").Get())
     if length is None or not np.isfinite(length) or length < 0:
-        out.append(_error("model", f"{sp}.fauna:length",
-                          f"is {s.GetAttribute('fauna:length').Get()}, expected a finite length >= 0 "
-                          "(world units)"))
+        out.append(
+            _error(
+                "model",
+                f"{sp}.fauna:length",
+                f"is {s.GetAttribute('fauna:length').Get()}, expected a finite length >= 0 (world units)",
+            )
+        )
     x = UsdGeom.Xformable(s)
     order = x.GetXformOpOrderAttr().Get()
     if list(order or []) != ["xformOp:translate", "xformOp:orient"]:
-        out.append(_error("model", f"{sp}.xformOpOrder",
-                          f"is {list(order or [])}, expected [xformOp:translate, xformOp:orient]"))
+        out.append(
+            _error(
+                "model",
+                f"{sp}.xformOpOrder",
+                f"is {list(order or [])}, expected [xformOp:translate, xformOp:orient]",
+            )
+        )
     if not is_root and s.GetAttribute("xformOp:translate").GetNumTimeSamples() > 0:
-        out.append(_error("model", f"{sp}.xformOp:translate",
-                          "only the root segment may translate (it is time-sampled)"))
+        out.append(
+            _error(
+                "model", f"{sp}.xformOp:translate", "only the root segment may translate (it is time-sampled)"
+            )
+        )
     orient = s.GetAttribute("xformOp:orient")
     if orient:
-        problem = _quat_problem(orient.Get(Usd.TimeCode.Default())) \
-            if orient.Get(Usd.TimeCode.Default()) is not None else None
+        problem = (
+            _quat_problem(orient.Get(Usd.TimeCode.Default()))
+            if orient.Get(Usd.TimeCode.Default()) is not None
+            else None
+        )
         if problem:
             out.append(_error("rotation", orient.GetPath(), f"rest value: {problem}"))
     keys = sparse_samples(s.GetAttribute("fauna:keyRotation"))
     for t, q in keys.items():
         problem = _quat_problem(q)
         if problem:
-            out.append(_error("rotation", s.GetAttribute("fauna:keyRotation").GetPath(),
-                              f"key {problem}", t))
+            out.append(_error("rotation", s.GetAttribute("fauna:keyRotation").GetPath(), f"key {problem}", t))
     for t, v in sparse_samples(s.GetAttribute("fauna:keyTranslation")).items():
         a = _finite(v)
         if a is None or a.shape != (3,) or not np.all(np.isfinite(a)):
-            out.append(_error("key", s.GetAttribute("fauna:keyTranslation").GetPath(),
-                              f"key translation {v} is not three finite numbers", t))
+            out.append(
+                _error(
+                    "key",
+                    s.GetAttribute("fauna:keyTranslation").GetPath(),
+                    f"key translation {v} is not three finite numbers",
+                    t,
+                )
+            )
     if bool(s.GetAttribute("fauna:limits:enabled").Get()):
         lo = _finite(s.GetAttribute("fauna:limits:min").Get())
         hi = _finite(s.GetAttribute("fauna:limits:max").Get())
         if lo is None or hi is None or not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
-            out.append(_error("limits", f"{sp}.fauna:limits:min",
-                              f"joint limits {_fmt(lo) if lo is not None else None} .. "
-                              f"{_fmt(hi) if hi is not None else None} are not finite (degrees)"))
+            out.append(
+                _error(
+                    "limits",
+                    f"{sp}.fauna:limits:min",
+                    f"joint limits {_fmt(lo) if lo is not None else None} .. "
+                    f"{_fmt(hi) if hi is not None else None} are not finite (degrees)",
+                )
+            )
         elif np.any(lo > hi):
             axes = ", ".join("XYZ"[k] for k in np.nonzero(lo > hi)[0])
-            out.append(_error("limits", f"{sp}.fauna:limits:min",
-                              f"fauna:limits:min {_fmt(lo)} exceeds fauna:limits:max {_fmt(hi)} "
-                              f"about {axes} (degrees; expected min <= max)"))
+            out.append(
+                _error(
+                    "limits",
+                    f"{sp}.fauna:limits:min",
+                    f"fauna:limits:min {_fmt(lo)} exceeds fauna:limits:max {_fmt(hi)} "
+                    f"about {axes} (degrees; expected min <= max)",
+                )
+            )
     for e in s.GetChildren():
         if e.GetTypeName() == "FaunaEllipsoid":
             out.extend(_ellipsoid_findings(e))
@@ -416,14 +502,23 @@ def _ellipsoid_findings(e: Usd.Prim) -> list:
     out = []
     r = _finite(e.GetAttribute("fauna:radii").Get())
     if r is None or r.shape != (3,) or not np.all(np.isfinite(r)) or np.any(r <= 0):
-        out.append(_error("radii", f"{ep}.fauna:radii",
-                          f"{None if r is None else _fmt(r)} are not finite radii > 0 (world units)"))
+        out.append(
+            _error(
+                "radii",
+                f"{ep}.fauna:radii",
+                f"{None if r is None else _fmt(r)} are not finite radii > 0 (world units)",
+            )
+        )
     else:
         sc = e.GetAttribute("xformOp:scale").Get()
         if sc is None or np.max(np.abs(np.array(sc) - r)) > 1e-5:
-            out.append(_error("radii", f"{ep}.xformOp:scale",
-                              "does not match fauna:radii (viewers would show another shape than "
-                              "the tracker uses)"))
+            out.append(
+                _error(
+                    "radii",
+                    f"{ep}.xformOp:scale",
+                    "does not match fauna:radii (viewers would show another shape than the tracker uses)",
+                )
+            )
     q = e.GetAttribute("fauna:orientation").Get()
     problem = _quat_problem(q) if q is not None else None
     if problem:
@@ -456,8 +551,14 @@ def _snake_rule(stage: Usd.Stage) -> list:
             continue
         site = str(s.GetPath())
         if s.GetTypeName() != SNAKE_TYPE:
-            out.append(_error("snake-type", site, f"is a {s.GetTypeName() or 'typeless'} prim, "
-                              f"expected a {SNAKE_TYPE} (the tracker would skip it)"))
+            out.append(
+                _error(
+                    "snake-type",
+                    site,
+                    f"is a {s.GetTypeName() or 'typeless'} prim, "
+                    f"expected a {SNAKE_TYPE} (the tracker would skip it)",
+                )
+            )
             continue
         settings = _snake_settings(s)
         out.extend(settings)
@@ -474,9 +575,11 @@ def _snake_rule(stage: Usd.Stage) -> list:
                 problem = "user points hold NaN or infinite coordinates"
             elif res is not None and np.any((a < 0) | (a > [res[0], res[1]])):
                 i = int(np.nonzero(np.any((a < 0) | (a > [res[0], res[1]]), axis=1))[0][0])
-                problem = (f"user point {i} at ({a[i, 0]:g}, {a[i, 1]:g}) is off the "
-                           f"{res[0]}x{res[1]} plate (pixels, expected 0 <= x <= {res[0]}, "
-                           f"0 <= y <= {res[1]})")
+                problem = (
+                    f"user point {i} at ({a[i, 0]:g}, {a[i, 1]:g}) is off the "
+                    f"{res[0]}x{res[1]} plate (pixels, expected 0 <= x <= {res[0]}, "
+                    f"0 <= y <= {res[1]})"
+                )
             else:
                 continue
             bad_points = True
@@ -489,9 +592,14 @@ def _snake_rule(stage: Usd.Stage) -> list:
         seg_attr = s.GetAttribute("fauna:segment")
         seg = seg_attr.Get() if seg_attr else None
         if seg and segments is not None and str(seg) != "world" and str(seg) not in segments:
-            out.append(_error("snake", seg_attr.GetPath(),
-                              f"unknown segment {str(seg)!r}; expected empty (nearest), 'world' or "
-                              f"a segment of the model"))
+            out.append(
+                _error(
+                    "snake",
+                    seg_attr.GetPath(),
+                    f"unknown segment {str(seg)!r}; expected empty (nearest), 'world' or "
+                    f"a segment of the model",
+                )
+            )
     return _capped(out)
 
 
@@ -522,23 +630,43 @@ def _anchors_rule(stage: Usd.Stage) -> list:
             continue
         site = str(a.GetPath())
         if a.GetTypeName() != "FaunaAnchors":
-            out.append(_error("snake-type", site, f"is a {a.GetTypeName() or 'typeless'} prim, "
-                              "expected a FaunaAnchors"))
+            out.append(
+                _error(
+                    "snake-type", site, f"is a {a.GetTypeName() or 'typeless'} prim, expected a FaunaAnchors"
+                )
+            )
             continue
         if a.GetName() not in snake_names:
-            out.append(_error("anchors", site, f"anchors of an unknown snake {a.GetName()!r}; "
-                              f"snakes are {', '.join(sorted(snake_names)) or 'none'}"))
+            out.append(
+                _error(
+                    "anchors",
+                    site,
+                    f"anchors of an unknown snake {a.GetName()!r}; "
+                    f"snakes are {', '.join(sorted(snake_names)) or 'none'}",
+                )
+            )
             continue
         rel = a.GetRelationship("fauna:snake")
-        for target in (rel.GetTargets() if rel else []):
+        for target in rel.GetTargets() if rel else []:
             if target != snakes.GetPath().AppendChild(a.GetName()):
-                out.append(_error("anchors", rel.GetPath(), f"targets {target}, expected "
-                                  f"{snakes.GetPath().AppendChild(a.GetName())}"))
+                out.append(
+                    _error(
+                        "anchors",
+                        rel.GetPath(),
+                        f"targets {target}, expected {snakes.GetPath().AppendChild(a.GetName())}",
+                    )
+                )
         for t, p in sparse_samples(a.GetAttribute("fauna:positions")).items():
             v = _finite(p)
             if v is None or not np.all(np.isfinite(v)):
-                out.append(_error("anchors", a.GetAttribute("fauna:positions").GetPath(),
-                                  "anchor positions are not finite (world units)", t))
+                out.append(
+                    _error(
+                        "anchors",
+                        a.GetAttribute("fauna:positions").GetPath(),
+                        "anchor positions are not finite (world units)",
+                        t,
+                    )
+                )
         if segments is None:
             continue
         index = {n: i for i, n in enumerate(sorted(segments))}
@@ -554,7 +682,7 @@ def _tracked_rule(stage: Usd.Stage) -> list:
 
     scope = stage.GetPrimAtPath(SNAKES_PRIM)
     out = []
-    for s in (scope.GetChildren() if scope else []):
+    for s in scope.GetChildren() if scope else []:
         if s.GetTypeName() != "FaunaSnake":
             continue
         tracked = s.GetAttribute("fauna:points")
@@ -566,8 +694,7 @@ def _tracked_rule(stage: Usd.Stage) -> list:
 
 
 #: The rules on the tracker's inputs: the gate of ``track``.
-TRACK_RULES = (_metadata_rule, _plate_rule, _prep_rule, _frames_rule, _model_rule, _snake_rule,
-               _anchors_rule)
+TRACK_RULES = (_metadata_rule, _plate_rule, _prep_rule, _frames_rule, _model_rule, _snake_rule, _anchors_rule)
 #: Every fauna_usd rule ``validate`` runs (the inputs, then the tracker's output).
 RULES = TRACK_RULES + (_tracked_rule,)
 
@@ -582,9 +709,15 @@ def _run_rule(rule, stage: Usd.Stage) -> list:
         return list(rule(stage))
     except (StageError, TypeError, ValueError, AttributeError, IndexError) as exc:
         name = rule.__name__.strip("_").removesuffix("_rule").replace("_", "-")
-        return [Finding("error", name, stage.GetRootLayer().identifier,
-                        f"a value of an unexpected type stopped this check ({exc}); "
-                        f"look at the values this rule reads in the shot's layers")]
+        return [
+            Finding(
+                "error",
+                name,
+                stage.GetRootLayer().identifier,
+                f"a value of an unexpected type stopped this check ({exc}); "
+                f"look at the values this rule reads in the shot's layers",
+            )
+        ]
 
 
 def check_for_track(stage: Usd.Stage) -> list:
@@ -604,8 +737,10 @@ def require_ready_for_track(stage: Usd.Stage, shot_name: str = "") -> None:
     if errors:
         name = shot_name or stage.GetRootLayer().realPath
         more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
-        raise StageError(f"{name}: the shot is not ready to track: {errors[0].describe()}{more}; "
-                         f"`fauna-usd validate {name}` lists every finding")
+        raise StageError(
+            f"{name}: the shot is not ready to track: {errors[0].describe()}{more}; "
+            f"`fauna-usd validate {name}` lists every finding"
+        )
 
 
 def validate_stage(stage: Usd.Stage) -> list:

@@ -6,6 +6,7 @@ value to the numpy shape a reader needs and otherwise raise
 :class:`~fauna_usd.errors.StageError` naming ``prim.attribute``, what was found
 and what was expected, so no reader fails with a bare TypeError or ValueError.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -48,8 +49,7 @@ def as_floats(attr, value, shape: tuple, *, what: str = None) -> np.ndarray:
         raise StageError(f"{_where(attr)}: expected {expected}, found {_found(value)}") from None
 
 
-def read_floats(attr, shape: tuple, time=DEFAULT, *, what: str = None
-                ) -> np.ndarray:
+def read_floats(attr, shape: tuple, time=DEFAULT, *, what: str = None) -> np.ndarray:
     """The value of ``attr`` at ``time`` as floats of ``shape``; StageError when it has none."""
     return as_floats(attr, get(attr, time), shape, what=what)
 
