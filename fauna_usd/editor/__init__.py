@@ -2,7 +2,10 @@
 
 - :mod:`.server`: the Starlette app (routes, the JSON API) and the uvicorn server on 127.0.0.1;
 - :mod:`.security`: the token, Host and Origin checks every request passes;
-- :mod:`.session`: one shot's state: reads for the page, edits under the shot lock, undo and redo;
+- :mod:`.session`: one shot's state (:class:`EditorSession`) and its track job, built from:
+  :mod:`.reads` (the shot, overview, frame and plate payloads), :mod:`.edits` (snake edits),
+  :mod:`.history` (edits under the shot lock, undo and redo), :mod:`.posing` (pose drafts,
+  keying) and :mod:`.values` (edit layers, prim folders, request checks);
 - :mod:`.pose`: image-plane posing (turn a segment about its joint, move the root), numpy only;
 - :mod:`.proxies`: reduced plate images cached in ``SHOT/.fauna_editor/``;
 - :mod:`.tracking`: ``fauna-usd track`` in a background process, with its progress;
