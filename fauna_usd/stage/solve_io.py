@@ -409,6 +409,10 @@ def encode_frames(frames: dict) -> dict:
                 out[f"{k}snake/{name}/visible"] = np.asarray(sr.visible)
             if sr.residual is not None:
                 out[f"{k}snake/{name}/residual"] = np.asarray(sr.residual)
+            if sr.confidence is not None:
+                out[f"{k}snake/{name}/confidence"] = np.asarray(sr.confidence)
+            if sr.lost is not None:
+                out[f"{k}snake/{name}/lost"] = np.asarray(sr.lost, bool)
         for name, aw in r.anchors_world.items():
             out[f"{k}anchors/{name}"] = np.asarray(aw)
     return out
