@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import sys
 
-from ._common import Progress, parser
+from ._common import MAX_FRAME, Progress, parser, path_text, positive_int
 
 
 def _table(results) -> str:
@@ -71,21 +71,25 @@ def main(argv=None) -> int:
     from ..batch.plan import parse_filter
 
     p = parser(__name__, __doc__)
-    p.add_argument("shots", nargs="+", metavar="SHOT", help="shot folders (or their shot.usda)")
+    p.add_argument(
+        "shots", nargs="+", type=path_text, metavar="SHOT", help="shot folders (or their shot.usda)"
+    )
     p.add_argument(
         "--steps",
+        type=path_text,
         default="track",
         metavar="track,filter,export,preview",
         help="steps to run on each shot, in this order (default: track)",
     )
     p.add_argument(
         "--workers",
-        type=int,
+        type=positive_int(max=1024),
         metavar="N",
         help="worker processes of the local cluster (default: one per CPU)",
     )
     p.add_argument(
         "--scheduler",
+        type=path_text,
         metavar="ADDR",
         help="a running Dask scheduler (tcp://host:8786) instead of a local cluster",
     )
@@ -102,16 +106,17 @@ def main(argv=None) -> int:
     )
     p.add_argument(
         "--filter",
+        type=path_text,
         default="mean:3",
         metavar="KIND:VALUE",
         help="the filter step: mean:K, gaussian:SIGMA or savgol:W,P (default mean:3)",
     )
     p.add_argument(
         "--checkpoint-every",
-        type=int,
+        type=positive_int(max=MAX_FRAME),
         default=10,
         metavar="N",
-        help="the track saves solve.usda every N frames (default 10)",
+        help="the track checkpoints every N frames (default 10)",
     )
     a = p.parse_args(argv)
     if a.workers is not None and a.workers < 1:

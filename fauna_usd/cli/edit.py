@@ -28,7 +28,7 @@ from __future__ import annotations
 import json
 import urllib.request
 
-from ._common import add_shot, parser
+from ._common import add_shot, nonneg_int, parser
 
 
 def main(argv=None) -> int:
@@ -36,7 +36,9 @@ def main(argv=None) -> int:
 
     p = parser(__name__, __doc__)
     add_shot(p)
-    p.add_argument("--port", type=int, default=0, help="port on 127.0.0.1 (default: a free one)")
+    p.add_argument(
+        "--port", type=nonneg_int(max=65535), default=0, help="port on 127.0.0.1 (default: a free one)"
+    )
     p.add_argument("--no-browser", action="store_true", help="do not open the page in a browser")
     p.add_argument(
         "--check", action="store_true", help="start, serve one request (the shot's overview) and exit"
