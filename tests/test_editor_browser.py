@@ -221,9 +221,13 @@ def test_dragging_a_segment_end_then_key_writes_a_key(page):
     before = key_frames(shot, "setup", path)
     _drag(pg, end, target)
     pg.wait_for_function("editor.data.source === 'draft'")
-    new_end = np.array(pg.evaluate(f"editor.data.segments[{k}].end"))
-    got = np.degrees(np.arctan2(*(new_end - joint)[::-1]) - np.arctan2(*d[::-1]))
-    assert abs((got + 180) % 360 - 180 - 40) < 1.0
+
+    def turned():  # the page shows each drag step's answer; the last one is the release point's
+        e = np.array(pg.evaluate(f"editor.data.segments[{k}].end"))
+        got = np.degrees(np.arctan2(*(e - joint)[::-1]) - np.arctan2(*d[::-1]))
+        return [e] if abs((got + 180) % 360 - 180 - 40) < 1.0 else None
+
+    (new_end,) = _wait(turned, "the segment turned by 40 degrees", timeout=10.0)
     assert key_frames(shot, "setup", path) == before  # a draft until keyed
     pg.locator("#key").click()
     _wait(lambda: 5 in key_frames(shot, "setup", path), "the key at frame 5 in setup.usda")

@@ -233,11 +233,14 @@ def run_batch(
             client.subscribe_topic(topic, bar.event)
             interrupted = _drive(distributed, client, todo, options, bar, results, progress)
         finally:
+            if interrupted:
+                _quiet_shutdown()
             if interrupted and cluster is not None:
                 _stop_workers(cluster)
             client.close(timeout=10)
     except KeyboardInterrupt:
         interrupted = True
+        _quiet_shutdown()
     finally:
         if cluster is not None:
             if interrupted:
@@ -248,6 +251,14 @@ def run_batch(
                 pass
     out = [results[p] or _unreported(p, t_start) for p in paths]
     return out, interrupted
+
+
+def _quiet_shutdown() -> None:
+    """After Ctrl-C, Dask's and tornado's loggers report the connections the shutdown closes
+    (``CommClosedError`` with a traceback): expected then, so they are silenced for the rest of
+    the run; the batch prints its own one line."""
+    for name in ("distributed", "tornado", "asyncio"):
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
 
 
 def _stop_workers(cluster) -> None:
