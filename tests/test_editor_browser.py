@@ -176,9 +176,10 @@ def test_clicking_adds_snake_points_that_land_in_the_stage(page):
     np.testing.assert_allclose(pts[5], clicks, atol=0.5)
     pg.keyboard.press("Enter")
     pg.wait_for_function("editor.mode === 'pose'")
-    # the page shows it, as a user-placed snake
-    names = pg.evaluate("editor.data.snakes.map(s => s.name + ':' + s.kind)")
-    assert "snake1:user" in names
+    # the page shows it, as a user-placed snake (once it has read the frame again)
+    pg.wait_for_function(
+        "editor.data.snakes.some(s => s.name === 'snake1' && s.kind === 'user')", timeout=10000
+    )
     # Dragging the line between two points moves the whole snake.
     _drag(pg, (70.0, 53.0), (73.0, 55.0), steps=3)
     _wait(
