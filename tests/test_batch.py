@@ -435,3 +435,35 @@ def test_options_are_checked():
         "occlusion": "egl",
         "filter": "mean:3",
     }
+
+
+def test_local_workers_get_their_share_of_the_cores():
+    from fauna_usd.batch.run import worker_environment
+
+    env = worker_environment(2, cores=8)
+    assert env["OPENCV_FOR_THREADS_NUM"] == 4 and env["LP_NUM_THREADS"] == 4
+    assert env["OMP_NUM_THREADS"] == 1  # Dask's own default is kept
+    assert worker_environment(4, cores=2)["OPENCV_FOR_THREADS_NUM"] == 1
+
+
+def test_local_workers_start_with_one_opencv_thread_each_here(tmp_path):
+    """Two workers on this machine: OpenCV in each runs cores // 2 threads (not one a core)."""
+    from fauna_usd.batch import run_batch
+
+    seen = {}
+
+    def look(client):
+        def threads():
+            import os
+
+            import cv2
+
+            return cv2.getNumThreads(), os.environ.get("LP_NUM_THREADS")
+
+        seen.update(client.run(threads))
+
+    run_batch(
+        [tmp_path / "a", tmp_path / "b"], BatchOptions(occlusion="analytic"), workers=2, on_cluster=look
+    )
+    share = max(1, (os.cpu_count() or 1) // 2)
+    assert len(seen) == 2 and set(seen.values()) == {(share, str(share))}, seen

@@ -208,7 +208,12 @@ def run_batch(
             import dask
 
             with (
-                dask.config.set({"distributed.worker.multiprocessing-method": "spawn"}),
+                dask.config.set(
+                    {
+                        "distributed.worker.multiprocessing-method": "spawn",
+                        "distributed.nanny.pre-spawn-environ": worker_environment(n),
+                    }
+                ),
                 _workers_ignore_ctrl_c(),
             ):
                 cluster = distributed.LocalCluster(
@@ -251,6 +256,35 @@ def run_batch(
                 pass
     out = [results[p] or _unreported(p, t_start) for p in paths]
     return out, interrupted
+
+
+def worker_environment(workers: int, cores: int | None = None) -> dict:
+    """The environment a local worker process starts with: its share of the cores.
+
+    Dask's own defaults (one BLAS/OpenMP thread a worker) are kept; added are the thread
+    counts of OpenCV's parallel loops (``OPENCV_FOR_THREADS_NUM``: dense flow, image
+    preparation) and of Mesa's llvmpipe rasteriser (``LP_NUM_THREADS``: the occlusion
+    render), each ``cores // workers`` (at least 1). Without them every worker starts one
+    thread a core for each, and ``workers`` processes oversubscribe the machine.
+
+    Parameters
+    ----------
+    workers : int
+        Worker processes on this machine.
+    cores : int, optional
+        CPU cores (default: ``os.cpu_count()``).
+
+    Returns
+    -------
+    dict
+        Variable name -> value, for ``distributed.nanny.pre-spawn-environ``.
+    """
+    import dask
+
+    share = max(1, (cores or os.cpu_count() or 1) // max(1, workers))
+    env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", default={}) or {})
+    env.update({"OPENCV_FOR_THREADS_NUM": share, "LP_NUM_THREADS": share})
+    return env
 
 
 def _quiet_shutdown() -> None:
@@ -345,6 +379,7 @@ def _after_prepare(
             options,
             pure=False,
             key=f"track-{name}-{a}-{b}-{uuid.uuid4().hex[:8]}",
+            priority=b - a + 1,  # the longest waiting interval first: the batch ends sooner
         )
         for a, b, scratch in value.intervals
     ]
