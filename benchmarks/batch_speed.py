@@ -59,11 +59,13 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--repeat", type=int, default=2, help="rounds (default 2)")
     p.add_argument("--workers", type=int, default=2, help="batch workers (default 2)")
+    p.add_argument("--split", action="store_true", help="batch with --split (long shots cut at keys)")
     a = p.parse_args(argv)
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
     print(
         f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
         f"Python {platform.python_version()}; shots: {', '.join(n for _, n in SHOTS)}"
+        f"{'; batch --split' if a.split else ''}"
     )
     ratios, seqs, pars = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
@@ -77,7 +79,14 @@ def main(argv=None) -> int:
                 if which == "seq":
                     seq = sum(_cli("track", n, cwd=seq_dir) for n in names)
                 else:
-                    par = _cli("batch", *names, "--workers", a.workers, cwd=par_dir)
+                    par = _cli(
+                        "batch",
+                        *names,
+                        "--workers",
+                        a.workers,
+                        *(["--split"] if a.split else []),
+                        cwd=par_dir,
+                    )
             for n in names:  # the same results as one after the other
                 if (par_dir / n / "solve.usda").read_bytes() != (seq_dir / n / "solve.usda").read_bytes():
                     raise SystemExit(f"{n}: the batch's solve.usda differs from fauna-usd track's")
