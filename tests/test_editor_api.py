@@ -482,3 +482,187 @@ def test_cancel_a_track(shot):
     assert c.post("/api/track/cancel", json={}).status_code == 400
     r = c.post("/api/snake/point", json={"name": "tail1", "frame": 9, "index": 0, "to": [40, 40]})
     assert r.status_code == 200, r.text  # the lock went with the process
+
+
+# --- out of the plate, proportions, layers, re-anchoring ----------------------------------
+def _segment(frame_json, name):
+    k = [s["name"] for s in frame_json["segments"]].index(name)
+    s = frame_json["segments"][k]
+    return k, np.array(s["joint"]), np.array(s["end"]), s["tilt"]
+
+
+def test_tilt_out_of_the_plate_flip_its_side_and_key_it(shot):
+    from fauna_usd.kinematics import forward_kinematics
+    from fauna_usd.stage import keys as K
+
+    c = client(shot)
+    seg = "left_forearm"
+    k, joint, end, tilt0 = _segment(c.get("/api/frame/5").json(), seg)
+    target = joint + 0.5 * (end - joint)  # half its projected length: tilted further out
+    r = c.post("/api/pose/tilt", json={"frame": 5, "segment": seg, "to": target.tolist()})
+    assert r.status_code == 200 and r.json()["source"] == "draft", r.text
+    _, j1, e1, tilt1 = _segment(r.json(), seg)
+    np.testing.assert_allclose(j1, joint, atol=0.02)
+    np.testing.assert_allclose(e1, target, atol=0.05)  # the far end follows the pointer exactly
+    # Same length: the projection shrinks by cos(tilt); the side it was on is kept.
+    want = np.degrees(np.arccos(0.5 * np.cos(np.radians(tilt0))))
+    assert np.sign(tilt1) == np.sign(tilt0) and abs(abs(tilt1) - want) < 0.05, (tilt0, tilt1, want)
+    r = c.post("/api/pose/flip", json={"frame": 5, "segment": seg})
+    assert r.status_code == 200, r.text
+    _, _, e2, tilt2 = _segment(r.json(), seg)
+    np.testing.assert_allclose(e2, target, atol=0.05)  # the same pixel, the other side in depth
+    assert abs(tilt2 + tilt1) < 0.01
+    path = str(fresh_shot(shot).segment_paths[k])
+    assert c.post("/api/pose/key", json={"frame": 5}).json()["segments"] == [seg]
+    assert key_frames(shot, "setup", path) == [1, 5, 17]
+    # The key holds the out-of-plane pose: the far end is where it was put, in depth too.
+    sh = fresh_shot(shot)
+    h = sh.model.hierarchy
+    t, rots, source = K.current_pose(sh, 5)
+    assert source == "keys"
+    wr, wp = forward_kinematics(h, rots, t)
+    axis = wr[k] @ h.axes[k]
+    np.testing.assert_allclose(sh.plane.world_to_pixels(wp[k] + axis * h.lengths[k]), target, atol=0.05)
+    assert abs(np.degrees(np.arcsin(axis[2])) - tilt2) < 0.01
+    assert c.post("/api/undo", json={}).json() == "key frame 5"
+    assert key_frames(shot, "setup", path) == [1, 17]
+    assert c.post("/api/redo", json={}).status_code == 200
+    assert key_frames(shot, "setup", path) == [1, 5, 17]
+
+
+def test_tilt_sides_and_a_segment_in_the_plate_has_no_side_to_flip(shot):
+    c = client(shot)
+    seg = "right_forearm"
+    _, joint, end, _ = _segment(c.get("/api/frame/5").json(), seg)
+    far = joint + 3.0 * (end - joint)  # beyond its length: it lies in the plate
+    _, _, e, tilt = _segment(
+        c.post("/api/pose/tilt", json={"frame": 5, "segment": seg, "to": far.tolist()}).json(), seg
+    )
+    assert abs(tilt) < 1e-6
+    d = (far - joint) / np.linalg.norm(far - joint)
+    np.testing.assert_allclose((e - joint) / np.linalg.norm(e - joint), d, atol=2e-3)  # pixels rounded
+    r = c.post("/api/pose/flip", json={"frame": 5, "segment": seg})
+    assert r.status_code == 400 and "lies in the plate" in r.json()["error"]
+    near = joint + 0.3 * (end - joint)
+    for side in (1, -1):
+        r = c.post("/api/pose/tilt", json={"frame": 5, "segment": seg, "to": near.tolist(), "side": side})
+        assert np.sign(_segment(r.json(), seg)[3]) == side
+    r = c.post("/api/pose/tilt", json={"frame": 5, "segment": seg, "to": near.tolist(), "side": 2})
+    assert r.status_code == 400 and "side" in r.json()["error"]
+
+
+def test_scale_from_the_page_equals_the_model_verb_and_undoes(shot, tmp_path):
+    from fauna_usd.cli import model as model_verb
+    from fauna_usd.stage.model_io import segment_prims
+    from fauna_usd.stage.proportions_io import read_scales
+
+    def scales(d):
+        sh = fresh_shot(d)  # keep the stage alive while its prims are read
+        return np.stack(read_scales(segment_prims(sh.model_prim)))
+
+    other = copy_sample(tmp_path / "cli")
+    c = client(shot)
+    seg = "left_upper_leg"
+    f0 = c.get("/api/frame/5").json()
+    k, joint, end, _ = _segment(f0, seg)
+    child = [s["parent"] for s in c.get("/api/info").json()["segments"]].index(k)
+    r = c.post("/api/model/scale", json={"segment": seg, "length": 1.5, "width": 0.8})
+    assert r.status_code == 200, r.text
+    assert r.json()["layer"] == "setup" and r.json()["anchor_frames"] == [1, 17]
+    assert model_verb.main([str(other), "--segment", seg, "--scale", "1.5,0.8"]) == 0
+    np.testing.assert_array_equal(scales(shot), scales(other))
+    assert scales(shot)[:, k].tolist() == [1.5, pytest.approx(0.8)]
+    info = c.get("/api/info").json()["segments"][k]
+    assert info["length_scale"] == 1.5 and info["width_scale"] == pytest.approx(0.8)
+    # The page draws the scaled creature: the axis 1.5 times longer, its child's joint at its end.
+    f1 = c.get("/api/frame/5").json()
+    _, j1, e1, _ = _segment(f1, seg)
+    np.testing.assert_allclose(j1, joint, atol=0.02)
+    np.testing.assert_allclose(e1 - joint, 1.5 * (end - joint), atol=0.05)
+    np.testing.assert_allclose(f1["segments"][child]["joint"], e1, atol=0.05)
+    before = [o["points"] for o in f0["outlines"] if o["segment"] == k]
+    after = [o["points"] for o in f1["outlines"] if o["segment"] == k]
+    assert before and len(before) == len(after) and before != after
+    assert c.post("/api/undo", json={}).json() == f"scale {seg}"
+    assert np.all(scales(shot) == 1.0)
+    assert "lengthScale" not in (shot / "setup.usda").read_text()  # no opinion left behind
+    np.testing.assert_allclose(_segment(c.get("/api/frame/5").json(), seg)[2], end, atol=0.02)
+    assert c.post("/api/redo", json={}).status_code == 200
+    np.testing.assert_array_equal(scales(shot), scales(other))
+    r = c.post("/api/model/scale", json={"segment": seg, "length": 20})
+    assert r.status_code == 400 and "outside 0.1..10" in r.json()["error"]
+    r = c.post("/api/model/scale", json={"segment": seg})
+    assert r.status_code == 400 and "length, width" in r.json()["error"]
+
+
+def test_anchor_from_a_draft_pose_equals_keying_it_then_the_anchor_verb(shot, tmp_path, monkeypatch):
+    from fauna_usd.cli import anchor as anchor_verb
+    from fauna_usd.stage.anchors import read_anchor_frames
+
+    def anchors_at_9(d):
+        sh = fresh_shot(d)
+        idx = {n: i for i, n in enumerate(sh.model.hierarchy.names)}
+        return read_anchor_frames(sh.stage, "left_forearm", idx)[9]
+
+    # The page calls the verb's function, not the verb.
+    monkeypatch.setattr(anchor_verb, "main", lambda *a, **k: pytest.fail("anchor.main called"))
+    other = copy_sample(tmp_path / "cli")
+    seg = "left_forearm"
+    c, c2 = client(shot), client(other)
+    _, joint, end, _ = _segment(c.get("/api/frame/9").json(), seg)
+    d = end - joint
+    turn = np.array([[np.cos(0.6), -np.sin(0.6)], [np.sin(0.6), np.cos(0.6)]])
+    to = (joint + turn @ d).tolist()
+    for cl in (c, c2):
+        assert cl.post("/api/pose/turn", json={"frame": 9, "segment": seg, "to": to}).status_code == 200
+    r = c.post("/api/snake/anchor", json={"frame": 9, "names": [seg]})
+    assert r.status_code == 200 and r.json()["pose"] == "draft", r.text
+    assert r.json()["lines"][0].endswith("pose from draft")
+    a = next(a for a in c.get("/api/frame/9").json()["anchors"] if a["snake"] == seg)
+    pts = next(s for s in c.get("/api/frame/9").json()["snakes"] if s["name"] == seg)["points"]
+    np.testing.assert_allclose(a["anchors"], pts, atol=0.01)  # anchored to the posed model
+    assert c2.post("/api/pose/key", json={"frame": 9}).status_code == 200
+    monkeypatch.undo()
+    assert anchor_verb.main([str(other), "--frame", "9", "--name", seg]) == 0
+    (s1, p1), (s2, p2) = anchors_at_9(shot), anchors_at_9(other)
+    np.testing.assert_array_equal(s1, s2)
+    np.testing.assert_allclose(p1, p2, atol=1e-6)
+    # Dropping the draft shows the keyed pose, which the anchors no longer fit.
+    c.post("/api/pose/reset", json={"frame": 9})
+    a = next(a for a in c.get("/api/frame/9").json()["anchors"] if a["snake"] == seg)
+    assert np.abs(np.array(a["anchors"]) - pts).max() > 1.0
+    assert c.post("/api/undo", json={}).json() == f"anchor {seg}"
+
+
+def test_frame_reports_lost_and_hidden_points_and_residuals(shot):
+    from editor_helpers import tracked_tail
+
+    pts, visible, lost = tracked_tail(shot, 10)
+    c = client(shot)
+    f = c.get("/api/frame/10").json()
+    tail = next(s for s in f["snakes"] if s["name"] == "tail1")
+    assert tail["kind"] == "tracked"
+    assert tail["visible"] == visible.tolist() and tail["lost"] == lost.tolist()
+    np.testing.assert_allclose(tail["points"], pts, atol=1e-3)
+    a = next(a for a in f["anchors"] if a["snake"] == "tail1")
+    used = [0, 2, 4]  # seen and not lost: the points that pull
+    assert len(a["residuals"]) == len(used)
+    for (anchor, point), k in zip(a["residuals"], used):
+        np.testing.assert_allclose(anchor, a["anchors"][k], atol=0.01)
+        np.testing.assert_allclose(point, pts[k], atol=0.01)
+    user = next(s for s in c.get("/api/frame/9").json()["snakes"] if s["name"] == "tail1")
+    assert user["kind"] == "user" and not any(user["lost"])
+
+
+def test_every_json_route_is_in_the_readme(shot):
+    from editor_shot import REPO
+
+    from fauna_usd.editor.server import create_app
+    from fauna_usd.editor.session import EditorSession
+
+    app = create_app(EditorSession(shot), token=TOKEN, port=PORT).app
+    routes = {r.path.replace("{f}", "F") for r in app.routes if r.path.startswith("/api/")}
+    readme = (REPO / "README.md").read_text()
+    assert {"/api/pose/tilt", "/api/pose/flip", "/api/model/scale"} <= routes
+    for path in sorted(routes):
+        assert f"`{path}`" in readme or f"`POST {path}`" in readme or f"`GET {path}`" in readme, path

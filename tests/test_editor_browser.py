@@ -309,3 +309,159 @@ def test_the_page_says_who_holds_the_lock(page):
     finally:
         holder.kill()
         holder.wait()
+
+
+# --- out of the plate, proportions, layers, re-anchoring ----------------------------------
+def _seg(pg, name):
+    k = pg.evaluate(f"editor.info.segments.findIndex(s => s.name === {name!r})")
+    s = pg.evaluate(f"editor.data.segments[{k}]")
+    return k, np.array(s["joint"]), np.array(s["end"]), s["tilt"]
+
+
+def test_shift_drag_tilts_a_segment_out_of_the_plate_flip_and_key(page):
+    from fauna_usd.kinematics import forward_kinematics
+    from fauna_usd.stage import keys as K
+
+    pg, shot, srv = page
+    _frame(pg, 5)
+    seg = "right_forearm"
+    k, joint, end, tilt0 = _seg(pg, seg)
+    target = joint + 0.5 * (end - joint)
+    pg.keyboard.down("Shift")
+    _drag(pg, end, target)
+    pg.keyboard.up("Shift")
+
+    def tilted():
+        _, _, e, t = _seg(pg, seg)
+        return (e, t) if np.allclose(e, target, atol=0.5) and abs(t) > 45 else None
+
+    e1, tilt1 = _wait(tilted, "the end on the pointer, tilted out of the plate")
+    assert np.sign(tilt1) == np.sign(tilt0) and pg.evaluate("editor.data.source") == "draft"
+    side = "toward the viewer" if tilt1 > 0 else "away from the viewer"
+    pg.wait_for_function(f"document.getElementById('status').textContent.endsWith({side!r})")
+    pg.locator("#flip").click()
+    pg.wait_for_function(f"editor.data.segments[{k}].tilt * {tilt1} < 0")
+    _, _, e2, tilt2 = _seg(pg, seg)
+    np.testing.assert_allclose(e2, e1, atol=0.05)
+    assert abs(tilt2 + tilt1) < 0.01 and "flipped" in pg.locator("#status").inner_text()
+    path = str(fresh_shot(shot).segment_paths[k])
+    pg.locator("#key").click()
+    _wait(lambda: 5 in key_frames(shot, "setup", path), "the key at frame 5 in setup.usda")
+    sh = fresh_shot(shot)
+    h = sh.model.hierarchy
+    t, rots, _ = K.current_pose(sh, 5)
+    wr, wp = forward_kinematics(h, rots, t)
+    axis = wr[k] @ h.axes[k]
+    assert abs(np.degrees(np.arcsin(axis[2])) - tilt2) < 0.01  # the keyed side is the flipped one
+    np.testing.assert_allclose(sh.plane.world_to_pixels(wp[k] + axis * h.lengths[k]), e2, atol=0.05)
+    pg.locator("#undo").click()
+    _wait(lambda: 5 not in key_frames(shot, "setup", path), "the key undone")
+
+
+def test_scale_a_segment_from_the_page(page):
+    from fauna_usd.stage.model_io import segment_prims
+    from fauna_usd.stage.proportions_io import read_scales
+
+    def scales():
+        sh = fresh_shot(shot)
+        return np.stack(read_scales(segment_prims(sh.model_prim)))
+
+    pg, shot, srv = page
+    _frame(pg, 5)
+    seg = "left_upper_leg"
+    k, joint, end, _ = _seg(pg, seg)
+    pg.mouse.click(*_client(pg, *end))  # picks the segment (no drag: the pose stays)
+    assert pg.locator("#scale-segment").inner_text() == seg
+    assert pg.locator("#scale-length").input_value() == "1"
+    pg.locator("#scale-length").fill("1.5")
+    pg.locator("#scale-width").fill("0.8")
+    pg.locator("#scale").click()
+    _wait(lambda: scales()[0, k] == 1.5, "fauna:lengthScale 1.5 in setup.usda")
+    assert scales()[1, k] == pytest.approx(0.8) and np.sum(scales() != 1) == 2
+    pg.wait_for_function(f"editor.info.segments[{k}].length_scale === 1.5")
+    _wait(  # the page draws the scaled segment
+        lambda: np.allclose(_seg(pg, seg)[2] - _seg(pg, seg)[1], 1.5 * (end - joint), atol=0.05),
+        "the segment drawn 1.5 times longer",
+    )
+    pg.wait_for_function("document.getElementById('status').textContent.includes('anchors at frames 1, 17')")
+    pg.locator("#undo").click()
+    _wait(lambda: np.all(scales() == 1.0), "the scales undone")
+    pg.wait_for_function(f"editor.info.segments[{k}].length_scale === 1")
+    _wait(lambda: np.allclose(_seg(pg, seg)[2], end, atol=0.02), "the segment's end back where it was")
+    assert pg.locator("#scale-length").input_value() == "1"
+
+
+def _near_colour(img, xy, colour, radius=2, tol=40):
+    """Whether a pixel within ``radius`` of canvas pixel ``xy`` has ``colour`` (RGB) within ``tol``."""
+    x, y = (int(round(v)) for v in xy)
+    patch = img[y - radius : y + radius + 1, x - radius : x + radius + 1].astype(int)
+    return bool(np.any(np.all(np.abs(patch - np.asarray(colour)) <= tol, axis=-1)))
+
+
+def _canvas_png(pg):
+    import cv2
+
+    data = pg.locator("#view").screenshot()
+    return cv2.cvtColor(cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+
+
+def test_lost_hidden_and_residual_layers_are_drawn_and_toggle(page):
+    from editor_helpers import tracked_tail
+
+    pg, shot, srv = page
+    pts, visible, lost = tracked_tail(shot, 10)  # written after the server started: it reads it again
+    _frame(pg, 10)
+    pg.wait_for_function("editor.data.snakes.some(s => s.name === 'tail1' && s.kind === 'tracked')")
+    scale = pg.evaluate("editor.scale")
+    hexes = pg.evaluate("window.EDITOR_COLORS")
+    rgb = {k: tuple(int(v[i : i + 2], 16) for i in (1, 3, 5)) for k, v in hexes.items()}
+    res = next(a for a in pg.evaluate("editor.data.anchors") if a["snake"] == "tail1")["residuals"]
+    a, p = max(res, key=lambda r: np.hypot(*np.subtract(r[0], r[1])))
+    assert np.hypot(*np.subtract(a, p)) * scale > 12  # long enough that its middle is clear of marks
+    where = {
+        "lost": pts[1] * scale,
+        "hidden": pts[3] * scale,
+        "residual": (np.add(a, p) / 2) * scale,
+    }
+    img = _canvas_png(pg)
+    for layer, xy in where.items():
+        assert _near_colour(img, xy, rgb[layer]), f"{layer} not drawn at {xy}"
+    assert not _near_colour(img, pts[1] * scale, rgb["hidden"])  # lost and hidden differ
+    assert not _near_colour(img, pts[3] * scale, rgb["lost"])
+    for layer, xy in where.items():
+        pg.locator(f"#show-{layer}s" if layer == "residual" else f"#show-{layer}").uncheck()
+        off = _canvas_png(pg)
+        assert not _near_colour(off, xy, rgb[layer]), f"{layer} still drawn with its layer off"
+        others = [m for m in where if m != layer]
+        for m in others:  # the other layers stay
+            assert _near_colour(off, where[m], rgb[m]), f"{m} gone with {layer} off"
+        pg.locator(f"#show-{layer}s" if layer == "residual" else f"#show-{layer}").check()
+
+
+def test_anchor_after_posing_in_the_page_anchors_to_the_draft(page):
+    from fauna_usd.stage.anchors import read_anchor_frames
+
+    pg, shot, srv = page
+    _frame(pg, 9)
+    seg = "left_forearm"
+    k, joint, end, _ = _seg(pg, seg)
+    pg.locator("#show-snakes").uncheck()  # so the end, not a snake point, takes the drag
+    d = end - joint
+    c, s = np.cos(np.radians(35)), np.sin(np.radians(35))
+    _drag(pg, end, joint + np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]]))
+    pg.wait_for_function("editor.data.source === 'draft'")
+    pg.locator("#show-snakes").check()
+    pg.locator("#snake").select_option(seg)
+    pg.locator("#anchor").click()
+
+    def anchored():
+        sh = fresh_shot(shot)
+        idx = {n: i for i, n in enumerate(sh.model.hierarchy.names)}
+        return 9 in read_anchor_frames(sh.stage, seg, idx)
+
+    _wait(anchored, "anchors of left_forearm at frame 9")
+    pg.wait_for_function(f"editor.data.anchors.some(a => a.snake === {seg!r} && a.frame === 9)")
+    assert pg.evaluate("editor.data.source") == "draft"  # the draft stays until keyed
+    a = pg.evaluate(f"editor.data.anchors.find(a => a.snake === {seg!r}).anchors")
+    pts = pg.evaluate(f"editor.data.snakes.find(s => s.name === {seg!r}).points")
+    np.testing.assert_allclose(a, pts, atol=0.01)  # anchored where the posed model is

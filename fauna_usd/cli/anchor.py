@@ -39,12 +39,15 @@ def designated_for(segment: str, hierarchy, count: int, where: str):
         raise InputError(f"{where}.fauna:segment: {exc}") from None
 
 
-def anchor_frame(shot, frame: int, layer_name: str, name: str | None = None) -> list:
+def anchor_frame(shot, frame: int, layer_name: str, name: str | None = None, *, pose=None) -> list:
     """Anchor the snakes with points at ``frame`` (or snake ``name``) into ``layer_name``.
 
     The caller saves the layer. Returns one line per snake written (what
     ``fauna-usd anchor`` prints); empty when no snake has points at ``frame``
-    (InputError for a named snake without points there).
+    (InputError for a named snake without points there). ``pose``, a
+    ``(root translation (3,), rotations (N, 4), source)`` triple, is the model's
+    pose to anchor to (the editor's unkeyed draft); None: the pose the shot
+    shows at ``frame`` (:func:`fauna_usd.stage.keys.current_pose`).
     """
     from ..stage import anchors as AN
     from ..stage import snakes as S
@@ -53,7 +56,7 @@ def anchor_frame(shot, frame: int, layer_name: str, name: str | None = None) -> 
     f = shot.check_frame(frame)
     h = shot.model.hierarchy
     prims = [S.find_snake(shot.stage, name)] if name else S.snake_prims(shot.stage)
-    t, r, source = current_pose(shot, f)
+    t, r, source = current_pose(shot, f) if pose is None else pose
     wr, wp = forward_kinematics(h, r, t)
     layer = shot.layer(layer_name)
     lines = []

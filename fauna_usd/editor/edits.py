@@ -157,6 +157,18 @@ class SnakeEditsMixin:
         touches = {n: ([f"{SNAKES}/{name}"], ()) for n in EDIT_LAYERS}
         return self._edit(f"remove snake {name}", touches, run)
 
+    def _snakes_at(self, shot, f: int, names) -> list:
+        """``names`` checked, or every snake with points (user or tracked) at frame ``f``."""
+        from ..stage import snakes as S
+
+        if names is None:
+            todo = [p.GetName() for p in S.snake_prims(shot.stage) if S.current_points(p, f) is not None]
+        else:
+            todo = [_name(n) for n in names]
+        if not todo:
+            raise InputError(f"no snake has points at frame {f}")
+        return todo
+
     def snap(self, frame, names=None, *, layer=None) -> dict:
         """Snap snakes (``names``, or every snake with points at ``frame``) onto the edges."""
         from ..stage import snakes as S
@@ -165,12 +177,7 @@ class SnakeEditsMixin:
         with self._mutex:
             shot = self.shot()
             f = shot.check_frame(frame)
-            if names is None:
-                todo = [p.GetName() for p in S.snake_prims(shot.stage) if S.current_points(p, f) is not None]
-            else:
-                todo = [_name(n) for n in names]
-            if not todo:
-                raise InputError(f"no snake has points at frame {f}")
+            todo = self._snakes_at(shot, f, names)
 
             def run(shot):
                 out = S.snap_snakes(shot, shot.layer(ln), f, todo)
@@ -187,38 +194,37 @@ class SnakeEditsMixin:
                     ],
                 }
 
-            label = f"snap {todo[0]}" if len(todo) == 1 else f"snap {len(todo)} snakes"
-            return self._edit(label, self._points_touch(ln, f, *todo), run)
+            return self._edit(self._label("snap", todo), self._points_touch(ln, f, *todo), run)
 
     def anchor(self, frame, names=None, *, layer=None) -> dict:
-        """Anchor snakes' points at ``frame`` to the model as the shot poses it there: the
-        ``fauna-usd anchor`` verb itself, run in this process (key a dragged pose first)."""
-        import contextlib
-        import io
-
-        from ..cli import anchor as anchor_verb
-        from ..stage import snakes as S
+        """Anchor snakes' points at ``frame`` to the model as the page shows it there: the
+        unkeyed draft pose when there is one, else the shot's pose (keys or solve), through
+        :func:`fauna_usd.cli.anchor.anchor_frame`, the ``fauna-usd anchor`` verb's function."""
+        from ..cli.anchor import anchor_frame
 
         ln = self.layer_name(layer)
         with self._mutex:
             shot = self.shot()
             f = shot.check_frame(frame)
-            if names is None:
-                todo = [p.GetName() for p in S.snake_prims(shot.stage) if S.current_points(p, f) is not None]
-            else:
-                todo = [_name(n) for n in names]
-            if not todo:
-                raise InputError(f"no snake has points at frame {f}")
+            todo = self._snakes_at(shot, f, names)
+            d = self.drafts.get(f)
+            pose = None if d is None else (d.translation.copy(), d.rotations.copy(), "draft")
 
             def run(shot):
-                out = io.StringIO()
-                with contextlib.redirect_stdout(out):  # the verb's report, for the page
-                    for n in todo:
-                        anchor_verb.main([str(self.dir), "--frame", str(f), "--name", n, "--layer", ln])
-                return {"frame": f, "layer": ln, "snakes": todo, "lines": out.getvalue().splitlines()}
+                lines = [line for n in todo for line in anchor_frame(shot, f, ln, n, pose=pose)]
+                return {
+                    "frame": f,
+                    "layer": ln,
+                    "snakes": todo,
+                    "pose": "draft" if pose else "shot",
+                    "lines": lines,
+                }
 
-            label = f"anchor {todo[0]}" if len(todo) == 1 else f"anchor {len(todo)} snakes"
-            return self._edit(label, {ln: ([f"{ANCHORS}/{n}" for n in todo], ())}, run)
+            return self._edit(self._label("anchor", todo), {ln: ([f"{ANCHORS}/{n}" for n in todo], ())}, run)
+
+    @staticmethod
+    def _label(verb: str, names: list) -> str:
+        return f"{verb} {names[0]}" if len(names) == 1 else f"{verb} {len(names)} snakes"
 
     def set_segment(self, name, segment, *, layer=None) -> dict:
         """Assign snake ``name`` to ``segment`` ("" nearest, "world" or a segment name)."""

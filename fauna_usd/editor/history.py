@@ -19,15 +19,19 @@ class Edit:
 
     label: str
     layers: list = field(default_factory=list)
+    #: The edit changes the model (proportions): the shot is read again after it and its undo.
+    reload: bool = False
 
 
 class HistoryMixin:
     """Edits under the shot lock and the undo and redo stacks (``undo_stack``, ``redo_stack``)."""
 
-    def _edit(self, label: str, touches: dict, fn):
+    def _edit(self, label: str, touches: dict, fn, *, reload: bool = False):
         """Run ``fn(shot)`` under the shot lock, capturing ``touches`` for undo.
 
-        ``touches`` is ``{layer name: (prim paths, (attribute path, time) samples)}``.
+        ``touches`` is ``{layer name: (prim paths, (attribute path, time) samples[,
+        attribute paths of uniform values])}``; ``reload``: the edit changes the model, so
+        the shot is opened again after it (and after its undo and redo).
         """
         from ..stage.edits import capture, restore
         from ..stage.lock import ShotBusyError, shot_lock
@@ -52,7 +56,10 @@ class HistoryMixin:
             except ShotBusyError as exc:
                 self._shot = None  # read it again next time
                 raise BusyError(str(exc)) from None
-            self.undo_stack.append(Edit(label, [(n, before[n], after[n]) for n in touches]))
+            finally:
+                if reload:
+                    self._shot = None
+            self.undo_stack.append(Edit(label, [(n, before[n], after[n]) for n in touches], reload))
             self.redo_stack.clear()
             return result
 
@@ -69,6 +76,9 @@ class HistoryMixin:
         except ShotBusyError as exc:
             self._shot = None
             raise BusyError(str(exc)) from None
+        finally:
+            if edit.reload:
+                self._shot = None
 
     def undo(self) -> str:
         """Undo the latest edit; returns its label."""

@@ -23,7 +23,8 @@ class Draft:
 
 
 class PoseMixin:
-    """Turn segments and move the root in a draft, then key it (``drafts``: frame to draft)."""
+    """Turn segments (in the plate, out of it, flip their side) and move the root in a draft,
+    then key it (``drafts``: frame to draft); scale segments (``fauna-usd model``'s opinions)."""
 
     def _draft(self, f: int) -> Draft:
         if f not in self.drafts:
@@ -44,6 +45,32 @@ class PoseMixin:
             f, s, to = shot.check_frame(frame), self._segment(segment), _xy(to, "to")
             d = self._draft(f)
             d.rotations = P.turn_in_plane(shot.model.hierarchy, d.rotations, d.translation, s, to, shot.plane)
+            d.turned.add(s)
+            return self.frame(f)
+
+    def tilt(self, frame, segment, to, side=0) -> dict:
+        """Draft: turn ``segment`` about its joint, out of the plate too, so its far end
+        projects on ``to`` (:func:`.pose.turn_out_of_plane`; ``side`` +1 toward the viewer,
+        -1 away, 0 the side it is on)."""
+        if side not in (0, 1, -1) or isinstance(side, bool):
+            raise InputError(f"side: {side!r}, expected 1 (toward the viewer), -1 (away) or 0 (keep)")
+        with self._mutex:
+            shot = self.shot()
+            f, s, to = shot.check_frame(frame), self._segment(segment), _xy(to, "to")
+            d = self._draft(f)
+            d.rotations = P.turn_out_of_plane(
+                shot.model.hierarchy, d.rotations, d.translation, s, to, shot.plane, side=int(side)
+            )
+            d.turned.add(s)
+            return self.frame(f)
+
+    def flip(self, frame, segment) -> dict:
+        """Draft: mirror ``segment``'s out-of-plane turn through the plate (:func:`.pose.flip_side`)."""
+        with self._mutex:
+            shot = self.shot()
+            f, s = shot.check_frame(frame), self._segment(segment)
+            d = self._draft(f)
+            d.rotations = P.flip_side(shot.model.hierarchy, d.rotations, d.translation, s)
             d.turned.add(s)
             return self.frame(f)
 
@@ -108,4 +135,41 @@ class PoseMixin:
 
             out = self._edit(f"key frame {f}", {ln: ((), samples)}, run)
             self.drafts.pop(f, None)
+            return out
+
+    def scale(self, segment, length=None, width=None, *, layer=None) -> dict:
+        """Set ``segment``'s length and/or width scale (dimensionless, 0.1..10; None keeps it),
+        as ``fauna-usd model SHOT --segment S --scale L[,W]`` does
+        (:func:`fauna_usd.proportions.check_scales`,
+        :func:`fauna_usd.stage.proportions_io.write_scales`)."""
+        from ..cli.model import anchor_frames
+        from ..proportions import check_scales
+        from ..stage.proportions_io import LENGTH_SCALE, WIDTH_SCALE, write_scales
+
+        values = {}
+        for what, v in (("length", length), ("width", width)):
+            if v is None:
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise InputError(f"{what}: {v!r}, expected a number (a scale factor, 1 as modelled)")
+            values[what] = float(v)
+        if not values:
+            raise InputError("scale: give length, width or both (scale factors, 1 as modelled)")
+        check_scales(values.get("length", 1.0), values.get("width", 1.0), 1)
+        ln = self.layer_name(layer)
+        with self._mutex:
+            shot = self.shot()
+            s = self._segment(segment)
+            path = str(shot.segment_paths[s])
+            names = {"length": LENGTH_SCALE, "width": WIDTH_SCALE}
+            defaults = [f"{path}.{names[w]}" for w in values]
+
+            def run(shot):
+                n = write_scales(
+                    shot.layer(ln), shot.segment_paths, {s: (values.get("length"), values.get("width"))}
+                )
+                return {"segment": shot.model.hierarchy.names[s], "layer": ln, "opinions": n, **values}
+
+            out = self._edit(f"scale {segment}", {ln: ((), (), defaults)}, run, reload=True)
+            out["anchor_frames"] = anchor_frames(self.shot())  # made before the change: re-anchor
             return out

@@ -42,7 +42,8 @@ class ReadMixin:
         from ..stage import keys as K
         from ..stage import snakes as S
         from ..stage.filter_io import solved_frames
-        from ..stage.model_io import segment_colors
+        from ..stage.model_io import segment_colors, segment_prims
+        from ..stage.proportions_io import read_scales
         from .proxies import proxy_size
 
         with self._mutex:
@@ -74,6 +75,7 @@ class ReadMixin:
                 )
             pw, ph = proxy_size(plane.width, plane.height)
             colors = segment_colors(len(h))
+            length, width = read_scales(segment_prims(shot.model_prim))
             return {
                 "shot": str(self.dir),
                 "name": self.dir.name,
@@ -90,6 +92,8 @@ class ReadMixin:
                         "name": n,
                         "parent": int(p),
                         "color": "#" + "".join(f"{int(255 * c):02x}" for c in colors[i]),
+                        "length_scale": float(length[i]),
+                        "width_scale": float(width[i]),
                     }
                     for i, (n, p) in enumerate(zip(h.names, h.parents))
                 ],
@@ -134,29 +138,22 @@ class ReadMixin:
             wr, wp = forward_kinematics(h, r, t)
             outlines = ellipse_outlines(model, wr, wp, plane, samples=32)
             joints, ends = P.segment_handles(h, wr, wp, plane)
+            tilts = P.segment_tilts(h, wr)
             seg_index = {n: i for i, n in enumerate(h.names)}
             snakes, anchors = [], []
             for prim in S.snake_prims(shot.stage):
                 name = prim.GetName()
-                user = S.user_points(prim).get(f)
-                tracked = S.tracked_points(prim).get(f)
-                if user is not None:
-                    pts, kind = user, "user"
-                    vis = (
-                        tracked[1]
-                        if tracked is not None and len(tracked[1]) == len(user)
-                        else np.ones(len(user), bool)
-                    )
-                elif tracked is not None:
-                    (pts, vis), kind = tracked, "tracked"
-                else:
+                got = _snake_points(S, prim, f)
+                if got is None:
                     continue
+                pts, vis, lost, kind = got
                 snakes.append(
                     {
                         "name": name,
                         "kind": kind,
                         "points": np.round(pts, 3).tolist(),
                         "visible": [bool(v) for v in vis],
+                        "lost": [bool(v) for v in lost],
                         "segment": str(prim.GetAttribute("fauna:segment").Get() or ""),
                     }
                 )
@@ -168,12 +165,19 @@ class ReadMixin:
                     if np.any(body):
                         world[body] = to_world(wr, wp, segs[body], pos[body])
                     near = nearest_axis_points(wr, wp, h, segs, world)
+                    apx = plane.world_to_pixels(world)
+                    # Residuals: anchor to contour point, for the points that pull (seen, not lost).
+                    used = vis & ~lost if len(pts) == len(apx) else np.zeros(0, bool)
                     anchors.append(
                         {
                             "snake": name,
                             "frame": int(af),
-                            "anchors": np.round(plane.world_to_pixels(world), 2).tolist(),
+                            "anchors": np.round(apx, 2).tolist(),
                             "axis": np.round(plane.world_to_pixels(near), 2).tolist(),
+                            "residuals": [
+                                [np.round(apx[k], 2).tolist(), np.round(pts[k], 2).tolist()]
+                                for k in np.flatnonzero(used)
+                            ],
                         }
                     )
             return {
@@ -188,6 +192,7 @@ class ReadMixin:
                         "name": n,
                         "joint": np.round(joints[i], 2).tolist(),
                         "end": np.round(ends[i], 2).tolist(),
+                        "tilt": round(float(tilts[i]), 3),
                     }
                     for i, n in enumerate(h.names)
                 ],
@@ -224,3 +229,24 @@ class ReadMixin:
             except Exception:  # a bad frame shows as an error when the page asks for it
                 continue
             stop.wait(0.01)
+
+
+def _snake_points(S, prim, f: int):
+    """``(points (K, 2), visible (K,), lost (K,), kind)`` of a snake at frame ``f``, or None.
+
+    ``kind`` is "user" where the user placed points at ``f`` (the tracker's visibility of
+    them kept, when it recorded one), else "tracked"; ``lost`` is solve.usda's
+    ``fauna:lost`` for tracked points (a point whose confidence fell below its snake's
+    ``fauna:lostThreshold``; it pulled nothing), False for user points.
+    """
+    user = S.user_points(prim).get(f)
+    tracked = S.tracked_points(prim).get(f)
+    if user is not None:
+        ok = tracked is not None and len(tracked[1]) == len(user)
+        return user, tracked[1] if ok else np.ones(len(user), bool), np.zeros(len(user), bool), "user"
+    if tracked is None:
+        return None
+    pts, vis = tracked
+    conf = S.tracked_confidence(prim).get(f)
+    lost = conf[1] if conf is not None and len(conf[1]) == len(pts) else np.zeros(len(pts), bool)
+    return pts, vis, lost, "tracked"

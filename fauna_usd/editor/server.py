@@ -20,9 +20,12 @@ POST     /api/snake/snap             {frame, names?, layer?}   (names absent: al
 POST     /api/snake/segment          {name, segment, layer?}
 POST     /api/snake/anchor           {frame, names?, layer?}   (names absent: all)
 POST     /api/pose/turn              {frame, segment, to}  -> the frame (draft pose)
+POST     /api/pose/tilt              {frame, segment, to, side?}  -> the frame (draft pose)
+POST     /api/pose/flip              {frame, segment}      -> the frame (draft pose)
 POST     /api/pose/move              {frame, to}           -> the frame (draft pose)
 POST     /api/pose/reset             {frame}               -> the frame
 POST     /api/pose/key               {frame, whole?, layer?}
+POST     /api/model/scale            {segment, length?, width?, layer?}
 POST     /api/undo, /api/redo        {}
 POST     /api/track                  {first?, last?, occlusion?}
 GET      /api/track                  the track job's state and progress
@@ -49,7 +52,7 @@ from .session import BusyError, EditorSession
 
 STATIC = Path(__file__).resolve().parent / "static"
 #: The only files /static/ serves.
-STATIC_FILES = {"editor.js": "text/javascript", "editor.css": "text/css"}
+STATIC_FILES = {"editor.js": "text/javascript", "draw.js": "text/javascript", "editor.css": "text/css"}
 _HEADERS = {
     "Cache-Control": "no-store",
     "Referrer-Policy": "no-referrer",
@@ -152,9 +155,12 @@ def create_app(session: EditorSession, *, token: str, port: int) -> Guard:
             ("/api/snake/segment", s.set_segment, ("name", "segment"), ("layer",)),
             ("/api/snake/anchor", s.anchor, ("frame",), ("names", "layer")),
             ("/api/pose/turn", s.turn, ("frame", "segment", "to"), ()),
+            ("/api/pose/tilt", s.tilt, ("frame", "segment", "to"), ("side",)),
+            ("/api/pose/flip", s.flip, ("frame", "segment"), ()),
             ("/api/pose/move", s.move_root, ("frame", "to"), ()),
             ("/api/pose/reset", s.reset_pose, ("frame",), ()),
             ("/api/pose/key", s.key, ("frame",), ("whole", "layer")),
+            ("/api/model/scale", s.scale, ("segment",), ("length", "width", "layer")),
             ("/api/undo", s.undo, (), ()),
             ("/api/redo", s.redo, (), ()),
             ("/api/track", s.start_track, (), ("first", "last", "occlusion")),

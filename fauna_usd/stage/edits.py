@@ -8,7 +8,9 @@ touches are captured in the layer before the edit and again after it:
 - a *prim* opinion is the whole prim spec at a path in one layer (a snake:
   its user points of every frame, its flags, its curve fields), or its absence;
 - a *sample* opinion is one time sample of one attribute in one layer (a key
-  rotation at one frame), or its absence.
+  rotation at one frame), or its absence;
+- a *default* opinion is the default value of one attribute in one layer (a
+  segment's uniform ``fauna:lengthScale``), or its absence.
 
 Restoring the "before" capture undoes the edit, restoring the "after" one redoes
 it; opinions the edit did not touch (other frames' keys, other snakes, a CLI
@@ -37,15 +39,19 @@ class Opinions:
         ``{(attribute path (str), time code): value, or None for no sample}``.
     types : dict
         ``{attribute path (str): Sdf value type}`` of the sampled attributes that had a spec.
+    defaults : dict
+        ``{attribute path (str): (value type, variability, default value) or None for no default}``.
     """
 
     prims: dict = field(default_factory=dict)
     samples: dict = field(default_factory=dict)
     types: dict = field(default_factory=dict)
+    defaults: dict = field(default_factory=dict)
 
 
-def capture(layer: Sdf.Layer, prims=(), samples=()) -> Opinions:
-    """Copy the opinions of ``layer`` at ``prims`` (paths) and ``samples`` ((attribute path, time)).
+def capture(layer: Sdf.Layer, prims=(), samples=(), defaults=()) -> Opinions:
+    """Copy the opinions of ``layer`` at ``prims`` (paths), ``samples`` ((attribute path, time))
+    and ``defaults`` (attribute paths whose default value is captured).
 
     The copies are independent of ``layer``: later edits of it do not change them.
     """
@@ -68,6 +74,11 @@ def capture(layer: Sdf.Layer, prims=(), samples=()) -> Opinions:
         out.samples[(str(path), t)] = layer.QueryTimeSample(path, t) if has else None
         if spec is not None:
             out.types[str(path)] = spec.typeName
+    for attr_path in defaults:
+        path = Sdf.Path(str(attr_path))
+        spec = layer.GetAttributeAtPath(path)
+        has = spec is not None and spec.HasDefaultValue()
+        out.defaults[str(path)] = (spec.typeName, spec.variability, spec.default) if has else None
     return out
 
 
@@ -98,3 +109,17 @@ def restore(layer: Sdf.Layer, opinions: Opinions) -> None:
                 )
             Sdf.AttributeSpec(prim, path.name, type_name, Sdf.VariabilityVarying)
         layer.SetTimeSample(path, t, value)
+    for p, value in opinions.defaults.items():
+        path = Sdf.Path(p)
+        spec = layer.GetAttributeAtPath(path)
+        if value is None:
+            if spec is not None:
+                spec.ClearDefaultValue()
+                if not layer.ListTimeSamplesForPath(path):  # nothing left on it: no spec either
+                    layer.GetPrimAtPath(path.GetPrimPath()).RemoveProperty(spec)
+            continue
+        type_name, variability, default = value
+        if spec is None:
+            prim = layer.GetPrimAtPath(path.GetPrimPath()) or Sdf.CreatePrimInLayer(layer, path.GetPrimPath())
+            spec = Sdf.AttributeSpec(prim, path.name, type_name, variability)
+        spec.default = default

@@ -112,105 +112,6 @@ async function refresh() {
   await setFrame(E.frame);
 }
 
-// --- drawing -------------------------------------------------------------
-const S = () => E.scale;
-function toCanvas(p) { return [p[0] * S(), p[1] * S()]; }
-
-function draw() {
-  const d = E.data;
-  ctx.fillStyle = "#000";
-  ctx.fillRect(0, 0, view.width, view.height);
-  if ($("show-plate").checked && E.img) {
-    ctx.drawImage(E.img, 0, 0, view.width, view.height);
-    E.plateDrawn = d.frame;
-  }
-  const segColor = (i) => E.info.segments[i].color;
-  if ($("show-outlines").checked) {
-    ctx.lineWidth = 1;
-    for (const o of d.outlines) {
-      ctx.strokeStyle = segColor(o.segment);
-      poly(o.points, true);
-    }
-    // segment axes and handles: far ends (turn) and the root joint (move)
-    d.segments.forEach((s, i) => {
-      const sel = E.info.segments[i].name === E.selectedSegment;
-      ctx.strokeStyle = sel ? "#fff" : segColor(i);
-      ctx.lineWidth = sel ? 2.5 : 1;
-      poly([s.joint, s.end], false);
-      dot(s.end, sel ? 5 : 3, sel ? "#fff" : segColor(i));
-    });
-    const r = d.segments[0].joint;
-    ctx.strokeStyle = "#fff"; ctx.lineWidth = 2;
-    const [x, y] = toCanvas(r);
-    ctx.strokeRect(x - 6, y - 6, 12, 12);
-  }
-  if ($("show-anchors").checked) {
-    ctx.strokeStyle = "#50d0ff"; ctx.lineWidth = 1;
-    for (const a of d.anchors) a.anchors.forEach((p, k) => poly([p, a.axis[k]], false));
-  }
-  if ($("show-snakes").checked) {
-    for (const s of d.snakes) {
-      const sel = s.name === E.selectedSnake;
-      ctx.strokeStyle = sel ? "#fff" : "#ffe600";
-      ctx.lineWidth = sel ? 2 : 1;
-      poly(s.points, false);
-      s.points.forEach((p, k) => {
-        const hot = sel && k === E.selectedPoint;
-        if (!s.visible[k]) cross(p, "#ff00ff");                // hidden
-        else if (s.kind === "user") dot(p, hot ? 5 : 3.5, hot ? "#fff" : "#ff3c3c");
-        else ring(p, 3.5, "#ff9a3c");                           // tracked
-      });
-    }
-  }
-  if (E.drawing && E.drawing.points.length === 1) dot(E.drawing.points[0], 4, "#0f0");
-  const label = `frame ${d.frame} ${d.source}` + (E.drawing ? ` - drawing ${E.drawing.name}` : "");
-  ctx.fillStyle = "#fff"; ctx.font = "12px sans-serif";
-  ctx.fillText(label, 6, 14);
-  view.dataset.frame = d.frame;
-  view.dataset.source = d.source;
-}
-
-function poly(pts, closed) {
-  if (!pts.length) return;
-  ctx.beginPath();
-  pts.forEach((p, k) => { const [x, y] = toCanvas(p); k ? ctx.lineTo(x, y) : ctx.moveTo(x, y); });
-  if (closed) ctx.closePath();
-  ctx.stroke();
-}
-function dot(p, r, color) {
-  const [x, y] = toCanvas(p);
-  ctx.fillStyle = color; ctx.beginPath(); ctx.arc(x, y, r, 0, 2 * Math.PI); ctx.fill();
-}
-function ring(p, r, color) {
-  const [x, y] = toCanvas(p);
-  ctx.strokeStyle = color; ctx.lineWidth = 1.5; ctx.beginPath(); ctx.arc(x, y, r, 0, 2 * Math.PI); ctx.stroke();
-}
-function cross(p, color) {
-  const [x, y] = toCanvas(p);
-  ctx.strokeStyle = color; ctx.lineWidth = 1.5; ctx.beginPath();
-  ctx.moveTo(x - 4, y - 4); ctx.lineTo(x + 4, y + 4); ctx.moveTo(x - 4, y + 4); ctx.lineTo(x + 4, y - 4);
-  ctx.stroke();
-}
-
-function drawTimeline() {
-  if (!E.info) return;
-  const [a, b] = E.info.frames, w = timeline.width, h = timeline.height;
-  const x = (f) => (b > a ? (f - a) / (b - a) : 0.5) * (w - 8) + 4;
-  tctx.fillStyle = "#111"; tctx.fillRect(0, 0, w, h);
-  const t = E.info.timeline;
-  tctx.fillStyle = "#50c050";
-  for (const f of t.solved) tctx.fillRect(x(f) - 1, h - 5, 3, 5);
-  const mark = (frames, color, y0, y1) => {
-    tctx.fillStyle = color;
-    for (const f of frames) tctx.fillRect(x(f) - 1.5, y0, 3, y1 - y0);
-  };
-  mark(t.user, "#ffd000", 2, 9);
-  mark(t.anchors, "#50d0ff", 10, 16);
-  mark(t.keys, "#ff5050", 17, 23);
-  tctx.fillStyle = "#fff";
-  tctx.fillRect(x(E.frame) - 0.5, 0, 1.5, h);
-}
-
 // --- hit tests (plate pixels) ---------------------------------------------
 function plateXY(ev) {
   const r = view.getBoundingClientRect();
@@ -261,7 +162,7 @@ view.addEventListener("mousedown", async (ev) => {
   const p = plateXY(ev);
   if (E.mode === "snake") { await snakeClick(p); return; }
   const h = hit(p);
-  if (!h) { E.selectedSegment = null; E.selectedPoint = null; draw(); return; }
+  if (!h) { selectSegment(null); E.selectedPoint = null; draw(); return; }
   if (h.kind === "point") {
     E.selectedSnake = h.snake; E.selectedPoint = h.index; $("snake").value = h.snake;
     drag = { ...h, start: p, moved: false };
@@ -270,11 +171,12 @@ view.addEventListener("mousedown", async (ev) => {
     const s = E.data.snakes.find((s) => s.name === h.snake);
     drag = { ...h, start: p, moved: false, orig: s.points.map((q) => q.slice()) };
   } else if (h.kind === "end" || h.kind === "segment") {
-    E.selectedSegment = h.segment;
-    drag = h.kind === "end" ? { ...h, moved: false } : null;
-    status(`segment ${h.segment}` + (h.kind === "end" ? ": drag to turn it about its joint" : ""));
+    selectSegment(h.segment);
+    drag = h.kind === "end" ? { ...h, moved: false, tilt: ev.shiftKey } : null;
+    status(`segment ${h.segment}` + (h.kind === "end"
+      ? ": drag to turn it about its joint (shift: out of the plate too; F flips its side)" : ""));
   } else if (h.kind === "root") {
-    E.selectedSegment = E.info.segments[0].name;
+    selectSegment(E.info.segments[0].name);
     drag = { kind: "root", moved: false };
   }
   draw();
@@ -304,7 +206,8 @@ view.addEventListener("mousemove", (ev) => {
     const dx = p[0] - drag.start[0], dy = p[1] - drag.start[1];
     if (s) { s.points = drag.orig.map((q) => [q[0] + dx, q[1] + dy]); draw(); }
   } else if (drag.kind === "end") {
-    sendDrag("/api/pose/turn", { frame: E.frame, segment: drag.segment, to: p });
+    const out = drag.tilt || ev.shiftKey;   // shift: the end follows the pointer, out of the plate too
+    sendDrag(out ? "/api/pose/tilt" : "/api/pose/turn", { frame: E.frame, segment: drag.segment, to: p });
   } else if (drag.kind === "root") {
     sendDrag("/api/pose/move", { frame: E.frame, to: p });
   }
@@ -321,10 +224,45 @@ window.addEventListener("mouseup", async () => {
       by: [d.to[0] - d.start[0], d.to[1] - d.start[1]] }, `moved snake ${d.snake}`);
   } else {
     while (inflight || pending) await new Promise((r) => setTimeout(r, 20));
-    status("pose changed (draft): Key writes it");
+    const s = d.segment && E.data.segments.find((x) => x.name === d.segment);
+    status("pose changed (draft): Key writes it" + (s ? `; ${s.name} ${tiltText(s.tilt)}` : ""));
     await loadInfo();
   }
 });
+
+function tiltText(t) {
+  return Math.abs(t) < 0.05 ? "in the plate"
+    : `${Math.abs(t).toFixed(1)}\u00b0 ${t > 0 ? "toward the viewer" : "away from the viewer"}`;
+}
+
+function selectSegment(name) {
+  E.selectedSegment = name;
+  const s = E.info.segments.find((x) => x.name === name);
+  if (s) { $("scale-length").value = s.length_scale; $("scale-width").value = s.width_scale; }
+  $("scale-segment").textContent = name || "(pick a segment)";
+}
+
+async function flip() {
+  if (!E.selectedSegment) { status("pick a segment first (click its axis or end)", true); return; }
+  try {
+    E.data = await api("/api/pose/flip", { frame: E.frame, segment: E.selectedSegment });
+    draw(); loadInfo();
+    const s = E.data.segments.find((x) => x.name === E.selectedSegment);
+    status(`flipped ${s.name}: ${tiltText(s.tilt)} (draft): Key writes it`);
+  } catch (e) { status(e.message, true); }
+}
+
+async function scaleSegment() {
+  const seg = E.selectedSegment;
+  if (!seg) { status("pick a segment first (click its axis or end)", true); return; }
+  const out = await edit("/api/model/scale",
+    { segment: seg, length: +$("scale-length").value, width: +$("scale-width").value },
+    `scaled ${seg}: length ${$("scale-length").value}, width ${$("scale-width").value}`);
+  if (out && out.anchor_frames.length)
+    status(`scaled ${seg}; anchors at frames ${out.anchor_frames.join(", ")} were made with the old ` +
+      "proportions: Anchor again there");
+  if (out) selectSegment(seg);
+}
 
 function newSnakeName() {
   const names = new Set(E.info.snakes.map((s) => s.name));
@@ -430,7 +368,10 @@ timeline.addEventListener("mousedown", (ev) => {
 $("play").onclick = play;
 $("mode-pose").onclick = () => setMode("pose");
 $("mode-snake").onclick = () => setMode("snake");
-for (const id of ["show-plate", "show-outlines", "show-snakes", "show-anchors"]) $(id).onchange = draw;
+for (const id of ["show-plate", "show-outlines", "show-snakes", "show-anchors", "show-residuals",
+  "show-lost", "show-hidden"]) $(id).onchange = draw;
+$("flip").onclick = flip;
+$("scale").onclick = scaleSegment;
 $("layer").onchange = () => status(`edits go to ${layer()}`);
 $("key").onclick = () => edit("/api/pose/key", { frame: E.frame }, `keyed frame ${E.frame}`);
 $("key-whole").onclick = () => edit("/api/pose/key", { frame: E.frame, whole: true }, `keyed the whole pose at ${E.frame}`);
@@ -444,8 +385,14 @@ $("anchor").onclick = () => edit("/api/snake/anchor", { frame: E.frame, names: [
 $("anchor-all").onclick = () => edit("/api/snake/anchor", { frame: E.frame }, `anchored every snake at frame ${E.frame}`);
 $("snake").onchange = () => { E.selectedSnake = $("snake").value; E.selectedPoint = null; draw(); };
 $("delete").onclick = del;
-$("undo").onclick = async () => { try { status("undid " + await api("/api/undo", {})); } catch (e) { status(e.message, true); } refresh(); };
-$("redo").onclick = async () => { try { status("redid " + await api("/api/redo", {})); } catch (e) { status(e.message, true); } refresh(); };
+const replay = (what) => async () => {
+  try { status(`${what === "undo" ? "undid" : "redid"} ` + await api(`/api/${what}`, {})); }
+  catch (e) { status(e.message, true); }
+  await refresh();
+  if (E.selectedSegment) selectSegment(E.selectedSegment);   // its scales may have changed
+};
+$("undo").onclick = replay("undo");
+$("redo").onclick = replay("redo");
 $("track").onclick = () => track(+$("track-first").value, +$("track-last").value);
 $("track-from").onclick = () => track(E.frame, null);
 $("track-changed").onclick = () => track(null, null);
@@ -458,6 +405,7 @@ window.addEventListener("keydown", (ev) => {
   else if (ev.key === "n") setMode("snake");
   else if (ev.key === "p") setMode("pose");
   else if (ev.key === "k") $("key").click();
+  else if (ev.key === "f") flip();
   else if (ev.key === " ") { ev.preventDefault(); play(); }
   else if (ev.key === "ArrowRight") setFrame(E.frame + 1);
   else if (ev.key === "ArrowLeft") setFrame(E.frame - 1);
