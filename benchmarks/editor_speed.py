@@ -5,7 +5,8 @@
 Makes a 1920x1080 PNG shot (the built-in human, one key), serves it with
 ``fauna-usd edit --no-browser`` (its own process, as a user starts it) and drives the
 page with Playwright: page load (navigation to the first plate drawn), one drag
-round trip (a ``/api/pose/turn`` request and the redraw, median of 15), and frames
+round trip (a ``/api/pose/turn`` request and its answer, median of 15), the same for
+a shift-drag out of the plate (``/api/pose/tilt``), and frames
 per second when scrubbing every frame in turn (each step waits for the frame's
 JSON and plate and the redraw), a first pass and a second one (the browser's image
 cache warm; the server makes the proxies in the background from its start, so
@@ -83,24 +84,34 @@ def measure(shot: Path, frames: int) -> dict:
             )
             out["page load (s)"] = time.perf_counter() - t0
             k = pg.evaluate("editor.info.segments.findIndex(s => s.name === 'upperArmL')")
-            trips = []
-            for i in range(15):
-                trips.append(
-                    pg.evaluate(f"""(async () => {{
-                    const s = editor.data.segments[{k}], a = {0.05 * (i + 1)};
-                    const d = [s.end[0] - s.joint[0], s.end[1] - s.joint[1]];
-                    const to = [s.joint[0] + Math.cos(a) * d[0] - Math.sin(a) * d[1],
-                                s.joint[1] + Math.sin(a) * d[0] + Math.cos(a) * d[1]];
-                    const t0 = performance.now();
-                    const r = await fetch('/api/pose/turn', {{method: 'POST',
-                        headers: {{'X-Fauna-Token': new URLSearchParams(location.search).get('token'),
-                                  'Content-Type': 'application/json'}},
-                        body: JSON.stringify({{frame: editor.frame, segment: 'upperArmL', to}})}});
-                    editor.data = await r.json();
-                    return performance.now() - t0;
-                }})()""")
+            for route, label, shrink in (
+                ("turn", "drag round trip (ms, median of 15)", 1.0),
+                ("tilt", "shift-drag (out of the plate) round trip (ms, median of 15)", 0.6),
+            ):
+                trips = []
+                joint, end = pg.evaluate(f"[editor.data.segments[{k}].joint, editor.data.segments[{k}].end]")
+                for i in range(15):
+                    trips.append(
+                        pg.evaluate(f"""(async () => {{
+                        const j = {joint}, a = {0.05 * (i + 1)}, m = {shrink};
+                        const d = [{end[0] - joint[0]}, {end[1] - joint[1]}];
+                        const to = [j[0] + m * (Math.cos(a) * d[0] - Math.sin(a) * d[1]),
+                                    j[1] + m * (Math.sin(a) * d[0] + Math.cos(a) * d[1])];
+                        const t0 = performance.now();
+                        const r = await fetch('/api/pose/{route}', {{method: 'POST',
+                            headers: {{'X-Fauna-Token': new URLSearchParams(location.search).get('token'),
+                                      'Content-Type': 'application/json'}},
+                            body: JSON.stringify({{frame: editor.frame, segment: 'upperArmL', to}})}});
+                        editor.data = await r.json();
+                        return performance.now() - t0;
+                    }})()""")
+                    )
+                out[label] = statistics.median(trips)
+                pg.evaluate(
+                    "fetch('/api/pose/reset', {method: 'POST', headers: {'X-Fauna-Token': "
+                    "new URLSearchParams(location.search).get('token'), 'Content-Type': "
+                    "'application/json'}, body: JSON.stringify({frame: editor.frame})})"
                 )
-            out["drag round trip (ms, median of 15)"] = statistics.median(trips)
             for label in ("scrub, first pass (fps)", "scrub, second pass (fps)"):
                 t0 = time.perf_counter()
                 pg.evaluate(f"""(async () => {{
