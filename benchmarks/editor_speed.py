@@ -138,6 +138,7 @@ def main(argv=None) -> int:
     from fauna_usd.editor.proxies import make_proxy
     from fauna_usd.stage.shot import Shot
 
+    load = os.getloadavg()[0]  # the machine is shared: say how busy it was
     with tempfile.TemporaryDirectory() as tmp:
         shot = make_shot(Path(tmp), a.frames)
         res = measure(shot, a.frames)
@@ -155,7 +156,8 @@ def main(argv=None) -> int:
         f"# Editor speed\n\nWritten by `python benchmarks/editor_speed.py` on "
         f"{time.strftime('%Y-%m-%d')}; {os.cpu_count()} cores ({cpu}), Python "
         f"{platform.python_version()}, Debian chromium headless; a 1920x1080 PNG shot of "
-        f"{a.frames} frames (built-in human), proxies 960x540 JPEG.\n",
+        f"{a.frames} frames (built-in human), proxies 960x540 JPEG; load average {load:.1f} "
+        "at the start (other sessions' work on the same cores).\n",
         "| measure | value |",
         "|---|---|",
     ]

@@ -543,6 +543,12 @@ def test_tilt_sides_and_a_segment_in_the_plate_has_no_side_to_flip(shot):
     np.testing.assert_allclose((e - joint) / np.linalg.norm(e - joint), d, atol=2e-3)  # pixels rounded
     r = c.post("/api/pose/flip", json={"frame": 5, "segment": seg})
     assert r.status_code == 400 and "lies in the plate" in r.json()["error"]
+    # Keyed in the plate: a flip is refused there too, and leaves no draft behind.
+    assert c.post("/api/pose/key", json={"frame": 5}).status_code == 200
+    assert abs(_segment(c.get("/api/frame/5").json(), seg)[3]) < 0.01
+    r = c.post("/api/pose/flip", json={"frame": 5, "segment": seg})
+    assert r.status_code == 400 and "lies in the plate" in r.json()["error"]
+    assert c.get("/api/frame/5").json()["source"] == "keys" and c.get("/api/info").json()["drafts"] == []
     near = joint + 0.3 * (end - joint)
     for side in (1, -1):
         r = c.post("/api/pose/tilt", json={"frame": 5, "segment": seg, "to": near.tolist(), "side": side})

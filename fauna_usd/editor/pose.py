@@ -18,8 +18,9 @@ from ..projection import ImagePlane
 
 #: A segment whose axis projects shorter than this (pixels) has no usable in-plane direction.
 MIN_PROJECTED_PIXELS = 1.0
-#: A segment whose axis leaves the plate by less than this (sine of the angle) lies in it.
-MIN_TILT = 1e-6
+#: A segment whose axis leaves the plate by less than this (sine of the angle, 0.006 degrees:
+#: a keyed in-plane pose read back from float quaternions) lies in it.
+MIN_TILT = 1e-4
 
 
 def segment_handles(

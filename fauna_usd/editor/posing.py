@@ -57,10 +57,10 @@ class PoseMixin:
         with self._mutex:
             shot = self.shot()
             f, s, to = shot.check_frame(frame), self._segment(segment), _xy(to, "to")
+            t, r, _ = self.pose(f)  # no draft is made when the turn is refused
+            r = P.turn_out_of_plane(shot.model.hierarchy, r, t, s, to, shot.plane, side=int(side))
             d = self._draft(f)
-            d.rotations = P.turn_out_of_plane(
-                shot.model.hierarchy, d.rotations, d.translation, s, to, shot.plane, side=int(side)
-            )
+            d.rotations = r
             d.turned.add(s)
             return self.frame(f)
 
@@ -69,8 +69,10 @@ class PoseMixin:
         with self._mutex:
             shot = self.shot()
             f, s = shot.check_frame(frame), self._segment(segment)
+            t, r, _ = self.pose(f)  # no draft is made when the flip is refused
+            r = P.flip_side(shot.model.hierarchy, r, t, s)
             d = self._draft(f)
-            d.rotations = P.flip_side(shot.model.hierarchy, d.rotations, d.translation, s)
+            d.rotations = r
             d.turned.add(s)
             return self.frame(f)
 
