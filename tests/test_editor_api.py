@@ -672,3 +672,41 @@ def test_every_json_route_is_in_the_readme(shot):
     assert {"/api/pose/tilt", "/api/pose/flip", "/api/model/scale"} <= routes
     for path in sorted(routes):
         assert f"`{path}`" in readme or f"`POST {path}`" in readme or f"`GET {path}`" in readme, path
+
+
+def test_out_of_plane_turns_move_only_the_segment_and_its_children(shot):
+    from fauna_usd.editor import pose as P
+    from fauna_usd.kinematics import forward_kinematics
+    from fauna_usd.stage import keys as K
+
+    sh = fresh_shot(shot)
+    h, plane = sh.model.hierarchy, sh.plane
+    t, r, _ = K.current_pose(sh, 5)
+    wr0, wp0 = forward_kinematics(h, r, t)
+    rng = np.random.default_rng(0)
+    for s in rng.choice(np.flatnonzero(h.lengths > 0), 6, replace=False):
+        joint, end = (v[s] for v in P.segment_handles(h, wr0, wp0, plane))
+        kids = {int(s)} | {i for i in range(len(h)) if any(a == s for a in _ancestors(h, i))}
+        for frac in (0.2, 0.7):
+            to = joint + frac * (end - joint) + rng.normal(0, 1.0, 2)
+            r1 = P.turn_out_of_plane(h, r, t, s, to, plane)
+            wr1, wp1 = forward_kinematics(h, r1, t)
+            np.testing.assert_allclose(P.segment_handles(h, wr1, wp1, plane)[1][s], to, atol=1e-6)
+            others = [i for i in range(len(h)) if i not in kids]
+            np.testing.assert_allclose(wr1[others], wr0[others], atol=1e-9)  # nothing else moves
+            np.testing.assert_allclose(wp1[s], wp0[s], atol=1e-9)  # about its joint
+            r2 = P.flip_side(h, r1, t, s)
+            wr2, wp2 = forward_kinematics(h, r2, t)
+            np.testing.assert_allclose(P.segment_handles(h, wr2, wp2, plane)[1][s], to, atol=1e-6)
+            tilt1, tilt2 = P.segment_tilts(h, wr1)[s], P.segment_tilts(h, wr2)[s]
+            assert abs(tilt1 + tilt2) < 1e-6 and abs(tilt1) > 1.0
+            r3 = P.flip_side(h, r2, t, s)  # twice: the same pose
+            np.testing.assert_allclose(forward_kinematics(h, r3, t)[0], wr1, atol=1e-9)
+
+
+def _ancestors(h, i):
+    out, p = [], h.parents[i]
+    while p >= 0:
+        out.append(p)
+        p = h.parents[p]
+    return out
