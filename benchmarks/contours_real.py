@@ -19,6 +19,13 @@ Clips (in ``--data``, default ``../shared/data`` beside the repository):
   The stretch is fixed by a rule, not by its score: the 90 frames centred on
   the middle of the clip (video frames are numbered from 1).
 
+With ``--mattes`` each clip is tracked a second time with mattes (the
+matte term of the snakes' edge energy, ``fauna:prep:matteWeight``):
+libby's true masks as a studio's roto (``ingest --mattes``: an upper bound,
+the truth is the matte), the dancer keyed by ``fauna-usd matte --key blue``
+(the product's colour-difference keyer, not the truth key); the mattes'
+mean IoU with the truth is printed beside.
+
 Printed per clip: mean distance of tracked points to the true boundary (px),
 share within 3 px, the same for LK and still points, and the track's wall
 time per frame (ms, from ``track``'s own summary). Overlays (true boundary
@@ -27,74 +34,34 @@ green, tracked points red, LK blue) of a few frames go to ``--out``.
 Pixels: x right, y down, origin at the top-left corner of the top-left pixel.
 Without the data the script says so and exits 0.
 
-    python benchmarks/contours_real.py --out /tmp/contours_real
+    python benchmarks/contours_real.py --out /tmp/contours_real [--mattes]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import re
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
 import cv2
 import numpy as np
-
-REPO = Path(__file__).resolve().parents[1]
-#: ``../shared/data`` beside the repository (or beside its worktree folder).
-DEFAULT_DATA = next(
-    (p for p in (REPO.parent / "shared" / "data", REPO.parents[1] / "shared" / "data") if p.exists()),
-    REPO.parent / "shared" / "data",
+from _footage import (
+    DEFAULT_DATA,
+    boundary_distance,
+    cli_env,
+    dancer_key,
+    iou,
+    run,
+    sample,
+    set_snake_attribute,
+    video_frames,
+    video_length,
 )
+
 STRETCH = 90  # dancer frames
-
-
-def dancer_key(bgr: np.ndarray) -> np.ndarray:
-    """The dancer's silhouette (bool (H, W)) from the blue-screen key of data/README.md."""
-    hsv = cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV)
-    bg = (hsv[..., 0] >= 100) & (hsv[..., 0] <= 135) & (hsv[..., 1] >= 120) & (hsv[..., 2] >= 70)
-    fg = cv2.morphologyEx((~bg).astype(np.uint8), cv2.MORPH_OPEN, np.ones((5, 5), np.uint8))
-    n, lab, stats, _ = cv2.connectedComponentsWithStats(fg, connectivity=8)
-    if n < 2:
-        return np.zeros(fg.shape, bool)
-    return lab == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-
-
-def boundary_distance(mask: np.ndarray) -> np.ndarray:
-    """Distance (px, float32 (H, W)) from each pixel centre to the mask's boundary.
-
-    Boundary pixels are those with a 4-neighbour of the other label (on both
-    sides of the edge, so the edge itself lies 0.5 px from their centres);
-    the image border is no boundary.
-    """
-    m = mask.astype(bool)
-    edge = np.zeros_like(m)
-    dx = m[:, 1:] != m[:, :-1]
-    dy = m[1:, :] != m[:-1, :]
-    edge[:, 1:] |= dx
-    edge[:, :-1] |= dx
-    edge[1:, :] |= dy
-    edge[:-1, :] |= dy
-    if not edge.any():
-        return np.full(m.shape, 1e6, np.float32)
-    d = cv2.distanceTransform((~edge).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    return np.maximum(d - 0.5, 0.0)
-
-
-def sample(img: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """Bilinear samples of ``img`` at pixel positions ``pts`` (K, 2), fauna convention."""
-    h, w = img.shape
-    x = np.clip(pts[:, 0] - 0.5, 0, w - 1.001)
-    y = np.clip(pts[:, 1] - 0.5, 0, h - 1.001)
-    x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
-    fx, fy = x - x0, y - y0
-    return (1 - fy) * ((1 - fx) * img[y0, x0] + fx * img[y0, x0 + 1]) + fy * (
-        (1 - fx) * img[y0 + 1, x0] + fx * img[y0 + 1, x0 + 1]
-    )
 
 
 def seed_snakes(mask: np.ndarray, *, spacing: float, per_snake: int, border: float) -> list[np.ndarray]:
@@ -149,26 +116,6 @@ def lk_track(greys: list, seeds: list) -> list[np.ndarray]:
     return out
 
 
-def run(cmd: list, env) -> str:
-    r = subprocess.run(
-        [sys.executable, "-m", "fauna_usd", *map(str, cmd)], capture_output=True, text=True, env=env
-    )
-    if r.returncode != 0:
-        raise SystemExit(f"fauna-usd {' '.join(map(str, cmd))} failed:\n{r.stdout}\n{r.stderr}")
-    return r.stdout
-
-
-def set_propagation(shot: Path, mode: str, env) -> None:
-    """Author ``fauna:propagation = mode`` on every snake of the shot (setup layer)."""
-    code = (
-        "import sys; from fauna_usd.stage.shot import Shot; from fauna_usd.stage.snakes import "
-        "snake_prims\nshot = Shot.open(sys.argv[1])\nwith shot.editing('setup'):\n"
-        "    for p in snake_prims(shot.stage): p.GetAttribute('fauna:propagation').Set(sys.argv[2])\n"
-        "shot.save('setup')"
-    )
-    subprocess.run([sys.executable, "-c", code, str(shot), mode], check=True, env=env)
-
-
 def load_clip(name: str, data: Path):
     """(plates argument, --frames A:B, frame numbers, BGR frames, true masks) of a clip."""
     if name == "davis-libby":
@@ -179,19 +126,9 @@ def load_clip(name: str, data: Path):
         masks = [cv2.imread(str(d / "masks" / f"{f.stem}.png"), cv2.IMREAD_GRAYSCALE) > 127 for f in files]
         return d / "frames", f"{frames[0]}:{frames[-1]}", frames, bgr, masks
     path = data / "video" / "dancer.avi"
-    cap = cv2.VideoCapture(str(path))
-    n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
-    first = 1 + (n - STRETCH) // 2  # the middle of the clip, frames numbered from 1
+    first = 1 + (video_length(path) - STRETCH) // 2  # the middle of the clip, frames numbered from 1
     frames = list(range(first, first + STRETCH))
-    bgr, i = [], 0
-    while len(bgr) < STRETCH:
-        ok, img = cap.read()
-        if not ok:
-            raise SystemExit(f"{path}: ends at frame {i}, expected {frames[-1]}")
-        i += 1
-        if i >= first:
-            bgr.append(img)
-    cap.release()
+    bgr = video_frames(path, first, STRETCH)
     return path, f"{frames[0]}:{frames[-1]}", frames, bgr, [dancer_key(b) for b in bgr]
 
 
@@ -212,40 +149,48 @@ def overlay(bgr, mask, ours, lk, label):
     return img
 
 
-def bench_clip(name: str, data: Path, out: Path, args, env) -> dict:
-    plates, span, frames, bgr, masks = load_clip(name, data)
-    dists = [boundary_distance(m) for m in masks]
-    seeds = seed_snakes(masks[0], spacing=args.spacing, per_snake=args.points_per_snake, border=args.border)
+def track_clip(
+    name: str, data: Path, plates, span: str, frames: list, seeds: list, args, env, *, mattes: bool
+):
+    """Ingest, seed, ``track --snakes-only``: the tracked points per frame, ms per frame and
+    the shot's mattes (``{frame: (H, W)}``, empty without ``mattes``)."""
+    from fauna_usd.mattes import read_matte
+
     with tempfile.TemporaryDirectory(prefix=f"contours_real_{name}_") as tmp:
         shot = Path(tmp) / "shot"
-        run(["ingest", plates, "--out", shot, "--frames", span], env)
+        extra = []
+        if mattes and name == "davis-libby":  # the true masks as a studio's roto
+            extra = ["--mattes", data / "video" / "davis-libby" / "masks"]
+        run(["ingest", plates, "--out", shot, "--frames", span, *extra], env)
+        if mattes and name == "dancer":  # the product's keyer, not the truth key
+            run(["matte", shot, "--key", "blue"], env)
         for i, s in enumerate(seeds):
-            run(
-                [
-                    "snake",
-                    "add",
-                    shot,
-                    "--name",
-                    f"s{i:02d}",
-                    "--frame",
-                    frames[0],
-                    "--points",
-                    " ".join(f"{x:.3f},{y:.3f}" for x, y in s),
-                ],
-                env,
-            )
+            pts = " ".join(f"{x:.3f},{y:.3f}" for x, y in s)
+            run(["snake", "add", shot, "--name", f"s{i:02d}", "--frame", frames[0], "--points", pts], env)
         if args.propagation:
-            set_propagation(shot, args.propagation, env)
+            set_snake_attribute(shot, "fauna:propagation", args.propagation, env)
         log = run(["track", shot, "--snakes-only"], env)
         m = re.search(r"tracked (\d+) frames in ([0-9.]+) s", log)
         ms = 1000.0 * float(m.group(2)) / int(m.group(1)) if m else float("nan")
         js = Path(tmp) / "points.json"
         run(["snake", "points", shot, "--json", js], env)
         got = json.loads(js.read_text())
+        held = {}
+        if mattes:
+            for f in frames:
+                held[f] = read_matte(shot / "mattes" / f"matte.{f:04d}.png")
     ours = [
         np.concatenate([np.asarray(got[f"s{i:02d}"][str(f)]["points"], float) for i in range(len(seeds))])
         for f in frames
     ]
+    return ours, ms, held
+
+
+def bench_clip(name: str, data: Path, out: Path, args, env) -> dict:
+    plates, span, frames, bgr, masks = load_clip(name, data)
+    dists = [boundary_distance(m) for m in masks]
+    seeds = seed_snakes(masks[0], spacing=args.spacing, per_snake=args.points_per_snake, border=args.border)
+    ours, ms, _ = track_clip(name, data, plates, span, frames, seeds, args, env, mattes=False)
     greys = [cv2.cvtColor(b, cv2.COLOR_BGR2GRAY) for b in bgr]
     lk = lk_track(greys, seeds)
     still = [np.concatenate(seeds)] * len(frames)
@@ -258,6 +203,12 @@ def bench_clip(name: str, data: Path, out: Path, args, env) -> dict:
     }
     for key, tr in (("ours", ours), ("lk", lk), ("still", still)):
         res[key] = evaluate(tr, dists)
+    if args.mattes:
+        matted, res["ms_matte"], held = track_clip(
+            name, data, plates, span, frames, seeds, args, env, mattes=True
+        )
+        res["matte"] = evaluate(matted, dists)
+        res["matte_iou"] = float(np.mean([iou(held[f], m) for f, m in zip(frames, masks)]))
     out.mkdir(parents=True, exist_ok=True)
     picks = sorted({0, len(frames) // 3, 2 * len(frames) // 3, len(frames) - 1})
     tiles = [overlay(bgr[k], masks[k], ours[k], lk[k], f"{name} frame {frames[k]}") for k in picks]
@@ -286,6 +237,12 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--propagation", default="", help="fauna:propagation of every snake (default: the schema's)"
     )
+    ap.add_argument(
+        "--mattes",
+        action="store_true",
+        help="also track with mattes: libby's true masks as a roto (ingest --mattes), the dancer "
+        "keyed by `fauna-usd matte --key blue` (not the truth key)",
+    )
     args = ap.parse_args(argv)
     need = {
         "davis-libby": args.data / "video" / "davis-libby" / "masks",
@@ -299,9 +256,7 @@ def main(argv=None) -> int:
             "(see the docstring); nothing measured"
         )
         return 0
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
-    env.setdefault("PYOPENGL_PLATFORM", "egl")
+    env = cli_env()
     rows = [bench_clip(c, args.data, args.out, args, env) for c in clips]
     print(
         f"{'clip':12s} {'frames':>10s} {'pts':>4s} | {'mean px':>8s} {'<=3px':>6s} | "
@@ -313,6 +268,11 @@ def main(argv=None) -> int:
             f"{100 * r['ours'][1]:5.0f}% | {r['lk'][0]:7.1f} {100 * r['lk'][1]:5.0f}% | "
             f"{r['still'][0]:8.1f} {100 * r['still'][1]:5.0f}% | {r['ms']:8.1f}"
         )
+        if "matte" in r:
+            print(
+                f"{'  + mattes':12s} {'':>10s} {'':>4s} | {r['matte'][0]:8.1f} {100 * r['matte'][1]:5.0f}% | "
+                f"matte IoU vs truth {r['matte_iou']:.3f} {'':>6s} | {r['ms_matte']:8.1f}"
+            )
     print(f"overlays in {args.out}")
     return 0
 

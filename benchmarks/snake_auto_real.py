@@ -35,8 +35,6 @@ these clips: the parameters are the documented defaults.
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import subprocess
 import sys
 import tempfile
@@ -44,113 +42,28 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-
-REPO = Path(__file__).resolve().parents[1]
-DEFAULT_DATA = next(
-    (p for p in (REPO.parent / "shared" / "data", REPO.parents[1] / "shared" / "data") if p.exists()),
-    REPO.parent / "shared" / "data",
+from _footage import (
+    DEFAULT_DATA,
+    boundary_distance,
+    cli_env,
+    dancer_key,
+    ingest_posed_dancer,
+    points_by_frame,
+    run,
+    sample,
+    set_snake_attribute,
+    video_frames,
 )
+
 FRAMES = 90
-#: The rough key pose at frame 1 (user input, by eye): root position (metres from
-#: the plate centre) and upper-arm rotations (Euler XYZ degrees in the parent).
-KEY_ROOT = "0.01,-0.20,0"
-KEY_ARMS = {"upperArmL": "0,0,-85", "upperArmR": "0,0,85"}
-
-
-def dancer_key(bgr: np.ndarray) -> np.ndarray:
-    """The dancer's silhouette (bool (H, W)) from the blue-screen key of data/README.md."""
-    hsv = cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV)
-    bg = (hsv[..., 0] >= 100) & (hsv[..., 0] <= 135) & (hsv[..., 1] >= 120) & (hsv[..., 2] >= 70)
-    fg = cv2.morphologyEx((~bg).astype(np.uint8), cv2.MORPH_OPEN, np.ones((5, 5), np.uint8))
-    n, lab, stats, _ = cv2.connectedComponentsWithStats(fg, connectivity=8)
-    if n < 2:
-        return np.zeros(fg.shape, bool)
-    return lab == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-
-
-def boundary_distance(mask: np.ndarray) -> np.ndarray:
-    """Distance (px, (H, W)) from each pixel centre to the mask's boundary (the
-    edge between two pixels of other labels is 0.5 px from their centres)."""
-    m = mask.astype(bool)
-    edge = np.zeros_like(m)
-    dx = m[:, 1:] != m[:, :-1]
-    dy = m[1:, :] != m[:-1, :]
-    edge[:, 1:] |= dx
-    edge[:, :-1] |= dx
-    edge[1:, :] |= dy
-    edge[:-1, :] |= dy
-    if not edge.any():
-        return np.full(m.shape, 1e6, np.float32)
-    d = cv2.distanceTransform((~edge).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    return np.maximum(d - 0.5, 0.0)
-
-
-def sample(img: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """Bilinear samples of ``img`` at pixel positions ``pts`` (K, 2)."""
-    h, w = img.shape
-    x = np.clip(pts[:, 0] - 0.5, 0, w - 1.001)
-    y = np.clip(pts[:, 1] - 0.5, 0, h - 1.001)
-    x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
-    fx, fy = x - x0, y - y0
-    return (1 - fy) * ((1 - fx) * img[y0, x0] + fx * img[y0, x0 + 1]) + fy * (
-        (1 - fx) * img[y0 + 1, x0] + fx * img[y0 + 1, x0 + 1]
-    )
-
-
-def run(cmd: list, env) -> str:
-    r = subprocess.run(
-        [sys.executable, "-m", "fauna_usd", *map(str, cmd)], capture_output=True, text=True, env=env
-    )
-    if r.returncode != 0:
-        raise SystemExit(f"fauna-usd {' '.join(map(str, cmd))} failed:\n{r.stdout}\n{r.stderr}")
-    return r.stdout
-
-
-def set_side_weight(shot: Path, weight: float, env) -> None:
-    """Author ``fauna:weight:side = weight`` on every snake of the shot (setup layer)."""
-    code = (
-        "import sys; from fauna_usd.stage.shot import Shot; from fauna_usd.stage.snakes import "
-        "snake_prims\nshot = Shot.open(sys.argv[1])\nwith shot.editing('setup'):\n"
-        "    for p in snake_prims(shot.stage): "
-        "p.GetAttribute('fauna:weight:side').Set(float(sys.argv[2]))\nshot.save('setup')"
-    )
-    subprocess.run([sys.executable, "-c", code, str(shot), str(weight)], check=True, env=env)
-
-
-def dancer_frames(path: Path, n: int) -> list:
-    cap = cv2.VideoCapture(str(path))
-    out = []
-    while len(out) < n:
-        ok, img = cap.read()
-        if not ok:
-            break
-        out.append(img)
-    cap.release()
-    return out
-
-
-def points_by_frame(shot: Path, env) -> dict:
-    """``{frame: (N, 2)}`` of every snake's points (user or tracked), concatenated."""
-    js = shot / "points.json"
-    run(["snake", "points", shot, "--json", js], env)
-    data = json.loads(js.read_text())
-    out = {}
-    for frames in data.values():
-        for f, v in frames.items():
-            out.setdefault(int(f), []).append(np.asarray(v["points"], float).reshape(-1, 2))
-    return {f: np.concatenate(v) for f, v in out.items()}
 
 
 def dancer(data: Path, work: Path, env, *, track: bool) -> None:
     video = data / "video" / "dancer.avi"
-    bgr = dancer_frames(video, FRAMES)
+    bgr = video_frames(video, 1, FRAMES)
     dists = [boundary_distance(dancer_key(b)) for b in bgr]
     base = work / "dancer_base"
-    run(["ingest", video, "--out", base, "--model", "human", "--frames", f"1:{FRAMES}"], env)
-    run(["key", base, "--frame", 1], env)
-    run(["key", base, "--frame", 1, "--translate", KEY_ROOT], env)
-    for seg, r in KEY_ARMS.items():
-        run(["key", base, "--frame", 1, "--segment", seg, "--rotate", r], env)
+    ingest_posed_dancer(video, base, FRAMES, env)
     check = [1] + list(range(10, FRAMES + 1, 10))
     rows = {}
     for name, auto, snap in (
@@ -163,7 +76,7 @@ def dancer(data: Path, work: Path, env, *, track: bool) -> None:
         out = run(["snake", "auto", shot, "--frame", 1, *auto], env)
         run(["snake", "snap", shot, "--all", "--frame", 1, *snap], env)
         if name == "new-0":  # placed the new way, tracked without the side term
-            set_side_weight(shot, 0.0, env)
+            set_snake_attribute(shot, "fauna:weight:side", 0.0, env)
         if track:
             run(["track", shot], env)
         pts = points_by_frame(shot, env)
@@ -257,9 +170,7 @@ def main(argv=None) -> int:
     if not (a.data / "video").exists():
         print(f"no data at {a.data} (expected video/dancer.avi, video/davis-libby): nothing measured")
         return 0
-    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    env.setdefault("PYOPENGL_PLATFORM", "egl")
-    sys.path.insert(0, str(REPO))
+    env = cli_env()
     clips = [c.strip() for c in a.clips.split(",") if c.strip()]
     if "libby" in clips:
         libby(a.data)

@@ -4,7 +4,8 @@ A track records, with its progress in solve.usda, a digest per frame of each
 input part the frame's step reads (:func:`input_record`): the key-interpolated
 pose and what is keyed there; per snake its user points (and the points its
 propagation or reference shape reads from other user frames), its held
-anchors, its enable flag and its settings. The next track compares them with
+anchors, its enable flag and its settings; the frame's matte file (its
+path, size and modification time). The next track compares them with
 the present inputs (:func:`plan`): frames before the earliest differing frame
 read the same inputs, so their results stand, and tracking restarts there
 from the state the previous run had (as ``--resume`` restores it).
@@ -32,7 +33,7 @@ if TYPE_CHECKING:
 __all__ = ["Plan", "input_record", "plan"]
 
 #: Version of the record's layout; a record of another version means a full run.
-VERSION = 1
+VERSION = 2  # 2: the mattes' part
 
 
 def _feed(h, obj) -> None:
@@ -121,6 +122,17 @@ def _snake_parts(s: TrackSnake, frames: range) -> dict:
     return parts
 
 
+def _file_stamp(path) -> tuple | None:
+    """``(path, size, mtime_ns)`` of a file (None: no file; a missing one is stamped so)."""
+    if path is None:
+        return None
+    try:
+        st = path.stat()
+    except OSError:
+        return (str(path), -1, -1)
+    return (str(path), int(st.st_size), int(st.st_mtime_ns))
+
+
 def input_record(inputs: TrackInputs, frames: range, plane: ImagePlane) -> dict:
     """The digests of everything a track of ``frames`` reads, per frame and per input part.
 
@@ -153,6 +165,7 @@ def input_record(inputs: TrackInputs, frames: range, plane: ImagePlane) -> dict:
         ]
     for s in inputs.snakes:
         parts.update(_snake_parts(s, frames))
+    parts["mattes of the plate"] = [_digest(_file_stamp(inputs.mattes.get(f))) for f in frames]
     resets = reset_frames(inputs, frames)
     return {
         "version": VERSION,

@@ -223,6 +223,7 @@ def ingest(
     frames: tuple[int, int] | None = None,
     force: bool = False,
     progress=None,
+    mattes: str | Path | None = None,
 ) -> Path:
     """Create the shot ``out`` from ``plates``.
 
@@ -248,6 +249,12 @@ def ingest(
         Replace an existing shot folder (its corrections.usda is kept).
     progress : callable, optional
         Called as ``progress(done, total)`` while frames are copied.
+    mattes : str or Path, optional
+        A matte sequence (roto or keyer output; a pattern or folder like the
+        plates, numbered like them) for every frame of the shot
+        (:func:`fauna_usd.mattes.files.find_mattes`): copied to ``SHOT/mattes/``
+        and recorded as the plate's ``fauna:matte``. Without ``frames`` the
+        matte and plate frame counts must match.
 
     Returns
     -------
@@ -322,4 +329,11 @@ def ingest(
             units_per_pixel=upp,
             first_frame=seq.first,
         )
+        if mattes is not None:
+            from .mattes.files import find_mattes
+            from .stage.mattes_io import copy_matte_files, write_setup_mattes
+
+            span = range(seq.first, seq.first + len(names))
+            files = find_mattes(mattes, span, (w, h), exact=frames is None)
+            write_setup_mattes(tmp, dict(zip(span, copy_matte_files(tmp, files, span))))
     return out / "shot.usda"

@@ -15,6 +15,10 @@ One chain, applied in the documented order of the FaunaImagePlane
    (Sobel gradient magnitude), "canny" (Canny edges blurred by
    ``blur_sigma`` so they have a slope) or "none" (the intensity itself).
 
+A matte, when the frame has one, adds its boundary to the energy
+(:func:`add_matte_edges`, weight ``matte_weight``): the snakes then prefer
+the subject's outline over background edges.
+
 The dancer of section 4 ("median filter, edge detection, greyscale, and
 intensity adjustment") is ``PrepSettings(color="grey", median=5,
 levels=(0.1, 0.9), edges="gradient")``.
@@ -26,6 +30,7 @@ Pure numpy + OpenCV, no USD.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import cv2
@@ -60,6 +65,10 @@ class PrepSettings:
         Energy image kind (``fauna:prep:edges``).
     canny_thresholds : (float, float)
         Canny hysteresis thresholds on the 0..255 scale (``fauna:prep:cannyThresholds``).
+    matte_weight : float
+        Weight of a matte's boundary in the energy, relative to the frame's
+        strongest image edge (``fauna:prep:matteWeight``, >= 0; 0: mattes are
+        not used; see :func:`add_matte_edges`).
     """
 
     color: str = "grey"
@@ -69,6 +78,7 @@ class PrepSettings:
     gamma: float = 1.0
     edges: str = "gradient"
     canny_thresholds: tuple = (50.0, 150.0)
+    matte_weight: float = 1.0
 
     def __post_init__(self):
         if self.color not in COLORS:
@@ -95,6 +105,8 @@ class PrepSettings:
                 f"fauna:prep:cannyThresholds: got {tuple(self.canny_thresholds)!r}, "
                 "expected 0 <= low <= high on the 0..255 scale"
             )
+        if not (np.isfinite(self.matte_weight) and self.matte_weight >= 0):
+            raise InputError(f"fauna:prep:matteWeight: got {self.matte_weight!r}, expected >= 0")
 
 
 @dataclass(frozen=True)
@@ -216,3 +228,47 @@ def prepare(rgb: np.ndarray, settings: PrepSettings = PrepSettings()) -> Prepare
     return Prepared(
         intensity=img, energy=energy, hue=hue, saturation=hsv[..., 1].astype(np.float32), grey=grey
     )
+
+
+def add_matte_edges(prepared: Prepared, matte: np.ndarray | None, settings: PrepSettings) -> Prepared:
+    """Add a matte's boundary to the edge energy of a prepared frame.
+
+    The matte (1 subject, 0 background) is blurred by ``blur_sigma`` (at
+    least 1 px, so its edge has a slope the snakes can climb) and its Sobel
+    gradient magnitude taken, scaled so that a hard 0-to-1 step gives 1 at
+    the edge (the peak of a unit step's blurred derivative is
+    ``1 / (sigma sqrt(2 pi))`` per pixel): a soft or partial matte edge
+    counts less. The energy becomes ``E + matte_weight * M``, normalised to
+    a maximum of 1 again. With the default weight 1 the matte's outline is
+    as strong as the frame's strongest image edge, so where the subject's
+    own edge is weak the snakes still find her outline, and a background
+    edge (no matte boundary under it) loses to it.
+
+    Parameters
+    ----------
+    prepared : Prepared
+        :func:`prepare`'s result for the frame.
+    matte : ndarray (H, W) or None
+        The frame's matte, 0..1; None (or weight 0) returns ``prepared`` unchanged.
+    settings : PrepSettings
+        ``matte_weight`` and ``blur_sigma``.
+
+    Raises
+    ------
+    fauna_usd.errors.InputError
+        When the matte's shape is not the frame's.
+    """
+    w = float(settings.matte_weight)
+    if matte is None or w == 0.0:
+        return prepared
+    m = np.asarray(matte, dtype=np.float32)
+    if m.shape != prepared.energy.shape:
+        raise InputError(f"the matte is {m.shape[::-1]} (W, H), expected {prepared.energy.shape[::-1]}")
+    sigma = max(float(settings.blur_sigma), 1.0)
+    m = _blur(np.clip(m, 0.0, 1.0), sigma)
+    gx = cv2.Sobel(m, cv2.CV_32F, 1, 0, ksize=3, borderType=cv2.BORDER_REPLICATE) / 8.0
+    gy = cv2.Sobel(m, cv2.CV_32F, 0, 1, ksize=3, borderType=cv2.BORDER_REPLICATE) / 8.0
+    edge = np.sqrt(gx * gx + gy * gy) * (sigma * np.sqrt(2.0 * np.pi))
+    energy = prepared.energy + w * np.minimum(edge, 1.0)
+    energy = (energy / max(float(energy.max()), ENERGY_FLOOR)).astype(np.float32)
+    return dataclasses.replace(prepared, energy=energy)

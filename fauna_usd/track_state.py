@@ -193,7 +193,6 @@ class TrackState(PointsMixin):
         from .contours import snap_frame
         from .contours.propagate import initial_points
         from .contours.snap import refine_across, side_weights
-        from .prep import prepare
 
         inp = self.inputs
         tm = self.timer
@@ -201,7 +200,7 @@ class TrackState(PointsMixin):
         with tm("decode"):
             rgb = self.shot.read_frame(f)
         with tm("prepare"):
-            prepared = prepare(rgb, inp.prep)
+            prepared = inp.prepare(rgb, f)  # prep.prepare and the frame's matte edges
             grey = prepared.grey_u8
         pose = pred_frames = prev_frames = None
         if not self.options.snakes_only:
@@ -400,7 +399,7 @@ class TrackState(PointsMixin):
         pts = snake.user.get(rf)
         if pts is None:
             raise StageError(f"{snake.path}: reference frame {rf} has no user points")
-        img = prepared if rf == f else _prepare_frame(self.shot, rf, self.inputs.prep)
+        img = prepared if rf == f else self.inputs.prepare(self.shot.read_frame(rf), rf)
         ref = Reference.from_points(
             np.asarray(pts, float), img, frame=rf, params=snake.params, inside=self._inside(snake, rf, pts)
         )
@@ -424,9 +423,3 @@ class TrackState(PointsMixin):
         wr, wp = forward_kinematics(h, *predict_pose(self.keys, rf)[::-1])
         tips = wp[segs] + np.einsum("kij,kj->ki", wr[segs], h.axes[segs] * h.lengths[segs, None])
         return inside_toward(pts, self.plane.world_to_pixels(wp[segs]), self.plane.world_to_pixels(tips))
-
-
-def _prepare_frame(shot: Shot, frame: int, settings):
-    from .prep import prepare
-
-    return prepare(shot.read_frame(frame), settings)

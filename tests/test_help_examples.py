@@ -6,6 +6,7 @@ subprocesses in one working folder that holds what the examples name:
 
 - ``plates/f.0001.png`` .. ``f.0012.png`` (320x240), which the ingest
   examples turn into ``shots/sh010`` and the other verbs then use;
+- ``roto/m.0001.png`` .. ``m.0012.png``, mattes of those plates (for ``--mattes``);
 - ``clip.mp4``, a 16-frame video;
 - ``take.bvh``, a 24-frame clip of the built-in human's own skeleton (so
   ``key --from-bvh`` accepts it and ``synth`` renders the human).
@@ -34,6 +35,7 @@ ORDER = [
     "ingest",
     "info",
     "validate",
+    "matte",
     "key",
     "snake",
     "snake-auto",
@@ -106,6 +108,13 @@ def _workspace(tmp_path) -> None:
     from fauna_usd.models import builtin_model
 
     write_plates(tmp_path / "plates", 12, size=(320, 240))
+    from fauna_usd.mattes import write_matte
+
+    (tmp_path / "roto").mkdir()
+    yy, xx = np.mgrid[0:240, 0:320]
+    for k in range(12):  # the disc write_plates draws
+        disc = (xx - (320 * 0.3 + k)) ** 2 + (yy - 120) ** 2 < 60**2
+        write_matte(tmp_path / "roto" / f"m.{k + 1:04d}.png", disc.astype(np.float32))
     video = cv2.VideoWriter(str(tmp_path / "clip.mp4"), cv2.VideoWriter_fourcc(*"mp4v"), 24, (64, 48))
     for k in range(16):
         video.write(np.full((48, 64, 3), 10 * k, np.uint8))

@@ -140,9 +140,8 @@ def auto_snakes(
     term of weight ``side_weight`` (:class:`EdgeSearch`); points that find no
     edge are left out. Returns the snake names.
     """
-    from ..prep import prepare
+    from ..stage.mattes_io import prepare_shot_frame
     from ..stage.shot import Shot
-    from ..stage.snakes import prep_settings
 
     if layer not in ("setup", "corrections"):
         raise InputError(f"--layer must be setup or corrections, got {layer!r}")
@@ -155,7 +154,7 @@ def auto_snakes(
     wr, wp = keyed_pose(shot, f)
     edges = None
     if band is not None:
-        prepared = prepare(shot.read_frame(f), prep_settings(shot.plate_prim))
+        prepared = prepare_shot_frame(shot, f)  # with the frame's matte edges
         edges = EdgeSearch(prepared, band=float(band), side_weight=float(side_weight))
     names = place_snakes(
         shot, layer, {f: (wr, wp)}, anchor_frames=[f], segments=segments, max_snakes=max_snakes, edges=edges

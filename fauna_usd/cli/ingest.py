@@ -3,6 +3,7 @@
   fauna-usd ingest plates/f.####.png --out shots/sh010 --model human --fps 24
   fauna-usd ingest plates/ --out shots/sh010_cut --frames 3:10
   fauna-usd ingest clip.mp4 --out shots/clip --frames 5:12
+  fauna-usd ingest plates/f.####.png --out shots/sh010_roto --mattes roto/m.####.png
 
 PLATES is a pattern (plates/f.####.png, f.%04d.exr), a folder of numbered
 frames, or a video file (decoded with OpenCV, frames written as PNG with
@@ -15,6 +16,14 @@ Frame numbers: an image sequence (pattern or folder) keeps its file numbers
 inclusive in these numbers, like track --frames, and the shot keeps them
 (a video's --frames 5:12 gives shot frames 5..12). Frames after B are
 never read; a video's frames before A are decoded but not converted or written.
+
+--mattes PATTERN (optional): the subject's mattes (a roto or keyer output,
+1 subject, 0 background: the file's alpha channel if it has one, else its
+first channel), numbered like the plate's frames (a video's from 1), one
+for every frame of the shot and of the plate's size; without --frames the
+counts must match. They are copied to SHOT/mattes/ and recorded as the
+plate's fauna:matte; the snakes' edge term then prefers their outline
+(fauna:prep:matteWeight). `fauna-usd matte` adds or makes mattes later.
 """
 
 from __future__ import annotations
@@ -54,6 +63,12 @@ def main(argv=None) -> int:
     p.add_argument(
         "--force", action="store_true", help="rebuild an existing shot folder (its corrections.usda is kept)"
     )
+    p.add_argument(
+        "--mattes",
+        type=path_text,
+        metavar="PATTERN",
+        help="matte sequence of the subject, numbered like the plates (optional)",
+    )
     a = p.parse_args(argv)
     check_new_shot_dir(a.out, option="--out", force=a.force)
     root = ingest(
@@ -65,6 +80,7 @@ def main(argv=None) -> int:
         frames=a.frames,
         force=a.force,
         progress=Progress("ingest"),
+        mattes=a.mattes,
     )
     print(f"wrote {root}")
     return 0

@@ -72,17 +72,44 @@ def write_scales(layer: Sdf.Layer, segment_paths: list, scales: dict) -> int:
     return len(todo)
 
 
+#: Spacing of the matte outline's points for the fit, pixels.
+MATTE_OUTLINE_SPACING = 4.0
+
+
 def matte_outline(shot, frame: int):
     """Pixels ``(P, 2)`` on the outline of the shot's matte at ``frame``, or None.
 
-    The hook for the silhouette: shots have no mattes yet (ingest ``--mattes``
-    or a keyer will add them), so this returns None. When they exist, return
-    points sampled along the matte's outer contour (e.g. ``cv2.findContours``
-    of the matte, every few pixels); :func:`fit_inputs` gives them segment
-    :data:`fauna_usd.proportions_fit.ANY` and the fit pulls the model's
-    outline onto them beside the snakes' points.
+    None when the frame has no matte (:mod:`fauna_usd.stage.mattes_io`).
+    Otherwise points every :data:`MATTE_OUTLINE_SPACING` px along the outer
+    contours (``cv2.findContours``) of the matte's subject regions (matte
+    above 0.5), leaving out points within 2 px of the plate's border (where
+    the subject leaves the frame the border is no outline); :func:`fit_inputs`
+    gives them segment :data:`fauna_usd.proportions_fit.ANY`, so the fit pulls
+    the model's outline onto them beside the snakes' points.
     """
-    return None
+    import cv2
+
+    from .mattes_io import read_shot_matte
+
+    m = read_shot_matte(shot, frame)
+    if m is None:
+        return None
+    cs, _ = cv2.findContours((m > 0.5).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    out = []
+    h, w = m.shape
+    for c in cs:
+        c = c.reshape(-1, 2).astype(float) + 0.5
+        if len(c) < 3:
+            continue
+        c = np.vstack([c, c[:1]])
+        s = np.concatenate([[0], np.cumsum(np.linalg.norm(np.diff(c, axis=0), axis=1))])
+        t = np.arange(0.0, s[-1], MATTE_OUTLINE_SPACING)
+        out.append(np.stack([np.interp(t, s, c[:, 0]), np.interp(t, s, c[:, 1])], axis=1))
+    if not out:
+        return None
+    p = np.concatenate(out)
+    keep = (p[:, 0] > 2) & (p[:, 0] < w - 2) & (p[:, 1] > 2) & (p[:, 1] < h - 2)
+    return p[keep] if keep.any() else None
 
 
 def fit_inputs(shot, frames) -> tuple[list, list, list, list]:

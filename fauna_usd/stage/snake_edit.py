@@ -19,7 +19,7 @@ from .snake_base import (
     point_count,
     snake_prims,
 )
-from .snake_params import prep_settings, snake_params
+from .snake_params import snake_params
 from .snake_points import current_points, user_points
 
 
@@ -227,7 +227,7 @@ def snap_snakes(shot, layer: Sdf.Layer, frame: int, names=None, *, side_weight: 
         None) no snake with points there.
     """
     from ..contours.snap import snap_to_edges
-    from ..prep import prepare
+    from .mattes_io import prepare_shot_frame
 
     shot.check_frame(frame)
     if names is None:
@@ -245,7 +245,7 @@ def snap_snakes(shot, layer: Sdf.Layer, frame: int, names=None, *, side_weight: 
             if pts is None:
                 raise InputError(f"snake {name} has no points at frame {frame}; add them first")
             todo.append((prim, pts))
-    prepared = prepare(shot.read_frame(frame), prep_settings(shot.plate_prim))
+    prepared = prepare_shot_frame(shot, frame)  # with the frame's matte edges
     plane = shot.plane
     plate = dict(
         plate_size=(plane.width, plane.height),

@@ -18,6 +18,7 @@ _PREP = {
     "gamma": "fauna:prep:gamma",
     "edges": "fauna:prep:edges",
     "canny_thresholds": "fauna:prep:cannyThresholds",
+    "matte_weight": "fauna:prep:matteWeight",
 }
 _PARAMS = {
     "intensity": "fauna:weight:intensity",
@@ -46,6 +47,7 @@ _KINDS = {
     "gamma": "number",
     "edges": "name",
     "canny_thresholds": "pair",
+    "matte_weight": "number",
     "intensity": "number",
     "hue": "number",
     "gravity": "number",

@@ -93,6 +93,11 @@ class TrackInputs:
     translation_keys : tuple or None
         ``(key frames (K,), root xformOp:translate (K, 3) world units)``, or None.
     solve_options : fauna_usd.solve.SolveOptions or None
+    mattes : dict of int to Path
+        ``{frame: matte file}`` of the frames with a matte (the plate's
+        ``fauna:matte``, :mod:`fauna_usd.stage.mattes_io`); empty without mattes.
+    plate_size : (int, int)
+        Width and height of the plate, pixels (what a matte must measure).
     """
 
     snakes: list[TrackSnake]
@@ -102,6 +107,30 @@ class TrackInputs:
     rotation_keys: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
     translation_keys: tuple[np.ndarray, np.ndarray] | None = None
     solve_options: SolveOptions | None = None
+    mattes: dict = field(default_factory=dict)
+    plate_size: tuple = (0, 0)
+
+    def matte(self, f: int) -> np.ndarray | None:
+        """The matte of frame ``f``, float32 ``(H, W)`` 0..1, or None (PlateError naming a bad file)."""
+        p = self.mattes.get(int(f))
+        if p is None:
+            return None
+        from ..errors import PlateError
+        from ..mattes.files import read_matte
+
+        m = read_matte(p)
+        if (m.shape[1], m.shape[0]) != tuple(self.plate_size):
+            raise PlateError(
+                f"{p}: the matte of frame {f} is {m.shape[1]}x{m.shape[0]}, expected "
+                f"{self.plate_size[0]}x{self.plate_size[1]} (the plate's fauna:resolution)"
+            )
+        return m
+
+    def prepare(self, rgb: np.ndarray, f: int):
+        """:func:`fauna_usd.prep.prepare` of frame ``f`` with the plate's settings and its matte's edges."""
+        from ..prep import add_matte_edges, prepare
+
+        return add_matte_edges(prepare(rgb, self.prep), self.matte(f), self.prep)
 
     @property
     def anchored_any(self) -> bool:
@@ -116,6 +145,7 @@ class TrackInputs:
 
 def read_track_inputs(shot, *, model: bool = True) -> TrackInputs:
     """Read the tracker's inputs from ``shot`` (a :class:`fauna_usd.stage.shot.Shot`)."""
+    from .mattes_io import matte_paths
     from .snakes import prep_settings
 
     plate = shot.plate_prim
@@ -123,6 +153,8 @@ def read_track_inputs(shot, *, model: bool = True) -> TrackInputs:
         snakes=[TrackSnake(s) for s in read_snake_inputs(shot.stage)],
         prep=prep_settings(plate),
         plate_depth=float(plate.GetAttribute("fauna:depth").Get()),
+        mattes=matte_paths(shot),
+        plate_size=(shot.plane.width, shot.plane.height),
     )
     if model:
         inputs.model = shot.model

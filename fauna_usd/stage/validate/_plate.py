@@ -18,6 +18,7 @@ PREP_MAX = {
     "fauna:prep:blurSigma": 100.0,
     "fauna:prep:gamma": 100.0,
     "fauna:prep:cannyThresholds": 1000.0,
+    "fauna:prep:matteWeight": 100.0,
 }
 
 
@@ -204,4 +205,40 @@ def _frames_rule(stage: Usd.Stage) -> list:
         problem = frame_problem(Path(asset.resolvedPath), int(res[0]), int(res[1]))
         if problem:
             out.append(_error("frames", attr.GetPath(), problem, t))
+    return _capped(out)
+
+
+def _matte_rule(stage: Usd.Stage) -> list:
+    """The optional ``fauna:matte``: time samples at frames of the plate, plate-sized files."""
+    from ..mattes_io import MATTE_ATTR
+    from ..shot import PLATE_PRIM
+
+    prim = stage.GetPrimAtPath(PLATE_PRIM)
+    if not prim or prim.GetTypeName() != "FaunaImagePlane":
+        return []
+    attr = prim.GetAttribute(MATTE_ATTR)
+    if not attr or not attr.HasAuthoredValue():
+        return []
+    times = attr.GetTimeSamples()
+    if not times:
+        return [
+            _error("matte", attr.GetPath(), "has a value but no time samples (one per frame with a matte)")
+        ]
+    res = prim.GetAttribute("fauna:resolution").Get()
+    start, end = int(stage.GetStartTimeCode()), int(stage.GetEndTimeCode())
+    out = []
+    for t in times:
+        asset = attr.Get(t)
+        if t != int(t) or not start <= t <= end:
+            out.append(_error("matte", attr.GetPath(), f"a sample at {t:g}, not a frame {start}..{end}", t))
+        elif not isinstance(asset, Sdf.AssetPath):
+            out.append(_error("matte", attr.GetPath(), f"expected an asset path, found {asset!r}", t))
+        elif not asset.path:
+            out.append(_error("matte", attr.GetPath(), "no matte file", t))
+        elif not asset.resolvedPath or not Path(asset.resolvedPath).is_file():
+            out.append(_error("matte", attr.GetPath(), f"the matte file {asset.path} does not exist", t))
+        elif res is not None:
+            problem = frame_problem(Path(asset.resolvedPath), int(res[0]), int(res[1]))
+            if problem:
+                out.append(_error("matte", attr.GetPath(), "matte: " + problem, t))
     return _capped(out)

@@ -7,7 +7,7 @@ from pxr import Usd, UsdValidation
 from ...errors import StageError
 from ._findings import Finding
 from ._model import _model_rule
-from ._plate import _frames_rule, _metadata_rule, _plate_rule, _prep_rule
+from ._plate import _frames_rule, _matte_rule, _metadata_rule, _plate_rule, _prep_rule
 from ._snakes import _anchors_rule, _snake_rule, _tracked_rule
 
 #: The finding classes (rule names) of fauna_usd and what each checks.
@@ -20,6 +20,8 @@ RULE_DOCS = {
     "the upper bounds PREP_MAX)",
     "frames": "every frame file exists, is not empty, opens, is fauna:resolution in size and is "
     "not truncated (PNG ends with IEND, JPEG with EOI, other formats decode)",
+    "matte": "the optional fauna:matte of the plate: time samples at integer frames of the plate, "
+    "each an existing, readable matte file of fauna:resolution in size",
     "model": "one FaunaModel with one root FaunaSegment, unique names, unit finite axes, finite "
     "rest offsets, finite lengths >= 0, [translate, orient] ops, only the root translates",
     "rotation": "finite unit quaternions: segment xformOp:orient, ellipsoid fauna:orientation, "
@@ -59,7 +61,16 @@ def usd_findings(stage: Usd.Stage) -> list:
 
 
 #: The rules on the tracker's inputs: the gate of ``track``.
-TRACK_RULES = (_metadata_rule, _plate_rule, _prep_rule, _frames_rule, _model_rule, _snake_rule, _anchors_rule)
+TRACK_RULES = (
+    _metadata_rule,
+    _plate_rule,
+    _prep_rule,
+    _frames_rule,
+    _matte_rule,
+    _model_rule,
+    _snake_rule,
+    _anchors_rule,
+)
 
 #: Every fauna_usd rule ``validate`` runs (the inputs, then the tracker's output).
 RULES = TRACK_RULES + (_tracked_rule,)
