@@ -164,6 +164,8 @@ def track_clip(
         run(["ingest", plates, "--out", shot, "--frames", span, *extra], env)
         if mattes and name == "dancer":  # the product's keyer, not the truth key
             run(["matte", shot, "--key", "blue"], env)
+        if mattes and args.matte_weight is not None:
+            run(["matte", shot, "--weight", args.matte_weight], env)
         for i, s in enumerate(seeds):
             pts = " ".join(f"{x:.3f},{y:.3f}" for x, y in s)
             run(["snake", "add", shot, "--name", f"s{i:02d}", "--frame", frames[0], "--points", pts], env)
@@ -242,6 +244,9 @@ def main(argv=None) -> int:
         action="store_true",
         help="also track with mattes: libby's true masks as a roto (ingest --mattes), the dancer "
         "keyed by `fauna-usd matte --key blue` (not the truth key)",
+    )
+    ap.add_argument(
+        "--matte-weight", type=float, help="with --mattes: fauna:prep:matteWeight (default: the schema's, 1)"
     )
     args = ap.parse_args(argv)
     need = {
