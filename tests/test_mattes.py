@@ -61,6 +61,7 @@ def test_ingest_with_mattes_records_them_on_the_plate(tmp_path):
         assert np.array_equal(read_shot_matte(shot, f) > 0.5, _disc((64, 48), f - 1))
     v = run_cli("validate", shot_dir)
     assert v.returncode == 0, v.stdout + v.stderr
+    assert "mattes    12 frames" in run_cli("info", shot_dir, check=True).stdout
 
 
 def test_ingest_frames_takes_the_mattes_of_those_frames(tmp_path):
@@ -88,7 +89,8 @@ def test_ingest_frames_takes_the_mattes_of_those_frames(tmp_path):
 @pytest.mark.parametrize(
     "bad, words",
     [
-        ("missing", ["no matte for frame 5", "m.####.png"]),
+        ("gap", ["gap in the frame sequence", "frame 5", "m.####.png"]),
+        ("short", ["no matte for frame 11", "m.####.png", "1..10"]),
         ("size", ["m.0007.png", "frame 7", "32x24", "expected 64x48"]),
         ("count", ["13 mattes", "12 plate frames"]),
         ("corrupt", ["m.0003.png", "matte"]),
@@ -100,9 +102,11 @@ def test_ingest_refuses_bad_mattes_naming_file_and_frame(tmp_path, bad, words):
     write_plates(tmp_path / "plates", 12)
     roto = tmp_path / "roto"
     _write_mattes(roto, 12)
-    if bad == "missing":
+    if bad == "gap":
         (roto / "m.0005.png").unlink()
-        (roto / "m.0005.png").with_name("x.png")  # a gap: find_plates names it
+    elif bad == "short":
+        (roto / "m.0011.png").unlink()
+        (roto / "m.0012.png").unlink()
     elif bad == "size":
         write_matte(roto / "m.0007.png", np.ones((24, 32), np.float32))
     elif bad == "count":
@@ -113,11 +117,8 @@ def test_ingest_refuses_bad_mattes_naming_file_and_frame(tmp_path, bad, words):
     assert r.returncode == 1, r.stdout + r.stderr
     err = r.stderr.strip().splitlines()[-1]
     assert err.startswith("fauna-usd ingest: error:"), err
-    if bad == "missing":  # a gap in the sequence itself
-        assert "frame 5" in err and "m.####.png" in err, err
-    else:
-        for w in words:
-            assert w in err, err
+    for w in words:
+        assert w in err, err
     assert not (tmp_path / "shot").exists()  # nothing half-written
 
 

@@ -1,4 +1,4 @@
-"""Print a summary of a shot: frames, plate size, rate, model, snakes and keys.
+"""Print a summary of a shot: frames, plate size, rate, mattes, model, snakes and keys.
 
 fauna-usd info shots/sh010
 fauna-usd info shots/sh010 --json
@@ -17,6 +17,7 @@ if TYPE_CHECKING:
 
 def summary(shot: Shot) -> dict:
     """The facts ``info`` prints, as a dict."""
+    from ..stage.mattes_io import matte_paths
     from ..stage.sparse import sparse_samples
 
     model = shot.model
@@ -47,6 +48,7 @@ def summary(shot: Shot) -> dict:
         "snakes": snakes,
         "key_frames": sorted(int(k) for k in key_frames),
         "solved_frames": solved.GetNumTimeSamples(),
+        "matte_frames": len(matte_paths(shot)),
     }
 
 
@@ -64,6 +66,7 @@ def main(argv=None) -> int:
     print(f"shot      {s['shot']}")
     print(f"frames    {s['frames'][0]}..{s['frames'][1]} ({s['frame_count']} frames) at {s['fps']:g} fps")
     print(f"plate     {s['size'][0]}x{s['size'][1]} px, {s['units_per_pixel']:.6g} units/px")
+    print(f"mattes    {s['matte_frames']} frames")
     print(f"model     {s['model']}: {s['segments']} segments, {s['ellipsoids']} ellipsoids")
     print(f"keys      {len(s['key_frames'])} key frames {s['key_frames'][:10]}")
     print(f"snakes    {len(s['snakes'])}")
