@@ -43,13 +43,18 @@ def read_image(path: str | Path) -> np.ndarray:
         )
     try:
         spec = inp.spec()
-        pixels = inp.read_image(0, 0, 0, min(spec.nchannels, 3), "float")
+        # 8-bit files are read as bytes and scaled here: the same values as
+        # OpenImageIO's float conversion (x * (1 / 255) in float32), at less cost.
+        eight = spec.format == oiio.TypeDesc("uint8")
+        pixels = inp.read_image(0, 0, 0, min(spec.nchannels, 3), "uint8" if eight else "float")
         err = inp.geterror() if hasattr(inp, "geterror") else ""
     finally:
         inp.close()
     if pixels is None or (isinstance(pixels, np.ndarray) and pixels.size == 0) or err:
         detail = " ".join((err or "no pixels").split())
         raise PlateError(f"{path}: truncated or corrupt image ({detail})")
+    if eight:
+        pixels = np.asarray(pixels, np.uint8).astype(np.float32) * np.float32(1.0 / 255.0)
     img = np.asarray(pixels, dtype=np.float32).reshape(spec.height, spec.width, -1)
     if img.shape[2] == 1:
         img = np.repeat(img, 3, axis=2)

@@ -1,7 +1,9 @@
 """The tracker: the steps of the paper's method in order, one time code after another.
 
-Per frame (:class:`fauna_usd.track_state.TrackState`): read the plate, prepare
-it (:mod:`fauna_usd.prep`), carry every snake over
+Per frame (:class:`fauna_usd.track_state.TrackState`): read the plate (the
+next one is read ahead on a thread, :mod:`fauna_usd.prefetch`), make its grey
+frames and prepare it (:mod:`fauna_usd.prep`) in windows padded around the
+snakes (:mod:`fauna_usd.window`), carry every snake over
 (:func:`fauna_usd.contours.initial_points`, with the model:
 :mod:`fauna_usd.contours.carry`), predict the pose (:mod:`fauna_usd.prediction`),
 find which anchors the anatomy hides (:mod:`fauna_usd.occlusion`), snap the
@@ -142,6 +144,7 @@ def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> Tra
     state = TrackState(inputs, shot, options, writer, summary)
     try:
         state.restore(start)
+        state.plan(todo)
         for k, f in enumerate(todo):
             state.step(f)
             done_all = f == frames.stop - 1
@@ -220,6 +223,7 @@ def _track_backward(
     state = TrackState(inputs, shot, options, collector, part, direction=-1)
     try:
         state.restore_after(int(back.start) + 1, writer, frames.stop - 1)
+        state.plan(back)
         for k, f in enumerate(back):
             state.step(f)
             summary.backward_frames += 1

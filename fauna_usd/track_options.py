@@ -116,6 +116,15 @@ class TrackOptions:
         with the same result as a full track; nothing when nothing changed.
         Default False (every frame); ``fauna-usd track`` sets it unless ``--all``.
         Ignored with ``frames``, ``resume`` or ``solver``.
+    window : bool
+        Prepare the plate and make the flow's grey frames only in windows
+        padded around the snakes (:mod:`fauna_usd.window`; default True);
+        False: over the whole plate (``fauna-usd track --whole-frame``). The
+        window's edge energy is normalised to its own strongest edge.
+    prefetch : bool
+        Decode the next frame on a thread while the current one is tracked
+        (:class:`fauna_usd.prefetch.Prefetch`; default True). Not recorded: the
+        result is the same.
     """
 
     frames: range | None = None
@@ -137,6 +146,8 @@ class TrackOptions:
     key_prior_turn: float | None = 0.25
     solver: Callable | None = None
     incremental: bool = False
+    window: bool = True
+    prefetch: bool = True
 
     _RECORD: ClassVar[dict] = {
         "snakesOnly": "snakes_only",
@@ -153,6 +164,7 @@ class TrackOptions:
         "keyPrior": "key_prior",
         "keyPriorTranslation": "key_prior_translation",
         "keyPriorTurn": "key_prior_turn",
+        "window": "window",
     }
 
     def with_record(self, record: dict) -> TrackOptions:
@@ -162,6 +174,8 @@ class TrackOptions:
             values["solve_tolerance"] = None  # recorded before the option: the solver's default
         if "keyPrior" not in record:
             values["key_prior"] = 0.0  # recorded before the key prior: solved without it
+        if "window" not in record:
+            values["window"] = False  # recorded before the window: the whole plate
         return dataclasses.replace(self, **values)
 
     def record(self) -> dict:

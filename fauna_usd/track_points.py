@@ -5,7 +5,7 @@ that carry points over (the dense flow of "dense" snakes, carrying with the
 model, lost points following the found ones) and score them (per-point
 confidence and loss). It uses the state's attributes (``inputs``, ``plane``,
 ``direction``, ``tracked``, ``lost``, ``prev_frame``, ``prev_grey``,
-``flow_settings``) and is not used on its own. Pure numpy: no ``pxr``.
+``flow_settings``, ``window``) and is not used on its own. Pure numpy: no ``pxr``.
 """
 
 from __future__ import annotations
@@ -28,9 +28,9 @@ class PointsMixin:
 
     def _dense_flow(self, f: int, grey):
         """The dense flow (:class:`fauna_usd.contours.dense.DenseFlow`) from the
-        previous frame to ``f`` over one region padded around the previous points
-        of every "dense" snake, or None when no such snake has them."""
-        from .contours.dense import DenseFlow
+        previous frame to ``f`` over regions padded around the previous points
+        of the "dense" snakes (:meth:`fauna_usd.window.FrameWindow.dense_flow`),
+        or None when no such snake has them."""
 
         if self.prev_frame != f - self.direction or self.prev_grey is None:
             return None
@@ -40,7 +40,7 @@ class PointsMixin:
             if s.params.propagation == "dense"
         ]
         prev = [p for p in prev if p is not None]
-        return DenseFlow(self.prev_grey, grey, prev, settings=self.flow_settings) if prev else None
+        return self.window.dense_flow(self.prev_grey, grey, prev, self.flow_settings) if prev else None
 
     def _carry(self, snake: TrackSnake, f: int, prev_frames, pred_frames, flow_points, flow=None):
         """Points of ``snake`` at ``f`` carried with the model

@@ -107,6 +107,18 @@ class TrackState(PointsMixin):
         self.lost = {}
         #: Settings of the dense flow of "dense" snakes (documented defaults).
         self.flow_settings = FlowSettings()
+        from .prefetch import Prefetch
+        from .window import FrameWindow
+
+        #: Where the plate is prepared and its flow frames made (:mod:`fauna_usd.window`).
+        self.window = FrameWindow(
+            (self.plane.height, self.plane.width),
+            [s.params.propagation for s in inputs.snakes],
+            self.flow_settings,
+            enabled=options.window,
+        )
+        #: The plates, the next one decoded ahead (:meth:`plan` sets the order).
+        self.reader = Prefetch(shot.frame_path, shot.read_plate, enabled=options.prefetch)
         self.visibility = None
         if not options.snakes_only and options.occlusion != "none" and inputs.anchored_any:
             from .occlusion import make_visibility
@@ -121,7 +133,12 @@ class TrackState(PointsMixin):
         else:
             summary.occlusion_method = "none"
 
+    def plan(self, frames) -> None:
+        """The frames :meth:`step` will be called with, in order (read ahead)."""
+        self.reader.plan(frames)
+
     def close(self):
+        self.reader.close()
         if self.visibility is not None:
             self.visibility.close()
 
@@ -154,7 +171,9 @@ class TrackState(PointsMixin):
         if got_any or solved.pose is not None:
             from .prep import prepare
 
-            self.prev_grey = prepare(self.shot.read_frame(f), self.inputs.prep).grey_u8
+            rgb = self.shot.read_frame(f)
+            self.prev_grey = prepare(rgb, self.inputs.prep).grey_u8
+            self.window.remember(rgb, self.prev_grey)
             self.prev_frame = f
 
     def restore_after(self, f: int, writer: SolveWriter, last: int) -> None:
@@ -185,7 +204,9 @@ class TrackState(PointsMixin):
             self.tracked[name][f] = pts
         nxt = writer.read_frame(f + 1) if f + 1 <= last else None
         self.prev2_pose = None if nxt is None else (nxt.root_translate - h.rest_offsets[0], nxt.rotations)
-        self.prev_grey = prepare(self.shot.read_frame(f), self.inputs.prep).grey_u8
+        rgb = self.shot.read_frame(f)
+        self.prev_grey = prepare(rgb, self.inputs.prep).grey_u8
+        self.window.remember(rgb, self.prev_grey)
         self.prev_frame = f
 
     # -- one frame -----------------------------------------------------------
@@ -193,16 +214,14 @@ class TrackState(PointsMixin):
         from .contours import snap_frame
         from .contours.propagate import initial_points
         from .contours.snap import refine_across, side_weights
-        from .prep import prepare
 
         inp = self.inputs
         tm = self.timer
         d = self.direction
         with tm("decode"):
-            rgb = self.shot.read_frame(f)
-        with tm("prepare"):
-            prepared = prepare(rgb, inp.prep)
-            grey = prepared.grey_u8
+            rgb = self.reader.read(f)
+        with tm("prepare"):  # the grey frames of the carry, in the flow window
+            grey, self.prev_grey = self.window.greys(rgb, inp.prep, self._window_points(f), self.prev_grey)
         pose = pred_frames = prev_frames = None
         if not self.options.snakes_only:
             pose = predict_pose(
@@ -286,6 +305,8 @@ class TrackState(PointsMixin):
                 vis = {n: np.ones(len(anchors[n][0]), bool) for n in anchors}
         else:
             vis = {}
+        with tm("prepare"):  # the frame the snap reads, in the snap window around the carried points
+            prepared = self.window.prepare(rgb, inp.prep, starts, [s.params for s in active])
         # Snap (user points are kept as placed).
         with tm("snap"):
             idx = [i for i, src in enumerate(sources) if src != "user"]
@@ -380,6 +401,16 @@ class TrackState(PointsMixin):
         self.prev_grey = grey
         self.prev_frame = f
         self.summary.frames.append(f)
+
+    def _window_points(self, f: int) -> list:
+        """The points the carry into ``f`` starts from: each snake's previous
+        (tracked or user) points and its user points at ``f``."""
+        prev = f - self.direction
+        out = []
+        for s in self.inputs.snakes:
+            out.append(self.tracked[s.name].get(prev, s.user.get(prev)))
+            out.append(s.user.get(f))
+        return [p for p in out if p is not None]
 
     def _prior(self, f: int) -> KeyPrior | None:
         """The key prior of frame ``f``'s solve (``TrackOptions.key_prior``), or None."""

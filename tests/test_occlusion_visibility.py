@@ -329,3 +329,26 @@ def test_one_scene_per_track(human, renderer):
     with pytest.raises(FaunaError, match="closed"):
         r.segment_image(wr[3], wp[3])
     assert np.array_equal(renderer.segment_image(wr[3], wp[3]), first)
+
+
+def test_scissored_render_equals_the_full_render(human, renderer):
+    """Visibility renders only the anchors' rectangle (a GL scissor box): the
+    result equals the hidden-anchor rule on the whole plate's render, and a full
+    render after it is whole again."""
+    from fauna_usd.occlusion.rule import anchor_pixels, hidden_mask
+
+    wr_all, wp_all = swing_poses(human)
+    seg, local = anchors(human, np.random.default_rng(5))
+    arm = np.isin(seg, [human.hierarchy.index(n) for n in ARM])  # a box of part of the plate
+    seg, local = seg[arm], local[arm]
+    for f in (0, 10, 19):
+        wr, wp = wr_all[f], wp_all[f]
+        aw = anchor_world(wr, wp, seg, local)
+        got = renderer.visibility(wr, wp, seg, aw)
+        ids, z = renderer.surface_image(wr, wp)
+        px, inside = anchor_pixels(PLANE, aw)
+        want = np.ones(len(seg), bool)
+        p = px[inside]
+        want[inside] = ~hidden_mask(ids[p[:, 1], p[:, 0]], z[p[:, 1], p[:, 0]], seg[inside], aw[inside, 2])
+        np.testing.assert_array_equal(got, want)
+        assert np.count_nonzero(ids >= 0) > 0.05 * ids.size  # the whole body again, not the last box

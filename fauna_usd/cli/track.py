@@ -2,7 +2,7 @@
 
   fauna-usd track SHOT [--all | --frames A:B | --resume] [--snakes-only] [--both-ways]
                       [--checkpoint-every N] [--occlusion egl|analytic|none]
-                      [--solve-tolerance PX] [--key-prior W] [--key-prior-turn RAD]
+                      [--solve-tolerance PX] [--key-prior W] [--key-prior-turn RAD] [--whole-frame]
 
 Reads the composed stage (corrections > solve > setup), writes only
 solve.usda (atomically, checkpointed every N frames). After a complete track
@@ -20,7 +20,8 @@ pulled toward its key pose by a virtual contour point at its tip, weighed
 against its snake's points by their expected errors (the keys'
 --key-prior-turn radians, the points' measured misfit), so it follows the
 keys where its snake says little; its twist follows the keys; --key-prior 0
-gives the paper's solve.
+gives the paper's solve. The plate is prepared only in windows padded
+around the snakes (fauna_usd/window.py); --whole-frame prepares all of it.
 """
 
 from __future__ import annotations
@@ -195,6 +196,12 @@ def main(argv=None) -> int:
         help="--key-prior is a fixed weight (contour points at each segment's tip) "
         "instead of a factor on the expected-error weights",
     )
+    p.add_argument(
+        "--whole-frame",
+        action="store_true",
+        help="prepare the plate and its flow frames over the whole plate, not only in "
+        "windows padded around the snakes (slower; for comparison)",
+    )
     a = p.parse_args(argv)
     shot = Shot.open(a.shot, quarantine_corrupt_solve=a.all)
     if shot.quarantined_solve is not None:
@@ -216,6 +223,7 @@ def main(argv=None) -> int:
         key_prior_translation=a.key_prior_translation,
         key_prior_turn=None if a.fixed_key_prior else a.key_prior_turn,
         incremental=not a.all,
+        window=not a.whole_frame,
     )
     with shot_lock(shot, "track"):
         require_ready_for_track(shot.stage, a.shot)  # validate is the gate

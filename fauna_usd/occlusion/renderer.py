@@ -60,8 +60,9 @@ def _id_renderer_class(pyrender):
     on llvmpipe) and converts depth with the perspective formula, which is
     wrong for orthographic cameras. This subclass renders into one sample per
     pixel and returns the raw RGBA bytes and window depth (0..1) of a
-    requested rectangle; :class:`VisibilityRenderer` converts only what it
-    needs. It relies on three private methods of pyrender 0.1.45 (pinned in
+    requested rectangle, and clears and rasterises only that rectangle (a GL
+    scissor box: the anchors' extent, not the plate); :class:`VisibilityRenderer`
+    converts only what it needs. It relies on three private methods of pyrender 0.1.45 (pinned in
     pyproject.toml); the tests check the result against the analytic method.
     """
     from OpenGL import GL
@@ -97,6 +98,16 @@ def _id_renderer_class(pyrender):
             self._main_fb = self._main_fb_ms = self._main_cb = self._main_db = None
             self._main_cb_ms = self._main_db_ms = None
             self._main_fb_dims = (None, None)
+
+        def _configure_forward_pass_viewport(self, flags):
+            # Clear and rasterise only the rectangle read back (a scissor box): its
+            # pixels are the full render's, the rest of the plate costs nothing.
+            super()._configure_forward_pass_viewport(flags)
+            if self.read_rect is not None:
+                GL.glEnable(GL.GL_SCISSOR_TEST)
+                GL.glScissor(*(int(v) for v in self.read_rect))
+            else:
+                GL.glDisable(GL.GL_SCISSOR_TEST)
 
         def _read_main_framebuffer(self, scene, flags):
             x, y, w, h = self.read_rect or (0, 0) + tuple(self._main_fb_dims)

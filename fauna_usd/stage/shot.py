@@ -250,11 +250,18 @@ class Shot:
 
     def read_frame(self, frame: int) -> np.ndarray:
         """The plate at ``frame`` as float32 RGB ``(H, W, 3)`` in 0..1."""
+        return self.read_plate(self.frame_path(frame), frame)
+
+    def read_plate(self, path, frame: int) -> np.ndarray:
+        """The plate file ``path`` of ``frame`` (:meth:`frame_path`), checked against the
+        plate size; reads no USD once :attr:`plane` was read (safe on a reader thread)."""
         from ..errors import PlateError
         from ..images import read_image
 
-        path = self.frame_path(frame)
-        img = read_image(path)
+        try:
+            img = read_image(path)
+        except PlateError as exc:
+            raise PlateError(f"{exc} (frame {frame})") from None
         if img.shape[1] != self.plane.width or img.shape[0] != self.plane.height:
             raise PlateError(
                 f"{path}: frame {frame} is {img.shape[1]}x{img.shape[0]}, expected "
