@@ -103,6 +103,8 @@ def run(src: Path, dst: Path, *, window: bool) -> dict:
     finally:
         restore()
         TrackState.close = close
+    cpu_all, main_all = time.process_time() - c0, time.thread_time() - t0
+    load = (load0 + os.getloadavg()[0]) / 2
     n = len(summary.frames)
     mm = float("nan")
     if (dst / "truth.usda").is_file():
@@ -115,10 +117,10 @@ def run(src: Path, dst: Path, *, window: bool) -> dict:
         "fps": summary.fps,
         "wall": {k: 1000 * summary.timings.get(k, 0.0) / n for k in STAGES},
         "cpu_stage": {k: 1000 * cpu.get(k, 0.0) / n for k in STAGES},
-        "cpu": 1000 * (time.process_time() - c0) / n,
-        "main": 1000 * (time.thread_time() - t0) / n,
+        "cpu": 1000 * cpu_all / n,
+        "main": 1000 * main_all / n,
         "area": float(np.mean(areas)) if areas else 1.0,
-        "load": (load0 + os.getloadavg()[0]) / 2,
+        "load": load,
         "size": f"{shot.plane.width}x{shot.plane.height}",
         "snakes": len(shot.snake_prims()),
     }

@@ -36,10 +36,17 @@ is a layer around those calls; it changes no contour internals:
    hold no snake on a whole body. Each snake is carried by its group's
    flow.
 
+4. **Flow at a working scale**: above :data:`FLOW_HEIGHT` rows of plate the
+   grey frames are shrunk (area averaging) to that height for the dense
+   flow and the carried points, pads and errors scaled back
+   (:class:`ScaledFlow`), so the flow's cost stops growing with the plate
+   (a 1920x1080 plate flows at 960x540, a 3840x2160 one too). The snap
+   then works at the full resolution.
+
 What differs from the whole plate: the edge energy is normalised to the
 window's strongest edge (``Prepared.energy``, maximum 1) instead of the
 plate's, so where a stronger edge lies outside the window the window's
-energy is larger by the ratio of the two maxima; the flow's region borders
+energy is larger by the ratio of the two maxima; the flow's working scale (item 4) and its region borders
 (per group, item 3: Farneback's pyramid sees the region's border, so a
 point's flow changes slightly with the region); and, with "flow"/"model"
 snakes moving farther than the documented reach, the Lucas-Kanade pyramid
@@ -65,8 +72,10 @@ from .prep import Prepared, PrepSettings, prepare
 __all__ = [
     "LK_REACH",
     "SNAP_SLACK",
+    "FLOW_HEIGHT",
     "FrameWindow",
     "GroupedFlow",
+    "ScaledFlow",
     "embed",
     "flow_groups",
     "flow_margin",
@@ -79,6 +88,10 @@ __all__ = [
 #: around its destination in the current one (``track_points`` window 21 px
 #: at pyramid level 3: (21 / 2 + 2) * 2**3 = 100, rounded up).
 LK_REACH = 128
+#: Plate rows above which the dense flow runs on frames shrunk to this height
+#: (:class:`ScaledFlow`): the snap finds edges at full resolution; the flow
+#: only has to bring points within its reach.
+FLOW_HEIGHT = 540
 #: Pixels read beyond a snapped point's travel: the sub-pixel refinement's
 #: reach (1.5), the bilinear cell (1), the central differences of the side
 #: match (1), rounding (0.5), and a safety pixel each; the side strips'
@@ -119,11 +132,12 @@ def snap_margin(params_list) -> float:
 def flow_margin(propagations, settings: FlowSettings) -> float:
     """Pixels around the previous points within which the carry reads the grey
     frames: the dense flow's ``pad`` (its region) and, for "flow" or "model"
-    snakes, :data:`LK_REACH`."""
+    snakes, :data:`LK_REACH`, plus 8 (the working scale's rounding of the
+    region, up to 1 / scale pixels, and one)."""
     m = float(settings.pad)
     if any(p in ("flow", "model") for p in propagations):
         m = max(m, float(LK_REACH))
-    return m + 1.0
+    return m + 8.0
 
 
 def _contains(outer, inner) -> bool:
@@ -223,6 +237,48 @@ class GroupedFlow:
         return self.groups[min(fits)[1]][1].carry(p)
 
 
+class ScaledFlow:
+    """:class:`GroupedFlow` on grey frames shrunk by ``scale`` (0 < scale <= 1);
+    :meth:`carry` takes and returns plate pixels (errors in plate pixels too).
+
+    Parameters
+    ----------
+    prev_grey, cur_grey : ndarray (H, W) uint8
+    points : list of ndarray (K_s, 2)
+        Previous points of each snake, plate pixels.
+    scale : float
+        Working size over plate size.
+    settings : FlowSettings, keyword-only
+        As at the plate's size (its ``pad`` is scaled here).
+    """
+
+    def __init__(self, prev_grey, cur_grey, points, scale: float, *, settings: FlowSettings | None = None):
+        from .contours.dense import flow_confidence
+
+        self._confidence = flow_confidence
+        settings = settings or FlowSettings()
+        self.settings, self.scale = settings, float(scale)
+        h, w = cur_grey.shape
+        size = (max(2, int(round(w * self.scale))), max(2, int(round(h * self.scale))))
+        # The exact ratio of the two sizes per axis (pixel edges map to pixel edges).
+        self._s = np.array([size[0] / w, size[1] / h], float)
+        a, b = (cv2.resize(g, size, interpolation=cv2.INTER_AREA) for g in (prev_grey, cur_grey))
+        small = dataclasses.replace(settings, pad=float(settings.pad) * self.scale)
+        self.flow = GroupedFlow(
+            a, b, [np.asarray(p, float).reshape(-1, 2) * self._s for p in points], settings=small
+        )
+        self.shape = (h, w)
+
+    def carry(self, points):
+        """Carry ``points`` (K, 2), plate pixels of the previous frame."""
+        from .contours.dense import FlowCarry
+
+        got = self.flow.carry(np.asarray(points, float).reshape(-1, 2) * self._s)
+        q = np.clip(got.points / self._s, 0.0, [self.shape[1], self.shape[0]])
+        err = got.error / float(self._s.min())
+        return FlowCarry(q, err, self._confidence(err, self.settings.consistency))
+
+
 class FrameWindow:
     """The flow and snap windows of one track (see the module docstring).
 
@@ -296,10 +352,13 @@ class FrameWindow:
 
     def dense_flow(self, prev_grey, grey, points, settings: FlowSettings):
         """The frame pair's dense flow for the previous ``points`` of the "dense"
-        snakes: per snake group (:class:`GroupedFlow`), or one region around
-        all of them when disabled."""
+        snakes: per snake group (:class:`GroupedFlow`), at the working scale
+        above :data:`FLOW_HEIGHT` rows (:class:`ScaledFlow`), or one region
+        around all of them at full size when disabled."""
         if not self.enabled:
             return DenseFlow(prev_grey, grey, points, settings=settings)
+        if self.shape[0] > FLOW_HEIGHT:
+            return ScaledFlow(prev_grey, grey, points, FLOW_HEIGHT / self.shape[0], settings=settings)
         return GroupedFlow(prev_grey, grey, points, settings=settings)
 
     def prepare(self, rgb: np.ndarray, settings: PrepSettings, points, params_list) -> Prepared:

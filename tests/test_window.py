@@ -222,3 +222,23 @@ def test_grouped_flow_carries_each_snake_by_its_group_region():
         [2],
         [0, 1],
     ]
+
+
+def test_scaled_flow_carries_in_plate_pixels():
+    """The flow at a working scale (a tall plate) finds the plate's motion in plate
+    pixels, with errors in plate pixels; plates up to FLOW_HEIGHT rows flow at full size."""
+    from fauna_usd.contours.dense import FlowSettings
+    from fauna_usd.window import FLOW_HEIGHT, GroupedFlow, ScaledFlow
+
+    rng = np.random.default_rng(4)
+    a = cv2.GaussianBlur((rng.random((1080, 1440)) * 255).astype(np.uint8), (0, 0), 4)
+    a = cv2.normalize(a, None, 0, 255, cv2.NORM_MINMAX)
+    b = np.roll(a, (6, -8), axis=(0, 1))
+    pts = _snake() * 3 + [300, 200]
+    got = ScaledFlow(a, b, [pts], FLOW_HEIGHT / 1080, settings=FlowSettings()).carry(pts)
+    np.testing.assert_allclose(got.points, pts + [-8, 6], atol=0.5)
+    assert np.median(got.error) < 0.5
+    win = FrameWindow((1080, 1440), ["dense"], FlowSettings())
+    assert isinstance(win.dense_flow(a, b, [pts], FlowSettings()), ScaledFlow)
+    small = FrameWindow((480, 640), ["dense"], FlowSettings())
+    assert isinstance(small.dense_flow(a[:480, :640], b[:480, :640], [pts / 3], FlowSettings()), GroupedFlow)
