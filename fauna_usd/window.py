@@ -154,21 +154,36 @@ def _grey_in(rgb: np.ndarray, box) -> np.ndarray:
     return out
 
 
-def embed(crop: Prepared, box, inner, shape) -> Prepared:
+def embed(crop: Prepared, box, inner, shape, buffers: dict | None = None) -> Prepared:
     """``crop`` (prepared over the plate's ``box``) placed in plate-sized images
     of ``shape`` (H, W): pixels of ``inner`` (a box inside ``box``) hold the
     crop's values, all others 0. Every image field of :class:`Prepared` is
-    placed (so fields added to it later are too)."""
+    placed (so fields added to it later are too).
+
+    ``buffers`` (a dict kept by the caller) reuses the plate-sized images of
+    an earlier call: only the box written then is cleared, so a frame costs
+    its window, not the plate (fresh images would be paged in each frame).
+    The images of a call are then valid until the next call with the same
+    ``buffers``."""
     h, w = shape
     bx0, by0 = box[0], box[1]
     x0, y0, x1, y1 = inner
     values = {}
+    last = None if buffers is None else buffers.get("_box")
     for fld in dataclasses.fields(crop):
         v = getattr(crop, fld.name)
         if isinstance(v, np.ndarray) and v.shape[:2] == (box[3] - box[1], box[2] - box[0]):
-            full = np.zeros((h, w) + v.shape[2:], v.dtype)
+            full = None if buffers is None else buffers.get(fld.name)
+            if full is None or full.dtype != v.dtype or full.shape != (h, w) + v.shape[2:]:
+                full = np.zeros((h, w) + v.shape[2:], v.dtype)
+            elif last is not None:
+                full[last[1] : last[3], last[0] : last[2]] = 0
             full[y0:y1, x0:x1] = v[y0 - by0 : y1 - by0, x0 - bx0 : x1 - bx0]
             values[fld.name] = full
+            if buffers is not None:
+                buffers[fld.name] = full
+    if buffers is not None:
+        buffers["_box"] = tuple(inner)
     return dataclasses.replace(crop, **values)
 
 
@@ -308,6 +323,8 @@ class FrameWindow:
         self._prev_rgb = None
         self._prev_box = None  # where the previous frame's grey is valid
         self._prev_grey = None
+        self._buffers = ({}, {})  # plate-sized images of the snap window, in turn (embed)
+        self._turn = 0
 
     @property
     def _plate(self):
@@ -378,6 +395,8 @@ class FrameWindow:
         Prepared
             Plate-sized; equal to ``prepare(rgb, settings)`` inside the window
             up to the energy's normalisation (module docstring), 0 outside.
+            Its images are reused two calls later (:func:`embed`): valid
+            while the next frame is prepared, not after.
         """
         if not self.enabled:
             whole, self._whole = self._whole, None
@@ -393,4 +412,7 @@ class FrameWindow:
         if box == self._plate:
             return prepare(rgb, settings)
         crop = prepare(rgb[box[1] : box[3], box[0] : box[2]], settings)
-        return embed(crop, box, inner, self.shape)
+        # Two sets of plate-sized images in turn: a frame's prepared images stay
+        # valid while the next frame is prepared.
+        self._turn = 1 - self._turn
+        return embed(crop, box, inner, self.shape, self._buffers[self._turn])

@@ -242,3 +242,20 @@ def test_scaled_flow_carries_in_plate_pixels():
     assert isinstance(win.dense_flow(a, b, [pts], FlowSettings()), ScaledFlow)
     small = FrameWindow((480, 640), ["dense"], FlowSettings())
     assert isinstance(small.dense_flow(a[:480, :640], b[:480, :640], [pts / 3], FlowSettings()), GroupedFlow)
+
+
+def test_window_images_are_reused_in_turn_and_cleared_outside_the_new_window():
+    rgb = _plate()
+    whole = prepare(rgb)
+    win = FrameWindow(rgb.shape[:2], ["dense"], _flow())
+    here, there = _snake() * 0.4 + [-20, -30], _snake() * 0.4 + [120, 100]
+    first = win.prepare(rgb, PrepSettings(), [here], [SnakeParams()])
+    kept = first.energy.copy()
+    second = win.prepare(rgb, PrepSettings(), [there], [SnakeParams()])
+    np.testing.assert_array_equal(first.energy, kept)  # still valid while the next frame is prepared
+    third = win.prepare(rgb, PrepSettings(), [there], [SnakeParams()])
+    assert third.energy is first.energy  # reused two calls later
+    for got in (second, third):
+        on = got.grey > 0
+        assert on.any() and not on[: int(here[:, 1].max()) - 20, : int(here[:, 0].max()) - 20].any()
+        np.testing.assert_array_equal(got.grey[on], whole.grey[on])
