@@ -76,7 +76,7 @@ def _cpu_timer():
     return cpu, lambda: setattr(ts.Timer, "__call__", base)
 
 
-def run(src: Path, dst: Path, *, window: bool) -> dict:
+def run(src: Path, dst: Path, *, window: bool, frames: range | None = None) -> dict:
     """Track a copy of ``src`` in ``dst``; timings and the window's share."""
     import fauna_usd.stage  # noqa: F401
     from fauna_usd.stage.shot import Shot
@@ -99,7 +99,7 @@ def run(src: Path, dst: Path, *, window: bool) -> dict:
     load0 = os.getloadavg()[0]
     c0, t0 = time.process_time(), time.thread_time()
     try:
-        summary = track(shot, TrackOptions(window=window, prefetch=window))
+        summary = track(shot, TrackOptions(window=window, prefetch=window, frames=frames))
     finally:
         restore()
         TrackState.close = close
@@ -107,7 +107,7 @@ def run(src: Path, dst: Path, *, window: bool) -> dict:
     load = (load0 + os.getloadavg()[0]) / 2
     n = len(summary.frames)
     mm = float("nan")
-    if (dst / "truth.usda").is_file():
+    if (dst / "truth.usda").is_file() and frames is None:
         from fauna_usd.stage.eval_io import evaluate_shot
 
         mm = evaluate_shot(dst, dst / "truth.usda")["track"]["overall"]["position_mm"]
@@ -193,6 +193,9 @@ def main(argv=None) -> int:
     shots = [(s, synth(a.work, s, a.frames, a.motion)) for s in a.sizes.split(",") if s]
     shots += [(s, ROOT / "sample_stages" / s) for s in a.samples.split(",") if s]
     rows, diffs = [], []
+    # Warm-up: the process's first track pays the imports and the GL set-up.
+    warm = run(shots[0][1], a.work / "run_warmup", window=True, frames=range(1, 3))
+    print(f"warm-up: {warm['n']} frames", flush=True)
     for name, src in shots:
         res = {}
         for path, window in (("window", True), ("whole plate", False)):

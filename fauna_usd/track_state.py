@@ -1,8 +1,10 @@
 """One frame of a track, and what carries from one frame to the next.
 
-:class:`TrackState` runs the steps of one frame in the paper's order (read and
-prepare the plate, carry the snakes over, predict the pose, find hidden
-anchors, snap, solve, author a :class:`fauna_usd.results.FrameResult`) and
+:class:`TrackState` runs the steps of one frame in the paper's order (read the
+plate, carry the snakes over, predict the pose, find hidden anchors, prepare
+the plate, snap, solve, author a :class:`fauna_usd.results.FrameResult`; the
+grey frames and the preparation only in windows around the snakes,
+:mod:`fauna_usd.window`) and
 keeps the last two frames of state; :func:`fauna_usd.track.track` runs it
 frame after frame. Frames run forward (``direction=1``) or, in the backward
 pass of a two-way track, backward (``direction=-1``).

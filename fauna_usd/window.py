@@ -200,19 +200,19 @@ def flow_groups(boxes) -> list:
     more pixels than its members' boxes apart: two groups are merged while
     the union of their boxes is at most the sum of their areas (largest
     saving first). Returns ``[(box, [index, ...]), ...]``, deterministic."""
-    groups = [(tuple(b), [i]) for i, b in enumerate(boxes)]
+    groups = [(tuple(int(v) for v in b), [i]) for i, b in enumerate(boxes)]
     while len(groups) > 1:
-        best = None
-        for i in range(len(groups)):
-            for j in range(i + 1, len(groups)):
-                u = _union(groups[i][0], groups[j][0])
-                saving = _area(groups[i][0]) + _area(groups[j][0]) - _area(u)
-                if saving >= 0 and (best is None or saving > best[0]):
-                    best = (saving, i, j, u)
-        if best is None:
+        b = np.array([g[0] for g in groups], np.int64)  # (G, 4)
+        lo = np.minimum(b[:, None, :2], b[None, :, :2])
+        hi = np.maximum(b[:, None, 2:], b[None, :, 2:])
+        union = np.prod(hi - lo, axis=-1)
+        area = np.prod(b[:, 2:] - b[:, :2], axis=-1)
+        saving = area[:, None] + area[None, :] - union
+        saving[np.tril_indices(len(b))] = -1  # each pair once, i < j
+        i, j = np.unravel_index(int(np.argmax(saving)), saving.shape)  # the first largest
+        if saving[i, j] < 0:
             break
-        _, i, j, u = best
-        merged = (u, groups[i][1] + groups[j][1])
+        merged = (_union(groups[i][0], groups[j][0]), groups[i][1] + groups[j][1])
         groups = [g for k, g in enumerate(groups) if k not in (i, j)] + [merged]
     return groups
 
