@@ -33,6 +33,7 @@ import numpy as np
 
 from .errors import InputError, StageError
 from .results import FrameResult
+from .track_interval import interval_start
 from .track_options import ROBUST_FLOOR_PX, TrackOptions, TrackSummary
 from .track_state import Timer, TrackState
 from .two_way import blend_frame, forward_weights, reset_frames
@@ -112,6 +113,9 @@ def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> Tra
         if summary.plan.start is None:
             return summary
         start = summary.plan.start
+        if options.interval_sweeps > 0 and not summary.plan.full:
+            # The interval solve reads every frame since the previous key: restart after it.
+            start = interval_start(inputs, frames, start)
     if options.resume:
         if start > frames.stop - 1 and (prog.get("complete", True) or not two_way):
             return summary
@@ -142,10 +146,17 @@ def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> Tra
     state = TrackState(inputs, shot, options, writer, summary)
     try:
         state.restore(start)
+        due = False
         for k, f in enumerate(todo):
             state.step(f)
             done_all = f == frames.stop - 1
-            if (k + 1) % options.checkpoint_every == 0 or done_all:
+            if done_all:
+                state.flush()  # the last interval, held at one end only
+            # Frames waiting for their interval's key frame are not written yet: a
+            # checkpoint waits for them (a resume then starts after a key frame).
+            due = due or (k + 1) % options.checkpoint_every == 0
+            if (due and not state.pending) or done_all:
+                due = False
                 with state.timer("author"):
                     writer.checkpoint(
                         first=frames.start,

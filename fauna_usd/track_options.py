@@ -106,6 +106,24 @@ class TrackOptions:
         and the figure test shot, checked on the others
         (``benchmarks/mocap_accuracy.py``). None: ``key_prior`` is a fixed
         tip weight.
+    interval_sweeps : int
+        The solve over each interval between key frames
+        (:mod:`fauna_usd.track_interval`): when the forward track reaches a
+        key frame, the frames since the previous key are solved again from
+        the same contour points, this many Gauss-Seidel sweeps, with the key
+        prior weighed by what the whole interval shows: the keys' expected
+        error falls toward both key frames (a Brownian bridge) and the
+        forward contours' expected drift grows from the first key at the
+        rate measured next to the second. Default 1; needs the key prior
+        with ``key_prior_turn``. 0: the fast one-way track alone (each frame
+        solved once, from the evidence up to it).
+    interval_turn : float or None
+        With ``interval_sweeps``: expected change of the solve's correction
+        of the keys from one frame to the next, radians; a neighbour's
+        correction then counts ``(key_prior_turn / interval_turn)^2`` times
+        as much as the keys (smoothness over time, solved by the sweeps).
+        None (default): no smoothness term (it measured worse: the
+        neighbours' corrections share the forward contours' drift).
     solver : callable, optional
         Replaces :func:`fauna_usd.solve.solve_frame` (same signature and
         result fields), e.g. a generic least-squares fit for comparison
@@ -135,6 +153,8 @@ class TrackOptions:
     key_prior: float = 1.0
     key_prior_translation: float = 1.0
     key_prior_turn: float | None = 0.25
+    interval_sweeps: int = 1
+    interval_turn: float | None = None
     solver: Callable | None = None
     incremental: bool = False
 
@@ -153,6 +173,8 @@ class TrackOptions:
         "keyPrior": "key_prior",
         "keyPriorTranslation": "key_prior_translation",
         "keyPriorTurn": "key_prior_turn",
+        "intervalSweeps": "interval_sweeps",
+        "intervalTurn": "interval_turn",
     }
 
     def with_record(self, record: dict) -> TrackOptions:
@@ -162,6 +184,10 @@ class TrackOptions:
             values["solve_tolerance"] = None  # recorded before the option: the solver's default
         if "keyPrior" not in record:
             values["key_prior"] = 0.0  # recorded before the key prior: solved without it
+        if "intervalSweeps" not in record:
+            values["interval_sweeps"] = 0  # recorded before the interval solve: one way
+        if "intervalTurn" not in record:
+            values["interval_turn"] = None
         return dataclasses.replace(self, **values)
 
     def record(self) -> dict:
@@ -172,6 +198,8 @@ class TrackOptions:
             del rec["solveTolerance"]
         if self.key_prior_turn is None:
             del rec["keyPriorTurn"]
+        if self.interval_turn is None:
+            del rec["intervalTurn"]
         return rec
 
 

@@ -23,6 +23,7 @@ from .kinematics import forward_kinematics
 from .prediction import KeyPoses, predict_pose
 from .results import FrameResult, SnakeResult, as_stored
 from .solve import AcrossEdgeOptions, KeyPrior, solve_snakes
+from .track_interval import IntervalMixin, make_interval
 from .track_options import ROBUST_FLOOR_PX, TrackOptions, TrackSummary
 from .track_points import PointsMixin
 
@@ -53,7 +54,7 @@ class Timer:
         return _Ctx()
 
 
-class TrackState(PointsMixin):
+class TrackState(PointsMixin, IntervalMixin):
     """What carries from one frame to the next (bounded: the last two frames), and one frame's steps."""
 
     def __init__(
@@ -120,6 +121,8 @@ class TrackState(PointsMixin):
             summary.occlusion_method = self.visibility.method
         else:
             summary.occlusion_method = "none"
+        #: The solve over each key interval (forward track with a model only), or None.
+        self.interval = make_interval(inputs, options, self.plane, self.direction, self.keys)
 
     def close(self):
         if self.visibility is not None:
@@ -150,6 +153,8 @@ class TrackState(PointsMixin):
                 self.tracked[name][f - 1] = before
         if solved.pose is not None:
             self.prev_pose = solved.pose
+            if self.interval is not None:  # the held end before the next interval
+                self.interval.hold(f, self.keys.pose(f), solved.pose)
             self.prev2_pose = read_solved_frame(self.shot, self.inputs, f - 1).pose
         if got_any or solved.pose is not None:
             from .prep import prepare
@@ -322,21 +327,21 @@ class TrackState(PointsMixin):
                     n: (inp.snake(n).translate, inp.snake(n).in_plane, inp.snake(n).out_of_plane)
                     for n in anchors
                 }
-                fit = solve_snakes(
-                    inp.model.hierarchy,
-                    pose,
-                    anchors,
-                    points,
-                    vis,
-                    freedoms,
-                    self.plane,
+                solve_kw = dict(
+                    hierarchy=inp.model.hierarchy,
+                    anchors=anchors,
+                    points=points,
+                    visible=vis,
+                    freedoms=freedoms,
+                    plane=self.plane,
                     plate_depth=inp.plate_depth,
                     across=self.across,
                     solve_options=self.solve_options,
                     pins=self.keys.pins(f),
                     solver=self.options.solver,
-                    prior=self._prior(f),
-                    prior_turn=self.options.key_prior_turn,
+                )
+                fit = solve_snakes(
+                    pose=pose, prior=self._prior(f), prior_turn=self.options.key_prior_turn, **solve_kw
                 )
                 pose, residual_px, world = (fit.root_translation, fit.rotations), fit.residuals, fit.world
             if residual_px:
@@ -368,7 +373,10 @@ class TrackState(PointsMixin):
                     result.anchors_world[n] = self._anchor_world(wr, wp, segs, local)
                 self.prev2_pose = self.prev_pose if self.prev_frame == f - d else None
                 self.prev_pose = (np.asarray(root_translate, float) - inp.model.hierarchy.rest_offsets[0], r)
-            self.writer.write_frame(f, result)
+            if self.interval is not None and pose is not None:
+                self._interval_add(f, result, solve_kw if anchors else None, fit if anchors else None)
+            else:
+                self.writer.write_frame(f, result)
         self.lost = lost
         # Keep the last two frames only.
         for s in inp.snakes:

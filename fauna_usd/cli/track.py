@@ -34,6 +34,7 @@ from ._common import (
     Progress,
     add_shot,
     bounded_float,
+    bounded_int,
     frame_range,
     parser,
     positive_float,
@@ -190,6 +191,23 @@ def main(argv=None) -> int:
         "measured as their misfit without the prior",
     )
     p.add_argument(
+        "--interval-sweeps",
+        type=bounded_int(min=0, max=100),
+        default=TrackOptions.interval_sweeps,
+        metavar="N",
+        help="the solve over each interval between key frames: its frames are solved again "
+        "with the key prior weighed by both keys and the contours' drift measured at the "
+        f"second (default {TrackOptions.interval_sweeps}; 0: the fast one-way track)",
+    )
+    p.add_argument(
+        "--interval-turn",
+        type=positive_float(max=3.2),
+        default=None,
+        metavar="RAD",
+        help="with --interval-sweeps: expected change of the correction of the keys from one "
+        "frame to the next, radians; the neighbours' poses become a prior (default: none)",
+    )
+    p.add_argument(
         "--fixed-key-prior",
         action="store_true",
         help="--key-prior is a fixed weight (contour points at each segment's tip) "
@@ -215,6 +233,8 @@ def main(argv=None) -> int:
         key_prior=a.key_prior,
         key_prior_translation=a.key_prior_translation,
         key_prior_turn=None if a.fixed_key_prior else a.key_prior_turn,
+        interval_sweeps=a.interval_sweeps,
+        interval_turn=a.interval_turn,
         incremental=not a.all,
     )
     with shot_lock(shot, "track"):

@@ -70,12 +70,25 @@ class FrameSolve:
         from their anchor moved by the world motion).
     world : WorldMotion or None
         The world segment's motion, where world-anchored points were solved.
+    prior_weights : ndarray, shape (N,), or None
+        The key prior's tip weight per segment that the solve used (with
+        ``prior_turn``: the weights the points' measured misfit gave), in
+        contour points; None without a prior.
+    evidence : ndarray, shape (N,), or None
+        With ``prior_turn``: per segment, the sum of its points' robust
+        weights in the solve without the prior (``n``); else None.
+    misfit2 : ndarray, shape (N,), or None
+        With ``prior_turn``: per segment, its points' mean squared misfit
+        in that solve (``s^2``), plate units squared; else None.
     """
 
     root_translation: np.ndarray
     rotations: np.ndarray
     residuals: dict
     world: WorldMotion | None = None
+    prior_weights: np.ndarray | None = None
+    evidence: np.ndarray | None = None
+    misfit2: np.ndarray | None = None
 
 
 def solve_snakes(
@@ -176,23 +189,29 @@ def solve_snakes(
         wr, wp = forward_kinematics(h, r, t)
         return anchor_world(wr, wp, segs, local, plate_depth=plate_depth)[:, :2]
 
-    t, r = pose
-    goal = targets
-    extra = {} if prior is None else {"prior": prior}
-    if prior is not None and prior_turn is not None and np.any(body):
-        first = (solver or solve_frame)(
+    def run(r, t, goal, **extra):
+        """One closed-form solve of the frame's points toward ``goal`` from pose ``(t, r)``."""
+        return (solver or solve_frame)(
             h,
             r,
             t,
             segs,
             local,
-            targets,
+            goal,
             translate=flags["translate"],
             in_plane=flags["in_plane"],
             out_of_plane=flags["out_of_plane"],
             weights=weights,
             options=solve_options,
+            **extra,
         )
+
+    t, r = pose
+    goal = targets
+    extra = {} if prior is None else {"prior": prior}
+    n_s = var = None
+    if prior is not None and prior_turn is not None and np.any(body):
+        first = run(r, t, targets)
         t, r = np.asarray(first.root_translation, float), np.asarray(first.rotations, float)
         w_eff = np.asarray(first.weights, float) * body
         sb = np.where(body, segs, 0)
@@ -218,20 +237,7 @@ def solve_snakes(
             diff = targets - a_xy
             d_n = np.sum(diff * normals, axis=1, keepdims=True) * normals
             goal[body] = (a_xy + d_n + across.tangent_weight * (diff - d_n))[body]
-        res = (solver or solve_frame)(
-            h,
-            r,
-            t,
-            segs,
-            local,
-            goal,
-            translate=flags["translate"],
-            in_plane=flags["in_plane"],
-            out_of_plane=flags["out_of_plane"],
-            weights=weights,
-            options=solve_options,
-            **extra,
-        )
+        res = run(r, t, goal, **extra)
         t, r = np.asarray(res.root_translation, float), np.asarray(res.rotations, float)
         if fit_across:
             moved = np.max(np.abs(anchors_xy(r, t) - a_xy))
@@ -259,4 +265,6 @@ def solve_snakes(
     world = None
     if np.any(~body) and res.world_translation is not None:
         world = WorldMotion(np.asarray(res.world_translation), float(res.world_rotation))
-    return FrameSolve(t, r, residual_px, world)
+    used = extra.get("prior")
+    weights_used = None if used is None else np.broadcast_to(np.asarray(used.weight, float), (len(h),)).copy()
+    return FrameSolve(t, r, residual_px, world, weights_used, n_s, var)
