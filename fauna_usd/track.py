@@ -24,6 +24,7 @@ from the start of that pass.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 import warnings
@@ -116,6 +117,14 @@ def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> Tra
         if options.interval_sweeps > 0 and not summary.plan.full:
             # The interval solve reads every frame since the previous key: restart after it.
             start = interval_start(inputs, frames, start)
+            if start != summary.plan.start:
+                summary.plan = dataclasses.replace(
+                    summary.plan,
+                    start=start,
+                    full=start == frames.start,
+                    reason=f"{summary.plan.reason} at frame {summary.plan.start}; "
+                    "the interval solve re-tracks from the previous key",
+                )
     if options.resume:
         if start > frames.stop - 1 and (prog.get("complete", True) or not two_way):
             return summary

@@ -1,32 +1,38 @@
-"""A solve over the frames between two keys (issue 15, item 2): Gauss-Seidel sweeps after the track.
+"""A solve over the frames between two keys (issue 15, item 2), after the forward track reaches the second.
 
 Pure numpy. The forward track solves each frame alone, from the evidence of
 that frame and the keys; :class:`IntervalSolve` keeps what each frame's solve
 read (anchors, tracked contour points, which of them pull, freedoms, pins) and
-the key prior's tip weights the points' measured misfit gave
-(:func:`fauna_usd.solve.solve_snakes`, ``prior_turn``), up to the next key
-frame. There, ``sweeps`` Gauss-Seidel sweeps (alternately forward and
-backward) re-solve every frame between the keys with one more prior: its
-neighbours' poses. Per segment, the prior's target is the key's local
-rotation turned by a weighted mean of the neighbours' corrections of their
-keys (``c_j = K_j^-1 P_j``, rotation vectors), and its tip weight grows with
-that information:
+what the points' misfit was (:func:`fauna_usd.solve.solve_snakes` with
+``prior_turn``: per segment ``n``, the sum of its points' weights, and ``s^2``,
+their mean squared misfit without the prior), up to the next key frame.
+There the frames between the two keys are solved again (``sweeps`` times,
+alternately forward and backward, Gauss-Seidel) from the same points, with the
+key prior weighed by what the whole interval shows (:meth:`IntervalSolve._reweigh`):
 
-* the key's expected error at the tip is ``L * key_turn``, a neighbour's
-  ``L * smooth_turn`` (how far the correction of the keys may change from one
-  frame to the next); with ``m`` neighbours and ``rho = (key_turn /
-  smooth_turn)^2``, the target correction is ``m rho / (1 + m rho)`` times the
-  neighbours' mean and the tip weight ``(1 + m rho)`` times the frame's own
-  (inverse variances add);
-* the root translation the same, its virtual translate point weighing
-  ``key_prior_translation * (1 + m rho)``.
+* the keys' expected error at a segment's tip is ``(L key_turn)^2 4ab/N^2`` at
+  ``a`` frames after the first key and ``b`` before the second (``N = a + b``;
+  a Brownian bridge: 0 at the keys, ``(L key_turn)^2`` half way);
+* the points' is ``s^2 + rate a``: their own misfit plus the forward contours'
+  drift, a random walk from the first key whose rate is measured next to the
+  second key (the squared distance of that frame's pulling points from their
+  anchors at its key pose, where the keys are right, over its ``a``);
+* the tip weight is ``key_prior n (s^2 + rate a) / ((L key_turn)^2 4ab/N^2)``
+  contour points, and the root's translate point weighs ``N^2 / 4ab`` times
+  the track's.
 
-A frame whose points fit tightly (small measured misfit) keeps a small prior
-and follows its evidence; one whose points disagree follows its neighbours,
-and through them the evidence of the frames around it and the keys at both
-ends. Key frames (anything keyed there, :meth:`fauna_usd.prediction.KeyPoses.pins`)
-are never re-solved: they hold both ends of the interval. The contour points
-are not changed, so the next interval's track is the same as without sweeps.
+Optionally (``smooth_turn``) the neighbours' poses are one more prior: the
+target is the key's local rotation turned by ``m rho / (1 + m rho)`` times the
+neighbours' mean correction of their keys (``c_j = K_j^-1 P_j``, rotation
+vectors; ``m`` neighbours, ``rho = (key_turn / smooth_turn)^2``) and the weights
+grow ``1 + m rho`` times (inverse variances add); off by default (measured
+worse: the neighbours' corrections share the drift).
+
+Key frames (anything keyed there, :meth:`fauna_usd.prediction.KeyPoses.pins`)
+are never solved again: they hold both ends. An open interval (no key after
+it) keeps the forward track's solve. The contour points and the poses that
+carry to the next frame are the forward track's, so the frames after a key
+track as without the interval solve.
 """
 
 from __future__ import annotations
@@ -43,15 +49,24 @@ from .results import as_stored
 __all__ = ["IntervalMixin", "IntervalSolve", "PendingFrame", "interval_start", "make_interval"]
 
 
-def interval_start(inputs, frames: range, start: int) -> int:
-    """First frame an incremental track re-tracks with the interval solve when ``start`` is the
-    first whose inputs changed: the frame after the last key frame before ``start`` (the
-    frames since then are solved together), or ``frames.start``."""
+def key_frames(inputs) -> set:
+    """Frames with a rotation key of any segment or a root translation key."""
     keyed = set()
     for kt, _ in inputs.rotation_keys.values():
         keyed.update(int(t) for t in np.asarray(kt).reshape(-1))
     if inputs.translation_keys is not None:
         keyed.update(int(t) for t in np.asarray(inputs.translation_keys[0]).reshape(-1))
+    return keyed
+
+
+def interval_start(inputs, frames: range, start: int) -> int:
+    """First frame an incremental track re-tracks with the interval solve when ``start`` is the
+    first whose inputs changed: the frame after the last key frame before ``start`` (the
+    frames since then are solved together), or ``frames.start``; ``start`` itself when no key
+    frame follows (those frames are solved once, as tracked)."""
+    keyed = key_frames(inputs)
+    if not any(start <= k < frames.stop for k in keyed):
+        return start  # after the last key, frames are solved once, as they are tracked
     before = [k for k in keyed if frames.start <= k < start]
     return max(before) + 1 if before else frames.start
 
@@ -87,6 +102,7 @@ class PendingFrame:
     evidence: np.ndarray | None = None
     misfit2: np.ndarray | None = None
     translation_gain: float = 1.0
+    user: frozenset = frozenset()
 
 
 class IntervalSolve:
@@ -108,6 +124,15 @@ class IntervalSolve:
         neighbour's correction as this frame's.
     translation_weight : float
         The key prior's root translation weight (translate points).
+    lengths : ndarray, shape (N,), optional
+        Segment lengths, world units; None: no reweighing (the forward
+        track's tip weights, with the smoothness prior alone).
+    units_per_pixel : float
+        The plate's, for residuals in pixels.
+    key_prior : float
+        Factor on the tip weights (``TrackOptions.key_prior``).
+    drift : bool
+        Whether the forward contours' measured drift enters the points' error.
     """
 
     def __init__(
@@ -137,6 +162,8 @@ class IntervalSolve:
         self.key_prior = float(key_prior)
         self.drift = bool(drift)
         self.pending: list[PendingFrame] = []
+        #: The shot's key frames (:func:`make_interval`): after the last, frames are not held back.
+        self.key_frames = np.zeros(0, dtype=int)
         #: The last frame written before the pending ones (a held end), or None.
         self.before: PendingFrame | None = None
 
@@ -178,15 +205,27 @@ class IntervalSolve:
     def _reweigh(self, chain: list, free: list) -> bool:
         """Tip weights from the interval's two ends: the keys' error falls toward each key
         frame (a Brownian bridge), the forward contours' drift grows from the first (its rate
-        measured at the second, where the tracked points meet the keyed pose)."""
+        measured next to the second, where the keys are right). False: an open interval."""
         start, end = chain[0], chain[-1]
         if not (start.held and end.held and end.frame > start.frame):
             return False  # an open interval: the forward track's weights
         n = end.frame - start.frame
         rate = np.zeros(len(self.lengths))
-        last = chain[-2]
-        if self.drift and last.solve is not None and end.frame - last.frame == 1:
-            rate = self._key_misfit2(last) / max(last.frame - start.frame, 1)
+        if self.drift:
+            # Where a snake's points at the key frame were tracked, their distance from their
+            # anchors at the key pose is the drift; where the user's points replace them there,
+            # the frame before stands in (its keys are one frame from exact).
+            sq, cnt = np.zeros(len(self.lengths)), np.zeros(len(self.lengths))
+            tracked = [] if end.solve is None else [n_ for n_ in end.solve["anchors"] if n_ not in end.user]
+            if tracked:
+                q, c = self._key_misfit2(end, tracked)
+                sq, cnt = sq + q / n, cnt + c
+            last = chain[-2]
+            if last.solve is not None and end.frame - last.frame == 1:
+                names = [n_ for n_ in last.solve["anchors"] if n_ not in tracked]
+                q, c = self._key_misfit2(last, names)
+                sq, cnt = sq + q / max(last.frame - start.frame, 1), cnt + c
+            rate = np.divide(sq, cnt, out=np.zeros_like(sq), where=cnt > 0)
         for k in free:
             it = chain[k]
             if it.evidence is None or it.misfit2 is None:
@@ -198,15 +237,15 @@ class IntervalSolve:
             it.translation_gain = 1.0 / bridge
         return True
 
-    def _key_misfit2(self, it: PendingFrame) -> np.ndarray:
-        """Per segment, the mean squared distance of a frame's pulling points from their
-        anchors at the frame's key pose, plate units squared: next to a key frame, where the
-        keys are right, that is how far the forward contours have drifted."""
+    def _key_misfit2(self, it: PendingFrame, names) -> tuple:
+        """Per segment, the summed squared distance of the pulling points of snakes ``names``
+        from their anchors at the frame's key pose (plate units squared), and their count."""
         kw = it.solve
         h = kw["hierarchy"]
         wr, wp = forward_kinematics(h, it.key[1], it.key[0])
         sq, cnt = np.zeros(len(self.lengths)), np.zeros(len(self.lengths))
-        for name, (segs, local) in kw["anchors"].items():
+        for name in names:
+            segs, local = kw["anchors"][name]
             segs = np.asarray(segs, int)
             m = np.asarray(kw["visible"][name], bool) & (segs >= 0)
             if not np.any(m):
@@ -215,7 +254,7 @@ class IntervalSolve:
             d = (kw["plane"].world_to_pixels(aw) - np.asarray(kw["points"][name], float)[m]) * self.upp
             np.add.at(sq, segs[m], np.sum(d**2, axis=1))
             np.add.at(cnt, segs[m], 1.0)
-        return np.divide(sq, cnt, out=np.zeros_like(sq), where=cnt > 0)
+        return sq, cnt
 
     def _correction(self, it: PendingFrame):
         kt, kr = it.key
@@ -267,7 +306,7 @@ def make_interval(inputs, options, plane, direction: int, keys) -> IntervalSolve
     from .solve import KeyPrior, solve_snakes
 
     h = inputs.model.hierarchy
-    return IntervalSolve(
+    solve = IntervalSolve(
         solve_snakes,
         lambda r, t, w, tw: KeyPrior(r, t, weight=w, translation_weight=tw),
         h.rest_offsets[0],
@@ -279,6 +318,8 @@ def make_interval(inputs, options, plane, direction: int, keys) -> IntervalSolve
         units_per_pixel=plane.units_per_pixel,
         key_prior=o.key_prior,
     )
+    solve.key_frames = np.array(sorted(key_frames(inputs)), dtype=int)
+    return solve
 
 
 class IntervalMixin:
@@ -290,8 +331,11 @@ class IntervalMixin:
         """Frames tracked but not yet written (waiting for their interval's key frame)."""
         return 0 if self.interval is None else len(self.interval.pending)
 
-    def _interval_add(self, f: int, result, solve_kw, fit) -> None:
+    def _interval_add(self, f: int, result, solve_kw, fit, user=()) -> None:
         held = self.keys.pins(f) is not None
+        if not held and not self.pending and not np.any(self.interval.key_frames > f):
+            self.writer.write_frame(f, result)  # no key ahead: nothing to wait for, frames stream
+            return
         self.interval.add(
             PendingFrame(
                 f,
@@ -302,6 +346,7 @@ class IntervalMixin:
                 held=held,
                 evidence=None if fit is None else fit.evidence,
                 misfit2=None if fit is None else fit.misfit2,
+                user=frozenset(user),
             )
         )
         if held:

@@ -374,7 +374,8 @@ class TrackState(PointsMixin, IntervalMixin):
                 self.prev2_pose = self.prev_pose if self.prev_frame == f - d else None
                 self.prev_pose = (np.asarray(root_translate, float) - inp.model.hierarchy.rest_offsets[0], r)
             if self.interval is not None and pose is not None:
-                self._interval_add(f, result, solve_kw if anchors else None, fit if anchors else None)
+                user = {s.name for s, src in zip(active, sources) if src == "user"}
+                self._interval_add(f, result, solve_kw if anchors else None, fit if anchors else None, user)
             else:
                 self.writer.write_frame(f, result)
         self.lost = lost

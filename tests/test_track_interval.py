@@ -128,7 +128,9 @@ def test_key_weight_falls_toward_the_middle_and_rises_with_drift():
             it = _item(f, 5.0, False, evidence=np.full(2, 10.0), misfit2=np.full(2, 1e-4))
             it.solve = _drift_solve(3.0 if f == n - 1 else 0.0)  # drifted by 3 px next to the key
             iv.add(it)
-        iv.add(_item(n, 0.0, True))
+        end = _item(n, 0.0, True)
+        end.user = frozenset({"s"})  # the user's points at the key frame: the frame before measures
+        iv.add(end)
         iv.flush()
         return [c[2][1] for c in calls], [c[3] for c in calls]
 
@@ -143,6 +145,35 @@ def test_key_weight_falls_toward_the_middle_and_rises_with_drift():
     a = np.array([1, 2, 3])
     assert np.allclose(wd, 10 * (1e-4 + rate * a) / (0.0625 * bridge))
     assert wd[2] > wd[0]  # later frames trust the forward contours less
+
+
+def test_drift_is_measured_at_the_key_frame_where_its_points_were_tracked():
+    calls = []
+    n = 4
+    iv = IntervalSolve(
+        _recording_solver(calls),
+        lambda r, t, w, tw: (r, t, w, tw),
+        np.zeros(3),
+        sweeps=1,
+        key_turn=0.25,
+        smooth_turn=None,
+        translation_weight=1.0,
+        lengths=np.ones(2),
+        units_per_pixel=0.01,
+    )
+    iv.add(_item(0, 0.0, True))
+    for f in range(1, n):
+        it = _item(f, 5.0, False, evidence=np.full(2, 10.0), misfit2=np.full(2, 1e-4))
+        it.solve = _drift_solve(7.0)  # ignored: the key frame itself shows the drift
+        iv.add(it)
+    end = _item(n, 0.0, True)
+    end.solve = _drift_solve(2.0)  # tracked points 2 px off the keyed pose
+    iv.add(end)
+    iv.flush()
+    rate = (2.0 * 0.01) ** 2 / n
+    bridge = np.array([4 * a * (n - a) / n**2 for a in (1, 2, 3)])
+    got = [c[2][1] for c in calls]
+    assert np.allclose(got, 10 * (1e-4 + rate * np.array([1, 2, 3])) / (0.0625 * bridge))
 
 
 def test_an_open_interval_keeps_the_forward_solve():
@@ -174,3 +205,73 @@ def test_incremental_restart_goes_back_to_the_interval_start():
     assert interval_start(_Inputs, frames, 31) == 31
     assert interval_start(_Inputs, frames, 30) == 1
     assert interval_start(_Inputs, range(10, 91), 20) == 10
+    assert interval_start(_Inputs, frames, 75) == 75  # no key ahead: solved once, as tracked
+
+
+# --- end to end ----------------------------------------------------------------------------
+def _eval(shot, out):
+    import json
+
+    from conftest import run_cli
+
+    run_cli("eval", shot, "--truth", shot / "truth.usda", "--json", out, check=True)
+    return json.loads(out.read_text())["track"]
+
+
+def _one_way_and_default(tmp_path, synth_args):
+    """Synth a shot, track a copy with ``--interval-sweeps 0`` and the shot with the defaults."""
+    import shutil
+
+    from conftest import run_cli
+
+    shot = tmp_path / "shot"
+    run_cli("synth", *synth_args, "--out", shot, "--snakes", "auto", "--size", "320x240", check=True)
+    one = tmp_path / "one"
+    shutil.copytree(shot, one)
+    run_cli("track", one, "--interval-sweeps", "0", check=True)
+    run_cli("track", shot, check=True)
+    return one, shot, _eval(one, tmp_path / "one.json"), _eval(shot, tmp_path / "e.json")
+
+
+def _line(label, t, t1):
+    return (
+        f"\n{label}: interval {t['overall']['position_mm']:.1f} mm {t['overall']['angle_deg']:.2f} deg; "
+        f"one way {t1['overall']['position_mm']:.1f} mm {t1['overall']['angle_deg']:.2f} deg"
+    )
+
+
+def test_interval_track_holds_the_keys_and_stays_near_the_one_way_track(tmp_path):
+    """A generated motion (tests/test_key_prior.py), 61 frames, a key every 20. Here the interval
+    solve is slightly worse than the one-way track (docs/design_notes/track.md: 137.8 mm /
+    22.9 deg against 133.8 / 22.6); the test holds it within 5 % and checks the key frames."""
+    from test_key_prior import _write_bvh
+
+    from fauna_usd.stage.model_io import read_poses
+    from fauna_usd.stage.shot import Shot
+
+    bvh = tmp_path / "jacks.bvh"
+    _write_bvh(bvh)
+    one, shot, t1, t = _one_way_and_default(tmp_path, ["--motion", bvh, "--count", 61, "--keys-every", 20])
+    print(_line("generated", t, t1))
+    assert t["overall"]["angle_deg"] < 1.05 * t1["overall"]["angle_deg"]
+    assert t["overall"]["position_mm"] < 1.05 * t1["overall"]["position_mm"]
+    # Key frames hold both ends of each interval: the same pose either way.
+    a, b = Shot.open(one), Shot.open(shot)
+    for f in (1, 21, 41, 61):
+        ra, qa = read_poses(a.stage, a.segment_paths, [f])
+        rb, qb = read_poses(b.stage, b.segment_paths, [f])
+        assert np.array_equal(ra, rb) and np.array_equal(qa, qb), f
+
+
+def test_interval_track_beats_the_one_way_track_on_a_cmu_take(tmp_path):
+    """CMU 131_01, 61 frames at 30 fps, a key every 30 (the slice of tests/test_key_prior.py):
+    measured 70.5 mm / 20.91 deg against one way 85.3 / 22.40 (keys 96.9 / 21.11)."""
+    from mocap_data import data_file
+
+    bvh = data_file("cmu/131_01.bvh")
+    _, _, t1, t = _one_way_and_default(
+        tmp_path, ["--motion", bvh, "--step", 4, "--count", 61, "--keys-every", 30]
+    )
+    print(_line("131_01", t, t1))
+    assert t["overall"]["position_mm"] < 0.9 * t1["overall"]["position_mm"]
+    assert t["overall"]["angle_deg"] < 0.97 * t1["overall"]["angle_deg"]

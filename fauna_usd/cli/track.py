@@ -3,6 +3,7 @@
   fauna-usd track SHOT [--all | --frames A:B | --resume] [--snakes-only] [--both-ways]
                       [--checkpoint-every N] [--occlusion egl|analytic|none]
                       [--solve-tolerance PX] [--key-prior W] [--key-prior-turn RAD]
+                      [--interval-sweeps N] [--interval-turn RAD]
 
 Reads the composed stage (corrections > solve > setup), writes only
 solve.usda (atomically, checkpointed every N frames). After a complete track
@@ -14,7 +15,10 @@ options, the model or the plate settings re-tracks every frame, and so does
 with no model (a roto tool: no anchoring, occlusion or solve). --both-ways
 adds a backward pass from every key-pose or user-point frame, blended with
 the forward pass (weights falling linearly from each such frame to the next).
---solve-tolerance: each frame's solve stops when no anchor moves by more than
+When the track reaches a key frame, the frames since the previous key are
+solved again with the key prior weighed by both keys and the contours' drift
+measured next to the second (--interval-sweeps, default 1; 0 is the fast
+one-way track). --solve-tolerance: each frame's solve stops when no anchor moves by more than
 this many pixels in a pass (default 0.01). Every tracked segment is also
 pulled toward its key pose by a virtual contour point at its tip, weighed
 against its snake's points by their expected errors (the keys'
@@ -125,7 +129,8 @@ def main(argv=None) -> int:
         type=positive_int(max=MAX_FRAME),
         default=10,
         metavar="N",
-        help="checkpoint every N frames (default 10): the frames since the last checkpoint go to a journal beside solve.usda",
+        help="checkpoint every N frames (default 10): the frames since the last checkpoint go to a journal "
+        "beside solve.usda; with the interval solve, at the first key frame after that",
     )
     p.add_argument(
         "--occlusion",
