@@ -114,9 +114,12 @@ class TrackOptions:
         prior weighed by what the whole interval shows: the keys' expected
         error falls toward both key frames (a Brownian bridge) and the
         forward contours' expected drift grows from the first key at the
-        rate measured next to the second. Default 1; needs the key prior
-        with ``key_prior_turn``. 0: the fast one-way track alone (each frame
-        solved once, from the evidence up to it).
+        rate measured at the second (or the frame before it, where the
+        user's points replace the tracked ones there). Needs the key prior
+        with ``key_prior_turn``. 0 (default): the fast one-way track alone
+        (each frame solved once, from the evidence up to it); 1 measured
+        better on the CMU takes and the samples with several keys and worse
+        on the clean figure shot (``docs/design_notes/track.md``).
     interval_turn : float or None
         With ``interval_sweeps``: expected change of the solve's correction
         of the keys from one frame to the next, radians; a neighbour's
@@ -153,7 +156,7 @@ class TrackOptions:
     key_prior: float = 1.0
     key_prior_translation: float = 1.0
     key_prior_turn: float | None = 0.25
-    interval_sweeps: int = 1
+    interval_sweeps: int = 0
     interval_turn: float | None = None
     solver: Callable | None = None
     incremental: bool = False

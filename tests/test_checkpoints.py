@@ -219,13 +219,7 @@ def test_checkpoint_bytes_do_not_grow_with_the_frame_index(tmp_path):
         for p in j.glob("*.npz") if j.is_dir() else ():
             sizes.setdefault(p.name, p.stat().st_size)
 
-    # One way: with the interval solve (default) the frames between the shot's two keys wait for
-    # the second one and are checkpointed together.
-    track(
-        Shot.open(d),
-        TrackOptions(checkpoint_every=10, occlusion="analytic", interval_sweeps=0),
-        progress=watch,
-    )
+    track(Shot.open(d), TrackOptions(checkpoint_every=10, occlusion="analytic"), progress=watch)
     assert _own_files(d) == []
     chunks = [sizes[k] for k in sorted(sizes)]
     assert len(chunks) == n // 10 - 2  # the first and last checkpoints save solve.usda whole

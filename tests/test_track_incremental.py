@@ -103,17 +103,6 @@ def test_a_correction_retracks_from_its_frame_with_the_full_result(tracked, tmp_
         )
 
     out, n = _both(tracked, tmp_path, correct)
-    # The interval solve (default) solves frames 13..24 together: from the frame after key 12.
-    assert "re-tracking from frame 13 (user points of snake b_top changed at frame 16" in out
-    assert n == N - 13 + 1
-
-
-def test_a_one_way_correction_retracks_from_its_frame(tracked, tmp_path):
-    one = _copy(tracked, tmp_path, "one")
-    _track(one, "--interval-sweeps", "0", "--all")
-    run_cli("snake", "move", one, "--name", "b_top", "--frame", "16", "--by", "1,0",
-            "--layer", "corrections", check=True)  # fmt: skip
-    out, n = _track(one, "--interval-sweeps", "0")
     assert "re-tracking from frame 16 (user points of snake b_top changed)" in out
     assert n == N - 16 + 1
 
@@ -126,10 +115,9 @@ def test_a_key_change_retracks_from_after_the_previous_key(tracked, tmp_path):
 
     out, n = _both(tracked, tmp_path, rekey)
     # Slerp changes the poses after the previous key (12) only. The key pose at 12 itself may
-    # differ in the sign of a zero (0 * q24 added in): the track reads it, so it is re-tracked,
-    # and with the interval solve (default) the interval before it too (from frame 2).
-    start = int(re.search(r"re-tracking from frame (\d+) \(key poses changed", out).group(1))
-    assert start in (2, 13) and n == N - start + 1
+    # differ in the sign of a zero (0 * q24 added in): the track reads it, so it is re-tracked.
+    start = int(re.search(r"re-tracking from frame (\d+) \(key poses changed\)", out).group(1))
+    assert start in (12, 13) and n == N - start + 1
 
 
 def test_a_changed_option_or_setting_retracks_everything(tracked, tmp_path):

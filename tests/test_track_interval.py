@@ -195,6 +195,31 @@ def test_an_open_interval_keeps_the_forward_solve():
     assert not calls and [it.frame for it in out] == [0, 1, 2]  # no second key: nothing re-solved
 
 
+def test_an_incremental_interval_track_equals_a_full_one(tmp_path):
+    """The figure shot with a third key (frame 12), tracked with the interval solve; a correction
+    at frame 16 re-tracks from frame 13 (after key 12), with the result of a full track."""
+    import shutil
+
+    import figure_shot
+    from conftest import run_cli
+    from test_track_incremental import _assert_same_solve
+
+    shot = figure_shot.build(tmp_path / "b", n=24)
+    run_cli("key", shot, "--frame", "12", check=True)
+    opts = ("--occlusion", "analytic", "--interval-sweeps", "1")
+    run_cli("track", shot, *opts, check=True)
+    full = tmp_path / "full"
+    shutil.copytree(shot, full)
+    for d in (shot, full):
+        run_cli("snake", "move", d, "--name", "b_top", "--frame", "16", "--by", "1,0",
+                "--layer", "corrections", check=True)  # fmt: skip
+    out = run_cli("track", shot, *opts, check=True).stdout
+    run_cli("track", full, *opts, "--all", check=True)
+    assert "re-tracking from frame 13 (user points of snake b_top changed at frame 16" in out
+    assert "tracked 12 frames" in out
+    _assert_same_solve(shot, full)
+
+
 def test_incremental_restart_goes_back_to_the_interval_start():
     class _Inputs:
         rotation_keys = {0: (np.array([0, 30, 60]), None)}
@@ -218,8 +243,8 @@ def _eval(shot, out):
     return json.loads(out.read_text())["track"]
 
 
-def _one_way_and_default(tmp_path, synth_args):
-    """Synth a shot, track a copy with ``--interval-sweeps 0`` and the shot with the defaults."""
+def _one_way_and_interval(tmp_path, synth_args):
+    """Synth a shot, track a copy one way (the default) and the shot with ``--interval-sweeps 1``."""
     import shutil
 
     from conftest import run_cli
@@ -228,8 +253,8 @@ def _one_way_and_default(tmp_path, synth_args):
     run_cli("synth", *synth_args, "--out", shot, "--snakes", "auto", "--size", "320x240", check=True)
     one = tmp_path / "one"
     shutil.copytree(shot, one)
-    run_cli("track", one, "--interval-sweeps", "0", check=True)
-    run_cli("track", shot, check=True)
+    run_cli("track", one, check=True)
+    run_cli("track", shot, "--interval-sweeps", "1", check=True)
     return one, shot, _eval(one, tmp_path / "one.json"), _eval(shot, tmp_path / "e.json")
 
 
@@ -251,7 +276,7 @@ def test_interval_track_holds_the_keys_and_stays_near_the_one_way_track(tmp_path
 
     bvh = tmp_path / "jacks.bvh"
     _write_bvh(bvh)
-    one, shot, t1, t = _one_way_and_default(tmp_path, ["--motion", bvh, "--count", 61, "--keys-every", 20])
+    one, shot, t1, t = _one_way_and_interval(tmp_path, ["--motion", bvh, "--count", 61, "--keys-every", 20])
     print(_line("generated", t, t1))
     assert t["overall"]["angle_deg"] < 1.05 * t1["overall"]["angle_deg"]
     assert t["overall"]["position_mm"] < 1.05 * t1["overall"]["position_mm"]
@@ -269,7 +294,7 @@ def test_interval_track_beats_the_one_way_track_on_a_cmu_take(tmp_path):
     from mocap_data import data_file
 
     bvh = data_file("cmu/131_01.bvh")
-    _, _, t1, t = _one_way_and_default(
+    _, _, t1, t = _one_way_and_interval(
         tmp_path, ["--motion", bvh, "--step", 4, "--count", 61, "--keys-every", 30]
     )
     print(_line("131_01", t, t1))

@@ -15,10 +15,10 @@ options, the model or the plate settings re-tracks every frame, and so does
 with no model (a roto tool: no anchoring, occlusion or solve). --both-ways
 adds a backward pass from every key-pose or user-point frame, blended with
 the forward pass (weights falling linearly from each such frame to the next).
-When the track reaches a key frame, the frames since the previous key are
-solved again with the key prior weighed by both keys and the contours' drift
-measured next to the second (--interval-sweeps, default 1; 0 is the fast
-one-way track). --solve-tolerance: each frame's solve stops when no anchor moves by more than
+--interval-sweeps 1: when the track reaches a key frame, the frames since
+the previous key are solved again with the key prior weighed by both keys
+and the contours' drift measured at the second (default 0: the one-way
+track, each frame solved once). --solve-tolerance: each frame's solve stops when no anchor moves by more than
 this many pixels in a pass (default 0.01). Every tracked segment is also
 pulled toward its key pose by a virtual contour point at its tip, weighed
 against its snake's points by their expected errors (the keys'
@@ -202,7 +202,7 @@ def main(argv=None) -> int:
         metavar="N",
         help="the solve over each interval between key frames: its frames are solved again "
         "with the key prior weighed by both keys and the contours' drift measured at the "
-        f"second (default {TrackOptions.interval_sweeps}; 0: the fast one-way track)",
+        f"second (default {TrackOptions.interval_sweeps}: the fast one-way track)",
     )
     p.add_argument(
         "--interval-turn",
