@@ -3,6 +3,7 @@
   fauna-usd track SHOT [--all | --frames A:B | --resume] [--snakes-only] [--both-ways]
                       [--checkpoint-every N] [--occlusion egl|analytic|none]
                       [--solve-tolerance PX] [--key-prior W] [--key-prior-turn RAD] [--whole-frame]
+                      [--interval-sweeps N] [--interval-turn RAD]
 
 Reads the composed stage (corrections > solve > setup), writes only
 solve.usda (atomically, checkpointed every N frames). After a complete track
@@ -14,7 +15,10 @@ options, the model or the plate settings re-tracks every frame, and so does
 with no model (a roto tool: no anchoring, occlusion or solve). --both-ways
 adds a backward pass from every key-pose or user-point frame, blended with
 the forward pass (weights falling linearly from each such frame to the next).
---solve-tolerance: each frame's solve stops when no anchor moves by more than
+--interval-sweeps 1: when the track reaches a key frame, the frames since
+the previous key are solved again with the key prior weighed by both keys
+and the contours' drift measured at the second (default 0: the one-way
+track, each frame solved once). --solve-tolerance: each frame's solve stops when no anchor moves by more than
 this many pixels in a pass (default 0.01). Every tracked segment is also
 pulled toward its key pose by a virtual contour point at its tip, weighed
 against its snake's points by their expected errors (the keys'
@@ -35,6 +39,7 @@ from ._common import (
     Progress,
     add_shot,
     bounded_float,
+    bounded_int,
     frame_range,
     parser,
     positive_float,
@@ -125,7 +130,8 @@ def main(argv=None) -> int:
         type=positive_int(max=MAX_FRAME),
         default=10,
         metavar="N",
-        help="checkpoint every N frames (default 10): the frames since the last checkpoint go to a journal beside solve.usda",
+        help="checkpoint every N frames (default 10): the frames since the last checkpoint go to a journal "
+        "beside solve.usda; with the interval solve, at the first key frame after that",
     )
     p.add_argument(
         "--occlusion",
@@ -191,6 +197,23 @@ def main(argv=None) -> int:
         "measured as their misfit without the prior",
     )
     p.add_argument(
+        "--interval-sweeps",
+        type=bounded_int(min=0, max=100),
+        default=TrackOptions.interval_sweeps,
+        metavar="N",
+        help="the solve over each interval between key frames: its frames are solved again "
+        "with the key prior weighed by both keys and the contours' drift measured at the "
+        f"second (default {TrackOptions.interval_sweeps}: the fast one-way track)",
+    )
+    p.add_argument(
+        "--interval-turn",
+        type=positive_float(max=3.2),
+        default=None,
+        metavar="RAD",
+        help="with --interval-sweeps: expected change of the correction of the keys from one "
+        "frame to the next, radians; the neighbours' poses become a prior (default: none)",
+    )
+    p.add_argument(
         "--fixed-key-prior",
         action="store_true",
         help="--key-prior is a fixed weight (contour points at each segment's tip) "
@@ -222,6 +245,8 @@ def main(argv=None) -> int:
         key_prior=a.key_prior,
         key_prior_translation=a.key_prior_translation,
         key_prior_turn=None if a.fixed_key_prior else a.key_prior_turn,
+        interval_sweeps=a.interval_sweeps,
+        interval_turn=a.interval_turn,
         incremental=not a.all,
         window=not a.whole_frame,
     )
