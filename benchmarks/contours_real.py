@@ -169,6 +169,36 @@ def set_propagation(shot: Path, mode: str, env) -> None:
     subprocess.run([sys.executable, "-c", code, str(shot), mode], check=True, env=env)
 
 
+def set_snake_attrs(shot: Path, values: dict, env) -> None:
+    """Author ``{snake name: {attribute: value}}`` on the shot's snakes (setup layer)."""
+    code = (
+        "import json, sys; from fauna_usd.stage.shot import Shot; from fauna_usd.stage.snakes import "
+        "snake_prims\nshot = Shot.open(sys.argv[1]); values = json.loads(sys.argv[2])\n"
+        "with shot.editing('setup'):\n"
+        "    for p in snake_prims(shot.stage):\n"
+        "        for a, v in values.get(p.GetName(), {}).items(): p.GetAttribute(a).Set(v)\n"
+        "shot.save('setup')"
+    )
+    subprocess.run([sys.executable, "-c", code, str(shot), json.dumps(values)], check=True, env=env)
+
+
+def inside_sides(mask: np.ndarray, seeds: list) -> list:
+    """``fauna:insideSide`` of each seed snake: the side of its point order
+    (walking first to last on screen) where the mask is, as the user who drew
+    the snake on the subject's outline knows it. "right" is along the normals
+    ``[-t_y, t_x]`` of the tangents ``t`` (pixels, y down)."""
+    out = []
+    h, w = mask.shape
+    for s in seeds:
+        t = np.gradient(s, axis=0)
+        n = np.stack([-t[:, 1], t[:, 0]], axis=1) / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-9)
+        q = s + 2.0 * n
+        r = np.clip(np.floor(q[:, 1]).astype(int), 0, h - 1)
+        c = np.clip(np.floor(q[:, 0]).astype(int), 0, w - 1)
+        out.append("right" if mask[r, c].mean() > 0.5 else "left")
+    return out
+
+
 def load_clip(name: str, data: Path):
     """(plates argument, --frames A:B, frame numbers, BGR frames, true masks) of a clip."""
     if name == "davis-libby":
@@ -236,6 +266,12 @@ def bench_clip(name: str, data: Path, out: Path, args, env) -> dict:
             )
         if args.propagation:
             set_propagation(shot, args.propagation, env)
+        attrs = {f"s{i:02d}": dict(args.set) for i in range(len(seeds))}
+        if not args.auto_inside:
+            for i, side in enumerate(inside_sides(masks[0], seeds)):
+                attrs[f"s{i:02d}"].setdefault("fauna:insideSide", side)
+        if any(attrs.values()):
+            set_snake_attrs(shot, attrs, env)
         log = run(["track", shot, "--snakes-only"], env)
         m = re.search(r"tracked (\d+) frames in ([0-9.]+) s", log)
         ms = 1000.0 * float(m.group(2)) / int(m.group(1)) if m else float("nan")
@@ -265,6 +301,17 @@ def bench_clip(name: str, data: Path, out: Path, args, env) -> dict:
     return res
 
 
+def _attr_value(text: str) -> tuple:
+    """``ATTR=VALUE`` -> (attr, float or str)."""
+    name, sep, value = text.partition("=")
+    if not sep or not name.startswith("fauna:"):
+        raise argparse.ArgumentTypeError(f"expected fauna:ATTR=VALUE, got {text!r}")
+    try:
+        return name, float(value)
+    except ValueError:
+        return name, value
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA, help="shared data folder")
@@ -285,6 +332,19 @@ def main(argv=None) -> int:
     )
     ap.add_argument(
         "--propagation", default="", help="fauna:propagation of every snake (default: the schema's)"
+    )
+    ap.add_argument(
+        "--auto-inside",
+        action="store_true",
+        help="leave fauna:insideSide at 'auto' (default: the side the first mask is on, as the user knows it)",
+    )
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        type=_attr_value,
+        metavar="ATTR=VALUE",
+        help="author a FaunaSnake attribute on every snake, e.g. fauna:weight:side=0 (repeatable)",
     )
     args = ap.parse_args(argv)
     need = {

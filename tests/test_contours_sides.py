@@ -112,7 +112,7 @@ def test_a_background_edge_a_few_pixels_away_does_not_take_the_snake(start):
     keeps the snake on the subject's edge."""
     prep = prepare(scene(noise=0.01), PREP)
     truth = on_edge(50.0)
-    old = SnakeParams()
+    old = SnakeParams(side=0.0)  # the paper's weights
     new = SnakeParams(side=1.0)
     jumped = snap(truth + [start, 0], prep, old, Reference.from_points(truth, prep, params=old))
     assert np.all(np.abs(jumped[:, 0] - 55.0) < 1.0)  # today's snap: on the background

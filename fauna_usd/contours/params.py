@@ -75,7 +75,13 @@ class SnakeParams:
         says how well the two sides of the point look like what the snake
         learned at its reference frame, times the alignment of the image
         gradient with the snake's normal (:func:`fauna_usd.contours.forces.side_match`).
-        0 (default): the paper's intensity force, unchanged.
+        1 (default; 0: the paper's intensity force, unchanged).
+    search : float
+        Half-width of the band searched along each point's normal for the
+        subject's edge before snapping, in point spacings (the median edge
+        length of the snake's reference shape; ``fauna:searchBand``, 4, 0..64;
+        0: no search). Acts only with the side term (``side`` > 0 and sides
+        learned): :func:`fauna_usd.contours.search.search_along_normals`.
     side_width : float
         Width of each side strip along the normal, pixels
         (``fauna:sideWidth``); the strip starts 1 px off the point.
@@ -103,7 +109,8 @@ class SnakeParams:
     rigid: bool = False
     propagation: str = "dense"
     lost_threshold: float = 0.2
-    side: float = 0.0
+    side: float = 1.0
+    search: float = 4.0
     side_width: float = 4.0
     side_sigma: float = 0.08
     inside_side: str = "auto"
@@ -111,6 +118,8 @@ class SnakeParams:
     def __post_init__(self):
         if not (np.isfinite(self.side) and 0.0 <= self.side <= 1.0):
             raise InputError(f"fauna:weight:side: got {self.side!r}, expected 0 <= weight <= 1")
+        if not (np.isfinite(self.search) and 0.0 <= self.search <= 64.0):
+            raise InputError(f"fauna:searchBand: got {self.search!r}, expected 0..64 point spacings")
         if not (np.isfinite(self.side_width) and 1.0 <= self.side_width <= 64.0):
             raise InputError(f"fauna:sideWidth: got {self.side_width!r}, expected 1..64 pixels")
         if not (np.isfinite(self.side_sigma) and self.side_sigma > 0):

@@ -97,6 +97,15 @@ def packed_normals(points: np.ndarray, packed: Packed) -> np.ndarray:
     return np.stack([-t[:, 1], t[:, 0]], axis=1)
 
 
+def prm_search(params, reference) -> bool:
+    """Whether :func:`snap_frame` searches the snake's normals first (side term
+    on, sides learned for its points, ``search`` > 0)."""
+    sd = reference.sides
+    return (
+        params.search > 0 and params.side > 0 and sd is not None and sd.means.shape[0] == reference.n_points
+    )
+
+
 def _side_inputs(params_list, references):
     """Per snake: whether the side term acts (weight > 0 and sides learned)."""
     return np.array(
@@ -247,7 +256,11 @@ def snap_frame(
 ):
     """Snap every snake of one frame (section 3.2).
 
-    Each iteration computes all forces at the present positions, clips each
+    First, for every snake with the side term on and learned sides
+    (``side`` > 0, ``reference.sides``) and ``search`` > 0, its points move
+    along their normals onto the subject's edge found in a band
+    (:func:`fauna_usd.contours.search.search_along_normals`, beyond the paper).
+    Then each iteration computes all forces at the present positions, clips each
     point's displacement to ``max_step`` pixels, moves the points and keeps
     them on the plate. A snake stops when its largest displacement falls
     below ``tolerance`` or after its ``snap_iterations``.
@@ -309,6 +322,11 @@ def snap_frame(
         v = np.asarray(v, bool)
         if v.shape != (len(p),):
             raise InputError(f"snake {k}: visibility mask of shape {v.shape}, expected ({len(p)},)")
+        its = params_list[k].snap_iterations if max_iterations is None else max_iterations
+        if its > 0 and prm_search(params_list[k], ref):
+            from .search import search_along_normals
+
+            p = search_along_normals(p, prepared, params_list[k], ref, visible=v)[0]
         pts.append(p)
         vis.append(v)
     packed = pack([len(p) for p in pts])

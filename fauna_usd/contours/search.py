@@ -1,0 +1,151 @@
+"""Finding the subject's edge again along the snake's normals (beyond the paper).
+
+Snapping (section 3.2) climbs the edge energy one pixel an iteration from
+where the carried points start: a point the carry put a few pixels off the
+edge, on a patch with no edge (a blue screen, the inside of a black
+costume) or beside a stronger background edge stays there or climbs the
+wrong edge. Before snapping, :func:`search_along_normals` looks along each
+point's normal within a band for the place whose edge looks like the
+subject's: the edge energy times the side match
+(:func:`fauna_usd.contours.forces.side_match`: the inside like the learned
+subject, the outside like the learned background or unlike the subject, the
+image gradient across the snake). The offsets of all points of a snake are
+chosen together by dynamic programming (Amini et al. 1990's discrete active
+contour): the sum of the scores minus a smoothness cost on the offset
+differences of neighbouring points, so that a snake moves onto one edge as a
+whole and a single point does not jump to a neighbouring structure.
+
+Points are image pixels (x right, y down, origin at the top-left corner of
+the top-left pixel), arrays ``(K, 2)``. Pure numpy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import forces as F
+from .params import Reference, SnakeParams, polyline_normals
+
+__all__ = ["SEARCH_FOUND", "SEARCH_SMOOTH", "SEARCH_STEP", "search_along_normals", "search_frame"]
+
+#: Cost of a difference of one point spacing between the offsets of two
+#: neighbouring points, in units of the strongest edge's score (1): a snake
+#: bends away from a straight move only for edges that much stronger.
+SEARCH_SMOOTH = 2.0
+#: Score (edge energy, 1 at the frame's strongest edge, times the side match)
+#: within one point spacing of the carried point at which the point counts as
+#: still on the subject's edge and is not searched further (the confidence's
+#: :data:`fauna_usd.contours.confidence.EDGE_HALF`).
+SEARCH_FOUND = 0.05
+#: Sampling step of the offsets along the normal, pixels.
+SEARCH_STEP = 0.5
+
+
+def _spacing(reference: Reference, points: np.ndarray) -> float:
+    """The snake's point spacing, pixels: the median reference edge length."""
+    ref = np.asarray(reference.lengths, float)
+    if len(ref) and np.median(ref) > 0:
+        return float(np.median(ref))
+    d = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    return float(np.median(d)) if len(d) else 0.0
+
+
+def search_along_normals(
+    points,
+    prepared,
+    params: SnakeParams,
+    reference: Reference,
+    *,
+    visible=None,
+    step: float = SEARCH_STEP,
+    smooth: float = SEARCH_SMOOTH,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Move one snake's points along their normals onto the subject's edge.
+
+    Parameters
+    ----------
+    points : ndarray (K, 2)
+        The carried points, pixels.
+    prepared : fauna_usd.prep.Prepared
+        The frame (edge energy, colours).
+    params : SnakeParams
+        ``search`` (the band's half-width in point spacings; 0: no search),
+        ``side_sigma``.
+    reference : Reference
+        Its learned sides (``reference.sides``); without them nothing moves.
+    visible : ndarray (K,) bool, optional
+        Hidden points get no score (they follow their neighbours' offsets).
+    step : float, keyword-only
+        Offset sampling step, pixels (:data:`SEARCH_STEP`).
+    smooth : float, keyword-only
+        :data:`SEARCH_SMOOTH`: the cost of a neighbour offset difference of
+        one point spacing (the cost grows with its square).
+
+    Returns
+    -------
+    points : ndarray (K, 2)
+        Moved points, pixels (kept on the plate).
+    score : ndarray (K,)
+        The edge score (energy times side match, 0..1) where each point went.
+    """
+    pts = np.asarray(points, float)
+    k = len(pts)
+    sd = reference.sides
+    if params.search <= 0 or sd is None or sd.means.shape[0] != k or k < 2:
+        return pts.copy(), np.zeros(k)
+    spacing = _spacing(reference, pts)
+    if not (np.isfinite(spacing) and spacing > 1e-6):  # coincident points: no scale to search at
+        return pts.copy(), np.zeros(k)
+    band = params.search * spacing
+    offs = np.arange(-band, band + 1e-9, step)
+    n = polyline_normals(pts)
+    cand = pts[:, None, :] + offs[None, :, None] * n[:, None, :]  # (K, M, 2)
+    e, _ = F.bilinear_gradient(prepared.energy, cand.reshape(-1, 2))
+    e = np.clip(e.reshape(k, -1), 0.0, None)
+    m = F.side_match(
+        prepared,
+        cand,
+        n,
+        sd.means,
+        sd.spreads,
+        np.full(k, sd.inside),
+        width=sd.width,
+        sigma=params.side_sigma,
+    )
+    score = e * m
+    h, w = prepared.energy.shape
+    score[(cand[..., 0] < 0) | (cand[..., 0] > w) | (cand[..., 1] < 0) | (cand[..., 1] > h)] = 0.0
+    if visible is not None:
+        score[~np.asarray(visible, bool)] = 0.0
+    # Re-acquisition, not re-placement: a point that is already on an edge like the
+    # subject's (a score of at least SEARCH_FOUND within one spacing) keeps to it;
+    # only the points the carry left off any such edge look over the whole band.
+    near = np.abs(offs) <= spacing
+    found = score[:, near].max(axis=1) >= SEARCH_FOUND
+    score[np.outer(found, ~near)] = -np.inf
+    pair = -(smooth / spacing**2) * (offs[:, None] - offs[None, :]) ** 2  # (previous, current)
+    acc = score[0].copy()
+    back = np.zeros((k, len(offs)), np.intp)
+    cols = np.arange(len(offs))
+    for i in range(1, k):
+        tot = acc[:, None] + pair
+        back[i] = np.argmax(tot, axis=0)
+        acc = tot[back[i], cols] + score[i]
+    idx = np.zeros(k, np.intp)
+    # Ties (no edge anywhere): the offset nearest zero, so a snake with no evidence stays.
+    best = np.flatnonzero(acc >= acc.max() - 1e-12)
+    idx[-1] = best[np.argmin(np.abs(offs[best]))]
+    for i in range(k - 1, 0, -1):
+        idx[i - 1] = back[i, idx[i]]
+    t = offs[idx]
+    moved = np.clip(pts + t[:, None] * n, 0.0, [w, h])
+    return moved, score[np.arange(k), idx]
+
+
+def search_frame(points_list, prepared, params_list, references, visible_list=None) -> list:
+    """:func:`search_along_normals` for every snake of a frame (list of (K_s, 2))."""
+    vis = visible_list if visible_list is not None else [None] * len(points_list)
+    return [
+        search_along_normals(p, prepared, prm, ref, visible=v)[0]
+        for p, prm, ref, v in zip(points_list, params_list, references, vis)
+    ]
