@@ -10,7 +10,8 @@ Two measurements, each today's way ("old") against the new one:
   old = ``snake auto --on-model`` + ``snap --side-weight 0`` (points on the
   model's outline, the paper's snap); new = ``snake auto`` (edge search in
   the band, side-aware snap) + ``snap``; new-0 = placed the new way, tracked
-  with ``fauna:weight:side`` 0. Then ``track`` (default options).
+  with ``fauna:weight:side`` 0 (old is tracked so too: the paper's snap). Then
+  ``track`` (default options).
   Printed: the share of points within 3 px of her outline (the blue-screen key
   of data/README.md: background where H 100-135, S >= 120, V >= 70 on OpenCV's
   HSV scale, a 5x5 opening, the largest connected component) at frame 1 and
@@ -162,7 +163,7 @@ def dancer(data: Path, work: Path, env, *, track: bool) -> None:
         subprocess.run(["cp", "-r", str(base), str(shot)], check=True)
         out = run(["snake", "auto", shot, "--frame", 1, *auto], env)
         run(["snake", "snap", shot, "--all", "--frame", 1, *snap], env)
-        if name == "new-0":  # placed the new way, tracked without the side term
+        if name in ("old", "new-0"):  # tracked without the side term (and its search)
             set_side_weight(shot, 0.0, env)
         if track:
             run(["track", shot], env)

@@ -81,14 +81,19 @@ def seeds(e, k=24):
     return SY.ellipse_points(e, np.linspace(0, 2 * np.pi, k, endpoint=False))
 
 
-def run(frames, speed, *, n, threshold=0.2):
+#: The snake settings tracked: the paper's snap (side term off) and the default
+#: (side term and the search along the normals on, the inside found by the closed
+#: snake's centroid rule).
+SETTINGS = {"paper": SnakeParams(side=0.0), "default": SnakeParams()}
+
+
+def run(frames, speed, *, n, threshold=0.2, params=SETTINGS["paper"]):
     """Track one snake frame to frame the way ``track --snakes-only`` does with
     propagation "dense": carry, lost points follow the found ones, snap, score."""
     prep = PrepSettings(blur_sigma=1.5)
     prepared = [prepare(img, prep) for img in frames]
-    params = SnakeParams(propagation="dense")
     p = seeds(ellipse(0, speed))
-    ref = Reference.from_points(p, prepared[0], frame=0)
+    ref = Reference.from_points(p, prepared[0], frame=0, params=params)
     lost = np.zeros(len(p), bool)
     out = {"err": [], "conf": [], "lost": [], "points": [p]}
     for f in range(1, n):
@@ -105,18 +110,20 @@ def run(frames, speed, *, n, threshold=0.2):
     return {k: np.array(v) for k, v in out.items()}
 
 
-def test_twenty_pixels_a_frame():
+@pytest.mark.parametrize("setting", sorted(SETTINGS))
+def test_twenty_pixels_a_frame(setting):
     n, speed = 9, 20.0
-    r = run([frame(f, speed) for f in range(n)], speed, n=n)
+    r = run([frame(f, speed) for f in range(n)], speed, n=n, params=SETTINGS[setting])
     print(f"\n20 px/frame: mean {r['err'].mean():.2f} px, worst frame {r['err'].mean(1).max():.2f}")
     assert r["err"].mean() < 1.0
     assert r["err"].mean(axis=1).max() < 1.5
     assert r["lost"].mean() < 0.1
 
 
-def test_motion_blur():
+@pytest.mark.parametrize("setting", sorted(SETTINGS))
+def test_motion_blur(setting):
     n, speed = 9, 12.0
-    r = run([frame(f, speed, blur=10) for f in range(n)], speed, n=n)
+    r = run([frame(f, speed, blur=10) for f in range(n)], speed, n=n, params=SETTINGS[setting])
     print(f"\nblur 10 px: mean {r['err'].mean():.2f} px, worst frame {r['err'].mean(1).max():.2f}")
     assert r["err"].mean() < 1.5
     assert r["err"].mean(axis=1).max() < 2.5
@@ -137,10 +144,11 @@ def occluder_at(f):
     return None
 
 
-def test_occluder_points_are_lost_then_found():
+@pytest.mark.parametrize("setting", sorted(SETTINGS))
+def test_occluder_points_are_lost_then_found(setting):
     n, speed = 12, 8.0
     frames = [frame(f, speed, occluder=occluder_at) for f in range(n)]
-    r = run(frames, speed, n=n)
+    r = run(frames, speed, n=n, params=SETTINGS[setting])
     covered = []  # (frame index in r, point) under the bar
     for f in range(1, n):
         box = occluder_at(f)
