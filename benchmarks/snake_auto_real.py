@@ -230,7 +230,7 @@ def libby(data: Path) -> None:
     ):
         res = []
         for params, learn_on_outline in (
-            (SnakeParams(), False),
+            (SnakeParams(side=0.0), False),  # the paper's snap
             (SnakeParams(side=1.0), False),
             (SnakeParams(side=1.0), True),
             (SnakeParams(side=0.5), True),
