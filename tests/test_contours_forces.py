@@ -10,7 +10,7 @@ from fauna_usd.contours.snap import pack
 from fauna_usd.errors import InputError
 from fauna_usd.prep import PrepSettings, prepare
 
-ONLY = dict(intensity=0.0, hue=0.0, gravity=0.0, length=0.0, angle=0.0)
+ONLY = dict(intensity=0.0, hue=0.0, gravity=0.0, length=0.0, angle=0.0, keep_spacing=False)
 
 
 def flat_prepared(h=60, w=80, value=0.5):
@@ -203,8 +203,8 @@ def test_each_point_moves_at_most_one_pixel_per_iteration_and_is_deterministic()
     pts = [rng.uniform(10, 50, (6, 2)), rng.uniform(10, 50, (4, 2))]
     refs = [Reference.from_points(p * 0.5 + 5, prep) for p in pts]
     params = [
-        SnakeParams(intensity=50, length=5, angle=5, hue=3),
-        SnakeParams(gravity=9, length_mode="relative"),
+        SnakeParams(intensity=50, length=5, angle=5, hue=3, keep_spacing=False),
+        SnakeParams(gravity=9, length_mode="relative", keep_spacing=False),
     ]
     one = snap_frame(pts, prep, params, refs, max_iterations=1)
     for a, b in zip(pts, one):

@@ -103,3 +103,23 @@ def test_no_search_without_learned_sides_or_with_band_zero():
 def test_bad_search_band_is_refused(bad):
     with pytest.raises(InputError, match="fauna:searchBand"):
         SnakeParams(search=bad)
+
+
+def test_points_that_slid_along_the_edge_are_spread_back_to_the_reference_spacing():
+    """Points bunched at one end of a straight edge (they slid along it) go back to
+    the reference's spacing ratios at the present length, still on the edge, after
+    three snapping iterations; the paper's length force (keep_spacing off) has moved
+    them less than a pixel an iteration and is still far from it then."""
+    prep = prepare(scene(), PREP)
+    ref = learned(SnakeParams())
+    ys = np.concatenate([[15.0], 15.0 + np.cumsum(np.linspace(1.0, 10.0, len(YS) - 1))])
+    ys = 15.0 + (ys - 15.0) * (60.0 / (ys[-1] - 15.0))  # same ends as YS, bunched at the top
+    slid = np.stack([np.full_like(ys, X_EDGE), ys], axis=1)
+    got = snap_frame([slid], prep, [SnakeParams()], [ref], max_iterations=3)[0]
+    np.testing.assert_allclose(np.diff(got[:, 1]), np.diff(YS), atol=0.2)
+    assert np.all(np.abs(got[:, 0] - X_EDGE) < 0.5)
+    paper = SnakeParams(side=0.0, keep_spacing=False)
+    kept = snap_frame(
+        [slid], prep, [paper], [Reference.from_points(on_edge(X_EDGE), prep)], max_iterations=3
+    )[0]
+    assert np.abs(np.diff(kept[:, 1]) - np.diff(YS)).max() > 2.0

@@ -82,6 +82,10 @@ class SnakeParams:
         length of the snake's reference shape; ``fauna:searchBand``, 4, 0..64;
         0: no search). Acts only with the side term (``side`` > 0 and sides
         learned): :func:`fauna_usd.contours.search.search_along_normals`.
+    keep_spacing : bool
+        Before snapping, slide the carried points along the snake's polyline
+        back to the reference's spacing ratios (``fauna:keepSpacing``, True;
+        :func:`fauna_usd.contours.search.keep_spacing`), so they do not bunch.
     side_width : float
         Width of each side strip along the normal, pixels
         (``fauna:sideWidth``); the strip starts 1 px off the point.
@@ -111,6 +115,7 @@ class SnakeParams:
     lost_threshold: float = 0.2
     side: float = 1.0
     search: float = 4.0
+    keep_spacing: bool = True
     side_width: float = 4.0
     side_sigma: float = 0.08
     inside_side: str = "auto"

@@ -26,7 +26,14 @@ import numpy as np
 from . import forces as F
 from .params import Reference, SnakeParams, polyline_normals
 
-__all__ = ["SEARCH_FOUND", "SEARCH_SMOOTH", "SEARCH_STEP", "search_along_normals", "search_frame"]
+__all__ = [
+    "SEARCH_FOUND",
+    "SEARCH_SMOOTH",
+    "SEARCH_STEP",
+    "keep_spacing",
+    "search_along_normals",
+    "search_frame",
+]
 
 #: Cost of a difference of one point spacing between the offsets of two
 #: neighbouring points, in units of the strongest edge's score (1): a snake
@@ -149,3 +156,40 @@ def search_frame(points_list, prepared, params_list, references, visible_list=No
         search_along_normals(p, prepared, prm, ref, visible=v)[0]
         for p, prm, ref, v in zip(points_list, params_list, references, vis)
     ]
+
+
+def keep_spacing(points, reference: Reference) -> np.ndarray:
+    """Slide a snake's points along its own polyline back to the reference spacing
+    (:func:`fauna_usd.contours.snap.snap_frame` does it to the carried points first).
+
+    The paper's length force (3.2.2) pulls on the edges between points, but
+    along a smooth edge the intensity force does not hold a point in place, so
+    points slide along the contour and bunch (and leave parts of it bare).
+    This puts point ``i`` at arc length ``S * c_i / C`` of the polyline through
+    the snapped points, where ``c_i`` is the cumulative reference edge length
+    up to point ``i``, ``C`` its total and ``S`` the polyline's length: the
+    reference's spacing ratios at the present length (so a snake that grows or
+    shrinks with its subject keeps its shape along the edge). The ends stay.
+
+    Parameters
+    ----------
+    points : ndarray (K, 2)
+        Snapped points, pixels.
+    reference : Reference
+        Edge lengths ``reference.lengths`` (K - 1,), pixels.
+
+    Returns
+    -------
+    ndarray (K, 2)
+        Pixels; the points unchanged when either length is zero.
+    """
+    q = np.asarray(points, float)
+    ref = np.asarray(reference.lengths, float)
+    if len(q) < 3 or len(ref) != len(q) - 1:
+        return q.copy()
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(q, axis=0), axis=1))])
+    c = np.concatenate([[0.0], np.cumsum(ref)])
+    if not (s[-1] > 1e-9 and c[-1] > 1e-9):
+        return q.copy()
+    t = c * (s[-1] / c[-1])
+    return np.stack([np.interp(t, s, q[:, 0]), np.interp(t, s, q[:, 1])], axis=1)

@@ -263,7 +263,9 @@ def snap_frame(
     Then each iteration computes all forces at the present positions, clips each
     point's displacement to ``max_step`` pixels, moves the points and keeps
     them on the plate. A snake stops when its largest displacement falls
-    below ``tolerance`` or after its ``snap_iterations``.
+    below ``tolerance`` or after its ``snap_iterations``. Before all that, a
+    snake with ``keep_spacing`` slides its starting points along its polyline
+    back to the reference spacing (:func:`fauna_usd.contours.search.keep_spacing`).
 
     Parameters
     ----------
@@ -323,6 +325,10 @@ def snap_frame(
         if v.shape != (len(p),):
             raise InputError(f"snake {k}: visibility mask of shape {v.shape}, expected ({len(p)},)")
         its = params_list[k].snap_iterations if max_iterations is None else max_iterations
+        if its > 0 and params_list[k].keep_spacing:
+            from .search import keep_spacing
+
+            p = keep_spacing(p, ref)
         if its > 0 and prm_search(params_list[k], ref):
             from .search import search_along_normals
 
