@@ -42,6 +42,7 @@ from __future__ import annotations
 import argparse
 import json
 import re
+import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -116,6 +117,36 @@ def lk_track(greys: list, seeds: list) -> list[np.ndarray]:
     return out
 
 
+def set_snake_attrs(shot: Path, values: dict, env) -> None:
+    """Author ``{snake name: {attribute: value}}`` on the shot's snakes (setup layer)."""
+    code = (
+        "import json, sys; from fauna_usd.stage.shot import Shot; from fauna_usd.stage.snakes import "
+        "snake_prims\nshot = Shot.open(sys.argv[1]); values = json.loads(sys.argv[2])\n"
+        "with shot.editing('setup'):\n"
+        "    for p in snake_prims(shot.stage):\n"
+        "        for a, v in values.get(p.GetName(), {}).items(): p.GetAttribute(a).Set(v)\n"
+        "shot.save('setup')"
+    )
+    subprocess.run([sys.executable, "-c", code, str(shot), json.dumps(values)], check=True, env=env)
+
+
+def inside_sides(mask: np.ndarray, seeds: list) -> list:
+    """``fauna:insideSide`` of each seed snake: the side of its point order
+    (walking first to last on screen) where the mask is, as the user who drew
+    the snake on the subject's outline knows it. "right" is along the normals
+    ``[-t_y, t_x]`` of the tangents ``t`` (pixels, y down)."""
+    out = []
+    h, w = mask.shape
+    for s in seeds:
+        t = np.gradient(s, axis=0)
+        n = np.stack([-t[:, 1], t[:, 0]], axis=1) / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-9)
+        q = s + 2.0 * n
+        r = np.clip(np.floor(q[:, 1]).astype(int), 0, h - 1)
+        c = np.clip(np.floor(q[:, 0]).astype(int), 0, w - 1)
+        out.append("right" if mask[r, c].mean() > 0.5 else "left")
+    return out
+
+
 def load_clip(name: str, data: Path):
     """(plates argument, --frames A:B, frame numbers, BGR frames, true masks) of a clip."""
     if name == "davis-libby":
@@ -150,7 +181,17 @@ def overlay(bgr, mask, ours, lk, label):
 
 
 def track_clip(
-    name: str, data: Path, plates, span: str, frames: list, seeds: list, args, env, *, mattes: bool
+    name: str,
+    data: Path,
+    plates,
+    span: str,
+    frames: list,
+    seeds: list,
+    first_mask,
+    args,
+    env,
+    *,
+    mattes: bool,
 ):
     """Ingest, seed, ``track --snakes-only``: the tracked points per frame, ms per frame and
     the shot's mattes (``{frame: (H, W)}``, empty without ``mattes``)."""
@@ -171,6 +212,12 @@ def track_clip(
             run(["snake", "add", shot, "--name", f"s{i:02d}", "--frame", frames[0], "--points", pts], env)
         if args.propagation:
             set_snake_attribute(shot, "fauna:propagation", args.propagation, env)
+        attrs = {f"s{i:02d}": dict(args.set) for i in range(len(seeds))}
+        if not args.auto_inside:
+            for i, side in enumerate(inside_sides(first_mask, seeds)):
+                attrs[f"s{i:02d}"].setdefault("fauna:insideSide", side)
+        if any(attrs.values()):
+            set_snake_attrs(shot, attrs, env)
         log = run(["track", shot, "--snakes-only"], env)
         m = re.search(r"tracked (\d+) frames in ([0-9.]+) s", log)
         ms = 1000.0 * float(m.group(2)) / int(m.group(1)) if m else float("nan")
@@ -192,7 +239,7 @@ def bench_clip(name: str, data: Path, out: Path, args, env) -> dict:
     plates, span, frames, bgr, masks = load_clip(name, data)
     dists = [boundary_distance(m) for m in masks]
     seeds = seed_snakes(masks[0], spacing=args.spacing, per_snake=args.points_per_snake, border=args.border)
-    ours, ms, _ = track_clip(name, data, plates, span, frames, seeds, args, env, mattes=False)
+    ours, ms, _ = track_clip(name, data, plates, span, frames, seeds, masks[0], args, env, mattes=False)
     greys = [cv2.cvtColor(b, cv2.COLOR_BGR2GRAY) for b in bgr]
     lk = lk_track(greys, seeds)
     still = [np.concatenate(seeds)] * len(frames)
@@ -207,7 +254,7 @@ def bench_clip(name: str, data: Path, out: Path, args, env) -> dict:
         res[key] = evaluate(tr, dists)
     if args.mattes:
         matted, res["ms_matte"], held = track_clip(
-            name, data, plates, span, frames, seeds, args, env, mattes=True
+            name, data, plates, span, frames, seeds, masks[0], args, env, mattes=True
         )
         res["matte"] = evaluate(matted, dists)
         res["matte_iou"] = float(np.mean([iou(held[f], m) for f, m in zip(frames, masks)]))
@@ -216,6 +263,17 @@ def bench_clip(name: str, data: Path, out: Path, args, env) -> dict:
     tiles = [overlay(bgr[k], masks[k], ours[k], lk[k], f"{name} frame {frames[k]}") for k in picks]
     cv2.imwrite(str(out / f"{name}.png"), np.concatenate(tiles, axis=1))
     return res
+
+
+def _attr_value(text: str) -> tuple:
+    """``ATTR=VALUE`` -> (attr, float or str)."""
+    name, sep, value = text.partition("=")
+    if not sep or not name.startswith("fauna:"):
+        raise argparse.ArgumentTypeError(f"expected fauna:ATTR=VALUE, got {text!r}")
+    try:
+        return name, float(value)
+    except ValueError:
+        return name, value
 
 
 def main(argv=None) -> int:
@@ -247,6 +305,19 @@ def main(argv=None) -> int:
     )
     ap.add_argument(
         "--matte-weight", type=float, help="with --mattes: fauna:prep:matteWeight (default: the schema's, 1)"
+    )
+    ap.add_argument(
+        "--auto-inside",
+        action="store_true",
+        help="leave fauna:insideSide at 'auto' (default: the side the first mask is on, as the user knows it)",
+    )
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        type=_attr_value,
+        metavar="ATTR=VALUE",
+        help="author a FaunaSnake attribute on every snake, e.g. fauna:weight:side=0 (repeatable)",
     )
     args = ap.parse_args(argv)
     need = {
