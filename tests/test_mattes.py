@@ -306,6 +306,7 @@ def test_matte_outline_wins_over_a_stronger_background_edge():
     """A weak subject edge at x = 40 and a strong background edge 6 px outside it, a snake
     started 2 px outside the subject (a 2 px blur, so both edges are within reach): it snaps
     to the background edge without the matte and to the subject's with it."""
+    from fauna_usd.contours.params import SnakeParams
     from fauna_usd.contours.snap import snap_to_edges
     from fauna_usd.prep import PrepSettings, add_matte_edges, prepare
 
@@ -320,8 +321,11 @@ def test_matte_outline_wins_over_a_stronger_background_edge():
     with_matte = add_matte_edges(plain, matte, settings)
     assert with_matte.energy.max() == pytest.approx(1.0)
     start = np.stack([np.full(9, 42.0), np.linspace(20, 76, 9)], axis=1)
-    x_plain = snap_to_edges(start, plain)[:, 0]
-    x_matte = snap_to_edges(start, with_matte)[:, 0]
+    # The paper's snap (side term off): the side term would learn its two sides where the
+    # snake starts, on the background strip, which is not what this test is about.
+    paper = SnakeParams(side=0.0, keep_spacing=False)
+    x_plain = snap_to_edges(start, plain, paper)[:, 0]
+    x_matte = snap_to_edges(start, with_matte, paper)[:, 0]
     assert np.abs(x_plain - 46).mean() < 1.0, x_plain  # the strong background edge
     assert np.abs(x_matte - 40).mean() < 1.0, x_matte  # the subject's outline
     assert add_matte_edges(plain, None, settings) is plain
