@@ -2,20 +2,42 @@
 
 from __future__ import annotations
 
-import shutil
+import contextlib
+import subprocess
+import sys
+import textwrap
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
-SAMPLE = REPO / "sample_stages" / "quadruped"
+from conftest import QUADRUPED, copy_shot
+
+SAMPLE = QUADRUPED
 PORT = 8765
 TOKEN = "test-token-not-secret"
 
 
 def copy_sample(tmp_path: Path) -> Path:
     """The quadruped sample shot copied to ``tmp_path/shot`` (without its truth.usda)."""
-    out = tmp_path / "shot"
-    shutil.copytree(SAMPLE, out, ignore=shutil.ignore_patterns("truth.usda", ".fauna*"))
-    return out
+    return copy_shot(SAMPLE, tmp_path / "shot", ignore=("truth.usda", ".fauna*"))
+
+
+@contextlib.contextmanager
+def lock_holder(shot_dir: Path):
+    """Another process holding the shot's lock as `fauna-usd track` does, for the duration of
+    the ``with`` block; yields its :class:`subprocess.Popen` (its ``pid`` is in the lock)."""
+    code = textwrap.dedent(f"""
+        import time
+        from fauna_usd.stage.lock import shot_lock
+        with shot_lock({str(shot_dir)!r}, "track"):
+            print("held", flush=True)
+            time.sleep(60)
+        """)
+    holder = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        yield holder
+    finally:
+        holder.kill()
+        holder.wait()
 
 
 def client(shot_dir: Path, *, token_header: bool = True):

@@ -19,8 +19,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
-from conftest import REPO, run_cli
-from pxr import Sdf
+from conftest import QUADRUPED, REPO, cut_sample, run_cli
 
 from fauna_usd.batch.plan import (
     BatchOptions,
@@ -34,33 +33,7 @@ from fauna_usd.batch.plan import (
 
 pytest.importorskip("distributed")
 
-SAMPLE = REPO / "sample_stages" / "quadruped"
-
-
-def cut_shot(dst: Path, n: int) -> Path:
-    """A copy of the quadruped sample with only frames 1..n (layers, plates and all)."""
-    shutil.copytree(SAMPLE, dst, ignore=shutil.ignore_patterns("truth.usda"))
-    for name in ("shot.usda", "setup.usda"):
-        layer = Sdf.Layer.FindOrOpen(str(dst / name))
-        layer.endTimeCode = n
-        specs = []
-
-        def visit(spec, out=specs):
-            out.extend(spec.attributes)
-            for c in spec.nameChildren:
-                visit(c)
-
-        for root in layer.rootPrims:
-            visit(root)
-        for a in specs:
-            for t in layer.ListTimeSamplesForPath(a.path):
-                if t > n:
-                    layer.EraseTimeSample(a.path, t)
-        layer.Save()
-    for f in (dst / "plates").glob("f.*.png"):
-        if int(f.name.split(".")[1]) > n:
-            f.unlink()
-    return dst
+SAMPLE = QUADRUPED
 
 
 def batch(*args, cwd=None) -> subprocess.CompletedProcess:
@@ -92,11 +65,11 @@ def first_batch(tmp_path_factory):
     (egl occlusion) while the good ones are tracked one at a time by `fauna-usd track`."""
     root = tmp_path_factory.mktemp("batch")
     shots, ref = root / "shots", root / "ref"
-    cut_shot(shots / "sh_a", 12)
-    cut_shot(shots / "sh_b", 10)
-    cut_shot(shots / "sh_bad", 10)
+    cut_sample(shots / "sh_a", 12)
+    cut_sample(shots / "sh_b", 10)
+    cut_sample(shots / "sh_bad", 10)
     (shots / "sh_bad" / "plates" / "f.0004.png").write_bytes(b"not a png")
-    cut_shot(shots / "sh_corrupt", 10)
+    cut_sample(shots / "sh_corrupt", 10)
     (shots / "sh_corrupt" / "corrections.usda").write_text('#usda 1.0\ndef Xform "Shot" {\n')
     for name in ("sh_a", "sh_b"):
         shutil.copytree(shots / name, ref / name)
@@ -162,7 +135,7 @@ def test_a_rerun_skips_unchanged_shots(first_batch):
 def test_split_shot_equals_a_whole_track(tmp_path):
     """Cut at frame 17 (every segment and the root keyed, every snake has user points):
     the two intervals tracked apart and joined give the whole track's solve.usda, byte for byte."""
-    split, whole = cut_shot(tmp_path / "split", 20), cut_shot(tmp_path / "whole", 20)
+    split, whole = cut_sample(tmp_path / "split", 20), cut_sample(tmp_path / "whole", 20)
     proc = subprocess.Popen(
         [
             sys.executable,
@@ -197,7 +170,7 @@ def test_ctrl_c_stops_cleanly(tmp_path):
     from fauna_usd.stage.shot import Shot
     from fauna_usd.stage.solve_io import read_progress
 
-    short, long_ = cut_shot(tmp_path / "short", 4), tmp_path / "long"
+    short, long_ = cut_sample(tmp_path / "short", 4), tmp_path / "long"
     shutil.copytree(SAMPLE, long_)
     proc = subprocess.Popen(
         [
@@ -285,7 +258,7 @@ def test_a_scheduler_and_workers_started_apart(tmp_path):
     runs them; the workers import this tree's fauna_usd and see the shots at their paths."""
     from fauna_usd.batch import run_batch
 
-    shot, ref = cut_shot(tmp_path / "sh_ext", 10), cut_shot(tmp_path / "ref", 10)
+    shot, ref = cut_sample(tmp_path / "sh_ext", 10), cut_sample(tmp_path / "ref", 10)
     sched = workers = None
     try:
         sched = _start(["scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard"])
@@ -417,7 +390,7 @@ def test_an_error_that_does_not_pickle_travels_as_one_line(tmp_path, monkeypatch
     def broken(*args, **kwargs):
         raise _GLError(1282, "invalid operation")
 
-    shot = cut_shot(tmp_path / "sh", 4)
+    shot = cut_sample(tmp_path / "sh", 4)
     monkeypatch.setattr(fauna_usd.track, "track", broken)
     result = finish_shot(str(shot), BatchOptions(), Prepared(str(shot), "run"))
     assert pickle.loads(pickle.dumps(result)) == result

@@ -6,7 +6,6 @@ index."""
 import errno
 import os
 import resource
-import shutil
 import signal
 import subprocess
 import sys
@@ -16,7 +15,7 @@ from pathlib import Path
 import figure_shot
 import numpy as np
 import pytest
-from conftest import REPO, run_cli
+from conftest import copy_shot, cut_sample, run_cli
 from pxr import Sdf
 
 from fauna_usd.errors import StageError
@@ -25,7 +24,9 @@ from fauna_usd.stage.shot import Shot, save_layer_atomically
 from fauna_usd.stage.solve_io import JOURNAL_DIR, journal_progress
 from fauna_usd.track import TrackOptions, track
 
-SAMPLE = REPO / "sample_stages" / "quadruped"
+#: The shot of these tests: the quadruped sample cut to frames 1..17 (keys at 1 and 17, user
+#: points at 1, 9 and 17); a checkpoint every 2 frames: 8 checkpoints, then the final save.
+FRAMES = 17
 EVERY = "2"
 
 
@@ -34,10 +35,15 @@ def _track_cmd(shot_dir, *extra):
 
 
 @pytest.fixture(scope="module")
-def reference(tmp_path_factory):
-    """The quadruped tracked once, uninterrupted; and how long that took."""
-    d = tmp_path_factory.mktemp("ref") / "shot"
-    shutil.copytree(SAMPLE, d)
+def sample(tmp_path_factory):
+    """The cut quadruped, untracked (read-only: each test tracks its own copy)."""
+    return cut_sample(tmp_path_factory.mktemp("sample") / "quadruped", FRAMES)
+
+
+@pytest.fixture(scope="module")
+def reference(sample, tmp_path_factory):
+    """The cut quadruped tracked once, uninterrupted; and how long that took."""
+    d = copy_shot(sample, tmp_path_factory.mktemp("ref") / "shot")
     t0 = time.perf_counter()
     subprocess.run(_track_cmd(d), check=True, capture_output=True)
     return d, time.perf_counter() - t0
@@ -62,10 +68,12 @@ def _finish(d: Path) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_sigkill_at_a_random_moment_then_resume_equals_an_uninterrupted_run(reference, tmp_path, seed):
+def test_sigkill_at_a_random_moment_then_resume_equals_an_uninterrupted_run(
+    reference, sample, tmp_path, seed
+):
     ref, wall = reference
     d = tmp_path / "shot"
-    shutil.copytree(SAMPLE, d)
+    copy_shot(sample, d)
     delay = np.random.default_rng(seed).uniform(0.35, 0.95) * wall
     proc = subprocess.Popen(_track_cmd(d), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     time.sleep(delay)
@@ -77,13 +85,13 @@ def test_sigkill_at_a_random_moment_then_resume_equals_an_uninterrupted_run(refe
     assert _own_files(d) == []
 
 
-def test_sigkill_during_a_save_then_resume_equals_an_uninterrupted_run(reference, tmp_path):
+def test_sigkill_during_a_save_then_resume_equals_an_uninterrupted_run(reference, sample, tmp_path):
     """Killed while a temporary file (of solve.usda or of a journal chunk) is being written."""
     ref, _ = reference
     caught = 0
     for attempt in range(6):
         d = tmp_path / f"shot{attempt}"
-        shutil.copytree(SAMPLE, d)
+        copy_shot(sample, d)
         proc = subprocess.Popen(_track_cmd(d), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         # Skip the first saves now and then, so kills land in chunks and whole saves alike.
         skip = attempt % 3
@@ -109,10 +117,10 @@ def test_sigkill_during_a_save_then_resume_equals_an_uninterrupted_run(reference
     assert caught >= 2, f"only {caught} kills landed inside a save"
 
 
-def test_orphans_of_killed_saves_and_stale_chunks_are_cleaned_by_the_next_run(reference, tmp_path):
+def test_orphans_of_killed_saves_and_stale_chunks_are_cleaned_by_the_next_run(reference, sample, tmp_path):
     ref, _ = reference
     d = tmp_path / "shot"
-    shutil.copytree(SAMPLE, d)
+    copy_shot(sample, d)
     (d / ".solve.usda.tmp99999.usda").write_text("#usda 1.0\n(")  # a killed save's half file
     (d / ".solve.usda.tmp12345.usda").write_bytes(b"")  # a full disk's empty one
     (d / JOURNAL_DIR).mkdir()
@@ -126,13 +134,13 @@ def test_orphans_of_killed_saves_and_stale_chunks_are_cleaned_by_the_next_run(re
     after = sorted(p.name for p in d.iterdir())
     assert set(after) - set(before) <= {".fauna.lock"}
     for name in ("shot.usda", "setup.usda", "corrections.usda", "model.usda"):
-        assert (d / name).read_bytes() == (SAMPLE / name).read_bytes()
+        assert (d / name).read_bytes() == (sample / name).read_bytes()
 
 
-def test_a_full_disk_is_one_line_and_leaves_no_temp_file(tmp_path):
+def test_a_full_disk_is_one_line_and_leaves_no_temp_file(sample, tmp_path):
     """The file-size limit of the process stands in for a full disk (EFBIG where ENOSPC)."""
     d = tmp_path / "shot"
-    shutil.copytree(SAMPLE, d)
+    copy_shot(sample, d)
     before = (d / "solve.usda").read_bytes()
 
     def limit():
@@ -167,10 +175,10 @@ def small_disk(tmp_path):
         subprocess.run(["umount", "-l", str(mnt)], capture_output=True)
 
 
-def test_a_real_full_disk_is_one_line_and_resumes_once_freed(reference, small_disk):
+def test_a_real_full_disk_is_one_line_and_resumes_once_freed(reference, sample, small_disk):
     ref, _ = reference
     d = small_disk / "shot"
-    shutil.copytree(SAMPLE, d)
+    copy_shot(sample, d)
     st = os.statvfs(small_disk)
     filler = small_disk / "filler"
     filler.write_bytes(b"\0" * (st.f_bavail * st.f_frsize - 150_000))  # ~150 KB left
@@ -207,9 +215,9 @@ def test_enospc_during_a_layer_save_removes_the_temp_file(tmp_path, monkeypatch)
 
 
 def test_checkpoint_bytes_do_not_grow_with_the_frame_index(tmp_path):
-    """A 120-frame generated shot, a checkpoint every 10 frames: each journal chunk holds ten
-    frames, however many came before (a whole save of solve.usda would grow tenfold)."""
-    n = 120
+    """A 60-frame generated shot, a checkpoint every 5 frames: each journal chunk holds five
+    frames, however many came before (a whole save of solve.usda would grow with each one)."""
+    n, every = 60, 5
     figure_shot.build(tmp_path, n=n)
     d = tmp_path / "shot"
     sizes = {}
@@ -219,11 +227,11 @@ def test_checkpoint_bytes_do_not_grow_with_the_frame_index(tmp_path):
         for p in j.glob("*.npz") if j.is_dir() else ():
             sizes.setdefault(p.name, p.stat().st_size)
 
-    track(Shot.open(d), TrackOptions(checkpoint_every=10, occlusion="analytic"), progress=watch)
+    track(Shot.open(d), TrackOptions(checkpoint_every=every, occlusion="analytic"), progress=watch)
     assert _own_files(d) == []
     chunks = [sizes[k] for k in sorted(sizes)]
-    assert len(chunks) == n // 10 - 2  # the first and last checkpoints save solve.usda whole
+    assert len(chunks) == n // every - 2  # the first and last checkpoints save solve.usda whole
     assert max(chunks) <= 1.05 * min(chunks), chunks
     assert chunks[-1] <= 1.05 * chunks[0], chunks
     whole = (d / "solve.usda").stat().st_size
-    assert chunks[-1] < 0.2 * whole  # ten of 120 frames, not the whole layer
+    assert chunks[-1] < 0.2 * whole  # five of 60 frames, not the whole layer

@@ -8,9 +8,6 @@ HTTP. Every test works on its own copy of sample_stages/quadruped.
 from __future__ import annotations
 
 import hashlib
-import subprocess
-import sys
-import textwrap
 import time
 
 import numpy as np
@@ -27,6 +24,7 @@ from editor_shot import (  # noqa: E402
     fresh_shot,
     key_frames,
     layer_user_frames,
+    lock_holder,
     user_points,
 )
 
@@ -394,23 +392,7 @@ def test_undo_keeps_a_cli_edit_made_in_between(shot):
 
 # --- the lock ---------------------------------------------------------------------------
 def test_an_edit_while_another_process_holds_the_lock_is_refused_clearly(shot):
-    holder = subprocess.Popen(
-        [
-            sys.executable,
-            "-c",
-            textwrap.dedent(f"""
-        import sys, time
-        from fauna_usd.stage.lock import shot_lock
-        with shot_lock({str(shot)!r}, "track"):
-            print("held", flush=True)
-            time.sleep(60)
-        """),
-        ],
-        stdout=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        assert holder.stdout.readline().strip() == "held"
+    with lock_holder(shot) as holder:
         setup = _digest(shot / "setup.usda")
         c = client(shot)
         r = c.post("/api/snake/point", json={"name": "tail1", "frame": 9, "index": 0, "to": [40, 40]})
@@ -419,9 +401,6 @@ def test_an_edit_while_another_process_holds_the_lock_is_refused_clearly(shot):
         assert "being written by `fauna-usd track`" in msg and f"pid {holder.pid}" in msg
         assert _digest(shot / "setup.usda") == setup
         assert c.get("/api/frame/9").status_code == 200  # reading never waits for the lock
-    finally:
-        holder.kill()
-        holder.wait()
     r = c.post("/api/snake/point", json={"name": "tail1", "frame": 9, "index": 0, "to": [40, 40]})
     assert r.status_code == 200
 

@@ -22,7 +22,7 @@ import pytest
 pytest.importorskip("starlette", reason="the editor needs the `edit` extra (starlette, uvicorn)")
 sync_api = pytest.importorskip("playwright.sync_api", reason="the browser tests need playwright")
 
-from editor_shot import copy_sample, fresh_shot, key_frames, user_points  # noqa: E402
+from editor_shot import copy_sample, fresh_shot, key_frames, lock_holder, user_points  # noqa: E402
 
 CHROMIUM = next(
     (p for p in ("/usr/bin/chromium", "/usr/lib/chromium/chromium") if os.access(p, os.X_OK)), None
@@ -275,28 +275,10 @@ def test_track_from_the_page_shows_progress_and_results(page):
 
 
 def test_the_page_says_who_holds_the_lock(page):
-    import textwrap
-
     pg, shot, srv = page
     _frame(pg, 9)
     before = user_points(shot, "tail1")[9]
-    holder = subprocess.Popen(
-        [
-            sys.executable,
-            "-c",
-            textwrap.dedent(f"""
-        import time
-        from fauna_usd.stage.lock import shot_lock
-        with shot_lock({str(shot)!r}, "track"):
-            print("held", flush=True)
-            time.sleep(60)
-        """),
-        ],
-        stdout=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        assert holder.stdout.readline().strip() == "held"
+    with lock_holder(shot) as holder:
         _drag(pg, before[1], before[1] + [5.0, 5.0], steps=3)
         pg.wait_for_function("document.getElementById('status').className === 'error'")
         msg = pg.locator("#status").inner_text()
@@ -306,6 +288,3 @@ def test_the_page_says_who_holds_the_lock(page):
         pg.wait_for_function(
             f"Math.abs(editor.data.snakes.find(s => s.name === 'tail1').points[1][0] - {before[1][0]}) < 1e-3"
         )
-    finally:
-        holder.kill()
-        holder.wait()

@@ -69,9 +69,14 @@ def assert_refused(proc: subprocess.CompletedProcess, verb: str, holder_pid: int
     assert lines[0].endswith("wait for it or stop it"), lines[0]
 
 
+#: What the holder tracks in the tests below: enough of the dancer's 150 frames that it still
+#: holds the lock while another command starts, reads the shot and is refused (or reads).
+HOLDER = ("--occlusion", "analytic", "--frames", "1:40")
+
+
 def test_second_track_is_refused_and_nothing_is_lost(tmp_path):
     shot = copy_sample(tmp_path, "dancer")
-    first = start_cli("track", shot, "--occlusion", "analytic")
+    first = start_cli("track", shot, *HOLDER)
     try:
         info = wait_for_holder(shot, first)
         assert info["verb"] == "track"
@@ -82,14 +87,14 @@ def test_second_track_is_refused_and_nothing_is_lost(tmp_path):
     finally:
         out, err = first.communicate(timeout=600)
     assert first.returncode == 0, out + err
-    assert solved_frames(shot) == 150  # the first track's result is whole
+    assert solved_frames(shot) == 40  # the first track's result is whole
     assert (shot / LOCK_NAME).read_text() == ""  # released
 
 
 def test_filter_during_track_is_refused(tmp_path):
     shot = copy_sample(tmp_path, "dancer")
     assert run_cli("track", shot, "--occlusion", "none", "--frames", "1:5").returncode == 0
-    track = start_cli("track", shot, "--occlusion", "analytic")
+    track = start_cli("track", shot, *HOLDER)
     try:
         wait_for_holder(shot, track)
         filt = run_cli("filter", shot, "--gaussian", "1.5")
@@ -104,7 +109,7 @@ def test_filter_during_track_is_refused(tmp_path):
 
 def test_readers_do_not_block_during_track(tmp_path):
     shot = copy_sample(tmp_path, "dancer")
-    track = start_cli("track", shot, "--occlusion", "analytic")
+    track = start_cli("track", shot, *HOLDER)
     try:
         wait_for_holder(shot, track)
         for args in (("info", shot), ("snake", "list", shot), ("key", shot, "--list")):

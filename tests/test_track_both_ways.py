@@ -5,7 +5,7 @@ import shutil
 import figure_shot
 import numpy as np
 import pytest
-from conftest import run_cli
+from conftest import FIGURE_FRAMES, FIGURE_OPTIONS, copy_shot, run_cli
 from pxr import Sdf
 
 from fauna_usd import rotations as rot
@@ -15,9 +15,8 @@ from fauna_usd.stage.track_inputs import read_track_inputs
 from fauna_usd.track import TrackOptions, track
 from fauna_usd.two_way import forward_weights, reset_frames
 
-N = 24
-#: The figure shot's settings (see test_track_e2e.tracked).
-FIGURE = dict(across_edges=True, velocity=1.0)
+N = FIGURE_FRAMES
+FIGURE = FIGURE_OPTIONS
 
 
 def test_forward_weights_fall_linearly_between_resets():
@@ -42,18 +41,22 @@ def test_backward_pass_holds_the_later_anchors():
     assert snake.anchors_at(0, later=True)[1][0, 0] == 0.0
 
 
-@pytest.fixture(scope="module")
-def built(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("figure2")
-    figure_shot.build(folder, n=N)
-    return folder
+@pytest.fixture
+def built(figure24):
+    """The untracked figure shot and its truth (shared by the session: read-only)."""
+    return figure24
 
 
 def _tracked(built, tmp_path, name, **options):
-    shot_dir = tmp_path / name
-    shutil.copytree(built / "shot", shot_dir)
+    shot_dir = copy_shot(built / "shot", tmp_path / name)
     summary = track(Shot.open(shot_dir), TrackOptions(**options))
     return shot_dir, summary
+
+
+@pytest.fixture(scope="module")
+def two_way(figure24, tmp_path_factory):
+    """The figure shot tracked both ways, uninterrupted: ``(shot_dir, summary)``, read-only."""
+    return _tracked(figure24, tmp_path_factory.mktemp("two_way"), "two", both_ways=True, **FIGURE)
 
 
 def _angle_errors(built, shot_dir):
@@ -63,12 +66,12 @@ def _angle_errors(built, shot_dir):
     return np.abs(np.degrees(rot.to_rotvec(rots)[..., 2]) - truth["angles"]), rots
 
 
-def test_two_way_track_is_at_least_as_good_and_consistent(built, tmp_path):
+def test_two_way_track_is_at_least_as_good_and_consistent(built, figure24_tracked, two_way):
     shot = Shot.open(built / "shot")
     resets = reset_frames(read_track_inputs(shot), shot.frames)
     assert resets.tolist() == [1, N]  # keys at the first and last frame
-    one_dir, one = _tracked(built, tmp_path, "one", **FIGURE)
-    two_dir, two = _tracked(built, tmp_path, "two", both_ways=True, **FIGURE)
+    one_dir, one = figure24_tracked  # one way, the same settings
+    two_dir, two = two_way
     e1, r1 = _angle_errors(built, one_dir)
     e2, r2 = _angle_errors(built, two_dir)
     print(
@@ -95,10 +98,9 @@ def test_two_way_track_is_at_least_as_good_and_consistent(built, tmp_path):
         assert (two_dir / f"{name}.usda").read_text() == (built / "shot" / f"{name}.usda").read_text()
 
 
-def test_two_way_track_interrupted_in_the_backward_pass_resumes_to_the_same_result(built, tmp_path):
-    ref_dir, _ = _tracked(built, tmp_path, "ref", both_ways=True, **FIGURE)
-    shot_dir = tmp_path / "cut"
-    shutil.copytree(built / "shot", shot_dir)
+def test_two_way_track_interrupted_in_the_backward_pass_resumes_to_the_same_result(built, two_way, tmp_path):
+    ref_dir, _ = two_way
+    shot_dir = copy_shot(built / "shot", tmp_path / "cut")
 
     def stop_in_backward(done, total, extra=""):
         if extra == "backward":

@@ -8,10 +8,9 @@ import subprocess
 import sys
 import time
 
-import figure_shot
 import numpy as np
 import pytest
-from conftest import run_cli
+from conftest import FIGURE_FRAMES, FIGURE_OPTIONS, copy_shot, run_cli
 from pxr import Sdf, Usd, UsdGeom, UsdSkel
 
 from fauna_usd import rotations as rot
@@ -23,35 +22,27 @@ from fauna_usd.stage.shot import Shot
 from fauna_usd.stage.solve_io import journal_progress
 from fauna_usd.track import TrackOptions, track
 
-N = 24
+N = FIGURE_FRAMES
 
 
-@pytest.fixture(scope="module")
-def built(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("figure")
-    figure_shot.build(folder, n=N)
-    return folder
+@pytest.fixture
+def built(figure24):
+    """The untracked figure shot and its truth (shared by the session: read-only)."""
+    return figure24
 
 
 @pytest.fixture
 def shot_dir(built, tmp_path):
     """A fresh copy of the untracked shot (its truth beside it)."""
-    shutil.copytree(built / "shot", tmp_path / "shot")
     shutil.copy(built / "truth.npz", tmp_path / "truth.npz")
-    return tmp_path / "shot"
+    return copy_shot(built / "shot", tmp_path / "shot")
 
 
-@pytest.fixture(scope="module")
-def tracked(built, tmp_path_factory):
-    """The shot tracked once, uninterrupted (read-only for the tests).
-
-    Its snakes wrap the free ends of the segments and the motion is smooth:
-    the settings for that are across-edge fitting and constant-velocity
-    prediction (both documented options of the tracker)."""
-    folder = tmp_path_factory.mktemp("tracked")
-    shutil.copytree(built / "shot", folder / "shot")
-    summary = track(Shot.open(folder / "shot"), TrackOptions(across_edges=True, velocity=1.0))
-    return folder / "shot", summary
+@pytest.fixture
+def tracked(figure24_tracked):
+    """The shot tracked once, uninterrupted, with the figure's settings (conftest.FIGURE_OPTIONS;
+    shared by the session: read-only for the tests)."""
+    return figure24_tracked
 
 
 def in_plane_angles(rotations):
@@ -126,7 +117,7 @@ def test_one_frame_correction_changes_that_frame_and_after_and_hides_nothing(tra
         check=True,
     )
     setup_text = (shot_dir / "setup.usda").read_text()
-    track(Shot.open(shot_dir), TrackOptions(across_edges=True, velocity=1.0))
+    track(Shot.open(shot_dir), TrackOptions(**FIGURE_OPTIONS))
     assert (shot_dir / "setup.usda").read_text() == setup_text
     shot = Shot.open(shot_dir)
     # Nothing hidden: setup's key poses and user points at frame 1 still count.
@@ -196,8 +187,7 @@ def test_killed_track_resumes_to_the_same_result(tracked, shot_dir):
 
 def test_filter_export_and_preview(tracked, tmp_path):
     src, _ = tracked
-    shot_dir = tmp_path / "shot"
-    shutil.copytree(src, shot_dir)
+    shot_dir = copy_shot(src, tmp_path / "shot")
     run_cli("filter", shot_dir, "--gaussian", "1.5", check=True)
     run_cli("filter", shot_dir, "--mean", "3", check=True)
     shot = Shot.open(shot_dir)

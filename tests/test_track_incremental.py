@@ -3,35 +3,30 @@ result of a full track; `--all` re-tracks every frame. Real shots on disk, the C
 subprocess."""
 
 import re
-import shutil
 
-import figure_shot
 import numpy as np
 import pytest
-from conftest import run_cli
+from conftest import FIGURE_FRAMES, copy_shot, run_cli
 from pxr import Sdf
 
 from fauna_usd.stage.shot import Shot
 
-N = 24
+N = FIGURE_FRAMES
 #: Options every track of these tests runs with (the same each time: a change is a full run).
 OPTS = ("--occlusion", "analytic")
 
 
 @pytest.fixture(scope="module")
-def tracked(tmp_path_factory):
-    """The figure shot with a third key (frame 12), tracked once."""
-    folder = tmp_path_factory.mktemp("incremental")
-    shot_dir = figure_shot.build(folder, n=N)
+def tracked(figure24, tmp_path_factory):
+    """The figure shot with a third key (frame 12), tracked once (read-only: tests copy it)."""
+    shot_dir = copy_shot(figure24 / "shot", tmp_path_factory.mktemp("incremental") / "shot")
     run_cli("key", shot_dir, "--frame", "12", check=True)
     run_cli("track", shot_dir, *OPTS, check=True)
     return shot_dir
 
 
 def _copy(src, tmp_path, name):
-    dst = tmp_path / name
-    shutil.copytree(src, dst)
-    return dst
+    return copy_shot(src, tmp_path / name)
 
 
 def _track(shot_dir, *args):
