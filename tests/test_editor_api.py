@@ -640,7 +640,7 @@ def test_frame_reports_lost_and_hidden_points_and_residuals(shot):
 
 
 def test_every_json_route_is_in_the_readme(shot):
-    from editor_shot import REPO
+    from conftest import REPO
 
     from fauna_usd.editor.server import create_app
     from fauna_usd.editor.session import EditorSession

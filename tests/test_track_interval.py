@@ -290,7 +290,10 @@ def test_interval_track_holds_the_keys_and_stays_near_the_one_way_track(tmp_path
 
 def test_interval_track_beats_the_one_way_track_on_a_cmu_take(tmp_path):
     """CMU 131_01, 61 frames at 30 fps, a key every 30 (the slice of tests/test_key_prior.py):
-    measured 70.5 mm / 20.91 deg against one way 85.3 / 22.40 (keys 96.9 / 21.11)."""
+    measured 70.5 mm / 20.91 deg against one way 85.3 / 22.40 (keys 96.9 / 21.11) with the
+    contour settings before 2026-12-18; with the side term, the search and the kept spacing
+    (the defaults since) the one-way track itself is far better (71.4 / 21.30) and the interval
+    solve's gain shrinks to 68.4 / 21.15: still better on both."""
     from mocap_data import data_file
 
     bvh = data_file("cmu/131_01.bvh")
@@ -298,5 +301,5 @@ def test_interval_track_beats_the_one_way_track_on_a_cmu_take(tmp_path):
         tmp_path, ["--motion", bvh, "--step", 4, "--count", 61, "--keys-every", 30]
     )
     print(_line("131_01", t, t1))
-    assert t["overall"]["position_mm"] < 0.9 * t1["overall"]["position_mm"]
-    assert t["overall"]["angle_deg"] < 0.97 * t1["overall"]["angle_deg"]
+    assert t["overall"]["position_mm"] < 0.97 * t1["overall"]["position_mm"]
+    assert t["overall"]["angle_deg"] < t1["overall"]["angle_deg"]

@@ -103,11 +103,11 @@ def test_frame_result_round_trips_through_solve_usda(tmp_path):
 
 
 def test_plan_restarts_at_the_earliest_changed_frame_and_says_why():
-    from fauna_usd.incremental import _encode, plan
+    from fauna_usd.incremental import VERSION, _encode, plan
 
     def record(user, keys, last_reset=10):
         return {
-            "version": 1,
+            "version": VERSION,
             "first": 1,
             "last": 10,
             "lastReset": last_reset,

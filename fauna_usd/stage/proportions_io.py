@@ -16,6 +16,7 @@ import numpy as np
 from pxr import Sdf, Usd
 
 from ..errors import InputError
+from .values import read_float
 
 LENGTH_SCALE = "fauna:lengthScale"
 WIDTH_SCALE = "fauna:widthScale"
@@ -27,9 +28,8 @@ def read_scales(segment_prims: list) -> tuple[np.ndarray, np.ndarray]:
     for i, prim in enumerate(segment_prims):
         for k, name in enumerate((LENGTH_SCALE, WIDTH_SCALE)):
             attr = prim.GetAttribute(name)
-            v = attr.Get() if attr else None
-            if v is not None:
-                out[k, i] = float(v)
+            if attr and attr.Get() is not None:
+                out[k, i] = read_float(attr)  # StageError naming prim.attribute when not a number
     return out[0], out[1]
 
 
