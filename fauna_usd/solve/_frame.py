@@ -11,6 +11,7 @@ from ..kinematics import Hierarchy, forward_kinematics, to_world
 from ._matrices import _rot2
 from ._options import KeyPrior, SolveOptions, SolveResult
 from ._passes import _solve_model
+from ._refine import refine_pose
 from ._robust import robust_weights
 from ._world import _solve_world
 
@@ -205,6 +206,19 @@ def solve_frame(
         rkw,
         prior=prior,
     )
+    if options.refine_iterations > 0 and len(m):
+        q, tr, _ = refine_pose(
+            hierarchy,
+            q,
+            tr,
+            seg[m],
+            loc[m],
+            tgt_model[m],
+            w_model,
+            prior,
+            iterations=options.refine_iterations,
+            out_of_plane=bool(np.any(f_out[m] & (w_model > 0))),
+        )
     w_eff = np.zeros(p)
     w_eff[m] = w_model
 

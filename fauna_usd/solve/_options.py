@@ -77,6 +77,11 @@ class SolveOptions:
         every influence is "own". None: the paper's plain passes.
     acceleration_memory : int
         Number of previous passes the extrapolation combines (default 5).
+    refine_iterations : int
+        After the passes, at most this many Levenberg-Marquardt steps over
+        every pulled segment's 3D rotation and the root's plate translation
+        at once, on the passes' weighted anchor-to-point error plus the key
+        prior as residuals (``fauna_usd.solve._refine``); 0 (default): none.
     """
 
     tolerance: float | None = None
@@ -89,6 +94,7 @@ class SolveOptions:
     root_pivot: str = "centroid"
     acceleration: str | None = "auto"
     acceleration_memory: int = 5
+    refine_iterations: int = 0
 
     def __post_init__(self):
         if self.acceleration not in ACCELERATIONS:
@@ -101,6 +107,8 @@ class SolveOptions:
             raise InputError(f"robust must be one of {ROBUST_MODES}, got {self.robust!r}")
         if self.tolerance is not None and not self.tolerance > 0:
             raise InputError(f"tolerance must be positive (world units), got {self.tolerance}")
+        if int(self.refine_iterations) < 0:
+            raise InputError(f"refine_iterations must be non-negative, got {self.refine_iterations}")
         if int(self.max_passes) < 1:
             raise InputError(f"max_passes must be at least 1, got {self.max_passes}")
         if self.robust_k is not None and not self.robust_k > 0:

@@ -1,0 +1,207 @@
+"""Joint refinement of a solved pose: Levenberg-Marquardt on the passes' own objective.
+
+The closed-form passes (3.5) update one segment at a time from the points
+that pull it, which converges to a fixed point of the passes, not always to
+the minimum of the weighted anchor-to-point error over the whole pose. This
+module minimises, over every pulled segment's full 3D rotation and the
+root's translation parallel to the plate at once,
+
+``E = sum_i w_i |P_i - A_i^xy|^2 + sum_s wk_s L_s^2 |log(R_s K_s^T)|^2
++ wt |x_root^xy - k_root^xy|^2``
+
+(world units squared): the contour points' error on the plate with the
+passes' last (robust) weights ``w_i``, and the key prior as residuals (each
+segment's local rotation ``R_s`` against the key's ``K_s`` at its length
+``L_s``, the tip point of :class:`fauna_usd.solve.KeyPrior` in rotation
+form, with its twist and out-of-plane turn, which the plate does not show;
+the root joint against its key position). Jacobians are closed form: a
+world turn ``omega`` of segment ``j`` moves a point ``A`` below it by
+``omega x (A - O_j)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import rotations as rot
+from ..kinematics import Hierarchy, forward_kinematics, to_world
+from ._matrices import _matrix_rotvecs, _rotvec_matrices
+
+#: Largest turn (radians) of one step of any segment; a longer step is scaled down.
+_MAX_TURN = 0.3
+
+
+def _ancestor_table(h: Hierarchy) -> np.ndarray:
+    """``(N, N)`` bool, ``[s, j]`` true where ``j`` is ``s`` or one of its ancestors."""
+    n = len(h)
+    t = np.zeros((n, n), dtype=bool)
+    for s in range(n):
+        k = s
+        while k >= 0:
+            t[s, k] = True
+            k = h.parents[k]
+    return t
+
+
+class _Problem:
+    """Residuals and Jacobian of the refinement (see the module docstring).
+
+    Parameters
+    ----------
+    h : Hierarchy
+    seg, loc, tgt, w : ndarray, shapes (P,), (P, 3), (P, 2), (P,)
+        Model points: anchor segments, anchors in segment frames, targets on
+        the plate (world units) and weights (points with 0 are dropped).
+    prior : tuple or None
+        ``(key local rotation matrices (N, 3, 3), key root translation (3,),
+        tip weights (N,), translation weight)`` as :class:`_ModelSolver` takes it.
+    """
+
+    def __init__(self, h, seg, loc, tgt, w, prior):
+        keep = w > 0
+        self.h, self.seg, self.loc, self.tgt = h, seg[keep], loc[keep], tgt[keep]
+        self.sw = np.sqrt(w[keep])
+        anc = _ancestor_table(h)
+        pulled = np.any(anc[self.seg], axis=0) if len(self.seg) else np.zeros(len(h), bool)
+        self.free = np.flatnonzero(pulled)  # segments some point moves
+        self.chain = anc[self.seg][:, self.free]  # (P, F) point below free segment
+        self.prior = prior
+        if prior is not None:
+            K, kt, pw, tw = prior
+            self.K = K[self.free]
+            self.pw = np.sqrt(np.asarray(pw, float)[self.free]) * h.lengths[self.free]
+            self.key_root = h.rest_offsets[0, :2] + kt[:2]
+            self.tw = np.sqrt(tw)
+
+    def residuals(self, local, tr, jac=False):
+        """Stacked residual vector (world units) and, with ``jac``, its Jacobian
+        ``(R, 2 + 3F)`` in root X/Y and per free segment a world-frame turn."""
+        h = self.h
+        wr, wp = forward_kinematics(h, rot.from_matrix(local), tr)
+        A = to_world(wr, wp, self.seg, self.loc)
+        r = [((A[:, :2] - self.tgt) * self.sw[:, None]).reshape(-1)]
+        if self.prior is not None:
+            rel = local[self.free] @ np.swapaxes(self.K, 1, 2)
+            r.append((_matrix_rotvecs(rel) * self.pw[:, None]).reshape(-1))
+            r.append(self.tw * (wp[0, :2] - self.key_root))
+        if not jac:
+            return np.concatenate(r)
+        F, P = len(self.free), len(self.seg)
+        Jd = np.zeros((P, 2, 2 + 3 * F))
+        Jd[:, 0, 0] = Jd[:, 1, 1] = 1.0
+        d = A[:, None, :] - wp[self.free][None, :, :]  # (P, F, 3)
+        d = d * self.chain[:, :, None]
+        # d(omega x d)/d omega = -[d]_x ; rows x, y: x: (0, d_z, -d_y), y: (-d_z, 0, d_x)
+        Jd[:, 0, 2::3], Jd[:, 0, 3::3], Jd[:, 0, 4::3] = 0.0, d[..., 2], -d[..., 1]
+        Jd[:, 1, 2::3], Jd[:, 1, 3::3], Jd[:, 1, 4::3] = -d[..., 2], 0.0, d[..., 0]
+        J = [(Jd * self.sw[:, None, None]).reshape(2 * P, -1)]
+        if self.prior is not None:
+            # local = Wp^T exp(omega) Wp local: a parent-frame turn Wp^T omega (first order).
+            par = h.parents[self.free]
+            Wp = np.where((par >= 0)[:, None, None], wr[np.maximum(par, 0)], np.eye(3))
+            Jp = np.zeros((F, 3, 2 + 3 * F))
+            for k in range(F):
+                Jp[k, :, 2 + 3 * k : 5 + 3 * k] = self.pw[k] * Wp[k].T
+            J.append(Jp.reshape(3 * F, -1))
+            Jr = np.zeros((2, 2 + 3 * F))
+            Jr[0, 0] = Jr[1, 1] = self.tw
+            J.append(Jr)
+        return np.concatenate(r), np.concatenate(J)
+
+    def step(self, local, tr, x):
+        """Apply parameter step ``x`` (root X/Y, world turns): new ``(local, tr)``."""
+        h = self.h
+        wr, _ = forward_kinematics(h, rot.from_matrix(local), tr)
+        tr = tr.copy()
+        tr[:2] += x[:2]
+        om = x[2:].reshape(-1, 3)
+        par = h.parents[self.free]
+        Wp = np.where((par >= 0)[:, None, None], wr[np.maximum(par, 0)], np.eye(3))
+        eta = np.einsum("fba,fb->fa", Wp, om)  # Wp^T omega
+        local = local.copy()
+        local[self.free] = _rotvec_matrices(eta) @ local[self.free]
+        return local, tr
+
+
+def refine_pose(h, q, tr, seg, loc, tgt, w, prior=None, *, iterations=20, tol=1e-9, out_of_plane=False):
+    """Levenberg-Marquardt refinement of a pose on the module's objective.
+
+    Parameters
+    ----------
+    h : Hierarchy
+    q : ndarray, shape (N, 4)
+        Starting joint rotations (x, y, z, w), e.g. the passes' result.
+    tr : ndarray, shape (3,)
+        Starting root translation, world units (its Z is kept).
+    seg, loc, tgt, w
+        Model points as for :class:`_Problem` (weights fixed during the refinement).
+    prior : tuple or None
+        The key prior as :class:`_ModelSolver` takes it.
+    iterations : int
+        Most Levenberg-Marquardt steps (default 20).
+    tol : float
+        Stop when a step lowers the objective by less than this fraction.
+    out_of_plane : bool
+        Whether segments turn in 3D (True) or only about world Z, the
+        passes' image-plane rotation without their out-of-plane update
+        (False, default).
+
+    Returns
+    -------
+    q : ndarray, shape (N, 4)
+    tr : ndarray, shape (3,)
+    energies : tuple of float
+        The objective before and after, world units squared.
+    """
+    pb = _Problem(h, seg, loc, tgt, w, prior)
+    local = rot.to_matrix(rot.normalize(np.asarray(q, float)))
+    tr = np.array(tr, dtype=float)
+    if len(pb.free) == 0:
+        return rot.from_matrix(local), tr, (0.0, 0.0)
+    npar = 2 + 3 * len(pb.free)
+    cols = np.arange(npar) if out_of_plane else np.concatenate([[0, 1], 4 + 3 * np.arange(len(pb.free))])
+    r, J = pb.residuals(local, tr, jac=True)
+    J = J[:, cols]
+    e0 = e = float(r @ r)
+    lam = 1e-3
+    for _ in range(int(iterations)):
+        JtJ, g = J.T @ J, J.T @ r
+        dg = np.maximum(np.diag(JtJ), 1e-12 * max(np.max(np.diag(JtJ)), 1e-30))
+        improved = False
+        for _ in range(8):
+            try:
+                x = np.zeros(npar)
+                x[cols] = -np.linalg.solve(JtJ + lam * np.diag(dg), g)
+            except np.linalg.LinAlgError:
+                lam *= 10.0
+                continue
+            turn = np.max(np.linalg.norm(x[2:].reshape(-1, 3), axis=1)) if len(x) > 2 else 0.0
+            if turn > _MAX_TURN:
+                x *= _MAX_TURN / turn
+            nl, nt = pb.step(local, tr, x)
+            nr = pb.residuals(nl, nt)
+            ne = float(nr @ nr)
+            if ne < e:
+                improved = True
+                break
+            lam *= 10.0
+        if not improved:
+            break
+        local, tr = rot.to_matrix(rot.from_matrix(nl)), nt
+        gain = (e - ne) / max(e, 1e-300)
+        e = ne
+        lam = max(lam / 10.0, 1e-9)
+        if gain < tol:
+            break
+        r, J = pb.residuals(local, tr, jac=True)
+        J = J[:, cols]
+    return rot.from_matrix(local), tr, (e0, e)
+
+
+def objective(h, q, tr, seg, loc, tgt, w, prior=None):
+    """The refinement's objective at a pose, world units squared (data, prior) terms."""
+    pb = _Problem(h, seg, loc, tgt, w, prior)
+    local = rot.to_matrix(rot.normalize(np.asarray(q, float)))
+    r = pb.residuals(local, np.asarray(tr, float))
+    nd = 2 * len(pb.seg)
+    return float(r[:nd] @ r[:nd]), float(r[nd:] @ r[nd:])
