@@ -106,6 +106,12 @@ class TrackOptions:
         and the figure test shot, checked on the others
         (``benchmarks/mocap_accuracy.py``). None: ``key_prior`` is a fixed
         tip weight.
+    solve_refine : int
+        After each frame's closed-form passes, at most this many
+        Levenberg-Marquardt steps over all the pulled segments' turns and the
+        root's plate translation at once, on the same weighted
+        anchor-to-point error plus the key prior
+        (:attr:`fauna_usd.solve.SolveOptions.refine_iterations`). 0: none.
     solver : callable, optional
         Replaces :func:`fauna_usd.solve.solve_frame` (same signature and
         result fields), e.g. a generic least-squares fit for comparison
@@ -144,6 +150,7 @@ class TrackOptions:
     key_prior: float = 1.0
     key_prior_translation: float = 1.0
     key_prior_turn: float | None = 0.25
+    solve_refine: int = 0
     solver: Callable | None = None
     incremental: bool = False
     window: bool = True
@@ -164,6 +171,7 @@ class TrackOptions:
         "keyPrior": "key_prior",
         "keyPriorTranslation": "key_prior_translation",
         "keyPriorTurn": "key_prior_turn",
+        "solveRefine": "solve_refine",
         "window": "window",
     }
 
@@ -174,6 +182,8 @@ class TrackOptions:
             values["solve_tolerance"] = None  # recorded before the option: the solver's default
         if "keyPrior" not in record:
             values["key_prior"] = 0.0  # recorded before the key prior: solved without it
+        if "solveRefine" not in record:
+            values["solve_refine"] = 0  # recorded before the refinement: none
         if "window" not in record:
             values["window"] = False  # recorded before the window: the whole plate
         return dataclasses.replace(self, **values)

@@ -97,6 +97,10 @@ class TrackState(PointsMixin):
                 tolerance=options.solve_tolerance * upp,
                 robust_min_scale=ROBUST_FLOOR_PX * upp,
             )
+        if self.solve_options is not None:
+            self.solve_options = dataclasses.replace(
+                self.solve_options, refine_iterations=options.solve_refine
+            )
         self.tracked = {s.name: {} for s in inputs.snakes}
         self.prev_grey = None
         self.prev_frame = None

@@ -197,6 +197,14 @@ def main(argv=None) -> int:
         "instead of a factor on the expected-error weights",
     )
     p.add_argument(
+        "--refine",
+        type=int,
+        default=0,
+        metavar="N",
+        help="after each frame's closed-form passes, at most N Levenberg-Marquardt steps "
+        "over all segments at once on the same objective (default 0: none)",
+    )
+    p.add_argument(
         "--whole-frame",
         action="store_true",
         help="prepare the plate and its flow frames over the whole plate, not only in "
@@ -222,6 +230,7 @@ def main(argv=None) -> int:
         key_prior=a.key_prior,
         key_prior_translation=a.key_prior_translation,
         key_prior_turn=None if a.fixed_key_prior else a.key_prior_turn,
+        solve_refine=a.refine,
         incremental=not a.all,
         window=not a.whole_frame,
     )

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import rotations as rot
-from ..kinematics import Hierarchy, forward_kinematics, to_world
+from ..kinematics import Hierarchy, to_world
 from ._matrices import _matrix_rotvecs, _rotvec_matrices
 
 #: Largest turn (radians) of one step of any segment; a longer step is scaled down.
@@ -65,6 +65,8 @@ class _Problem:
         pulled = np.any(anc[self.seg], axis=0) if len(self.seg) else np.zeros(len(h), bool)
         self.free = np.flatnonzero(pulled)  # segments some point moves
         self.chain = anc[self.seg][:, self.free]  # (P, F) point below free segment
+        depth = h.depths()
+        self.levels = [np.flatnonzero(depth == k) for k in range(1, depth.max() + 1)]
         self.prior = prior
         if prior is not None:
             K, kt, pw, tw = prior
@@ -73,11 +75,25 @@ class _Problem:
             self.key_root = h.rest_offsets[0, :2] + kt[:2]
             self.tw = np.sqrt(tw)
 
-    def residuals(self, local, tr, jac=False):
-        """Stacked residual vector (world units) and, with ``jac``, its Jacobian
-        ``(R, 2 + 3F)`` in root X/Y and per free segment a world-frame turn."""
+    def fk(self, local, tr):
+        """World rotations ``(N, 3, 3)`` and joint positions ``(N, 3)`` from local
+        rotation matrices, depth after depth (no quaternions)."""
         h = self.h
-        wr, wp = forward_kinematics(h, rot.from_matrix(local), tr)
+        wr = np.empty_like(local)
+        wp = np.empty((len(h), 3))
+        wr[0], wp[0] = local[0], h.rest_offsets[0] + tr
+        for segs in self.levels:
+            par = h.parents[segs]
+            wr[segs] = wr[par] @ local[segs]
+            wp[segs] = wp[par] + np.einsum("nab,nb->na", wr[par], h.rest_offsets[segs])
+        return wr, wp
+
+    def residuals(self, local, tr, jac=False, out_of_plane=True):
+        """Stacked residual vector (world units) and, with ``jac``, its Jacobian:
+        columns root X, Y, then per free segment a world-frame turn, about X, Y
+        and Z (``out_of_plane``) or about Z only."""
+        h = self.h
+        wr, wp = self.fk(local, tr)
         A = to_world(wr, wp, self.seg, self.loc)
         r = [((A[:, :2] - self.tgt) * self.sw[:, None]).reshape(-1)]
         if self.prior is not None:
@@ -87,23 +103,32 @@ class _Problem:
         if not jac:
             return np.concatenate(r)
         F, P = len(self.free), len(self.seg)
-        Jd = np.zeros((P, 2, 2 + 3 * F))
+        c = 3 if out_of_plane else 1
+        Jd = np.zeros((P, 2, 2 + c * F))
         Jd[:, 0, 0] = Jd[:, 1, 1] = 1.0
         d = A[:, None, :] - wp[self.free][None, :, :]  # (P, F, 3)
         d = d * self.chain[:, :, None]
-        # d(omega x d)/d omega = -[d]_x ; rows x, y: x: (0, d_z, -d_y), y: (-d_z, 0, d_x)
-        Jd[:, 0, 2::3], Jd[:, 0, 3::3], Jd[:, 0, 4::3] = 0.0, d[..., 2], -d[..., 1]
-        Jd[:, 1, 2::3], Jd[:, 1, 3::3], Jd[:, 1, 4::3] = -d[..., 2], 0.0, d[..., 0]
+        # d(omega x d)/d omega = -[d]_x ; rows x: (0, d_z, -d_y), y: (-d_z, 0, d_x)
+        if out_of_plane:
+            Jd[:, 0, 3::3], Jd[:, 0, 4::3] = d[..., 2], -d[..., 1]
+            Jd[:, 1, 2::3], Jd[:, 1, 4::3] = -d[..., 2], d[..., 0]
+        else:
+            Jd[:, 0, 2:], Jd[:, 1, 2:] = -d[..., 1], d[..., 0]
         J = [(Jd * self.sw[:, None, None]).reshape(2 * P, -1)]
         if self.prior is not None:
             # local = Wp^T exp(omega) Wp local: a parent-frame turn Wp^T omega (first order).
             par = h.parents[self.free]
             Wp = np.where((par >= 0)[:, None, None], wr[np.maximum(par, 0)], np.eye(3))
-            Jp = np.zeros((F, 3, 2 + 3 * F))
-            for k in range(F):
-                Jp[k, :, 2 + 3 * k : 5 + 3 * k] = self.pw[k] * Wp[k].T
+            Wt = np.swapaxes(Wp, 1, 2) * self.pw[:, None, None]  # (F, 3, 3)
+            Jp = np.zeros((F, 3, 2 + c * F))
+            k = np.arange(F)
+            if out_of_plane:
+                for a in range(3):
+                    Jp[k, :, 2 + 3 * k + a] = Wt[:, :, a]
+            else:
+                Jp[k, :, 2 + k] = Wt[:, :, 2]
             J.append(Jp.reshape(3 * F, -1))
-            Jr = np.zeros((2, 2 + 3 * F))
+            Jr = np.zeros((2, 2 + c * F))
             Jr[0, 0] = Jr[1, 1] = self.tw
             J.append(Jr)
         return np.concatenate(r), np.concatenate(J)
@@ -111,7 +136,7 @@ class _Problem:
     def step(self, local, tr, x):
         """Apply parameter step ``x`` (root X/Y, world turns): new ``(local, tr)``."""
         h = self.h
-        wr, _ = forward_kinematics(h, rot.from_matrix(local), tr)
+        wr, _ = self.fk(local, tr)
         tr = tr.copy()
         tr[:2] += x[:2]
         om = x[2:].reshape(-1, 3)
@@ -160,8 +185,7 @@ def refine_pose(h, q, tr, seg, loc, tgt, w, prior=None, *, iterations=20, tol=1e
         return rot.from_matrix(local), tr, (0.0, 0.0)
     npar = 2 + 3 * len(pb.free)
     cols = np.arange(npar) if out_of_plane else np.concatenate([[0, 1], 4 + 3 * np.arange(len(pb.free))])
-    r, J = pb.residuals(local, tr, jac=True)
-    J = J[:, cols]
+    r, J = pb.residuals(local, tr, jac=True, out_of_plane=out_of_plane)
     e0 = e = float(r @ r)
     lam = 1e-3
     for _ in range(int(iterations)):
@@ -187,14 +211,13 @@ def refine_pose(h, q, tr, seg, loc, tgt, w, prior=None, *, iterations=20, tol=1e
             lam *= 10.0
         if not improved:
             break
-        local, tr = rot.to_matrix(rot.from_matrix(nl)), nt
+        local, tr = nl, nt
         gain = (e - ne) / max(e, 1e-300)
         e = ne
         lam = max(lam / 10.0, 1e-9)
         if gain < tol:
             break
-        r, J = pb.residuals(local, tr, jac=True)
-        J = J[:, cols]
+        r, J = pb.residuals(local, tr, jac=True, out_of_plane=out_of_plane)
     return rot.from_matrix(local), tr, (e0, e)
 
 

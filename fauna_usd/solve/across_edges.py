@@ -8,6 +8,7 @@ and poses world units (X right, Y up, Z toward the viewer).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -180,6 +181,10 @@ def solve_snakes(
     goal = targets
     extra = {} if prior is None else {"prior": prior}
     if prior is not None and prior_turn is not None and np.any(body):
+        # The misfit is the passes' (the refinement, if any, is for the solve with the prior).
+        first_options = solve_options
+        if solve_options is not None and solve_options.refine_iterations:
+            first_options = dataclasses.replace(solve_options, refine_iterations=0)
         first = (solver or solve_frame)(
             h,
             r,
@@ -191,7 +196,7 @@ def solve_snakes(
             in_plane=flags["in_plane"],
             out_of_plane=flags["out_of_plane"],
             weights=weights,
-            options=solve_options,
+            options=first_options,
         )
         t, r = np.asarray(first.root_translation, float), np.asarray(first.rotations, float)
         w_eff = np.asarray(first.weights, float) * body
