@@ -218,6 +218,7 @@ def solve_frame(
             prior,
             iterations=options.refine_iterations,
             out_of_plane=bool(np.any(f_out[m] & (w_model > 0))),
+            twist=options.refine_twist,
         )
     w_eff = np.zeros(p)
     w_eff[m] = w_model

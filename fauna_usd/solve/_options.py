@@ -82,6 +82,12 @@ class SolveOptions:
         every pulled segment's 3D rotation and the root's plate translation
         at once, on the passes' weighted anchor-to-point error plus the key
         prior as residuals (``fauna_usd.solve._refine``); 0 (default): none.
+        Each segment turns about world Z, in 3D where points drive
+        out-of-plane updates.
+    refine_twist : bool
+        In the refinement, also turn segments about their own longitudinal
+        axes (twist; seen only through off-axis children such as a chest's
+        shoulders, the key prior holds it). Default False.
     """
 
     tolerance: float | None = None
@@ -95,6 +101,7 @@ class SolveOptions:
     acceleration: str | None = "auto"
     acceleration_memory: int = 5
     refine_iterations: int = 0
+    refine_twist: bool = False
 
     def __post_init__(self):
         if self.acceleration not in ACCELERATIONS:

@@ -88,7 +88,7 @@ class _Problem:
             wp[segs] = wp[par] + np.einsum("nab,nb->na", wr[par], h.rest_offsets[segs])
         return wr, wp
 
-    def residuals(self, local, tr, jac=False, out_of_plane=True):
+    def residuals(self, local, tr, jac=False, out_of_plane=True, twist=True):
         """Stacked residual vector (world units) and, with ``jac``, its Jacobian:
         columns root X, Y, then per free segment a world-frame turn, about X, Y
         and Z (``out_of_plane``) or about Z only."""
@@ -103,17 +103,14 @@ class _Problem:
         if not jac:
             return np.concatenate(r)
         F, P = len(self.free), len(self.seg)
-        c = 3 if out_of_plane else 1
+        c = 3
         Jd = np.zeros((P, 2, 2 + c * F))
         Jd[:, 0, 0] = Jd[:, 1, 1] = 1.0
         d = A[:, None, :] - wp[self.free][None, :, :]  # (P, F, 3)
         d = d * self.chain[:, :, None]
         # d(omega x d)/d omega = -[d]_x ; rows x: (0, d_z, -d_y), y: (-d_z, 0, d_x)
-        if out_of_plane:
-            Jd[:, 0, 3::3], Jd[:, 0, 4::3] = d[..., 2], -d[..., 1]
-            Jd[:, 1, 2::3], Jd[:, 1, 4::3] = -d[..., 2], d[..., 0]
-        else:
-            Jd[:, 0, 2:], Jd[:, 1, 2:] = -d[..., 1], d[..., 0]
+        Jd[:, 0, 3::3], Jd[:, 0, 4::3] = d[..., 2], -d[..., 1]
+        Jd[:, 1, 2::3], Jd[:, 1, 4::3] = -d[..., 2], d[..., 0]
         J = [(Jd * self.sw[:, None, None]).reshape(2 * P, -1)]
         if self.prior is not None:
             # local = Wp^T exp(omega) Wp local: a parent-frame turn Wp^T omega (first order).
@@ -122,16 +119,21 @@ class _Problem:
             Wt = np.swapaxes(Wp, 1, 2) * self.pw[:, None, None]  # (F, 3, 3)
             Jp = np.zeros((F, 3, 2 + c * F))
             k = np.arange(F)
-            if out_of_plane:
-                for a in range(3):
-                    Jp[k, :, 2 + 3 * k + a] = Wt[:, :, a]
-            else:
-                Jp[k, :, 2 + k] = Wt[:, :, 2]
+            for a in range(3):
+                Jp[k, :, 2 + 3 * k + a] = Wt[:, :, a]
             J.append(Jp.reshape(3 * F, -1))
             Jr = np.zeros((2, 2 + c * F))
             Jr[0, 0] = Jr[1, 1] = self.tw
             J.append(Jr)
-        return np.concatenate(r), np.concatenate(J)
+        J = np.concatenate(J)
+        if not out_of_plane:  # per segment a turn about world Z (and one about its own axis)
+            Jf = J[:, 2:].reshape(len(J), F, 3)
+            cols = [Jf[..., 2]]
+            if twist:
+                self.twist_axes = np.einsum("fab,fb->fa", wr[self.free], h.axes[self.free])
+                cols.append(np.einsum("rfa,fa->rf", Jf, self.twist_axes))
+            J = np.concatenate([J[:, :2], np.stack(cols, -1).reshape(len(J), -1)], 1)
+        return np.concatenate(r), J
 
     def step(self, local, tr, x):
         """Apply parameter step ``x`` (root X/Y, world turns): new ``(local, tr)``."""
@@ -148,7 +150,9 @@ class _Problem:
         return local, tr
 
 
-def refine_pose(h, q, tr, seg, loc, tgt, w, prior=None, *, iterations=20, tol=1e-9, out_of_plane=False):
+def refine_pose(
+    h, q, tr, seg, loc, tgt, w, prior=None, *, iterations=20, tol=1e-9, out_of_plane=False, twist=False
+):
     """Levenberg-Marquardt refinement of a pose on the module's objective.
 
     Parameters
@@ -170,6 +174,10 @@ def refine_pose(h, q, tr, seg, loc, tgt, w, prior=None, *, iterations=20, tol=1e
         Whether segments turn in 3D (True) or only about world Z, the
         passes' image-plane rotation without their out-of-plane update
         (False, default).
+    twist : bool
+        Without ``out_of_plane``: also turn each segment about its own
+        longitudinal axis (its twist, seen only through off-axis children;
+        the key prior holds it). Default False: the twist stays.
 
     Returns
     -------
@@ -183,9 +191,8 @@ def refine_pose(h, q, tr, seg, loc, tgt, w, prior=None, *, iterations=20, tol=1e
     tr = np.array(tr, dtype=float)
     if len(pb.free) == 0:
         return rot.from_matrix(local), tr, (0.0, 0.0)
-    npar = 2 + 3 * len(pb.free)
-    cols = np.arange(npar) if out_of_plane else np.concatenate([[0, 1], 4 + 3 * np.arange(len(pb.free))])
-    r, J = pb.residuals(local, tr, jac=True, out_of_plane=out_of_plane)
+    kw = {"out_of_plane": out_of_plane, "twist": twist}
+    r, J = pb.residuals(local, tr, jac=True, **kw)
     e0 = e = float(r @ r)
     lam = 1e-3
     for _ in range(int(iterations)):
@@ -194,8 +201,12 @@ def refine_pose(h, q, tr, seg, loc, tgt, w, prior=None, *, iterations=20, tol=1e
         improved = False
         for _ in range(8):
             try:
-                x = np.zeros(npar)
-                x[cols] = -np.linalg.solve(JtJ + lam * np.diag(dg), g)
+                x = -np.linalg.solve(JtJ + lam * np.diag(dg), g)
+                if not out_of_plane:  # Z turns (and twists) -> world turn vectors
+                    y = x[2:].reshape(len(pb.free), -1)
+                    om = y[:, 1:] * pb.twist_axes if twist else np.zeros((len(y), 3))
+                    om[:, 2] += y[:, 0]
+                    x = np.concatenate([x[:2], om.reshape(-1)])
             except np.linalg.LinAlgError:
                 lam *= 10.0
                 continue
@@ -217,7 +228,7 @@ def refine_pose(h, q, tr, seg, loc, tgt, w, prior=None, *, iterations=20, tol=1e
         lam = max(lam / 10.0, 1e-9)
         if gain < tol:
             break
-        r, J = pb.residuals(local, tr, jac=True, out_of_plane=out_of_plane)
+        r, J = pb.residuals(local, tr, jac=True, **kw)
     return rot.from_matrix(local), tr, (e0, e)
 
 
