@@ -3,8 +3,10 @@
 The closed-form passes (3.5) update one segment at a time from the points
 that pull it, which converges to a fixed point of the passes, not always to
 the minimum of the weighted anchor-to-point error over the whole pose. This
-module minimises, over every pulled segment's full 3D rotation and the
-root's translation parallel to the plate at once,
+module minimises, over the rotations of the segments the passes turn (those
+whose influence set, ``hierarchy.influence``, has a pulling point; about
+world Z, with their twist, or in 3D) and the root's translation parallel to
+the plate at once,
 
 ``E = sum_i w_i |P_i - A_i^xy|^2 + sum_s wk_s L_s^2 |log(R_s K_s^T)|^2
 + wt |x_root^xy - k_root^xy|^2``
@@ -26,6 +28,7 @@ import numpy as np
 from .. import rotations as rot
 from ..kinematics import Hierarchy, to_world
 from ._matrices import _matrix_rotvecs, _rotvec_matrices
+from ._model import _influence_sets
 
 #: Largest turn (radians) of one step of any segment; a longer step is scaled down.
 _MAX_TURN = 0.3
@@ -62,8 +65,10 @@ class _Problem:
         self.h, self.seg, self.loc, self.tgt = h, seg[keep], loc[keep], tgt[keep]
         self.sw = np.sqrt(w[keep])
         anc = _ancestor_table(h)
-        pulled = np.any(anc[self.seg], axis=0) if len(self.seg) else np.zeros(len(h), bool)
-        self.free = np.flatnonzero(pulled)  # segments some point moves
+        # The passes' degrees of freedom: the segments whose influence set has a pulling
+        # point (hierarchy.influence); the others keep their pose, as in the passes.
+        infl = _influence_sets(h, self.seg)
+        self.free = np.array([s for s in range(len(h)) if len(infl[s])], dtype=int)
         self.chain = anc[self.seg][:, self.free]  # (P, F) point below free segment
         depth = h.depths()
         self.levels = [np.flatnonzero(depth == k) for k in range(1, depth.max() + 1)]
