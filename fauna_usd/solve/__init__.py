@@ -27,6 +27,7 @@ Modules, in the order a pass uses them:
 - ``_newton``: the Newton step on the passes' fixed-point equations.
 - ``_model``: the model's state, influence sets, levels, one pass (3.5).
 - ``_updates``: the closed-form updates (3.5.1-3.5.3) and the twist reset.
+- ``_refine``: optional Levenberg-Marquardt refinement after the passes.
 - ``_matrices``: batched rotation matrices and rotation vectors.
 - ``across_edges``: the tracker's fit of anchors to their snakes across the edge
   (point-to-line targets, re-projected), on :func:`solve_frame`.
