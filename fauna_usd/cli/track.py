@@ -2,7 +2,8 @@
 
   fauna-usd track SHOT [--all | --frames A:B | --resume] [--snakes-only] [--both-ways]
                       [--checkpoint-every N] [--occlusion egl|analytic|none]
-                      [--solve-tolerance PX] [--key-prior W] [--key-prior-turn RAD] [--whole-frame]
+                      [--solve-tolerance PX] [--key-prior W] [--key-prior-turn RAD] [--refine N]
+                      [--whole-frame]
 
 Reads the composed stage (corrections > solve > setup), writes only
 solve.usda (atomically, checkpointed every N frames). After a complete track
@@ -20,7 +21,10 @@ pulled toward its key pose by a virtual contour point at its tip, weighed
 against its snake's points by their expected errors (the keys'
 --key-prior-turn radians, the points' measured misfit), so it follows the
 keys where its snake says little; its twist follows the keys; --key-prior 0
-gives the paper's solve. The plate is prepared only in windows padded
+gives the paper's solve. --refine N adds, after each frame's closed-form
+passes, up to N Levenberg-Marquardt steps over all its segments at once
+(off by default: better on the CMU takes and samples, worse on clean
+rounded ends; benchmarks/BENCHMARKS.md). The plate is prepared only in windows padded
 around the snakes (fauna_usd/window.py); --whole-frame prepares all of it.
 """
 
@@ -214,6 +218,8 @@ def main(argv=None) -> int:
     shot = Shot.open(a.shot, quarantine_corrupt_solve=a.all)
     if shot.quarantined_solve is not None:
         print(f"solve.usda could not be read: kept aside as {shot.quarantined_solve}; tracking every frame")
+    if a.refine < 0:
+        raise InputError(f"--refine must be 0 or more steps, got {a.refine}")
     if a.resume and a.frames:
         raise InputError("--resume continues the interrupted range; do not pass --frames with it")
     opts = TrackOptions(
