@@ -77,6 +77,17 @@ class SolveOptions:
         every influence is "own". None: the paper's plain passes.
     acceleration_memory : int
         Number of previous passes the extrapolation combines (default 5).
+    refine_iterations : int
+        After the passes, at most this many Levenberg-Marquardt steps over
+        every pulled segment's 3D rotation and the root's plate translation
+        at once, on the passes' weighted anchor-to-point error plus the key
+        prior as residuals (``fauna_usd.solve._refine``); 0 (default): none.
+        Each segment turns about world Z, in 3D where points drive
+        out-of-plane updates.
+    refine_twist : bool
+        In the refinement, also turn segments about their own longitudinal
+        axes (twist; seen only through off-axis children such as a chest's
+        shoulders, the key prior holds it). Default False.
     """
 
     tolerance: float | None = None
@@ -89,6 +100,8 @@ class SolveOptions:
     root_pivot: str = "centroid"
     acceleration: str | None = "auto"
     acceleration_memory: int = 5
+    refine_iterations: int = 0
+    refine_twist: bool = False
 
     def __post_init__(self):
         if self.acceleration not in ACCELERATIONS:
@@ -101,6 +114,8 @@ class SolveOptions:
             raise InputError(f"robust must be one of {ROBUST_MODES}, got {self.robust!r}")
         if self.tolerance is not None and not self.tolerance > 0:
             raise InputError(f"tolerance must be positive (world units), got {self.tolerance}")
+        if int(self.refine_iterations) < 0:
+            raise InputError(f"refine_iterations must be non-negative, got {self.refine_iterations}")
         if int(self.max_passes) < 1:
             raise InputError(f"max_passes must be at least 1, got {self.max_passes}")
         if self.robust_k is not None and not self.robust_k > 0:

@@ -8,6 +8,7 @@ and poses world units (X right, Y up, Z toward the viewer).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -189,7 +190,7 @@ def solve_snakes(
         wr, wp = forward_kinematics(h, r, t)
         return anchor_world(wr, wp, segs, local, plate_depth=plate_depth)[:, :2]
 
-    def run(r, t, goal, **extra):
+    def run(r, t, goal, options=solve_options, **extra):
         """One closed-form solve of the frame's points toward ``goal`` from pose ``(t, r)``."""
         return (solver or solve_frame)(
             h,
@@ -202,7 +203,7 @@ def solve_snakes(
             in_plane=flags["in_plane"],
             out_of_plane=flags["out_of_plane"],
             weights=weights,
-            options=solve_options,
+            options=options,
             **extra,
         )
 
@@ -211,7 +212,11 @@ def solve_snakes(
     extra = {} if prior is None else {"prior": prior}
     n_s = var = None
     if prior is not None and prior_turn is not None and np.any(body):
-        first = run(r, t, targets)
+        # The misfit is the passes' (the refinement, if any, is for the solve with the prior).
+        first_options = solve_options
+        if solve_options is not None and solve_options.refine_iterations:
+            first_options = dataclasses.replace(solve_options, refine_iterations=0)
+        first = run(r, t, targets, options=first_options)
         t, r = np.asarray(first.root_translation, float), np.asarray(first.rotations, float)
         w_eff = np.asarray(first.weights, float) * body
         sb = np.where(body, segs, 0)
