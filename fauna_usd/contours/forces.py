@@ -253,9 +253,13 @@ def colour_features(prepared, rows, cols) -> np.ndarray:
     distance of 0.1 is a tenth of the black-to-white range, and two colours
     of one luma and opposite hues are 1 apart. Unfiltered frame colours.
     """
-    g = prepared.grey[rows, cols].astype(float) / 255.0
-    s = 0.5 * prepared.saturation[rows, cols].astype(float)
-    h = np.radians(prepared.hue[rows, cols].astype(float))
+    return _features(prepared.grey[rows, cols], prepared.saturation[rows, cols], prepared.hue[rows, cols])
+
+
+def _features(grey, saturation, hue) -> np.ndarray:
+    g = grey.astype(float) / 255.0
+    s = 0.5 * saturation.astype(float)
+    h = np.radians(hue.astype(float))
     return np.stack([g, s * np.cos(h), s * np.sin(h)], axis=-1)
 
 
@@ -316,6 +320,7 @@ def side_match(
     width: float,
     sigma,
     outside: str = "learned",
+    targets: tuple | None = None,
 ) -> np.ndarray:
     """How well an edge at each candidate position looks like the learned one, 0..1.
 
@@ -347,26 +352,34 @@ def side_match(
         Strip width, pixels.
     sigma : float or ndarray (N,)
         Colour tolerance (``fauna:sideSigma``).
+    targets : tuple, optional
+        :func:`side_targets` of ``means``, ``spreads``, ``inside``, ``sigma``.
 
     Returns
     -------
     ndarray (N, M)
     """
     pos = np.asarray(positions, float)
-    n = np.asarray(normals, float)
-    nb = np.broadcast_to(n[:, None, :], pos.shape)
-    cur = _strips(prepared, pos, nb, width).mean(axis=-2)  # (N, M, 2, 3)
-    idx = np.arange(len(n))
-    ins = np.asarray(inside, np.intp)
-    out = 1 - ins
-    sig2 = np.asarray(spreads, float) ** 2 + np.asarray(sigma, float).reshape(-1, 1) ** 2
-    m_in, m_out = means[idx, ins], means[idx, out]  # (N, 3)
-    s_in, s_out = sig2[idx, ins][:, None], sig2[idx, out][:, None]  # (N, 1)
-    c_in = np.where(ins[:, None, None] == 0, cur[:, :, 0], cur[:, :, 1])
-    c_out = np.where(ins[:, None, None] == 0, cur[:, :, 1], cur[:, :, 0])
-    d_in = np.sum((c_in - m_in[:, None]) ** 2, axis=-1) / s_in
-    d_out = np.sum((c_out - m_out[:, None]) ** 2, axis=-1) / s_out
-    d_oi = np.sum((c_out - m_in[:, None]) ** 2, axis=-1) / s_in
+    k, m = pos.shape[:2]
+    nrm = np.asarray(normals, float)
+    # One flat axis of all k * m candidates, last (long inner loops); the numbers
+    # and their order of operations are those of the (..., 2, S, 3) layout of
+    # :func:`_strips`.
+    x, y = pos[..., 0].reshape(-1), pos[..., 1].reshape(-1)
+    nx, ny = np.repeat(nrm[:, 0], m), np.repeat(nrm[:, 1], m)
+    m_in, m_out, s_in, s_out, first = targets or side_targets(means, spreads, inside, sigma)
+    m_in, m_out = np.repeat(m_in, m, axis=1), np.repeat(m_out, m, axis=1)
+    s_in, s_out, first = np.repeat(s_in, m), np.repeat(s_out, m), np.repeat(first, m)
+    d = _strip_offsets(width)
+    sd = (np.array([1.0, -1.0])[:, None] * d[None, :]).reshape(-1, 1)  # (2S, 1) side * distance
+    r, c = _pixel(prepared.shape, np.stack([x + sd * nx, y + sd * ny], axis=-1))
+    cur = colour_features(prepared, r, c)  # (2S, P, 3)
+    cur = [cur[..., j].reshape(2, len(d), -1).mean(axis=1) for j in range(3)]  # 3 x (2, P)
+    c_in = [np.where(first, cj[0], cj[1]) for cj in cur]
+    c_out = [np.where(first, cj[1], cj[0]) for cj in cur]
+    d_in = _sum3([(c_in[j] - m_in[j]) ** 2 for j in range(3)]) / s_in
+    d_out = _sum3([(c_out[j] - m_out[j]) ** 2 for j in range(3)]) / s_out
+    d_oi = _sum3([(c_out[j] - m_in[j]) ** 2 for j in range(3)]) / s_in
     unlike = 1.0 - np.exp(-0.5 * d_oi)
     if outside == "unlike":
         match = np.exp(-0.5 * d_in) * unlike
@@ -376,16 +389,48 @@ def side_match(
         raise ValueError(f"outside: got {outside!r}, expected 'learned' or 'unlike'")
     img = prepared.intensity
     h, w = img.shape
-    r, c = _pixel(img.shape, pos)
+    r, c = _pixel(img.shape, np.stack([x, y], axis=-1))
     gx = img[r, np.minimum(c + 1, w - 1)] - img[r, np.maximum(c - 1, 0)]
     gy = img[np.minimum(r + 1, h - 1), c] - img[np.maximum(r - 1, 0), c]
     g = np.hypot(gx, gy)
-    cos = np.abs(gx * nb[..., 0] + gy * nb[..., 1]) / np.maximum(g, 1e-9)
-    return match * np.where(g > 1e-9, cos, 0.0)
+    cos = np.abs(gx * nx + gy * ny) / np.maximum(g, 1e-9)
+    return (match * np.where(g > 1e-9, cos, 0.0)).reshape(k, m)
+
+
+def _sum3(t):
+    """``(t[0] + t[1]) + t[2]``: the order :func:`numpy.sum` over the colour axis adds in."""
+    return (t[0] + t[1]) + t[2]
+
+
+def side_targets(means, spreads, inside, sigma) -> tuple:
+    """The learned side colours :func:`side_match` compares with, per point.
+
+    Returns ``(m_in, m_out, s_in, s_out, first)``: the inside and outside
+    mean colours ``(3, N)``, the squared tolerances ``spread^2 + sigma^2``
+    ``(N,)``, and ``first`` ``(N,)`` True where the inside is side 0.
+    They depend on the snake only: compute them once per snap (``targets=``).
+    """
+    means = np.asarray(means, float)
+    idx = np.arange(len(means))
+    ins = np.asarray(inside, np.intp)
+    out = 1 - ins
+    sig2 = np.asarray(spreads, float) ** 2 + np.asarray(sigma, float).reshape(-1, 1) ** 2
+    m_in, m_out = means[idx, ins].T, means[idx, out].T  # (3, N)
+    return m_in, m_out, sig2[idx, ins], sig2[idx, out], ins == 0
 
 
 def side_intensity_force(
-    prepared, points: np.ndarray, normals: np.ndarray, means, spreads, inside, *, weight, width: float, sigma
+    prepared,
+    points: np.ndarray,
+    normals: np.ndarray,
+    means,
+    spreads,
+    inside,
+    *,
+    weight,
+    width: float,
+    sigma,
+    targets: tuple | None = None,
 ) -> np.ndarray:
     """The intensity force on the edge energy weighted by the side match (N, 2).
 
@@ -395,14 +440,25 @@ def side_intensity_force(
     normal and learned sides; the force is the gradient of that bilinear
     function, as in :func:`intensity_force`. Only the 4 corners of each
     point are looked at (no full-frame image). ``weight`` 0 gives
-    :func:`intensity_force` exactly.
+    :func:`intensity_force` exactly. ``targets``: as in
+    :func:`side_match`.
     """
     energy = prepared.energy
     r0, c0, fx, fy = _cells(energy.shape, points)
     rr = np.stack([r0, r0, r0 + 1, r0 + 1], axis=1)
     cc = np.stack([c0, c0 + 1, c0, c0 + 1], axis=1)
     centres = np.stack([cc + 0.5, rr + 0.5], axis=-1).astype(float)  # (N, 4, 2)
-    m = side_match(prepared, centres, normals, means, spreads, inside, width=width, sigma=sigma)
+    m = side_match(
+        prepared,
+        centres,
+        normals,
+        means,
+        spreads,
+        inside,
+        width=width,
+        sigma=sigma,
+        targets=targets,
+    )
     wgt = np.asarray(weight, float).reshape(-1, 1)
     e = energy[rr, cc] * (1.0 - wgt + wgt * m)
     _, grad = _bilinear(e[:, 0], e[:, 1], e[:, 2], e[:, 3], fx, fy)

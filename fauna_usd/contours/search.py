@@ -33,6 +33,7 @@ __all__ = [
     "keep_spacing",
     "search_along_normals",
     "search_frame",
+    "search_snakes",
 ]
 
 #: Cost of a difference of one point spacing between the offsets of two
@@ -95,35 +96,106 @@ def search_along_normals(
     score : ndarray (K,)
         The edge score (energy times side match, 0..1) where each point went.
     """
-    pts = np.asarray(points, float)
-    k = len(pts)
+    return search_snakes([points], prepared, [params], [reference], [visible], step=step, smooth=smooth)[0]
+
+
+def _band(pts, params, reference, step):
+    """The offsets along the normals a snake is searched at, or None (no search)."""
     sd = reference.sides
+    k = len(pts)
     if params.search <= 0 or sd is None or sd.means.shape[0] != k or k < 2:
-        return pts.copy(), np.zeros(k)
+        return None
     spacing = _spacing(reference, pts)
     if not (np.isfinite(spacing) and spacing > 1e-6):  # coincident points: no scale to search at
-        return pts.copy(), np.zeros(k)
+        return None
     band = params.search * spacing
-    offs = np.arange(-band, band + 1e-9, step)
-    n = polyline_normals(pts)
-    cand = pts[:, None, :] + offs[None, :, None] * n[:, None, :]  # (K, M, 2)
-    e, _ = F.bilinear_gradient(prepared.energy, cand.reshape(-1, 2))
-    e = np.clip(e.reshape(k, -1), 0.0, None)
-    m = F.side_match(
-        prepared,
-        cand,
-        n,
-        sd.means,
-        sd.spreads,
-        np.full(k, sd.inside),
-        width=sd.width,
-        sigma=params.side_sigma,
-    )
-    score = e * m
+    return spacing, np.arange(-band, band + 1e-9, step)
+
+
+def search_snakes(
+    points_list,
+    prepared,
+    params_list,
+    references,
+    visible_list=None,
+    *,
+    step: float = SEARCH_STEP,
+    smooth: float = SEARCH_SMOOTH,
+) -> list:
+    """:func:`search_along_normals` for several snakes, their candidates scored together.
+
+    The edge energy and side match of all snakes' candidates are sampled in
+    one call each (the same numbers as snake by snake); the offsets are then
+    chosen per snake. Returns a list of ``(points, score)`` as
+    :func:`search_along_normals` does.
+    """
+    vis = visible_list if visible_list is not None else [None] * len(points_list)
+    pts_list = [np.asarray(p, float) for p in points_list]
+    setups, cands, rows = [], [], []
+    for pts, prm, ref in zip(pts_list, params_list, references):
+        band = _band(pts, prm, ref, step)
+        setups.append(band)
+        if band is None:
+            continue
+        n = polyline_normals(pts)
+        cand = pts[:, None, :] + band[1][None, :, None] * n[:, None, :]  # (K, M, 2)
+        setups[-1] = (*band, n, cand)
+        cands.append(cand)
+        rows.append((n, ref.sides, prm.side_sigma, len(band[1])))
+    scores = iter(_scores(prepared, cands, rows) if cands else [])
+    out = []
     h, w = prepared.energy.shape
-    score[(cand[..., 0] < 0) | (cand[..., 0] > w) | (cand[..., 1] < 0) | (cand[..., 1] > h)] = 0.0
-    if visible is not None:
-        score[~np.asarray(visible, bool)] = 0.0
+    for pts, band, v in zip(pts_list, setups, vis):
+        k = len(pts)
+        if band is None:
+            out.append((pts.copy(), np.zeros(k)))
+            continue
+        spacing, offs, n, cand = band
+        score = next(scores)
+        score[(cand[..., 0] < 0) | (cand[..., 0] > w) | (cand[..., 1] < 0) | (cand[..., 1] > h)] = 0.0
+        if v is not None:
+            score[~np.asarray(v, bool)] = 0.0
+        idx = _choose(score, offs, spacing, smooth)
+        t = offs[idx]
+        moved = np.clip(pts + t[:, None] * n, 0.0, [w, h])
+        out.append((moved, score[np.arange(k), idx]))
+    return out
+
+
+def _scores(prepared, cands, rows):
+    """Edge energy times side match of every snake's candidates ``(K_s, M_s, 2)``,
+    sampled for all snakes at once (one call per strip width)."""
+    flat = np.concatenate([c.reshape(-1, 2) for c in cands])
+    e, _ = F.bilinear_gradient(prepared.energy, flat)
+    e = np.clip(e, 0.0, None)
+    reps = [m for *_, m in rows]
+    nrm = np.concatenate([np.repeat(n, m, axis=0) for (n, *_), m in zip(rows, reps)])
+    means = np.concatenate([np.repeat(sd.means, m, axis=0) for (_, sd, *_), m in zip(rows, reps)])
+    spreads = np.concatenate([np.repeat(sd.spreads, m, axis=0) for (_, sd, *_), m in zip(rows, reps)])
+    inside = np.concatenate([np.full(len(c) * m, r[1].inside) for c, r, m in zip(cands, rows, reps)])
+    sigma = np.concatenate([np.full(len(c) * m, r[2], float) for c, r, m in zip(cands, rows, reps)])
+    width = np.concatenate([np.full(len(c) * m, r[1].width, float) for c, r, m in zip(cands, rows, reps)])
+    match = np.empty(len(flat))
+    for wd in np.unique(width):
+        s = width == wd
+        match[s] = F.side_match(
+            prepared,
+            flat[s][:, None, :],
+            nrm[s],
+            means[s],
+            spreads[s],
+            inside[s],
+            width=float(wd),
+            sigma=sigma[s],
+        )[:, 0]
+    score = e * match
+    ends = np.cumsum([0] + [c.shape[0] * c.shape[1] for c in cands])
+    return [score[a:b].reshape(c.shape[:2]) for a, b, c in zip(ends[:-1], ends[1:], cands)]
+
+
+def _choose(score, offs, spacing, smooth):
+    """Index into ``offs`` of each point's chosen offset (dynamic programming)."""
+    k = len(score)
     # Re-acquisition, not re-placement: a point that is already on an edge like the
     # subject's (a score of at least SEARCH_FOUND within one spacing) keeps to it;
     # only the points the carry left off any such edge look over the whole band.
@@ -144,18 +216,12 @@ def search_along_normals(
     idx[-1] = best[np.argmin(np.abs(offs[best]))]
     for i in range(k - 1, 0, -1):
         idx[i - 1] = back[i, idx[i]]
-    t = offs[idx]
-    moved = np.clip(pts + t[:, None] * n, 0.0, [w, h])
-    return moved, score[np.arange(k), idx]
+    return idx
 
 
 def search_frame(points_list, prepared, params_list, references, visible_list=None) -> list:
     """:func:`search_along_normals` for every snake of a frame (list of (K_s, 2))."""
-    vis = visible_list if visible_list is not None else [None] * len(points_list)
-    return [
-        search_along_normals(p, prepared, prm, ref, visible=v)[0]
-        for p, prm, ref, v in zip(points_list, params_list, references, vis)
-    ]
+    return [p for p, _ in search_snakes(points_list, prepared, params_list, references, visible_list)]
 
 
 def keep_spacing(points, reference: Reference) -> np.ndarray:

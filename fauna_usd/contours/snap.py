@@ -17,6 +17,7 @@ import numpy as np
 from ..errors import InputError
 from . import forces as F
 from .params import Reference, SnakeParams, check_points, polyline_normals
+from .snap_static import side_on, snap_static
 
 
 @dataclass(frozen=True)
@@ -106,17 +107,6 @@ def prm_search(params, reference) -> bool:
     )
 
 
-def _side_inputs(params_list, references):
-    """Per snake: whether the side term acts (weight > 0 and sides learned)."""
-    return np.array(
-        [
-            p.side > 0 and r.sides is not None and r.sides.means.shape[0] == r.n_points
-            for p, r in zip(params_list, references)
-        ],
-        bool,
-    )
-
-
 def side_weights(points_list, prepared, params_list, references, offsets) -> list:
     """Side factor ``1 - w + w * match`` of each snake's points at normal offsets.
 
@@ -124,28 +114,39 @@ def side_weights(points_list, prepared, params_list, references, offsets) -> lis
     ``(K_s, M)`` array (ones where the side term is off). Used by
     :func:`refine_across` and the band search of ``snake auto``.
     """
-    out = []
-    on = _side_inputs(params_list, references)
+    on = side_on(params_list, references)
     offsets = np.asarray(offsets, float)
-    for k, pts in enumerate(points_list):
-        pts = np.asarray(pts, float)
-        if not on[k]:
-            out.append(np.ones((len(pts), len(offsets))))
-            continue
-        p, sd = params_list[k], references[k].sides
-        nrm = polyline_normals(pts)
-        pos = pts[:, None, :] + offsets[None, :, None] * nrm[:, None, :]
+    pts = [np.asarray(p, float) for p in points_list]
+    out = [np.ones((len(p), len(offsets))) for p in pts]
+    if not np.any(on):
+        return out
+    ks = np.flatnonzero(on)  # all snakes' points sampled together, one call per strip width
+    sds = [references[k].sides for k in ks]
+    nrm = [polyline_normals(pts[k]) for k in ks]
+    width = np.array([sd.width for sd in sds])
+    for wd in np.unique(width):
+        sel = [i for i in range(len(ks)) if width[i] == wd]
+        n = np.concatenate([nrm[i] for i in sel])
+        p = np.concatenate([pts[ks[i]] for i in sel])
+        pos = p[:, None, :] + offsets[None, :, None] * n[:, None, :]
         m = F.side_match(
             prepared,
             pos,
-            nrm,
-            sd.means,
-            sd.spreads,
-            np.full(len(pts), sd.inside),
-            width=sd.width,
-            sigma=p.side_sigma,
+            n,
+            np.concatenate([sds[i].means for i in sel]),
+            np.concatenate([sds[i].spreads for i in sel]),
+            np.concatenate([np.full(len(pts[ks[i]]), sds[i].inside) for i in sel]),
+            width=float(wd),
+            sigma=np.concatenate(
+                [np.full(len(pts[ks[i]]), params_list[ks[i]].side_sigma, float) for i in sel]
+            ),
         )
-        out.append(1.0 - p.side + p.side * m)
+        start = 0
+        for i in sel:
+            k, c = ks[i], len(pts[ks[i]])
+            side = params_list[k].side
+            out[k] = 1.0 - side + side * m[start : start + c]
+            start += c
     return out
 
 
@@ -158,6 +159,7 @@ def total_force(
     visible: np.ndarray,
     *,
     samples_per_edge: int = 0,
+    static=None,
 ) -> np.ndarray:
     """Weighted sum of the five forces at every point (N, 2), pixels.
 
@@ -168,71 +170,56 @@ def total_force(
     ``.sides``) the intensity force at the points is
     :func:`fauna_usd.contours.forces.side_intensity_force` (edge samples,
     ``samples_per_edge``, keep the plain energy).
+    ``static``: the frame's :func:`~fauna_usd.contours.snap_static.snap_static`
+    (built here when not given; :func:`snap_frame` builds it once per frame).
     """
     so = packed.snake_of
-    w = {
-        k: np.array([getattr(p, k) for p in params_list], float)
-        for k in ("intensity", "hue", "gravity", "length", "angle")
-    }
+    st = static if static is not None else snap_static(packed, prepared, params_list, references)
+    w = st.weights
     total = np.zeros_like(points)
     if np.any(w["intensity"]):
         f_int = F.intensity_force(prepared.energy, points, packed.edges, samples_per_edge=samples_per_edge)
-        on = _side_inputs(params_list, references)
-        if np.any(on):
-            pts_on = on[so]
-            idx = np.flatnonzero(pts_on)
-            nrm = packed_normals(points, packed)[idx]
-            sub = [(k, references[k].sides) for k in np.flatnonzero(on)]
-            means = np.concatenate([sd.means for _, sd in sub])
-            spreads = np.concatenate([sd.spreads for _, sd in sub])
-            inside = np.concatenate([np.full(len(sd.means), sd.inside) for _, sd in sub])
-            widths = np.concatenate([np.full(len(sd.means), sd.width) for _, sd in sub])
-            weight = np.array([p.side for p in params_list])[so[idx]]
-            sigma = np.array([p.side_sigma for p in params_list])[so[idx]]
-            for wd in np.unique(widths):
-                m = widths == wd
+        if st.groups:
+            nrm = packed_normals(points, packed)
+            for g in st.groups:
                 f_side = F.side_intensity_force(
                     prepared,
-                    points[idx[m]],
-                    nrm[m],
-                    means[m],
-                    spreads[m],
-                    inside[m],
-                    weight=weight[m],
-                    width=float(wd),
-                    sigma=sigma[m],
+                    points[g.points],
+                    nrm[g.points],
+                    g.means,
+                    g.spreads,
+                    g.inside,
+                    weight=g.weight,
+                    width=g.width,
+                    sigma=g.sigma,
+                    targets=g.targets,
                 )
                 if samples_per_edge > 0:  # keep the edge samples' share of the plain force
-                    _, plain = F.bilinear_gradient(prepared.energy, points[idx[m]])
-                    f_side = f_int[idx[m]] + (f_side - plain)
-                f_int[idx[m]] = f_side
+                    _, plain = F.bilinear_gradient(prepared.energy, points[g.points])
+                    f_side = f_int[g.points] + (f_side - plain)
+                f_int[g.points] = f_side
         total += w["intensity"][so, None] * f_int
     if np.any(w["hue"]):
-        hues = np.concatenate([r.hues for r in references])
-        total += w["hue"][so, None] * F.hue_force(prepared.hue, points, hues)
+        total += w["hue"][so, None] * F.hue_force(prepared.hue, points, st.hues)
     if np.any(w["gravity"]):
-        dirs = np.stack([p.gravity_unit for p in params_list])
-        total += w["gravity"][so, None] * dirs[so]
+        total += w["gravity"][so, None] * st.gravity[so]
     total = np.where(visible[:, None], total, 0.0)
     if np.any(w["angle"]) and len(packed.triplets):
-        ref_angles = np.concatenate([r.angles for r in references])
         total += F.angle_force(
-            points, packed.triplets, ref_angles, triplet_weights=w["angle"][packed.triplet_snake]
+            points, packed.triplets, st.ref_angles, triplet_weights=w["angle"][packed.triplet_snake]
         )
     if np.any(w["length"]) and len(packed.edges):
-        ref_lengths = np.concatenate([r.lengths for r in references])
-        modes = np.array([p.length_mode == "relative" for p in params_list])
         ew = w["length"][packed.edge_snake]
-        rel = modes[packed.edge_snake]
+        rel = st.relative
         if np.any(~rel):
             total += F.length_force(
-                points, packed.edges, ref_lengths, mode="absolute", edge_weights=np.where(rel, 0.0, ew)
+                points, packed.edges, st.ref_lengths, mode="absolute", edge_weights=np.where(rel, 0.0, ew)
             )
         if np.any(rel):
             total += F.length_force(
                 points,
                 packed.edges,
-                ref_lengths,
+                st.ref_lengths,
                 mode="relative",
                 prev_edge=packed.prev_edge,
                 next_edge=packed.next_edge,
@@ -329,12 +316,22 @@ def snap_frame(
             from .search import keep_spacing
 
             p = keep_spacing(p, ref)
-        if its > 0 and prm_search(params_list[k], ref):
-            from .search import search_along_normals
-
-            p = search_along_normals(p, prepared, params_list[k], ref, visible=v)[0]
         pts.append(p)
         vis.append(v)
+    its = [p.snap_iterations if max_iterations is None else max_iterations for p in params_list]
+    look = [k for k in range(s) if its[k] > 0 and prm_search(params_list[k], references[k])]
+    if look:  # all snakes' candidates sampled together
+        from .search import search_snakes
+
+        found = search_snakes(
+            [pts[k] for k in look],
+            prepared,
+            [params_list[k] for k in look],
+            [references[k] for k in look],
+            [vis[k] for k in look],
+        )
+        for k, (p, _) in zip(look, found):
+            pts[k] = p
     packed = pack([len(p) for p in pts])
     points = np.concatenate(pts).astype(float)
     visible = np.concatenate(vis)
@@ -344,9 +341,17 @@ def snap_frame(
     )
     iterations = np.zeros(s, int)
     active = limit > 0
+    static = snap_static(packed, prepared, params_list, references) if np.any(active) else None
     while np.any(active):
         step = total_force(
-            points, packed, prepared, params_list, references, visible, samples_per_edge=samples_per_edge
+            points,
+            packed,
+            prepared,
+            params_list,
+            references,
+            visible,
+            samples_per_edge=samples_per_edge,
+            static=static,
         )
         norm = np.linalg.norm(step, axis=1)
         scale = np.where(norm > max_step, max_step / np.where(norm > 0, norm, 1.0), 1.0)
