@@ -368,18 +368,20 @@ def side_match(
     x, y = pos[..., 0].reshape(-1), pos[..., 1].reshape(-1)
     nx, ny = np.repeat(nrm[:, 0], m), np.repeat(nrm[:, 1], m)
     m_in, m_out, s_in, s_out, first = targets or side_targets(means, spreads, inside, sigma)
-    m_in, m_out = np.repeat(m_in, m, axis=1), np.repeat(m_out, m, axis=1)
-    s_in, s_out, first = np.repeat(s_in, m), np.repeat(s_out, m), np.repeat(first, m)
+    if m > 1 and len(s_in) == k:  # per point: repeat for the point's candidates
+        m_in, m_out = np.repeat(m_in, m, axis=1), np.repeat(m_out, m, axis=1)
+        s_in, s_out, first = np.repeat(s_in, m), np.repeat(s_out, m), np.repeat(first, m)
     d = _strip_offsets(width)
     sd = (np.array([1.0, -1.0])[:, None] * d[None, :]).reshape(-1, 1)  # (2S, 1) side * distance
-    r, c = _pixel(prepared.shape, np.stack([x + sd * nx, y + sd * ny], axis=-1))
-    cur = colour_features(prepared, r, c)  # (2S, P, 3)
-    cur = [cur[..., j].reshape(2, len(d), -1).mean(axis=1) for j in range(3)]  # 3 x (2, P)
-    c_in = [np.where(first, cj[0], cj[1]) for cj in cur]
-    c_out = [np.where(first, cj[1], cj[0]) for cj in cur]
-    d_in = _sum3([(c_in[j] - m_in[j]) ** 2 for j in range(3)]) / s_in
-    d_out = _sum3([(c_out[j] - m_out[j]) ** 2 for j in range(3)]) / s_out
-    d_oi = _sum3([(c_out[j] - m_in[j]) ** 2 for j in range(3)]) / s_in
+    h, w = prepared.shape
+    r = _index(y + sd * ny, h)
+    c = _index(x + sd * nx, w)
+    cur = _strip_mean(_colour_channels(prepared, r, c).reshape(3, 2, len(d), -1))  # (3, 2, P)
+    c_in = np.where(first, cur[:, 0], cur[:, 1])  # (3, P)
+    c_out = np.where(first, cur[:, 1], cur[:, 0])
+    d_in = _sum3((c_in - m_in) ** 2) / s_in
+    d_out = _sum3((c_out - m_out) ** 2) / s_out
+    d_oi = _sum3((c_out - m_in) ** 2) / s_in
     unlike = 1.0 - np.exp(-0.5 * d_oi)
     if outside == "unlike":
         match = np.exp(-0.5 * d_in) * unlike
@@ -389,7 +391,7 @@ def side_match(
         raise ValueError(f"outside: got {outside!r}, expected 'learned' or 'unlike'")
     img = prepared.intensity
     h, w = img.shape
-    r, c = _pixel(img.shape, np.stack([x, y], axis=-1))
+    r, c = _index(y, h), _index(x, w)
     gx = img[r, np.minimum(c + 1, w - 1)] - img[r, np.maximum(c - 1, 0)]
     gy = img[np.minimum(r + 1, h - 1), c] - img[np.maximum(r - 1, 0), c]
     g = np.hypot(gx, gy)
@@ -397,18 +399,41 @@ def side_match(
     return (match * np.where(g > 1e-9, cos, 0.0)).reshape(k, m)
 
 
+def _index(v, n):
+    """Nearest pixel index of coordinates ``v``, clipped to ``0 .. n - 1`` (as :func:`_pixel`)."""
+    return np.minimum(np.maximum(np.floor(v).astype(np.intp), 0), n - 1)
+
+
+def _colour_channels(prepared, rows, cols):
+    """The three :func:`colour_features` channels of pixels ``[rows, cols]``, first (3, ...)."""
+    g = prepared.grey[rows, cols].astype(float) / 255.0
+    s = 0.5 * prepared.saturation[rows, cols].astype(float)
+    h = np.radians(prepared.hue[rows, cols].astype(float))
+    return np.stack([g, s * np.cos(h), s * np.sin(h)])
+
+
+def _strip_mean(f):
+    """Mean over axis 2 of ``f`` (3, 2, S, P), adding the samples in order as :func:`numpy.mean` does."""
+    total = f[:, :, 0]
+    for i in range(1, f.shape[2]):
+        total = total + f[:, :, i]
+    return total / f.shape[2]
+
+
 def _sum3(t):
     """``(t[0] + t[1]) + t[2]``: the order :func:`numpy.sum` over the colour axis adds in."""
     return (t[0] + t[1]) + t[2]
 
 
-def side_targets(means, spreads, inside, sigma) -> tuple:
+def side_targets(means, spreads, inside, sigma, per: int = 1) -> tuple:
     """The learned side colours :func:`side_match` compares with, per point.
 
     Returns ``(m_in, m_out, s_in, s_out, first)``: the inside and outside
     mean colours ``(3, N)``, the squared tolerances ``spread^2 + sigma^2``
     ``(N,)``, and ``first`` ``(N,)`` True where the inside is side 0.
     They depend on the snake only: compute them once per snap (``targets=``).
+    ``per`` > 1: each repeated for that many candidates of each point
+    (``(3, N * per)``, ..., for ``positions`` of ``(N, per, 2)``).
     """
     means = np.asarray(means, float)
     idx = np.arange(len(means))
@@ -416,7 +441,8 @@ def side_targets(means, spreads, inside, sigma) -> tuple:
     out = 1 - ins
     sig2 = np.asarray(spreads, float) ** 2 + np.asarray(sigma, float).reshape(-1, 1) ** 2
     m_in, m_out = means[idx, ins].T, means[idx, out].T  # (3, N)
-    return m_in, m_out, sig2[idx, ins], sig2[idx, out], ins == 0
+    t = m_in, m_out, sig2[idx, ins], sig2[idx, out], ins == 0
+    return tuple(np.repeat(v, per, axis=-1) for v in t) if per > 1 else t
 
 
 def side_intensity_force(

@@ -101,7 +101,9 @@ def snap_static(packed, prepared, params_list, references) -> SnapStatic:
                     inside=inside[m],
                     weight=weight[m],
                     sigma=sigma[m],
-                    targets=F.side_targets(means[m], spreads[m], inside[m], sigma[m]),
+                    targets=F.side_targets(
+                        means[m], spreads[m], inside[m], sigma[m], per=4
+                    ),  # 4 cell corners
                 )
             )
     return SnapStatic(
