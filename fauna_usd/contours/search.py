@@ -52,8 +52,9 @@ SEARCH_STEP = 0.5
 def _spacing(reference: Reference, points: np.ndarray) -> float:
     """The snake's point spacing, pixels: the median reference edge length."""
     ref = np.asarray(reference.lengths, float)
-    if len(ref) and np.median(ref) > 0:
-        return float(np.median(ref))
+    med = np.median(ref) if len(ref) else 0.0
+    if med > 0:
+        return float(med)
     d = np.linalg.norm(np.diff(points, axis=0), axis=1)
     return float(np.median(d)) if len(d) else 0.0
 
