@@ -224,7 +224,7 @@ def main(argv=None) -> int:
     )
     p.add_argument(
         "--refine",
-        type=int,
+        type=bounded_int(min=0, max=1000),
         default=0,
         metavar="N",
         help="after each frame's closed-form passes, at most N Levenberg-Marquardt steps "
@@ -240,8 +240,6 @@ def main(argv=None) -> int:
     shot = Shot.open(a.shot, quarantine_corrupt_solve=a.all)
     if shot.quarantined_solve is not None:
         print(f"solve.usda could not be read: kept aside as {shot.quarantined_solve}; tracking every frame")
-    if a.refine < 0:
-        raise InputError(f"--refine must be 0 or more steps, got {a.refine}")
     if a.resume and a.frames:
         raise InputError("--resume continues the interrupted range; do not pass --frames with it")
     opts = TrackOptions(
