@@ -132,7 +132,11 @@ class TrackOptions:
         Levenberg-Marquardt steps over all the pulled segments' turns and the
         root's plate translation at once, on the same weighted
         anchor-to-point error plus the key prior
-        (:attr:`fauna_usd.solve.SolveOptions.refine_iterations`). 0: none.
+        (:attr:`fauna_usd.solve.SolveOptions.refine_iterations`). 0: none
+        (the paper's closed-form solve alone). Default 20: measured better
+        with the 2026-12-18 contour defaults on the three CMU takes and on the
+        dancer and quadruped samples, worse on the playground sample and on
+        the clean figure shot (README, "What has been measured").
     solver : callable, optional
         Replaces :func:`fauna_usd.solve.solve_frame` (same signature and
         result fields), e.g. a generic least-squares fit for comparison
@@ -173,7 +177,7 @@ class TrackOptions:
     key_prior_turn: float | None = 0.25
     interval_sweeps: int = 0
     interval_turn: float | None = None
-    solve_refine: int = 0
+    solve_refine: int = 20
     solver: Callable | None = None
     incremental: bool = False
     window: bool = True

@@ -109,7 +109,10 @@ FIGURE_FRAMES = 24
 #: The tracker settings of the figure shot: its snakes wrap the free ends of the segments and
 #: the motion is smooth, so across-edge fitting and constant-velocity prediction (both
 #: documented options of the tracker).
-FIGURE_OPTIONS = dict(across_edges=True, velocity=1.0)
+#: The figure shot measures the closed-form passes (the paper's solve): the joint refinement
+#: (``solve_refine``, the default since 2026-12-18) is worse on this clean three-segment shot
+#: (2-4 degrees mean against under 1; README, "What has been measured").
+FIGURE_OPTIONS = dict(across_edges=True, velocity=1.0, solve_refine=0)
 
 
 @pytest.fixture(scope="session")

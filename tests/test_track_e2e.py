@@ -152,6 +152,8 @@ def test_killed_track_resumes_to_the_same_result(tracked, shot_dir):
         "--across-edges",
         "--velocity",
         "1",
+        "--refine",
+        "0",
     ]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120

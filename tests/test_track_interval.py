@@ -244,7 +244,7 @@ def _eval(shot, out):
 
 
 def _one_way_and_interval(tmp_path, synth_args):
-    """Synth a shot, track a copy one way (the default) and the shot with ``--interval-sweeps 1``."""
+    """Synth a shot, track a copy one way and the shot with ``--interval-sweeps 1`` (both ``--refine 0``)."""
     import shutil
 
     from conftest import run_cli
@@ -253,8 +253,11 @@ def _one_way_and_interval(tmp_path, synth_args):
     run_cli("synth", *synth_args, "--out", shot, "--snakes", "auto", "--size", "320x240", check=True)
     one = tmp_path / "one"
     shutil.copytree(shot, one)
-    run_cli("track", one, check=True)
-    run_cli("track", shot, "--interval-sweeps", "1", check=True)
+    # Both with the closed-form passes alone (--refine 0), as the interval solve was measured:
+    # with the joint refinement (the default since 2026-12-18) both tracks gain and the interval
+    # solve adds little (131_01 slice: 63.6 mm / 20.68 deg against one way 65.2 / 20.66).
+    run_cli("track", one, "--refine", "0", check=True)
+    run_cli("track", shot, "--interval-sweeps", "1", "--refine", "0", check=True)
     return one, shot, _eval(one, tmp_path / "one.json"), _eval(shot, tmp_path / "e.json")
 
 

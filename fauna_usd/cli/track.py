@@ -225,10 +225,11 @@ def main(argv=None) -> int:
     p.add_argument(
         "--refine",
         type=bounded_int(min=0, max=1000),
-        default=0,
+        default=TrackOptions.solve_refine,
         metavar="N",
         help="after each frame's closed-form passes, at most N Levenberg-Marquardt steps "
-        "over all segments at once on the same objective (default 0: none)",
+        f"over all segments at once on the same objective (default {TrackOptions.solve_refine}; "
+        "0: the closed-form passes alone)",
     )
     p.add_argument(
         "--whole-frame",
