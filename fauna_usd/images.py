@@ -33,27 +33,14 @@ def read_image(path: str | Path) -> np.ndarray:
     """
     import OpenImageIO as oiio
 
-    path = Path(path)
-    if not path.is_file():
-        raise PlateError(f"{path}: frame file does not exist")
-    inp = oiio.ImageInput.open(str(path))
-    if inp is None:
-        raise PlateError(
-            f"{path}: not a readable image ({' '.join(oiio.geterror().split()) or 'unknown format'})"
-        )
-    try:
-        spec = inp.spec()
+    def channels(spec):
         # 8-bit files are read as bytes and scaled here: the same values as
         # OpenImageIO's float conversion (x * (1 / 255) in float32), at less cost.
         eight = spec.format == oiio.TypeDesc("uint8")
-        pixels = inp.read_image(0, 0, 0, min(spec.nchannels, 3), "uint8" if eight else "float")
-        err = inp.geterror() if hasattr(inp, "geterror") else ""
-    finally:
-        inp.close()
-    if pixels is None or (isinstance(pixels, np.ndarray) and pixels.size == 0) or err:
-        detail = " ".join((err or "no pixels").split())
-        raise PlateError(f"{path}: truncated or corrupt image ({detail})")
-    if eight:
+        return 0, min(spec.nchannels, 3), "uint8" if eight else "float"
+
+    pixels, spec = read_pixels(path, channels, ("frame file", "image", "image"))
+    if np.asarray(pixels).dtype == np.uint8:
         pixels = np.asarray(pixels, np.uint8).astype(np.float32) * np.float32(1.0 / 255.0)
     img = np.asarray(pixels, dtype=np.float32).reshape(spec.height, spec.width, -1)
     if img.shape[2] == 1:
@@ -61,6 +48,54 @@ def read_image(path: str | Path) -> np.ndarray:
     elif img.shape[2] == 2:
         img = np.repeat(img[:, :, :1], 3, axis=2)
     return img
+
+
+def read_pixels(path: str | Path, channels, names: tuple[str, str, str]):
+    """Open ``path`` with OpenImageIO and read the channels ``channels(spec)`` chooses.
+
+    Parameters
+    ----------
+    path : str or Path
+    channels : callable
+        ``channels(spec) -> (first, end, format)``: the channel range and the
+        OpenImageIO pixel type (``"float"``, ``"uint8"``) to read.
+    names : (str, str, str)
+        What the file is in the three errors: missing (``"frame file"``),
+        unreadable (``"image"``), truncated (``"image"``).
+
+    Returns
+    -------
+    pixels : ndarray
+        As OpenImageIO returns them.
+    spec : ImageSpec
+
+    Raises
+    ------
+    PlateError
+        When the file is missing, unreadable or truncated, naming it.
+    """
+    import OpenImageIO as oiio
+
+    missing, unreadable, corrupt = names
+    path = Path(path)
+    if not path.is_file():
+        raise PlateError(f"{path}: {missing} does not exist")
+    inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        raise PlateError(
+            f"{path}: not a readable {unreadable} ({' '.join(oiio.geterror().split()) or 'unknown format'})"
+        )
+    try:
+        spec = inp.spec()
+        first, end, fmt = channels(spec)
+        pixels = inp.read_image(0, 0, first, end, fmt)
+        err = inp.geterror() if hasattr(inp, "geterror") else ""
+    finally:
+        inp.close()
+    if pixels is None or (isinstance(pixels, np.ndarray) and pixels.size == 0) or err:
+        detail = " ".join((err or "no pixels").split())
+        raise PlateError(f"{path}: truncated or corrupt {corrupt} ({detail})")
+    return pixels, spec
 
 
 def write_image(path: str | Path, image: np.ndarray) -> None:

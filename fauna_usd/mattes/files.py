@@ -30,26 +30,13 @@ def read_matte(path: str | Path) -> np.ndarray:
     PlateError
         When the file is missing, unreadable, truncated or holds NaN.
     """
-    import OpenImageIO as oiio
+    from ..images import read_pixels
 
-    path = Path(path)
-    if not path.is_file():
-        raise PlateError(f"{path}: matte file does not exist")
-    inp = oiio.ImageInput.open(str(path))
-    if inp is None:
-        raise PlateError(
-            f"{path}: not a readable matte image ({' '.join(oiio.geterror().split()) or 'unknown format'})"
-        )
-    try:
-        spec = inp.spec()
+    def channels(spec):
         ch = spec.alpha_channel if spec.alpha_channel >= 0 else (1 if spec.nchannels == 2 else 0)
-        pixels = inp.read_image(0, 0, ch, ch + 1, "float")
-        err = inp.geterror() if hasattr(inp, "geterror") else ""
-    finally:
-        inp.close()
-    if pixels is None or (isinstance(pixels, np.ndarray) and pixels.size == 0) or err:
-        detail = " ".join((err or "no pixels").split())
-        raise PlateError(f"{path}: truncated or corrupt matte ({detail})")
+        return ch, ch + 1, "float"
+
+    pixels, spec = read_pixels(path, channels, ("matte file", "matte image", "matte"))
     m = np.asarray(pixels, dtype=np.float32).reshape(spec.height, spec.width)
     if not np.all(np.isfinite(m)):
         raise PlateError(f"{path}: the matte holds NaN or infinite values")
