@@ -26,8 +26,9 @@ against its snake's points by their expected errors (the keys'
 keys where its snake says little; its twist follows the keys; --key-prior 0
 gives the paper's solve. --refine N adds, after each frame's closed-form
 passes, up to N Levenberg-Marquardt steps over all its segments at once
-(off by default: better on the CMU takes and samples, worse on clean
-rounded ends; benchmarks/BENCHMARKS.md). The plate is prepared only in windows padded
+(default 20: better on the CMU takes and most samples, worse on clean
+rounded ends; --refine 0 gives the closed-form passes alone;
+benchmarks/BENCHMARKS.md). The plate is prepared only in windows padded
 around the snakes (fauna_usd/window.py); --whole-frame prepares all of it.
 """
 
