@@ -8,6 +8,9 @@ update carrying the segment's descendants and their anchors.
 
 from __future__ import annotations
 
+import copy
+from collections import OrderedDict
+
 import numpy as np
 
 from .. import rotations as rot
@@ -31,9 +34,7 @@ def _influence_sets(hierarchy: Hierarchy, seg: np.ndarray) -> list:
     moves anchors at or below it, so chain members above it never pull it.
     """
     n = len(hierarchy)
-    in_desc = np.zeros((n, n), dtype=bool)
-    for i in range(n):
-        in_desc[i, hierarchy.descendants(i)] = True
+    in_desc = _hierarchy_tables(hierarchy)[2]
     model = seg >= 0
     seg_m = np.where(model, seg, 0)
     infl = []
@@ -43,9 +44,7 @@ def _influence_sets(hierarchy: Hierarchy, seg: np.ndarray) -> list:
         if mode == "own":
             use = model & (seg == i)
         elif mode == "chain":
-            chain = np.zeros(n, dtype=bool)
-            chain[hierarchy.chain_members(i)] = True
-            use = below & chain[seg_m]
+            use = below & _hierarchy_tables(hierarchy)[3][i][seg_m]
         else:  # distal
             use = below
         infl.append(np.flatnonzero(use))
@@ -100,15 +99,97 @@ class _Level:
 
 def _depth_tables(h: Hierarchy) -> tuple[np.ndarray, np.ndarray]:
     """Depth of each segment ``(N,)`` and its ancestor at every depth ``(D, N)`` (-1: none)."""
-    n = len(h)
-    depth = h.depths()
-    anc_at = np.full((depth.max() + 1, n), -1)
-    for j in range(n):
-        k = j
-        while k >= 0:
-            anc_at[depth[k], j] = k
-            k = h.parents[k]
-    return depth, anc_at
+    return _hierarchy_tables(h)[:2]
+
+
+#: Tables of the hierarchies solved lately (:func:`_hierarchy_tables`), by ``id``; each
+#: entry holds its hierarchy, so the ``id`` is not reused while it is cached.
+_HIERARCHY_TABLES: OrderedDict = OrderedDict()
+#: Solver tables of the point sets solved lately (:func:`_static_tables`).
+_STATIC_TABLES: OrderedDict = OrderedDict()
+#: How many entries each of those caches keeps (least recently used dropped first).
+_CACHE_SIZE = 8
+
+
+def _cached(cache: OrderedDict, key, make):
+    """``cache[key]``, made by ``make()`` when missing; the cache keeps ``_CACHE_SIZE`` entries."""
+    got = cache.get(key)
+    if got is None:
+        got = cache[key] = make()
+        while len(cache) > _CACHE_SIZE:
+            cache.popitem(last=False)
+    else:
+        cache.move_to_end(key)
+    return got
+
+
+def _hierarchy_tables(h: Hierarchy) -> tuple:
+    """Per-hierarchy index tables, made once per hierarchy (read-only: never write into them).
+
+    Returns ``(depth (N,), anc_at (D, N), in_desc (N, N), chain (N, N))``: the depths and
+    ancestors at every depth of :func:`_depth_tables`; ``in_desc[i, j]`` true where ``j`` is
+    ``i`` or below it; ``chain[i, j]`` true where ``j`` shares ``i``'s super-segment
+    (:meth:`Hierarchy.chain_members`).
+    """
+
+    def make():
+        n = len(h)
+        depth = h.depths()
+        anc_at = np.full((depth.max() + 1, n), -1)
+        for j in range(n):
+            k = j
+            while k >= 0:
+                anc_at[depth[k], j] = k
+                k = h.parents[k]
+        in_desc = np.zeros((n, n), dtype=bool)
+        chain = np.zeros((n, n), dtype=bool)
+        for i in range(n):
+            in_desc[i, h.descendants(i)] = True
+            chain[i, h.chain_members(i)] = True
+        for a in (depth, anc_at, in_desc, chain):
+            a.flags.writeable = False
+        return h, depth, anc_at, in_desc, chain
+
+    got = _cached(_HIERARCHY_TABLES, id(h), make)
+    if got[0] is not h:  # cannot happen while the entry holds h; be safe
+        _HIERARCHY_TABLES.pop(id(h), None)
+        return _hierarchy_tables(h)
+    return got[1:]
+
+
+def _static_tables(h, seg, pull, f_t, f_in, f_out, lim_on, min_points) -> dict:
+    """What :class:`_ModelSolver` builds from the points' segments and flags alone, made once
+    per distinct set (a track solves the same anchors frame after frame, twice a frame).
+
+    Returns a dict with the levels (templates: :class:`_ModelSolver` copies them before it
+    adds its own fields), ``idx_t``, the robust ``scale`` and ``any_out``; entries are
+    read-only and shared by every solve of the same inputs (a :class:`_NewtonStep` may add
+    its tables under ``"newton"``).
+    """
+    key = (id(h), int(min_points)) + tuple(
+        (a.dtype.str, a.shape, a.tobytes()) for a in (seg, pull, f_t, f_in, f_out, lim_on)
+    )
+
+    def make():
+        infl = _influence_sets(h, seg)
+        depth, anc_at = _depth_tables(h)
+        levels = [
+            _Level(h, np.flatnonzero(depth == d), anc_at[d], seg, infl, pull, f_in, f_out, lim_on)
+            for d in range(depth.max() + 1)
+        ]
+        return {
+            "h": h,
+            "levels": levels,
+            "idx_t": np.flatnonzero(f_t & pull),
+            "scale": _GroupedScale(seg, pull, min_points),
+            "any_out": any(lv.out_any for lv in levels),
+        }
+
+    got = _cached(_STATIC_TABLES, key, make)
+    if got["h"] is not h:
+        _STATIC_TABLES.pop(key, None)
+        return _static_tables(h, seg, pull, f_t, f_in, f_out, lim_on, min_points)
+    return got
 
 
 class _ModelSolver:
@@ -151,16 +232,13 @@ class _ModelSolver:
         self.w_user, self.options = w_user, options
         self.rkw = {key: v for key, v in rkw.items() if key != "min_points"}
         pull = w_user > 0
-        infl = _influence_sets(h, seg)
-        depth, anc_at = _depth_tables(h)
         lim_on = h.limits_enabled & bool(options.joint_limits)
-        self.levels = [
-            _Level(h, np.flatnonzero(depth == d), anc_at[d], seg, infl, pull, f_in, f_out, lim_on)
-            for d in range(depth.max() + 1)
-        ]
-        self.idx_t = np.flatnonzero(f_t & pull)
-        self.scale = _GroupedScale(seg, pull, options.robust_min_points)
-        self.any_out = any(lv.out_any for lv in self.levels)
+        #: The tables shared with every solve of the same points and flags (:func:`_static_tables`).
+        self.static = _static_tables(h, seg, pull, f_t, f_in, f_out, lim_on, options.robust_min_points)
+        self.levels = [copy.copy(lv) for lv in self.static["levels"]]  # per-solve fields below
+        self.idx_t = self.static["idx_t"]
+        self.scale = self.static["scale"]
+        self.any_out = self.static["any_out"]
         # Only out-of-plane turns and joint-limit clamps leave a path-dependent twist.
         self.keep_twist = self.any_out or bool(np.any(lim_on))
         self.local = rot.to_matrix(q)

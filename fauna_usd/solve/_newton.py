@@ -13,6 +13,10 @@ from ._model import _depth_tables, _ModelSolver
 from ._updates import _MAX_TILT, _MIN_TILT
 
 
+class _Tables:
+    """Attribute holder for :meth:`_NewtonStep._tables`."""
+
+
 class _NewtonStep:
     """Newton steps towards the fixed point of the passes (acceleration "newton").
 
@@ -32,10 +36,21 @@ class _NewtonStep:
     first order (so the step's limit is still a fixed point of the passes).
     Influence decides which points enter each equation, as in the passes,
     so the system is the passes' for any mix of "own", "chain" and
-    "distal". The tables are built once per solve.
+    "distal". The tables are built once per set of points and flags.
     """
 
     def __init__(self, s: _ModelSolver):
+        # The tables depend on the points and flags only: shared by every solve of them
+        # (:func:`fauna_usd.solve._model._static_tables`), never written to.
+        tables = s.static.get("newton")
+        if tables is None:
+            tables = s.static["newton"] = self._tables(s)
+        self.__dict__.update(tables)
+
+    @staticmethod
+    def _tables(s: _ModelSolver) -> dict:
+        """The step's index tables for solver ``s`` (the attributes of a _NewtonStep)."""
+        self = _Tables()
         h, seg = s.h, s.seg
         n, p = len(h), len(seg)
         _, anc_at = _depth_tables(h)
@@ -59,6 +74,7 @@ class _NewtonStep:
         self.dof = self.n_t + len(self.j_in) + len(self.j_out)
         #: Segment of each degree of freedom (-1: the root's translation).
         self.dof_seg = np.concatenate([np.full(self.n_t, -1), self.j_in, self.j_out])
+        return vars(self)
 
     def pivots(self, s, w):
         """Joint positions ``(N, 3)``, the root's replaced by the passes' pivot."""

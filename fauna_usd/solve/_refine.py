@@ -28,7 +28,7 @@ import numpy as np
 from .. import rotations as rot
 from ..kinematics import Hierarchy, to_world
 from ._matrices import _matrix_rotvecs, _rotvec_matrices
-from ._model import _influence_sets
+from ._model import _hierarchy_tables, _influence_sets
 
 #: Largest turn (radians) of one step of any segment; a longer step is scaled down.
 _MAX_TURN = 0.3
@@ -36,14 +36,7 @@ _MAX_TURN = 0.3
 
 def _ancestor_table(h: Hierarchy) -> np.ndarray:
     """``(N, N)`` bool, ``[s, j]`` true where ``j`` is ``s`` or one of its ancestors."""
-    n = len(h)
-    t = np.zeros((n, n), dtype=bool)
-    for s in range(n):
-        k = s
-        while k >= 0:
-            t[s, k] = True
-            k = h.parents[k]
-    return t
+    return _hierarchy_tables(h)[2].T  # made once per hierarchy; read-only
 
 
 class _Problem:
@@ -70,7 +63,7 @@ class _Problem:
         infl = _influence_sets(h, self.seg)
         self.free = np.array([s for s in range(len(h)) if len(infl[s])], dtype=int)
         self.chain = anc[self.seg][:, self.free]  # (P, F) point below free segment
-        depth = h.depths()
+        depth = _hierarchy_tables(h)[0]
         self.levels = [np.flatnonzero(depth == k) for k in range(1, depth.max() + 1)]
         self.prior = prior
         if prior is not None:
@@ -82,7 +75,12 @@ class _Problem:
 
     def fk(self, local, tr):
         """World rotations ``(N, 3, 3)`` and joint positions ``(N, 3)`` from local
-        rotation matrices, depth after depth (no quaternions)."""
+        rotation matrices, depth after depth (no quaternions). The last call's result
+        is kept and returned again for the same ``local`` and ``tr`` objects (the
+        refinement never writes into a pose it has made: :meth:`step` copies)."""
+        last = getattr(self, "_fk_last", None)
+        if last is not None and last[0] is local and last[1] is tr:
+            return last[2]
         h = self.h
         wr = np.empty_like(local)
         wp = np.empty((len(h), 3))
@@ -91,6 +89,7 @@ class _Problem:
             par = h.parents[segs]
             wr[segs] = wr[par] @ local[segs]
             wp[segs] = wp[par] + np.einsum("nab,nb->na", wr[par], h.rest_offsets[segs])
+        self._fk_last = (local, tr, (wr, wp))
         return wr, wp
 
     def residuals(self, local, tr, jac=False, out_of_plane=True, twist=True):
