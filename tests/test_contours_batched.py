@@ -50,3 +50,18 @@ def test_side_weights_of_all_snakes_equal_each_alone_and_the_snap_does_not_depen
     snapped = snap_frame(pts, prep, prm, refs)
     for k in range(3):
         np.testing.assert_array_equal(snapped[k], snap_frame([pts[k]], prep, [prm[k]], [refs[k]])[0])
+
+
+def test_a_snake_without_the_side_term_snaps_the_same_beside_side_snakes():
+    # Beside side-term snakes the plain intensity force is taken at the other snake's
+    # points only (snap_static.plain_points); alone, at every point: the same numbers.
+    prep = prepare(scene(x_bg=X_EDGE + 5.0), PREP)
+    pts, prm, refs = _snakes()
+    plain = SnakeParams(side=0.0, search=0.0)
+    pts.append(on_edge(X_EDGE - 2.0))
+    prm.append(plain)
+    refs.append(learned(plain))
+    snapped = snap_frame(pts, prep, prm, refs)
+    for k in range(len(pts)):
+        np.testing.assert_array_equal(snapped[k], snap_frame([pts[k]], prep, [prm[k]], [refs[k]])[0])
+    assert np.abs(snapped[3][:, 0] - X_EDGE).max() < 1.0  # the plain snake did find the edge

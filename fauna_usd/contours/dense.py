@@ -3,7 +3,7 @@
 Beyond the paper (section 3.2 carries snakes by copying, interpolating or
 extrapolating): a dense flow field (OpenCV's Farneback, or DIS) is computed
 forward and backward over one padded region around the snakes, not the whole
-frame; each point moves by the forward flow at it, and the backward flow at
+frame (the two fields at once, the backward one on a helper thread); each point moves by the forward flow at it, and the backward flow at
 its destination should bring it home. The miss (the forward-backward error,
 pixels) says how far the flow can be trusted there: it is large where the
 point is occluded, where the surface leaves the view, at motion blur and on
@@ -16,6 +16,7 @@ the top-left pixel), arrays ``(K, 2)``; flow fields are OpenCV's ``(H, W, 2)``
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import cv2
@@ -125,6 +126,27 @@ def flow_region(points, shape, pad: float) -> tuple[int, int, int, int]:
     return x0, y0, max(x1, x0 + 1), max(y1, y0 + 1)
 
 
+#: The thread the backward field is computed on while the caller computes the forward
+#: one (:func:`_fields`); made on first use.
+_BACKWARD_POOL: ThreadPoolExecutor | None = None
+
+
+def _fields(a: np.ndarray, b: np.ndarray, s: FlowSettings) -> tuple[np.ndarray, np.ndarray]:
+    """The forward (``a`` to ``b``) and backward flow fields, computed at once: the
+    backward on a helper thread (OpenCV releases Python's lock), so on two cores the
+    pair costs about the wall time of one. The fields are the ones computed one after
+    the other (each call is independent and deterministic)."""
+    global _BACKWARD_POOL
+    if _BACKWARD_POOL is None:
+        _BACKWARD_POOL = ThreadPoolExecutor(1, thread_name_prefix="fauna-flow")
+    backward = _BACKWARD_POOL.submit(_field, b, a, s)
+    try:
+        forward = _field(a, b, s)
+    finally:
+        done = backward.result()  # waits (and raises its error) even if the forward failed
+    return forward, done
+
+
 def _field(a: np.ndarray, b: np.ndarray, s: FlowSettings) -> np.ndarray:
     if s.method == "dis":
         return cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM).calc(a, b, None)
@@ -175,8 +197,7 @@ class DenseFlow:
         x0, y0, x1, y1 = self.box
         a = np.ascontiguousarray(prev_grey[y0:y1, x0:x1])
         b = np.ascontiguousarray(cur_grey[y0:y1, x0:x1])
-        self.forward = _field(a, b, settings)
-        self.backward = _field(b, a, settings)
+        self.forward, self.backward = _fields(a, b, settings)
 
     def carry(self, points: np.ndarray) -> FlowCarry:
         """Carry ``points`` (K, 2), previous-frame pixels, to the current frame."""

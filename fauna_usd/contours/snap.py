@@ -84,15 +84,20 @@ def pack(counts) -> Packed:
     )
 
 
-def packed_normals(points: np.ndarray, packed: Packed) -> np.ndarray:
-    """:func:`~fauna_usd.contours.params.polyline_normals` of every snake of ``packed`` (N, 2)."""
-    n = len(points)
-    i = np.arange(n)
-    first = np.zeros(n, bool)
-    first[packed.offsets[:-1]] = True
-    last = np.zeros(n, bool)
-    last[packed.offsets[1:] - 1] = True
-    t = points[np.where(last, i, np.minimum(i + 1, n - 1))] - points[np.where(first, i, i - 1)]
+def packed_normals(points: np.ndarray, packed: Packed, ends=None) -> np.ndarray:
+    """:func:`~fauna_usd.contours.params.polyline_normals` of every snake of ``packed`` (N, 2).
+
+    ``ends``: the tangent's end points per point (``SnapStatic.normal_ends``), made here
+    when not given."""
+    if ends is None:
+        n = len(points)
+        i = np.arange(n)
+        first = np.zeros(n, bool)
+        first[packed.offsets[:-1]] = True
+        last = np.zeros(n, bool)
+        last[packed.offsets[1:] - 1] = True
+        ends = np.where(last, i, np.minimum(i + 1, n - 1)), np.where(first, i, i - 1)
+    t = points[ends[0]] - points[ends[1]]
     norm = np.linalg.norm(t, axis=1, keepdims=True)
     t = np.where(norm > 1e-9, t / np.where(norm > 1e-9, norm, 1.0), 0.0)
     return np.stack([-t[:, 1], t[:, 0]], axis=1)
@@ -173,14 +178,24 @@ def total_force(
     ``static``: the frame's :func:`~fauna_usd.contours.snap_static.snap_static`
     (built here when not given; :func:`snap_frame` builds it once per frame).
     """
-    so = packed.snake_of
     st = static if static is not None else snap_static(packed, prepared, params_list, references)
-    w = st.weights
+    on, pw = st.on, st.point_weights
     total = np.zeros_like(points)
-    if np.any(w["intensity"]):
-        f_int = F.intensity_force(prepared.energy, points, packed.edges, samples_per_edge=samples_per_edge)
+    if on["intensity"]:
+        if st.groups and samples_per_edge <= 0:
+            # Each side group's points get their side force below: the plain force (a
+            # point's own gradient) is needed only at the other points.
+            f_int = np.zeros_like(points)
+            if len(st.plain_points):
+                f_int[st.plain_points] = F.intensity_force(
+                    prepared.energy, points[st.plain_points], packed.edges[:0]
+                )
+        else:
+            f_int = F.intensity_force(
+                prepared.energy, points, packed.edges, samples_per_edge=samples_per_edge
+            )
         if st.groups:
-            nrm = packed_normals(points, packed)
+            nrm = packed_normals(points, packed, st.normal_ends)
             for g in st.groups:
                 f_side = F.side_intensity_force(
                     prepared,
@@ -198,22 +213,20 @@ def total_force(
                     _, plain = F.bilinear_gradient(prepared.energy, points[g.points])
                     f_side = f_int[g.points] + (f_side - plain)
                 f_int[g.points] = f_side
-        total += w["intensity"][so, None] * f_int
-    if np.any(w["hue"]):
-        total += w["hue"][so, None] * F.hue_force(prepared.hue, points, st.hues)
-    if np.any(w["gravity"]):
-        total += w["gravity"][so, None] * st.gravity[so]
+        total += pw["intensity"] * f_int
+    if on["hue"]:
+        total += pw["hue"] * F.hue_force(prepared.hue, points, st.hues)
+    if on["gravity"]:
+        total += pw["gravity"] * st.gravity[packed.snake_of]
     total = np.where(visible[:, None], total, 0.0)
-    if np.any(w["angle"]) and len(packed.triplets):
-        total += F.angle_force(
-            points, packed.triplets, st.ref_angles, triplet_weights=w["angle"][packed.triplet_snake]
-        )
-    if np.any(w["length"]) and len(packed.edges):
-        ew = w["length"][packed.edge_snake]
+    if on["angle"] and len(packed.triplets):
+        total += F.angle_force(points, packed.triplets, st.ref_angles, triplet_weights=st.triplet_weights)
+    if on["length"] and len(packed.edges):
         rel = st.relative
+        absolute, relative = st.edge_weights
         if np.any(~rel):
             total += F.length_force(
-                points, packed.edges, st.ref_lengths, mode="absolute", edge_weights=np.where(rel, 0.0, ew)
+                points, packed.edges, st.ref_lengths, mode="absolute", edge_weights=absolute
             )
         if np.any(rel):
             total += F.length_force(
@@ -223,7 +236,7 @@ def total_force(
                 mode="relative",
                 prev_edge=packed.prev_edge,
                 next_edge=packed.next_edge,
-                edge_weights=np.where(rel, ew, 0.0),
+                edge_weights=relative,
             )
     return total
 

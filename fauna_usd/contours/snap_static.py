@@ -62,6 +62,21 @@ class SnapStatic:
         snake's unit gravity direction (S, 2).
     relative : ndarray (E,) bool
         Edges of snakes in the relative length mode.
+    on : dict of str to bool
+        Whether any snake has each force's weight (``WEIGHTS``) non-zero.
+    plain_points : ndarray (P',) int
+        Packed indices of the points outside every side group (their
+        intensity force is the plain one).
+    point_weights : dict of str to ndarray (N, 1)
+        The intensity, hue and gravity weights of each point's snake.
+    triplet_weights : ndarray (T,)
+        The angle weight of each triplet's snake.
+    edge_weights : tuple of ndarray (E,)
+        The length weight of each edge's snake, for the absolute and the relative
+        mode (0 on the other mode's edges).
+    normal_ends : tuple of ndarray (N,) int
+        The points :func:`fauna_usd.contours.snap.packed_normals` takes each
+        point's tangent between (next or itself, previous or itself).
     """
 
     weights: dict
@@ -72,6 +87,12 @@ class SnapStatic:
     ref_lengths: np.ndarray
     gravity: np.ndarray
     relative: np.ndarray
+    on: dict
+    plain_points: np.ndarray
+    point_weights: dict
+    triplet_weights: np.ndarray
+    edge_weights: tuple
+    normal_ends: tuple
 
 
 def snap_static(packed, prepared, params_list, references) -> SnapStatic:
@@ -106,6 +127,16 @@ def snap_static(packed, prepared, params_list, references) -> SnapStatic:
                     ),  # 4 cell corners
                 )
             )
+    relative = np.array([p.length_mode == "relative" for p in params_list])[packed.edge_snake]
+    ew = w["length"][packed.edge_snake]
+    n = len(so)
+    i = np.arange(n)
+    first = np.zeros(n, bool)
+    first[packed.offsets[:-1]] = True
+    last = np.zeros(n, bool)
+    last[packed.offsets[1:] - 1] = True
+    in_group = np.zeros(n, bool)
+    in_group[idx] = True
     return SnapStatic(
         weights=w,
         side_points=idx,
@@ -114,5 +145,11 @@ def snap_static(packed, prepared, params_list, references) -> SnapStatic:
         ref_angles=np.concatenate([r.angles for r in references]),
         ref_lengths=np.concatenate([r.lengths for r in references]),
         gravity=np.stack([p.gravity_unit for p in params_list]),
-        relative=np.array([p.length_mode == "relative" for p in params_list])[packed.edge_snake],
+        relative=relative,
+        on={k: bool(np.any(w[k])) for k in WEIGHTS},
+        plain_points=np.flatnonzero(~in_group),
+        point_weights={k: w[k][so, None] for k in ("intensity", "hue", "gravity")},
+        triplet_weights=w["angle"][packed.triplet_snake],
+        edge_weights=(np.where(relative, 0.0, ew), np.where(relative, ew, 0.0)),
+        normal_ends=(np.where(last, i, np.minimum(i + 1, n - 1)), np.where(first, i, i - 1)),
     )
