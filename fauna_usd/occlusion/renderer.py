@@ -109,6 +109,56 @@ def _id_renderer_class(pyrender):
             else:
                 GL.glDisable(GL.GL_SCISSOR_TEST)
 
+        def _forward_pass(self, scene, flags, seg_node_map=None):
+            # pyrender 0.1.45's forward pass with, for SEG renders, the per-draw work that
+            # does not change between draws done once: the program of each primitive looked
+            # up once, and bound, with the camera's uniforms set, only when it changes (a
+            # program keeps its uniforms). The same draws in the same order with the same
+            # uniforms: the same pixels.
+            if not flags & pyrender.RenderFlags.SEG:
+                return super()._forward_pass(scene, flags, seg_node_map=seg_node_map)
+            seg_node_map = {} if seg_node_map is None else seg_node_map
+            self._configure_forward_pass_viewport(flags)
+            GL.glClearColor(0.0, 0.0, 0.0, 1.0)
+            GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
+            GL.glDisable(GL.GL_MULTISAMPLE)
+            V, P = self._get_camera_matrices(scene)
+            cam_pos = scene.get_pose(scene.main_camera_node)[:3, 3]
+            programs, program = {}, None
+            for node in self._sorted_mesh_nodes(scene):
+                mesh = node.mesh
+                if not mesh.is_visible or node not in seg_node_map:
+                    continue
+                color = seg_node_map[node]
+                if not isinstance(color, (list, tuple, np.ndarray)):
+                    color = np.repeat(color, 3)
+                else:
+                    color = np.asanyarray(color)
+                color = color / 255.0
+                for primitive in mesh.primitives:
+                    prog = programs.get(id(primitive))
+                    if prog is None:
+                        prog = programs[id(primitive)] = self._get_primitive_program(
+                            primitive, flags, pyrender.constants.ProgramFlags.USE_MATERIAL
+                        )
+                    if prog is not program:
+                        program = prog
+                        program._bind()
+                        program.set_uniform("V", V)
+                        program.set_uniform("P", P)
+                        program.set_uniform("cam_pos", cam_pos)
+                    program.set_uniform("color", color)
+                    self._bind_and_draw_primitive(
+                        primitive=primitive, pose=scene.get_pose(node), program=program, flags=flags
+                    )
+                    self._reset_active_textures()
+            if program is not None:
+                program._unbind()
+            GL.glFlush()
+            if flags & pyrender.RenderFlags.OFFSCREEN:
+                return self._read_main_framebuffer(scene, flags)
+            return None
+
         def _read_main_framebuffer(self, scene, flags):
             x, y, w, h = self.read_rect or (0, 0) + tuple(self._main_fb_dims)
             GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._main_fb)
