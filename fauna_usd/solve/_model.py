@@ -351,7 +351,11 @@ class _ModelSolver:
             ctr = O.copy()
             if centroid is not None:
                 ctr[0] = centroid
-            w_in, w_out, group, tgt_all = w[ids] * lv.f_in, w[ids] * lv.f_out, lv.group, self.tgt
+            # (The out-of-plane update's inputs, w_out, group and the turned anchors, are
+            # made only where it runs.)
+            w_ids = w[ids]
+            w_in, group, tgt_all = w_ids * lv.f_in, lv.group, self.tgt
+            w_out = w_ids * lv.f_out if lv.out_any else None
             if self.prior_local is not None and len(lv.prior_k):
                 # The key prior: a virtual point at each segment's tip, its target the tip
                 # with the key's local rotation under the current parent (KeyPrior).
@@ -372,16 +376,18 @@ class _ModelSolver:
                 proj = np.maximum(d[:, 0] ** 2 + d[:, 1] ** 2, _MIN_PROJ2 * full)
                 wp = lv.prior_w[pk] * full / np.where(proj > 0, proj, 1.0)
                 w_in = np.concatenate([w_in, wp * lv.prior_in])
-                w_out = np.concatenate([w_out, wp * lv.oop[pk]])
-                onehot = np.zeros((k, len(pk)))
-                onehot[pk, np.arange(len(pk))] = 1.0
-                group = np.concatenate([group, onehot], axis=1)
+                if lv.out_any:
+                    w_out = np.concatenate([w_out, wp * lv.oop[pk]])
+                    onehot = np.zeros((k, len(pk)))
+                    onehot[pk, np.arange(len(pk))] = 1.0
+                    group = np.concatenate([group, onehot], axis=1)
             if lv.in_any:  # 3.5.2 image-plane rotation about world Z: r^2-weighted mean angle
                 th = _in_plane_angles(k, lab, w_in, ctr[lab, :2], Ai, tgt_all[ids])
                 Rz = _rot_z(th)
                 R = Rz @ R
                 t = _mv(Rz, t - ctr) + ctr
-                Ai = _mv(Rz[lab], Ai - ctr[lab]) + ctr[lab]
+                if lv.out_any:
+                    Ai = _mv(Rz[lab], Ai - ctr[lab]) + ctr[lab]
                 if L is not None:
                     L = _mv(Rz, L)
             if lv.out_any:  # 3.5.3 out-of-plane rotation about (world Z) x (projected axis)
