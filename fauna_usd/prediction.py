@@ -16,7 +16,7 @@ import numpy as np
 from . import rotations as rot
 from .kinematics import Hierarchy, interpolate_pose
 
-__all__ = ["KeyPoses", "Pins", "predict_pose"]
+__all__ = ["KeyPoses", "Pins", "TrackKeyPoses", "predict_pose"]
 
 
 class Pins(NamedTuple):
@@ -85,6 +85,28 @@ class KeyPoses:
         key_t, key_r = self.pose(f)
         idx = np.array(sorted(idx), dtype=int)
         return Pins(idx, key_r[idx], key_t if t_keyed else None)
+
+
+class TrackKeyPoses(KeyPoses):
+    """:class:`KeyPoses` that remember the last few frames' interpolated poses.
+
+    A track asks for the key pose of a frame several times (the prediction,
+    the key prior, the pins, and the next frame's prediction) and its keys do
+    not change while it runs; the poses are computed once and returned as
+    copies, the same numbers as :meth:`KeyPoses.pose`.
+    """
+
+    #: How many frames' poses are kept (the frame, the one before and the one before that).
+    KEEP = 4
+
+    def pose(self, f: int) -> tuple[np.ndarray, np.ndarray]:
+        memo = self.__dict__.setdefault("_memo", {})
+        got = memo.get(f)
+        if got is None:
+            got = memo[f] = super().pose(f)
+            while len(memo) > self.KEEP:
+                del memo[next(iter(memo))]
+        return got[0].copy(), got[1].copy()
 
 
 def predict_pose(

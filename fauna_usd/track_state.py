@@ -22,7 +22,7 @@ from . import rotations as rot
 from .contours.carry import anchor_world
 from .errors import StageError
 from .kinematics import forward_kinematics
-from .prediction import KeyPoses, predict_pose
+from .prediction import TrackKeyPoses, predict_pose
 from .results import FrameResult, SnakeResult, as_stored
 from .solve import AcrossEdgeOptions, KeyPrior, solve_snakes
 from .track_interval import IntervalMixin, make_interval
@@ -81,7 +81,7 @@ class TrackState(PointsMixin, IntervalMixin):
         self.keys = (
             None
             if inputs.model is None
-            else KeyPoses(inputs.model.hierarchy, inputs.rotation_keys, inputs.translation_keys)
+            else TrackKeyPoses(inputs.model.hierarchy, inputs.rotation_keys, inputs.translation_keys)
         )
         self.across = AcrossEdgeOptions(
             enabled=options.across_edges,
