@@ -269,3 +269,27 @@ def test_preview_draws_lost_points_as_hollow_rings():
     assert not np.any(np.all(near_lost == (255, 60, 60), axis=1))  # lost: no dot ...
     ring = over[27, 60].astype(int)  # ... a grey ring
     assert ring.min() > 60 and ring.max() - ring.min() < 30
+
+
+def test_the_flow_pair_is_the_one_computed_in_turn_and_works_in_a_forked_child():
+    # The backward field is computed on a helper thread (dense._fields): the same
+    # fields as one after the other, and a child forked after the pool was made
+    # gets a pool of its own (the parent's thread is not in the child).
+    import multiprocessing
+
+    import cv2
+
+    from fauna_usd.contours import dense
+
+    rng = np.random.default_rng(1)
+    a = cv2.GaussianBlur((rng.random((90, 120)) * 255).astype(np.uint8), (0, 0), 2)
+    b = np.roll(a, 2, axis=1)
+    s = dense.FlowSettings()
+    f, bk = dense._fields(a, b, s)
+    np.testing.assert_array_equal(f, dense._field(a, b, s))
+    np.testing.assert_array_equal(bk, dense._field(b, a, s))
+    ctx = multiprocessing.get_context("fork")
+    with ctx.Pool(1) as pool:
+        got = pool.apply_async(dense._fields, (a, b, s)).get(timeout=60)
+    np.testing.assert_array_equal(got[0], f)
+    np.testing.assert_array_equal(got[1], bk)

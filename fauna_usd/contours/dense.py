@@ -16,6 +16,7 @@ the top-left pixel), arrays ``(K, 2)``; flow fields are OpenCV's ``(H, W, 2)``
 
 from __future__ import annotations
 
+import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -127,8 +128,17 @@ def flow_region(points, shape, pad: float) -> tuple[int, int, int, int]:
 
 
 #: The thread the backward field is computed on while the caller computes the forward
-#: one (:func:`_fields`); made on first use.
+#: one (:func:`_fields`); made on first use, and anew in a forked child (which has
+#: the parent's pool object but not its thread).
 _BACKWARD_POOL: ThreadPoolExecutor | None = None
+
+
+def _forget_pool() -> None:
+    global _BACKWARD_POOL
+    _BACKWARD_POOL = None
+
+
+os.register_at_fork(after_in_child=_forget_pool)
 
 
 def _fields(a: np.ndarray, b: np.ndarray, s: FlowSettings) -> tuple[np.ndarray, np.ndarray]:
