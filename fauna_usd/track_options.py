@@ -137,6 +137,18 @@ class TrackOptions:
         with the 2026-12-18 contour defaults on the three CMU takes and on the
         dancer and quadruped samples, worse on the playground sample and on
         the clean figure shot (README, "What has been measured").
+    silhouette_weight : float
+        Where a frame has a matte (``fauna:matte``: ingest ``--mattes``,
+        ``fauna-usd matte``), the joint refinement (``solve_refine``) also
+        fits the projected model to it (:class:`fauna_usd.solve.Silhouette`):
+        its union outline stays inside the matte and every sample of the
+        matte's outline pulls the nearest model outline point, each sample
+        (about every 4 pixels) counting this many contour points, robust
+        (Huber, 2 px). Segments no snake pulls but the matte shows turn too,
+        held by the key prior weighed as their samples' expected error.
+        Default 1 (a matte outline sample counts as a contour point);
+        0: mattes do not enter the solve. Without mattes (or with
+        ``solve_refine`` 0) it changes nothing.
     solver : callable, optional
         Replaces :func:`fauna_usd.solve.solve_frame` (same signature and
         result fields), e.g. a generic least-squares fit for comparison
@@ -178,6 +190,7 @@ class TrackOptions:
     interval_sweeps: int = 0
     interval_turn: float | None = None
     solve_refine: int = 20
+    silhouette_weight: float = 1.0
     solver: Callable | None = None
     incremental: bool = False
     window: bool = True
@@ -202,6 +215,7 @@ class TrackOptions:
         "window": "window",
         "intervalSweeps": "interval_sweeps",
         "intervalTurn": "interval_turn",
+        "silhouetteWeight": "silhouette_weight",
     }
 
     def with_record(self, record: dict) -> TrackOptions:
@@ -219,6 +233,8 @@ class TrackOptions:
             values["interval_sweeps"] = 0  # recorded before the interval solve: one way
         if "intervalTurn" not in record:
             values["interval_turn"] = None
+        if "silhouetteWeight" not in record:
+            values["silhouette_weight"] = 0.0  # recorded before the silhouette term: none
         return dataclasses.replace(self, **values)
 
     def record(self) -> dict:
@@ -231,6 +247,8 @@ class TrackOptions:
             del rec["keyPriorTurn"]
         if self.interval_turn is None:
             del rec["intervalTurn"]
+        if not self.silhouette_weight:
+            del rec["silhouetteWeight"]  # none, as in records made before it existed
         return rec
 
 

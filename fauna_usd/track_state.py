@@ -316,10 +316,9 @@ class TrackState(PointsMixin, IntervalMixin):
                 vis = {n: np.ones(len(anchors[n][0]), bool) for n in anchors}
         else:
             vis = {}
+        matte = inp.matte(f)
         with tm("prepare"):  # the frame the snap reads, in the snap window around the carried points
-            prepared = self.window.prepare(
-                rgb, inp.prep, starts, [s.params for s in active], matte=inp.matte(f)
-            )
+            prepared = self.window.prepare(rgb, inp.prep, starts, [s.params for s in active], matte=matte)
         # Snap (user points are kept as placed).
         with tm("snap"):
             idx = [i for i, src in enumerate(sources) if src != "user"]
@@ -369,6 +368,9 @@ class TrackState(PointsMixin, IntervalMixin):
                     pins=self.keys.pins(f),
                     solver=self.options.solver,
                 )
+                sil = self._silhouette(matte)
+                if sil is not None:
+                    solve_kw["silhouette"] = sil
                 fit = solve_snakes(
                     pose=pose, prior=self._prior(f), prior_turn=self.options.key_prior_turn, **solve_kw
                 )
@@ -428,6 +430,16 @@ class TrackState(PointsMixin, IntervalMixin):
             out.append(self.tracked[s.name].get(prev, s.user.get(prev)))
             out.append(s.user.get(f))
         return [p for p in out if p is not None]
+
+    def _silhouette(self, matte):
+        """The solve's matte term of this frame (``TrackOptions.silhouette_weight``), or None:
+        no matte, weight 0, or no refinement to carry it."""
+        o = self.options
+        if matte is None or not o.silhouette_weight or not o.solve_refine or self.solve_options is None:
+            return None
+        from .solve import Silhouette
+
+        return Silhouette(matte, self.plane, self.inputs.model, weight=o.silhouette_weight)
 
     def _prior(self, f: int) -> KeyPrior | None:
         """The key prior of frame ``f``'s solve (``TrackOptions.key_prior``), or None."""

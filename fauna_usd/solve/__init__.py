@@ -28,6 +28,8 @@ Modules, in the order a pass uses them:
 - ``_model``: the model's state, influence sets, levels, one pass (3.5).
 - ``_updates``: the closed-form updates (3.5.1-3.5.3) and the twist reset.
 - ``_refine``: optional Levenberg-Marquardt refinement after the passes.
+- ``_silhouette``: :class:`Silhouette`, the refinement's matte term (fill the
+  matte, stay inside it).
 - ``_matrices``: batched rotation matrices and rotation vectors.
 - ``across_edges``: the tracker's fit of anchors to their snakes across the edge
   (point-to-line targets, re-projected), on :func:`solve_frame`.
@@ -36,6 +38,7 @@ Modules, in the order a pass uses them:
 from ._frame import solve_frame
 from ._options import ACCELERATIONS, ROBUST_MODES, KeyPrior, SolveOptions, SolveResult
 from ._robust import robust_weights
+from ._silhouette import Silhouette
 from ._world import fit_world_motion
 from .across_edges import AcrossEdgeOptions, solve_snakes
 
@@ -45,6 +48,7 @@ __all__ = [
     "AcrossEdgeOptions",
     "KeyPrior",
     "SolveOptions",
+    "Silhouette",
     "SolveResult",
     "fit_world_motion",
     "robust_weights",

@@ -40,6 +40,7 @@ def solve_frame(
     weights=None,
     options: SolveOptions | None = None,
     prior: KeyPrior | None = None,
+    silhouette=None,
 ) -> SolveResult:
     """Reposition the model so its anchors meet the contour points (3.5, 3.6).
 
@@ -77,6 +78,12 @@ def solve_frame(
         points (:class:`KeyPrior`). Default: none (the paper's solve). With
         a prior, acceleration "auto" is "anderson" (the Newton step's
         equations have no prior term).
+    silhouette : fauna_usd.solve.Silhouette, optional
+        The frame's matte (:mod:`fauna_usd.solve._silhouette`): with
+        ``options.refine_iterations``, the refinement also fits the projected
+        model to it, and turns the segments it constrains that the prior
+        holds (tip weight above 0) where no point pulls them. Default None:
+        no silhouette term (the passes never use it).
 
     Returns
     -------
@@ -185,6 +192,7 @@ def solve_frame(
             aw, pw, ww, use_t=use_t, use_r=use_r, max_passes=options.max_passes, tol=tol, rkw=rkw
         )
         tgt_model = _rot2(tgt - w_t, -w_ang)
+    world_motion = None if w_t is None else (np.asarray(w_t, float), float(w_ang))
 
     # --- model, section 3.5 -------------------------------------------------
     model = ~world
@@ -219,6 +227,7 @@ def solve_frame(
             iterations=options.refine_iterations,
             out_of_plane=bool(np.any(f_out[m] & (w_model > 0))),
             twist=options.refine_twist,
+            **({} if silhouette is None else {"silhouette": silhouette, "world": world_motion}),
         )
     w_eff = np.zeros(p)
     w_eff[m] = w_model

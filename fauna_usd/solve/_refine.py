@@ -58,9 +58,14 @@ class _Problem:
     prior : tuple or None
         ``(key local rotation matrices (N, 3, 3), key root translation (3,),
         tip weights (N,), translation weight)`` as :class:`_ModelSolver` takes it.
+    silhouette : fauna_usd.solve._silhouette.Silhouette or None
+        The frame's matte term (its residuals follow the points' and the prior's).
+        Segments with outline samples and a prior weight are freed too.
+    world : tuple or None
+        The frame's world motion ``(translation (2,), rotation)`` for the silhouette.
     """
 
-    def __init__(self, h, seg, loc, tgt, w, prior):
+    def __init__(self, h, seg, loc, tgt, w, prior, silhouette=None, world=None):
         keep = w > 0
         self.h, self.seg, self.loc, self.tgt = h, seg[keep], loc[keep], tgt[keep]
         self.sw = np.sqrt(w[keep])
@@ -68,7 +73,13 @@ class _Problem:
         # The passes' degrees of freedom: the segments whose influence set has a pulling
         # point (hierarchy.influence); the others keep their pose, as in the passes.
         infl = _influence_sets(h, self.seg)
-        self.free = np.array([s for s in range(len(h)) if len(infl[s])], dtype=int)
+        pulled = np.array([len(infl[s]) > 0 for s in range(len(h))])
+        self.sil, self.world = silhouette, world
+        if silhouette is not None and prior is not None:
+            # What the silhouette constrains and the key prior holds (never without it).
+            pulled |= (silhouette.samples_per_segment > 0) & (np.asarray(prior[2], float) > 0)
+        self.anc = anc
+        self.free = np.flatnonzero(pulled)
         self.chain = anc[self.seg][:, self.free]  # (P, F) point below free segment
         depth = h.depths()
         self.levels = [np.flatnonzero(depth == k) for k in range(1, depth.max() + 1)]
@@ -105,17 +116,14 @@ class _Problem:
             rel = local[self.free] @ np.swapaxes(self.K, 1, 2)
             r.append((_matrix_rotvecs(rel) * self.pw[:, None]).reshape(-1))
             r.append(self.tw * (wp[0, :2] - self.key_root))
+        if self.sil is not None:
+            rs, X, xs, rows, grads = self.sil.residuals(wr, wp, self.world)[:5]
+            r.append(rs)
         if not jac:
             return np.concatenate(r)
         F, P = len(self.free), len(self.seg)
         c = 3
-        Jd = np.zeros((P, 2, 2 + c * F))
-        Jd[:, 0, 0] = Jd[:, 1, 1] = 1.0
-        d = A[:, None, :] - wp[self.free][None, :, :]  # (P, F, 3)
-        d = d * self.chain[:, :, None]
-        # d(omega x d)/d omega = -[d]_x ; rows x: (0, d_z, -d_y), y: (-d_z, 0, d_x)
-        Jd[:, 0, 3::3], Jd[:, 0, 4::3] = d[..., 2], -d[..., 1]
-        Jd[:, 1, 2::3], Jd[:, 1, 4::3] = -d[..., 2], d[..., 0]
+        Jd = self._point_jacobian(A, wp, self.chain)
         J = [(Jd * self.sw[:, None, None]).reshape(2 * P, -1)]
         if self.prior is not None:
             # local = Wp^T exp(omega) Wp local: a parent-frame turn Wp^T omega (first order).
@@ -130,6 +138,9 @@ class _Problem:
             Jr = np.zeros((2, 2 + c * F))
             Jr[0, 0] = Jr[1, 1] = self.tw
             J.append(Jr)
+        if self.sil is not None:
+            Jx = self._point_jacobian(X, wp, self.anc[xs][:, self.free])
+            J.append(np.einsum("rc,rck->rk", grads, Jx[rows]))
         J = np.concatenate(J)
         if not out_of_plane:  # per segment a turn about world Z (and one about its own axis)
             Jf = J[:, 2:].reshape(len(J), F, 3)
@@ -139,6 +150,19 @@ class _Problem:
                 cols.append(np.einsum("rfa,fa->rf", Jf, self.twist_axes))
             J = np.concatenate([J[:, :2], np.stack(cols, -1).reshape(len(J), -1)], 1)
         return np.concatenate(r), J
+
+    def _point_jacobian(self, A, wp, chain):
+        """``(P, 2, 2 + 3F)``: plate X, Y of world points ``A (P, 3)`` against root X, Y and
+        the free segments' world turns (``chain (P, F)``: the point lies below the segment)."""
+        F = len(self.free)
+        Jd = np.zeros((len(A), 2, 2 + 3 * F))
+        Jd[:, 0, 0] = Jd[:, 1, 1] = 1.0
+        d = A[:, None, :] - wp[self.free][None, :, :]  # (P, F, 3)
+        d = d * chain[:, :, None]
+        # d(omega x d)/d omega = -[d]_x ; rows x: (0, d_z, -d_y), y: (-d_z, 0, d_x)
+        Jd[:, 0, 3::3], Jd[:, 0, 4::3] = d[..., 2], -d[..., 1]
+        Jd[:, 1, 2::3], Jd[:, 1, 4::3] = -d[..., 2], d[..., 0]
+        return Jd
 
     def step(self, local, tr, x):
         """Apply parameter step ``x`` (root X/Y, world turns): new ``(local, tr)``."""
@@ -156,7 +180,21 @@ class _Problem:
 
 
 def refine_pose(
-    h, q, tr, seg, loc, tgt, w, prior=None, *, iterations=20, tol=1e-9, out_of_plane=False, twist=False
+    h,
+    q,
+    tr,
+    seg,
+    loc,
+    tgt,
+    w,
+    prior=None,
+    *,
+    iterations=20,
+    tol=1e-9,
+    out_of_plane=False,
+    twist=False,
+    silhouette=None,
+    world=None,
 ):
     """Levenberg-Marquardt refinement of a pose on the module's objective.
 
@@ -183,6 +221,12 @@ def refine_pose(
         Without ``out_of_plane``: also turn each segment about its own
         longitudinal axis (its twist, seen only through off-axis children;
         the key prior holds it). Default False: the twist stays.
+    silhouette : fauna_usd.solve._silhouette.Silhouette, optional
+        The frame's matte: its residuals join the objective, and segments
+        it constrains that the key prior holds (a tip weight above 0) turn
+        too, also where no point pulls them. Default None: none.
+    world : tuple, optional
+        The frame's world motion ``(translation (2,), rotation)``, for the silhouette.
 
     Returns
     -------
@@ -191,7 +235,7 @@ def refine_pose(
     energies : tuple of float
         The objective before and after, world units squared.
     """
-    pb = _Problem(h, seg, loc, tgt, w, prior)
+    pb = _Problem(h, seg, loc, tgt, w, prior, silhouette, world)
     local = rot.to_matrix(rot.normalize(np.asarray(q, float)))
     tr = np.array(tr, dtype=float)
     if len(pb.free) == 0:
@@ -201,7 +245,10 @@ def refine_pose(
     e0 = e = float(r @ r)
     lam = 1e-3
     for _ in range(int(iterations)):
-        JtJ, g = J.T @ J, J.T @ r
+        if silhouette is None:
+            JtJ, g = J.T @ J, J.T @ r
+        else:  # tall: BLAS's threads on shared cores cost 100x a plain sum (0.1 s a product)
+            JtJ, g = np.einsum("ri,rj->ij", J, J), np.einsum("ri,r->i", J, r)
         dg = np.maximum(np.diag(JtJ), 1e-12 * max(np.max(np.diag(JtJ)), 1e-30))
         improved = False
         for _ in range(8):

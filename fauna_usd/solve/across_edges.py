@@ -108,6 +108,7 @@ def solve_snakes(
     solver: Callable | None = None,
     prior: KeyPrior | None = None,
     prior_turn: float | None = None,
+    silhouette=None,
 ) -> FrameSolve:
     """Solve a frame's pose from its anchored snakes (paper section 3.5).
 
@@ -162,6 +163,14 @@ def solve_snakes(
         other (with any pose of the segment) by as much as the key is
         expected to be off, and little where they fit tightly. The second
         solve starts from the first's pose.
+    silhouette : fauna_usd.solve.Silhouette, optional
+        The frame's matte, for the refinement (passed to the solver only
+        when given; :func:`fauna_usd.solve.solve_frame`). With ``prior_turn``,
+        a segment no point pulls but the matte's outline shows gets the tip
+        weight ``prior.weight * m (sigma / (L prior_turn))^2``: ``m`` its
+        outline samples times the silhouette's weight, ``sigma`` the
+        silhouette's Huber scale (the matte's expected error), as a snake's
+        points would with that misfit.
 
     Returns
     -------
@@ -205,11 +214,13 @@ def solve_snakes(
             weights=weights,
             options=options,
             **extra,
+            **sil,
         )
 
     t, r = pose
     goal = targets
     extra = {} if prior is None else {"prior": prior}
+    sil = {} if silhouette is None else {"silhouette": silhouette}
     n_s = var = None
     if prior is not None and prior_turn is not None and np.any(body):
         # The misfit is the passes' (the refinement, if any, is for the solve with the prior).
@@ -227,11 +238,16 @@ def solve_snakes(
         ss = np.bincount(sb, w_eff * miss**2, len(h))
         var = np.divide(ss, n_s, out=np.zeros(len(h)), where=n_s > 0)
         key_err2 = (np.maximum(h.lengths, 1e-12) * float(prior_turn)) ** 2
+        nv = n_s * var
+        if silhouette is not None:  # what only the matte shows, weighed by its expected error
+            m_s = silhouette.samples_per_segment * silhouette.sw**2
+            only = (n_s <= 0) & (m_s > 0)
+            nv = np.where(only, m_s * (silhouette.sigma * silhouette.upp) ** 2, nv)
         extra = {
             "prior": KeyPrior(
                 prior.rotations,
                 prior.root_translation,
-                weight=np.asarray(prior.weight, float) * n_s * var / key_err2,
+                weight=np.asarray(prior.weight, float) * nv / key_err2,
                 translation_weight=prior.translation_weight,
             )
         }
