@@ -9,7 +9,11 @@ the same as benchmarks/snake_auto_real.py). Then, per variant:
 * ``track``: ``snake auto --frame 1``, ``model --fit 1 --reanchor``, ``track``;
 * ``track+matte``: first ``matte --key blue`` (the product's keyer:
   colour difference, Otsu's threshold), then the same; the matte adds to
-  the snakes' edge energy and to the proportions fit (its outline).
+  the snakes' edge energy, to the proportions fit (its outline) and to the
+  solve's refinement (the silhouette term, ``track --silhouette-weight``,
+  default 1);
+* ``track+matte-edges``: the same without the silhouette term
+  (``track --silhouette-weight 0``): the matte only in the edge energy and the fit.
 
 Printed: at frame 1 and every 10th frame, the IoU of the projected model
 (the analytic silhouette of its ellipsoids on the plate, with the shot's
@@ -22,7 +26,7 @@ issue's target is 0.8 or more at every 10th frame.
 Without the data the script says so and exits 0. Nothing here is tuned to
 the clip: every parameter is the documented default.
 
-    python benchmarks/dancer_iou.py [--data ../shared/data] [--variants keys,track,track+matte]
+    python benchmarks/dancer_iou.py [--data ../shared/data] [--variants keys,track,track+matte-edges,track+matte]
 """
 
 from __future__ import annotations
@@ -38,7 +42,7 @@ import numpy as np
 from _footage import DEFAULT_DATA, cli_env, dancer_key, ingest_posed_dancer, iou, run, video_frames
 
 FRAMES = 90
-VARIANTS = ("keys", "track", "track+matte")
+VARIANTS = ("keys", "track", "track+matte-edges", "track+matte")
 
 
 def silhouettes(shot_dir: Path, frames: list) -> dict:
@@ -67,12 +71,12 @@ def variant(name: str, base: Path, work: Path, env) -> tuple[Path, str]:
     if name == "keys":
         return shot, ""
     note = []
-    if name == "track+matte":
+    if name.startswith("track+matte"):
         out = run(["matte", shot, "--key", "blue"], env)
         note.append(out.strip().splitlines()[0])
     note.append(run(["snake", "auto", shot, "--frame", 1], env).strip().splitlines()[-1])
     fit = run(["model", shot, "--fit", 1, "--reanchor"], env)
-    log = run(["track", shot], env)
+    log = run(["track", shot] + (["--silhouette-weight", 0] if name == "track+matte-edges" else []), env)
     m = re.search(r"tracked (\d+) frames in ([0-9.]+) s", log)
     if m:
         note.append(f"track {1000 * float(m.group(2)) / int(m.group(1)):.0f} ms/frame")
@@ -106,7 +110,7 @@ def main(argv=None) -> int:
             shot, note = variant(name, base, Path(tmp), env)
             sil = silhouettes(shot, check)
             rows[name] = [iou(sil[f], truth[f]) for f in check]
-            if name == "track+matte":
+            if name.startswith("track+matte"):
                 from fauna_usd.mattes import read_matte
 
                 keyed = [iou(read_matte(shot / "mattes" / f"matte.{f:04d}.png"), truth[f]) for f in check]
@@ -115,9 +119,9 @@ def main(argv=None) -> int:
             if a.keep:
                 shutil.copytree(shot, a.keep / shot.name, dirs_exist_ok=True)
     print("dancer frames 1..90: IoU of the projected model with the blue-screen truth key")
-    print(f"  {'frame':12s}" + "".join(f"{f:>6d}" for f in check) + "   mean    min")
+    print(f"  {'frame':18s}" + "".join(f"{f:>6d}" for f in check) + "   mean    min")
     for name, r in rows.items():
-        print(f"  {name:12s}" + "".join(f"{v:6.2f}" for v in r) + f"  {np.mean(r):5.3f}  {min(r):5.3f}")
+        print(f"  {name:18s}" + "".join(f"{v:6.2f}" for v in r) + f"  {np.mean(r):5.3f}  {min(r):5.3f}")
     return 0
 
 

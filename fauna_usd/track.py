@@ -90,6 +90,9 @@ def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> Tra
     if tol is not None and not (math.isfinite(tol) and tol > 0):
         where = "the interrupted track's recorded solveTolerance" if options.resume else "--solve-tolerance"
         raise InputError(f"{where} must be a positive number of pixels, got {tol}")
+    sw = options.silhouette_weight
+    if not (math.isfinite(sw) and sw >= 0):
+        raise InputError(f"--silhouette-weight must be a finite number >= 0, got {sw}")
     inputs = read_track_inputs(shot, model=not options.snakes_only)
     if not inputs.snakes:
         raise StageError(

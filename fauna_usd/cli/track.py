@@ -3,7 +3,7 @@
   fauna-usd track SHOT [--all | --frames A:B | --resume] [--snakes-only] [--both-ways]
                       [--checkpoint-every N] [--occlusion egl|analytic|none]
                       [--solve-tolerance PX] [--key-prior W] [--key-prior-turn RAD] [--refine N]
-                      [--whole-frame] [--interval-sweeps N] [--interval-turn RAD]
+                      [--silhouette-weight W] [--whole-frame] [--interval-sweeps N] [--interval-turn RAD]
 
 Reads the composed stage (corrections > solve > setup), writes only
 solve.usda (atomically, checkpointed every N frames). After a complete track
@@ -27,7 +27,12 @@ keys where its snake says little; its twist follows the keys; --key-prior 0
 gives the paper's solve. --refine N adds, after each frame's closed-form
 passes, up to N Levenberg-Marquardt steps over all its segments at once
 (off by default: better on the CMU takes and samples, worse on clean
-rounded ends; benchmarks/BENCHMARKS.md). The plate is prepared only in windows padded
+rounded ends; benchmarks/BENCHMARKS.md). Where a frame has a matte (from ingest --mattes
+or the matte verb), the refinement also fits the projected model to it: its
+outline stays inside the matte and the matte's outline pulls the nearest
+model outline, also on segments no snake pulls (held by the key prior);
+--silhouette-weight W weighs each matte outline sample as W contour points
+(default 1; 0: mattes stay out of the solve). The plate is prepared only in windows padded
 around the snakes (fauna_usd/window.py); --whole-frame prepares all of it.
 """
 
@@ -232,6 +237,15 @@ def main(argv=None) -> int:
         "0: the closed-form passes alone)",
     )
     p.add_argument(
+        "--silhouette-weight",
+        type=bounded_float(min=0.0, max=1000.0),
+        default=TrackOptions.silhouette_weight,
+        metavar="W",
+        help="where a frame has a matte, the refinement fits the projected model to it (fill "
+        "it, stay inside it); each matte outline sample counts W contour points "
+        f"(default {TrackOptions.silhouette_weight}; 0: mattes do not enter the solve)",
+    )
+    p.add_argument(
         "--whole-frame",
         action="store_true",
         help="prepare the plate and its flow frames over the whole plate, not only in "
@@ -260,6 +274,7 @@ def main(argv=None) -> int:
         interval_sweeps=a.interval_sweeps,
         interval_turn=a.interval_turn,
         solve_refine=a.refine,
+        silhouette_weight=a.silhouette_weight,
         incremental=not a.all,
         window=not a.whole_frame,
     )

@@ -80,6 +80,7 @@ class _Problem:
             pulled |= (silhouette.samples_per_segment > 0) & (np.asarray(prior[2], float) > 0)
         self.anc = anc
         self.free = np.flatnonzero(pulled)
+        self.scales = None
         self.chain = anc[self.seg][:, self.free]  # (P, F) point below free segment
         depth = h.depths()
         self.levels = [np.flatnonzero(depth == k) for k in range(1, depth.max() + 1)]
@@ -117,7 +118,9 @@ class _Problem:
             r.append((_matrix_rotvecs(rel) * self.pw[:, None]).reshape(-1))
             r.append(self.tw * (wp[0, :2] - self.key_root))
         if self.sil is not None:
-            rs, X, xs, rows, grads = self.sil.residuals(wr, wp, self.world)[:5]
+            if self.scales is None:  # fixed at the start pose: the objective does not move
+                self.scales = self.sil.robust_scales(wr, wp, self.world)
+            rs, X, xs, rows, grads = self.sil.residuals(wr, wp, self.world, self.scales)
             r.append(rs)
         if not jac:
             return np.concatenate(r)

@@ -16,10 +16,11 @@ point inside another ellipsoid's projection says nothing):
   no snake pulls is drawn into the part of the matte nothing covers.
 
 Both are robust: a distance ``d`` (pixels) enters as ``rho(d)``, Huber's
-loss with scale ``sigma_px`` written as a residual (``d`` up to
-``sigma_px``, ``sqrt(sigma_px (2 d - sigma_px))`` beyond), so one sample
-pulls at most as hard as a point ``sigma_px`` away however wrong the matte
-is there. Each sample counts ``weight`` contour points (residuals in world
+loss with cut-off ``c`` written as a residual (``d`` up to ``c``,
+``sqrt(c (2 d - c))`` beyond), so one sample pulls at most as hard as a
+point ``c`` away however wrong the matte is there. ``c`` is per segment,
+:data:`HUBER_K` times the larger of ``sigma_px`` and the robust spread of
+its samples' distances at the refinement's start (:meth:`Silhouette.robust_scales`). Each sample counts ``weight`` contour points (residuals in world
 units, as the snakes' points). The outline of an ellipsoid ``c + M u``
 (``|u| = 1``, ``M`` its axes times its radii) seen along Z is the ellipse
 ``c_xy + L v`` (``L L^T = M_xy M_xy^T``, ``|v| = 1``); its rim point is
@@ -45,9 +46,11 @@ __all__ = ["Silhouette"]
 
 #: Outline samples of the matte and of each ellipsoid are about this far apart, pixels.
 DEFAULT_SPACING_PX = 4.0
-#: Huber scale of the silhouette distances, pixels: a keyed matte's edge is found to about a
-#: pixel or two and the ellipsoids differ from the body's shape by a few.
+#: Floor of the silhouette distances' noise scale, pixels: a keyed matte's edge is found to
+#: about a pixel or two and the ellipsoids differ from the body's shape by a few.
 DEFAULT_SIGMA_PX = 2.0
+#: Huber's cut-off in multiples of the scale (the usual 95 %-efficiency constant).
+HUBER_K = 1.345
 
 
 def _huber(d: np.ndarray, c: float) -> tuple[np.ndarray, np.ndarray]:
@@ -169,9 +172,11 @@ class Silhouette:
         X = np.einsum("eij,ej->ei", M[e], u) + c[e]
         nrm = np.einsum("eji,ej->ei", Linv[e], v)  # L^-T v: the gradient of the quadratic form
         nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
-        # Union: not inside another ellipsoid's projection.
-        q = np.einsum("fij,efj->efi", Linv, X[:, None, :2] - c[None, :, :2])  # (Q, E, 2)
-        inner = np.sum(q * q, axis=2) < 1.0 - 1e-9
+        # Union: not inside another ellipsoid's projection (|L^-1 (x - c)| < 1).
+        dx, dy = X[:, None, 0] - c[None, :, 0], X[:, None, 1] - c[None, :, 1]  # (Q, E)
+        q0 = Linv[None, :, 0, 0] * dx + Linv[None, :, 0, 1] * dy
+        q1 = Linv[None, :, 1, 0] * dx + Linv[None, :, 1, 1] * dy
+        inner = q0 * q0 + q1 * q1 < 1.0 - 1e-9
         inner[np.arange(len(e)), e] = False
         on = ~inner.any(axis=1)
         return X[on], self.seg[e[on]], nrm[on]
@@ -193,7 +198,47 @@ class Silhouette:
         gy = (1 - fx) * (c - a) + fx * (e - b)
         return val, np.stack([gx, gy], axis=1)
 
-    def residuals(self, wr: np.ndarray, wp: np.ndarray, world=None):
+    def _distances(self, wr, wp, world):
+        """Both terms' distances (pixels) at a pose, with what their residuals need."""
+        X, segs, nrm = self.outline(wr, wp)
+        if world is None:
+            Rw, tw = np.eye(2), np.zeros(2)
+        else:
+            c, s = np.cos(world[1]), np.sin(world[1])
+            Rw, tw = np.array([[c, -s], [s, c]]), np.asarray(world[0], float)
+        img = X[:, :2] @ Rw.T + tw  # plate (world) X, Y
+        d, g = self._lookup(self.plane.world_to_pixels(img))  # stay inside
+        k = np.zeros(0, int)
+        dn, n_img = np.zeros(0), np.zeros((0, 2))
+        if len(self.matte_xy) and len(X):
+            # Fill: each matte outline sample pulls its nearest model outline point, along
+            # the outline's normal there (the samples' spacing along it is no error).
+            mx, my = self.matte_xy[:, 0], self.matte_xy[:, 1]
+            dx, dy = img[None, :, 0] - mx[:, None], img[None, :, 1] - my[:, None]  # (M, Q)
+            k = np.argmin(dx * dx + dy * dy, axis=1)
+            n_img = nrm[k] @ Rw.T
+            dn = np.sum((img[k] - self.matte_xy) * n_img, axis=1) / self.upp  # px, + outside
+        return X, segs, Rw, d, g, k, dn, n_img
+
+    def robust_scales(self, wr: np.ndarray, wp: np.ndarray, world=None) -> np.ndarray:
+        """Per segment, the Huber scale of its samples' distances at a pose, pixels.
+
+        ``HUBER_K`` times the larger of ``sigma_px`` and ``1.4826`` times the
+        median distance of the segment's samples (both terms; the passes'
+        robust scale, :func:`fauna_usd.solve.robust_weights`): a segment off
+        its matte as a whole is pulled fully, the few samples where the matte
+        and the model's shape disagree are bounded. The refinement fixes them
+        at its start pose, so its objective does not change under it.
+        """
+        X, segs, _, d, _, k, dn, _ = self._distances(wr, wp, world)
+        seg_all = np.concatenate([segs, segs[k]])
+        dist = np.concatenate([d, np.abs(dn)])
+        out = np.full(len(self.samples_per_segment), self.sigma)
+        for s_ in np.unique(seg_all):
+            out[s_] = max(self.sigma, 1.4826 * float(np.median(dist[seg_all == s_])))
+        return HUBER_K * out
+
+    def residuals(self, wr: np.ndarray, wp: np.ndarray, world=None, scales=None):
         """The silhouette residuals at a pose and their linearisation.
 
         Parameters
@@ -203,6 +248,9 @@ class Silhouette:
         world : tuple (translation (2,), rotation) or None
             The world (camera) motion of the frame (:func:`fauna_usd.solve.solve_frame`):
             a model point ``a`` is seen on the plate at ``R(rotation) a + translation``.
+        scales : ndarray, shape (N,), optional
+            Huber scale per segment, pixels (:meth:`robust_scales`); default
+            ``HUBER_K * sigma_px`` everywhere.
 
         Returns
         -------
@@ -218,33 +266,16 @@ class Silhouette:
         grads : ndarray, shape (R, 2)
             ``d r / d (point X, Y)`` (model frame), per residual.
         """
-        X, segs, nrm = self.outline(wr, wp)
-        if world is None:
-            Rw, tw = np.eye(2), np.zeros(2)
-        else:
-            c, s = np.cos(world[1]), np.sin(world[1])
-            Rw, tw = np.array([[c, -s], [s, c]]), np.asarray(world[0], float)
-        img = X[:, :2] @ Rw.T + tw  # plate (world) X, Y
-        # Stay inside.
-        d, g = self._lookup(self.plane.world_to_pixels(img))
-        rin, drin = _huber(d, self.sigma)
+        X, segs, Rw, d, g, k, dn, n_img = self._distances(wr, wp, world)
+        c = np.full(len(X), HUBER_K * self.sigma) if scales is None else np.asarray(scales, float)[segs]
+        rin, drin = _huber(d, c)
         g_in = (self.sw * drin)[:, None] * np.stack([g[:, 0], -g[:, 1]], axis=1) @ Rw
-        r = [self.sw * self.upp * rin]
-        rows, grads = [np.arange(len(X))], [g_in]
-        # Fill: each matte outline sample pulls its nearest model outline point, along
-        # the outline's normal there (the samples' spacing along it is no error).
-        if len(self.matte_xy) and len(X):
-            dif = img[None, :, :] - self.matte_xy[:, None, :]  # (M, Q, 2)
-            k = np.argmin(np.einsum("mqc,mqc->mq", dif, dif), axis=1)
-            n_img = nrm[k] @ Rw.T
-            dn = np.sum(dif[np.arange(len(k)), k] * n_img, axis=1) / self.upp  # px, + outside
-            rf, drf = _huber(np.abs(dn), self.sigma)
-            r.append(self.sw * self.upp * np.sign(dn) * rf)
-            rows.append(k)
-            grads.append((self.sw * drf)[:, None] * n_img @ Rw)
-        return np.concatenate(r), X, segs, np.concatenate(rows), np.concatenate(grads)
+        rf, drf = _huber(np.abs(dn), c[k])
+        r = np.concatenate([self.sw * self.upp * rin, self.sw * self.upp * np.sign(dn) * rf])
+        grads = np.concatenate([g_in, (self.sw * drf)[:, None] * n_img @ Rw])
+        return r, X, segs, np.concatenate([np.arange(len(X)), k]), grads
 
-    def energy(self, wr: np.ndarray, wp: np.ndarray, world=None) -> float:
+    def energy(self, wr: np.ndarray, wp: np.ndarray, world=None, scales=None) -> float:
         """The silhouette part of the refinement's objective, world units squared."""
-        r = self.residuals(wr, wp, world)[0]
+        r = self.residuals(wr, wp, world, scales)[0]
         return float(r @ r)
