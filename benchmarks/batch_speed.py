@@ -3,16 +3,26 @@
 
 Usage::
 
-    python benchmarks/batch_speed.py [--repeat 2] [--workers 2]
+    python benchmarks/batch_speed.py [--repeat 2] [--workers 2] [--split]
+                                     [--baseline-tree DIR]
 
 Copies the samples (dancer, playground, quadruped and a second quadruped:
 278 frames) into a temporary folder, then, in each round, times
 ``fauna-usd track`` on each copy one after the other and ``fauna-usd batch``
 of all four on a local cluster of ``--workers`` processes (fresh copies
 each time, the CLI as subprocesses: process and cluster start-up count on
-both sides; which goes first alternates from round to round). Prints both wall times and their ratio, and the machine's load
-average: on a machine shared with other work the ratio falls short of what
-an idle one gives.
+both sides; the order of the contenders rotates from round to round, since
+the load of a shared machine drifts). ``--baseline-tree DIR`` adds, in every
+round, the batch of another checkout (``PYTHONPATH=DIR``, e.g. main before a
+change), measured the same way: a before/after ratio from the same run.
+
+Printed per round: the wall time of each contender, its CPU time (user +
+system of the process and its children, seconds) and CPU / wall (how many
+cores it kept busy), the ratio to one after the other, and the load average
+before and after; then each batch's own breakdown (``fauna-usd batch
+--timings``: cluster start, every task on its worker with its CPU time,
+idle workers, shutdown) and the ratios overall. On a machine shared with
+other work the ratio falls short of what an idle one gives.
 """
 
 from __future__ import annotations
@@ -20,6 +30,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import resource
 import shutil
 import subprocess
 import sys
@@ -36,14 +47,22 @@ SHOTS = [
 ]
 
 
-def _cli(*args, cwd) -> float:
-    t0 = time.perf_counter()
+def _children_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def _cli(*args, cwd, tree: Path) -> tuple:
+    """Run ``fauna-usd ARGS`` from ``tree``: (wall s, CPU s of it and its children, stdout)."""
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    c0, t0 = _children_cpu(), time.perf_counter()
     proc = subprocess.run(
-        [sys.executable, "-m", "fauna_usd", *map(str, args)], cwd=cwd, capture_output=True, text=True
+        [sys.executable, "-m", "fauna_usd", *map(str, args)], cwd=cwd, capture_output=True, text=True, env=env
     )
+    wall, cpu = time.perf_counter() - t0, _children_cpu() - c0
     if proc.returncode != 0:
         raise SystemExit(f"fauna-usd {' '.join(map(str, args))} failed:\n{proc.stdout}\n{proc.stderr}")
-    return time.perf_counter() - t0
+    return wall, cpu, proc.stdout
 
 
 def _copies(folder: Path) -> list:
@@ -55,50 +74,113 @@ def _copies(folder: Path) -> list:
     return out
 
 
+def _has_timings(tree: Path, cwd: str) -> bool:
+    """Whether ``fauna-usd batch`` of ``tree`` has ``--timings`` (run outside any tree: ``-m``
+    puts the working directory first on the path)."""
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    out = subprocess.run(
+        [sys.executable, "-m", "fauna_usd", "batch", "--help"],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=cwd,
+    )
+    return "--timings" in out.stdout
+
+
+def _load() -> float:
+    return os.getloadavg()[0]
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--repeat", type=int, default=2, help="rounds (default 2)")
     p.add_argument("--workers", type=int, default=2, help="batch workers (default 2)")
     p.add_argument("--split", action="store_true", help="batch with --split (long shots cut at keys)")
+    p.add_argument(
+        "--baseline-tree",
+        type=Path,
+        metavar="DIR",
+        help="also time the batch of this checkout in every round (before/after a change)",
+    )
     a = p.parse_args(argv)
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
     print(
         f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
         f"Python {platform.python_version()}; shots: {', '.join(n for _, n in SHOTS)}"
-        f"{'; batch --split' if a.split else ''}"
+        f"{'; batch --split' if a.split else ''}; this tree {ROOT}"
+        + (f"; baseline tree {a.baseline_tree.resolve()}" if a.baseline_tree else "")
     )
-    ratios, seqs, pars = [], [], []
+    contenders = {"seq": ROOT, "batch": ROOT}
+    if a.baseline_tree:
+        contenders["base"] = a.baseline_tree.resolve()
+    labels = {"seq": "one after the other", "batch": "batch (this tree)", "base": "batch (baseline)"}
+    walls = {k: [] for k in contenders}
+    cpus = {k: [] for k in contenders}
     with tempfile.TemporaryDirectory() as tmp:
+        timings = {name: _has_timings(tree, tmp) for name, tree in contenders.items() if name != "seq"}
         for k in range(a.repeat):
-            load0 = os.getloadavg()[0]
-            seq_dir, par_dir = Path(tmp) / f"seq{k}", Path(tmp) / f"par{k}"
-            names = _copies(seq_dir)
-            _copies(par_dir)
-            # Alternate which runs first: the load of a shared machine drifts within a round.
-            for which in ("seq", "par") if k % 2 == 0 else ("par", "seq"):
+            order = list(contenders)
+            order = order[k % len(order) :] + order[: k % len(order)]
+            print(f"round {k + 1} (order: {', '.join(order)}):")
+            reports = {}
+            dirs = {}
+            for which in order:
+                folder = Path(tmp) / f"{which}{k}"
+                names = _copies(folder)
+                dirs[which] = folder
+                load0 = _load()
+                tree = contenders[which]
                 if which == "seq":
-                    seq = sum(_cli("track", n, cwd=seq_dir) for n in names)
+                    wall = cpu = 0.0
+                    per = []
+                    for n in names:
+                        w, c, _ = _cli("track", n, cwd=folder, tree=tree)
+                        wall, cpu = wall + w, cpu + c
+                        per.append(f"{n} {w:.1f} s (cpu {c:.1f})")
+                    extra = "; ".join(per)
                 else:
-                    par = _cli(
-                        "batch",
-                        *names,
-                        "--workers",
-                        a.workers,
-                        *(["--split"] if a.split else []),
-                        cwd=par_dir,
+                    args = ["batch", *names, "--workers", a.workers, *(["--split"] if a.split else [])]
+                    wall, cpu, out = _cli(
+                        *args, *(["--timings"] if timings[which] else []), cwd=folder, tree=tree
                     )
-            for n in names:  # the same results as one after the other
-                if (par_dir / n / "solve.usda").read_bytes() != (seq_dir / n / "solve.usda").read_bytes():
-                    raise SystemExit(f"{n}: the batch's solve.usda differs from fauna-usd track's")
-            ratios.append(seq / par)
-            seqs.append(seq)
-            pars.append(par)
+                    reports[which] = out[out.find("timings (") :] if "timings (" in out else ""
+                    extra = ""
+                walls[which].append(wall)
+                cpus[which].append(cpu)
+                print(
+                    f"  {labels[which]:<20} {wall:6.1f} s, cpu {cpu:6.1f} s ({cpu / wall:.2f} cores)"
+                    f"  load {load0:.2f} -> {_load():.2f}" + (f"\n    {extra}" if extra else "")
+                )
+            for which in contenders:  # the same results as one after the other
+                if which == "seq":
+                    continue
+                for n in names:
+                    got = (dirs[which] / n / "solve.usda").read_bytes()
+                    if got != (dirs["seq"] / n / "solve.usda").read_bytes():
+                        raise SystemExit(f"{n}: {labels[which]}'s solve.usda differs from fauna-usd track's")
+            seq = walls["seq"][-1]
             print(
-                f"round {k + 1}: one after the other {seq:6.1f} s, batch on {a.workers} workers "
-                f"{par:6.1f} s: {seq / par:.2f}x  (load average {load0:.1f} -> "
-                f"{os.getloadavg()[0]:.1f})"
+                "  ratio to one after the other: "
+                + ", ".join(f"{labels[w]} {seq / walls[w][-1]:.2f}x" for w in contenders if w != "seq")
+                + "; solve.usda identical"
             )
-    print(f"ratio: {', '.join(f'{r:.2f}x' for r in ratios)}; overall {sum(seqs) / sum(pars):.2f}x")
+            for which, text in reports.items():
+                if text:
+                    print(f"  {labels[which]} " + text.rstrip().replace("\n", "\n  "))
+    print("overall (sum of one after the other / sum of the batch's wall times):")
+    for w in contenders:
+        if w == "seq":
+            continue
+        per = ", ".join(f"{s / b:.2f}x" for s, b in zip(walls["seq"], walls[w]))
+        print(f"  {labels[w]}: {per}; overall {sum(walls['seq']) / sum(walls[w]):.2f}x")
+    if "base" in contenders:
+        per = ", ".join(f"{b / t:.2f}x" for b, t in zip(walls["base"], walls["batch"]))
+        print(
+            f"  this tree's batch against the baseline's: {per}; overall "
+            f"{sum(walls['base']) / sum(walls['batch']):.2f}x"
+        )
+    print(f"  cpu / wall of one after the other: {sum(cpus['seq']) / sum(walls['seq']):.2f} cores")
     return 0
 
 

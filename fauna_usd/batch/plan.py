@@ -144,6 +144,9 @@ class ShotResult:
         Wall time of the track, seconds (for frames per second).
     intervals : int
         Intervals the track was split into (1: not split).
+    tasks : list of fauna_usd.batch.timings.TaskTime
+        The shot's tasks as its workers ran them (the intervals', then the
+        finishing one's; the client adds the prepare task's).
     """
 
     shot: str
@@ -152,6 +155,7 @@ class ShotResult:
     frames: int = 0
     seconds: float = 0.0
     intervals: int = 1
+    tasks: list = dataclasses.field(default_factory=list)
 
     @property
     def fps(self) -> float | None:

@@ -25,6 +25,7 @@ from pathlib import Path
 from .plan import BatchOptions, ClusterError, ShotResult, one_line
 from .record import read_record
 from .tasks import PROBE_SOURCE, Prepared, finish_shot, prepare_shot, track_interval
+from .timings import Timeline
 
 __all__ = ["import_distributed", "run_batch"]
 
@@ -61,15 +62,18 @@ def _workers_ignore_ctrl_c():
         signal.signal(signal.SIGINT, old)
 
 
-def check_workers(client, shots: list, *, same_package: bool) -> set:
+def check_workers(client, shots: list, *, same_package: bool, timeline: Timeline | None = None) -> set:
     """Probe every worker; raise :class:`ClusterError` naming a worker that lacks fauna_usd or
-    a shot. Returns the shots no worker sees (they fail alone)."""
+    a shot. Returns the shots no worker sees (they fail alone). ``timeline`` gets the workers'
+    addresses."""
     from .. import __version__
 
     here = os.path.dirname(os.path.abspath(__import__("fauna_usd").__file__))
     found = client.run(_probe_function(), shots)
     if not found:
         raise ClusterError("the cluster has no workers")
+    if timeline is not None:
+        timeline.workers.extend(a for a in sorted(found) if a not in timeline.workers)
     problems = []
     for addr, info in sorted(found.items()):
         who = f"worker {addr} (host {info.get('host')}, {info.get('python')})"
@@ -141,6 +145,7 @@ def run_batch(
     scheduler: str | None = None,
     progress=None,
     on_cluster=None,
+    timeline: Timeline | None = None,
 ) -> tuple:
     """Run ``options.steps`` on every shot on a Dask cluster.
 
@@ -159,6 +164,9 @@ def run_batch(
         ``progress(done, total, extra)``, frames of all shots.
     on_cluster : callable, optional
         Called with the client once it is connected (tests).
+    timeline : Timeline, optional
+        Filled with where the wall time went: cluster start, every task on
+        its worker (wall and CPU seconds), the last result, the shutdown.
 
     Returns
     -------
@@ -182,6 +190,8 @@ def run_batch(
             paths.append(str(p))
     topic = f"fauna-batch-{uuid.uuid4().hex[:12]}"
     t_start = time.time()
+    timeline = Timeline() if timeline is None else timeline
+    timeline.mark("start", t_start)
     cluster = None
     results = {p: None for p in paths}
     interrupted = False
@@ -225,18 +235,21 @@ def run_batch(
                     silence_logs=logging.ERROR,
                 )
             client = distributed.Client(cluster, set_as_default=False)
+        timeline.mark("cluster")
         try:
             if on_cluster is not None:
                 on_cluster(client)
             nthreads = sum(client.nthreads().values())
             options = options.replace(topic=topic, parts=options.parts or max(2, nthreads))
-            nowhere = check_workers(client, paths, same_package=cluster is not None)
+            nowhere = check_workers(client, paths, same_package=cluster is not None, timeline=timeline)
+            timeline.mark("probed")
             for p in nowhere:
                 results[p] = ShotResult(p, "failed", f"{p}: no shot here (expected a folder with shot.usda)")
             todo = [p for p in paths if results[p] is None]
             bar = _Progress({p: 0 for p in todo})
             client.subscribe_topic(topic, bar.event)
-            interrupted = _drive(distributed, client, todo, options, bar, results, progress)
+            interrupted = _drive(distributed, client, todo, options, bar, results, progress, timeline)
+            timeline.mark("results")
         finally:
             if interrupted:
                 _quiet_shutdown()
@@ -254,6 +267,7 @@ def run_batch(
                 cluster.close(timeout=10)
             except Exception:  # noqa: BLE001  (closing after Ctrl-C: nothing left to save)
                 pass
+    timeline.mark("closed")
     out = [results[p] or _unreported(p, t_start) for p in paths]
     return out, interrupted
 
@@ -317,23 +331,52 @@ def _unreported(shot: str, since: float) -> ShotResult:
     )
 
 
+#: Priority of the prepare tasks: above every track (whose priority is its frame count), so
+#: every shot is planned, and its frames known, before the first long track takes a worker.
+PREPARE_PRIORITY = 1 << 40
+
+
 def _drive(
-    distributed, client, shots: list, options: BatchOptions, bar: _Progress, results: dict, progress
+    distributed,
+    client,
+    shots: list,
+    options: BatchOptions,
+    bar: _Progress,
+    results: dict,
+    progress,
+    timeline: Timeline,
 ) -> bool:
-    """Submit every shot's tasks and collect their results; True when Ctrl-C stopped it."""
+    """Submit every shot's tasks and collect their results; True when Ctrl-C stopped it.
+
+    The prepare tasks go first (:data:`PREPARE_PRIORITY`, quick: they open the shot); once
+    every shot is prepared, the tracks are submitted longest first, each with its frame
+    count as priority: a free worker takes the longest shot waiting, so a long shot given
+    last on the command line does not start last and run alone at the end.
+    """
     kinds = {}
     for shot in shots:
         fut = client.submit(
-            prepare_shot, shot, options, pure=False, key=f"prepare-{Path(shot).name}-{uuid.uuid4().hex[:8]}"
+            prepare_shot,
+            shot,
+            options,
+            pure=False,
+            key=f"prepare-{Path(shot).name}-{uuid.uuid4().hex[:8]}",
+            priority=PREPARE_PRIORITY,
         )
         kinds[fut] = ("prepare", shot)
     pending = set(kinds)
+    woken = threading.Event()  # set by every future when it ends
+    for fut in pending:
+        fut.add_done_callback(lambda _: woken.set())
+    held = []  # (shot, Prepared or exception) until every shot is prepared
     try:
         while pending:
+            # Wake at the next result (a free worker may be waiting for the task it unlocks),
+            # or after 0.2 s to draw the progress bar.
+            woken.wait(0.2)
+            woken.clear()
             done = {f for f in pending if f.done()}
             pending -= done
-            if not done:
-                time.sleep(0.2)
             for fut in done:
                 kind, shot = kinds.pop(fut)
                 try:
@@ -341,12 +384,22 @@ def _drive(
                 except Exception as exc:  # noqa: BLE001  (a worker died: KilledWorker ...)
                     value = exc
                 if kind == "prepare":
-                    pending |= _after_prepare(client, shot, value, options, bar, results, kinds)
+                    timeline.add([getattr(value, "timing", None)])
+                    held.append((shot, value))
                 else:
                     if isinstance(value, BaseException):
                         value = ShotResult(shot, "failed", one_line(value))
+                    timeline.add(value.tasks)
                     results[shot] = value
                     bar.finish(shot, value.frames if value.status == "ok" else 0)
+            if held and not any(k == "prepare" for k, _ in kinds.values()):
+                held.sort(key=lambda sv: -getattr(sv[1], "frames", 0))
+                for shot, value in held:
+                    more = _after_prepare(client, shot, value, options, bar, results, kinds)
+                    for f in more:
+                        f.add_done_callback(lambda _: woken.set())
+                    pending |= more
+                held = []
             if progress is not None:
                 d, t = bar.totals()
                 finished = sum(r is not None for r in results.values())
@@ -384,7 +437,14 @@ def _after_prepare(
         for a, b, scratch in value.intervals
     ]
     fut = client.submit(
-        finish_shot, shot, options, value, *parts, pure=False, key=f"finish-{name}-{uuid.uuid4().hex[:8]}"
+        finish_shot,
+        shot,
+        options,
+        value,
+        *parts,
+        pure=False,
+        key=f"finish-{name}-{uuid.uuid4().hex[:8]}",
+        priority=value.frames,  # unsplit: the longest shot waiting first; split: its join
     )
     kinds[fut] = ("finish", shot)
     return {fut}

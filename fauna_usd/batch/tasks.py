@@ -23,6 +23,7 @@ from pathlib import Path
 
 from .plan import BatchOptions, ShotResult, choose_intervals, clean_split_frames, one_line, parse_filter
 from .record import clear_record, inputs_digest, read_record, unchanged, write_record
+from .timings import TaskTime, task_clock
 
 __all__ = ["PROBE_SOURCE", "IntervalResult", "Prepared", "finish_shot", "prepare_shot", "track_interval"]
 
@@ -56,6 +57,7 @@ class Prepared:
     digest: str = ""  # inputs_digest when looked at
     #: ``(first, last, scratch folder)`` of each interval of a split track; empty: not split.
     intervals: list = field(default_factory=list)
+    timing: TaskTime | None = None  # the prepare task on its worker
 
 
 @dataclass
@@ -69,6 +71,7 @@ class IntervalResult:
     frames: int = 0
     started: float = 0.0
     ended: float = 0.0
+    timing: TaskTime | None = None  # the interval's task on its worker
 
 
 def _reporter(topic: str, shot: str, part: str):
@@ -160,7 +163,15 @@ def _split(shot, options: BatchOptions) -> list:
 
 
 def prepare_shot(shot: str, options: BatchOptions) -> Prepared:
-    """Open ``shot``, decide whether a rerun skips it, and plan a split track."""
+    """Open ``shot``, decide whether a rerun skips it, and plan a split track (timed:
+    :attr:`Prepared.timing`)."""
+    with task_clock("prepare", shot) as clock:
+        out = _prepare(shot, options)
+    out.timing = clock
+    return out
+
+
+def _prepare(shot: str, options: BatchOptions) -> Prepared:
     try:
         from ..stage.shot import Shot
 
@@ -185,7 +196,15 @@ def prepare_shot(shot: str, options: BatchOptions) -> Prepared:
 
 
 def track_interval(shot: str, first: int, last: int, scratch: str, options: BatchOptions) -> IntervalResult:
-    """Track frames ``first..last`` of a split shot in its scratch copy, starting afresh."""
+    """Track frames ``first..last`` of a split shot in its scratch copy, starting afresh (timed:
+    :attr:`IntervalResult.timing`)."""
+    with task_clock("track", shot, f"{first}-{last}") as clock:
+        out = _track_interval(shot, first, last, scratch, options)
+    out.timing = clock
+    return out
+
+
+def _track_interval(shot: str, first: int, last: int, scratch: str, options: BatchOptions) -> IntervalResult:
     from ..stage.shot import Shot
     from ..stage.solve_join import start_empty
     from ..track import track
@@ -247,7 +266,18 @@ def _resumable(shot, options: BatchOptions) -> bool:
 def finish_shot(
     shot: str, options: BatchOptions, prepared: Prepared, *intervals: IntervalResult
 ) -> ShotResult:
-    """Run the steps of ``shot`` (joining its tracked intervals when split) and record them."""
+    """Run the steps of ``shot`` (joining its tracked intervals when split) and record them.
+
+    :attr:`ShotResult.tasks <fauna_usd.batch.plan.ShotResult.tasks>` gets the times of the
+    intervals' tasks and of this one.
+    """
+    with task_clock("finish", shot) as clock:
+        result = _finish(shot, options, prepared, *intervals)
+    result.tasks = [r.timing for r in intervals if r.timing is not None] + [clock]
+    return result
+
+
+def _finish(shot: str, options: BatchOptions, prepared: Prepared, *intervals: IntervalResult) -> ShotResult:
     from ..errors import StageError
     from ..incremental import input_record
     from ..stage.lock import shot_lock

@@ -1,7 +1,7 @@
 """Run the steps of many shots at once on Dask: a local cluster by default, or a studio's.
 
   fauna-usd batch SHOT [SHOT ...] [--steps track,filter,export,preview] [--workers N]
-                         [--scheduler ADDR] [--split]
+                         [--scheduler ADDR] [--split] [--timings]
 
   fauna-usd batch shots/sh010 --steps track --workers 1 --occlusion analytic
   fauna-usd batch shots/sh010 --steps track,filter,export --filter mean:3 --workers 1
@@ -27,6 +27,9 @@ parallel, joined into solve.usda: the same values as one whole track.
 Ctrl-C stops the batch: finished shots are intact; a shot stopped mid-track
 keeps its last checkpoint, and the next batch (or `fauna-usd track --resume
 SHOT`) resumes it with the result of an uninterrupted track.
+--timings prints, after the table, where the wall time went: the cluster's
+start, every task on its worker (wall and CPU seconds), how long each
+worker sat idle with nothing left to take, and the shutdown.
 """
 
 from __future__ import annotations
@@ -69,6 +72,7 @@ def _progress():
 def main(argv=None) -> int:
     from ..batch import BatchOptions, parse_steps, run_batch
     from ..batch.plan import parse_filter
+    from ..batch.timings import Timeline
 
     p = parser(__name__, __doc__)
     p.add_argument(
@@ -118,6 +122,11 @@ def main(argv=None) -> int:
         metavar="N",
         help="the track checkpoints every N frames (default 10)",
     )
+    p.add_argument(
+        "--timings",
+        action="store_true",
+        help="print where the wall time went (cluster start, tasks per worker, idle, shutdown)",
+    )
     a = p.parse_args(argv)
     if a.workers is not None and a.workers < 1:
         p.error(f"--workers must be at least 1, got {a.workers}")
@@ -129,10 +138,13 @@ def main(argv=None) -> int:
         filter=a.filter,
         split=a.split,
     )
+    timeline = Timeline()
     results, interrupted = run_batch(
-        a.shots, options, workers=a.workers, scheduler=a.scheduler, progress=_progress()
+        a.shots, options, workers=a.workers, scheduler=a.scheduler, progress=_progress(), timeline=timeline
     )
     print(_table(results))
+    if a.timings:
+        print("\n".join(["", *timeline.lines()]))
     failed = sum(r.status == "failed" for r in results)
     if interrupted:
         print(
