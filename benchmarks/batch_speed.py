@@ -92,6 +92,38 @@ def _load() -> float:
     return os.getloadavg()[0]
 
 
+#: A fixed amount of pure-Python and small-numpy work, like a track's per-frame mix.
+_SPIN = (
+    "import numpy as np, time\n"
+    "t = time.perf_counter()\n"
+    "a = np.ones((3, 3))\n"
+    "for k in range(300_000):\n"
+    "    a = a @ np.eye(3) if k % 3 == 0 else a\n"
+    "print(time.perf_counter() - t)\n"
+)
+
+
+def _parallel_ceiling(n: int) -> tuple:
+    """Wall seconds of a fixed CPU-bound job alone, then of ``n`` copies at once (the last to
+    end; each the best of three tries).
+
+    ``n`` processes do ``n * alone / together`` times the work of one: ``n`` on ``n`` free,
+    independent cores; less when virtual cores share a physical one or other work runs. No
+    batch of ``n`` workers beats it.
+    """
+
+    def run(k):
+        procs = [
+            subprocess.Popen([sys.executable, "-c", _SPIN], stdout=subprocess.PIPE, text=True)
+            for _ in range(k)
+        ]
+        return [float(p.communicate()[0]) for p in procs]
+
+    alone = min(run(1)[0] for _ in range(3))  # the least disturbed of three tries
+    together = min(max(run(n)) for _ in range(3))
+    return alone, together
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--repeat", type=int, default=2, help="rounds (default 2)")
@@ -104,12 +136,20 @@ def main(argv=None) -> int:
         help="also time the batch of this checkout in every round (before/after a change)",
     )
     a = p.parse_args(argv)
+    sys.stdout.reconfigure(line_buffering=True)
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
     print(
         f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
         f"Python {platform.python_version()}; shots: {', '.join(n for _, n in SHOTS)}"
         f"{'; batch --split' if a.split else ''}; this tree {ROOT}"
         + (f"; baseline tree {a.baseline_tree.resolve()}" if a.baseline_tree else "")
+    )
+    load0 = _load()
+    alone, together = _parallel_ceiling(a.workers)
+    print(
+        f"parallel ceiling: a CPU-bound job takes {alone:.2f} s alone, {together:.2f} s as one of "
+        f"{a.workers} at once: {a.workers} processes do {a.workers * alone / together:.2f}x the work "
+        f"of one (load {load0:.2f} -> {_load():.2f})"
     )
     contenders = {"seq": ROOT, "batch": ROOT}
     if a.baseline_tree:

@@ -85,8 +85,18 @@ def test_timings_list_every_task_on_its_worker(ordered_batch):
     for w in {t.worker for t in tasks}:  # a worker runs one task at a time
         mine = sorted((t for t in tasks if t.worker == w), key=lambda t: t.start)
         assert all(a.end <= b.start + 0.011 for a, b in zip(mine, mine[1:])), out
-    for label in ("cluster started", "workers probed", "last result", "shutdown", "total"):
+    for label in (
+        "cluster started",
+        "workers probed",
+        "last result",
+        "shutdown",
+        "total",
+        "client process cpu",
+    ):
         assert label in out, out
+    for w in {t.worker for t in tasks}:  # the worker's whole process: at least its tasks
+        m = re.search(rf"worker {re.escape(w)}: busy [\d.]+ \(cpu ([\d.]+); process cpu ([\d.]+)\)", out)
+        assert m and float(m.group(2)) >= float(m.group(1)) - 0.011, out
     total = float(re.search(r"total\s+([\d.]+)", out).group(1))
     assert max(t.end for t in tasks) <= total
 
@@ -132,3 +142,28 @@ def test_task_clock_measures_cpu_of_the_process():
     assert (t.kind, t.shot, t.part) == ("finish", "sh010", "1-16")
     assert t.worker.startswith("pid ")  # not on a Dask worker
     assert t.wall > 0 and 0 < t.cpu <= t.wall + 0.05
+
+
+def test_local_workers_run_without_dasks_profiler(tmp_path):
+    """The local cluster's workers sample no task stacks (no dashboard shows them) and check
+    their event loop every 0.5 s; shots that are not there fail alone, as before."""
+    from fauna_usd.batch import BatchOptions, run_batch
+
+    seen = {}
+
+    def look(client):
+        def settings(dask_worker):
+            import dask
+
+            return (
+                "profile" in dask_worker.periodic_callbacks,
+                dask.config.get("distributed.admin.tick.interval"),
+            )
+
+        seen.update(client.run(settings))
+
+    results, _ = run_batch(
+        [tmp_path / "a", tmp_path / "b"], BatchOptions(occlusion="analytic"), workers=2, on_cluster=look
+    )
+    assert len(seen) == 2 and set(seen.values()) == {(False, "500ms")}, seen
+    assert [r.status for r in results] == ["failed", "failed"]

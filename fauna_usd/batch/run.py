@@ -22,12 +22,13 @@ import time
 import uuid
 from pathlib import Path
 
+from .local import local_cluster_config, worker_environment
 from .plan import BatchOptions, ClusterError, ShotResult, one_line
 from .record import read_record
 from .tasks import PROBE_SOURCE, Prepared, finish_shot, prepare_shot, track_interval
-from .timings import Timeline
+from .timings import Timeline, process_cpu
 
-__all__ = ["import_distributed", "run_batch"]
+__all__ = ["import_distributed", "run_batch", "worker_environment"]
 
 
 def import_distributed():
@@ -192,6 +193,7 @@ def run_batch(
     t_start = time.time()
     timeline = Timeline() if timeline is None else timeline
     timeline.mark("start", t_start)
+    cpu0 = process_cpu()
     cluster = None
     results = {p: None for p in paths}
     interrupted = False
@@ -217,15 +219,7 @@ def run_batch(
             n = max(1, n)
             import dask
 
-            with (
-                dask.config.set(
-                    {
-                        "distributed.worker.multiprocessing-method": "spawn",
-                        "distributed.nanny.pre-spawn-environ": worker_environment(n),
-                    }
-                ),
-                _workers_ignore_ctrl_c(),
-            ):
+            with dask.config.set(local_cluster_config(n)), _workers_ignore_ctrl_c():
                 cluster = distributed.LocalCluster(
                     n_workers=n,
                     threads_per_worker=1,
@@ -250,6 +244,9 @@ def run_batch(
             client.subscribe_topic(topic, bar.event)
             interrupted = _drive(distributed, client, todo, options, bar, results, progress, timeline)
             timeline.mark("results")
+            if not interrupted:
+                with contextlib.suppress(Exception):  # only the timings would lack it
+                    timeline.cpu.update(client.run(process_cpu))
         finally:
             if interrupted:
                 _quiet_shutdown()
@@ -268,37 +265,9 @@ def run_batch(
             except Exception:  # noqa: BLE001  (closing after Ctrl-C: nothing left to save)
                 pass
     timeline.mark("closed")
+    timeline.cpu["client"] = process_cpu() - cpu0
     out = [results[p] or _unreported(p, t_start) for p in paths]
     return out, interrupted
-
-
-def worker_environment(workers: int, cores: int | None = None) -> dict:
-    """The environment a local worker process starts with: its share of the cores.
-
-    Dask's own defaults (one BLAS/OpenMP thread a worker) are kept; added are the thread
-    counts of OpenCV's parallel loops (``OPENCV_FOR_THREADS_NUM``: dense flow, image
-    preparation) and of Mesa's llvmpipe rasteriser (``LP_NUM_THREADS``: the occlusion
-    render), each ``cores // workers`` (at least 1). Without them every worker starts one
-    thread a core for each, and ``workers`` processes oversubscribe the machine.
-
-    Parameters
-    ----------
-    workers : int
-        Worker processes on this machine.
-    cores : int, optional
-        CPU cores (default: ``os.cpu_count()``).
-
-    Returns
-    -------
-    dict
-        Variable name -> value, for ``distributed.nanny.pre-spawn-environ``.
-    """
-    import dask
-
-    share = max(1, (cores or os.cpu_count() or 1) // max(1, workers))
-    env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", default={}) or {})
-    env.update({"OPENCV_FOR_THREADS_NUM": share, "LP_NUM_THREADS": share})
-    return env
 
 
 def _quiet_shutdown() -> None:

@@ -15,7 +15,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["TaskTime", "Timeline", "task_clock"]
+__all__ = ["TaskTime", "Timeline", "process_cpu", "task_clock"]
 
 
 @dataclass
@@ -82,10 +82,13 @@ def task_clock(kind: str, shot: str, part: str = ""):
         t.ended, t.cpu = time.time(), _cpu() - c0
 
 
-def _cpu() -> float:
-    """CPU time of this process, user + system, seconds (all its threads)."""
+def process_cpu() -> float:
+    """CPU time of this process since it started, user + system, seconds (all its threads)."""
     tms = os.times()
     return tms.user + tms.system
+
+
+_cpu = process_cpu
 
 
 @dataclass
@@ -102,11 +105,17 @@ class Timeline:
     workers : list of str
         Addresses of the workers the probe found.
     tasks : list of TaskTime
+    cpu : dict
+        CPU seconds (user + system): ``"client"``, the client's process from
+        the start to the close (with a local cluster: the scheduler and the
+        nannies too); each worker address, its process from its start to the
+        last result (its imports, Dask's own work, its tasks).
     """
 
     marks: dict = field(default_factory=dict)
     workers: list = field(default_factory=list)
     tasks: list = field(default_factory=list)
+    cpu: dict = field(default_factory=dict)
 
     def mark(self, name: str, when: float | None = None) -> None:
         self.marks[name] = time.time() if when is None else float(when)
@@ -156,9 +165,10 @@ class Timeline:
         if "probed" in m:
             out.append(f"  workers probed at                     {m['probed'] - t0:6.2f}")
         for w, (busy, cpu, before, between, after) in self.worker_spans().items():
+            whole = f"; process cpu {self.cpu[w]:.2f}" if w in self.cpu else ""
             out.append(
-                f"  worker {w}: busy {busy:.2f} (cpu {cpu:.2f}), idle {before:.2f} before its "
-                f"first task, {between:.2f} between tasks, {after:.2f} after its last"
+                f"  worker {w}: busy {busy:.2f} (cpu {cpu:.2f}{whole}), idle {before:.2f} before "
+                f"its first task, {between:.2f} between tasks, {after:.2f} after its last"
             )
             for t in sorted((t for t in self.tasks if t.worker == w), key=lambda t: t.started):
                 what = f"{t.kind} {t.shot}" + (f" {t.part}" if t.part else "")
@@ -169,4 +179,6 @@ class Timeline:
             out.append(f"  shutdown (client and cluster closed)  {m['closed'] - m['results']:6.2f}")
         if "closed" in m:
             out.append(f"  total                                 {m['closed'] - t0:6.2f}")
+        if "client" in self.cpu:
+            out.append(f"  client process cpu                    {self.cpu['client']:6.2f}")
         return out
