@@ -221,6 +221,12 @@ def main(argv=None) -> int:
             f"{sum(walls['base']) / sum(walls['batch']):.2f}x"
         )
     print(f"  cpu / wall of one after the other: {sum(cpus['seq']) / sum(walls['seq']):.2f} cores")
+    for w in contenders:  # what the batch costs beyond the tracks: cluster, imports, Dask
+        if w != "seq":
+            print(
+                f"  cpu of {labels[w]} / cpu of one after the other: "
+                f"{sum(cpus[w]) / sum(cpus['seq']):.2f} ({sum(cpus[w]):.1f} s / {sum(cpus['seq']):.1f} s)"
+            )
     return 0
 
 
