@@ -75,20 +75,17 @@ def task_clock(kind: str, shot: str, part: str = ""):
     ('prepare', 'sh010', True)
     """
     t = TaskTime(kind, Path(shot).name, part, _worker_name(), time.time())
-    c0 = _cpu()
+    c0 = process_cpu()
     try:
         yield t
     finally:
-        t.ended, t.cpu = time.time(), _cpu() - c0
+        t.ended, t.cpu = time.time(), process_cpu() - c0
 
 
 def process_cpu() -> float:
     """CPU time of this process since it started, user + system, seconds (all its threads)."""
     tms = os.times()
     return tms.user + tms.system
-
-
-_cpu = process_cpu
 
 
 @dataclass
