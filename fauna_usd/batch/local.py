@@ -16,9 +16,10 @@ __all__ = ["QUIET_LOCAL_CLUSTER", "local_cluster_config", "worker_environment"]
 #: Dask settings of the local cluster's scheduler, nannies and workers besides spawn and the
 #: environment: no statistical profiler (it samples every task's stack 100 times a second for a
 #: dashboard the local cluster does not start), and Dask's own event-loop health check and
-#: system monitor at 0.5 s and 2 s instead of 20 ms and 0.5 s. Together they took about 3% of a
-#: core in each worker and 4% in the client while idle, and more from a running track (its
-#: stack sampled); the memory monitor that restarts a worker near its memory limit is kept.
+#: system monitor at 0.5 s and 2 s instead of 20 ms and 0.5 s. Idle, with Dask's defaults a
+#: worker took about 2.7% of a core and the client (scheduler, nannies) 4%; with these 0.8% and
+#: 1.9% (benchmarks/BATCH_SPEED.md); a running track lost more to the profiler (its stack
+#: sampled). The memory monitor that restarts a worker near its memory limit is kept.
 QUIET_LOCAL_CLUSTER = {
     "distributed.worker.profile.enabled": False,
     "distributed.admin.tick.interval": "500ms",
