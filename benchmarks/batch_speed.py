@@ -192,18 +192,23 @@ def main(argv=None) -> int:
                     f"  {labels[which]:<20} {wall:6.1f} s, cpu {cpu:6.1f} s ({cpu / wall:.2f} cores)"
                     f"  load {load0:.2f} -> {_load():.2f}" + (f"\n    {extra}" if extra else "")
                 )
-            for which in contenders:  # the same results as one after the other
+            for which in contenders:  # the same results as one after the other (this tree's)
                 if which == "seq":
                     continue
                 for n in names:
                     got = (dirs[which] / n / "solve.usda").read_bytes()
-                    if got != (dirs["seq"] / n / "solve.usda").read_bytes():
+                    if got == (dirs["seq"] / n / "solve.usda").read_bytes():
+                        continue
+                    if which == "batch":
                         raise SystemExit(f"{n}: {labels[which]}'s solve.usda differs from fauna-usd track's")
+                    print(
+                        f"  {n}: the baseline tree tracks it differently (its solve.usda is not this tree's)"
+                    )
             seq = walls["seq"][-1]
             print(
                 "  ratio to one after the other: "
                 + ", ".join(f"{labels[w]} {seq / walls[w][-1]:.2f}x" for w in contenders if w != "seq")
-                + "; solve.usda identical"
+                + "; this tree's batch: solve.usda identical"
             )
             for which, text in reports.items():
                 if text:
