@@ -78,7 +78,10 @@ class TrackOptions:
         reset frame (key pose or user points, :func:`reset_frames`) to the
         first, blended frame by frame with weights that fall linearly from
         each reset to the next (:func:`fauna_usd.two_way.forward_weights`).
-        Default False.
+        Default True: the most accurate configuration measured (on the three
+        CMU takes and the three samples, ``benchmarks/mocap_accuracy.py``),
+        at about twice the time of the forward pass alone; False is the fast
+        one-way track (``track --one-way``).
     key_prior : float
         The key-interpolated pose as a prior in every frame's solve
         (:class:`fauna_usd.solve.KeyPrior`): each segment that points pull is
@@ -116,8 +119,8 @@ class TrackOptions:
         forward contours' expected drift grows from the first key at the
         rate measured at the second (or the frame before it, where the
         user's points replace the tracked ones there). Needs the key prior
-        with ``key_prior_turn``. 0 (default): the fast one-way track alone
-        (each frame solved once, from the evidence up to it); 1 measured
+        with ``key_prior_turn``. 0 (default): each frame solved once in
+        the forward pass, from the evidence up to it; 1 measured
         better on the CMU takes and the samples with several keys and worse
         on the clean figure shot (``docs/design_notes/track.md``).
     interval_turn : float or None
@@ -183,7 +186,7 @@ class TrackOptions:
     subpixel: bool = True
     adjacent_occlusion: bool = False
     solve_tolerance: float | None = 0.01
-    both_ways: bool = False
+    both_ways: bool = True
     key_prior: float = 1.0
     key_prior_translation: float = 1.0
     key_prior_turn: float | None = 0.25
@@ -225,6 +228,8 @@ class TrackOptions:
             values["solve_tolerance"] = None  # recorded before the option: the solver's default
         if "keyPrior" not in record:
             values["key_prior"] = 0.0  # recorded before the key prior: solved without it
+        if "bothWays" not in record:
+            values["both_ways"] = False  # recorded before the option: one way
         if "solveRefine" not in record:
             values["solve_refine"] = 0  # recorded before the refinement: none
         if "window" not in record:

@@ -111,8 +111,9 @@ FIGURE_FRAMES = 24
 #: documented options of the tracker).
 #: The figure shot measures the closed-form passes (the paper's solve): the joint refinement
 #: (``solve_refine``, the default since 2026-12-18) is worse on this clean three-segment shot
-#: (2-4 degrees mean against under 1; README, "What has been measured").
-FIGURE_OPTIONS = dict(across_edges=True, velocity=1.0, solve_refine=0)
+#: (2-4 degrees mean against under 1; README, "What has been measured"), and one pass of it
+#: (``both_ways`` False; the two-way track, the default since 2026-12-22, is measured apart).
+FIGURE_OPTIONS = dict(across_edges=True, velocity=1.0, solve_refine=0, both_ways=False)
 
 
 @pytest.fixture(scope="session")

@@ -134,7 +134,8 @@ def test_a_rerun_skips_unchanged_shots(first_batch):
 
 def test_split_shot_equals_a_whole_track(tmp_path):
     """Cut at frame 17 (every segment and the root keyed, every snake has user points):
-    the two intervals tracked apart and joined give the whole track's solve.usda, byte for byte."""
+    the two intervals tracked apart and joined give the whole track's solve.usda, byte for byte
+    (the one-way track: a two-way track is not split)."""
     split, whole = cut_sample(tmp_path / "split", 20), cut_sample(tmp_path / "whole", 20)
     proc = subprocess.Popen(
         [
@@ -144,6 +145,7 @@ def test_split_shot_equals_a_whole_track(tmp_path):
             "batch",
             str(split),
             "--split",
+            "--one-way",
             "--workers",
             "2",
             "--occlusion",
@@ -153,13 +155,13 @@ def test_split_shot_equals_a_whole_track(tmp_path):
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
     )
-    run_cli("track", whole, "--occlusion", "analytic", check=True)
+    run_cli("track", whole, "--occlusion", "analytic", "--one-way", check=True)
     out, err = proc.communicate(timeout=600)
     assert proc.returncode == 0, out + err
     assert table(out)["split"][2] == "ok: track (2 intervals joined)", out
     same_layer(split, whole)
     assert not list(tmp_path.glob(".split.batch-*"))  # scratch copies removed
-    again = run_cli("track", split, "--occlusion", "analytic", check=True).stdout
+    again = run_cli("track", split, "--occlusion", "analytic", "--one-way", check=True).stdout
     assert "nothing to re-track" in again
 
 

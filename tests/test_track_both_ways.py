@@ -56,7 +56,7 @@ def _tracked(built, tmp_path, name, **options):
 @pytest.fixture(scope="module")
 def two_way(figure24, tmp_path_factory):
     """The figure shot tracked both ways, uninterrupted: ``(shot_dir, summary)``, read-only."""
-    return _tracked(figure24, tmp_path_factory.mktemp("two_way"), "two", both_ways=True, **FIGURE)
+    return _tracked(figure24, tmp_path_factory.mktemp("two_way"), "two", **{**FIGURE, "both_ways": True})
 
 
 def _angle_errors(built, shot_dir):
@@ -107,7 +107,7 @@ def test_two_way_track_interrupted_in_the_backward_pass_resumes_to_the_same_resu
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        track(Shot.open(shot_dir), TrackOptions(both_ways=True, **FIGURE), progress=stop_in_backward)
+        track(Shot.open(shot_dir), TrackOptions(**{**FIGURE, "both_ways": True}), progress=stop_in_backward)
     rec = dict(Sdf.Layer.OpenAsAnonymous(str(shot_dir / "solve.usda")).customLayerData["fauna"])
     assert rec["lastFrame"] == N and not rec["complete"] and rec["options"]["bothWays"]
     run_cli("track", shot_dir, "--resume", check=True)
@@ -139,7 +139,7 @@ def test_two_way_track_starts_backward_from_the_key_not_the_drift(tmp_path):
     for name, extra in (("one", {}), ("two", {"both_ways": True})):
         shot_dir = tmp_path / name
         shutil.copytree(folder / "shot", shot_dir)
-        track(Shot.open(shot_dir), TrackOptions(**FIGURE, **extra))
+        track(Shot.open(shot_dir), TrackOptions(**{**FIGURE, **extra}))
         shot = Shot.open(shot_dir)
         _, rots = read_poses(shot.stage, shot.segment_paths, range(1, 13))
         errors.append(np.abs(np.degrees(rot.to_rotvec(rots)[..., 2]) - truth["angles"]))

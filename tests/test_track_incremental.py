@@ -12,8 +12,15 @@ from pxr import Sdf
 from fauna_usd.stage.shot import Shot
 
 N = FIGURE_FRAMES
-#: Options every track of these tests runs with (the same each time: a change is a full run).
+#: Options every track of these tests runs with (the same each time: a change is a full run);
+#: the re-track from the changed frame is the one-way track's (a two-way track's backward pass
+#: reaches back from its last reset frame), so the tests name it, and the two-way tests add
+#: ``--both-ways`` in its place.
 OPTS = ("--occlusion", "analytic")
+
+
+def _opts(*args):
+    return (*OPTS, *args) if "--both-ways" in args else (*OPTS, "--one-way", *args)
 
 
 @pytest.fixture(scope="module")
@@ -21,7 +28,7 @@ def tracked(figure24, tmp_path_factory):
     """The figure shot with a third key (frame 12), tracked once (read-only: tests copy it)."""
     shot_dir = copy_shot(figure24 / "shot", tmp_path_factory.mktemp("incremental") / "shot")
     run_cli("key", shot_dir, "--frame", "12", check=True)
-    run_cli("track", shot_dir, *OPTS, check=True)
+    run_cli("track", shot_dir, *_opts(), check=True)
     return shot_dir
 
 
@@ -30,7 +37,7 @@ def _copy(src, tmp_path, name):
 
 
 def _track(shot_dir, *args):
-    out = run_cli("track", shot_dir, *OPTS, *args, check=True).stdout
+    out = run_cli("track", shot_dir, *_opts(*args), check=True).stdout
     m = re.search(r"tracked (\d+) frames", out)
     return out, int(m.group(1)) if m else 0
 
@@ -119,7 +126,7 @@ def test_a_changed_option_or_setting_retracks_everything(tracked, tmp_path):
     shot_dir = _copy(tracked, tmp_path, "options")
     out, n = _track(shot_dir, "--solve-tolerance", "0.02")
     assert n == N and "re-tracking all frames (the track options changed)" in out
-    run_cli("track", shot_dir, *OPTS, check=True)
+    run_cli("track", shot_dir, *_opts(), check=True)
     shot = Shot.open(shot_dir)
     with shot.editing("corrections"):
         shot.stage.GetPrimAtPath("/Shot/Snakes/c_end").GetAttribute("fauna:weight:length").Set(0.5)
@@ -131,7 +138,7 @@ def test_a_changed_option_or_setting_retracks_everything(tracked, tmp_path):
 
 def test_two_way_change_before_the_last_reset_retracks_everything(tracked, tmp_path):
     shot_dir = _copy(tracked, tmp_path, "both")
-    run_cli("track", shot_dir, *OPTS, "--both-ways", check=True)
+    run_cli("track", shot_dir, *_opts("--both-ways"), check=True)
     run_cli(
         "snake",
         "move",
@@ -162,7 +169,7 @@ def test_two_way_change_after_the_last_reset_retracks_forward_only(tracked, tmp_
             if i == 0:
                 prim.GetAttribute("fauna:keyTranslation").ClearAtTime(N)
     shot.save("setup")
-    run_cli("track", base, *OPTS, "--both-ways", check=True)
+    run_cli("track", base, *_opts("--both-ways"), check=True)
 
     def disable(shot_dir):
         s = Shot.open(shot_dir)

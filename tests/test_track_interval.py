@@ -206,7 +206,7 @@ def test_an_incremental_interval_track_equals_a_full_one(tmp_path):
 
     shot = figure_shot.build(tmp_path / "b", n=24)
     run_cli("key", shot, "--frame", "12", check=True)
-    opts = ("--occlusion", "analytic", "--interval-sweeps", "1")
+    opts = ("--occlusion", "analytic", "--one-way", "--interval-sweeps", "1")
     run_cli("track", shot, *opts, check=True)
     full = tmp_path / "full"
     shutil.copytree(shot, full)
@@ -256,8 +256,8 @@ def _one_way_and_interval(tmp_path, synth_args):
     # Both with the closed-form passes alone (--refine 0), as the interval solve was measured:
     # with the joint refinement (the default since 2026-12-18) both tracks gain and the interval
     # solve adds little (131_01 slice: 63.6 mm / 20.68 deg against one way 65.2 / 20.66).
-    run_cli("track", one, "--refine", "0", check=True)
-    run_cli("track", shot, "--interval-sweeps", "1", "--refine", "0", check=True)
+    run_cli("track", one, "--one-way", "--refine", "0", check=True)
+    run_cli("track", shot, "--one-way", "--interval-sweeps", "1", "--refine", "0", check=True)
     return one, shot, _eval(one, tmp_path / "one.json"), _eval(shot, tmp_path / "e.json")
 
 

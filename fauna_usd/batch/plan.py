@@ -85,9 +85,14 @@ class BatchOptions:
         The track saves solve.usda every this many frames.
     filter : str
         The filter step's ``KIND:VALUE`` (:func:`parse_filter`).
+    one_way : bool
+        Track one way (``fauna-usd track --one-way``, the fast forward pass
+        alone) instead of the default two-way track.
     split : bool
         Split a shot at its clean split frames (:func:`clean_split_frames`)
-        into intervals tracked in parallel, then joined into solve.usda.
+        into intervals tracked in parallel, then joined into solve.usda. Only
+        with ``one_way``: a two-way track's backward pass carries its state
+        through the key frames, so a two-way shot is tracked whole.
     parts : int
         Largest number of intervals a split shot is cut into; 0 (default):
         the cluster's worker threads (at least 2).
@@ -99,6 +104,7 @@ class BatchOptions:
     occlusion: str = "egl"
     checkpoint_every: int = 10
     filter: str = "mean:3"
+    one_way: bool = False
     split: bool = False
     parts: int = 0
     topic: str = "fauna-batch"
@@ -117,6 +123,7 @@ class BatchOptions:
         out = {"steps": list(self.steps)}
         if "track" in self.steps:
             out["occlusion"] = self.occlusion
+            out["bothWays"] = not self.one_way
         if "filter" in self.steps:
             out["filter"] = self.filter
         if "export" in self.steps:

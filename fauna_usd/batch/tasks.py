@@ -99,7 +99,12 @@ def track_options(options: BatchOptions, **kw):
     """The :class:`~fauna_usd.track.TrackOptions` of the batch's track step."""
     from ..track import TrackOptions
 
-    return TrackOptions(occlusion=options.occlusion, checkpoint_every=options.checkpoint_every, **kw)
+    return TrackOptions(
+        occlusion=options.occlusion,
+        checkpoint_every=options.checkpoint_every,
+        both_ways=not options.one_way,
+        **kw,
+    )
 
 
 # -- scratch copies of a split shot ------------------------------------------------------
@@ -139,6 +144,8 @@ def _split(shot, options: BatchOptions) -> list:
     from ..stage.validate import require_ready_for_track
 
     topts = track_options(options)
+    if topts.both_ways:
+        return []  # the backward pass carries its state through the key frames: one whole track
     with shot_lock(shot, "batch --split"):
         require_ready_for_track(shot.stage, str(shot.dir))
         inputs = read_track_inputs(shot)

@@ -1,11 +1,11 @@
 """Run the steps of many shots at once on Dask: a local cluster by default, or a studio's.
 
   fauna-usd batch SHOT [SHOT ...] [--steps track,filter,export,preview] [--workers N]
-                         [--scheduler ADDR] [--split]
+                         [--scheduler ADDR] [--one-way [--split]]
 
   fauna-usd batch shots/sh010 --steps track --workers 1 --occlusion analytic
   fauna-usd batch shots/sh010 --steps track,filter,export --filter mean:3 --workers 1
-  fauna-usd batch shots/sh010 --steps track --split --workers 1    # a split plan, tracked apart
+  fauna-usd batch shots/sh010 --steps track --one-way --split --workers 1   # split, tracked apart
 
 Each shot's steps run as tasks on Dask distributed workers: a local cluster
 of N worker processes (one thread each; default: one per CPU) or the
@@ -20,10 +20,13 @@ A shot that fails (unreadable plates, a corrupt layer) fails alone: its
 one-line error is in the summary table and the batch exits 1 after the
 others finished. A rerun skips every shot whose layers, plates, steps and
 options did not change since its last successful batch (and whose
-solve.usda nobody rewrote since). --split cuts a long shot at frames where
-every segment and the root are keyed and every started snake has user
-points (the tracker carries nothing across them) into intervals tracked in
-parallel, joined into solve.usda: the same values as one whole track.
+solve.usda nobody rewrote since). The track is fauna-usd track's default,
+the two-way track; --one-way runs the fast one-way track. With --one-way,
+--split cuts a long shot at frames where every segment and the root are
+keyed and every started snake has user points (the one-way tracker carries
+nothing across them) into intervals tracked in parallel, joined into
+solve.usda: the same values as one whole track. A two-way track is not
+split (its backward pass carries its state through those frames).
 Ctrl-C stops the batch: finished shots are intact; a shot stopped mid-track
 keeps its last checkpoint, and the next batch (or `fauna-usd track --resume
 SHOT`) resumes it with the result of an uninterrupted track.
@@ -94,9 +97,15 @@ def main(argv=None) -> int:
         help="a running Dask scheduler (tcp://host:8786) instead of a local cluster",
     )
     p.add_argument(
+        "--one-way",
+        action="store_true",
+        help="the fast one-way track (as fauna-usd track --one-way; default: two-way)",
+    )
+    p.add_argument(
         "--split",
         action="store_true",
-        help="track a long shot as intervals in parallel, cut at its clean split frames",
+        help="with --one-way: track a long shot as intervals in parallel, cut at its clean "
+        "split frames (a two-way track runs whole)",
     )
     p.add_argument(
         "--occlusion",
@@ -127,6 +136,7 @@ def main(argv=None) -> int:
         occlusion=a.occlusion,
         checkpoint_every=a.checkpoint_every,
         filter=a.filter,
+        one_way=a.one_way,
         split=a.split,
     )
     results, interrupted = run_batch(

@@ -1,6 +1,6 @@
 """Track a shot: every time code from the first to the last, results to solve.usda.
 
-  fauna-usd track SHOT [--all | --frames A:B | --resume] [--snakes-only] [--both-ways]
+  fauna-usd track SHOT [--all | --frames A:B | --resume] [--snakes-only] [--one-way]
                       [--checkpoint-every N] [--occlusion egl|analytic|none]
                       [--solve-tolerance PX] [--key-prior W] [--key-prior-turn RAD] [--refine N]
                       [--silhouette-weight W] [--whole-frame] [--interval-sweeps N] [--interval-turn RAD]
@@ -12,13 +12,15 @@ changed (user points, keys, anchors, enable flags, snake settings), with the
 same result as a full track, and says where and why; a change of the track
 options, the model or the plate settings re-tracks every frame, and so does
 --all. --resume continues an interrupted run from its last checkpoint. --snakes-only tracks the snakes
-with no model (a roto tool: no anchoring, occlusion or solve). --both-ways
-adds a backward pass from every key-pose or user-point frame, blended with
-the forward pass (weights falling linearly from each such frame to the next).
+with no model (a roto tool: no anchoring, occlusion or solve). The track
+is two-way by default (--both-ways): a backward pass from every key-pose or
+user-point frame, blended with the forward pass (weights falling linearly
+from each such frame to the next); --one-way is the fast one-way track, the
+forward pass alone (about half the time, less accurate: benchmarks/BENCHMARKS.md).
 --interval-sweeps 1: when the track reaches a key frame, the frames since
 the previous key are solved again with the key prior weighed by both keys
-and the contours' drift measured at the second (default 0: the one-way
-track, each frame solved once). --solve-tolerance: each frame's solve stops when no anchor moves by more than
+and the contours' drift measured at the second (default 0: each frame
+solved once in each pass). --solve-tolerance: each frame's solve stops when no anchor moves by more than
 this many pixels in a pass (default 0.01). Every tracked segment is also
 pulled toward its key pose by a virtual contour point at its tip, weighed
 against its snake's points by their expected errors (the keys'
@@ -167,11 +169,21 @@ def main(argv=None) -> int:
         help="a segment's parent and children may hide its anchors too (the plain "
         "rule; by default their overlap at the joint does not)",
     )
-    p.add_argument(
+    ways = p.add_mutually_exclusive_group()
+    ways.add_argument(
         "--both-ways",
+        dest="both_ways",
         action="store_true",
-        help="two-way track: a backward pass from each key or user-point frame, blended "
-        "with the forward one so neither drifts far (twice the time)",
+        default=TrackOptions.both_ways,
+        help="two-way track (the default): a backward pass from each key or user-point frame, "
+        "blended with the forward one so neither drifts far (twice the time of one pass)",
+    )
+    ways.add_argument(
+        "--one-way",
+        dest="both_ways",
+        action="store_false",
+        help="the fast one-way track: the forward pass alone (about half the time, less "
+        "accurate; for quick looks while correcting a shot)",
     )
     p.add_argument(
         "--solve-tolerance",
@@ -212,7 +224,7 @@ def main(argv=None) -> int:
         metavar="N",
         help="the solve over each interval between key frames: its frames are solved again "
         "with the key prior weighed by both keys and the contours' drift measured at the "
-        f"second (default {TrackOptions.interval_sweeps}: the fast one-way track)",
+        f"second (default {TrackOptions.interval_sweeps}: each frame solved once a pass)",
     )
     p.add_argument(
         "--interval-turn",
