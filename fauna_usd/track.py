@@ -29,7 +29,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-import warnings
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -149,12 +148,8 @@ def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> Tra
     back = range(int(inside[-1]) - 1, frames.start - 1, -1) if len(inside) else range(0)
     if summary.plan is not None and not summary.plan.full:
         back = range(0)  # the change comes after the backward pass's frames (plan())
-    elif two_way and not len(back):
-        warnings.warn(
-            f"--both-ways: no key-pose or user-point frame after frame {frames.start} "
-            f"in {frames.start}..{frames.stop - 1}; nothing to track backward",
-            stacklevel=2,
-        )
+    # With no key-pose or user-point frame after the range's first, there is nothing to track
+    # backward from: the two-way track (the default) is the forward pass alone, said by no warning.
     total = len(todo) + len(back)
     t_wall = time.perf_counter()
     state = TrackState(inputs, shot, options, writer, summary)

@@ -408,6 +408,7 @@ def test_options_are_checked():
     assert BatchOptions(steps=("track", "filter")).record() == {
         "steps": ["track", "filter"],
         "occlusion": "egl",
+        "bothWays": True,
         "filter": "mean:3",
     }
 

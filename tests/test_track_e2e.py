@@ -154,6 +154,7 @@ def test_killed_track_resumes_to_the_same_result(tracked, shot_dir):
         "1",
         "--refine",
         "0",
+        "--one-way",
     ]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
