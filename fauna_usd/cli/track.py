@@ -16,7 +16,8 @@ with no model (a roto tool: no anchoring, occlusion or solve). The track
 is two-way by default (--both-ways): a backward pass from every key-pose or
 user-point frame, blended with the forward pass (weights falling linearly
 from each such frame to the next); --one-way is the fast one-way track, the
-forward pass alone (about half the time, less accurate: benchmarks/BENCHMARKS.md).
+forward pass alone (about half the time, less accurate: README, "What has been
+measured").
 --interval-sweeps 1: when the track reaches a key frame, the frames since
 the previous key are solved again with the key prior weighed by both keys
 and the contours' drift measured at the second (default 0: each frame
