@@ -17,7 +17,7 @@ import numpy as np
 from ..errors import InputError
 from . import forces as F
 from .params import Reference, SnakeParams, check_points, polyline_normals
-from .snap_static import side_on, snap_static
+from .snap_static import normal_ends, side_on, snap_static
 
 
 @dataclass(frozen=True)
@@ -90,13 +90,7 @@ def packed_normals(points: np.ndarray, packed: Packed, ends=None) -> np.ndarray:
     ``ends``: the tangent's end points per point (``SnapStatic.normal_ends``), made here
     when not given."""
     if ends is None:
-        n = len(points)
-        i = np.arange(n)
-        first = np.zeros(n, bool)
-        first[packed.offsets[:-1]] = True
-        last = np.zeros(n, bool)
-        last[packed.offsets[1:] - 1] = True
-        ends = np.where(last, i, np.minimum(i + 1, n - 1)), np.where(first, i, i - 1)
+        ends = normal_ends(packed.offsets, len(points))
     t = points[ends[0]] - points[ends[1]]
     norm = np.linalg.norm(t, axis=1, keepdims=True)
     t = np.where(norm > 1e-9, t / np.where(norm > 1e-9, norm, 1.0), 0.0)

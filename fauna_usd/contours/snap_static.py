@@ -95,6 +95,18 @@ class SnapStatic:
     normal_ends: tuple
 
 
+def normal_ends(offsets: np.ndarray, n: int) -> tuple:
+    """The end points of each point's tangent in ``n`` packed points of snakes starting at
+    ``offsets`` (``Packed.offsets``): the next and previous points, the point itself at
+    a snake's ends (as :func:`fauna_usd.contours.params.polyline_normals`). Two (N,) int."""
+    i = np.arange(n)
+    first = np.zeros(n, bool)
+    first[offsets[:-1]] = True
+    last = np.zeros(n, bool)
+    last[offsets[1:] - 1] = True
+    return np.where(last, i, np.minimum(i + 1, n - 1)), np.where(first, i, i - 1)
+
+
 def snap_static(packed, prepared, params_list, references) -> SnapStatic:
     """Gather the constants of one frame's snap (``packed`` from
     :func:`fauna_usd.contours.snap.pack`; ``prepared`` is not read)."""
@@ -130,11 +142,6 @@ def snap_static(packed, prepared, params_list, references) -> SnapStatic:
     relative = np.array([p.length_mode == "relative" for p in params_list])[packed.edge_snake]
     ew = w["length"][packed.edge_snake]
     n = len(so)
-    i = np.arange(n)
-    first = np.zeros(n, bool)
-    first[packed.offsets[:-1]] = True
-    last = np.zeros(n, bool)
-    last[packed.offsets[1:] - 1] = True
     in_group = np.zeros(n, bool)
     in_group[idx] = True
     return SnapStatic(
@@ -151,5 +158,5 @@ def snap_static(packed, prepared, params_list, references) -> SnapStatic:
         point_weights={k: w[k][so, None] for k in ("intensity", "hue", "gravity")},
         triplet_weights=w["angle"][packed.triplet_snake],
         edge_weights=(np.where(relative, 0.0, ew), np.where(relative, ew, 0.0)),
-        normal_ends=(np.where(last, i, np.minimum(i + 1, n - 1)), np.where(first, i, i - 1)),
+        normal_ends=normal_ends(packed.offsets, n),
     )
