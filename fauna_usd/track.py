@@ -38,7 +38,7 @@ from .results import FrameResult
 from .track_interval import interval_start
 from .track_options import ROBUST_FLOOR_PX, TrackOptions, TrackSummary
 from .track_state import Timer, TrackState
-from .two_way import blend_frame, forward_weights, reset_frames
+from .two_way import blend_frame, clean_split_frames, forward_weights, reset_frames
 
 if TYPE_CHECKING:
     from .stage.shot import Shot
@@ -231,7 +231,11 @@ def _track_backward(
 
     The pass starts from the forward result at the last reset frame and runs
     to the first frame with the frame order reversed (``TrackState`` with
-    ``direction=-1``); each frame the forward pass did not fully weigh is then
+    ``direction=-1``), starting afresh from the forward result at every clean
+    frame on its way (:func:`fauna_usd.two_way.clean_split_frames`: nothing
+    the pass carried is read there, so only rounding changes, and each interval
+    between clean frames is what a split track of it gives); each frame the
+    forward pass did not fully weigh is then
     :func:`fauna_usd.two_way.blend_frame` of both passes.
     """
     if not len(back):
@@ -239,10 +243,15 @@ def _track_backward(
     part = TrackSummary(timings=summary.timings)
     collector = _Collector()
     state = TrackState(inputs, shot, options, collector, part, direction=-1)
+    # At a clean frame the pass starts afresh from the forward result there, as the pass of
+    # an interval of a split track ending at that frame does (batch --split).
+    clean = set(clean_split_frames(inputs, shot.frames, velocity=options.velocity, both_ways=True).tolist())
     try:
         state.restore_after(int(back.start) + 1, writer, frames.stop - 1)
         state.plan(back)
         for k, f in enumerate(back):
+            if f + 1 in clean and f + 1 != back.start + 1:
+                state.restore_after(f + 1, writer, f + 1)
             state.step(f)
             summary.backward_frames += 1
             if progress:

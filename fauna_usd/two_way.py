@@ -25,7 +25,7 @@ if TYPE_CHECKING:
     from .projection import ImagePlane
     from .stage.track_inputs import TrackInputs
 
-__all__ = ["blend_frame", "forward_weights", "reset_frames"]
+__all__ = ["blend_frame", "clean_split_frames", "forward_weights", "reset_frames"]
 
 
 def reset_frames(inputs: TrackInputs, frames: range) -> np.ndarray:
@@ -47,6 +47,82 @@ def reset_frames(inputs: TrackInputs, frames: range) -> np.ndarray:
     for s in inputs.snakes:
         fs.update(int(u) for u in s.user)
     return np.array(sorted(f for f in fs if frames.start <= f < frames.stop), dtype=int)
+
+
+def clean_split_frames(
+    inputs, frames: range, *, velocity: float = 0.0, both_ways: bool = False
+) -> np.ndarray:
+    """Frames at which a pass may start afresh with exactly the result of one whole track.
+
+    The tracker carries state from frame to frame (:class:`fauna_usd.track_state.TrackState`):
+    the solve's correction of the key poses (the prediction), each snake's
+    last two tracked frames and the previous grey plate (propagation). A
+    track started at ``K`` with nothing carried gives the whole track's
+    result from ``K`` on when at ``K`` none of it is read, and so does a
+    backward pass started at ``K`` from the forward result there (the
+    conditions are the same both ways):
+
+    - every segment has a rotation key at ``K`` and the root translation a
+      key (the prediction there is the key pose, with or without a correction);
+    - every snake with user points at or before ``K`` has user points at ``K``
+      (its points there are the user's, whatever was tracked before); with
+      ``both_ways``, every snake with user points at all (the backward pass
+      carries a snake down from its later user points);
+    - a snake that propagates by ``extrapolate`` also has user points at
+      ``K - 1`` or ``K + 1`` (it reads two earlier frames at ``K + 1``);
+    - ``velocity`` is 0 (else the prediction at ``K + 1`` reads the solve at ``K - 1``).
+
+    Parameters
+    ----------
+    inputs : fauna_usd.stage.track_inputs.TrackInputs
+        With a model (a snakes-only track is not split).
+    frames : range
+        The shot's frames.
+    velocity : float, keyword-only
+        ``TrackOptions.velocity``.
+    both_ways : bool, keyword-only
+        For a two-way track (``TrackOptions.both_ways``).
+
+    Returns
+    -------
+    ndarray of int, shape (C,)
+        Sorted clean frames after the first frame.
+    """
+    model = getattr(inputs, "model", None)
+    if model is None or velocity != 0.0:
+        return np.zeros(0, int)
+    n = len(model.hierarchy)
+    keyed = None
+    for i in range(n):
+        kt = inputs.rotation_keys.get(i)
+        got = set() if kt is None else {int(t) for t in np.asarray(kt[0]).reshape(-1)}
+        keyed = got if keyed is None else keyed & got
+    if inputs.translation_keys is None:
+        return np.zeros(0, int)
+    keyed = (keyed or set()) & {int(t) for t in np.asarray(inputs.translation_keys[0]).reshape(-1)}
+    out = []
+    for k in sorted(keyed):
+        if not (frames.start < k < frames.stop):
+            continue
+        ok = True
+        for s in inputs.snakes:
+            users = sorted(int(u) for u in s.user)
+            if not users or (users[0] > k and not both_ways):
+                continue  # not started yet: nothing carried
+            if k not in s.user:
+                ok = False
+            elif (
+                s.params.propagation == "extrapolate"
+                and (k - 1) not in s.user
+                and (k + 1) not in s.user
+                and k + 1 < frames.stop
+            ):
+                ok = False
+            if not ok:
+                break
+        if ok:
+            out.append(k)
+    return np.array(out, dtype=int)
 
 
 def forward_weights(frames: np.ndarray, resets: np.ndarray) -> np.ndarray:

@@ -132,11 +132,19 @@ def test_a_rerun_skips_unchanged_shots(first_batch):
     same_layer(shots / "sh_b", first_batch.ref / "sh_b")
 
 
-def test_split_shot_equals_a_whole_track(tmp_path):
-    """Cut at frame 17 (every segment and the root keyed, every snake has user points):
-    the two intervals tracked apart and joined give the whole track's solve.usda, byte for byte
-    (the one-way track: a two-way track is not split)."""
-    split, whole = cut_sample(tmp_path / "split", 20), cut_sample(tmp_path / "whole", 20)
+@pytest.mark.parametrize(
+    "sample, frames, way",
+    [("quadruped", 20, ["--one-way"]), ("playground", 45, [])],
+    ids=["one-way", "two-way"],
+)
+def test_split_shot_equals_a_whole_track(tmp_path, sample, frames, way):
+    """Split at a clean frame (every segment and the root keyed, every snake has user points):
+    the intervals tracked apart and joined give the whole track's solve.usda, byte for byte.
+    One-way: the quadruped's first 20 frames, cut at 17. Two-way (the default): the
+    playground's first 45 frames (clean frames 22 and 43), cut at 22, where the whole track's
+    backward pass, coming down from 43, starts afresh."""
+    src = REPO / "sample_stages" / sample
+    split, whole = cut_sample(tmp_path / "split", frames, src), cut_sample(tmp_path / "whole", frames, src)
     proc = subprocess.Popen(
         [
             sys.executable,
@@ -145,7 +153,7 @@ def test_split_shot_equals_a_whole_track(tmp_path):
             "batch",
             str(split),
             "--split",
-            "--one-way",
+            *way,
             "--workers",
             "2",
             "--occlusion",
@@ -155,13 +163,15 @@ def test_split_shot_equals_a_whole_track(tmp_path):
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
     )
-    run_cli("track", whole, "--occlusion", "analytic", "--one-way", check=True)
+    tracked = run_cli("track", whole, "--occlusion", "analytic", *way, check=True).stdout
     out, err = proc.communicate(timeout=600)
     assert proc.returncode == 0, out + err
     assert table(out)["split"][2] == "ok: track (2 intervals joined)", out
+    if not way:
+        assert "two-way (42 frames tracked backward)" in tracked, tracked
     same_layer(split, whole)
     assert not list(tmp_path.glob(".split.batch-*"))  # scratch copies removed
-    again = run_cli("track", split, "--occlusion", "analytic", "--one-way", check=True).stdout
+    again = run_cli("track", split, "--occlusion", "analytic", *way, check=True).stdout
     assert "nothing to re-track" in again
 
 

@@ -13,9 +13,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-import numpy as np
-
 from ..errors import FaunaError, InputError
+from ..two_way import clean_split_frames
 
 __all__ = [
     "STEPS",
@@ -90,9 +89,8 @@ class BatchOptions:
         alone) instead of the default two-way track.
     split : bool
         Split a shot at its clean split frames (:func:`clean_split_frames`)
-        into intervals tracked in parallel, then joined into solve.usda. Only
-        with ``one_way``: a two-way track's backward pass carries its state
-        through the key frames, so a two-way shot is tracked whole.
+        into intervals tracked in parallel, then joined into solve.usda (the
+        values of one whole track, one-way or two-way).
     parts : int
         Largest number of intervals a split shot is cut into; 0 (default):
         the cluster's worker threads (at least 2).
@@ -175,74 +173,6 @@ def one_line(exc: BaseException) -> str:
     if isinstance(exc, FaunaError) and text:
         return text
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
-
-
-def clean_split_frames(inputs, frames: range, *, velocity: float = 0.0) -> np.ndarray:
-    """Frames at which a forward track may start afresh with exactly the result of one whole track.
-
-    The tracker carries state from frame to frame (:class:`fauna_usd.track_state.TrackState`):
-    the solve's correction of the key poses (the prediction), each snake's
-    last two tracked frames and the previous grey plate (propagation). A
-    track started at ``K`` with nothing carried gives the whole track's
-    result from ``K`` on when at ``K`` none of it is read:
-
-    - every segment has a rotation key at ``K`` and the root translation a
-      key (the prediction there is the key pose, with or without a correction);
-    - every snake with user points at or before ``K`` has user points at ``K``
-      (its points there are the user's, whatever was tracked before);
-    - a snake that propagates by ``extrapolate`` also has user points at
-      ``K - 1`` or ``K + 1`` (it reads two earlier frames at ``K + 1``);
-    - ``velocity`` is 0 (else the prediction at ``K + 1`` reads the solve at ``K - 1``).
-
-    Parameters
-    ----------
-    inputs : fauna_usd.stage.track_inputs.TrackInputs
-        With a model (a snakes-only track is not split).
-    frames : range
-        The shot's frames.
-    velocity : float, keyword-only
-        ``TrackOptions.velocity``.
-
-    Returns
-    -------
-    ndarray of int, shape (C,)
-        Sorted clean frames after the first frame.
-    """
-    model = getattr(inputs, "model", None)
-    if model is None or velocity != 0.0:
-        return np.zeros(0, int)
-    n = len(model.hierarchy)
-    keyed = None
-    for i in range(n):
-        kt = inputs.rotation_keys.get(i)
-        got = set() if kt is None else {int(t) for t in np.asarray(kt[0]).reshape(-1)}
-        keyed = got if keyed is None else keyed & got
-    if inputs.translation_keys is None:
-        return np.zeros(0, int)
-    keyed = (keyed or set()) & {int(t) for t in np.asarray(inputs.translation_keys[0]).reshape(-1)}
-    out = []
-    for k in sorted(keyed):
-        if not (frames.start < k < frames.stop):
-            continue
-        ok = True
-        for s in inputs.snakes:
-            users = sorted(int(u) for u in s.user)
-            if not users or users[0] > k:
-                continue  # not started yet: nothing carried
-            if k not in s.user:
-                ok = False
-            elif (
-                s.params.propagation == "extrapolate"
-                and (k - 1) not in s.user
-                and (k + 1) not in s.user
-                and k + 1 < frames.stop
-            ):
-                ok = False
-            if not ok:
-                break
-        if ok:
-            out.append(k)
-    return np.array(out, dtype=int)
 
 
 def choose_intervals(frames: range, cuts, parts: int, *, min_length: int = 2) -> list:

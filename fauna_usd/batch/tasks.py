@@ -147,8 +147,6 @@ def _split(shot, options: BatchOptions) -> list:
     from ..stage.validate import require_ready_for_track
 
     topts = track_options(options)
-    if topts.both_ways:
-        return []  # the backward pass carries its state through the key frames: one whole track
     with shot_lock(shot, "batch --split"):
         require_ready_for_track(shot.stage, str(shot.dir))
         inputs = read_track_inputs(shot)
@@ -157,12 +155,12 @@ def _split(shot, options: BatchOptions) -> list:
             p = plan(
                 previous,
                 input_record(inputs, shot.frames, shot.plane),
-                two_way=False,
+                two_way=topts.both_ways,
                 options_changed=dict(previous.get("options", {})) != topts.record(),
             )
             if not p.full:
                 return []  # nothing, or only the end, to re-track: one incremental track
-        cuts = clean_split_frames(inputs, shot.frames, velocity=topts.velocity)
+        cuts = clean_split_frames(inputs, shot.frames, velocity=topts.velocity, both_ways=topts.both_ways)
         intervals = choose_intervals(shot.frames, cuts, options.parts)
         if len(intervals) < 2:
             return []
@@ -220,12 +218,16 @@ def _track_interval(shot: str, first: int, last: int, scratch: str, options: Bat
     try:
         s = Shot.open(scratch)
         start_empty(s)
-        summary = track(
+        topts = track_options(options)
+        # A two-way interval also tracks the next interval's first frame (a clean frame): its
+        # backward pass starts there from the forward result, as a whole track's does.
+        end = last + 1 if topts.both_ways and last + 1 < s.frames.stop else last
+        track(
             s,
-            track_options(options, frames=range(first, last + 1)),
+            track_options(options, frames=range(first, end + 1)),
             progress=_reporter(options.topic, shot, f"{first}-{last}"),
         )
-        return IntervalResult(first, last, True, frames=len(summary.frames), started=t0, ended=time.time())
+        return IntervalResult(first, last, True, frames=last - first + 1, started=t0, ended=time.time())
     except Exception as exc:  # noqa: BLE001
         return IntervalResult(
             first, last, False, f"frames {first}..{last}: {one_line(exc)}", started=t0, ended=time.time()

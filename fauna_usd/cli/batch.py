@@ -1,11 +1,11 @@
 """Run the steps of many shots at once on Dask: a local cluster by default, or a studio's.
 
   fauna-usd batch SHOT [SHOT ...] [--steps track,filter,export,preview] [--workers N]
-                         [--scheduler ADDR] [--one-way [--split]] [--timings]
+                         [--scheduler ADDR] [--one-way] [--split] [--timings]
 
   fauna-usd batch shots/sh010 --steps track --workers 1 --occlusion analytic
   fauna-usd batch shots/sh010 --steps track,filter,export --filter mean:3 --workers 1
-  fauna-usd batch shots/sh010 --steps track --one-way --split --workers 1   # split, tracked apart
+  fauna-usd batch shots/sh010 --steps track --split --workers 2   # split, tracked apart
 
 Each shot's steps run as tasks on Dask distributed workers: a local cluster
 of N worker processes (one thread each; default: one per CPU) or the
@@ -21,12 +21,12 @@ one-line error is in the summary table and the batch exits 1 after the
 others finished. A rerun skips every shot whose layers, plates, steps and
 options did not change since its last successful batch (and whose
 solve.usda nobody rewrote since). The track is fauna-usd track's default,
-the two-way track; --one-way runs the fast one-way track. With --one-way,
---split cuts a long shot at frames where every segment and the root are
-keyed and every started snake has user points (the one-way tracker carries
-nothing across them) into intervals tracked in parallel, joined into
-solve.usda: the same values as one whole track. A two-way track is not
-split (its backward pass carries its state through those frames).
+the two-way track; --one-way runs the fast one-way track. --split cuts a
+long shot at frames where every segment and the root are keyed and every
+snake has user points (the tracker carries nothing across them; with
+--one-way, every snake started by then) into intervals tracked in
+parallel, joined into solve.usda: the same values as one whole track (a
+two-way track's backward pass starts afresh at those frames too).
 Ctrl-C stops the batch: finished shots are intact; a shot stopped mid-track
 keeps its last checkpoint, and the next batch (or `fauna-usd track --resume
 SHOT`) resumes it with the result of an uninterrupted track.
@@ -108,8 +108,8 @@ def main(argv=None) -> int:
     p.add_argument(
         "--split",
         action="store_true",
-        help="with --one-way: track a long shot as intervals in parallel, cut at its clean "
-        "split frames (a two-way track runs whole)",
+        help="track a long shot as intervals in parallel, cut at its clean split frames "
+        "(the same values as one whole track)",
     )
     p.add_argument(
         "--occlusion",
