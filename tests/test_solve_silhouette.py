@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import cv2
 import numpy as np
 import pytest
 from conftest import copy_shot, cut_sample
@@ -247,3 +248,32 @@ def test_refine_pose_without_silhouette_is_unchanged():
     c = solve_snakes(**dict(kw, solve_options=opts), silhouette=_human_scene()[4])
     d = solve_snakes(**dict(kw, solve_options=opts))
     assert np.array_equal(c.rotations, d.rotations)  # the passes never read the matte
+
+
+def test_a_keyers_speckle_adds_no_outline_and_changes_no_distance():
+    """Isolated pixels keyed in around the body and out inside it (a noisy keyer): the
+    outline samples and the distance outside the matte are those of the clean matte, and a
+    region of one sample spacing squared or more (a real gap) is kept."""
+    m, plane, (wr, wp), matte, sil, _ = _human_scene()
+    rng = np.random.default_rng(7)
+    inside = matte >= 0.5
+    dt_in = cv2.distanceTransform(inside.astype(np.uint8), cv2.DIST_L2, 3)
+    dt_out = cv2.distanceTransform((~inside).astype(np.uint8), cv2.DIST_L2, 3)
+    noisy = matte.copy()
+    ys, xs = np.nonzero(dt_out > 4)
+    pick = rng.choice(len(ys), 300, replace=False)
+    noisy[ys[pick], xs[pick]] = 1.0  # specks keyed in
+    ys, xs = np.nonzero(dt_in > 4)
+    pick = rng.choice(len(ys), 300, replace=False)
+    noisy[ys[pick], xs[pick]] = 0.0  # holes keyed out
+    speckled = Silhouette(noisy, plane, m)
+    assert np.array_equal(speckled.matte_xy, sil.matte_xy)
+    assert np.array_equal(speckled.dist_out, sil.dist_out)
+    # A 5x5 block (25 px, above 4 px spacing squared) away from the body is a region.
+    far = dt_out > 12
+    far[:20], far[-20:], far[:, :20], far[:, -20:] = False, False, False, False
+    ys, xs = np.nonzero(far)
+    y, x = ys[len(ys) // 2], xs[len(xs) // 2]
+    block = matte.copy()
+    block[y - 2 : y + 3, x - 2 : x + 3] = 1.0
+    assert len(Silhouette(block, plane, m).matte_xy) > len(sil.matte_xy)

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+from scipy.spatial import cKDTree
 
 from .. import rotations as rot
 from ..errors import InputError
@@ -61,13 +62,35 @@ def _huber(d: np.ndarray, c: float) -> tuple[np.ndarray, np.ndarray]:
     return r, dr
 
 
+def _without_specks(inside: np.ndarray, min_area: float) -> np.ndarray:
+    """``inside`` (H, W) uint8 0/1 without regions or holes of fewer than ``min_area`` pixels.
+
+    A keyer's speckle (isolated pixels keyed in or out) has no shape of one
+    outline sample's worth (``spacing_px`` squared), yet thousands of specks
+    would each add outline samples, and pulls, to the fill term: they are
+    removed (8-connected regions) and filled (4-connected holes) first.
+    """
+    out = inside.copy()
+    _, lab, stats, _ = cv2.connectedComponentsWithStats(out, connectivity=8)
+    small = stats[:, cv2.CC_STAT_AREA] < min_area
+    small[0] = False  # label 0: the background
+    out[small[lab]] = 0
+    _, lab, stats, _ = cv2.connectedComponentsWithStats(1 - out, connectivity=4)
+    small = stats[:, cv2.CC_STAT_AREA] < min_area
+    small[0] = False  # label 0: the subject
+    out[small[lab]] = 1
+    return out
+
+
 class Silhouette:
     """A frame's matte, ready for the refinement's silhouette residuals.
 
     Parameters
     ----------
     matte : ndarray, shape (H, W)
-        0..1 (values of 0.5 and above are the subject), the plate's size.
+        0..1 (values of 0.5 and above are the subject), the plate's size. Regions
+        and holes smaller than ``spacing_px`` squared (a keyer's speckle) are
+        ignored.
     plane : fauna_usd.projection.ImagePlane
     model : fauna_usd.kinematics.Model
         The creature whose ellipsoids are projected (with its proportions).
@@ -103,7 +126,7 @@ class Silhouette:
                 raise InputError(f"silhouette {name} must be positive, got {v!r}")
         self.plane, self.upp = plane, float(plane.units_per_pixel)
         self.sw, self.sigma, self.spacing = float(np.sqrt(weight)), float(sigma_px), float(spacing_px)
-        inside = (m >= 0.5).astype(np.uint8)
+        inside = _without_specks((m >= 0.5).astype(np.uint8), self.spacing**2)
         # Distance (px) of each pixel centre outside the matte from the matte, 0 inside.
         if inside.any():
             dt = cv2.distanceTransform(1 - inside, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
@@ -213,9 +236,9 @@ class Silhouette:
         if len(self.matte_xy) and len(X):
             # Fill: each matte outline sample pulls its nearest model outline point, along
             # the outline's normal there (the samples' spacing along it is no error).
-            mx, my = self.matte_xy[:, 0], self.matte_xy[:, 1]
-            dx, dy = img[None, :, 0] - mx[:, None], img[None, :, 1] - my[:, None]  # (M, Q)
-            k = np.argmin(dx * dx + dy * dy, axis=1)
+            # A k-d tree of the model's outline (Q points) queried by the M matte samples:
+            # O(M log Q), where a table of all M x Q distances cost 70 ms a call at M = 12,000.
+            k = cKDTree(img).query(self.matte_xy)[1]
             n_img = nrm[k] @ Rw.T
             dn = np.sum((img[k] - self.matte_xy) * n_img, axis=1) / self.upp  # px, + outside
         return X, segs, Rw, d, g, k, dn, n_img
