@@ -109,6 +109,21 @@ class TrackOptions:
         and the figure test shot, checked on the others
         (``benchmarks/mocap_accuracy.py``). None: ``key_prior`` is a fixed
         tip weight.
+    key_prior_floor : float
+        With ``key_prior_turn``: the smallest misfit the points' expected
+        error is measured as, pixels (default 0). The misfit is also never
+        below the frame's pooled misfit (all its points together): a fit
+        absorbs part of a segment's points' error (a five-point snake fits
+        its segment closely) and points that slide along their contour
+        together show none, so a tight fit alone does not silence the keys
+        (:func:`fauna_usd.solve.solve_snakes`, ``misfit_floor``).
+    solve_from_keys : bool
+        With the key prior: each frame's solve starts from the keys' joint
+        rotations below the root (the root from the prediction), so a
+        segment nothing turns keeps its key and the solve settles on the
+        fit nearest the keys rather than the one nearest the previous
+        frame's drift (``start_from_prior``). Default False (from the
+        prediction): measured no better over the benchmark's six shots.
     interval_sweeps : int
         The solve over each interval between key frames
         (:mod:`fauna_usd.track_interval`): when the forward track reaches a
@@ -190,6 +205,8 @@ class TrackOptions:
     key_prior: float = 1.0
     key_prior_translation: float = 1.0
     key_prior_turn: float | None = 0.25
+    key_prior_floor: float = 0.0
+    solve_from_keys: bool = False
     interval_sweeps: int = 0
     interval_turn: float | None = None
     solve_refine: int = 20
@@ -214,6 +231,8 @@ class TrackOptions:
         "keyPrior": "key_prior",
         "keyPriorTranslation": "key_prior_translation",
         "keyPriorTurn": "key_prior_turn",
+        "keyPriorFloor": "key_prior_floor",
+        "solveFromKeys": "solve_from_keys",
         "solveRefine": "solve_refine",
         "window": "window",
         "intervalSweeps": "interval_sweeps",
@@ -238,6 +257,10 @@ class TrackOptions:
             values["interval_sweeps"] = 0  # recorded before the interval solve: one way
         if "intervalTurn" not in record:
             values["interval_turn"] = None
+        if "keyPriorFloor" not in record:
+            values["key_prior_floor"] = 0.0  # recorded before the floor: none
+        if "solveFromKeys" not in record:
+            values["solve_from_keys"] = False  # recorded before: from the prediction
         if "silhouetteWeight" not in record:
             values["silhouette_weight"] = 0.0  # recorded before the silhouette term: none
         return dataclasses.replace(self, **values)

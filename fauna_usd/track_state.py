@@ -189,12 +189,28 @@ class TrackState(PointsMixin, IntervalMixin):
 
     def restore_after(self, f: int, writer: SolveWriter, last: int) -> None:
         """Start the backward pass after frame ``f`` from the forward results written there
-        (``last``: the last frame of the track; later frames are not this track's)."""
+        (``last``: the last frame of the track; later frames are not this track's).
+
+        Whatever an earlier part of the pass carried is dropped first, so the
+        pass from ``f`` on is what a new backward pass started at ``f`` gives
+        (a two-way track restarts its backward pass so at clean frames,
+        :func:`fauna_usd.two_way.clean_split_frames`).
+        """
         from .prep import prepare
+        from .window import FrameWindow
 
         got = writer.read_frame(f)
         if got is None:
             return
+        self.tracked = {s.name: {} for s in self.inputs.snakes}
+        self.lost = {}
+        self.prev_pose = self.prev2_pose = None
+        self.window = FrameWindow(
+            (self.plane.height, self.plane.width),
+            [s.params.propagation for s in self.inputs.snakes],
+            self.flow_settings,
+            enabled=self.options.window,
+        )
         h = self.inputs.model.hierarchy
         self.prev_pose = (got.root_translate - h.rest_offsets[0], got.rotations)
         keyed = self.keys.pins(f) is not None  # the forward pass wrote the keyed pose there
@@ -367,12 +383,17 @@ class TrackState(PointsMixin, IntervalMixin):
                     solve_options=self.solve_options,
                     pins=self.keys.pins(f),
                     solver=self.options.solver,
+                    start_from_prior=self.options.solve_from_keys,
                 )
                 sil = self._silhouette(matte)
                 if sil is not None:
                     solve_kw["silhouette"] = sil
                 fit = solve_snakes(
-                    pose=pose, prior=self._prior(f), prior_turn=self.options.key_prior_turn, **solve_kw
+                    pose=pose,
+                    prior=self._prior(f),
+                    prior_turn=self.options.key_prior_turn,
+                    misfit_floor=self.options.key_prior_floor,
+                    **solve_kw,
                 )
                 pose, residual_px, world = (fit.root_translation, fit.rotations), fit.residuals, fit.world
             if residual_px:

@@ -3,6 +3,7 @@
   fauna-usd track SHOT [--all | --frames A:B | --resume] [--snakes-only] [--one-way]
                       [--checkpoint-every N] [--occlusion egl|analytic|none]
                       [--solve-tolerance PX] [--key-prior W] [--key-prior-turn RAD] [--refine N]
+                      [--key-prior-floor PX] [--from-keys]
                       [--silhouette-weight W] [--whole-frame] [--interval-sweeps N] [--interval-turn RAD]
 
 Reads the composed stage (corrections > solve > setup), writes only
@@ -25,9 +26,11 @@ solved once in each pass). --solve-tolerance: each frame's solve stops when no a
 this many pixels in a pass (default 0.01). Every tracked segment is also
 pulled toward its key pose by a virtual contour point at its tip, weighed
 against its snake's points by their expected errors (the keys'
---key-prior-turn radians, the points' measured misfit), so it follows the
-keys where its snake says little; its twist follows the keys; --key-prior 0
-gives the paper's solve. --refine N adds, after each frame's closed-form
+--key-prior-turn radians, the points' measured misfit, at least the
+frame's pooled misfit and --key-prior-floor pixels), so it follows the keys
+where its snake says little; its twist follows the keys; --key-prior 0 gives the paper's solve.
+Each frame's solve starts from the prediction; --from-keys starts it from
+the keys' joint rotations (the root from the prediction). --refine N adds, after each frame's closed-form
 passes, up to N Levenberg-Marquardt steps over all its segments at once
 (default 20: better on the CMU takes and most samples, worse on clean
 rounded ends; --refine 0 gives the closed-form passes alone;
@@ -219,6 +222,21 @@ def main(argv=None) -> int:
         "measured as their misfit without the prior",
     )
     p.add_argument(
+        "--key-prior-floor",
+        type=bounded_float(min=0.0, max=1000.0),
+        default=TrackOptions.key_prior_floor,
+        metavar="PX",
+        help="the smallest misfit a segment's points are weighed by against the keys, pixels "
+        f"(default {TrackOptions.key_prior_floor:g}: the frame's pooled misfit, all its points "
+        "together, is the floor)",
+    )
+    p.add_argument(
+        "--from-keys",
+        action="store_true",
+        help="start each frame's solve from the keys' joint rotations instead of the "
+        "prediction's (the root always from the prediction)",
+    )
+    p.add_argument(
         "--interval-sweeps",
         type=bounded_int(min=0, max=100),
         default=TrackOptions.interval_sweeps,
@@ -285,6 +303,8 @@ def main(argv=None) -> int:
         key_prior=a.key_prior,
         key_prior_translation=a.key_prior_translation,
         key_prior_turn=None if a.fixed_key_prior else a.key_prior_turn,
+        key_prior_floor=a.key_prior_floor,
+        solve_from_keys=a.from_keys,
         interval_sweeps=a.interval_sweeps,
         interval_turn=a.interval_turn,
         solve_refine=a.refine,

@@ -20,6 +20,7 @@ from ..contours.params import polyline_normals
 from ..kinematics import forward_kinematics
 from ..results import WorldMotion
 from ._frame import solve_frame
+from ._model import _influence_sets
 from ._options import KeyPrior, SolveOptions
 
 if TYPE_CHECKING:
@@ -77,10 +78,13 @@ class FrameSolve:
         contour points; None without a prior.
     evidence : ndarray, shape (N,), or None
         With ``prior_turn``: per segment, the sum of its points' robust
-        weights in the solve without the prior (``n``); else None.
+        weights in the solve without the prior (``n``; a segment with no
+        points of its own that the solve turns: of the points that pull it);
+        else None.
     misfit2 : ndarray, shape (N,), or None
         With ``prior_turn``: per segment, its points' mean squared misfit
-        in that solve (``s^2``), plate units squared; else None.
+        in that solve (``s^2``, at least the frame's pooled misfit and
+        ``misfit_floor`` squared), plate units squared; else None.
     """
 
     root_translation: np.ndarray
@@ -108,6 +112,8 @@ def solve_snakes(
     solver: Callable | None = None,
     prior: KeyPrior | None = None,
     prior_turn: float | None = None,
+    misfit_floor: float = 0.0,
+    start_from_prior: bool = False,
     silhouette=None,
 ) -> FrameSolve:
     """Solve a frame's pose from its anchored snakes (paper section 3.5).
@@ -162,7 +168,26 @@ def solve_snakes(
         much as the snake's points where the points disagree with each
         other (with any pose of the segment) by as much as the key is
         expected to be off, and little where they fit tightly. The second
-        solve starts from the first's pose.
+        solve starts from the first's pose. A segment with no points of its
+        own that points of other segments pull (its influence set,
+        ``hierarchy.influence``: chain or distal) gets ``n`` and ``s`` of
+        those points, so the refinement (``solve_options.refine_iterations``),
+        which turns it, holds it too (it had no prior before).
+    misfit_floor : float
+        With ``prior_turn``: the smallest ``s``, pixels (default 0). Also,
+        ``s`` is never below the frame's pooled misfit (the weighted RMS
+        misfit of all its body points in the first solve): a segment's own
+        misfit understates its points' error, since the fit absorbs part
+        of it (a snake of five points fits its segment's turns closely, one
+        point with an in-plane turn fits exactly) and points that slide
+        along their contour together show none; the frame's points as a
+        whole say how well this frame's contours fit any pose.
+    start_from_prior : bool
+        With ``prior``: the solve starts from the prior's joint rotations
+        below the root (the root's rotation and translation from ``pose``)
+        instead of ``pose``'s, so a segment that nothing turns keeps its key
+        (not the prediction's drift) and the passes' local fixed point is
+        the one nearest the keys. Default False.
     silhouette : fauna_usd.solve.Silhouette, optional
         The frame's matte, for the refinement (passed to the solver only
         when given; :func:`fauna_usd.solve.solve_frame`). With ``prior_turn``,
@@ -218,6 +243,9 @@ def solve_snakes(
         )
 
     t, r = pose
+    if start_from_prior and prior is not None:
+        r = np.array(r, dtype=float)
+        r[1:] = np.asarray(prior.rotations, float)[1:]
     goal = targets
     extra = {} if prior is None else {"prior": prior}
     sil = {} if silhouette is None else {"silhouette": silhouette}
@@ -236,7 +264,16 @@ def solve_snakes(
         if fit_across:  # the points' misfit across their snakes, as the fit measures it
             miss = np.abs(np.sum((targets - anchors_xy(r, t)) * normals, axis=1))
         ss = np.bincount(sb, w_eff * miss**2, len(h))
+        # Segments no point of their own pulls but others do (chain, distal): those points.
+        seen = np.where(body & (w_eff > 0), segs, -1)
+        for j, ids in enumerate(_influence_sets(h, seen)):
+            if n_s[j] <= 0 and len(ids):
+                n_s[j], ss[j] = np.sum(w_eff[ids]), np.sum(w_eff[ids] * miss[ids] ** 2)
         var = np.divide(ss, n_s, out=np.zeros(len(h)), where=n_s > 0)
+        # No segment's points are taken as more precise than the frame's points together.
+        pooled = float(np.sum(w_eff * miss**2)) / max(float(np.sum(w_eff)), 1e-300)
+        floor2 = max((float(misfit_floor) * plane.units_per_pixel) ** 2, pooled)
+        var = np.where(n_s > 0, np.maximum(var, floor2), 0.0)
         key_err2 = (np.maximum(h.lengths, 1e-12) * float(prior_turn)) ** 2
         nv = n_s * var
         if silhouette is not None:  # what only the matte shows, weighed by its expected error
