@@ -26,10 +26,16 @@ With --reanchor every anchor frame is anchored again with the new proportions
 says which frames hold anchors made before the change.
 
 --fit F estimates every segment's scales at frame F from the snakes' user
-points there (contour points on the body's edges) against the silhouette
-outline of the model at the key pose of F: a bounded least-squares fit
-(fauna_usd.proportions.fit_proportions), prints the fitted scales and
-authors them (--dry-run only prints). Key the pose at F first. The fit
+points there (contour points on the body's edges) and the matte's outline
+against the silhouette outline of the model at the key pose of F: a bounded
+least-squares fit (fauna_usd.proportions_fit.fit_proportions), prints the
+fitted scales and authors them (--dry-run only prints). Key the pose at F
+first. A key made by eye is a few pixels off; the fit corrects it in the
+plate with the scales (the root shifted up to 10 px, each segment turned up
+to 11.5 degrees about its joint, each at a cost) and authors the corrected
+key at F beside the scales (into the same layer), so the scales are not
+widened to make up for a misplaced segment; --keep-key holds the key as it
+is (and fits the scales at it). The fit
 assumes the tracker's orthographic plate: through a strong perspective lens it
 takes the magnification of the parts nearer the camera for proportions
 (benchmarks/BENCHMARKS.md, honest synthetic shots).
@@ -158,6 +164,11 @@ def main(argv=None) -> int:
         help="fit the scales at key frames from the snakes' user points there",
     )
     p.add_argument("--no-width", action="store_true", help="with --fit: fit lengths only")
+    p.add_argument(
+        "--keep-key",
+        action="store_true",
+        help="with --fit: hold the key at the fit frame as it is (do not correct it in the plate)",
+    )
     p.add_argument("--dry-run", action="store_true", help="with --fit: print, author nothing")
     p.add_argument(
         "--units-per-pixel",
@@ -214,7 +225,8 @@ def _scale(shot, a, layer: str) -> int:
 
 
 def _fit(shot, a, layer: str) -> int:
-    from ..proportions_fit import fit_proportions
+    from ..proportions_fit import POSE_WEIGHT, fit_proportions
+    from ..stage.keys import write_key
     from ..stage.model_io import read_model, segment_prims
     from ..stage.proportions_io import fit_inputs, read_scales, write_scales
 
@@ -245,6 +257,7 @@ def _fit(shot, a, layer: str) -> int:
         length=length,
         width=width,
         fit_width=not a.no_width,
+        pose_weight=0.0 if a.keep_key else POSE_WEIGHT,
     )
     h = base.hierarchy
     used = ", ".join(f"{n} {c}" for fc in counts for n, c in fc.items())
@@ -253,6 +266,22 @@ def _fit(shot, a, layer: str) -> int:
     for i in np.flatnonzero(res.fitted):
         print(f"{h.names[i]:<16} {res.length[i]:7.3f} {res.width[i]:7.3f}")
     print(f"outline residual rms {res.rms_before:.2f} px -> {res.rms_after:.2f} px")
+    if res.relabeled:
+        print(
+            f"{res.relabeled} snake points lie far from their segment and on the body's outline: "
+            "fitted as the outline"
+        )
+    keyed = []
+    for k, f in enumerate(frames):
+        if not np.any(res.turns[k]) and not np.any(res.shifts[k]):
+            continue
+        keyed.append(k)
+        dx, dy = res.shifts[k]
+        shown = np.flatnonzero(np.abs(np.degrees(res.turns[k])) >= 0.05)
+        turns = ", ".join(f"{h.names[i]} {np.degrees(res.turns[k, i]):+.1f}" for i in shown)
+        print(
+            f"key at frame {f} corrected: root shifted {dx:+.1f},{dy:+.1f} px; turned (deg) {turns or 'none'}"
+        )
     if a.dry_run:
         return 0
     n = write_scales(
@@ -260,6 +289,15 @@ def _fit(shot, a, layer: str) -> int:
         shot.segment_paths,
         {int(i): (res.length[i], None if a.no_width else res.width[i]) for i in np.flatnonzero(res.fitted)},
     )
+    for k in keyed:
+        t, q = res.poses[k]
+        n += write_key(
+            shot.layer(layer),
+            shot.segment_paths,
+            frames[k],
+            rotations={int(i): q[i] for i in np.flatnonzero(res.turns[k])},
+            root_translate=t + h.rest_offsets[0],
+        )
     shot.save(layer)
     print(f"{n} opinions in {layer}.usda")
     after_change(shot.root_path, layer, a.reanchor)

@@ -186,3 +186,25 @@ def fit_inputs(shot, frames) -> tuple[list, list, list, list]:
         segs.append(np.concatenate(fs) if fs else np.zeros(0, int))
         counts.append(fc)
     return poses, pts, segs, counts
+
+
+def matte_interior(shot, frame: int, spacing: float = 2 * MATTE_OUTLINE_SPACING):
+    """World X, Y ``(Q, 2)`` of the points of a ``spacing``-pixel grid inside the matte at ``frame``.
+
+    None when the frame has no matte or the matte (above 0.5) holds no grid
+    point. :func:`fauna_usd.proportions_fit.fit_proportions` (its
+    ``interior``) wants the model to cover them: at a frame where limbs lie
+    against the body the outline shows no edge between them, and what the
+    matte holds inside is still body.
+    """
+    from .mattes_io import read_shot_matte
+
+    m = read_shot_matte(shot, frame)
+    if m is None:
+        return None
+    h, w = m.shape
+    gx, gy = np.meshgrid(np.arange(spacing / 2, w, spacing), np.arange(spacing / 2, h, spacing))
+    inside = m[gy.astype(int), gx.astype(int)] > 0.5
+    if not inside.any():
+        return None
+    return shot.plane.pixels_to_world(np.stack([gx[inside], gy[inside]], axis=1))[:, :2]
