@@ -100,10 +100,14 @@ def iou(a: np.ndarray, b: np.ndarray) -> float:
     return float((a & b).sum() / max((a | b).sum(), 1))
 
 
-def run(cmd: list, env) -> str:
-    """``fauna-usd CMD`` as a subprocess; its stdout, or exit naming the command on failure."""
+def run(cmd: list, env, cwd=None) -> str:
+    """``fauna-usd CMD`` as a subprocess; its stdout, or exit naming the command on failure.
+
+    ``cwd``: the folder it runs in (``python -m`` puts it first on the path: give
+    another checkout's folder, with its ``PYTHONPATH`` in ``env``, to run that checkout).
+    """
     r = subprocess.run(
-        [sys.executable, "-m", "fauna_usd", *map(str, cmd)], capture_output=True, text=True, env=env
+        [sys.executable, "-m", "fauna_usd", *map(str, cmd)], capture_output=True, text=True, env=env, cwd=cwd
     )
     if r.returncode != 0:
         raise SystemExit(f"fauna-usd {' '.join(map(str, cmd))} failed:\n{r.stdout}\n{r.stderr}")

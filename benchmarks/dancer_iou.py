@@ -27,6 +27,11 @@ Without the data the script says so and exits 0. Nothing here is tuned to
 the clip: every parameter is the documented default.
 
     python benchmarks/dancer_iou.py [--data ../shared/data] [--variants keys,track,track+matte-edges,track+matte]
+        [--baseline ../main]
+
+``--baseline DIR`` also makes every variant with the ``fauna-usd`` of another
+checkout (the same base shot, the same measure), printed as ``VARIANT@base``:
+both rows of one run, under the same load.
 """
 
 from __future__ import annotations
@@ -64,19 +69,23 @@ def silhouettes(shot_dir: Path, frames: list) -> dict:
     return out
 
 
-def variant(name: str, base: Path, work: Path, env) -> tuple[Path, str]:
-    """Make the variant's shot from the posed ``base``; (shot, a note of what the verbs said)."""
+def variant(name: str, base: Path, work: Path, env, cwd=None) -> tuple[Path, str]:
+    """Make the variant's shot from the posed ``base``; (shot, a note of what the verbs said).
+
+    ``cwd``: the checkout whose ``fauna-usd`` runs (``_footage.run``), None for this one.
+    """
     shot = work / name.replace("+", "_")
     shutil.copytree(base, shot)
     if name == "keys":
         return shot, ""
     note = []
     if name.startswith("track+matte"):
-        out = run(["matte", shot, "--key", "blue"], env)
+        out = run(["matte", shot, "--key", "blue"], env, cwd)
         note.append(out.strip().splitlines()[0])
-    note.append(run(["snake", "auto", shot, "--frame", 1], env).strip().splitlines()[-1])
-    fit = run(["model", shot, "--fit", 1, "--reanchor"], env)
-    log = run(["track", shot] + (["--silhouette-weight", 0] if name == "track+matte-edges" else []), env)
+    note.append(run(["snake", "auto", shot, "--frame", 1], env, cwd).strip().splitlines()[-1])
+    fit = run(["model", shot, "--fit", 1, "--reanchor"], env, cwd)
+    edges = ["--silhouette-weight", 0] if name == "track+matte-edges" else []
+    log = run(["track", shot, *edges], env, cwd)
     m = re.search(r"tracked (\d+) frames in ([0-9.]+) s", log)
     if m:
         note.append(f"track {1000 * float(m.group(2)) / int(m.group(1)):.0f} ms/frame")
@@ -89,6 +98,7 @@ def main(argv=None) -> int:
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA, help="shared data folder")
     ap.add_argument("--variants", default=",".join(VARIANTS), help=f"comma-separated: {', '.join(VARIANTS)}")
     ap.add_argument("--keep", type=Path, help="copy the variants' shots into this folder")
+    ap.add_argument("--baseline", type=Path, help="also run the variants with this checkout's fauna-usd")
     a = ap.parse_args(argv)
     video = a.data / "video" / "dancer.avi"
     if not video.exists():
@@ -106,18 +116,23 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="dancer_iou_") as tmp:
         base = Path(tmp) / "base"
         ingest_posed_dancer(video, base, FRAMES, env)
-        for name in names:
-            shot, note = variant(name, base, Path(tmp), env)
+        runs = [(name, name, env, None) for name in names]
+        if a.baseline:
+            other = a.baseline.resolve()
+            benv = dict(env, PYTHONPATH=str(other))
+            runs += [(f"{name}@base", name, benv, other) for name in names if name != "keys"]
+        for label, name, venv, cwd in runs:
+            shot, note = variant(name, base, Path(tmp) / label.replace("@", "_"), venv, cwd)
             sil = silhouettes(shot, check)
-            rows[name] = [iou(sil[f], truth[f]) for f in check]
+            rows[label] = [iou(sil[f], truth[f]) for f in check]
             if name.startswith("track+matte"):
                 from fauna_usd.mattes import read_matte
 
                 keyed = [iou(read_matte(shot / "mattes" / f"matte.{f:04d}.png"), truth[f]) for f in check]
                 note += f"; keyer IoU vs truth {np.mean(keyed):.3f} (min {min(keyed):.3f})"
-            print(f"{name}: {note}" if note else name)
+            print(f"{label}: {note}" if note else label)
             if a.keep:
-                shutil.copytree(shot, a.keep / shot.name, dirs_exist_ok=True)
+                shutil.copytree(shot, a.keep / label.replace("+", "_").replace("@", "_"), dirs_exist_ok=True)
     print("dancer frames 1..90: IoU of the projected model with the blue-screen truth key")
     print(f"  {'frame':18s}" + "".join(f"{f:>6d}" for f in check) + "   mean    min")
     for name, r in rows.items():
