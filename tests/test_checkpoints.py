@@ -90,6 +90,8 @@ def test_sigkill_during_a_save_then_resume_equals_an_uninterrupted_run(reference
     ref, _ = reference
     caught = 0
     for attempt in range(6):
+        if caught >= 2 and attempt >= 3:
+            break  # a kill inside a chunk and a whole save each tried, two landed in a save
         d = tmp_path / f"shot{attempt}"
         copy_shot(sample, d)
         proc = subprocess.Popen(_track_cmd(d), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

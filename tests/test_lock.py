@@ -69,6 +69,13 @@ def assert_refused(proc: subprocess.CompletedProcess, verb: str, holder_pid: int
     assert lines[0].endswith("wait for it or stop it"), lines[0]
 
 
+def _interrupt(proc: subprocess.Popen) -> tuple:
+    """Stop a holder as a user's Ctrl-C does (SIGINT) once a test has what it needs; its output."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    return proc.communicate(timeout=600)
+
+
 #: What the holder tracks in the tests below: enough of the dancer's 150 frames that it still
 #: holds the lock while another command starts, reads the shot and is refused (or reads).
 HOLDER = ("--occlusion", "analytic", "--frames", "1:40")
@@ -101,9 +108,10 @@ def test_filter_during_track_is_refused(tmp_path):
         assert track.poll() is None, "the track ended before filter tried"
         assert_refused(filt, "track", track.pid)
     finally:
-        out, err = track.communicate(timeout=600)
-    assert track.returncode == 0, out + err
-    # Once the track is done, filter runs.
+        out, err = _interrupt(track)
+    assert track.returncode in (0, 130), out + err  # stopped by Ctrl-C (or already done)
+    assert (shot / LOCK_NAME).read_text() == ""  # released
+    # Once the track is stopped, filter runs.
     assert run_cli("filter", shot, "--gaussian", "1.5").returncode == 0
 
 
@@ -115,8 +123,9 @@ def test_readers_do_not_block_during_track(tmp_path):
         for args in (("info", shot), ("snake", "list", shot), ("key", shot, "--list")):
             r = run_cli(*args)
             assert r.returncode == 0, r.stderr
+        assert track.poll() is None, "the track ended before the readers were done"
     finally:
-        track.communicate(timeout=600)
+        _interrupt(track)
 
 
 def test_stale_lock_of_a_killed_track_is_reclaimed(tmp_path):

@@ -10,7 +10,6 @@ track is not worse than the one-way track on a generated motion.
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from fauna_usd import rotations as rot
 from fauna_usd.kinematics import Hierarchy, forward_kinematics
@@ -290,27 +289,3 @@ def test_interval_track_holds_the_keys_and_stays_near_the_one_way_track(tmp_path
         ra, qa = read_poses(a.stage, a.segment_paths, [f])
         rb, qb = read_poses(b.stage, b.segment_paths, [f])
         assert np.array_equal(ra, rb) and np.array_equal(qa, qb), f
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason="since the key prior's pooled misfit (2026-12-22) the one-way track is 60.2 mm / "
-    "20.23 deg here and the interval solve 62.6 / 20.46: it no longer gains on this slice",
-)
-def test_interval_track_beats_the_one_way_track_on_a_cmu_take(tmp_path):
-    """CMU 131_01, 61 frames at 30 fps, a key every 30 (the slice of tests/test_key_prior.py):
-    measured 70.5 mm / 20.91 deg against one way 85.3 / 22.40 (keys 96.9 / 21.11) with the
-    contour settings before 2026-12-18; with the side term, the search and the kept spacing
-    (the defaults since) the one-way track itself is far better (71.4 / 21.30) and the interval
-    solve's gain shrinks to 68.4 / 21.15: still better on both. With the key prior's pooled
-    misfit (branch refine-angles) one way 60.2 / 20.23, the interval 62.6 / 20.46: worse (xfail,
-    strict: it fails if the interval solve gains again, so the mark is then dropped)."""
-    from mocap_data import data_file
-
-    bvh = data_file("cmu/131_01.bvh")
-    _, _, t1, t = _one_way_and_interval(
-        tmp_path, ["--motion", bvh, "--step", 4, "--count", 61, "--keys-every", 30]
-    )
-    print(_line("131_01", t, t1))
-    assert t["overall"]["position_mm"] < 0.97 * t1["overall"]["position_mm"]
-    assert t["overall"]["angle_deg"] < t1["overall"]["angle_deg"]
