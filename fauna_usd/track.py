@@ -33,12 +33,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .backward_pass import BackwardPool, backward_chunks, known_results, pool_wanted, run_chunk
 from .errors import InputError, StageError
 from .results import FrameResult
 from .track_interval import interval_start
 from .track_options import ROBUST_FLOOR_PX, TrackOptions, TrackSummary
 from .track_state import Timer, TrackState
-from .two_way import blend_frame, clean_split_frames, forward_weights, reset_frames
+from .two_way import backward_restart_frames, blend_frame, clean_split_frames, forward_weights, reset_frames
 
 if TYPE_CHECKING:
     from .stage.shot import Shot
@@ -152,6 +153,9 @@ def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> Tra
     # backward from: the two-way track (the default) is the forward pass alone, said by no warning.
     total = len(todo) + len(back)
     t_wall = time.perf_counter()
+    chunks, pool, sent = _backward_plan(shot, inputs, options, frames, back), None, set()
+    if chunks and pool_wanted(options, chunks):
+        pool = BackwardPool(shot.dir, inputs, options)  # starts while the forward pass runs
     state = TrackState(inputs, shot, options, writer, summary)
     try:
         state.restore(start)
@@ -176,23 +180,36 @@ def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> Tra
                         inputs=record,
                         complete=False if two_way else None,
                     )
+            if pool is not None and not state.pending:
+                _feed(pool, chunks, sent, writer)
             if progress:
                 r = summary.mean_residual.get(f)
                 progress(k + 1, total, "" if r is None else f"residual {r:5.2f}px")
+    except BaseException:
+        if pool is not None:
+            pool.close()
+        raise
     finally:
         state.close()
     if two_way:
-        _track_backward(
-            shot,
-            inputs,
-            options,
-            writer,
-            summary,
-            frames,
-            resets,
-            back,
-            progress=None if progress is None else (lambda k: progress(len(todo) + k, total, "backward")),
-        )
+        try:
+            _track_backward(
+                shot,
+                inputs,
+                options,
+                writer,
+                summary,
+                frames,
+                resets,
+                back,
+                chunks=chunks,
+                pool=pool,
+                sent=sent,
+                progress=None if progress is None else (lambda k: progress(len(todo) + k, total, "backward")),
+            )
+        finally:
+            if pool is not None:
+                pool.close()
         with Timer(summary.timings)("author"):
             writer.checkpoint(
                 first=frames.start,
@@ -216,6 +233,31 @@ class _Collector:
         self.frames[int(frame)] = result
 
 
+def _backward_plan(
+    shot: Shot, inputs: TrackInputs, options: TrackOptions, frames: range, back: range
+) -> list:
+    """The backward pass's chunks (:func:`fauna_usd.backward_pass.backward_chunks`), topmost first,
+    when it restarts at user-point frames (``TrackOptions.backward_restarts == "user"``); else []."""
+    if not len(back) or options.backward_restarts != "user":
+        return []
+    restarts = set(
+        backward_restart_frames(inputs, shot.frames, velocity=options.velocity, at_user_points=True).tolist()
+    )
+    clean = set(clean_split_frames(inputs, shot.frames, velocity=options.velocity, both_ways=True).tolist())
+    return backward_chunks(back, restarts, clean, frames.stop - 1)
+
+
+def _feed(pool: BackwardPool, chunks: list, sent: set, writer, *, final: bool = False) -> None:
+    """Give the pool every chunk below the topmost whose forward start is written."""
+    for c in chunks[1:]:
+        if c in sent:
+            continue
+        known = known_results(writer, c, final=final)
+        if known is not None:
+            pool.submit(c, known)
+            sent.add(c)
+
+
 def _track_backward(
     shot: Shot,
     inputs: TrackInputs,
@@ -226,20 +268,72 @@ def _track_backward(
     resets: np.ndarray,
     back: range,
     progress,
+    chunks: list = (),
+    pool: BackwardPool | None = None,
+    sent: set = frozenset(),
 ) -> None:
     """The backward pass of a two-way track, blended into solve.usda (``TrackOptions.both_ways``).
 
     The pass starts from the forward result at the last reset frame and runs
     to the first frame with the frame order reversed (``TrackState`` with
-    ``direction=-1``), starting afresh from the forward result at every clean
-    frame on its way (:func:`fauna_usd.two_way.clean_split_frames`: nothing
-    the pass carried is read there, so only rounding changes, and each interval
-    between clean frames is what a split track of it gives); each frame the
-    forward pass did not fully weigh is then
+    ``direction=-1``), starting afresh from the forward result at every
+    restart frame on its way (:func:`fauna_usd.two_way.backward_restart_frames`):
+    the clean frames (nothing the pass carried is read there, so only rounding
+    changes, and each interval between clean frames is what a split track of
+    it gives) and, with ``backward_restarts == "user"``, every frame where
+    each snake has user points. In that case the pass runs as ``chunks``
+    (:mod:`fauna_usd.backward_pass`), those behind the topmost on ``pool``'s
+    process when there is one (``sent``: those already given to it). Each
+    frame the forward pass did not fully weigh is then
     :func:`fauna_usd.two_way.blend_frame` of both passes.
     """
     if not len(back):
         return
+    if chunks:
+        results = _backward_chunks(shot, inputs, options, writer, summary, chunks, pool, sent, progress)
+    else:
+        results = _backward_in_one(shot, inputs, options, writer, summary, frames, back, progress)
+    _blend_backward(shot, inputs, options, writer, summary, resets, results)
+
+
+def _backward_chunks(shot, inputs, options, writer, summary, chunks, pool, sent, progress) -> dict:
+    """The backward pass as independent chunks; ``{frame: FrameResult}``."""
+    done = 0
+    results = {}
+
+    def local(c):
+        nonlocal done
+        got, timings = run_chunk(inputs, shot, options, c, writer)
+        results.update(got)
+        for k, v in timings.items():
+            summary.timings[k] = summary.timings.get(k, 0.0) + v
+        done += len(c.frames)
+        if progress:
+            progress(done)
+
+    if pool is not None:
+        _feed(pool, chunks, sent, writer, final=True)
+    local(chunks[0])  # the topmost, ready only now: here, while the pool tracks the rest
+    todo = [c for c in chunks[1:] if c not in sent]
+    if pool is not None:
+        todo += pool.take_back()  # not started there yet: here too
+    for c in sorted(todo, key=lambda c: -c.hi):
+        local(c)
+    if pool is not None:
+        for c, (got, timings) in pool.results().items():
+            results.update(got)
+            summary.backward_frames_elsewhere += len(c.frames)
+            for k, v in timings.items():
+                summary.timings[k] = summary.timings.get(k, 0.0) + v
+            done += len(c.frames)
+            if progress:
+                progress(done)
+    summary.backward_frames += sum(len(c.frames) for c in chunks)
+    return results
+
+
+def _backward_in_one(shot, inputs, options, writer, summary, frames, back, progress) -> dict:
+    """The backward pass in one state, restarted at clean frames; ``{frame: FrameResult}``."""
     part = TrackSummary(timings=summary.timings)
     collector = _Collector()
     state = TrackState(inputs, shot, options, collector, part, direction=-1)
@@ -258,12 +352,17 @@ def _track_backward(
                 progress(k + 1)
     finally:
         state.close()
-    fr = np.array(sorted(collector.frames), dtype=int)
+    return collector.frames
+
+
+def _blend_backward(shot, inputs, options, writer, summary, resets, results: dict) -> None:
+    """Blend the backward results into solve.usda (:func:`fauna_usd.two_way.blend_frame`)."""
+    fr = np.array(sorted(results), dtype=int)
     weights = dict(zip(fr.tolist(), forward_weights(fr, resets)))
     with Timer(summary.timings)("author"):
         for f in fr:
             w = float(weights[int(f)])
-            fwd, bwd = writer.read_frame(int(f)), collector.frames[int(f)]
+            fwd, bwd = writer.read_frame(int(f)), results[int(f)]
             if fwd is None or w >= 1.0 or bwd.rotations is None:
                 continue
             anchors = {name: inputs.snake(name).anchors_at(int(f)) for name in fwd.snakes}

@@ -82,6 +82,23 @@ class TrackOptions:
         CMU takes and the three samples, ``benchmarks/mocap_accuracy.py``),
         at about twice the time of the forward pass alone; False is the fast
         one-way track (``track --one-way``).
+    backward_restarts : str
+        Where the backward pass of a two-way track starts afresh from the
+        forward result (:func:`fauna_usd.two_way.backward_restart_frames`):
+        ``"clean"`` at the clean frames only (nothing carried is read there),
+        ``"user"`` (default) also at every frame where each snake has user
+        points: at least as accurate on the three samples (the CMU takes, keyed
+        where their user points are, are the same either way), and it lets
+        the backward pass run beside the forward one (``jobs``).
+    jobs : int
+        Processes of a two-way track whose backward pass restarts at
+        user-point frames (``backward_restarts == "user"``): 2 tracks the
+        backward pass's chunks on a second process while the forward pass
+        runs (:mod:`fauna_usd.backward_pass`), 1 all in this process; the
+        result is the same either way. 0 (default): the environment variable
+        ``FAUNA_USD_TRACK_JOBS``, else 2 on a machine with two or more cores
+        (1 inside a Dask worker, which may not start processes, and for a
+        short backward pass).
     key_prior : float
         The key-interpolated pose as a prior in every frame's solve
         (:class:`fauna_usd.solve.KeyPrior`): each segment that points pull is
@@ -202,6 +219,8 @@ class TrackOptions:
     adjacent_occlusion: bool = False
     solve_tolerance: float | None = 0.01
     both_ways: bool = True
+    backward_restarts: str = "user"
+    jobs: int = 0
     key_prior: float = 1.0
     key_prior_translation: float = 1.0
     key_prior_turn: float | None = 0.25
@@ -228,6 +247,7 @@ class TrackOptions:
         "adjacentOcclusion": "adjacent_occlusion",
         "solveTolerance": "solve_tolerance",
         "bothWays": "both_ways",
+        "backwardRestarts": "backward_restarts",
         "keyPrior": "key_prior",
         "keyPriorTranslation": "key_prior_translation",
         "keyPriorTurn": "key_prior_turn",
@@ -261,6 +281,8 @@ class TrackOptions:
             values["key_prior_floor"] = 0.0  # recorded before the floor: none
         if "solveFromKeys" not in record:
             values["solve_from_keys"] = False  # recorded before: from the prediction
+        if "backwardRestarts" not in record:
+            values["backward_restarts"] = "clean"  # recorded before the option: clean frames only
         if "silhouetteWeight" not in record:
             values["silhouette_weight"] = 0.0  # recorded before the silhouette term: none
         return dataclasses.replace(self, **values)
@@ -275,6 +297,8 @@ class TrackOptions:
             del rec["keyPriorTurn"]
         if self.interval_turn is None:
             del rec["intervalTurn"]
+        if self.backward_restarts == "clean":
+            del rec["backwardRestarts"]  # as in records made before the option (their meaning)
         if not self.silhouette_weight:
             del rec["silhouetteWeight"]  # none, as in records made before it existed
         return rec
@@ -292,6 +316,8 @@ class TrackSummary:
     resumed_from: int | None = None
     #: Frames of the backward pass of a two-way track (``TrackOptions.both_ways``).
     backward_frames: int = 0
+    #: Of those, the frames tracked on a second process (``TrackOptions.jobs``).
+    backward_frames_elsewhere: int = 0
     #: Where an incremental track (``TrackOptions.incremental``) started and why
     #: (:class:`fauna_usd.incremental.Plan`); None when it did not compare inputs.
     plan: object = None

@@ -25,7 +25,7 @@ if TYPE_CHECKING:
     from .projection import ImagePlane
     from .stage.track_inputs import TrackInputs
 
-__all__ = ["blend_frame", "clean_split_frames", "forward_weights", "reset_frames"]
+__all__ = ["backward_restart_frames", "blend_frame", "clean_split_frames", "forward_weights", "reset_frames"]
 
 
 def reset_frames(inputs: TrackInputs, frames: range) -> np.ndarray:
@@ -123,6 +123,45 @@ def clean_split_frames(
         if ok:
             out.append(k)
     return np.array(out, dtype=int)
+
+
+def backward_restart_frames(
+    inputs, frames: range, *, velocity: float = 0.0, at_user_points: bool = True
+) -> np.ndarray:
+    """Frames at which the backward pass of a two-way track starts afresh from the forward result.
+
+    Always the clean frames (:func:`clean_split_frames` with ``both_ways``:
+    nothing the pass carried is read there, so a restart changes only
+    rounding). With ``at_user_points`` also every frame where each snake that
+    has user points at all has them, keyed or not: the snakes start there
+    from the user's points either way, and the pose from the forward result
+    there (the one solve.usda shows at that frame) instead of the backward
+    pass's own. The backward pass then falls into independent intervals,
+    each of which needs only the forward results at its upper end
+    (:func:`fauna_usd.track._track_backward`).
+
+    Parameters
+    ----------
+    inputs : fauna_usd.stage.track_inputs.TrackInputs
+    frames : range
+        The shot's frames.
+    velocity : float, keyword-only
+        ``TrackOptions.velocity``.
+    at_user_points : bool, keyword-only
+        ``TrackOptions.backward_restarts == "user"``.
+
+    Returns
+    -------
+    ndarray of int, shape (R,)
+        Sorted, after the first frame.
+    """
+    out = set(clean_split_frames(inputs, frames, velocity=velocity, both_ways=True).tolist())
+    if at_user_points:
+        users = [set(int(u) for u in s.user) for s in inputs.snakes if len(s.user)]
+        if users:
+            common = set.intersection(*users)
+            out |= {f for f in common if frames.start < f < frames.stop}
+    return np.array(sorted(out), dtype=int)
 
 
 def forward_weights(frames: np.ndarray, resets: np.ndarray) -> np.ndarray:

@@ -190,6 +190,23 @@ def main(argv=None) -> int:
         "accurate; for quick looks while correcting a shot)",
     )
     p.add_argument(
+        "--backward-restarts",
+        choices=("clean", "user"),
+        default=TrackOptions.backward_restarts,
+        help="where the two-way track's backward pass starts afresh from the forward result: "
+        "at clean frames only (keyed, every snake's user points) or also at every frame where "
+        f"every snake has user points (default {TrackOptions.backward_restarts})",
+    )
+    p.add_argument(
+        "--jobs",
+        type=bounded_int(min=0, max=2),
+        default=TrackOptions.jobs,
+        metavar="N",
+        help="processes of a two-way track: 2 tracks the backward pass's chunks on a second "
+        "process while the forward pass runs, 1 all in this one; the same result either way "
+        "(default 0: $FAUNA_USD_TRACK_JOBS, else 2 on a machine with 2 or more cores)",
+    )
+    p.add_argument(
         "--solve-tolerance",
         type=positive_float(max=1000.0),
         default=0.01,
@@ -299,6 +316,8 @@ def main(argv=None) -> int:
         across_edges=a.across_edges,
         adjacent_occlusion=a.adjacent_occlusion,
         both_ways=a.both_ways,
+        backward_restarts=a.backward_restarts,
+        jobs=a.jobs,
         solve_tolerance=a.solve_tolerance,
         key_prior=a.key_prior,
         key_prior_translation=a.key_prior_translation,

@@ -50,6 +50,8 @@ class TrackSnake:
     anchors: dict[int, tuple] = field(default_factory=dict)
 
     def __getattr__(self, name):  # name, path, params, user, translate, ... from the input
+        if name == "input" or name.startswith("__"):  # not set yet (unpickling): not the input's
+            raise AttributeError(name)
         return getattr(self.input, name)
 
     def enabled_at(self, f: int) -> bool:

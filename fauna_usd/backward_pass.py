@@ -1,0 +1,247 @@
+"""The backward pass of a two-way track as independent chunks, on a second process when it pays.
+
+With ``TrackOptions.backward_restarts == "user"`` the backward pass of a
+two-way track starts afresh from the forward result at every frame where each
+snake has user points (:func:`fauna_usd.two_way.backward_restart_frames`).
+It then falls into *chunks*: each starts from the forward result at its
+restart frame and steps down to the next restart frame below it, reading
+nothing from another chunk. A chunk can run as soon as the forward pass has
+written its start, so while the forward pass goes on in this process a second
+one (spawned, with its own GL context) tracks the chunks behind it
+(:class:`BackwardPool`); the topmost chunk, ready only when the forward pass
+ends, runs here. Each chunk runs in a fresh :class:`fauna_usd.track_state.TrackState`
+wherever it runs, so the result does not depend on where or in which order.
+
+Frames are the shot's frame numbers; the results are
+:class:`fauna_usd.results.FrameResult` as the forward pass writes them.
+"""
+
+from __future__ import annotations
+
+import copyreg
+import multiprocessing
+import os
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from pxr import Sdf
+
+from .track_options import TrackSummary
+
+if TYPE_CHECKING:
+    from .results import FrameResult
+    from .stage.shot import Shot
+    from .stage.track_inputs import TrackInputs
+    from .track_options import TrackOptions
+
+__all__ = ["BackwardPool", "Chunk", "backward_chunks", "pool_wanted", "run_chunk"]
+
+# Track inputs name their prims by Sdf.Path, which does not pickle: send it as its text.
+copyreg.pickle(Sdf.Path, lambda p: (Sdf.Path, (str(p),)))
+
+#: Environment variable with the default of ``TrackOptions.jobs`` when it is 0 (auto).
+JOBS_ENV = "FAUNA_USD_TRACK_JOBS"
+#: Fewest backward frames outside the topmost chunk for which a second process pays for its
+#: start (spawning it and importing the tracker and pyrender there: about 2 s of CPU here).
+MIN_POOL_FRAMES = 20
+
+
+@dataclass(frozen=True)
+class Chunk:
+    """Frames ``hi`` down to ``lo`` of the backward pass, started from the forward result at ``start``.
+
+    ``last`` is :meth:`fauna_usd.track_state.TrackState.restore_after`'s
+    ``last``: the forward result at ``start + 1`` is read too when
+    ``start < last``.
+    """
+
+    hi: int
+    lo: int
+    start: int
+    last: int
+
+    @property
+    def frames(self) -> range:
+        """The frames stepped, in order (descending)."""
+        return range(self.hi, self.lo - 1, -1)
+
+    @property
+    def needs(self) -> tuple:
+        """The forward frames the chunk starts from."""
+        return (self.start, self.start + 1) if self.start < self.last else (self.start,)
+
+
+def backward_chunks(back: range, restarts, keyed_clean, last: int) -> list:
+    """The chunks of a backward pass over ``back`` (descending frames), topmost first.
+
+    Parameters
+    ----------
+    back : range
+        The backward pass's frames, descending (its first is the frame below
+        the last reset).
+    restarts : set of int
+        Frames where the pass starts afresh from the forward result
+        (:func:`fauna_usd.two_way.backward_restart_frames`).
+    keyed_clean : set of int
+        Those that are clean frames (:func:`fauna_usd.two_way.clean_split_frames`):
+        restored as a split interval's end (nothing after them is read).
+    last : int
+        The track's last frame.
+
+    Returns
+    -------
+    list of Chunk
+    """
+    out, hi, start, lim, prev = [], None, None, last, None
+    for f in back:
+        if hi is None:
+            hi, start, lim = f, f + 1, last
+        elif f + 1 in restarts:
+            out.append(Chunk(hi, prev, start, lim))
+            hi, start = f, f + 1
+            lim = start if start in keyed_clean else last
+        prev = f
+    if hi is not None:
+        out.append(Chunk(hi, prev, start, lim))
+    return out
+
+
+class _Known:
+    """The forward results a chunk starts from, as ``SolveWriter.read_frame`` gives them."""
+
+    def __init__(self, frames: dict):
+        self.frames = frames
+
+    def read_frame(self, frame: int):
+        return self.frames.get(int(frame))
+
+
+class _Collector:
+    def __init__(self):
+        self.frames: dict = {}
+
+    def write_frame(self, frame: int, result) -> None:
+        self.frames[int(frame)] = result
+
+
+def run_chunk(inputs: TrackInputs, shot: Shot, options: TrackOptions, chunk: Chunk, source) -> tuple:
+    """Track one chunk in a fresh state; ``({frame: FrameResult}, {stage: seconds})``.
+
+    ``source`` has ``read_frame(frame)`` with the forward results of
+    ``chunk.needs`` (the :class:`fauna_usd.stage.solve_io.SolveWriter`, or
+    what a pool process was sent).
+    """
+    from .track_state import TrackState
+
+    part = TrackSummary()
+    collector = _Collector()
+    state = TrackState(inputs, shot, options, collector, part, direction=-1)
+    try:
+        state.restore_after(chunk.start, source, chunk.last)
+        state.plan(chunk.frames)
+        for f in chunk.frames:
+            state.step(f)
+    finally:
+        state.close()
+    return collector.frames, part.timings
+
+
+def pool_wanted(options: TrackOptions, chunks: list) -> bool:
+    """Whether a second process should track ``chunks[1:]`` (``TrackOptions.jobs``)."""
+    jobs = int(options.jobs)
+    if jobs == 0:
+        env = os.environ.get(JOBS_ENV, "").strip()
+        jobs = int(env) if env.isdigit() else min(2, len(os.sched_getaffinity(0)))
+    if jobs < 2 or options.solver is not None or len(chunks) < 2:
+        return False
+    if multiprocessing.current_process().daemon:
+        return False  # a Dask worker or another pool's process: it may not start children
+    return sum(len(c.frames) for c in chunks[1:]) >= MIN_POOL_FRAMES
+
+
+# -- the second process --------------------------------------------------------
+_WORKER: dict = {}
+
+
+def _init(shot_dir: str, inputs, options) -> None:
+    from .stage.shot import Shot
+
+    _WORKER.update(shot=Shot.open(shot_dir), inputs=inputs, options=options)
+
+
+def _warm() -> None:
+    """Import what a chunk needs while the forward pass runs."""
+    from . import track_state  # noqa: F401
+    from .occlusion import make_visibility  # noqa: F401
+
+
+def _run(chunk: Chunk, known: dict) -> tuple:
+    try:
+        return run_chunk(_WORKER["inputs"], _WORKER["shot"], _WORKER["options"], chunk, _Known(known))
+    except Exception as exc:  # noqa: BLE001 - GL errors do not pickle: re-raised as plain errors
+        from .cli import describe
+
+        raise RuntimeError(f"backward pass, frames {chunk.hi}..{chunk.lo}: {describe(exc)}") from None
+
+
+class BackwardPool:
+    """A spawned process that tracks the chunks of a backward pass given to it.
+
+    Parameters
+    ----------
+    shot_dir : str
+        The shot folder (the process opens it to read plates).
+    inputs : fauna_usd.stage.track_inputs.TrackInputs
+        This track's inputs (sent, not read again: they are what this track read).
+    options : fauna_usd.track_options.TrackOptions
+    """
+
+    def __init__(self, shot_dir: str, inputs: TrackInputs, options: TrackOptions):
+        from concurrent.futures import ProcessPoolExecutor
+
+        self.executor = ProcessPoolExecutor(
+            max_workers=1,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_init,
+            initargs=(str(shot_dir), inputs, options),
+        )
+        self.futures: dict = {}  # Chunk -> Future
+        self.executor.submit(_warm)
+
+    def submit(self, chunk: Chunk, known: dict) -> None:
+        """Track ``chunk`` there, from the forward results ``known`` (``{frame: FrameResult}``)."""
+        self.futures[chunk] = self.executor.submit(_run, chunk, known)
+
+    def take_back(self) -> list:
+        """The chunks not started there yet, taken back (to run here), latest first."""
+        taken = [c for c in reversed(list(self.futures)) if self.futures[c].cancel()]
+        for c in taken:
+            del self.futures[c]
+        return taken
+
+    def results(self) -> dict:
+        """``{Chunk: ({frame: FrameResult}, timings)}`` of every chunk it tracks (waits)."""
+        return {c: fut.result() for c, fut in self.futures.items()}
+
+    def close(self) -> None:
+        self.executor.shutdown(wait=True, cancel_futures=True)
+
+
+def known_results(writer, chunk: Chunk, *, final: bool = False) -> dict | None:
+    """The forward results ``chunk`` starts from; None while the forward pass has not written
+    them all (``final``: it ended, what it did not write is not there)."""
+    out = {}
+    for f in chunk.needs:
+        got = writer.read_frame(f)
+        if got is None and not final:
+            return None
+        out[f] = got
+    return out
+
+
+def frame_results(results: dict) -> dict:
+    """``{frame: FrameResult}`` of all chunks (:meth:`BackwardPool.results` or local runs)."""
+    out: dict[int, FrameResult] = {}
+    for frames, _ in results.values():
+        out.update(frames)
+    return out

@@ -1,0 +1,76 @@
+"""The backward pass of a two-way track as independent chunks (fauna_usd.backward_pass).
+
+A chunk starts from the forward result at a restart frame and reads nothing
+from another chunk, so it may run on a second process while the forward pass
+goes on: the result must not depend on where, or in which order, chunks ran.
+"""
+
+from __future__ import annotations
+
+import pytest
+from conftest import REPO, copy_shot
+
+from fauna_usd.backward_pass import Chunk, backward_chunks, pool_wanted
+from fauna_usd.track_options import TrackOptions
+
+DANCER = REPO / "sample_stages" / "dancer"
+
+
+def test_chunks_start_after_each_restart_and_cover_the_pass_once():
+    back = range(40, 0, -1)  # below the last reset, 41
+    chunks = backward_chunks(back, restarts={11, 21, 31}, keyed_clean={21}, last=60)
+    assert chunks == [
+        Chunk(40, 31, 41, 60),  # the pass's own start: the forward result at 41 and 42
+        Chunk(30, 21, 31, 60),  # a user-point restart reads the frame after it too
+        Chunk(20, 11, 21, 21),  # a clean frame: as a split interval's end, nothing after it
+        Chunk(10, 1, 11, 60),
+    ]
+    frames = [f for c in chunks for f in c.frames]
+    assert frames == list(back)
+    assert chunks[0].needs == (41, 42) and chunks[2].needs == (21,)
+
+
+def test_no_restart_is_one_chunk():
+    assert backward_chunks(range(9, 0, -1), set(), set(), 20) == [Chunk(9, 1, 10, 20)]
+    assert backward_chunks(range(0), {3}, set(), 20) == []
+
+
+@pytest.mark.parametrize(
+    "jobs, env, frames, expected",
+    [
+        (1, "", 60, False),  # asked for one process
+        (2, "", 60, True),
+        (0, "1", 60, False),  # the environment's default
+        (0, "2", 60, True),
+        (2, "", 10, False),  # too few frames behind the topmost chunk to pay for a process
+    ],
+)
+def test_pool_wanted(monkeypatch, jobs, env, frames, expected):
+    monkeypatch.setenv("FAUNA_USD_TRACK_JOBS", env)
+    chunks = [Chunk(100, 91, 101, 120), Chunk(90, 91 - frames, 91, 120)]
+    assert pool_wanted(TrackOptions(jobs=jobs), chunks) is expected
+
+
+def test_two_processes_give_the_one_process_result(tmp_path):
+    """The dancer sample's first 51 frames (user points every 10 frames, one key): the chunks
+    below the topmost tracked on a second process give solve.usda exactly as all in one."""
+    from fauna_usd.stage.shot import Shot
+    from fauna_usd.track import track
+
+    out = {}
+    for jobs in (1, 2):
+        d = copy_shot(DANCER, tmp_path / f"jobs{jobs}")
+        summary = track(Shot.open(d), TrackOptions(frames=range(1, 52), occlusion="analytic", jobs=jobs))
+        out[jobs] = ((d / "solve.usda").read_text(), summary)
+    assert out[1][1].backward_frames == out[2][1].backward_frames == 50
+    assert out[1][1].backward_frames_elsewhere == 0
+    assert out[2][1].backward_frames_elsewhere == 40  # all but the topmost chunk (frames 50..41)
+    assert out[1][0] == out[2][0]
+
+
+def test_the_restart_mode_is_recorded_and_old_records_read_as_clean():
+    rec = TrackOptions().record()
+    assert rec["backwardRestarts"] == "user"
+    assert "backwardRestarts" not in TrackOptions(backward_restarts="clean").record()
+    old = {k: v for k, v in rec.items() if k != "backwardRestarts"}
+    assert TrackOptions().with_record(old).backward_restarts == "clean"
