@@ -22,6 +22,9 @@ the frame order reversed, from the last reset frame back to the first frame,
 keeping its results in memory, and blends them into solve.usda frame by frame
 (:mod:`fauna_usd.two_way`). A run killed during the backward pass resumes it
 from the start of that pass.
+
+With ``TrackOptions.contact_depth`` a last pass over the solved frames sets
+the root's depth from the foot contacts (:mod:`fauna_usd.contact_depth`).
 """
 
 from __future__ import annotations
@@ -202,8 +205,51 @@ def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> Tra
                 inputs=record,
                 complete=True,
             )
+    if options.contact_depth and not options.snakes_only:
+        with Timer(summary.timings)("author"):
+            if _contact_depth_pass(shot, inputs, writer, frames):
+                writer.checkpoint(
+                    first=frames.start,
+                    last=frames.stop - 1,
+                    done=frames.stop - 1,
+                    options=options.record(),
+                    inputs=record,
+                    complete=True,
+                )
     summary.wall = time.perf_counter() - t_wall
     return summary
+
+
+def _contact_depth_pass(shot: Shot, inputs: TrackInputs, writer: SolveWriter, frames: range) -> bool:
+    """The root depth from foot contacts over the solved frames (:mod:`fauna_usd.contact_depth`).
+
+    The keys' interpolated root depth is the base (what the track keeps), so
+    running it again gives the same depths. Nothing without root translation
+    keys. Returns whether anything was written.
+    """
+    from .contact_depth import contact_depth
+    from .kinematics import interpolate_translation
+
+    if inputs.translation_keys is None or inputs.model is None:
+        return False
+    got, rots, roots = writer.read_root_depths(frames)
+    if len(got) < 2:
+        return False
+    kt, kv = inputs.translation_keys
+    kt = np.asarray(kt, float).reshape(-1)
+    key_z = interpolate_translation(kt, np.asarray(kv, float).reshape(len(kt), 3), got)[:, 2]
+    new, _ = contact_depth(
+        inputs.model.hierarchy,
+        rots,
+        roots,
+        key_z,
+        np.isin(got, kt),
+        shot.plane.units_per_pixel,
+        shot.fps,
+    )
+    for f, v in zip(got.tolist(), new):
+        writer.write_root_translate(f, v)
+    return True
 
 
 class _Collector:

@@ -182,6 +182,16 @@ class TrackOptions:
         padded around the snakes (:mod:`fauna_usd.window`; default True);
         False: over the whole plate (``fauna-usd track --whole-frame``). The
         window's edge energy is normalised to its own strongest edge.
+    contact_depth : bool
+        After the track (both passes), a pass that sets the root's depth
+        (world Z, which the orthographic plate does not show) from the foot
+        contacts: leaf tips near-still and low on the plate keep their world
+        Z through a contact run, the correction of the keys' depth is
+        interpolated elsewhere and zero on key frames
+        (:mod:`fauna_usd.contact_depth`; ``track --contact-depth``). Default
+        False: measured on the benchmark's six shots (``benchmarks/mocap_accuracy.py``,
+        BENCHMARKS.md) it does not help enough; the solved pose's depth
+        offsets from the root to the feet are too far off.
     prefetch : bool
         Decode the next frame on a thread while the current one is tracked
         (:class:`fauna_usd.prefetch.Prefetch`; default True). Not recorded: the
@@ -214,6 +224,7 @@ class TrackOptions:
     solver: Callable | None = None
     incremental: bool = False
     window: bool = True
+    contact_depth: bool = False
     prefetch: bool = True
 
     _RECORD: ClassVar[dict] = {
@@ -238,6 +249,7 @@ class TrackOptions:
         "intervalSweeps": "interval_sweeps",
         "intervalTurn": "interval_turn",
         "silhouetteWeight": "silhouette_weight",
+        "contactDepth": "contact_depth",
     }
 
     def with_record(self, record: dict) -> TrackOptions:
@@ -263,6 +275,8 @@ class TrackOptions:
             values["solve_from_keys"] = False  # recorded before: from the prediction
         if "silhouetteWeight" not in record:
             values["silhouette_weight"] = 0.0  # recorded before the silhouette term: none
+        if "contactDepth" not in record:
+            values["contact_depth"] = False  # recorded before the contact pass: none
         return dataclasses.replace(self, **values)
 
     def record(self) -> dict:
@@ -277,6 +291,8 @@ class TrackOptions:
             del rec["intervalTurn"]
         if not self.silhouette_weight:
             del rec["silhouetteWeight"]  # none, as in records made before it existed
+        if not self.contact_depth:
+            del rec["contactDepth"]  # none, as in records made before it existed
         return rec
 
 

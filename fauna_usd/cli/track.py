@@ -5,6 +5,7 @@
                       [--solve-tolerance PX] [--key-prior W] [--key-prior-turn RAD] [--refine N]
                       [--key-prior-floor PX] [--from-keys]
                       [--silhouette-weight W] [--whole-frame] [--interval-sweeps N] [--interval-turn RAD]
+                      [--contact-depth]
 
 Reads the composed stage (corrections > solve > setup), writes only
 solve.usda (atomically, checkpointed every N frames). After a complete track
@@ -41,6 +42,10 @@ model outline, also on segments no snake pulls (held by the key prior);
 --silhouette-weight W weighs each matte outline sample as W contour points
 (default 1; 0: mattes stay out of the solve). The plate is prepared only in windows padded
 around the snakes (fauna_usd/window.py); --whole-frame prepares all of it.
+--contact-depth: after the track, the root's depth (world Z, which the plate
+does not show) from the foot contacts: leaf tips still and low on the plate
+keep their world depth through a contact (fauna_usd/contact_depth.py; off by
+default: it measured too little gain, benchmarks/BENCHMARKS.md).
 """
 
 from __future__ import annotations
@@ -278,6 +283,12 @@ def main(argv=None) -> int:
         f"(default {TrackOptions.silhouette_weight}; 0: mattes do not enter the solve)",
     )
     p.add_argument(
+        "--contact-depth",
+        action="store_true",
+        help="after the track, set the root's depth from the foot contacts (leaf tips still "
+        "and low on the plate keep their world depth; zero change on key frames)",
+    )
+    p.add_argument(
         "--whole-frame",
         action="store_true",
         help="prepare the plate and its flow frames over the whole plate, not only in "
@@ -311,6 +322,7 @@ def main(argv=None) -> int:
         silhouette_weight=a.silhouette_weight,
         incremental=not a.all,
         window=not a.whole_frame,
+        contact_depth=a.contact_depth,
     )
     with shot_lock(shot, "track"):
         require_ready_for_track(shot.stage, a.shot)  # validate is the gate

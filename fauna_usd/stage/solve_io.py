@@ -318,6 +318,41 @@ class SolveWriter:
             )
         return out
 
+    def read_root_depths(self, frames) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The solved poses among ``frames``: ``(frames (T,), rotations (T, N, 4), root translate (T, 3))``.
+
+        Frames with no solved pose are left out.
+        """
+        from .model_io import quat_array
+
+        lay = self.layer
+        got, rots, roots = [], [], []
+        tr_path = self.segment_paths[0].AppendProperty("xformOp:translate") if self.segment_paths else None
+        for f in frames:
+            t = float(f)
+            qs = [lay.QueryTimeSample(p.AppendProperty("xformOp:orient"), t) for p in self.segment_paths]
+            tr = None if tr_path is None else lay.QueryTimeSample(tr_path, t)
+            if tr is None or any(q is None for q in qs):
+                continue
+            got.append(int(f))
+            rots.append([quat_array(q) for q in qs])
+            roots.append(np.array(tr, float))
+        n = len(self.segment_paths)
+        return (
+            np.array(got, int),
+            np.array(rots, float).reshape(len(got), n, 4),
+            np.array(roots, float).reshape(len(got), 3),
+        )
+
+    def write_root_translate(self, frame: int, value) -> None:
+        """Author the root's ``xformOp:translate`` alone at ``frame`` (a pass over a solved track)."""
+        self.make_specs()
+        path = self.segment_paths[0].AppendProperty("xformOp:translate")
+        self.layer.SetTimeSample(path, float(frame), Gf.Vec3d(*map(float, value)))
+        pending = self._pending.get(int(frame))
+        if pending is not None:
+            pending.root_translate = np.array(value, float)
+
     # -- progress ------------------------------------------------------------
     def continue_journal(self) -> None:
         """Append later checkpoints to the journal of the recorded run (``track --resume``)."""
