@@ -5,7 +5,7 @@
                       [--solve-tolerance PX] [--key-prior W] [--key-prior-turn RAD] [--refine N]
                       [--key-prior-floor PX] [--from-keys]
                       [--silhouette-weight W] [--whole-frame] [--interval-sweeps N] [--interval-turn RAD]
-                      [--contact-depth]
+                      [--contact-depth] [--backward-restarts clean|user] [--jobs N]
 
 Reads the composed stage (corrections > solve > setup), writes only
 solve.usda (atomically, checkpointed every N frames). After a complete track
@@ -19,7 +19,12 @@ is two-way by default (--both-ways): a backward pass from every key-pose or
 user-point frame, blended with the forward pass (weights falling linearly
 from each such frame to the next); --one-way is the fast one-way track, the
 forward pass alone (about half the time, less accurate: README, "What has been
-measured").
+measured"). The backward pass starts afresh from the forward result at every
+frame where each snake has user points (--backward-restarts user, the
+default; clean: only where the frame is also keyed), so it falls into chunks
+that need nothing from each other: with --jobs 2 (the default on a machine
+with two or more cores, outside a Dask worker) a second process tracks the
+chunks behind the forward pass while it runs, with the same result as --jobs 1.
 --interval-sweeps 1: when the track reaches a key frame, the frames since
 the previous key are solved again with the key prior weighed by both keys
 and the contours' drift measured at the second (default 0: each frame
