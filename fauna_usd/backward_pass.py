@@ -34,7 +34,7 @@ if TYPE_CHECKING:
     from .stage.track_inputs import TrackInputs
     from .track_options import TrackOptions
 
-__all__ = ["BackwardPool", "Chunk", "backward_chunks", "pool_wanted", "run_chunk"]
+__all__ = ["BackwardPool", "Chunk", "DaskChunks", "backward_chunks", "make_pool", "pool_wanted", "run_chunk"]
 
 # Track inputs name their prims by Sdf.Path, which does not pickle: send it as its text.
 copyreg.pickle(Sdf.Path, lambda p: (Sdf.Path, (str(p),)))
@@ -225,6 +225,76 @@ class BackwardPool:
 
     def close(self) -> None:
         self.executor.shutdown(wait=True, cancel_futures=True)
+
+
+def _dask_run(shot_dir: str, inputs, options, chunk: Chunk, known: dict) -> tuple:
+    """A chunk as a Dask task (:class:`DaskChunks`): its renderer is made in the task's thread."""
+    from .stage.shot import Shot
+
+    try:
+        return run_chunk(inputs, Shot.open(shot_dir), options, chunk, _Known(known))
+    except Exception as exc:  # noqa: BLE001 - GL errors do not pickle: re-raised as plain errors
+        from .cli import describe
+
+        raise RuntimeError(f"backward pass, frames {chunk.hi}..{chunk.lo}: {describe(exc)}") from None
+
+
+class DaskChunks:
+    """The chunks behind the forward pass as tasks on the Dask cluster this track runs on.
+
+    Used when the track is itself a Dask task (``fauna-usd batch``): a worker
+    process may not start a process of its own, but it may give tasks to the
+    cluster, so a worker whose own shots are done tracks the chunks of a long
+    one. While it waits for them the track's task leaves its worker's thread
+    pool (``distributed.secede``), so that worker can run chunks too.
+    """
+
+    def __init__(self, shot_dir: str, inputs: TrackInputs, options: TrackOptions):
+        from distributed import get_client
+
+        self.client = get_client()
+        self.args = (str(shot_dir), inputs, options)
+        self.futures: dict = {}
+
+    def submit(self, chunk: Chunk, known: dict) -> None:
+        self.futures[chunk] = self.client.submit(_dask_run, *self.args, chunk, known, pure=False)
+
+    def take_back(self) -> list:
+        return []  # a Dask task cannot be told apart as started or not: the cluster runs them all
+
+    def results(self) -> dict:
+        from distributed import rejoin, secede
+
+        if not self.futures:
+            return {}
+        secede()
+        try:
+            got = self.client.gather(list(self.futures.values()))
+        finally:
+            rejoin()
+        return dict(zip(self.futures, got))
+
+    def close(self) -> None:
+        for fut in self.futures.values():
+            fut.cancel()
+
+
+def make_pool(shot_dir, inputs: TrackInputs, options: TrackOptions, chunks: list):
+    """Where the chunks behind the topmost run: a :class:`BackwardPool` (a second process),
+    :class:`DaskChunks` (inside a Dask worker), or None (all here)."""
+    if not chunks or len(chunks) < 2 or options.jobs == 1 or options.solver is not None:
+        return None
+    if multiprocessing.current_process().daemon:
+        try:
+            from distributed import get_worker
+
+            get_worker()
+        except (ImportError, ValueError):
+            return None  # another pool's process: all here
+        return DaskChunks(shot_dir, inputs, options)
+    if pool_wanted(options, chunks):
+        return BackwardPool(shot_dir, inputs, options)
+    return None
 
 
 def known_results(writer, chunk: Chunk, *, final: bool = False) -> dict | None:

@@ -36,7 +36,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .backward_pass import BackwardPool, backward_chunks, known_results, pool_wanted, run_chunk
+from .backward_pass import BackwardPool, backward_chunks, known_results, make_pool, run_chunk
 from .errors import InputError, StageError
 from .results import FrameResult
 from .track_interval import interval_start
@@ -156,9 +156,8 @@ def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> Tra
     # backward from: the two-way track (the default) is the forward pass alone, said by no warning.
     total = len(todo) + len(back)
     t_wall = time.perf_counter()
-    chunks, pool, sent = _backward_plan(shot, inputs, options, frames, back), None, set()
-    if chunks and pool_wanted(options, chunks):
-        pool = BackwardPool(shot.dir, inputs, options)  # starts while the forward pass runs
+    chunks, sent = _backward_plan(shot, inputs, options, frames, back), set()
+    pool = make_pool(shot.dir, inputs, options, chunks)  # starts while the forward pass runs
     state = TrackState(inputs, shot, options, writer, summary)
     try:
         state.restore(start)

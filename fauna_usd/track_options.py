@@ -332,7 +332,8 @@ class TrackSummary:
     resumed_from: int | None = None
     #: Frames of the backward pass of a two-way track (``TrackOptions.both_ways``).
     backward_frames: int = 0
-    #: Of those, the frames tracked on a second process (``TrackOptions.jobs``).
+    #: Of those, the frames tracked outside this track's thread: on a second process
+    #: (``TrackOptions.jobs``) or as tasks on the Dask cluster the track runs on.
     backward_frames_elsewhere: int = 0
     #: Where an incremental track (``TrackOptions.incremental``) started and why
     #: (:class:`fauna_usd.incremental.Plan`); None when it did not compare inputs.

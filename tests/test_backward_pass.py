@@ -7,6 +7,8 @@ goes on: the result must not depend on where, or in which order, chunks ran.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 from conftest import REPO, copy_shot
 
@@ -74,3 +76,32 @@ def test_the_restart_mode_is_recorded_and_old_records_read_as_clean():
     assert "backwardRestarts" not in TrackOptions(backward_restarts="clean").record()
     old = {k: v for k, v in rec.items() if k != "backwardRestarts"}
     assert TrackOptions().with_record(old).backward_restarts == "clean"
+
+
+def _track_on(shot_dir: str) -> tuple:
+    """A Dask task: the dancer's first 51 frames tracked inside a worker (as fauna-usd batch does)."""
+    from fauna_usd.stage.shot import Shot
+    from fauna_usd.track import track
+
+    summary = track(Shot.open(shot_dir), TrackOptions(frames=range(1, 52), occlusion="analytic"))
+    return summary.backward_frames_elsewhere, (Path(shot_dir) / "solve.usda").read_text()
+
+
+def test_inside_a_dask_worker_the_chunks_are_cluster_tasks(tmp_path):
+    """A worker process may not start one of its own: the chunks behind the forward pass go to
+    the cluster as tasks instead (here a two-worker LocalCluster), with the one-process result."""
+    from distributed import Client, LocalCluster
+
+    from fauna_usd.stage.shot import Shot
+    from fauna_usd.track import track
+
+    one = copy_shot(DANCER, tmp_path / "one")
+    track(Shot.open(one), TrackOptions(frames=range(1, 52), occlusion="analytic", jobs=1))
+    d = copy_shot(DANCER, tmp_path / "dask")
+    with (
+        LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None) as cluster,
+        Client(cluster) as client,
+    ):
+        elsewhere, text = client.submit(_track_on, str(d)).result()
+    assert elsewhere == 40
+    assert text == (one / "solve.usda").read_text()
