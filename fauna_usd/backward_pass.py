@@ -227,10 +227,24 @@ class BackwardPool:
         self.executor.shutdown(wait=True, cancel_futures=True)
 
 
-def _dask_run(shot_dir: str, inputs, options, chunk: Chunk, known: dict) -> tuple:
-    """A chunk as a Dask task (:class:`DaskChunks`): its renderer is made in the task's thread."""
+def _claim(folder: str, chunk: Chunk) -> bool:
+    """Claim ``chunk`` for this process (atomic create of a file in ``folder``); whether it got it."""
+    try:
+        os.close(os.open(os.path.join(folder, f"{chunk.hi}"), os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+    except FileExistsError:
+        return False
+    except FileNotFoundError:
+        return False  # the track is over and its claims removed
+    return True
+
+
+def _dask_run(claims: str, shot_dir: str, inputs, options, chunk: Chunk, known: dict):
+    """A chunk as a Dask task (:class:`DaskChunks`), if the track did not take it back first;
+    its renderer is made in the task's thread. None: taken back."""
     from .stage.shot import Shot
 
+    if not _claim(claims, chunk):
+        return None
     try:
         return run_chunk(inputs, Shot.open(shot_dir), options, chunk, _Known(known))
     except Exception as exc:  # noqa: BLE001 - GL errors do not pickle: re-raised as plain errors
@@ -245,38 +259,53 @@ class DaskChunks:
     Used when the track is itself a Dask task (``fauna-usd batch``): a worker
     process may not start a process of its own, but it may give tasks to the
     cluster, so a worker whose own shots are done tracks the chunks of a long
-    one. While it waits for them the track's task leaves its worker's thread
-    pool (``distributed.secede``), so that worker can run chunks too.
+    one. A chunk is run by whoever claims it first (an atomic file in a
+    hidden folder of the shot, which a batch's workers share): when its
+    forward pass is done, the track takes back every chunk no worker has
+    started and runs it itself, then waits only for those running elsewhere,
+    so it never waits on a task that is still queued (no deadlock when every
+    worker runs a track).
     """
 
     def __init__(self, shot_dir: str, inputs: TrackInputs, options: TrackOptions):
-        from distributed import get_client
+        import uuid
+
+        from distributed import get_client, get_worker
 
         self.client = get_client()
+        here = get_worker().address
+        #: The cluster's other workers: a chunk given to this one would wait for this track.
+        self.others = [w for w in self.client.scheduler_info()["workers"] if w != here]
+        self.claims = os.path.join(str(shot_dir), f".backward-{uuid.uuid4().hex}")
+        os.mkdir(self.claims)
         self.args = (str(shot_dir), inputs, options)
         self.futures: dict = {}
 
     def submit(self, chunk: Chunk, known: dict) -> None:
-        self.futures[chunk] = self.client.submit(_dask_run, *self.args, chunk, known, pure=False)
+        self.futures[chunk] = self.client.submit(
+            _dask_run, self.claims, *self.args, chunk, known, pure=False, workers=self.others
+        )
 
     def take_back(self) -> list:
-        return []  # a Dask task cannot be told apart as started or not: the cluster runs them all
+        """The chunks no worker has claimed yet, claimed here (to run here), latest first."""
+        taken = [c for c in reversed(list(self.futures)) if _claim(self.claims, c)]
+        for c in taken:
+            self.futures.pop(c).cancel()
+        return taken
 
     def results(self) -> dict:
-        from distributed import rejoin, secede
-
+        """Those the cluster's workers claimed: they are running or done (waits for them)."""
         if not self.futures:
             return {}
-        secede()
-        try:
-            got = self.client.gather(list(self.futures.values()))
-        finally:
-            rejoin()
+        got = self.client.gather(list(self.futures.values()))
         return dict(zip(self.futures, got))
 
     def close(self) -> None:
+        import shutil
+
         for fut in self.futures.values():
             fut.cancel()
+        shutil.rmtree(self.claims, ignore_errors=True)
 
 
 def make_pool(shot_dir, inputs: TrackInputs, options: TrackOptions, chunks: list):
@@ -291,7 +320,11 @@ def make_pool(shot_dir, inputs: TrackInputs, options: TrackOptions, chunks: list
             get_worker()
         except (ImportError, ValueError):
             return None  # another pool's process: all here
-        return DaskChunks(shot_dir, inputs, options)
+        pool = DaskChunks(shot_dir, inputs, options)
+        if pool.others:
+            return pool
+        pool.close()  # a cluster of one worker: all here
+        return None
     if pool_wanted(options, chunks):
         return BackwardPool(shot_dir, inputs, options)
     return None
