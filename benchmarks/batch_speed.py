@@ -8,7 +8,9 @@ Usage::
 
 Copies the samples (dancer, playground, quadruped and a second quadruped:
 278 frames) into a temporary folder, then, in each round, times
-``fauna-usd track`` on each copy one after the other and ``fauna-usd batch``
+``fauna-usd track`` on each copy one after the other (its default, whose
+two-way backward pass runs partly on a second process, and with ``--jobs 1``,
+all in one process as a batch worker's task runs it) and ``fauna-usd batch``
 of all four on a local cluster of ``--workers`` processes (fresh copies
 each time, the CLI as subprocesses: process and cluster start-up count on
 both sides; the order of the contenders rotates from round to round, since
@@ -151,10 +153,15 @@ def main(argv=None) -> int:
         f"{a.workers} at once: {a.workers} processes do {a.workers * alone / together:.2f}x the work "
         f"of one (load {load0:.2f} -> {_load():.2f})"
     )
-    contenders = {"seq": ROOT, "batch": ROOT}
+    contenders = {"seq": ROOT, "seq1": ROOT, "batch": ROOT}
     if a.baseline_tree:
         contenders["base"] = a.baseline_tree.resolve()
-    labels = {"seq": "one after the other", "batch": "batch (this tree)", "base": "batch (baseline)"}
+    labels = {
+        "seq": "one after the other",
+        "seq1": "one after the other, --jobs 1",
+        "batch": "batch (this tree)",
+        "base": "batch (baseline)",
+    }
     walls = {k: [] for k in contenders}
     cpus = {k: [] for k in contenders}
     with tempfile.TemporaryDirectory() as tmp:
@@ -171,11 +178,12 @@ def main(argv=None) -> int:
                 dirs[which] = folder
                 load0 = _load()
                 tree = contenders[which]
-                if which == "seq":
+                if which in ("seq", "seq1"):
                     wall = cpu = 0.0
                     per = []
+                    jobs = ["--jobs", "1"] if which == "seq1" else []
                     for n in names:
-                        w, c, _ = _cli("track", n, cwd=folder, tree=tree)
+                        w, c, _ = _cli("track", n, *jobs, cwd=folder, tree=tree)
                         wall, cpu = wall + w, cpu + c
                         per.append(f"{n} {w:.1f} s (cpu {c:.1f})")
                     extra = "; ".join(per)
@@ -204,21 +212,28 @@ def main(argv=None) -> int:
                     print(
                         f"  {n}: the baseline tree tracks it differently (its solve.usda is not this tree's)"
                     )
-            seq = walls["seq"][-1]
-            print(
-                "  ratio to one after the other: "
-                + ", ".join(f"{labels[w]} {seq / walls[w][-1]:.2f}x" for w in contenders if w != "seq")
-                + "; this tree's batch: solve.usda identical"
-            )
+            for ref in ("seq", "seq1"):
+                print(
+                    f"  ratio to {labels[ref]}: "
+                    + ", ".join(
+                        f"{labels[w]} {walls[ref][-1] / walls[w][-1]:.2f}x"
+                        for w in contenders
+                        if not w.startswith("seq")
+                    )
+                )
+            print("  this tree's batch and --jobs 1: solve.usda identical to one after the other")
             for which, text in reports.items():
                 if text:
                     print(f"  {labels[which]} " + text.rstrip().replace("\n", "\n  "))
-    print("overall (sum of one after the other / sum of the batch's wall times):")
-    for w in contenders:
-        if w == "seq":
-            continue
-        per = ", ".join(f"{s / b:.2f}x" for s, b in zip(walls["seq"], walls[w]))
-        print(f"  {labels[w]}: {per}; overall {sum(walls['seq']) / sum(walls[w]):.2f}x")
+    print("overall (sum of one after the other's wall times / sum of the batch's):")
+    for ref in ("seq", "seq1"):
+        for w in contenders:
+            if w.startswith("seq"):
+                continue
+            per = ", ".join(f"{s / b:.2f}x" for s, b in zip(walls[ref], walls[w]))
+            print(
+                f"  {labels[w]} against {labels[ref]}: {per}; overall {sum(walls[ref]) / sum(walls[w]):.2f}x"
+            )
     if "base" in contenders:
         per = ", ".join(f"{b / t:.2f}x" for b, t in zip(walls["base"], walls["batch"]))
         print(
@@ -227,7 +242,7 @@ def main(argv=None) -> int:
         )
     print(f"  cpu / wall of one after the other: {sum(cpus['seq']) / sum(walls['seq']):.2f} cores")
     for w in contenders:  # what the batch costs beyond the tracks: cluster, imports, Dask
-        if w != "seq":
+        if not w.startswith("seq"):
             print(
                 f"  cpu of {labels[w]} / cpu of one after the other: "
                 f"{sum(cpus[w]) / sum(cpus['seq']):.2f} ({sum(cpus[w]):.1f} s / {sum(cpus['seq']):.1f} s)"
