@@ -18,13 +18,10 @@ Frames are the shot's frame numbers; the results are
 
 from __future__ import annotations
 
-import copyreg
 import multiprocessing
 import os
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
-
-from pxr import Sdf
 
 from .track_options import TrackSummary
 
@@ -35,9 +32,6 @@ if TYPE_CHECKING:
     from .track_options import TrackOptions
 
 __all__ = ["BackwardPool", "Chunk", "DaskChunks", "backward_chunks", "make_pool", "pool_wanted", "run_chunk"]
-
-# Track inputs name their prims by Sdf.Path, which does not pickle: send it as its text.
-copyreg.pickle(Sdf.Path, lambda p: (Sdf.Path, (str(p),)))
 
 #: Environment variable with the default of ``TrackOptions.jobs`` when it is 0 (auto).
 JOBS_ENV = "FAUNA_USD_TRACK_JOBS"

@@ -7,10 +7,12 @@ frame until the next one.
 
 from __future__ import annotations
 
+import copyreg
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
+from pxr import Sdf
 
 from .anchors import held_anchors, read_anchor_frames
 from .keys import read_key_poses, solved_pose
@@ -20,6 +22,10 @@ if TYPE_CHECKING:
     from ..kinematics import Model
     from ..prep import PrepSettings
     from ..solve import SolveOptions
+
+# TrackInputs name their prims by Sdf.Path, which does not pickle; a two-way track sends its
+# inputs to a second process (fauna_usd.backward_pass): a path travels as its text.
+copyreg.pickle(Sdf.Path, lambda p: (Sdf.Path, (str(p),)))
 
 __all__ = [
     "SolvedFrame",
