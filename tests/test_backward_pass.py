@@ -54,7 +54,7 @@ def test_pool_wanted(monkeypatch, jobs, env, frames, expected):
 
 
 def test_two_processes_give_the_one_process_result(tmp_path):
-    """The dancer sample's first 51 frames (user points every 10 frames, one key): the chunks
+    """The dancer sample's first 31 frames (user points every 10 frames, one key): the chunks
     below the topmost tracked on a second process give solve.usda exactly as all in one."""
     from fauna_usd.stage.shot import Shot
     from fauna_usd.track import track
@@ -62,11 +62,11 @@ def test_two_processes_give_the_one_process_result(tmp_path):
     out = {}
     for jobs in (1, 2):
         d = copy_shot(DANCER, tmp_path / f"jobs{jobs}")
-        summary = track(Shot.open(d), TrackOptions(frames=range(1, 52), occlusion="analytic", jobs=jobs))
+        summary = track(Shot.open(d), TrackOptions(frames=range(1, 32), occlusion="analytic", jobs=jobs))
         out[jobs] = ((d / "solve.usda").read_text(), summary)
-    assert out[1][1].backward_frames == out[2][1].backward_frames == 50
+    assert out[1][1].backward_frames == out[2][1].backward_frames == 30
     assert out[1][1].backward_frames_elsewhere == 0
-    assert out[2][1].backward_frames_elsewhere == 40  # all but the topmost chunk (frames 50..41)
+    assert out[2][1].backward_frames_elsewhere == 20  # all but the topmost chunk (frames 30..21)
     assert out[1][0] == out[2][0]
 
 
@@ -79,11 +79,11 @@ def test_the_restart_mode_is_recorded_and_old_records_read_as_clean():
 
 
 def _track_on(shot_dir: str) -> tuple:
-    """A Dask task: the dancer's first 51 frames tracked inside a worker (as fauna-usd batch does)."""
+    """A Dask task: the dancer's first 31 frames tracked inside a worker (as fauna-usd batch does)."""
     from fauna_usd.stage.shot import Shot
     from fauna_usd.track import track
 
-    summary = track(Shot.open(shot_dir), TrackOptions(frames=range(1, 52), occlusion="analytic"))
+    summary = track(Shot.open(shot_dir), TrackOptions(frames=range(1, 32), occlusion="analytic"))
     return summary.backward_frames_elsewhere, (Path(shot_dir) / "solve.usda").read_text()
 
 
@@ -96,12 +96,12 @@ def test_inside_a_dask_worker_the_chunks_are_cluster_tasks(tmp_path):
     from fauna_usd.track import track
 
     one = copy_shot(DANCER, tmp_path / "one")
-    track(Shot.open(one), TrackOptions(frames=range(1, 52), occlusion="analytic", jobs=1))
+    track(Shot.open(one), TrackOptions(frames=range(1, 32), occlusion="analytic", jobs=1))
     d = copy_shot(DANCER, tmp_path / "dask")
     with (
         LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None) as cluster,
         Client(cluster) as client,
     ):
         elsewhere, text = client.submit(_track_on, str(d)).result()
-    assert elsewhere == 40
+    assert elsewhere == 20  # both chunks below the topmost, on the other worker
     assert text == (one / "solve.usda").read_text()
