@@ -97,8 +97,10 @@ class TrackOptions:
         runs (:mod:`fauna_usd.backward_pass`), 1 all in this process; the
         result is the same either way. 0 (default): the environment variable
         ``FAUNA_USD_TRACK_JOBS``, else 2 on a machine with two or more cores
-        (1 inside a Dask worker, which may not start processes, and for a
-        short backward pass).
+        (1 for a short backward pass). Inside a Dask worker, which may not
+        start processes, the chunks go to the cluster's other workers as
+        tasks instead unless ``jobs`` is 1 (``fauna-usd batch``;
+        :class:`fauna_usd.backward_pass.DaskChunks`).
     key_prior : float
         The key-interpolated pose as a prior in every frame's solve
         (:class:`fauna_usd.solve.KeyPrior`): each segment that points pull is
