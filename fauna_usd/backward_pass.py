@@ -214,8 +214,18 @@ class BackwardPool:
         return taken
 
     def results(self) -> dict:
-        """``{Chunk: ({frame: FrameResult}, timings)}`` of every chunk it tracks (waits)."""
-        return {c: fut.result() for c, fut in self.futures.items()}
+        """``{Chunk: ({frame: FrameResult}, timings) or None}`` of every chunk it tracks (waits);
+        None where its process ended before the chunk did (killed, out of memory): the
+        caller tracks that one itself. An error of the chunk's own is raised."""
+        from concurrent.futures.process import BrokenProcessPool
+
+        out = {}
+        for c, fut in self.futures.items():
+            try:
+                out[c] = fut.result()
+            except BrokenProcessPool:
+                out[c] = None
+        return out
 
     def close(self) -> None:
         self.executor.shutdown(wait=True, cancel_futures=True)

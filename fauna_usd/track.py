@@ -183,7 +183,7 @@ def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> Tra
                         complete=False if two_way else None,
                     )
             if pool is not None and not state.pending:
-                _feed(pool, chunks, sent, writer)
+                _feed(pool, chunks, sent, writer, upto=f)
             if progress:
                 r = summary.mean_residual.get(f)
                 progress(k + 1, total, "" if r is None else f"residual {r:5.2f}px")
@@ -292,12 +292,13 @@ def _backward_plan(
     return backward_chunks(back, restarts, clean, frames.stop - 1)
 
 
-def _feed(pool: BackwardPool, chunks: list, sent: set, writer, *, final: bool = False) -> None:
-    """Give the pool every chunk below the topmost whose forward start is written."""
+def _feed(pool: BackwardPool, chunks: list, sent: set, writer, *, upto: int | None = None) -> None:
+    """Give the pool every chunk below the topmost whose forward start is written (``upto``: the
+    forward pass's last frame so far; None: it ended)."""
     for c in chunks[1:]:
-        if c in sent:
+        if c in sent or (upto is not None and max(c.needs) > upto):
             continue
-        known = known_results(writer, c, final=final)
+        known = known_results(writer, c, final=upto is None)
         if known is not None:
             pool.submit(c, known)
             sent.add(c)
@@ -357,7 +358,7 @@ def _backward_chunks(shot, inputs, options, writer, summary, chunks, pool, sent,
             progress(done)
 
     if pool is not None:
-        _feed(pool, chunks, sent, writer, final=True)
+        _feed(pool, chunks, sent, writer)
     local(chunks[0])  # the topmost, ready only now: here, while the pool tracks the rest
     todo = [c for c in chunks[1:] if c not in sent]
     if pool is not None:
@@ -365,7 +366,11 @@ def _backward_chunks(shot, inputs, options, writer, summary, chunks, pool, sent,
     for c in sorted(todo, key=lambda c: -c.hi):
         local(c)
     if pool is not None:
-        for c, (got, timings) in pool.results().items():
+        for c, got in pool.results().items():
+            if got is None:  # its process died: here instead
+                local(c)
+                continue
+            got, timings = got
             results.update(got)
             summary.backward_frames_elsewhere += len(c.frames)
             for k, v in timings.items():

@@ -105,3 +105,25 @@ def test_inside_a_dask_worker_the_chunks_are_cluster_tasks(tmp_path):
         elsewhere, text = client.submit(_track_on, str(d)).result()
     assert elsewhere == 20  # both chunks below the topmost, on the other worker
     assert text == (one / "solve.usda").read_text()
+
+
+def test_a_chunk_whose_process_died_is_handed_back(tmp_path):
+    """The second process killed (out of memory, say): its chunks come back as None, for the
+    track to run them itself, and the pool still closes."""
+    import os
+    import signal
+
+    from fauna_usd.backward_pass import BackwardPool
+    from fauna_usd.stage.shot import Shot
+    from fauna_usd.stage.track_inputs import read_track_inputs
+
+    shot = Shot.open(DANCER)
+    pool = BackwardPool(DANCER, read_track_inputs(shot), TrackOptions(occlusion="analytic"))
+    try:
+        chunk = Chunk(10, 1, 11, 150)
+        pool.submit(chunk, {11: None, 12: None})
+        for pid in list(pool.executor._processes):
+            os.kill(pid, signal.SIGKILL)
+        assert pool.results() == {chunk: None}
+    finally:
+        pool.close()
