@@ -306,3 +306,23 @@ def test_inside_toward_the_anchor_segments_axis():
     axis_right = (axis_left[0] + [20, 0], axis_left[1] + [20, 0])
     assert inside_toward(pts, *axis_right) == -1
     assert inside_toward(pts[::-1], *axis_right) == 1  # reversing the points flips the normals
+
+
+def test_the_flat_gathers_read_the_numbers_of_two_dimensional_indexing():
+    """The forces gather pixels by flat index (``take``, faster): bit for bit the values
+    of ``image[rows, cols]`` and of the channels computed from them."""
+    rng = np.random.default_rng(5)
+    prep = prepare(rng.random((37, 53, 3)).astype(np.float32), PREP)
+    xy = rng.uniform(-3, 58, (200, 2))
+    r0, c0, fx, fy = F._cells(prep.energy.shape, xy)
+    e = prep.energy
+    want = F._bilinear(e[r0, c0], e[r0, c0 + 1], e[r0 + 1, c0], e[r0 + 1, c0 + 1], fx, fy)
+    got = F.bilinear_gradient(e, xy)
+    for a, b in zip(got, want):
+        assert a.dtype == b.dtype and a.tobytes() == b.tobytes()
+    rows, cols = rng.integers(0, 37, (6, 40)), rng.integers(0, 53, (6, 40))
+    g = prep.grey[rows, cols].astype(float) / 255.0
+    s = 0.5 * prep.saturation[rows, cols].astype(float)
+    h = np.radians(prep.hue[rows, cols].astype(float))
+    want = np.stack([g, s * np.cos(h), s * np.sin(h)])
+    assert F._colour_channels(prep, rows * 53 + cols).tobytes() == want.tobytes()

@@ -16,6 +16,7 @@ the top-left pixel), arrays ``(K, 2)``; flow fields are OpenCV's ``(H, W, 2)``
 
 from __future__ import annotations
 
+import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -108,6 +109,14 @@ def flow_confidence(error, consistency: float = 1.0) -> np.ndarray:
     return np.where(np.isfinite(e), 1.0 / (1.0 + (e / consistency) ** 2), 0.0)
 
 
+def _clamp(rounding, v, n: int) -> int:
+    """``int(np.clip(np.floor(v), 0, n))`` (or ``np.ceil``) of a float ``v``, in Python
+    (called per snake per frame: numpy's per-call overhead dominated)."""
+    v = float(v)
+    r = rounding(v) if math.isfinite(v) else v
+    return int(min(max(r, 0), n))
+
+
 def flow_region(points, shape, pad: float) -> tuple[int, int, int, int]:
     """``(x0, y0, x1, y1)``: pixel columns x0..x1-1 and rows y0..y1-1 covering
     every point of ``points`` (an (K, 2) array or a list of them) padded by
@@ -120,10 +129,11 @@ def flow_region(points, shape, pad: float) -> tuple[int, int, int, int]:
     h, w = shape[:2]
     if not len(p):
         return 0, 0, w, h
-    x0 = int(np.clip(np.floor(p[:, 0].min() - pad), 0, w))
-    y0 = int(np.clip(np.floor(p[:, 1].min() - pad), 0, h))
-    x1 = int(np.clip(np.ceil(p[:, 0].max() + pad), 0, w))
-    y1 = int(np.clip(np.ceil(p[:, 1].max() + pad), 0, h))
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    x0 = _clamp(math.floor, lo[0] - pad, w)
+    y0 = _clamp(math.floor, lo[1] - pad, h)
+    x1 = _clamp(math.ceil, hi[0] + pad, w)
+    y1 = _clamp(math.ceil, hi[1] + pad, h)
     return x0, y0, max(x1, x0 + 1), max(y1, y0 + 1)
 
 

@@ -15,17 +15,26 @@ from __future__ import annotations
 
 import numpy as np
 
+from .params import perpendiculars, row_norms
+
 
 def _cells(shape, xy):
     """Top-left corner indices and fractions of the bilinear cell of each point."""
     h, w = shape
     u = xy[:, 0] - 0.5
     v = xy[:, 1] - 0.5
-    c0 = np.clip(np.floor(u), 0, w - 2).astype(np.intp)
-    r0 = np.clip(np.floor(v), 0, h - 2).astype(np.intp)
-    fx = np.clip(u - c0, 0.0, 1.0)
-    fy = np.clip(v - r0, 0.0, 1.0)
+    # np.minimum / np.maximum: np.clip's numbers without its per-call overhead (hot loop)
+    c0 = np.minimum(np.maximum(np.floor(u), 0), w - 2).astype(np.intp)
+    r0 = np.minimum(np.maximum(np.floor(v), 0), h - 2).astype(np.intp)
+    fx = np.minimum(np.maximum(u - c0, 0.0), 1.0)
+    fy = np.minimum(np.maximum(v - r0, 0.0), 1.0)
     return r0, c0, fx, fy
+
+
+def _flat(image: np.ndarray) -> np.ndarray:
+    """``image`` as one row (a view of a C-contiguous image): gathers by flat index
+    (``take``) read the pixels of 2-D fancy indexing, faster."""
+    return image.reshape(-1)
 
 
 def bilinear_gradient(image: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -44,10 +53,12 @@ def bilinear_gradient(image: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np
         ``(de/dx, de/dy)``, image units per pixel.
     """
     r0, c0, fx, fy = _cells(image.shape, xy)
-    e00 = image[r0, c0]
-    e10 = image[r0, c0 + 1]
-    e01 = image[r0 + 1, c0]
-    e11 = image[r0 + 1, c0 + 1]
+    w = image.shape[1]
+    flat, i00 = _flat(image), r0 * w + c0
+    e00 = flat.take(i00)
+    e10 = flat.take(i00 + 1)
+    e01 = flat.take(i00 + w)
+    e11 = flat.take(i00 + (w + 1))
     return _bilinear(e00, e10, e01, e11, fx, fy)
 
 
@@ -55,7 +66,9 @@ def _bilinear(e00, e10, e01, e11, fx, fy):
     value = (1 - fy) * ((1 - fx) * e00 + fx * e10) + fy * ((1 - fx) * e01 + fx * e11)
     gx = (1 - fy) * (e10 - e00) + fy * (e11 - e01)
     gy = (1 - fx) * (e01 - e00) + fx * (e11 - e10)
-    return value, np.stack([gx, gy], axis=-1).astype(float)
+    grad = np.empty(np.shape(gx) + (2,))
+    grad[..., 0], grad[..., 1] = gx, gy
+    return value, grad
 
 
 def intensity_force(
@@ -138,7 +151,7 @@ def hue_force(hue: np.ndarray, points: np.ndarray, initial_hues: np.ndarray) -> 
 
 def _perp(v):
     """``[-v_y, v_x]``, the paper's perpendicular."""
-    return np.stack([-v[:, 1], v[:, 0]], axis=-1)
+    return perpendiculars(v)
 
 
 def angle_force(
@@ -213,7 +226,7 @@ def length_force(
     if len(edges) == 0:
         return force
     v = points[edges[:, 1]] - points[edges[:, 0]]
-    length = np.linalg.norm(v, axis=1)
+    length = row_norms(v)
     ref = np.asarray(ref_lengths, float)
     if mode == "absolute":
         target = ref
@@ -376,7 +389,7 @@ def side_match(
     h, w = prepared.shape
     r = _index(y + sd * ny, h)
     c = _index(x + sd * nx, w)
-    cur = _strip_mean(_colour_channels(prepared, r, c).reshape(3, 2, len(d), -1))  # (3, 2, P)
+    cur = _strip_mean(_colour_channels(prepared, r * w + c).reshape(3, 2, len(d), -1))  # (3, 2, P)
     c_in = np.where(first, cur[:, 0], cur[:, 1])  # (3, P)
     c_out = np.where(first, cur[:, 1], cur[:, 0])
     d_in = _sum3((c_in - m_in) ** 2) / s_in
@@ -391,9 +404,11 @@ def side_match(
         raise ValueError(f"outside: got {outside!r}, expected 'learned' or 'unlike'")
     img = prepared.intensity
     h, w = img.shape
+    flat = _flat(img)
     r, c = _index(y, h), _index(x, w)
-    gx = img[r, np.minimum(c + 1, w - 1)] - img[r, np.maximum(c - 1, 0)]
-    gy = img[np.minimum(r + 1, h - 1), c] - img[np.maximum(r - 1, 0), c]
+    rw = r * w
+    gx = flat.take(rw + np.minimum(c + 1, w - 1)) - flat.take(rw + np.maximum(c - 1, 0))
+    gy = flat.take(np.minimum(r + 1, h - 1) * w + c) - flat.take(np.maximum(r - 1, 0) * w + c)
     g = np.hypot(gx, gy)
     cos = np.abs(gx * nx + gy * ny) / np.maximum(g, 1e-9)
     return (match * np.where(g > 1e-9, cos, 0.0)).reshape(k, m)
@@ -404,12 +419,16 @@ def _index(v, n):
     return np.minimum(np.maximum(np.floor(v).astype(np.intp), 0), n - 1)
 
 
-def _colour_channels(prepared, rows, cols):
-    """The three :func:`colour_features` channels of pixels ``[rows, cols]``, first (3, ...)."""
-    g = prepared.grey[rows, cols].astype(float) / 255.0
-    s = 0.5 * prepared.saturation[rows, cols].astype(float)
-    h = np.radians(prepared.hue[rows, cols].astype(float))
-    return np.stack([g, s * np.cos(h), s * np.sin(h)])
+def _colour_channels(prepared, at):
+    """The three :func:`colour_features` channels of the pixels at flat indices ``at``
+    (``row * width + col``), first (3, ...)."""
+    out = np.empty((3,) + np.shape(at))
+    np.divide(_flat(prepared.grey).take(at).astype(float), 255.0, out=out[0])
+    s = 0.5 * _flat(prepared.saturation).take(at).astype(float)
+    h = np.radians(_flat(prepared.hue).take(at).astype(float))
+    np.multiply(s, np.cos(h), out=out[1])
+    np.multiply(s, np.sin(h), out=out[2])
+    return out
 
 
 def _strip_mean(f):
@@ -471,9 +490,13 @@ def side_intensity_force(
     """
     energy = prepared.energy
     r0, c0, fx, fy = _cells(energy.shape, points)
-    rr = np.stack([r0, r0, r0 + 1, r0 + 1], axis=1)
-    cc = np.stack([c0, c0 + 1, c0, c0 + 1], axis=1)
-    centres = np.stack([cc + 0.5, rr + 0.5], axis=-1).astype(float)  # (N, 4, 2)
+    n = len(r0)
+    rr = np.empty((n, 4), np.intp)  # the corners 00, 10, 01, 11
+    rr[:, :2], rr[:, 2:] = r0[:, None], (r0 + 1)[:, None]
+    cc = np.empty((n, 4), np.intp)
+    cc[:, 0::2], cc[:, 1::2] = c0[:, None], (c0 + 1)[:, None]
+    centres = np.empty((n, 4, 2))  # (N, 4, 2)
+    centres[..., 0], centres[..., 1] = cc + 0.5, rr + 0.5
     m = side_match(
         prepared,
         centres,
@@ -486,6 +509,6 @@ def side_intensity_force(
         targets=targets,
     )
     wgt = np.asarray(weight, float).reshape(-1, 1)
-    e = energy[rr, cc] * (1.0 - wgt + wgt * m)
+    e = _flat(energy).take(rr * energy.shape[1] + cc) * (1.0 - wgt + wgt * m)
     _, grad = _bilinear(e[:, 0], e[:, 1], e[:, 2], e[:, 3], fx, fy)
     return grad

@@ -240,9 +240,23 @@ def polyline_normals(points: np.ndarray) -> np.ndarray:
         (below 1e-9 pixels).
     """
     tangent = np.gradient(np.asarray(points, float), axis=0)
-    norm = np.linalg.norm(tangent, axis=1, keepdims=True)
+    norm = row_norms(tangent, keepdims=True)
     tangent = np.where(norm > 1e-9, tangent / np.where(norm > 1e-9, norm, 1.0), 0.0)
-    return np.stack([-tangent[:, 1], tangent[:, 0]], axis=1)
+    return perpendiculars(tangent)
+
+
+def row_norms(v: np.ndarray, keepdims: bool = False) -> np.ndarray:
+    """``np.linalg.norm(v, axis=1, keepdims=keepdims)`` of a float array ``(K, D)``: the same
+    numbers (its own sum of squares), without its overhead (the snap's hot loop)."""
+    return np.sqrt(np.add.reduce(v * v, axis=1, keepdims=keepdims))
+
+
+def perpendiculars(v: np.ndarray) -> np.ndarray:
+    """``[-v_y, v_x]`` of vectors ``(K, 2)``, the paper's perpendicular (section 3.2.2)."""
+    out = np.empty_like(v)
+    np.negative(v[:, 1], out=out[:, 0])
+    out[:, 1] = v[:, 0]
+    return out
 
 
 @dataclass(frozen=True)

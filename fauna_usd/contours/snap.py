@@ -16,7 +16,7 @@ import numpy as np
 
 from ..errors import InputError
 from . import forces as F
-from .params import Reference, SnakeParams, check_points, polyline_normals
+from .params import Reference, SnakeParams, check_points, perpendiculars, polyline_normals, row_norms
 from .snap_static import normal_ends, side_on, snap_static
 
 
@@ -92,9 +92,9 @@ def packed_normals(points: np.ndarray, packed: Packed, ends=None) -> np.ndarray:
     if ends is None:
         ends = normal_ends(packed.offsets, len(points))
     t = points[ends[0]] - points[ends[1]]
-    norm = np.linalg.norm(t, axis=1, keepdims=True)
+    norm = row_norms(t, keepdims=True)
     t = np.where(norm > 1e-9, t / np.where(norm > 1e-9, norm, 1.0), 0.0)
-    return np.stack([-t[:, 1], t[:, 0]], axis=1)
+    return perpendiculars(t)
 
 
 def prm_search(params, reference) -> bool:
@@ -218,11 +218,11 @@ def total_force(
     if on["length"] and len(packed.edges):
         rel = st.relative
         absolute, relative = st.edge_weights
-        if np.any(~rel):
+        if not rel.all():
             total += F.length_force(
                 points, packed.edges, st.ref_lengths, mode="absolute", edge_weights=absolute
             )
-        if np.any(rel):
+        if rel.any():
             total += F.length_force(
                 points,
                 packed.edges,
@@ -349,7 +349,7 @@ def snap_frame(
     iterations = np.zeros(s, int)
     active = limit > 0
     static = snap_static(packed, prepared, params_list, references) if np.any(active) else None
-    while np.any(active):
+    while active.any():
         step = total_force(
             points,
             packed,
@@ -360,7 +360,7 @@ def snap_frame(
             samples_per_edge=samples_per_edge,
             static=static,
         )
-        norm = np.linalg.norm(step, axis=1)
+        norm = row_norms(step)
         scale = np.where(norm > max_step, max_step / np.where(norm > 0, norm, 1.0), 1.0)
         step = step * scale[:, None]
         step[~active[packed.snake_of]] = 0.0

@@ -74,9 +74,9 @@ def _rotvec_matrices(rv: np.ndarray) -> np.ndarray:
 
 def _matrix_rotvecs(m: np.ndarray) -> np.ndarray:
     """Rotation vectors ``(k, 3)`` (radians) of rotation matrices ``(k, 3, 3)``, angles below pi."""
-    v = 0.5 * np.stack(
-        [m[:, 2, 1] - m[:, 1, 2], m[:, 0, 2] - m[:, 2, 0], m[:, 1, 0] - m[:, 0, 1]], axis=1
-    )  # sin(angle) * axis
+    v = np.empty((len(m), 3))
+    v[:, 0], v[:, 1], v[:, 2] = m[:, 2, 1] - m[:, 1, 2], m[:, 0, 2] - m[:, 2, 0], m[:, 1, 0] - m[:, 0, 1]
+    v = 0.5 * v  # sin(angle) * axis
     s = np.sqrt(np.sum(v * v, axis=1))
     ang = np.arctan2(s, 0.5 * (m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2] - 1.0))
     return v * np.where(s > 1e-300, ang / np.where(s > 1e-300, s, 1.0), 1.0)[:, None]

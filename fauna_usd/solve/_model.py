@@ -265,6 +265,12 @@ class _ModelSolver:
                 lv.prior_k = np.flatnonzero(lv.prior_w > 0)
                 lv.prior_in = (np.bincount(lv.infl_lab, lv.f_in, lv.k) > 0)[lv.prior_k]
                 lv.prior_tip = h.axes[lv.segs[lv.prior_k]] * h.lengths[lv.segs[lv.prior_k], None]
+                # The virtual points' indices, labels and weights after the real ones (the same
+                # every pass of this solve).
+                lv.prior_sk = lv.segs[lv.prior_k]
+                lv.prior_ids = np.concatenate([lv.infl, len(tgt) + np.arange(len(lv.prior_k))])
+                lv.prior_lab = np.concatenate([lv.infl_lab, lv.prior_k])
+                lv.prior_wk = lv.prior_w[lv.prior_k]
 
     # --- state ------------------------------------------------------------------
     def frames(self):
@@ -284,7 +290,7 @@ class _ModelSolver:
         """Pose as one vector: root translation, then per segment the rotation
         vector of its local rotation relative to the initial one times its reach
         (world units throughout, so no parameter dominates the acceleration)."""
-        rel = np.swapaxes(self.local_init, 1, 2) @ self.local
+        rel = self.local_init.swapaxes(1, 2) @ self.local
         rv = _matrix_rotvecs(rel) * self.reach[:, None]
         return np.concatenate([self.tr, rv.reshape(-1)])
 
@@ -302,7 +308,7 @@ class _ModelSolver:
     # --- one pass -----------------------------------------------------------------
     def weights(self) -> np.ndarray:
         """Caller weight times robust weight, from the current residuals."""
-        res = np.sqrt(np.sum((self.A[:, :2] - self.tgt) ** 2, axis=1))
+        res = np.sqrt(((self.A[:, :2] - self.tgt) ** 2).sum(axis=1))
         return self.w_user * self.scale.weights(res, **self.rkw)
 
     def sweep(self) -> tuple[float, np.ndarray]:
@@ -326,7 +332,7 @@ class _ModelSolver:
                 centroid = (wt[:, None] * self.A[idx_t]).sum(0) / swt
         for lv in self.levels:
             self.update_level(lv, w, centroid if lv.is_root else None)
-        step = float(np.sqrt(np.max(np.sum((self.A - A0) ** 2, axis=1)))) if len(A0) else 0.0
+        step = float(np.sqrt(((self.A - A0) ** 2).sum(axis=1).max())) if len(A0) else 0.0
         return step, w
 
     def update_level(self, lv, w, centroid):
@@ -360,21 +366,21 @@ class _ModelSolver:
                 # The key prior: a virtual point at each segment's tip, its target the tip
                 # with the key's local rotation under the current parent (KeyPrior).
                 pk = lv.prior_k
-                sk = segs[pk]
-                tip_now = O[pk] + _mv(R[pk] @ self.wr[sk], lv.prior_tip)
-                tip_key = O[pk] + _mv(self.parent_rots(lv)[pk] @ self.prior_local[sk], lv.prior_tip)
-                ids = np.concatenate([ids, len(self.tgt) + np.arange(len(pk))])
-                lab = np.concatenate([lab, pk])
+                sk = lv.prior_sk
+                Opk = O[pk]
+                tip_now = Opk + _mv(R[pk] @ self.wr[sk], lv.prior_tip)
+                tip_key = Opk + _mv(self.parent_rots(lv)[pk] @ self.prior_local[sk], lv.prior_tip)
+                ids, lab = lv.prior_ids, lv.prior_lab
                 Ai = np.concatenate([Ai, tip_now])
                 tgt_all = np.concatenate([self.tgt, tip_key[:, :2]])
                 # The key's tip error is the whole segment's length times its turn, of which
                 # the plate shows the projected part: the prior counts at the full length
                 # (its r^2 weight L^2, not the projected length's), so it holds a segment
                 # turned out of the plate more than one in it.
-                d = tip_now - O[pk]
-                full = np.sum(d * d, axis=1)
+                d = tip_now - Opk
+                full = (d * d).sum(axis=1)
                 proj = np.maximum(d[:, 0] ** 2 + d[:, 1] ** 2, _MIN_PROJ2 * full)
-                wp = lv.prior_w[pk] * full / np.where(proj > 0, proj, 1.0)
+                wp = lv.prior_wk * full / np.where(proj > 0, proj, 1.0)
                 w_in = np.concatenate([w_in, wp * lv.prior_in])
                 if lv.out_any:
                     w_out = np.concatenate([w_out, wp * lv.oop[pk]])
@@ -410,7 +416,7 @@ class _ModelSolver:
         its descendants and their anchors; clamp to the joint limits first."""
         segs, wr, wp = lv.segs, self.wr, self.wp
         Wp = self.parent_rots(lv)
-        new_local = np.swapaxes(Wp, 1, 2) @ R @ wr[segs]
+        new_local = Wp.swapaxes(1, 2) @ R @ wr[segs]
         if lv.lim_any:
             R, t = self.clamp(lv, R, t, Wp, new_local)
         self.local[segs] = new_local
@@ -439,7 +445,7 @@ class _ModelSolver:
         R, t = R.copy(), t.copy()
         O = self.wp[lv.segs]
         moved_o = _mv(R, O) + t
-        R[lim] = Wp[lim] @ new_local[lim] @ np.swapaxes(self.wr[S], 1, 2)
+        R[lim] = Wp[lim] @ new_local[lim] @ self.wr[S].swapaxes(1, 2)
         t[lim] = moved_o[lim] - _mv(R[lim], O[lim])
         return R, t
 

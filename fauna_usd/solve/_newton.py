@@ -173,7 +173,7 @@ class _NewtonStep:
         local = np.empty_like(s.local)
         local[0] = new_world[0]
         par = h.parents[1:]
-        local[1:] = np.swapaxes(new_world[par], 1, 2) @ new_world[1:]
+        local[1:] = new_world[par].swapaxes(1, 2) @ new_world[1:]
         s.local = local
         root = s.wp[0]
         moved = Q[0] @ (root - piv[0]) + piv[0]

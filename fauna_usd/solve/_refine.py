@@ -113,7 +113,7 @@ class _Problem:
         A = to_world(wr, wp, self.seg, self.loc)
         r = [((A[:, :2] - self.tgt) * self.sw[:, None]).reshape(-1)]
         if self.prior is not None:
-            rel = local[self.free] @ np.swapaxes(self.K, 1, 2)
+            rel = local[self.free] @ self.K.swapaxes(1, 2)
             r.append((_matrix_rotvecs(rel) * self.pw[:, None]).reshape(-1))
             r.append(self.tw * (wp[0, :2] - self.key_root))
         if self.sil is not None:
@@ -131,7 +131,7 @@ class _Problem:
             # local = Wp^T exp(omega) Wp local: a parent-frame turn Wp^T omega (first order).
             par = h.parents[self.free]
             Wp = np.where((par >= 0)[:, None, None], wr[np.maximum(par, 0)], np.eye(3))
-            Wt = np.swapaxes(Wp, 1, 2) * self.pw[:, None, None]  # (F, 3, 3)
+            Wt = Wp.swapaxes(1, 2) * self.pw[:, None, None]  # (F, 3, 3)
             Jp = np.zeros((F, 3, 2 + c * F))
             k = np.arange(F)
             for a in range(3):

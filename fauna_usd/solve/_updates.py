@@ -233,7 +233,7 @@ def _canonical_frames(lv, wr, parent_rot, flip, *, init=None, minimal=False):
         good = c > -1.0 + 1e-6
         Dm = np.eye(3) + K + (K @ K) / np.where(good, 1.0 + c, 1.0)[:, None, None]
         D = np.where(good[:, None, None], Dm, D)
-    R = D @ base @ np.swapaxes(cur, 1, 2)
+    R = D @ base @ cur.swapaxes(1, 2)
     if not ok.all():
         R[~ok] = np.eye(3)
     return R, np.where(ok[:, None], lt, _mv(cur, lv.axes))
