@@ -204,13 +204,17 @@ def _choose(score, offs, spacing, smooth):
     found = score[:, near].max(axis=1) >= SEARCH_FOUND
     score[np.outer(found, ~near)] = -np.inf
     pair = -(smooth / spacing**2) * (offs[:, None] - offs[None, :]) ** 2  # (previous, current)
+    # Laid out (current, previous): the best previous offset of each current one is an
+    # argmax along rows (the same first maximum as along the columns of (previous, current),
+    # without numpy's copy of a column-wise reduction).
+    pair_t = np.ascontiguousarray(pair.T)
     acc = score[0].copy()
     back = np.zeros((k, len(offs)), np.intp)
     cols = np.arange(len(offs))
     for i in range(1, k):
-        tot = acc[:, None] + pair
-        back[i] = np.argmax(tot, axis=0)
-        acc = tot[back[i], cols] + score[i]
+        tot_t = acc[None, :] + pair_t
+        back[i] = tot_t.argmax(axis=1)
+        acc = tot_t[cols, back[i]] + score[i]
     idx = np.zeros(k, np.intp)
     # Ties (no edge anywhere): the offset nearest zero, so a snake with no evidence stays.
     best = np.flatnonzero(acc >= acc.max() - 1e-12)
