@@ -326,3 +326,21 @@ def test_the_flat_gathers_read_the_numbers_of_two_dimensional_indexing():
     h = np.radians(prep.hue[rows, cols].astype(float))
     want = np.stack([g, s * np.cos(h), s * np.sin(h)])
     assert F._colour_channels(prep, rows * 53 + cols).tobytes() == want.tobytes()
+
+
+def test_a_large_side_match_computes_each_pixel_once_with_the_same_numbers(monkeypatch):
+    """Above ``_DEDUP_MIN`` samples the channels of the distinct pixels are computed once and
+    gathered back: the match is bit for bit the one computing every sample."""
+    rng = np.random.default_rng(7)
+    prep = prepare(rng.random((60, 90, 3)).astype(np.float32), PREP)
+    pts = rng.uniform(0, 90, (300, 2)) * [1, 60 / 90]
+    nrm = polyline_normals(pts)
+    pos = pts[:, None, :] + np.arange(-6, 6.5, 0.5)[None, :, None] * nrm[:, None, :]  # a search band
+    means, spreads = rng.random((300, 2, 3)), rng.random((300, 2)) * 0.1
+    inside = rng.integers(0, 2, 300)
+    args = (prep, pos, nrm, means, spreads, inside)
+    assert pos.shape[0] * pos.shape[1] * 8 >= F._DEDUP_MIN  # the deduplicated path runs
+    fast = F.side_match(*args, width=4, sigma=0.08)
+    monkeypatch.setattr(F, "_DEDUP_MIN", 10**12)
+    every = F.side_match(*args, width=4, sigma=0.08)
+    assert fast.tobytes() == every.tobytes()

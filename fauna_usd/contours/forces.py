@@ -13,6 +13,8 @@ force (a displacement in pixels before weighting). Pure numpy.
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 
 from .params import perpendiculars, row_norms
@@ -389,7 +391,7 @@ def side_match(
     h, w = prepared.shape
     r = _index(y + sd * ny, h)
     c = _index(x + sd * nx, w)
-    cur = _strip_mean(_colour_channels(prepared, r * w + c).reshape(3, 2, len(d), -1))  # (3, 2, P)
+    cur = _strip_mean(_pixel_channels(prepared, r * w + c).reshape(3, 2, len(d), -1))  # (3, 2, P)
     c_in = np.where(first, cur[:, 0], cur[:, 1])  # (3, P)
     c_out = np.where(first, cur[:, 1], cur[:, 0])
     d_in = _sum3((c_in - m_in) ** 2) / s_in
@@ -429,6 +431,39 @@ def _colour_channels(prepared, at):
     np.multiply(s, np.cos(h), out=out[1])
     np.multiply(s, np.sin(h), out=out[2])
     return out
+
+
+#: Below this many samples :func:`_pixel_channels` computes every sample's channels.
+_DEDUP_MIN = 16384
+#: Per thread, the scratch tables of :func:`_pixel_channels` (a mark and a position per
+#: pixel of the span read), kept between calls so their pages are touched once.
+_SCRATCH = threading.local()
+
+
+def _pixel_channels(prepared, at):
+    """:func:`_colour_channels` of flat pixel indices ``at``, each distinct pixel computed once.
+
+    A search samples the strips of many candidates along each normal: the same pixels a dozen
+    times over. Above ``_DEDUP_MIN`` samples the distinct pixels are found with a mark table
+    over the span of ``at`` (no sort), their channels computed (the same numbers: elementwise)
+    and gathered back to every sample."""
+    at = np.asarray(at)
+    if at.size < _DEDUP_MIN:
+        return _colour_channels(prepared, at)
+    lo, hi = int(at.min()), int(at.max())
+    n = hi - lo + 1
+    if n > 8 * at.size:  # a sparse span: marking it would cost more than it saves
+        return _colour_channels(prepared, at)
+    bufs = getattr(_SCRATCH, "bufs", None)
+    if bufs is None or len(bufs[0]) < n:
+        bufs = _SCRATCH.bufs = (np.zeros(n, bool), np.empty(n, np.intp))
+    mark, pos = bufs[0][:n], bufs[1][:n]
+    mark[:] = False
+    f = at - lo
+    mark[f] = True
+    u = np.flatnonzero(mark)
+    pos[u] = np.arange(len(u))
+    return _colour_channels(prepared, u + lo).take(pos.take(f), axis=1)
 
 
 def _strip_mean(f):
