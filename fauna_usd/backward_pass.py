@@ -206,12 +206,16 @@ class BackwardPool:
         """Track ``chunk`` there, from the forward results ``known`` (``{frame: FrameResult}``)."""
         self.futures[chunk] = self.executor.submit(_run, chunk, known)
 
-    def take_back(self) -> list:
-        """The chunks not started there yet, taken back (to run here), latest first."""
-        taken = [c for c in reversed(list(self.futures)) if self.futures[c].cancel()]
-        for c in taken:
-            del self.futures[c]
-        return taken
+    def take_back(self):
+        """The latest chunk not started there yet, taken back to run here; None: none left.
+
+        One at a time: while this process tracks it, the other goes on with
+        the earliest ones."""
+        for c in reversed(list(self.futures)):
+            if self.futures[c].cancel():
+                del self.futures[c]
+                return c
+        return None
 
     def results(self) -> dict:
         """``{Chunk: ({frame: FrameResult}, timings) or None}`` of every chunk it tracks (waits);
@@ -265,8 +269,9 @@ class DaskChunks:
     cluster, so a worker whose own shots are done tracks the chunks of a long
     one. A chunk is run by whoever claims it first (an atomic file in a
     hidden folder of the shot, which a batch's workers share): when its
-    forward pass is done, the track takes back every chunk no worker has
-    started and runs it itself, then waits only for those running elsewhere,
+    forward pass is done, the track takes back the chunks no worker has
+    started, one at a time from the latest, and runs them itself, then waits
+    only for those running elsewhere,
     so it never waits on a task that is still queued (no deadlock when every
     worker runs a track).
     """
@@ -290,12 +295,15 @@ class DaskChunks:
             _dask_run, self.claims, *self.args, chunk, known, pure=False, workers=self.others
         )
 
-    def take_back(self) -> list:
-        """The chunks no worker has claimed yet, claimed here (to run here), latest first."""
-        taken = [c for c in reversed(list(self.futures)) if _claim(self.claims, c)]
-        for c in taken:
-            self.futures.pop(c).cancel()
-        return taken
+    def take_back(self):
+        """The latest chunk no worker has claimed yet, claimed here to run here; None: none left.
+
+        One at a time, so a worker that comes free meanwhile claims the earliest ones."""
+        for c in reversed(list(self.futures)):
+            if _claim(self.claims, c):
+                self.futures.pop(c).cancel()
+                return c
+        return None
 
     def results(self) -> dict:
         """Those the cluster's workers claimed: they are running or done (waits for them)."""

@@ -360,10 +360,12 @@ def _backward_chunks(shot, inputs, options, writer, summary, chunks, pool, sent,
     if pool is not None:
         _feed(pool, chunks, sent, writer)
     local(chunks[0])  # the topmost, ready only now: here, while the pool tracks the rest
-    todo = [c for c in chunks[1:] if c not in sent]
-    if pool is not None:
-        todo += pool.take_back()  # not started there yet: here too
-    for c in sorted(todo, key=lambda c: -c.hi):
+    for c in sorted((c for c in chunks[1:] if c not in sent), key=lambda c: -c.hi):
+        local(c)  # not given to the pool (none, or it never got their start)
+    while pool is not None:
+        c = pool.take_back()  # the latest not started there yet, while it goes on with the earliest
+        if c is None:
+            break
         local(c)
     if pool is not None:
         for c, got in pool.results().items():
