@@ -285,6 +285,12 @@ class DaskChunks:
         here = get_worker().address
         #: The cluster's other workers: a chunk given to this one would wait for this track.
         self.others = [w for w in self.client.scheduler_info()["workers"] if w != here]
+        import glob
+        import shutil
+
+        # The track holds the shot's lock: a claims folder already there is a killed track's.
+        for stale in glob.glob(os.path.join(glob.escape(str(shot_dir)), ".backward-*")):
+            shutil.rmtree(stale, ignore_errors=True)
         self.claims = os.path.join(str(shot_dir), f".backward-{uuid.uuid4().hex}")
         os.mkdir(self.claims)
         self.args = (str(shot_dir), inputs, options)

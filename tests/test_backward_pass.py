@@ -98,6 +98,7 @@ def test_inside_a_dask_worker_the_chunks_are_cluster_tasks(tmp_path):
     one = copy_shot(DANCER, tmp_path / "one")
     track(Shot.open(one), TrackOptions(frames=range(1, 32), occlusion="analytic", jobs=1))
     d = copy_shot(DANCER, tmp_path / "dask")
+    (d / ".backward-0123").mkdir()  # a killed track's claims: removed by the next one
     with (
         LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None) as cluster,
         Client(cluster) as client,
@@ -105,6 +106,7 @@ def test_inside_a_dask_worker_the_chunks_are_cluster_tasks(tmp_path):
         elsewhere, text = client.submit(_track_on, str(d)).result()
     assert elsewhere == 20  # both chunks below the topmost, on the other worker
     assert text == (one / "solve.usda").read_text()
+    assert not list(d.glob(".backward-*"))  # its own claims removed too
 
 
 def test_a_chunk_whose_process_died_is_handed_back(tmp_path):
