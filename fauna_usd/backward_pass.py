@@ -8,8 +8,10 @@ restart frame and steps down to the next restart frame below it, reading
 nothing from another chunk. A chunk can run as soon as the forward pass has
 written its start, so while the forward pass goes on in this process a second
 one (spawned, with its own GL context) tracks the chunks behind it
-(:class:`BackwardPool`); the topmost chunk, ready only when the forward pass
-ends, runs here. Each chunk runs in a fresh :class:`fauna_usd.track_state.TrackState`
+(:class:`BackwardPool`); inside a Dask worker, which may not start a
+process, the cluster's other workers do (:class:`DaskChunks`). The topmost
+chunk, ready only when the forward pass ends, runs here, and so does every
+chunk nobody has started by then, taken back one at a time. Each chunk runs in a fresh :class:`fauna_usd.track_state.TrackState`
 wherever it runs, so the result does not depend on where or in which order.
 
 Frames are the shot's frame numbers; the results are
