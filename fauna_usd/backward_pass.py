@@ -33,7 +33,16 @@ if TYPE_CHECKING:
     from .stage.track_inputs import TrackInputs
     from .track_options import TrackOptions
 
-__all__ = ["BackwardPool", "Chunk", "DaskChunks", "backward_chunks", "make_pool", "pool_wanted", "run_chunk"]
+__all__ = [
+    "BackwardPool",
+    "Chunk",
+    "Collector",
+    "DaskChunks",
+    "backward_chunks",
+    "make_pool",
+    "pool_wanted",
+    "run_chunk",
+]
 
 #: Environment variable with the default of ``TrackOptions.jobs`` when it is 0 (auto).
 JOBS_ENV = "FAUNA_USD_TRACK_JOBS"
@@ -112,7 +121,10 @@ class _Known:
         return self.frames.get(int(frame))
 
 
-class _Collector:
+class Collector:
+    """Stands in for the :class:`fauna_usd.stage.solve_io.SolveWriter` in the backward pass:
+    keeps each frame's results in memory."""
+
     def __init__(self):
         self.frames: dict = {}
 
@@ -130,7 +142,7 @@ def run_chunk(inputs: TrackInputs, shot: Shot, options: TrackOptions, chunk: Chu
     from .track_state import TrackState
 
     part = TrackSummary()
-    collector = _Collector()
+    collector = Collector()
     state = TrackState(inputs, shot, options, collector, part, direction=-1)
     try:
         state.restore_after(chunk.start, source, chunk.last)

@@ -36,9 +36,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .backward_pass import BackwardPool, backward_chunks, known_results, make_pool, run_chunk
+from .backward_pass import BackwardPool, Collector, backward_chunks, known_results, make_pool, run_chunk
 from .errors import InputError, StageError
-from .results import FrameResult
 from .track_interval import interval_start
 from .track_options import ROBUST_FLOOR_PX, TrackOptions, TrackSummary
 from .track_state import Timer, TrackState
@@ -212,6 +211,13 @@ def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> Tra
         finally:
             if pool is not None:
                 pool.close()
+    # The whole range is done: one last save when the backward pass blended frames in or the
+    # contact pass rewrote root depths since the forward pass's own last checkpoint.
+    resave = two_way
+    if options.contact_depth and not options.snakes_only:
+        with Timer(summary.timings)("author"):
+            resave = _contact_depth_pass(shot, inputs, writer, frames) or resave
+    if resave:
         with Timer(summary.timings)("author"):
             writer.checkpoint(
                 first=frames.start,
@@ -221,17 +227,6 @@ def track(shot: Shot, options: TrackOptions | None = None, progress=None) -> Tra
                 inputs=record,
                 complete=True,
             )
-    if options.contact_depth and not options.snakes_only:
-        with Timer(summary.timings)("author"):
-            if _contact_depth_pass(shot, inputs, writer, frames):
-                writer.checkpoint(
-                    first=frames.start,
-                    last=frames.stop - 1,
-                    done=frames.stop - 1,
-                    options=options.record(),
-                    inputs=record,
-                    complete=True,
-                )
     summary.wall = time.perf_counter() - t_wall
     return summary
 
@@ -266,16 +261,6 @@ def _contact_depth_pass(shot: Shot, inputs: TrackInputs, writer: SolveWriter, fr
     for f, v in zip(got.tolist(), new):
         writer.write_root_translate(f, v)
     return True
-
-
-class _Collector:
-    """Stands in for the :class:`SolveWriter` in the backward pass: keeps each frame's results."""
-
-    def __init__(self):
-        self.frames: dict[int, FrameResult] = {}
-
-    def write_frame(self, frame: int, result: FrameResult) -> None:
-        self.frames[int(frame)] = result
 
 
 def _backward_plan(
@@ -342,6 +327,12 @@ def _track_backward(
     _blend_backward(shot, inputs, options, writer, summary, resets, results)
 
 
+def _add_timings(summary: TrackSummary, timings: dict) -> None:
+    """Add a chunk's seconds per stage to the track's."""
+    for k, v in timings.items():
+        summary.timings[k] = summary.timings.get(k, 0.0) + v
+
+
 def _backward_chunks(shot, inputs, options, writer, summary, chunks, pool, sent, progress) -> dict:
     """The backward pass as independent chunks; ``{frame: FrameResult}``."""
     done = 0
@@ -351,8 +342,7 @@ def _backward_chunks(shot, inputs, options, writer, summary, chunks, pool, sent,
         nonlocal done
         got, timings = run_chunk(inputs, shot, options, c, writer)
         results.update(got)
-        for k, v in timings.items():
-            summary.timings[k] = summary.timings.get(k, 0.0) + v
+        _add_timings(summary, timings)
         done += len(c.frames)
         if progress:
             progress(done)
@@ -375,8 +365,7 @@ def _backward_chunks(shot, inputs, options, writer, summary, chunks, pool, sent,
             got, timings = got
             results.update(got)
             summary.backward_frames_elsewhere += len(c.frames)
-            for k, v in timings.items():
-                summary.timings[k] = summary.timings.get(k, 0.0) + v
+            _add_timings(summary, timings)
             done += len(c.frames)
             if progress:
                 progress(done)
@@ -387,7 +376,7 @@ def _backward_chunks(shot, inputs, options, writer, summary, chunks, pool, sent,
 def _backward_in_one(shot, inputs, options, writer, summary, frames, back, progress) -> dict:
     """The backward pass in one state, restarted at clean frames; ``{frame: FrameResult}``."""
     part = TrackSummary(timings=summary.timings)
-    collector = _Collector()
+    collector = Collector()
     state = TrackState(inputs, shot, options, collector, part, direction=-1)
     # At a clean frame the pass starts afresh from the forward result there, as the pass of
     # an interval of a split track ending at that frame does (batch --split).
