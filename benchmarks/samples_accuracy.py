@@ -1,16 +1,18 @@
 #!/usr/bin/env python3
-"""Accuracy and speed of the tracker on the bundled samples; writes BENCHMARKS.md.
+"""Accuracy and speed of the tracker on the bundled samples; its section of BENCHMARKS.md.
 
 Usage::
 
-    python benchmarks/samples_accuracy.py [--out benchmarks/BENCHMARKS.md] [--only dancer]
+    python benchmarks/samples_accuracy.py [--out benchmarks/BENCHMARKS.md] [--only dancer] [--no-lsq]
 
 For each sample of ``sample_stages/`` (tracked in temporary copies): the
-tracks of :data:`VARIANTS` (default options, two-way, a least-squares solve,
-truth contours) against key-pose interpolation alone (the baseline measured
-in the same run), as mean per-joint position error (mm), angle error
-(degrees) and 2D joint error (pixels), plus frames per second and
-milliseconds per stage. Prints the figures and writes them as Markdown.
+tracks of :data:`VARIANTS` (the default options, the fast one-way track, a
+least-squares solve, truth contours) against key-pose interpolation alone
+(the baseline measured in the same run), as mean per-joint position error
+(mm), angle error (degrees) and 2D joint error (pixels), plus frames per
+second and milliseconds per stage. Prints the figures and writes them as
+Markdown between the ``<!-- samples_accuracy -->`` markers of ``--out``
+(added after its title when missing); the rest of the file is kept.
 
 The "truth contours" track splits the error by cause: the same shot with
 its snakes' user points set on the true silhouette edges in *every* frame
@@ -37,17 +39,6 @@ SAMPLES = ("dancer", "playground", "quadruped")
 #: Function evaluations allowed to least_squares per frame (its default, 100 per parameter,
 #: lets a frame run for minutes on a 31-segment model).
 MAX_NFEV = 50
-
-
-def kept_sections(path: Path) -> str:
-    """Sections other benchmarks wrote into ``path`` between ``<!-- name -->`` and
-    ``<!-- /name -->`` markers (benchmarks/synth_honest.py), kept on a rewrite."""
-    import re
-
-    if not path.is_file():
-        return ""
-    text = path.read_text()
-    return "".join(m.group(0) + "\n" for m in re.finditer(r"<!-- (\w+) -->.*?<!-- /\1 -->", text, flags=re.S))
 
 
 def machine() -> str:
@@ -123,11 +114,11 @@ def truth_contours(shot_dir: Path) -> None:
 
 #: The tracks measured per sample: label -> (run keyword arguments, description).
 VARIANTS = {
-    "track": ({}, "`fauna-usd track` with its default options (closed-form solve, one way)"),
-    "two-way": ({"both_ways": True}, "`track --both-ways`: a backward pass blended in"),
+    "track": ({}, "`fauna-usd track` with its default options (two-way, joint refinement, key prior)"),
+    "one-way": ({"both_ways": False}, "`track --one-way`: the forward pass alone (the fast mode)"),
     "least squares": (
-        {"solver": "lsq"},
-        "the default track with scipy.optimize.least_squares "
+        {"solver": "lsq", "both_ways": False},
+        "the one-way track with scipy.optimize.least_squares "
         "over the same residuals in place of the closed-form solve (at most "
         f"{MAX_NFEV} evaluations a frame, Jacobians by finite differences)",
     ),
@@ -139,7 +130,23 @@ VARIANTS = {
 }
 
 
-def run(name: str, tmp: Path, solver=None, oracle: bool = False, both_ways: bool = False) -> dict:
+def replace_section(path: Path, name: str, body: str) -> None:
+    """Write ``body`` between ``<!-- name -->`` and ``<!-- /name -->`` in ``path``, keeping the
+    rest of the file; a missing section goes after the file's first line (its title)."""
+    import re
+
+    block = f"<!-- {name} -->\n{body.rstrip()}\n<!-- /{name} -->"
+    text = path.read_text() if path.is_file() else "# Benchmarks\n"
+    pattern = re.compile(rf"<!-- {name} -->.*?<!-- /{name} -->", flags=re.S)
+    if pattern.search(text):
+        text = pattern.sub(lambda _m: block, text, count=1)
+    else:
+        first, _, rest = text.partition("\n")
+        text = f"{first}\n\n{block}\n{rest}"
+    path.write_text(text)
+
+
+def run(name: str, tmp: Path, solver=None, oracle: bool = False, both_ways: bool = True) -> dict:
     from fauna_usd.stage.eval_io import evaluate_shot
     from fauna_usd.stage.shot import Shot
     from fauna_usd.track import TrackOptions, track
@@ -147,7 +154,7 @@ def run(name: str, tmp: Path, solver=None, oracle: bool = False, both_ways: bool
     if solver == "lsq":
         solver = least_squares_solver
     tag = (
-        ("_lsq" if solver else "") + ("_truth_contours" if oracle else "") + ("_two_way" if both_ways else "")
+        ("_lsq" if solver else "") + ("_truth_contours" if oracle else "") + ("" if both_ways else "_one_way")
     )
     shot_dir = tmp / (name + tag)
     shutil.copytree(ROOT / "sample_stages" / name, shot_dir)
@@ -168,18 +175,22 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "BENCHMARKS.md")
     p.add_argument("--only", choices=SAMPLES)
+    p.add_argument("--no-lsq", action="store_true", help="leave out the least-squares track (minutes)")
     a = p.parse_args(argv)
     import fauna_usd.stage  # noqa: F401  (registers the schemas)
 
     names = [n for n in SAMPLES if not a.only or n == a.only]
-    acc = {label: [] for label in list(VARIANTS) + ["key interpolation"]}
-    fps = {label: [] for label in VARIANTS}
-    solve_ms = {label: [] for label in VARIANTS}
+    variants = {k: v for k, v in VARIANTS.items() if not (a.no_lsq and k == "least squares")}
+    acc = {label: [] for label in list(variants) + ["key interpolation"]}
+    fps = {label: [] for label in variants}
+    solve_ms = {label: [] for label in variants}
+    load = []
     stages, frames = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for name in names:
-            for label, (kwargs, _) in VARIANTS.items():
+            for label, (kwargs, _) in variants.items():
                 r = run(name, Path(tmp), **kwargs)
+                load.append(os.getloadavg()[0])
                 n = len(r["summary"].frames)
                 acc[label].append(_figures(r["report"]["track"]["overall"]))
                 fps[label].append(f"{n / r['wall']:.2f}")
@@ -215,17 +226,17 @@ def main(argv=None) -> int:
     rule = "|---|" + "---|" * len(names)
     text = "\n".join(
         [
-            "# Benchmarks",
+            "## Accuracy on the samples",
             "",
             f"Written by `python benchmarks/samples_accuracy.py` on {time.strftime('%Y-%m-%d')}; "
-            f"machine: {machine()}; offscreen GL through EGL (Mesa llvmpipe).",
-            "",
-            "## Accuracy on the samples",
+            f"machine: {machine()}; offscreen GL through EGL (Mesa llvmpipe); 1-minute load "
+            f"{min(load):.1f}-{max(load):.1f} during the tracks (frames per second are the wall "
+            "clock's, so they fall with the load; the errors do not depend on it).",
             "",
             "Mean over joints and frames: 3D joint position (mm) / joint angle (degrees) / 2D joint "
             "position (pixels), against the sample's truth.usda (`fauna-usd eval`).",
             "",
-            *[f"- **{label}**: {desc}" for label, (_, desc) in VARIANTS.items()],
+            *[f"- **{label}**: {desc}" for label, (_, desc) in variants.items()],
             "- **key interpolation**: the key poses alone (the baseline)",
             "",
             "The truth-contours error is what the anchored solve cannot observe or fit (twist, "
@@ -236,20 +247,20 @@ def main(argv=None) -> int:
             rule,
             *[f"| {label} | " + " | ".join(v) + " |" for label, v in acc.items()],
             "",
-            "## Speed (frames per second, the whole track)",
+            "### Speed (frames per second, the whole track)",
             "",
             head,
             rule,
             *[f"| {label} | " + " | ".join(v) + " |" for label, v in fps.items()],
             "",
-            "## Solve time (ms per frame; the two-way track solves the frames before the last key "
-            "or user-point frame twice)",
+            "### Solve time (ms per frame; the two-way track solves most frames twice, the "
+            "backward pass's on a second process when there is one)",
             "",
             head,
             rule,
             *[f"| {label} | " + " | ".join(v) + " |" for label, v in solve_ms.items()],
             "",
-            "## Time per frame and stage of the default track (ms, share)",
+            "### Time per frame and stage of the default track (ms, share)",
             "",
             "| sample | decode | prepare | propagate | occlusion | snap | solve | author |",
             "|---|---|---|---|---|---|---|---|",
@@ -257,11 +268,9 @@ def main(argv=None) -> int:
             "",
             "Per-frame solver comparisons on the solver's own problems: "
             "`benchmarks/solver_vs_least_squares.py`.",
-            "",
         ]
     )
-    kept = kept_sections(a.out)
-    a.out.write_text(text + ("\n" + kept if kept else ""))
+    replace_section(a.out, "samples_accuracy", text)
     print(f"wrote {a.out}")
     return 0
 
