@@ -71,6 +71,7 @@ class PointsMixin:
             flow_points=flow_points,
             flow_error=None if flow is None else flow.error,
             lost=lost if lost is not None and len(lost) == len(prev) else None,
+            along_weight=snake.params.flow_along,
         )
 
     def _follow_found(self, snake: TrackSnake, f: int, pts, flow):

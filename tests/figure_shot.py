@@ -82,13 +82,16 @@ SNAKES = [
 ]
 
 
-def build(folder: Path, n: int = 24, *, seed: int = 0) -> Path:
-    """Render, ingest and set up the shot; return its folder. Also writes truth.npz."""
+def build(folder: Path, n: int = 24, *, seed: int = 0, motion=None, snakes=None) -> Path:
+    """Render, ingest and set up the shot; return its folder. Also writes truth.npz.
+
+    ``motion``: a function of ``n`` like :func:`true_motion` (the default); ``snakes``: a list
+    like :data:`SNAKES` (the default); the root's snakes translate, the others do not."""
     folder = Path(folder)
     model = figure_model()
     h = model.hierarchy
     plane = ImagePlane(W, H, UPP)
-    trans, rots, angles = true_motion(n)
+    trans, rots, angles = (motion or true_motion)(n)
     bg = cluttered_background(W, H, seed=seed)
     plates = folder / "plates_src"
     plates.mkdir(parents=True, exist_ok=True)
@@ -119,7 +122,7 @@ def build(folder: Path, n: int = 24, *, seed: int = 0) -> Path:
     wr, wp = forward_kinematics(h, rots[0], trans[0])
     from fauna_usd.anchoring import make_anchors
 
-    for sname, i, u in SNAKES:
+    for sname, i, u in SNAKES if snakes is None else snakes:
         if True:
             name = h.names[i]
             # The user places points on the outline and snaps them to the edge

@@ -53,6 +53,40 @@ def test_carry_with_model_moves_points_with_their_anchors():
     np.testing.assert_allclose(got, pts + [2.0, 1.0])
 
 
+def test_carry_with_model_takes_a_consistent_dense_flow_along_the_snake_too():
+    """With the dense flow's forward-backward error the flow's motion along the snake counts
+    by the same inverse-variance weight as across it (times ``along_weight``)."""
+    from fauna_usd.contours.carry import flow_weight
+
+    h = _chain()
+    plane = ImagePlane(100, 80, 0.1)
+    ident = np.tile(rot.IDENTITY, (2, 1))
+    prev = forward_kinematics(h, ident, np.zeros(3))
+    pred = forward_kinematics(h, ident, np.array([0.2, 0.0, 0.0]))  # anchors: 2 px to the right
+    pts = np.array([[40.0, 30.0], [45.0, 30.0]])  # a horizontal snake
+    anchors = (np.array([0, 1]), np.zeros((2, 3)))
+    flow = pts + [5.0, 1.0]
+
+    def carry(err, **kw):
+        e = np.full(2, err)
+        return carry_with_model(
+            pts, anchors, prev, pred, plane, plate_depth=0.0, flow_points=flow, flow_error=e, **kw
+        )
+
+    np.testing.assert_allclose(
+        carry(0.0), pts + [5.0 - 3.0 * (1 - flow_weight(0.0, 2.0)), 1.0 * flow_weight(0.0, 2.0)]
+    )
+    w = float(flow_weight(3.0, 2.0))  # an inconsistent flow: the anchors' motion mostly
+    np.testing.assert_allclose(carry(3.0), pts + [2.0 + 3.0 * w, 1.0 * w])
+    np.testing.assert_allclose(carry(np.inf), pts + [2.0, 0.0])  # flow lost: the anchors alone
+    # along_weight 0: along the snake the anchors' motion alone (the across-only carry).
+    np.testing.assert_allclose(carry(0.0, along_weight=0.0), pts + [2.0, 1.0 * flow_weight(0.0, 2.0)])
+    np.testing.assert_allclose(
+        carry(0.0, along_weight=0.5),
+        pts + [2.0 + 3.0 * 0.5 * flow_weight(0.0, 2.0), 1.0 * flow_weight(0.0, 2.0)],
+    )
+
+
 def test_prediction_is_the_key_pose_without_a_previous_solve_and_holds_keys():
     h = _chain()
     q = rot.from_axis_angle([0, 0, 1], 0.3)

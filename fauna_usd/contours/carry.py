@@ -83,23 +83,31 @@ def carry_with_model(
     flow_error: np.ndarray | None = None,
     model_sigma=MODEL_SIGMA_PX,
     lost: np.ndarray | None = None,
+    along_weight: float = 1.0,
 ) -> np.ndarray:
     """A snake's points carried from the previous frame by its anchors' motion.
 
-    Optical flow is reliable only across an edge (the aperture problem): along
-    a smooth edge it lets points slide. So each point takes the flow's motion
-    along the snake's normal there (:func:`polyline_normals` of the previous
-    points) and its anchor's image motion (previous solve -> predicted pose)
-    along the snake's tangent. Without flow, the anchors' motion is taken in
-    both directions.
+    A point-wise optical flow (Lucas-Kanade, ``flow_points`` without
+    ``flow_error``) is reliable only across an edge (the aperture problem):
+    along a smooth edge it lets points slide. So each point takes the flow's
+    motion along the snake's normal there (:func:`polyline_normals` of the
+    previous points) and its anchor's image motion (previous solve ->
+    predicted pose) along the snake's tangent. Without flow, the anchors'
+    motion is taken in both directions.
 
     With ``flow_error`` (the dense flow's forward-backward error,
-    :mod:`fauna_usd.contours.dense`) neither alone decides across the snake
-    either: the motion across it is the flow's and the anchors' blended by
-    :func:`flow_weight` (inverse variances), so where the flow is
-    inconsistent (occlusion, blur, a surface leaving the view) the model's
-    prediction wins, and where the model is unsure (``model_sigma`` large)
-    the flow does.
+    :mod:`fauna_usd.contours.dense`) neither alone decides: across the snake
+    the motion is the flow's and the anchors' blended by :func:`flow_weight`
+    (inverse variances, weight ``w``), so where the flow is inconsistent
+    (occlusion, blur, a surface leaving the view) the model's prediction
+    wins, and where the model is unsure (``model_sigma`` large) the flow
+    does; along the snake with the weight ``along_weight * w``. A dense,
+    pyramidal flow sees the whole moving region (a limb's ends, its
+    texture), not only the edge under the point, so along the edge it
+    measures what the prediction can only extrapolate: a crouch, a jump, a
+    limb turning toward the camera are motions along most of the body's
+    outline, and the prediction (the keys plus the last correction) does
+    not know them.
 
     Parameters
     ----------
@@ -125,6 +133,10 @@ def carry_with_model(
         Points lost at the previous frame (:mod:`fauna_usd.contours.confidence`):
         they are re-acquired from the model's prediction, placed where the
         predicted pose puts their anchors (P = A, as in an anchor frame).
+    along_weight : float
+        With ``flow_error``: the share, 0..1, of the dense flow's weight that
+        its motion along the snake gets (``fauna:flowAlong``, default 1;
+        0: along the snake the anchors' motion alone, as across-only flows).
 
     Returns
     -------
@@ -141,14 +153,14 @@ def carry_with_model(
         tangent = np.stack([normal[:, 1], -normal[:, 0]], axis=1)
         d_flow = flow_points - prev_points
         across = np.sum(d_flow * normal, axis=1)
+        along = np.sum(d_model * tangent, axis=1)
         if flow_error is not None:
             w = flow_weight(flow_error, model_sigma)
             across = w * across + (1.0 - w) * np.sum(d_model * normal, axis=1)
-        moved = (
-            prev_points
-            + across[:, None] * normal
-            + np.sum(d_model * tangent, axis=1, keepdims=True) * tangent
-        )
+            if along_weight > 0:
+                wa = along_weight * w
+                along = wa * np.sum(d_flow * tangent, axis=1) + (1.0 - wa) * along
+        moved = prev_points + across[:, None] * normal + along[:, None] * tangent
     if lost is not None and np.any(lost):
         lost = np.asarray(lost, bool)
         moved[lost] = a1[lost]

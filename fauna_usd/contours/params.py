@@ -93,6 +93,12 @@ class SnakeParams:
         Colour tolerance of the side match (``fauna:sideSigma``), in the
         units of :func:`fauna_usd.contours.forces.colour_features` (luma
         0..1); added in quadrature to the learned spread of each side.
+    flow_along : float
+        With the "dense" propagation: the share, 0..1, of the dense flow's
+        weight (its forward-backward consistency against the anchors'
+        predicted motion) that its motion along the snake gets
+        (``fauna:flowAlong``, 1; 0: along the snake the anchors' motion
+        alone, as before 2026-12-22): :func:`fauna_usd.contours.carry.carry_with_model`.
     inside_side : {"auto", "left", "right"}
         Which side of the point order is the subject (``fauna:insideSide``):
         left or right of a walk from the first point to the last as seen on
@@ -119,6 +125,7 @@ class SnakeParams:
     side_width: float = 4.0
     side_sigma: float = 0.08
     inside_side: str = "auto"
+    flow_along: float = 1.0
 
     def __post_init__(self):
         if not (np.isfinite(self.side) and 0.0 <= self.side <= 1.0):
@@ -129,6 +136,8 @@ class SnakeParams:
             raise InputError(f"fauna:sideWidth: got {self.side_width!r}, expected 1..64 pixels")
         if not (np.isfinite(self.side_sigma) and self.side_sigma > 0):
             raise InputError(f"fauna:sideSigma: got {self.side_sigma!r}, expected > 0")
+        if not (np.isfinite(self.flow_along) and 0.0 <= self.flow_along <= 1.0):
+            raise InputError(f"fauna:flowAlong: got {self.flow_along!r}, expected 0 <= share <= 1")
         if self.inside_side not in INSIDE_SIDES:
             raise InputError(f"fauna:insideSide: got {self.inside_side!r}, expected one of {INSIDE_SIDES}")
         for name in ("intensity", "hue", "gravity", "length", "angle"):

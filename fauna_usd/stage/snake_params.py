@@ -37,6 +37,7 @@ _PARAMS = {
     "side_width": "fauna:sideWidth",
     "side_sigma": "fauna:sideSigma",
     "inside_side": "fauna:insideSide",
+    "flow_along": "fauna:flowAlong",
     "lost_threshold": "fauna:lostThreshold",
 }
 
@@ -66,6 +67,7 @@ _KINDS = {
     "side_width": "number",
     "side_sigma": "number",
     "inside_side": "name",
+    "flow_along": "number",
     "lost_threshold": "number",
 }
 
