@@ -42,11 +42,12 @@ class PointsMixin:
         prev = [p for p in prev if p is not None]
         return self.window.dense_flow(self.prev_grey, grey, prev, self.flow_settings) if prev else None
 
-    def _carry(self, snake: TrackSnake, f: int, prev_frames, pred_frames, flow_points, flow=None):
+    def _carry(self, snake: TrackSnake, f: int, prev_frames, pred_frames, flow_points, flow=None, dense=None):
         """Points of ``snake`` at ``f`` carried with the model
         (:func:`fauna_usd.contours.carry.carry_with_model`; ``flow``: the dense
         flow's :class:`~fauna_usd.contours.dense.FlowCarry`, fused by its
-        consistency), or None when the snake does not propagate by "model" or
+        consistency; ``dense``: the flow itself, whose image structure says how
+        far the flow's motion along the snake counts), or None when the snake does not propagate by "model" or
         "dense", has user points at ``f``, or lacks anchors or a previous solve
         (flow or the other propagation is used alone then)."""
         if (
@@ -72,6 +73,7 @@ class PointsMixin:
             flow_error=None if flow is None else flow.error,
             lost=lost if lost is not None and len(lost) == len(prev) else None,
             along_weight=snake.params.flow_along,
+            along_share=None if dense is None or flow is None else dense.along_share(prev),
         )
 
     def _follow_found(self, snake: TrackSnake, f: int, pts, flow):

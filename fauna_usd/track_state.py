@@ -300,7 +300,13 @@ class TrackState(PointsMixin, IntervalMixin):
                     continue
                 fc = flows.get(s.name) if source == "dense" else None
                 carried = self._carry(
-                    s, f, prev_frames, pred_frames, pts if source in ("flow", "dense") else None, fc
+                    s,
+                    f,
+                    prev_frames,
+                    pred_frames,
+                    pts if source in ("flow", "dense") else None,
+                    fc,
+                    dense=dense if source == "dense" else None,
                 )
                 if carried is not None:
                     pts, source = carried, "model"

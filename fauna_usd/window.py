@@ -251,6 +251,16 @@ class GroupedFlow:
             return DenseFlow(*self._grey, p, settings=self.settings).carry(p)
         return self.groups[min(fits)[1]][1].carry(p)
 
+    def _flow_of(self, p):
+        need = flow_region(p, self._grey[1].shape, self.settings.pad)
+        fits = [(_area(box), k) for k, (box, _) in enumerate(self.groups) if _contains(box, need)]
+        return DenseFlow(*self._grey, p, settings=self.settings) if not fits else self.groups[min(fits)[1]][1]
+
+    def along_share(self, points):
+        """:meth:`fauna_usd.contours.dense.DenseFlow.along_share` by the region :meth:`carry` uses."""
+        p = np.asarray(points, float).reshape(-1, 2)
+        return self._flow_of(p).along_share(p)
+
 
 class ScaledFlow:
     """:class:`GroupedFlow` on grey frames shrunk by ``scale`` (0 < scale <= 1);
@@ -292,6 +302,10 @@ class ScaledFlow:
         q = np.clip(got.points / self._s, 0.0, [self.shape[1], self.shape[0]])
         err = got.error / float(self._s.min())
         return FlowCarry(q, err, self._confidence(err, self.settings.consistency))
+
+    def along_share(self, points):
+        """:meth:`fauna_usd.contours.dense.DenseFlow.along_share` at the working scale."""
+        return self.flow.along_share(np.asarray(points, float).reshape(-1, 2) * self._s)
 
 
 class FrameWindow:

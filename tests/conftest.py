@@ -114,6 +114,11 @@ FIGURE_FRAMES = 24
 #: (2-4 degrees mean against under 1; README, "What has been measured"), and one pass of it
 #: (``both_ways`` False; the two-way track, the default since 2026-12-22, is measured apart).
 FIGURE_OPTIONS = dict(across_edges=True, velocity=1.0, solve_refine=0, both_ways=False)
+#: The figure shot's snakes carry across them only (``fauna:flowAlong`` 0, the carry before
+#: 2026-12-22): its motion is a smooth sine that the constant-velocity prediction extrapolates
+#: almost exactly, better than the flow along its wrapped tips (the default there is measured
+#: in tests/test_carry_along.py).
+FIGURE_FLOW_ALONG = 0.0
 
 
 @pytest.fixture(scope="session")
@@ -123,7 +128,7 @@ def figure24(tmp_path_factory) -> Path:
     import figure_shot
 
     folder = tmp_path_factory.mktemp("figure24")
-    figure_shot.build(folder, n=FIGURE_FRAMES)
+    figure_shot.build(folder, n=FIGURE_FRAMES, flow_along=FIGURE_FLOW_ALONG)
     return folder
 
 

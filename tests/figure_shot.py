@@ -82,11 +82,14 @@ SNAKES = [
 ]
 
 
-def build(folder: Path, n: int = 24, *, seed: int = 0, motion=None, snakes=None) -> Path:
+def build(
+    folder: Path, n: int = 24, *, seed: int = 0, motion=None, snakes=None, flow_along: float | None = None
+) -> Path:
     """Render, ingest and set up the shot; return its folder. Also writes truth.npz.
 
     ``motion``: a function of ``n`` like :func:`true_motion` (the default); ``snakes``: a list
-    like :data:`SNAKES` (the default); the root's snakes translate, the others do not."""
+    like :data:`SNAKES` (the default); the root's snakes translate, the others do not;
+    ``flow_along``: every snake's ``fauna:flowAlong`` (None: not authored, the default 1)."""
     folder = Path(folder)
     model = figure_model()
     h = model.hierarchy
@@ -141,7 +144,10 @@ def build(folder: Path, n: int = 24, *, seed: int = 0, motion=None, snakes=None)
                 segment=name,
             )
             with shot.editing("setup"):  # only the root's snakes translate (paper 3.5.1)
-                stage.GetPrimAtPath(f"/Shot/Snakes/{sname}").GetAttribute("fauna:translate").Set(i == 0)
+                snake_prim = stage.GetPrimAtPath(f"/Shot/Snakes/{sname}")
+                snake_prim.GetAttribute("fauna:translate").Set(i == 0)
+                if flow_along is not None:
+                    snake_prim.GetAttribute("fauna:flowAlong").Set(float(flow_along))
             segs, local = make_anchors(
                 h, wr, wp, plane.pixels_to_world(px)[:, :2], designated=np.full(len(px), i)
             )

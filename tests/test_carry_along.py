@@ -66,14 +66,33 @@ def _track(slide_shot, tmp_path, name, flow_along=None):
     return _root_x_error_px(shot_dir, slide_shot[1])
 
 
-def test_a_slide_along_the_snakes_is_tracked_with_the_flow_along_them(slide_shot, tmp_path):
-    err = _track(slide_shot, tmp_path, "along")
-    # The keys alone are off by the whole slide mid-shot (19 px); the track follows it.
-    assert np.max(err) < 4.0, err.round(1)
-    assert np.mean(err) < 2.0, err.round(1)
+def test_a_slide_along_the_snakes_is_followed_by_the_flow_along_them(slide_shot, tmp_path):
+    """The default carry against the across-only one (``fauna:flowAlong`` 0, before 2026-12-22).
+
+    The keys alone miss the whole slide mid-shot (19 px); across-only carrying leaves the points
+    where the keys' motion puts them. Along the root's straight sides the image fixes little
+    motion along them (``DenseFlow.along_share``), so the flow there counts for part of it
+    (2026-12-22: at most 10.3 px off against 17.3)."""
+    along = _track(slide_shot, tmp_path, "along")
+    across = _track(slide_shot, tmp_path, "across", flow_along=0.0)
+    assert np.max(across) > 12.0, across.round(1)
+    assert np.max(along) < 0.75 * np.max(across), (along.round(1), across.round(1))
+    assert np.mean(along) < 0.75 * np.mean(across), (along.round(1), across.round(1))
 
 
-def test_across_only_carrying_misses_the_slide(slide_shot, tmp_path):
-    """``fauna:flowAlong`` 0 (before 2026-12-22): along the snakes the keys' motion alone."""
-    err = _track(slide_shot, tmp_path, "across", flow_along=0.0)
-    assert np.max(err) > 8.0, err.round(1)
+def test_the_figure_shot_with_the_flow_along_its_snakes(tmp_path):
+    """The figure shot (tests/figure_shot.py) with the default ``fauna:flowAlong`` 1, tracked with
+    its own options: its smooth sine motion is what the constant-velocity prediction extrapolates
+    almost exactly, so there the flow along the wrapped tip is the worse estimate (2026-12-22:
+    mean 0.3 / 0.6 / 1.7 deg, the tip at most 4.5, against 0.6 / 0.8 / 0.8 and 2.0 across only);
+    the figure's other tests carry across only (conftest.FIGURE_FLOW_ALONG)."""
+    from conftest import FIGURE_OPTIONS
+    from test_track_e2e import in_plane_angles
+
+    folder = tmp_path / "figure"
+    shot_dir = figure_shot.build(folder, n=24)
+    track(Shot.open(shot_dir), TrackOptions(**FIGURE_OPTIONS))
+    shot = Shot.open(shot_dir)
+    _, rots = read_poses(shot.stage, shot.segment_paths, list(shot.frames))
+    err = np.abs(in_plane_angles(rots) - np.load(folder / "truth.npz")["angles"])
+    assert err.mean() < 1.0 and err.max() < 6.0, (err.mean(axis=0), err.max(axis=0))

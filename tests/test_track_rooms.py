@@ -161,3 +161,50 @@ def test_plan_restarts_at_the_earliest_changed_frame_and_says_why():
     assert plan(
         {"complete": False, "inputs": old["inputs"]}, old["inputs"], options_changed=False, two_way=False
     ).full
+
+
+def test_carry_with_model_weighs_the_flow_along_the_snake_by_the_image_structure():
+    """``along_share`` r: the flow's variance along the snake is its variance across over r."""
+    from fauna_usd.contours.carry import FLOW_FLOOR_PX
+
+    h = _chain()
+    plane = ImagePlane(100, 80, 0.1)
+    ident = np.tile(rot.IDENTITY, (2, 1))
+    prev = forward_kinematics(h, ident, np.zeros(3))
+    pred = forward_kinematics(h, ident, np.array([0.2, 0.0, 0.0]))  # anchors: 2 px to the right
+    pts = np.array([[40.0, 30.0], [45.0, 30.0]])
+    anchors = (np.array([0, 1]), np.zeros((2, 3)))
+    flow = pts + [5.0, 0.0]
+
+    def along(share, err=0.0):
+        got = carry_with_model(
+            pts,
+            anchors,
+            prev,
+            pred,
+            plane,
+            plate_depth=0.0,
+            flow_points=flow,
+            flow_error=np.full(2, err),
+            along_share=np.full(2, share),
+        )
+        return got[0, 0] - pts[0, 0]
+
+    assert along(0.0) == pytest.approx(2.0)  # an edge of even colour: the anchors' motion
+    for r in (1.0, 0.25):
+        wa = 4.0 / (4.0 + FLOW_FLOOR_PX**2 / r)
+        assert along(r) == pytest.approx(5.0 * wa + 2.0 * (1 - wa))
+    assert along(0.25) < along(1.0)
+
+
+def test_along_share_is_small_on_a_straight_edge_and_large_at_a_corner():
+    from fauna_usd.contours.dense import DenseFlow
+
+    img = np.zeros((80, 80), np.uint8)
+    img[20:60, 20:60] = 200  # a bright square: straight edges, corners
+    flow = DenseFlow(img, img, [np.array([[10.0, 10.0], [70.0, 70.0]])])
+    side = np.array([[20.0, 30.0], [20.0, 40.0], [20.0, 50.0]])  # down the left edge
+    corner = np.array([[20.0, 28.0], [20.0, 20.0], [28.0, 20.0]])  # round the top-left corner
+    assert flow.along_share(side)[1] < 0.05
+    assert flow.along_share(corner)[1] > 0.5
+    assert np.all((flow.along_share(corner) >= 0) & (flow.along_share(corner) <= 1))

@@ -84,6 +84,7 @@ def carry_with_model(
     model_sigma=MODEL_SIGMA_PX,
     lost: np.ndarray | None = None,
     along_weight: float = 1.0,
+    along_share: np.ndarray | None = None,
 ) -> np.ndarray:
     """A snake's points carried from the previous frame by its anchors' motion.
 
@@ -101,13 +102,15 @@ def carry_with_model(
     (inverse variances, weight ``w``), so where the flow is inconsistent
     (occlusion, blur, a surface leaving the view) the model's prediction
     wins, and where the model is unsure (``model_sigma`` large) the flow
-    does; along the snake with the weight ``along_weight * w``. A dense,
-    pyramidal flow sees the whole moving region (a limb's ends, its
-    texture), not only the edge under the point, so along the edge it
-    measures what the prediction can only extrapolate: a crouch, a jump, a
-    limb turning toward the camera are motions along most of the body's
-    outline, and the prediction (the keys plus the last correction) does
-    not know them.
+    does. Along the snake the same inverse-variance weighing, the flow's
+    variance there its variance across divided by ``along_share`` (the
+    image's structure along the snake against across it, the aperture
+    problem), times ``along_weight``. A dense, pyramidal flow sees the
+    moving region (a limb's ends, its texture), not only the edge under the
+    point, so along the edge it measures what the prediction can only
+    extrapolate: a crouch, a jump, a limb turning toward the camera are
+    motions along most of the body's outline, and the prediction (the keys
+    plus the last correction) does not know them.
 
     Parameters
     ----------
@@ -134,9 +137,16 @@ def carry_with_model(
         they are re-acquired from the model's prediction, placed where the
         predicted pose puts their anchors (P = A, as in an anchor frame).
     along_weight : float
-        With ``flow_error``: the share, 0..1, of the dense flow's weight that
-        its motion along the snake gets (``fauna:flowAlong``, default 1;
-        0: along the snake the anchors' motion alone, as across-only flows).
+        With ``flow_error``: a factor, 0..1, on the dense flow's weight along
+        the snake (``fauna:flowAlong``, default 1; 0: along the snake the
+        anchors' motion alone, as for a point-wise flow).
+    along_share : ndarray (K,), optional
+        With ``flow_error``: per point, how well the image fixes motion along
+        the snake against across it, 0..1
+        (:meth:`fauna_usd.contours.dense.DenseFlow.along_share`); the flow's
+        variance along the snake is its variance across divided by it (a
+        straight edge of even colour, 0: the anchors' motion alone; a corner
+        or texture, 1: as across). None: 1.
 
     Returns
     -------
@@ -158,7 +168,17 @@ def carry_with_model(
             w = flow_weight(flow_error, model_sigma)
             across = w * across + (1.0 - w) * np.sum(d_model * normal, axis=1)
             if along_weight > 0:
-                wa = along_weight * w
+                if along_share is None:
+                    wa = along_weight * w
+                else:  # the flow's variance along the snake: its variance across / the share
+                    r = np.asarray(along_share, float)
+                    err = np.where(
+                        r > 0, np.asarray(flow_error, float) / np.sqrt(np.where(r > 0, r, 1.0)), np.inf
+                    )
+                    floor = FLOW_FLOOR_PX / np.sqrt(np.where(r > 0, r, 1.0))
+                    vf = floor**2 + np.where(np.isfinite(err), err, np.inf) ** 2
+                    vm = np.asarray(model_sigma, float) ** 2
+                    wa = along_weight * np.where(np.isfinite(vf), vm / (vm + vf), 0.0)
                 along = wa * np.sum(d_flow * tangent, axis=1) + (1.0 - wa) * along
         moved = prev_points + across[:, None] * normal + along[:, None] * tangent
     if lost is not None and np.any(lost):

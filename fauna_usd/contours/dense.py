@@ -174,7 +174,7 @@ def _field(a: np.ndarray, b: np.ndarray, s: FlowSettings) -> np.ndarray:
 
 
 def _sample(field: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Bilinear samples of ``field`` (h, w, 2) at region pixels ``pts`` (K, 2), and
+    """Bilinear samples of ``field`` (h, w, C) at region pixels ``pts`` (K, 2), and
     whether each point is inside the field (pixel centres at +0.5)."""
     h, w = field.shape[:2]
     x = pts[:, 0] - 0.5
@@ -186,7 +186,7 @@ def _sample(field: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]
         np.where(inside, y, 0).astype(np.float32).reshape(1, -1),
         cv2.INTER_LINEAR,
         borderMode=cv2.BORDER_REPLICATE,
-    ).reshape(-1, 2)
+    ).reshape(len(pts), field.shape[2])
     return out.astype(float), inside
 
 
@@ -218,6 +218,47 @@ class DenseFlow:
         a = np.ascontiguousarray(prev_grey[y0:y1, x0:x1])
         b = np.ascontiguousarray(cur_grey[y0:y1, x0:x1])
         self.forward, self.backward = _fields(a, b, settings)
+        self._prev = a
+        self._tensor = None
+
+    def along_share(self, points: np.ndarray) -> np.ndarray:
+        """How well the previous frame fixes motion along a snake against across it.
+
+        Per point, ``min(1, t^T S t / n^T S n)``: ``S`` the structure tensor of the
+        previous frame (Sobel gradients, their products summed over Farneback's box
+        of ``settings.window`` pixels), ``n`` and ``t`` the snake's normal and tangent
+        there (:func:`fauna_usd.contours.params.polyline_normals` of ``points``). 0 on
+        a straight edge of even colour (the aperture problem: no motion along it is
+        seen there), 1 at a corner or in texture; 0 outside the flow's region.
+
+        Parameters
+        ----------
+        points : ndarray (K, 2)
+            One snake's points in the previous frame, pixels.
+
+        Returns
+        -------
+        ndarray (K,)
+            In [0, 1].
+        """
+        from .params import polyline_normals
+
+        p = np.asarray(points, float).reshape(-1, 2)
+        if len(p) < 2:
+            return np.zeros(len(p))
+        if self._tensor is None:
+            g = self._prev.astype(np.float32)
+            gx = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3)
+            gy = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3)
+            box = (int(self.settings.window),) * 2
+            self._tensor = np.dstack([cv2.boxFilter(v, -1, box) for v in (gx * gx, gx * gy, gy * gy)])
+        s, ok = _sample(self._tensor, p - np.array(self.box[:2], float))
+        n = polyline_normals(p)
+        t = np.stack([n[:, 1], -n[:, 0]], axis=1)
+        ln = s[:, 0] * n[:, 0] ** 2 + 2.0 * s[:, 1] * n[:, 0] * n[:, 1] + s[:, 2] * n[:, 1] ** 2
+        lt = s[:, 0] * t[:, 0] ** 2 + 2.0 * s[:, 1] * t[:, 0] * t[:, 1] + s[:, 2] * t[:, 1] ** 2
+        r = np.where(ln > 1e-9, lt / np.where(ln > 1e-9, ln, 1.0), 1.0)
+        return np.where(ok, np.clip(r, 0.0, 1.0), 0.0)
 
     def carry(self, points: np.ndarray) -> FlowCarry:
         """Carry ``points`` (K, 2), previous-frame pixels, to the current frame."""
