@@ -94,9 +94,10 @@ class SnakeParams:
         units of :func:`fauna_usd.contours.forces.colour_features` (luma
         0..1); added in quadrature to the learned spread of each side.
     flow_along : float
-        With the "dense" propagation: the share, 0..1, of the dense flow's
-        weight (its forward-backward consistency against the anchors'
-        predicted motion) that its motion along the snake gets
+        With the "dense" propagation: a factor, 0..1, on the dense flow's
+        weight along the snake (its forward-backward consistency against the
+        anchors' predicted motion, weighed by the image's structure along the
+        snake, :meth:`fauna_usd.contours.dense.DenseFlow.along_share`)
         (``fauna:flowAlong``, 1; 0: along the snake the anchors' motion
         alone, as before 2026-12-22): :func:`fauna_usd.contours.carry.carry_with_model`.
     inside_side : {"auto", "left", "right"}
