@@ -260,7 +260,8 @@ def main(argv=None) -> int:
             rule,
             *[f"| {label} | " + " | ".join(v) + " |" for label, v in solve_ms.items()],
             "",
-            "### Time per frame and stage of the default track (ms, share)",
+            "### Time per frame and stage of the default track (ms, share; both passes of the "
+            "two-way track and both of its processes, per frame of the shot)",
             "",
             "| sample | decode | prepare | propagate | occlusion | snap | solve | author |",
             "|---|---|---|---|---|---|---|---|",
