@@ -208,3 +208,13 @@ def test_along_share_is_small_on_a_straight_edge_and_large_at_a_corner():
     assert flow.along_share(side)[1] < 0.05
     assert flow.along_share(corner)[1] > 0.5
     assert np.all((flow.along_share(corner) >= 0) & (flow.along_share(corner) <= 1))
+
+
+def test_flow_along_outside_0_1_is_refused_naming_the_attribute():
+    from fauna_usd.contours.params import SnakeParams
+    from fauna_usd.errors import InputError
+
+    for bad in (-0.1, 1.5, float("nan")):
+        with pytest.raises(InputError, match="fauna:flowAlong"):
+            SnakeParams(flow_along=bad)
+    assert SnakeParams().flow_along == 1.0

@@ -138,7 +138,7 @@ class SnakeParams:
         if not (np.isfinite(self.side_sigma) and self.side_sigma > 0):
             raise InputError(f"fauna:sideSigma: got {self.side_sigma!r}, expected > 0")
         if not (np.isfinite(self.flow_along) and 0.0 <= self.flow_along <= 1.0):
-            raise InputError(f"fauna:flowAlong: got {self.flow_along!r}, expected 0 <= share <= 1")
+            raise InputError(f"fauna:flowAlong: got {self.flow_along!r}, expected a factor 0..1")
         if self.inside_side not in INSIDE_SIDES:
             raise InputError(f"fauna:insideSide: got {self.inside_side!r}, expected one of {INSIDE_SIDES}")
         for name in ("intensity", "hue", "gravity", "length", "angle"):
