@@ -76,6 +76,9 @@ class _Level:
         self.moved_lab = pos[anc[self.moved_segs]]
         self.moved_pts = np.flatnonzero(anc[seg] >= 0)
         self.moved_pts_lab = pos[anc[seg[self.moved_pts]]]
+        # The same rows of the solver's stacked joints and anchors ``V`` (joints first).
+        self.moved_rows = np.concatenate([self.moved_segs, n + self.moved_pts])
+        self.moved_rows_lab = np.concatenate([self.moved_lab, self.moved_pts_lab])
         ids = [infl[s][pull[infl[s]]] for s in segs]  # weight-0 points never pull
         self.infl = np.concatenate(ids).astype(int) if ids else np.zeros(0, int)
         self.infl_lab = (
@@ -84,6 +87,7 @@ class _Level:
         self.f_in = f_in[self.infl].astype(float)
         self.f_out = f_out[self.infl].astype(float)
         self.in_any = bool(np.any(self.f_in > 0))
+        self.in_all = bool(np.all(self.f_in == 1.0))  # w * f_in is w itself
         self.out_any = bool(np.any(self.f_out > 0))
         self.oop = np.bincount(self.infl_lab, self.f_out, self.k) > 0
         # Per-segment sums over the pulling points as one product: (k, n) indicators.
@@ -247,7 +251,13 @@ class _ModelSolver:
             lv.init = self.local_init[lv.segs]
         self.tr = np.array(tr, dtype=float)
         self.wr = np.empty((len(h), 3, 3))
-        self.wp = np.empty((len(h), 3))
+        #: Joint positions and world anchors stacked (``wp`` and ``A`` are views of it), so
+        #: one product moves a level's joints and anchors.
+        self.V = np.empty((len(h) + len(seg), 3))
+        self.wp, self.A = self.V[: len(h)], self.V[len(h) :]
+        self.tgt_t = tgt[self.idx_t]
+        for lv in self.levels:
+            lv.tgt_ids = tgt[lv.infl]
         self.frames()
         L0 = _mv(self.wr, h.axes)
         self.side0 = np.sign(L0[:, 2])  # side of the plate each axis points to, initially
@@ -259,18 +269,39 @@ class _ModelSolver:
         if prior is not None:
             self.prior_local, key_t, pw, self.prior_tw = prior
             self.prior_root = h.rest_offsets[0, :2] + key_t[:2]
-            for lv in self.levels:
-                npts = np.bincount(lv.infl_lab, minlength=lv.k)
-                lv.prior_w = np.where(npts > 0, pw[lv.segs], 0.0)
-                lv.prior_k = np.flatnonzero(lv.prior_w > 0)
-                lv.prior_in = (np.bincount(lv.infl_lab, lv.f_in, lv.k) > 0)[lv.prior_k]
-                lv.prior_tip = h.axes[lv.segs[lv.prior_k]] * h.lengths[lv.segs[lv.prior_k], None]
-                # The virtual points' indices, labels and weights after the real ones (the same
-                # every pass of this solve).
-                lv.prior_sk = lv.segs[lv.prior_k]
-                lv.prior_ids = np.concatenate([lv.infl, len(tgt) + np.arange(len(lv.prior_k))])
-                lv.prior_lab = np.concatenate([lv.infl_lab, lv.prior_k])
-                lv.prior_wk = lv.prior_w[lv.prior_k]
+            for lv, tab in zip(self.levels, self._prior_tables(pw > 0)):
+                lv.prior_k, lv.prior_in, lv.prior_in_all, lv.prior_tip, lv.prior_sk, lv.prior_lab = tab
+                lv.prior_wk = pw[lv.prior_sk]
+                lv.prior_key = self.prior_local[lv.prior_sk]
+
+    def _prior_tables(self, held: np.ndarray) -> list:
+        """Per level, the key prior's index tables for the segments ``held (N,)`` (a tip
+        weight above 0), made once per set and kept with the static tables.
+
+        Each is ``(prior_k, prior_in, prior_in_all, prior_tip, prior_sk, prior_lab)``: the
+        level positions of the held segments that points pull, whether any of their points
+        turns them in the plate (and whether all do), their tips in their frames, their
+        segments, and the labels of the real then the virtual points."""
+        cache = self.static.setdefault("prior", {})
+        key = held.tobytes()
+        got = cache.get(key)
+        if got is not None:
+            return got
+        h = self.h
+        got = []
+        for lv in self.levels:
+            npts = np.bincount(lv.infl_lab, minlength=lv.k)
+            prior_k = np.flatnonzero((npts > 0) & held[lv.segs])
+            prior_in = (np.bincount(lv.infl_lab, lv.f_in, lv.k) > 0)[prior_k]
+            sk = lv.segs[prior_k]
+            tip = h.axes[sk] * h.lengths[sk, None]
+            # The virtual points' labels after the real ones (the same every pass of this solve).
+            lab = np.concatenate([lv.infl_lab, prior_k])
+            got.append((prior_k, prior_in, bool(np.all(prior_in)), tip, sk, lab))
+        if len(cache) >= 64:
+            cache.clear()
+        cache[key] = got
+        return got
 
     # --- state ------------------------------------------------------------------
     def frames(self):
@@ -284,7 +315,7 @@ class _ModelSolver:
                 P = wr[lv.parents]
                 wr[lv.segs] = P @ self.local[lv.segs]
                 wp[lv.segs] = wp[lv.parents] + _mv(P, lv.offsets)
-        self.A = _mv(wr[self.seg], self.loc) + wp[self.seg]
+        self.A[...] = _mv(wr[self.seg], self.loc) + wp[self.seg]
 
     def params(self) -> np.ndarray:
         """Pose as one vector: root translation, then per segment the rotation
@@ -322,12 +353,11 @@ class _ModelSolver:
         swt = wt.sum()
         centroid = None
         if swt > 0:  # 3.5.1 translation of the root, parallel to the image plane.
-            F = _translation(wt, self.tgt[idx_t], self.A[idx_t])
+            F = _translation(wt, self.tgt_t, self.A[idx_t])
             if self.prior_tw > 0:  # the key prior's virtual translate point at the root joint
                 F = (swt * F + self.prior_tw * (self.prior_root - self.wp[0, :2])) / (swt + self.prior_tw)
             self.tr[:2] += F
-            self.wp[:, :2] += F
-            self.A[:, :2] += F
+            self.V[:, :2] += F  # joints and anchors
             if self.options.root_pivot == "centroid":
                 centroid = (wt[:, None] * self.A[idx_t]).sum(0) / swt
         for lv in self.levels:
@@ -336,31 +366,38 @@ class _ModelSolver:
         return step, w
 
     def update_level(self, lv, w, centroid):
-        """In-plane then out-of-plane update of every segment of one depth (3.5.2, 3.5.3)."""
+        """In-plane then out-of-plane update of every segment of one depth (3.5.2, 3.5.3).
+
+        Without a twist to keep, the level's motion starts as the identity and ``R`` / ``t``
+        stay None until an update makes them (``I @ X`` is ``X + 0.0``, ``0 - x`` is ``-x``
+        with +0: the values of the products with the identity, without the products)."""
         segs, k = lv.segs, lv.k
         ids, lab = lv.infl, lv.infl_lab
-        R = L = None
+        Wp = self.parent_rots(lv)
+        L = None
         if self.keep_twist:  # the initial twist, and the initial side of the plate
             flip = np.where(lv.oop, self.side0[segs], 0.0) if lv.out_any else None
-            R, L = _canonical_frames(lv, self.wr, self.parent_rots(lv), flip)
-        elif len(ids) == 0:
-            return
-        O = self.wp[segs]
-        if R is None:
-            R = lv.eyes.copy()
-            t = np.zeros((k, 3))
-            Ai = self.A[ids]
-        else:
+            R, L = _canonical_frames(lv, self.wr, Wp, flip)
+            O = self.wp[segs]
             t = O - _mv(R, O)
             Ai = _mv(R[lab], self.A[ids]) + t[lab]
+        elif len(ids) == 0:
+            return
+        else:
+            R = t = None  # the identity
+            O = self.wp[segs]
+            Ai = self.A[ids]
         if len(ids):
-            ctr = O.copy()
             if centroid is not None:
+                ctr = O.copy()
                 ctr[0] = centroid
+            else:
+                ctr = O  # never written to
             # (The out-of-plane update's inputs, w_out, group and the turned anchors, are
             # made only where it runs.)
             w_ids = w[ids]
-            w_in, group, tgt_all = w_ids * lv.f_in, lv.group, self.tgt
+            w_in = w_ids if lv.in_all else w_ids * lv.f_in
+            group, tg = lv.group, lv.tgt_ids
             w_out = w_ids * lv.f_out if lv.out_any else None
             if self.prior_local is not None and len(lv.prior_k):
                 # The key prior: a virtual point at each segment's tip, its target the tip
@@ -368,42 +405,49 @@ class _ModelSolver:
                 pk = lv.prior_k
                 sk = lv.prior_sk
                 Opk = O[pk]
-                tip_now = Opk + _mv(R[pk] @ self.wr[sk], lv.prior_tip)
-                tip_key = Opk + _mv(self.parent_rots(lv)[pk] @ self.prior_local[sk], lv.prior_tip)
-                ids, lab = lv.prior_ids, lv.prior_lab
+                now = self.wr[sk] + 0.0 if R is None else R[pk] @ self.wr[sk]
+                tip_now = Opk + _mv(now, lv.prior_tip)
+                tip_key = Opk + _mv(Wp[pk] @ lv.prior_key, lv.prior_tip)
+                lab = lv.prior_lab
                 Ai = np.concatenate([Ai, tip_now])
-                tgt_all = np.concatenate([self.tgt, tip_key[:, :2]])
+                tg = np.concatenate([tg, tip_key[:, :2]])
                 # The key's tip error is the whole segment's length times its turn, of which
                 # the plate shows the projected part: the prior counts at the full length
                 # (its r^2 weight L^2, not the projected length's), so it holds a segment
                 # turned out of the plate more than one in it.
                 d = tip_now - Opk
-                full = (d * d).sum(axis=1)
-                proj = np.maximum(d[:, 0] ** 2 + d[:, 1] ** 2, _MIN_PROJ2 * full)
+                dd = d * d
+                full = dd.sum(axis=1)
+                proj = np.maximum(dd[:, 0] + dd[:, 1], _MIN_PROJ2 * full)
                 wp = lv.prior_wk * full / np.where(proj > 0, proj, 1.0)
-                w_in = np.concatenate([w_in, wp * lv.prior_in])
+                w_in = np.concatenate([w_in, wp if lv.prior_in_all else wp * lv.prior_in])
                 if lv.out_any:
                     w_out = np.concatenate([w_out, wp * lv.oop[pk]])
                     onehot = np.zeros((k, len(pk)))
                     onehot[pk, np.arange(len(pk))] = 1.0
                     group = np.concatenate([group, onehot], axis=1)
             if lv.in_any:  # 3.5.2 image-plane rotation about world Z: r^2-weighted mean angle
-                th = _in_plane_angles(k, lab, w_in, ctr[lab, :2], Ai, tgt_all[ids])
+                th = _in_plane_angles(k, lab, w_in, ctr[lab, :2], Ai, tg)
                 Rz = _rot_z(th)
-                R = Rz @ R
-                t = _mv(Rz, t - ctr) + ctr
+                R = Rz + 0.0 if R is None else Rz @ R
+                t = _mv(Rz, (0.0 if t is None else t) - ctr) + ctr
                 if lv.out_any:
-                    Ai = _mv(Rz[lab], Ai - ctr[lab]) + ctr[lab]
+                    c_lab = ctr[lab]
+                    Ai = _mv(Rz[lab], Ai - c_lab) + c_lab
                 if L is not None:
                     L = _mv(Rz, L)
             if lv.out_any:  # 3.5.3 out-of-plane rotation about (world Z) x (projected axis)
-                phi, axis = _out_of_plane(group, L, ids, lab, w_out, ctr, Ai, tgt_all, self.side0[segs])
+                phi, axis = _out_of_plane(group, L, lab, w_out, ctr, Ai, tg, self.side0[segs])
                 Rn = _rot_about_xy(axis[:, 0], axis[:, 1], np.cos(phi), np.sin(phi))
                 R = Rn @ R
                 t = _mv(Rn, t - ctr) + ctr
             if lv.is_root:  # the root's joint keeps its depth (Z is not seen)
+                if R is None:
+                    R, t = lv.eyes.copy(), np.zeros((k, 3))
                 t[0, 2] += O[0, 2] - (R[0] @ O[0] + t[0])[2]
-        self.move(lv, R, t)
+        if R is None:  # no update ran: the identity motion
+            R, t = lv.eyes.copy(), np.zeros((k, 3))
+        self.move(lv, R, t, Wp)
 
     def parent_rots(self, lv):
         """World rotations ``(k, 3, 3)`` of the level segments' parents (identity for the root)."""
@@ -411,22 +455,23 @@ class _ModelSolver:
             return lv.eyes
         return self.wr[lv.parents]
 
-    def move(self, lv, R, t):
+    def move(self, lv, R, t, Wp=None):
         """Apply the level's world motions ``x -> R x + t`` to each level segment,
-        its descendants and their anchors; clamp to the joint limits first."""
+        its descendants and their anchors; clamp to the joint limits first. ``Wp``: the
+        level's :meth:`parent_rots` (made here if not given)."""
         segs, wr, wp = lv.segs, self.wr, self.wp
-        Wp = self.parent_rots(lv)
+        if Wp is None:
+            Wp = self.parent_rots(lv)
         new_local = Wp.swapaxes(1, 2) @ R @ wr[segs]
         if lv.lim_any:
             R, t = self.clamp(lv, R, t, Wp, new_local)
         self.local[segs] = new_local
-        ms, ml = lv.moved_segs, lv.moved_lab
+        ms = lv.moved_segs
         if lv.is_root:
             self.tr += R[0] @ wp[0] + t[0] - wp[0]
-        wr[ms] = R[ml] @ wr[ms]
-        wp[ms] = _mv(R[ml], wp[ms]) + t[ml]
-        mp, mpl = lv.moved_pts, lv.moved_pts_lab
-        self.A[mp] = _mv(R[mpl], self.A[mp]) + t[mpl]
+        wr[ms] = R[lv.moved_lab] @ wr[ms]
+        rows, rl = lv.moved_rows, lv.moved_rows_lab  # joints and anchors at once
+        self.V[rows] = _mv(R[rl], self.V[rows]) + t[rl]
 
     def clamp(self, lv, R, t, Wp, new_local):
         """Joint limits: clamp ``new_local`` in place (Euler XYZ) and return the

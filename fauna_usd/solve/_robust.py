@@ -66,6 +66,14 @@ def robust_weights(
     return _GroupedScale(groups, active, min_points).weights(r, mode=mode, k=k, min_scale=min_scale)
 
 
+def _median(a: np.ndarray) -> float:
+    """``np.median`` of a 1-D array of finite values, without its per-call overhead (the same
+    value: the middle element, or the mean ``(a + b) / 2`` of the middle two)."""
+    s = np.sort(a)
+    m = len(s) // 2
+    return s[m] if len(s) % 2 else (s[m - 1] + s[m]) / 2.0
+
+
 class _GroupedScale:
     """Per-group medians of residuals for the robust scale, index tables built once.
 
@@ -107,7 +115,7 @@ class _GroupedScale:
         vals.sort(axis=1)
         med = 0.5 * (vals[self.lo] + vals[self.hi])
         if self.small.any():
-            med[self.small] = np.median(ra)
+            med[self.small] = _median(ra)
         k = _DEFAULT_K[mode] if k is None else k
         c = k * np.maximum(_MAD_TO_SIGMA * med, min_scale)[self.inv]
         u = ra / np.where(c > 0, c, np.inf)

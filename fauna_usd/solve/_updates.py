@@ -59,7 +59,7 @@ def _in_plane_angles(k, lab, wi, c, Ai, tgt):
     return np.divide(np.bincount(lab, r2 * theta, k), den, out=np.zeros(k), where=den > 0)
 
 
-def _out_of_plane(group, L, ids, lab, wo, ctr, A_ids, tgt, side):
+def _out_of_plane(group, L, lab, wo, ctr, A_ids, pt, side):
     """Angles ``phi (k,)`` and world axes ``(k, 3)`` of the out-of-plane turns (3.5.3).
 
     In the frame turned by alpha about Z that lays the projected axis on X,
@@ -79,8 +79,6 @@ def _out_of_plane(group, L, ids, lab, wo, ctr, A_ids, tgt, side):
         1 where point ``j`` pulls level segment ``i`` (``lab``), else 0.
     L : ndarray, shape (k, 3)
         World longitudinal axes of the level segments.
-    ids : ndarray of int, shape (n,)
-        Indices of the pulling points into ``tgt``.
     lab : ndarray of int, shape (n,)
         Level position of the segment each point pulls.
     wo : ndarray, shape (n,)
@@ -89,8 +87,8 @@ def _out_of_plane(group, L, ids, lab, wo, ctr, A_ids, tgt, side):
         World centres of the turns (joints; the root: its pivot).
     A_ids : ndarray, shape (n, 3)
         World anchors of the pulling points.
-    tgt : ndarray, shape (P, 2)
-        All targets on the plate.
+    pt : ndarray, shape (n, 2)
+        The pulling points' targets on the plate.
     side : ndarray, shape (k,)
         Side of the plate (+1, -1, 0 for either) of an axis in the plate.
 
@@ -111,7 +109,6 @@ def _out_of_plane(group, L, ids, lab, wo, ctr, A_ids, tgt, side):
     a = A_ids - c
     ax = a[:, 0] * exl + a[:, 1] * eyl
     az = a[:, 2]
-    pt = tgt[ids]
     wpx = wo * ((pt[:, 0] - c[:, 0]) * exl + (pt[:, 1] - c[:, 1]) * eyl)
     wax, waz = wo * ax, wo * az
     # E(phi) - const = k . (cos phi, cos 2phi, sin phi, sin 2phi), coefficients k (k, 4)
@@ -211,8 +208,37 @@ def _canonical_frames(lv, wr, parent_rot, flip, *, init=None, minimal=False):
         if mirror.any():
             lt = lt.copy()
             lt[mirror, 2] *= -1.0
-    # Turn about Z taking the projected axis direction uf to ut, then about
-    # Z x ut by the difference of elevations (cosines and sines from the unit axes).
+    if minimal:  # the shortest turn taking the axis lf to lt (no twist about either)
+        # (np.linalg.norm, np.sum and np.cross without their per-call overhead: the same sums,
+        # products and differences)
+        a0 = lf / np.maximum(np.sqrt((lf * lf).sum(axis=1, keepdims=True)), 1e-300)
+        a1 = lt / np.maximum(np.sqrt((lt * lt).sum(axis=1, keepdims=True)), 1e-300)
+        c = (a0 * a1).sum(axis=1)
+        v = np.empty_like(a0)
+        v[:, 0] = a0[:, 1] * a1[:, 2] - a0[:, 2] * a1[:, 1]
+        v[:, 1] = a0[:, 2] * a1[:, 0] - a0[:, 0] * a1[:, 2]
+        v[:, 2] = a0[:, 0] * a1[:, 1] - a0[:, 1] * a1[:, 0]
+        K = np.zeros((len(c), 3, 3))
+        K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
+        K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
+        good = c > -1.0 + 1e-6
+        D = np.eye(3) + K + (K @ K) / np.where(good, 1.0 + c, 1.0)[:, None, None]
+        if not good.all():  # opposite axes: the turn about Z, then about Z x (projected axis)
+            D = np.where(good[:, None, None], D, _swing(lf, lt, hf, ht, ok))
+    else:
+        D = _swing(lf, lt, hf, ht, ok)
+    R = D @ base @ cur.swapaxes(1, 2)
+    if ok.all():
+        return R, lt
+    R[~ok] = np.eye(3)
+    return R, np.where(ok[:, None], lt, _mv(cur, lv.axes))
+
+
+def _swing(lf, lt, hf, ht, ok):
+    """Rotations ``(k, 3, 3)``: the turn about Z taking the projected axis direction of ``lf``
+    to that of ``lt`` (``hf``, ``ht`` their projected lengths), then the turn about Z x (that
+    direction) by the difference of their elevations; cosines and sines from the unit axes.
+    Where not ``ok`` (an axis along Z) the result is not used."""
     hf_, ht_ = np.where(ok, hf, 1.0), np.where(ok, ht, 1.0)
     ufx, ufy = lf[:, 0] / hf_, lf[:, 1] / hf_
     utx, uty = lt[:, 0] / ht_, lt[:, 1] / ht_
@@ -221,19 +247,4 @@ def _canonical_frames(lv, wr, parent_rot, flip, *, init=None, minimal=False):
     n = np.hypot(cp, sp)  # 1 up to the rounding drift of the axes
     n = np.where(n > 0, n, 1.0)
     cp, sp = cp / n, sp / n
-    D = _rot_about_xy(-uty, utx, cp, sp) @ _rot_z_cs(cz, sz)
-    if minimal:  # the shortest turn taking the axis lf to lt (no twist about either)
-        a0 = lf / np.maximum(np.linalg.norm(lf, axis=1, keepdims=True), 1e-300)
-        a1 = lt / np.maximum(np.linalg.norm(lt, axis=1, keepdims=True), 1e-300)
-        c = np.sum(a0 * a1, axis=1)
-        v = np.cross(a0, a1)
-        K = np.zeros((len(c), 3, 3))
-        K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
-        K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
-        good = c > -1.0 + 1e-6
-        Dm = np.eye(3) + K + (K @ K) / np.where(good, 1.0 + c, 1.0)[:, None, None]
-        D = np.where(good[:, None, None], Dm, D)
-    R = D @ base @ cur.swapaxes(1, 2)
-    if not ok.all():
-        R[~ok] = np.eye(3)
-    return R, np.where(ok[:, None], lt, _mv(cur, lv.axes))
+    return _rot_about_xy(-uty, utx, cp, sp) @ _rot_z_cs(cz, sz)
