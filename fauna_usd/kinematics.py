@@ -179,6 +179,27 @@ class Model:
     anatomy: Anatomy
 
 
+#: Per hierarchy (by ``id``, the entry holding it): the segments of each depth below the
+#: root, their parents and rest offsets (:func:`_fk_levels`).
+_FK_LEVELS: dict = {}
+
+
+def _fk_levels(h: Hierarchy) -> list:
+    """``[(segments, parents, rest offsets)]`` of each depth below the root, made once per
+    hierarchy (read-only)."""
+    got = _FK_LEVELS.get(id(h))
+    if got is None or got[0] is not h:
+        depth = h.depths()
+        levels = []
+        for d in range(1, int(depth.max()) + 1 if len(depth) else 1):
+            segs = np.flatnonzero(depth == d)
+            levels.append((segs, h.parents[segs], h.rest_offsets[segs]))
+        if len(_FK_LEVELS) >= 16:
+            _FK_LEVELS.clear()
+        got = _FK_LEVELS[id(h)] = (h, levels)
+    return got[1]
+
+
 def forward_kinematics(
     hierarchy: Hierarchy, rotations: np.ndarray, root_translation: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -210,6 +231,12 @@ def forward_kinematics(
     world_pos = np.empty(batch + (n, 3))
     world_rot[..., 0, :, :] = local[..., 0, :, :]
     world_pos[..., 0, :] = hierarchy.rest_offsets[0] + root_translation
+    if not batch:  # depth after depth (the same products as segment after segment)
+        for segs, par, off in _fk_levels(hierarchy):
+            P = world_rot[par]
+            world_rot[segs] = P @ local[segs]
+            world_pos[segs] = world_pos[par] + np.einsum("nij,nj->ni", P, off)
+        return world_rot, world_pos
     for i in range(1, n):
         p = hierarchy.parents[i]
         world_rot[..., i, :, :] = world_rot[..., p, :, :] @ local[..., i, :, :]

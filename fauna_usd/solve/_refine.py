@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import rotations as rot
-from ..kinematics import Hierarchy, to_world
+from ..kinematics import Hierarchy, _fk_levels, to_world
 from ._matrices import _matrix_rotvecs, _rotvec_matrices
 from ._model import _hierarchy_tables, _influence_sets
 
@@ -75,8 +75,7 @@ class _Problem:
         self.free = np.flatnonzero(pulled)
         self.scales = None
         self.chain = anc[self.seg][:, self.free]  # (P, F) point below free segment
-        depth = _hierarchy_tables(h)[0]
-        self.levels = [np.flatnonzero(depth == k) for k in range(1, depth.max() + 1)]
+        self.levels = _fk_levels(h)  # (segments, parents, rest offsets) of each depth below the root
         self.prior = prior
         if prior is not None:
             K, kt, pw, tw = prior
@@ -97,10 +96,10 @@ class _Problem:
         wr = np.empty_like(local)
         wp = np.empty((len(h), 3))
         wr[0], wp[0] = local[0], h.rest_offsets[0] + tr
-        for segs in self.levels:
-            par = h.parents[segs]
-            wr[segs] = wr[par] @ local[segs]
-            wp[segs] = wp[par] + np.einsum("nab,nb->na", wr[par], h.rest_offsets[segs])
+        for segs, par, off in self.levels:
+            P = wr[par]
+            wr[segs] = P @ local[segs]
+            wp[segs] = wp[par] + np.einsum("nab,nb->na", P, off)
         self._fk_last = (local, tr, (wr, wp))
         return wr, wp
 
