@@ -179,25 +179,53 @@ class Model:
     anatomy: Anatomy
 
 
-#: Per hierarchy (by ``id``, the entry holding it): the segments of each depth below the
-#: root, their parents and rest offsets (:func:`_fk_levels`).
+#: Per hierarchy (by ``id``, the entry holding it): its segments depth after depth
+#: (:func:`_fk_levels`).
 _FK_LEVELS: dict = {}
 
 
-def _fk_levels(h: Hierarchy) -> list:
-    """``[(segments, parents, rest offsets)]`` of each depth below the root, made once per
-    hierarchy (read-only)."""
+def _fk_levels(h: Hierarchy) -> tuple:
+    """The hierarchy's segments depth after depth, made once per hierarchy (read-only):
+    ``(order (N,), inverse (N,), levels)``. ``order`` lists the segments by depth (the
+    root first), ``inverse`` is its inverse permutation, and ``levels`` holds for each
+    depth below the root ``(start, stop, parents, rest offsets)``: its segments are
+    ``order[start:stop]`` and their parents ``order[parents]``. Forward kinematics in that
+    order writes each depth into one slice."""
     got = _FK_LEVELS.get(id(h))
     if got is None or got[0] is not h:
         depth = h.depths()
+        order = np.argsort(depth, kind="stable")
+        inv = np.empty_like(order)
+        inv[order] = np.arange(len(order))
         levels = []
-        for d in range(1, int(depth.max()) + 1 if len(depth) else 1):
-            segs = np.flatnonzero(depth == d)
-            levels.append((segs, h.parents[segs], h.rest_offsets[segs]))
+        for d in range(1, int(depth.max()) + 1):
+            at = np.flatnonzero(depth[order] == d)
+            segs = order[at]
+            levels.append((int(at[0]), int(at[-1]) + 1, inv[h.parents[segs]], h.rest_offsets[segs]))
+        for a in (order, inv):
+            a.flags.writeable = False
         if len(_FK_LEVELS) >= 16:
             _FK_LEVELS.clear()
-        got = _FK_LEVELS[id(h)] = (h, levels)
+        got = _FK_LEVELS[id(h)] = (h, (order, inv, levels))
     return got[1]
+
+
+def _fk_by_depth(h: Hierarchy, local: np.ndarray, root_pos: np.ndarray, einsum: bool):
+    """World rotations and joints ``(N, 3, 3)``, ``(N, 3)`` from local rotation matrices
+    ``(N, 3, 3)`` and the root joint ``(3,)``, depth after depth (the products of a
+    segment-by-segment loop, one batched product per depth). The joint offsets are turned
+    by ``einsum`` (:func:`forward_kinematics`'s numbers) or by a matrix-vector product."""
+    order, inv, levels = _fk_levels(h)
+    lb = local[order]
+    wr = np.empty_like(lb)
+    wp = np.empty((len(lb), 3))
+    wr[0], wp[0] = lb[0], root_pos
+    for a, b, par, off in levels:
+        P = wr[par]
+        np.matmul(P, lb[a:b], out=wr[a:b])
+        turned = np.einsum("nij,nj->ni", P, off) if einsum else (P @ off[..., None])[..., 0]
+        np.add(wp[par], turned, out=wp[a:b])
+    return wr[inv], wp[inv]
 
 
 def forward_kinematics(
@@ -227,16 +255,12 @@ def forward_kinematics(
         raise InputError(f"rotations must have shape (..., {n}, 4), got {rotations.shape}")
     local = rot.to_matrix(rotations)
     batch = rotations.shape[:-2]
+    if not batch:  # depth after depth (the same products as segment after segment)
+        return _fk_by_depth(hierarchy, local, hierarchy.rest_offsets[0] + root_translation, True)
     world_rot = np.empty(batch + (n, 3, 3))
     world_pos = np.empty(batch + (n, 3))
     world_rot[..., 0, :, :] = local[..., 0, :, :]
     world_pos[..., 0, :] = hierarchy.rest_offsets[0] + root_translation
-    if not batch:  # depth after depth (the same products as segment after segment)
-        for segs, par, off in _fk_levels(hierarchy):
-            P = world_rot[par]
-            world_rot[segs] = P @ local[segs]
-            world_pos[segs] = world_pos[par] + np.einsum("nij,nj->ni", P, off)
-        return world_rot, world_pos
     for i in range(1, n):
         p = hierarchy.parents[i]
         world_rot[..., i, :, :] = world_rot[..., p, :, :] @ local[..., i, :, :]

@@ -14,7 +14,7 @@ from collections import OrderedDict
 import numpy as np
 
 from .. import rotations as rot
-from ..kinematics import Hierarchy
+from ..kinematics import Hierarchy, _fk_by_depth
 from ._matrices import _matrix_rotvecs, _mv, _rot_about_xy, _rot_z, _rotvec_matrices
 from ._robust import _GroupedScale
 from ._updates import _canonical_frames, _in_plane_angles, _out_of_plane, _translation
@@ -96,7 +96,6 @@ class _Level:
         self.is_root = bool(segs[0] == 0)
         self.eyes = np.tile(np.eye(3), (self.k, 1, 1))
         self.axes = h.axes[segs]
-        self.offsets = h.rest_offsets[segs]
         self.lim = lim_on[segs]
         self.lim_any = bool(np.any(self.lim))
 
@@ -250,7 +249,6 @@ class _ModelSolver:
         for lv in self.levels:
             lv.init = self.local_init[lv.segs]
         self.tr = np.array(tr, dtype=float)
-        self.wr = np.empty((len(h), 3, 3))
         #: Joint positions and world anchors stacked (``wp`` and ``A`` are views of it), so
         #: one product moves a level's joints and anchors.
         self.V = np.empty((len(h) + len(seg), 3))
@@ -273,6 +271,7 @@ class _ModelSolver:
                 lv.prior_k, lv.prior_in, lv.prior_in_all, lv.prior_tip, lv.prior_sk, lv.prior_lab = tab
                 lv.prior_wk = pw[lv.prior_sk]
                 lv.prior_key = self.prior_local[lv.prior_sk]
+                lv.prior_init = self.prior_local[lv.segs]
 
     def _prior_tables(self, held: np.ndarray) -> list:
         """Per level, the key prior's index tables for the segments ``held (N,)`` (a tip
@@ -306,16 +305,9 @@ class _ModelSolver:
     # --- state ------------------------------------------------------------------
     def frames(self):
         """World frames and anchors from ``local`` and ``tr`` (forward kinematics by depth)."""
-        wr, wp = self.wr, self.wp
-        for lv in self.levels:
-            if lv.is_root:
-                wr[0] = self.local[0]
-                wp[0] = self.h.rest_offsets[0] + self.tr
-            else:
-                P = wr[lv.parents]
-                wr[lv.segs] = P @ self.local[lv.segs]
-                wp[lv.segs] = wp[lv.parents] + _mv(P, lv.offsets)
-        self.A[...] = _mv(wr[self.seg], self.loc) + wp[self.seg]
+        self.wr, wp = _fk_by_depth(self.h, self.local, self.h.rest_offsets[0] + self.tr, False)
+        self.wp[...] = wp
+        self.A[...] = _mv(self.wr[self.seg], self.loc) + wp[self.seg]
 
     def params(self) -> np.ndarray:
         """Pose as one vector: root translation, then per segment the rotation
@@ -360,13 +352,27 @@ class _ModelSolver:
             self.V[:, :2] += F  # joints and anchors
             if self.options.root_pivot == "centroid":
                 centroid = (wt[:, None] * self.A[idx_t]).sum(0) / swt
+        pending = []  # the levels' new local rotations, made at once below
         for lv in self.levels:
-            self.update_level(lv, w, centroid if lv.is_root else None)
+            self.update_level(lv, w, centroid if lv.is_root else None, pending)
+        self._set_locals(pending)
         step = float(np.sqrt(((self.A - A0) ** 2).sum(axis=1).max())) if len(A0) else 0.0
         return step, w
 
-    def update_level(self, lv, w, centroid):
+    def _set_locals(self, pending: list):
+        """The new local rotations ``Wp^T R W`` of the levels :meth:`move` deferred, one
+        product for all (``pending``: its ``(segments, Wp, R, W)`` per level)."""
+        if not pending:
+            return
+        if len(pending) == 1:
+            segs, Wp, R, W = pending[0]
+        else:
+            segs, Wp, R, W = (np.concatenate(a) for a in zip(*pending))
+        self.local[segs] = Wp.swapaxes(1, 2) @ R @ W
+
+    def update_level(self, lv, w, centroid, pending=None):
         """In-plane then out-of-plane update of every segment of one depth (3.5.2, 3.5.3).
+        ``pending``: as for :meth:`move`.
 
         Without a twist to keep, the level's motion starts as the identity and ``R`` / ``t``
         stay None until an update makes them (``I @ X`` is ``X + 0.0``, ``0 - x`` is ``-x``
@@ -447,7 +453,7 @@ class _ModelSolver:
                 t[0, 2] += O[0, 2] - (R[0] @ O[0] + t[0])[2]
         if R is None:  # no update ran: the identity motion
             R, t = lv.eyes.copy(), np.zeros((k, 3))
-        self.move(lv, R, t, Wp)
+        self.move(lv, R, t, Wp, pending)
 
     def parent_rots(self, lv):
         """World rotations ``(k, 3, 3)`` of the level segments' parents (identity for the root)."""
@@ -455,17 +461,23 @@ class _ModelSolver:
             return lv.eyes
         return self.wr[lv.parents]
 
-    def move(self, lv, R, t, Wp=None):
+    def move(self, lv, R, t, Wp=None, pending=None):
         """Apply the level's world motions ``x -> R x + t`` to each level segment,
         its descendants and their anchors; clamp to the joint limits first. ``Wp``: the
-        level's :meth:`parent_rots` (made here if not given)."""
+        level's :meth:`parent_rots` (made here if not given). With a ``pending`` list and
+        no joint limits on the level, the level's new local rotations are left to
+        :meth:`_set_locals` (nothing reads them before the pass ends; the parents' world
+        rotations and the level's own before this motion do not change until then)."""
         segs, wr, wp = lv.segs, self.wr, self.wp
         if Wp is None:
             Wp = self.parent_rots(lv)
-        new_local = Wp.swapaxes(1, 2) @ R @ wr[segs]
-        if lv.lim_any:
-            R, t = self.clamp(lv, R, t, Wp, new_local)
-        self.local[segs] = new_local
+        if pending is not None and not lv.lim_any:
+            pending.append((segs, Wp, R, wr[segs]))
+        else:
+            new_local = Wp.swapaxes(1, 2) @ R @ wr[segs]
+            if lv.lim_any:
+                R, t = self.clamp(lv, R, t, Wp, new_local)
+            self.local[segs] = new_local
         ms = lv.moved_segs
         if lv.is_root:
             self.tr += R[0] @ wp[0] + t[0] - wp[0]
@@ -497,17 +509,15 @@ class _ModelSolver:
     def finish(self):
         """Give the returned pose its twist: the initial pose's (see :func:`_canonical_frames`),
         or with a key prior the key's, by the shortest turn onto each solved axis."""
-        if self.prior_local is not None:
-            for lv in self.levels:
-                R, _ = _canonical_frames(
-                    lv, self.wr, self.parent_rots(lv), None, init=self.prior_local[lv.segs], minimal=True
-                )
-                O = self.wp[lv.segs]
-                self.move(lv, R, O - _mv(R, O))
+        if self.prior_local is None and not self.keep_twist:
             return
-        if not self.keep_twist:
-            return
+        pending = []
         for lv in self.levels:
-            R, _ = _canonical_frames(lv, self.wr, self.parent_rots(lv), None)
+            Wp = self.parent_rots(lv)
+            if self.prior_local is not None:
+                R, _ = _canonical_frames(lv, self.wr, Wp, None, init=lv.prior_init, minimal=True)
+            else:
+                R, _ = _canonical_frames(lv, self.wr, Wp, None)
             O = self.wp[lv.segs]
-            self.move(lv, R, O - _mv(R, O))
+            self.move(lv, R, O - _mv(R, O), Wp, pending)
+        self._set_locals(pending)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..kinematics import _fk_levels
 from ._matrices import _mv, _rot_about_xy, _rot_z
 from ._model import _depth_tables, _ModelSolver
 from ._updates import _MAX_TILT, _MIN_TILT
@@ -165,9 +166,14 @@ class _NewtonStep:
         hi = np.where(sgn > 0, el - _MIN_TILT, el + _MAX_TILT)
         ph = np.where(lp > 1e-6, np.minimum(np.maximum(ph, lo), hi), 0.0)
         Q = _rot_about_xy(-e[:, 1], e[:, 0], np.cos(ph), np.sin(ph)) @ _rot_z(th)
-        C = np.empty_like(Q)  # accumulated turns: C_j = Q_j C_parent
-        for lv in s.levels:
-            C[lv.segs] = Q[lv.segs] if lv.is_root else Q[lv.segs] @ C[lv.parents]
+        # accumulated turns: C_j = Q_j C_parent, depth after depth (one slice each)
+        order, inv, levels = _fk_levels(h)
+        Qb = Q[order]
+        C = np.empty_like(Qb)
+        C[0] = Qb[0]
+        for a, b, par, _ in levels:
+            np.matmul(Qb[a:b], C[par], out=C[a:b])
+        C = C[inv]
         # new local rotation: W_p^T C_p^T C_j W_j (the root: C_0 W_0)
         new_world = C @ s.wr
         local = np.empty_like(s.local)

@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import rotations as rot
-from ..kinematics import Hierarchy, _fk_levels, to_world
+from ..kinematics import Hierarchy, _fk_by_depth, to_world
 from ._matrices import _matrix_rotvecs, _rotvec_matrices
 from ._model import _hierarchy_tables, _influence_sets
 
@@ -75,7 +75,6 @@ class _Problem:
         self.free = np.flatnonzero(pulled)
         self.scales = None
         self.chain = anc[self.seg][:, self.free]  # (P, F) point below free segment
-        self.levels = _fk_levels(h)  # (segments, parents, rest offsets) of each depth below the root
         self.prior = prior
         if prior is not None:
             K, kt, pw, tw = prior
@@ -92,14 +91,7 @@ class _Problem:
         last = getattr(self, "_fk_last", None)
         if last is not None and last[0] is local and last[1] is tr:
             return last[2]
-        h = self.h
-        wr = np.empty_like(local)
-        wp = np.empty((len(h), 3))
-        wr[0], wp[0] = local[0], h.rest_offsets[0] + tr
-        for segs, par, off in self.levels:
-            P = wr[par]
-            wr[segs] = P @ local[segs]
-            wp[segs] = wp[par] + np.einsum("nab,nb->na", P, off)
+        wr, wp = _fk_by_depth(self.h, local, self.h.rest_offsets[0] + tr, True)
         self._fk_last = (local, tr, (wr, wp))
         return wr, wp
 
