@@ -100,6 +100,14 @@ def from_matrix(m: np.ndarray) -> np.ndarray:
     shape = m.shape[:-2]
     m = m.reshape(-1, 3, 3)
     tr = np.trace(m, axis1=1, axis2=2)
+    diag = np.stack([tr, m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]], -1)
+    best = np.argmax(diag, axis=1)
+    if not best.any():  # w the largest component everywhere: that candidate only
+        q = normalize(
+            np.stack([m[:, 2, 1] - m[:, 1, 2], m[:, 0, 2] - m[:, 2, 0], m[:, 1, 0] - m[:, 0, 1], 1 + tr], -1)
+        )
+        q = np.where(q[:, 3:4] < 0.0, -q, q)
+        return q.reshape(shape + (4,))
     # Candidates for each of the four largest components; pick the best conditioned.
     cand = np.stack(
         [
@@ -134,8 +142,6 @@ def from_matrix(m: np.ndarray) -> np.ndarray:
         ],
         axis=1,
     )
-    diag = np.stack([tr, m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]], -1)
-    best = np.argmax(diag, axis=1)
     q = normalize(cand[np.arange(len(m)), best])
     q = np.where(q[:, 3:4] < 0.0, -q, q)
     return q.reshape(shape + (4,))

@@ -12,20 +12,22 @@ import numpy as np
 
 
 def _rodrigues(axes: np.ndarray, angles: np.ndarray) -> np.ndarray:
-    """Rotation matrices ``(k, 3, 3)`` about unit ``axes (k, 3)`` by ``angles (k,)``."""
-    x, y, z = axes[:, 0], axes[:, 1], axes[:, 2]
+    """Rotation matrices ``(k, 3, 3)`` about unit ``axes (k, 3)`` by ``angles (k,)``.
+
+    Entry by entry ``c + x x C`` on the diagonal and ``x y C -/+ z s`` off it (``C = 1 - c``),
+    the outer products and the ``s`` terms made for all entries at once."""
     c, s = np.cos(angles), np.sin(angles)
     C = 1.0 - c
-    m = np.empty((len(angles), 3, 3))
-    m[:, 0, 0] = c + x * x * C
-    m[:, 0, 1] = x * y * C - z * s
-    m[:, 0, 2] = x * z * C + y * s
-    m[:, 1, 0] = y * x * C + z * s
-    m[:, 1, 1] = c + y * y * C
-    m[:, 1, 2] = y * z * C - x * s
-    m[:, 2, 0] = z * x * C - y * s
-    m[:, 2, 1] = z * y * C + x * s
-    m[:, 2, 2] = c + z * z * C
+    m = axes[:, :, None] * axes[:, None, :]  # x x, x y, ... (x y and y x are the same number)
+    m *= C[:, None, None]
+    xs, ys, zs = (axes * s[:, None]).T
+    m.reshape(-1, 9)[:, ::4] += c[:, None]
+    m[:, 0, 1] -= zs
+    m[:, 0, 2] += ys
+    m[:, 1, 0] += zs
+    m[:, 1, 2] -= xs
+    m[:, 2, 0] -= ys
+    m[:, 2, 1] += xs
     return m
 
 
@@ -72,12 +74,14 @@ def _rotvec_matrices(rv: np.ndarray) -> np.ndarray:
     return _rodrigues(axes, ang)
 
 
+#: Entries ``(2, 1), (0, 2), (1, 0)`` and their transposes of a rotation matrix: its skew part.
+_SKEW_A, _SKEW_B = np.array([2, 0, 1]), np.array([1, 2, 0])
+
+
 def _matrix_rotvecs(m: np.ndarray) -> np.ndarray:
     """Rotation vectors ``(k, 3)`` (radians) of rotation matrices ``(k, 3, 3)``, angles below pi."""
-    v = np.empty((len(m), 3))
-    v[:, 0], v[:, 1], v[:, 2] = m[:, 2, 1] - m[:, 1, 2], m[:, 0, 2] - m[:, 2, 0], m[:, 1, 0] - m[:, 0, 1]
-    v = 0.5 * v  # sin(angle) * axis
-    s = np.sqrt(np.sum(v * v, axis=1))
+    v = 0.5 * (m[:, _SKEW_A, _SKEW_B] - m[:, _SKEW_B, _SKEW_A])  # sin(angle) * axis
+    s = np.sqrt((v * v).sum(axis=1))
     ang = np.arctan2(s, 0.5 * (m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2] - 1.0))
     return v * np.where(s > 1e-300, ang / np.where(s > 1e-300, s, 1.0), 1.0)[:, None]
 

@@ -25,30 +25,41 @@ _MIN_PROJ2 = 0.01
 
 
 def _influence_sets(hierarchy: Hierarchy, seg: np.ndarray) -> list:
-    """Per segment, the indices of the points that pull on it.
+    """Per segment, the indices of the points that pull on it (read-only arrays).
 
     Influence follows ``hierarchy.influence`` (section 3.5): "own" points
     anchored to the segment; "chain" points anchored to a segment of its
     super-segment (:meth:`Hierarchy.chain_members`) at or below it; "distal"
     points anchored to it or any descendant. A rotation of a segment only
     moves anchors at or below it, so chain members above it never pull it.
+    Points with a negative segment (the world, or left out) pull nothing. Made once
+    per hierarchy and set of segments (the latest :data:`_INFLUENCE_SIZE` are kept).
     """
-    n = len(hierarchy)
-    in_desc = _hierarchy_tables(hierarchy)[2]
+    seg = np.asarray(seg)
+    key = (id(hierarchy), seg.dtype.str, seg.tobytes())
+    got = _cached(_INFLUENCE, key, lambda: (hierarchy, _make_influence_sets(hierarchy, seg)), _INFLUENCE_SIZE)
+    if got[0] is not hierarchy:  # cannot happen while the entry holds it; be safe
+        _INFLUENCE.pop(key, None)
+        return _influence_sets(hierarchy, seg)
+    return got[1]
+
+
+def _make_influence_sets(h: Hierarchy, seg: np.ndarray) -> list:
+    """:func:`_influence_sets`, made: one ``(N, P)`` table of who pulls whom."""
+    n = len(h)
+    _, _, in_desc, chain = _hierarchy_tables(h)
     model = seg >= 0
     seg_m = np.where(model, seg, 0)
-    infl = []
-    for i in range(n):
-        below = model & in_desc[i, seg_m]
-        mode = hierarchy.influence[i]
-        if mode == "own":
-            use = model & (seg == i)
-        elif mode == "chain":
-            use = below & _hierarchy_tables(hierarchy)[3][i][seg_m]
-        else:  # distal
-            use = below
-        infl.append(np.flatnonzero(use))
-    return infl
+    use = in_desc[:, seg_m] & model  # "distal": the point is at or below the segment
+    own = np.array([i for i in range(n) if h.influence[i] == "own"], dtype=int)
+    if len(own):
+        use[own] = model & (seg[None, :] == own[:, None])
+    ch = np.array([i for i in range(n) if h.influence[i] == "chain"], dtype=int)
+    if len(ch):
+        use[ch] &= chain[ch][:, seg_m]
+    rows, cols = np.nonzero(use)
+    cols.flags.writeable = False
+    return np.split(cols, np.cumsum(np.bincount(rows, minlength=n))[:-1])
 
 
 class _Level:
@@ -112,14 +123,18 @@ _HIERARCHY_TABLES: OrderedDict = OrderedDict()
 _STATIC_TABLES: OrderedDict = OrderedDict()
 #: How many entries each of those caches keeps (least recently used dropped first).
 _CACHE_SIZE = 8
+#: Influence sets of the point sets solved lately (:func:`_influence_sets`), and how many are
+#: kept (a track's visible points change from frame to frame, and come back).
+_INFLUENCE: OrderedDict = OrderedDict()
+_INFLUENCE_SIZE = 64
 
 
-def _cached(cache: OrderedDict, key, make):
-    """``cache[key]``, made by ``make()`` when missing; the cache keeps ``_CACHE_SIZE`` entries."""
+def _cached(cache: OrderedDict, key, make, size: int = _CACHE_SIZE):
+    """``cache[key]``, made by ``make()`` when missing; the cache keeps ``size`` entries."""
     got = cache.get(key)
     if got is None:
         got = cache[key] = make()
-        while len(cache) > _CACHE_SIZE:
+        while len(cache) > size:
             cache.popitem(last=False)
     else:
         cache.move_to_end(key)

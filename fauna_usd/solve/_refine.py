@@ -74,6 +74,7 @@ class _Problem:
         self.anc = anc
         self.free = np.flatnonzero(pulled)
         self.scales = None
+        self._free_par = None  # (parent exists, parent index) of the free segments
         self.chain = anc[self.seg][:, self.free]  # (P, F) point below free segment
         self.prior = prior
         if prior is not None:
@@ -82,6 +83,14 @@ class _Problem:
             self.pw = np.sqrt(np.asarray(pw, float)[self.free]) * h.lengths[self.free]
             self.key_root = h.rest_offsets[0, :2] + kt[:2]
             self.tw = np.sqrt(tw)
+
+    def _parent_rots(self, wr):
+        """World rotations ``(F, 3, 3)`` of the free segments' parents (identity for the root)."""
+        if self._free_par is None:
+            par = self.h.parents[self.free]
+            self._free_par = ((par >= 0)[:, None, None], np.maximum(par, 0))
+        has, par = self._free_par
+        return np.where(has, wr[par], np.eye(3))
 
     def fk(self, local, tr):
         """World rotations ``(N, 3, 3)`` and joint positions ``(N, 3)`` from local
@@ -120,8 +129,7 @@ class _Problem:
         J = [(Jd * self.sw[:, None, None]).reshape(2 * P, -1)]
         if self.prior is not None:
             # local = Wp^T exp(omega) Wp local: a parent-frame turn Wp^T omega (first order).
-            par = h.parents[self.free]
-            Wp = np.where((par >= 0)[:, None, None], wr[np.maximum(par, 0)], np.eye(3))
+            Wp = self._parent_rots(wr)
             Wt = Wp.swapaxes(1, 2) * self.pw[:, None, None]  # (F, 3, 3)
             Jp = np.zeros((F, 3, 2 + c * F))
             k = np.arange(F)
@@ -159,13 +167,11 @@ class _Problem:
 
     def step(self, local, tr, x):
         """Apply parameter step ``x`` (root X/Y, world turns): new ``(local, tr)``."""
-        h = self.h
         wr, _ = self.fk(local, tr)
         tr = tr.copy()
         tr[:2] += x[:2]
         om = x[2:].reshape(-1, 3)
-        par = h.parents[self.free]
-        Wp = np.where((par >= 0)[:, None, None], wr[np.maximum(par, 0)], np.eye(3))
+        Wp = self._parent_rots(wr)
         eta = np.einsum("fba,fb->fa", Wp, om)  # Wp^T omega
         local = local.copy()
         local[self.free] = _rotvec_matrices(eta) @ local[self.free]

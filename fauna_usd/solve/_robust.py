@@ -103,24 +103,34 @@ class _GroupedScale:
         self.lo = (rows, (counts - 1) // 2)
         self.hi = (rows, counts // 2)
         self.small = counts < min_points
+        self.any_small = bool(self.small.any())
+        self.all_active = len(self.idx) == len(groups)  # then idx is arange(P)
+        # The active residuals and, last, the padding (inf) the table points to.
+        self._padded = np.empty(len(self.idx) + 1)
+        self._padded[-1] = np.inf
 
     def weights(self, r: np.ndarray, *, mode: str | None, k: float | None, min_scale: float) -> np.ndarray:
         """Robust weights ``(P,)`` of residuals ``r (P,)`` (world units): 1 for
         inactive points; ``mode``, ``k``, ``min_scale`` as in :func:`robust_weights`."""
-        out = np.ones(len(r))
         if mode is None or len(self.idx) == 0:
-            return out
-        ra = r[self.idx]
-        vals = np.append(ra, np.inf)[self.table]
+            return np.ones(len(r))
+        ra = r if self.all_active else r[self.idx]
+        padded = self._padded.copy()  # (a copy: the tables are shared by solves on threads)
+        padded[:-1] = ra
+        vals = padded[self.table]
         vals.sort(axis=1)
         med = 0.5 * (vals[self.lo] + vals[self.hi])
-        if self.small.any():
+        if self.any_small:
             med[self.small] = _median(ra)
         k = _DEFAULT_K[mode] if k is None else k
         c = k * np.maximum(_MAD_TO_SIGMA * med, min_scale)[self.inv]
         u = ra / np.where(c > 0, c, np.inf)
         if mode == "tukey":
-            out[self.idx] = np.where(u < 1.0, (1.0 - u * u) ** 2, 0.0)
+            w = np.where(u < 1.0, (1.0 - u * u) ** 2, 0.0)
         else:
-            out[self.idx] = np.where(u <= 1.0, 1.0, 1.0 / np.maximum(u, 1e-300))
+            w = np.where(u <= 1.0, 1.0, 1.0 / np.maximum(u, 1e-300))
+        if self.all_active:
+            return w
+        out = np.ones(len(r))
+        out[self.idx] = w
         return out
