@@ -53,8 +53,10 @@ def _in_plane_angles(k, lab, wi, c, Ai, tgt):
     """
     u = Ai[:, :2] - c
     v = tgt - c
-    theta = np.arctan2(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0], u[:, 0] * v[:, 0] + u[:, 1] * v[:, 1])
-    r2 = wi * (u[:, 0] ** 2 + u[:, 1] ** 2)
+    uv = u[:, :, None] * v[:, None, :]  # u_a v_b: the products of the cross and dot products
+    theta = np.arctan2(uv[:, 0, 1] - uv[:, 1, 0], uv[:, 0, 0] + uv[:, 1, 1])
+    uu = u * u
+    r2 = wi * (uu[:, 0] + uu[:, 1])
     den = np.bincount(lab, r2, k)
     return np.divide(np.bincount(lab, r2 * theta, k), den, out=np.zeros(k), where=den > 0)
 
