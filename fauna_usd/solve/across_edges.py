@@ -208,9 +208,14 @@ def solve_snakes(
     names = list(anchors)
     segs = np.concatenate([anchors[n][0] for n in names])
     local = np.concatenate([anchors[n][1] for n in names])
-    targets = np.concatenate([plane.pixels_to_world(points[n])[:, :2] for n in names])
+    # (one conversion of all the points: it is elementwise)
+    targets = plane.pixels_to_world(
+        np.concatenate([np.asarray(points[n], float).reshape(-1, 2) for n in names])
+    )
+    targets = np.ascontiguousarray(targets[:, :2])
+    sizes = [len(anchors[n][0]) for n in names]
     flags = {
-        k: np.concatenate([np.full(len(anchors[n][0]), freedoms[n][j]) for n in names])
+        k: np.repeat(np.array([freedoms[n][j] for n in names]), sizes)
         for j, k in enumerate(("translate", "in_plane", "out_of_plane"))
     }
     weights = np.concatenate([visible[n] for n in names]).astype(float)
