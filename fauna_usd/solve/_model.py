@@ -394,9 +394,9 @@ class _ModelSolver:
         with +0: the values of the products with the identity, without the products)."""
         segs, k = lv.segs, lv.k
         ids, lab = lv.infl, lv.infl_lab
-        Wp = self.parent_rots(lv)
         L = None
         if self.keep_twist:  # the initial twist, and the initial side of the plate
+            Wp = self.parent_rots(lv)
             flip = np.where(lv.oop, self.side0[segs], 0.0) if lv.out_any else None
             R, L = _canonical_frames(lv, self.wr, Wp, flip)
             O = self.wp[segs]
@@ -405,6 +405,7 @@ class _ModelSolver:
         elif len(ids) == 0:
             return
         else:
+            Wp = self.parent_rots(lv)
             R = t = None  # the identity
             O = self.wp[segs]
             Ai = self.A[ids]
