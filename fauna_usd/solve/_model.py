@@ -14,7 +14,7 @@ from collections import OrderedDict
 import numpy as np
 
 from .. import rotations as rot
-from ..kinematics import Hierarchy
+from ..kinematics import Hierarchy, _fk_by_depth
 from ._matrices import _matrix_rotvecs, _mv, _rot_about_xy, _rot_z, _rotvec_matrices
 from ._robust import _GroupedScale
 from ._updates import _canonical_frames, _in_plane_angles, _out_of_plane, _translation
@@ -25,30 +25,41 @@ _MIN_PROJ2 = 0.01
 
 
 def _influence_sets(hierarchy: Hierarchy, seg: np.ndarray) -> list:
-    """Per segment, the indices of the points that pull on it.
+    """Per segment, the indices of the points that pull on it (read-only arrays).
 
     Influence follows ``hierarchy.influence`` (section 3.5): "own" points
     anchored to the segment; "chain" points anchored to a segment of its
     super-segment (:meth:`Hierarchy.chain_members`) at or below it; "distal"
     points anchored to it or any descendant. A rotation of a segment only
     moves anchors at or below it, so chain members above it never pull it.
+    Points with a negative segment (the world, or left out) pull nothing. Made once
+    per hierarchy and set of segments (the latest :data:`_INFLUENCE_SIZE` are kept).
     """
-    n = len(hierarchy)
-    in_desc = _hierarchy_tables(hierarchy)[2]
+    seg = np.asarray(seg)
+    key = (id(hierarchy), seg.dtype.str, seg.tobytes())
+    got = _cached(_INFLUENCE, key, lambda: (hierarchy, _make_influence_sets(hierarchy, seg)), _INFLUENCE_SIZE)
+    if got[0] is not hierarchy:  # cannot happen while the entry holds it; be safe
+        _INFLUENCE.pop(key, None)
+        return _influence_sets(hierarchy, seg)
+    return got[1]
+
+
+def _make_influence_sets(h: Hierarchy, seg: np.ndarray) -> list:
+    """:func:`_influence_sets`, made: one ``(N, P)`` table of who pulls whom."""
+    n = len(h)
+    _, _, in_desc, chain = _hierarchy_tables(h)
     model = seg >= 0
     seg_m = np.where(model, seg, 0)
-    infl = []
-    for i in range(n):
-        below = model & in_desc[i, seg_m]
-        mode = hierarchy.influence[i]
-        if mode == "own":
-            use = model & (seg == i)
-        elif mode == "chain":
-            use = below & _hierarchy_tables(hierarchy)[3][i][seg_m]
-        else:  # distal
-            use = below
-        infl.append(np.flatnonzero(use))
-    return infl
+    use = in_desc[:, seg_m] & model  # "distal": the point is at or below the segment
+    own = np.array([i for i in range(n) if h.influence[i] == "own"], dtype=int)
+    if len(own):
+        use[own] = model & (seg[None, :] == own[:, None])
+    ch = np.array([i for i in range(n) if h.influence[i] == "chain"], dtype=int)
+    if len(ch):
+        use[ch] &= chain[ch][:, seg_m]
+    rows, cols = np.nonzero(use)
+    cols.flags.writeable = False
+    return np.split(cols, np.cumsum(np.bincount(rows, minlength=n))[:-1])
 
 
 class _Level:
@@ -76,6 +87,9 @@ class _Level:
         self.moved_lab = pos[anc[self.moved_segs]]
         self.moved_pts = np.flatnonzero(anc[seg] >= 0)
         self.moved_pts_lab = pos[anc[seg[self.moved_pts]]]
+        # The same rows of the solver's stacked joints and anchors ``V`` (joints first).
+        self.moved_rows = np.concatenate([self.moved_segs, n + self.moved_pts])
+        self.moved_rows_lab = np.concatenate([self.moved_lab, self.moved_pts_lab])
         ids = [infl[s][pull[infl[s]]] for s in segs]  # weight-0 points never pull
         self.infl = np.concatenate(ids).astype(int) if ids else np.zeros(0, int)
         self.infl_lab = (
@@ -84,6 +98,7 @@ class _Level:
         self.f_in = f_in[self.infl].astype(float)
         self.f_out = f_out[self.infl].astype(float)
         self.in_any = bool(np.any(self.f_in > 0))
+        self.in_all = bool(np.all(self.f_in == 1.0))  # w * f_in is w itself
         self.out_any = bool(np.any(self.f_out > 0))
         self.oop = np.bincount(self.infl_lab, self.f_out, self.k) > 0
         # Per-segment sums over the pulling points as one product: (k, n) indicators.
@@ -92,7 +107,6 @@ class _Level:
         self.is_root = bool(segs[0] == 0)
         self.eyes = np.tile(np.eye(3), (self.k, 1, 1))
         self.axes = h.axes[segs]
-        self.offsets = h.rest_offsets[segs]
         self.lim = lim_on[segs]
         self.lim_any = bool(np.any(self.lim))
 
@@ -109,14 +123,18 @@ _HIERARCHY_TABLES: OrderedDict = OrderedDict()
 _STATIC_TABLES: OrderedDict = OrderedDict()
 #: How many entries each of those caches keeps (least recently used dropped first).
 _CACHE_SIZE = 8
+#: Influence sets of the point sets solved lately (:func:`_influence_sets`), and how many are
+#: kept (a track's visible points change from frame to frame, and come back).
+_INFLUENCE: OrderedDict = OrderedDict()
+_INFLUENCE_SIZE = 64
 
 
-def _cached(cache: OrderedDict, key, make):
-    """``cache[key]``, made by ``make()`` when missing; the cache keeps ``_CACHE_SIZE`` entries."""
+def _cached(cache: OrderedDict, key, make, size: int = _CACHE_SIZE):
+    """``cache[key]``, made by ``make()`` when missing; the cache keeps ``size`` entries."""
     got = cache.get(key)
     if got is None:
         got = cache[key] = make()
-        while len(cache) > _CACHE_SIZE:
+        while len(cache) > size:
             cache.popitem(last=False)
     else:
         cache.move_to_end(key)
@@ -246,8 +264,13 @@ class _ModelSolver:
         for lv in self.levels:
             lv.init = self.local_init[lv.segs]
         self.tr = np.array(tr, dtype=float)
-        self.wr = np.empty((len(h), 3, 3))
-        self.wp = np.empty((len(h), 3))
+        #: Joint positions and world anchors stacked (``wp`` and ``A`` are views of it), so
+        #: one product moves a level's joints and anchors.
+        self.V = np.empty((len(h) + len(seg), 3))
+        self.wp, self.A = self.V[: len(h)], self.V[len(h) :]
+        self.tgt_t = tgt[self.idx_t]
+        for lv in self.levels:
+            lv.tgt_ids = tgt[lv.infl]
         self.frames()
         L0 = _mv(self.wr, h.axes)
         self.side0 = np.sign(L0[:, 2])  # side of the plate each axis points to, initially
@@ -259,32 +282,47 @@ class _ModelSolver:
         if prior is not None:
             self.prior_local, key_t, pw, self.prior_tw = prior
             self.prior_root = h.rest_offsets[0, :2] + key_t[:2]
-            for lv in self.levels:
-                npts = np.bincount(lv.infl_lab, minlength=lv.k)
-                lv.prior_w = np.where(npts > 0, pw[lv.segs], 0.0)
-                lv.prior_k = np.flatnonzero(lv.prior_w > 0)
-                lv.prior_in = (np.bincount(lv.infl_lab, lv.f_in, lv.k) > 0)[lv.prior_k]
-                lv.prior_tip = h.axes[lv.segs[lv.prior_k]] * h.lengths[lv.segs[lv.prior_k], None]
-                # The virtual points' indices, labels and weights after the real ones (the same
-                # every pass of this solve).
-                lv.prior_sk = lv.segs[lv.prior_k]
-                lv.prior_ids = np.concatenate([lv.infl, len(tgt) + np.arange(len(lv.prior_k))])
-                lv.prior_lab = np.concatenate([lv.infl_lab, lv.prior_k])
-                lv.prior_wk = lv.prior_w[lv.prior_k]
+            for lv, tab in zip(self.levels, self._prior_tables(pw > 0)):
+                lv.prior_k, lv.prior_in, lv.prior_in_all, lv.prior_tip, lv.prior_sk, lv.prior_lab = tab
+                lv.prior_wk = pw[lv.prior_sk]
+                lv.prior_key = self.prior_local[lv.prior_sk]
+                lv.prior_init = self.prior_local[lv.segs]
+
+    def _prior_tables(self, held: np.ndarray) -> list:
+        """Per level, the key prior's index tables for the segments ``held (N,)`` (a tip
+        weight above 0), made once per set and kept with the static tables.
+
+        Each is ``(prior_k, prior_in, prior_in_all, prior_tip, prior_sk, prior_lab)``: the
+        level positions of the held segments that points pull, whether any of their points
+        turns them in the plate (and whether all do), their tips in their frames, their
+        segments, and the labels of the real then the virtual points."""
+        cache = self.static.setdefault("prior", {})
+        key = held.tobytes()
+        got = cache.get(key)
+        if got is not None:
+            return got
+        h = self.h
+        got = []
+        for lv in self.levels:
+            npts = np.bincount(lv.infl_lab, minlength=lv.k)
+            prior_k = np.flatnonzero((npts > 0) & held[lv.segs])
+            prior_in = (np.bincount(lv.infl_lab, lv.f_in, lv.k) > 0)[prior_k]
+            sk = lv.segs[prior_k]
+            tip = h.axes[sk] * h.lengths[sk, None]
+            # The virtual points' labels after the real ones (the same every pass of this solve).
+            lab = np.concatenate([lv.infl_lab, prior_k])
+            got.append((prior_k, prior_in, bool(np.all(prior_in)), tip, sk, lab))
+        if len(cache) >= 64:
+            cache.clear()
+        cache[key] = got
+        return got
 
     # --- state ------------------------------------------------------------------
     def frames(self):
         """World frames and anchors from ``local`` and ``tr`` (forward kinematics by depth)."""
-        wr, wp = self.wr, self.wp
-        for lv in self.levels:
-            if lv.is_root:
-                wr[0] = self.local[0]
-                wp[0] = self.h.rest_offsets[0] + self.tr
-            else:
-                P = wr[lv.parents]
-                wr[lv.segs] = P @ self.local[lv.segs]
-                wp[lv.segs] = wp[lv.parents] + _mv(P, lv.offsets)
-        self.A = _mv(wr[self.seg], self.loc) + wp[self.seg]
+        self.wr, wp = _fk_by_depth(self.h, self.local, self.h.rest_offsets[0] + self.tr, False)
+        self.wp[...] = wp
+        self.A[...] = _mv(self.wr[self.seg], self.loc) + wp[self.seg]
 
     def params(self) -> np.ndarray:
         """Pose as one vector: root translation, then per segment the rotation
@@ -322,45 +360,66 @@ class _ModelSolver:
         swt = wt.sum()
         centroid = None
         if swt > 0:  # 3.5.1 translation of the root, parallel to the image plane.
-            F = _translation(wt, self.tgt[idx_t], self.A[idx_t])
+            F = _translation(wt, self.tgt_t, self.A[idx_t])
             if self.prior_tw > 0:  # the key prior's virtual translate point at the root joint
                 F = (swt * F + self.prior_tw * (self.prior_root - self.wp[0, :2])) / (swt + self.prior_tw)
             self.tr[:2] += F
-            self.wp[:, :2] += F
-            self.A[:, :2] += F
+            self.V[:, :2] += F  # joints and anchors
             if self.options.root_pivot == "centroid":
                 centroid = (wt[:, None] * self.A[idx_t]).sum(0) / swt
+        pending = []  # the levels' new local rotations, made at once below
         for lv in self.levels:
-            self.update_level(lv, w, centroid if lv.is_root else None)
+            self.update_level(lv, w, centroid if lv.is_root else None, pending)
+        self._set_locals(pending)
         step = float(np.sqrt(((self.A - A0) ** 2).sum(axis=1).max())) if len(A0) else 0.0
         return step, w
 
-    def update_level(self, lv, w, centroid):
-        """In-plane then out-of-plane update of every segment of one depth (3.5.2, 3.5.3)."""
+    def _set_locals(self, pending: list):
+        """The new local rotations ``Wp^T R W`` of the levels :meth:`move` deferred, one
+        product for all (``pending``: its ``(segments, Wp, R, W)`` per level)."""
+        if not pending:
+            return
+        if len(pending) == 1:
+            segs, Wp, R, W = pending[0]
+        else:
+            segs, Wp, R, W = (np.concatenate(a) for a in zip(*pending))
+        self.local[segs] = Wp.swapaxes(1, 2) @ R @ W
+
+    def update_level(self, lv, w, centroid, pending=None):
+        """In-plane then out-of-plane update of every segment of one depth (3.5.2, 3.5.3).
+        ``pending``: as for :meth:`move`.
+
+        Without a twist to keep, the level's motion starts as the identity and ``R`` / ``t``
+        stay None until an update makes them (``I @ X`` is ``X + 0.0``, ``0 - x`` is ``-x``
+        with +0: the values of the products with the identity, without the products)."""
         segs, k = lv.segs, lv.k
         ids, lab = lv.infl, lv.infl_lab
-        R = L = None
+        L = None
         if self.keep_twist:  # the initial twist, and the initial side of the plate
+            Wp = self.parent_rots(lv)
             flip = np.where(lv.oop, self.side0[segs], 0.0) if lv.out_any else None
-            R, L = _canonical_frames(lv, self.wr, self.parent_rots(lv), flip)
-        elif len(ids) == 0:
-            return
-        O = self.wp[segs]
-        if R is None:
-            R = lv.eyes.copy()
-            t = np.zeros((k, 3))
-            Ai = self.A[ids]
-        else:
+            R, L = _canonical_frames(lv, self.wr, Wp, flip)
+            O = self.wp[segs]
             t = O - _mv(R, O)
             Ai = _mv(R[lab], self.A[ids]) + t[lab]
+        elif len(ids) == 0:
+            return
+        else:
+            Wp = self.parent_rots(lv)
+            R = t = None  # the identity
+            O = self.wp[segs]
+            Ai = self.A[ids]
         if len(ids):
-            ctr = O.copy()
             if centroid is not None:
+                ctr = O.copy()
                 ctr[0] = centroid
+            else:
+                ctr = O  # never written to
             # (The out-of-plane update's inputs, w_out, group and the turned anchors, are
             # made only where it runs.)
             w_ids = w[ids]
-            w_in, group, tgt_all = w_ids * lv.f_in, lv.group, self.tgt
+            w_in = w_ids if lv.in_all else w_ids * lv.f_in
+            group, tg = lv.group, lv.tgt_ids
             w_out = w_ids * lv.f_out if lv.out_any else None
             if self.prior_local is not None and len(lv.prior_k):
                 # The key prior: a virtual point at each segment's tip, its target the tip
@@ -368,42 +427,49 @@ class _ModelSolver:
                 pk = lv.prior_k
                 sk = lv.prior_sk
                 Opk = O[pk]
-                tip_now = Opk + _mv(R[pk] @ self.wr[sk], lv.prior_tip)
-                tip_key = Opk + _mv(self.parent_rots(lv)[pk] @ self.prior_local[sk], lv.prior_tip)
-                ids, lab = lv.prior_ids, lv.prior_lab
+                now = self.wr[sk] + 0.0 if R is None else R[pk] @ self.wr[sk]
+                tip_now = Opk + _mv(now, lv.prior_tip)
+                tip_key = Opk + _mv(Wp[pk] @ lv.prior_key, lv.prior_tip)
+                lab = lv.prior_lab
                 Ai = np.concatenate([Ai, tip_now])
-                tgt_all = np.concatenate([self.tgt, tip_key[:, :2]])
+                tg = np.concatenate([tg, tip_key[:, :2]])
                 # The key's tip error is the whole segment's length times its turn, of which
                 # the plate shows the projected part: the prior counts at the full length
                 # (its r^2 weight L^2, not the projected length's), so it holds a segment
                 # turned out of the plate more than one in it.
                 d = tip_now - Opk
-                full = (d * d).sum(axis=1)
-                proj = np.maximum(d[:, 0] ** 2 + d[:, 1] ** 2, _MIN_PROJ2 * full)
+                dd = d * d
+                full = dd.sum(axis=1)
+                proj = np.maximum(dd[:, 0] + dd[:, 1], _MIN_PROJ2 * full)
                 wp = lv.prior_wk * full / np.where(proj > 0, proj, 1.0)
-                w_in = np.concatenate([w_in, wp * lv.prior_in])
+                w_in = np.concatenate([w_in, wp if lv.prior_in_all else wp * lv.prior_in])
                 if lv.out_any:
                     w_out = np.concatenate([w_out, wp * lv.oop[pk]])
                     onehot = np.zeros((k, len(pk)))
                     onehot[pk, np.arange(len(pk))] = 1.0
                     group = np.concatenate([group, onehot], axis=1)
             if lv.in_any:  # 3.5.2 image-plane rotation about world Z: r^2-weighted mean angle
-                th = _in_plane_angles(k, lab, w_in, ctr[lab, :2], Ai, tgt_all[ids])
+                th = _in_plane_angles(k, lab, w_in, ctr[lab, :2], Ai, tg)
                 Rz = _rot_z(th)
-                R = Rz @ R
-                t = _mv(Rz, t - ctr) + ctr
+                R = Rz + 0.0 if R is None else Rz @ R
+                t = _mv(Rz, (0.0 if t is None else t) - ctr) + ctr
                 if lv.out_any:
-                    Ai = _mv(Rz[lab], Ai - ctr[lab]) + ctr[lab]
+                    c_lab = ctr[lab]
+                    Ai = _mv(Rz[lab], Ai - c_lab) + c_lab
                 if L is not None:
                     L = _mv(Rz, L)
             if lv.out_any:  # 3.5.3 out-of-plane rotation about (world Z) x (projected axis)
-                phi, axis = _out_of_plane(group, L, ids, lab, w_out, ctr, Ai, tgt_all, self.side0[segs])
+                phi, axis = _out_of_plane(group, L, lab, w_out, ctr, Ai, tg, self.side0[segs])
                 Rn = _rot_about_xy(axis[:, 0], axis[:, 1], np.cos(phi), np.sin(phi))
                 R = Rn @ R
                 t = _mv(Rn, t - ctr) + ctr
             if lv.is_root:  # the root's joint keeps its depth (Z is not seen)
+                if R is None:
+                    R, t = lv.eyes.copy(), np.zeros((k, 3))
                 t[0, 2] += O[0, 2] - (R[0] @ O[0] + t[0])[2]
-        self.move(lv, R, t)
+        if R is None:  # no update ran: the identity motion
+            R, t = lv.eyes.copy(), np.zeros((k, 3))
+        self.move(lv, R, t, Wp, pending)
 
     def parent_rots(self, lv):
         """World rotations ``(k, 3, 3)`` of the level segments' parents (identity for the root)."""
@@ -411,22 +477,29 @@ class _ModelSolver:
             return lv.eyes
         return self.wr[lv.parents]
 
-    def move(self, lv, R, t):
+    def move(self, lv, R, t, Wp=None, pending=None):
         """Apply the level's world motions ``x -> R x + t`` to each level segment,
-        its descendants and their anchors; clamp to the joint limits first."""
+        its descendants and their anchors; clamp to the joint limits first. ``Wp``: the
+        level's :meth:`parent_rots` (made here if not given). With a ``pending`` list and
+        no joint limits on the level, the level's new local rotations are left to
+        :meth:`_set_locals` (nothing reads them before the pass ends; the parents' world
+        rotations and the level's own before this motion do not change until then)."""
         segs, wr, wp = lv.segs, self.wr, self.wp
-        Wp = self.parent_rots(lv)
-        new_local = Wp.swapaxes(1, 2) @ R @ wr[segs]
-        if lv.lim_any:
-            R, t = self.clamp(lv, R, t, Wp, new_local)
-        self.local[segs] = new_local
-        ms, ml = lv.moved_segs, lv.moved_lab
+        if Wp is None:
+            Wp = self.parent_rots(lv)
+        if pending is not None and not lv.lim_any:
+            pending.append((segs, Wp, R, wr[segs]))
+        else:
+            new_local = Wp.swapaxes(1, 2) @ R @ wr[segs]
+            if lv.lim_any:
+                R, t = self.clamp(lv, R, t, Wp, new_local)
+            self.local[segs] = new_local
+        ms = lv.moved_segs
         if lv.is_root:
             self.tr += R[0] @ wp[0] + t[0] - wp[0]
-        wr[ms] = R[ml] @ wr[ms]
-        wp[ms] = _mv(R[ml], wp[ms]) + t[ml]
-        mp, mpl = lv.moved_pts, lv.moved_pts_lab
-        self.A[mp] = _mv(R[mpl], self.A[mp]) + t[mpl]
+        wr[ms] = R[lv.moved_lab] @ wr[ms]
+        rows, rl = lv.moved_rows, lv.moved_rows_lab  # joints and anchors at once
+        self.V[rows] = _mv(R[rl], self.V[rows]) + t[rl]
 
     def clamp(self, lv, R, t, Wp, new_local):
         """Joint limits: clamp ``new_local`` in place (Euler XYZ) and return the
@@ -452,17 +525,15 @@ class _ModelSolver:
     def finish(self):
         """Give the returned pose its twist: the initial pose's (see :func:`_canonical_frames`),
         or with a key prior the key's, by the shortest turn onto each solved axis."""
-        if self.prior_local is not None:
-            for lv in self.levels:
-                R, _ = _canonical_frames(
-                    lv, self.wr, self.parent_rots(lv), None, init=self.prior_local[lv.segs], minimal=True
-                )
-                O = self.wp[lv.segs]
-                self.move(lv, R, O - _mv(R, O))
+        if self.prior_local is None and not self.keep_twist:
             return
-        if not self.keep_twist:
-            return
+        pending = []
         for lv in self.levels:
-            R, _ = _canonical_frames(lv, self.wr, self.parent_rots(lv), None)
+            Wp = self.parent_rots(lv)
+            if self.prior_local is not None:
+                R, _ = _canonical_frames(lv, self.wr, Wp, None, init=lv.prior_init, minimal=True)
+            else:
+                R, _ = _canonical_frames(lv, self.wr, Wp, None)
             O = self.wp[lv.segs]
-            self.move(lv, R, O - _mv(R, O))
+            self.move(lv, R, O - _mv(R, O), Wp, pending)
+        self._set_locals(pending)
