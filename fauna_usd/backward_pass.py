@@ -76,8 +76,14 @@ class Chunk:
         return (self.start, self.start + 1) if self.start < self.last else (self.start,)
 
 
-def backward_chunks(back: range, restarts, keyed_clean, last: int) -> list:
+def backward_chunks(back: range, restarts, keyed_clean, last: int, full=frozenset()) -> list:
     """The chunks of a backward pass over ``back`` (descending frames), topmost first.
+
+    A chunk's lowest frames where the forward pass has the whole weight (``full``: the
+    reset frames, :func:`fauna_usd.two_way.forward_weights` 1) are not stepped: nothing
+    of the backward pass is kept there and nothing after them reads them (a chunk's
+    lowest frame is a restart frame, where the next chunk starts afresh from the
+    forward result).
 
     Parameters
     ----------
@@ -92,10 +98,13 @@ def backward_chunks(back: range, restarts, keyed_clean, last: int) -> list:
         restored as a split interval's end (nothing after them is read).
     last : int
         The track's last frame.
+    full : set of int, optional
+        Frames the blend takes from the forward pass alone (the reset frames).
 
     Returns
     -------
     list of Chunk
+        Chunks with no frame left to step are left out.
     """
     out, hi, start, lim, prev = [], None, None, last, None
     for f in back:
@@ -108,7 +117,14 @@ def backward_chunks(back: range, restarts, keyed_clean, last: int) -> list:
         prev = f
     if hi is not None:
         out.append(Chunk(hi, prev, start, lim))
-    return out
+    trimmed = []
+    for c in out:
+        lo = c.lo
+        while lo <= c.hi and lo in full:
+            lo += 1
+        if lo <= c.hi:
+            trimmed.append(Chunk(c.hi, lo, c.start, c.last))
+    return trimmed
 
 
 class _Known:

@@ -274,7 +274,8 @@ def _backward_plan(
         backward_restart_frames(inputs, shot.frames, velocity=options.velocity, at_user_points=True).tolist()
     )
     clean = set(clean_split_frames(inputs, shot.frames, velocity=options.velocity, both_ways=True).tolist())
-    return backward_chunks(back, restarts, clean, frames.stop - 1)
+    full = set(reset_frames(inputs, shot.frames).tolist())  # forward weight 1 in the blend
+    return backward_chunks(back, restarts, clean, frames.stop - 1, full=full)
 
 
 def _feed(pool: BackwardPool, chunks: list, sent: set, writer, *, upto: int | None = None) -> None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import REPO, copy_shot
 
@@ -30,6 +31,26 @@ def test_chunks_start_after_each_restart_and_cover_the_pass_once():
     frames = [f for c in chunks for f in c.frames]
     assert frames == list(back)
     assert chunks[0].needs == (41, 42) and chunks[2].needs == (21,)
+
+
+def test_a_chunk_does_not_step_its_lowest_frames_where_the_forward_pass_has_the_whole_weight():
+    back = range(40, 0, -1)
+    full = {1, 2, 11, 21, 31, 41, 35}  # the reset frames (35: a frame inside a chunk)
+    chunks = backward_chunks(back, restarts={11, 21, 31}, keyed_clean={21}, last=60, full=full)
+    assert chunks == [
+        Chunk(40, 32, 41, 60),
+        Chunk(30, 22, 31, 60),
+        Chunk(20, 12, 21, 21),
+        Chunk(10, 3, 11, 60),
+    ]
+    # Every frame the blend takes from the backward pass (weight below 1) is still stepped.
+    from fauna_usd.two_way import forward_weights
+
+    stepped = {f for c in chunks for f in c.frames}
+    w = dict(zip(back, forward_weights(np.array(list(back)), np.array(sorted(full | {41})))))
+    assert {f for f in back if w[f] < 1.0} <= stepped
+    # A chunk with nothing left is left out.
+    assert backward_chunks(range(12, 10, -1), {12}, set(), 20, full={11, 12}) == []
 
 
 def test_no_restart_is_one_chunk():
@@ -54,7 +75,7 @@ def test_pool_wanted(monkeypatch, jobs, env, frames, expected):
 
 
 def test_two_processes_give_the_one_process_result(tmp_path):
-    """The dancer sample's first 31 frames (user points every 10 frames, one key): the chunks
+    """The dancer sample's first 41 frames (user points every 10 frames, one key): the chunks
     below the topmost tracked on a second process give solve.usda exactly as all in one."""
     from fauna_usd.stage.shot import Shot
     from fauna_usd.track import track
@@ -62,11 +83,13 @@ def test_two_processes_give_the_one_process_result(tmp_path):
     out = {}
     for jobs in (1, 2):
         d = copy_shot(DANCER, tmp_path / f"jobs{jobs}")
-        summary = track(Shot.open(d), TrackOptions(frames=range(1, 32), occlusion="analytic", jobs=jobs))
+        summary = track(Shot.open(d), TrackOptions(frames=range(1, 42), occlusion="analytic", jobs=jobs))
         out[jobs] = ((d / "solve.usda").read_text(), summary)
-    assert out[1][1].backward_frames == out[2][1].backward_frames == 30
+    # Frames 40..32, 30..22, 20..12 and 10..2: not the reset frames 31, 21, 11 and 1 at the
+    # chunks' ends (the blend takes the forward result there).
+    assert out[1][1].backward_frames == out[2][1].backward_frames == 36
     assert out[1][1].backward_frames_elsewhere == 0
-    assert out[2][1].backward_frames_elsewhere == 20  # all but the topmost chunk (frames 30..21)
+    assert out[2][1].backward_frames_elsewhere == 27  # all but the topmost chunk (frames 40..32)
     assert out[1][0] == out[2][0]
 
 
@@ -104,7 +127,7 @@ def test_inside_a_dask_worker_the_chunks_are_cluster_tasks(tmp_path):
         Client(cluster) as client,
     ):
         elsewhere, text = client.submit(_track_on, str(d)).result()
-    assert elsewhere == 20  # both chunks below the topmost, on the other worker
+    assert elsewhere == 18  # both chunks below the topmost (20..12, 10..2), on the other worker
     assert text == (one / "solve.usda").read_text()
     assert not list(d.glob(".backward-*"))  # its own claims removed too
 

@@ -168,7 +168,9 @@ def test_split_shot_equals_a_whole_track(tmp_path, sample, frames, way):
     assert proc.returncode == 0, out + err
     assert table(out)["split"][2] == "ok: track (2 intervals joined)", out
     if not way:
-        assert "two-way (42 frames tracked backward)" in tracked, tracked
+        assert "two-way (40 frames tracked backward)" in tracked, (
+            tracked
+        )  # not the chunks' lowest frames (resets)
     same_layer(split, whole)
     assert not list(tmp_path.glob(".split.batch-*"))  # scratch copies removed
     again = run_cli("track", split, "--occlusion", "analytic", *way, check=True).stdout
