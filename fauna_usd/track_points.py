@@ -47,8 +47,9 @@ class PointsMixin:
         (:func:`fauna_usd.contours.carry.carry_with_model`; ``flow``: the dense
         flow's :class:`~fauna_usd.contours.dense.FlowCarry`, fused by its
         consistency; ``dense``: the flow itself, whose image structure says how
-        far the flow's motion along the snake counts), or None when the snake does not propagate by "model" or
-        "dense", has user points at ``f``, or lacks anchors or a previous solve
+        far the flow's motion along the snake counts), or None when the snake
+        does not propagate by "model" or "dense", has user points at ``f``, or
+        lacks anchors or a previous solve
         (flow or the other propagation is used alone then)."""
         if (
             pred_frames is None

@@ -240,21 +240,24 @@ class GroupedFlow:
             (box, DenseFlow(prev_grey, cur_grey, [pts[i] for i in idx], settings=settings))
             for box, idx in flow_groups(boxes)
         ]
+        self._extra: dict = {}  # regions made for snakes no group holds (:meth:`_flow_of`)
 
     def carry(self, points):
         """Carry one snake's ``points`` (K, 2) by the smallest group region holding
         their padded box (a new region when none does)."""
         p = np.asarray(points, float).reshape(-1, 2)
-        need = flow_region(p, self._grey[1].shape, self.settings.pad)
-        fits = [(_area(box), k) for k, (box, _) in enumerate(self.groups) if _contains(box, need)]
-        if not fits:
-            return DenseFlow(*self._grey, p, settings=self.settings).carry(p)
-        return self.groups[min(fits)[1]][1].carry(p)
+        return self._flow_of(p).carry(p)
 
     def _flow_of(self, p):
+        """The flow of the smallest group region holding the padded box of ``p``, or of a
+        new region made for it (kept, so the snake's :meth:`along_share` reads the same)."""
         need = flow_region(p, self._grey[1].shape, self.settings.pad)
         fits = [(_area(box), k) for k, (box, _) in enumerate(self.groups) if _contains(box, need)]
-        return DenseFlow(*self._grey, p, settings=self.settings) if not fits else self.groups[min(fits)[1]][1]
+        if fits:
+            return self.groups[min(fits)[1]][1]
+        if need not in self._extra:
+            self._extra[need] = DenseFlow(*self._grey, p, settings=self.settings)
+        return self._extra[need]
 
     def along_share(self, points):
         """:meth:`fauna_usd.contours.dense.DenseFlow.along_share` by the region :meth:`carry` uses."""
