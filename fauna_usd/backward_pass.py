@@ -279,12 +279,15 @@ def _claim(folder: str, chunk: Chunk) -> bool:
 def _dask_run(claims: str, shot_dir: str, inputs, options, chunk: Chunk, known: dict):
     """A chunk as a Dask task (:class:`DaskChunks`), if the track did not take it back first;
     its renderer is made in the task's thread. None: taken back."""
+    from .batch.timings import task_clock
     from .stage.shot import Shot
 
     if not _claim(claims, chunk):
         return None
     try:
-        return run_chunk(inputs, Shot.open(shot_dir), options, chunk, _Known(known))
+        with task_clock("backward", shot_dir, f"{chunk.hi}-{chunk.lo}") as clock:
+            got, timings = run_chunk(inputs, Shot.open(shot_dir), options, chunk, _Known(known))
+        return got, timings, clock
     except Exception as exc:  # noqa: BLE001 - GL errors do not pickle: re-raised as plain errors
         from .cli import describe
 
@@ -325,6 +328,8 @@ class DaskChunks:
         os.mkdir(self.claims)
         self.args = (str(shot_dir), inputs, options)
         self.futures: dict = {}
+        #: The chunks' tasks as their workers timed them (:func:`fauna_usd.batch.timings.task_clock`).
+        self.task_times: list = []
 
     def submit(self, chunk: Chunk, known: dict) -> None:
         self.futures[chunk] = self.client.submit(
@@ -345,8 +350,12 @@ class DaskChunks:
         """Those the cluster's workers claimed: they are running or done (waits for them)."""
         if not self.futures:
             return {}
-        got = self.client.gather(list(self.futures.values()))
-        return dict(zip(self.futures, got))
+        out = {}
+        for c, got in zip(self.futures, self.client.gather(list(self.futures.values()))):
+            out[c] = None if got is None else got[:2]  # None: not run there (the track runs it)
+            if got is not None:
+                self.task_times.append(got[2])
+        return out
 
     def close(self) -> None:
         import shutil

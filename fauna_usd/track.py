@@ -371,6 +371,7 @@ def _backward_chunks(shot, inputs, options, writer, summary, chunks, pool, sent,
             if progress:
                 progress(done)
     summary.backward_frames += sum(len(c.frames) for c in chunks)
+    summary.tasks_elsewhere.extend(getattr(pool, "task_times", ()))
     return results
 
 

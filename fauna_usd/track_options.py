@@ -337,6 +337,9 @@ class TrackSummary:
     #: Of those, the frames tracked outside this track's thread: on a second process
     #: (``TrackOptions.jobs``) or as tasks on the Dask cluster the track runs on.
     backward_frames_elsewhere: int = 0
+    #: The backward chunks tracked as tasks on the Dask cluster the track runs on, as their
+    #: workers timed them (:class:`fauna_usd.batch.timings.TaskTime`, kind "backward").
+    tasks_elsewhere: list = field(default_factory=list)
     #: Where an incremental track (``TrackOptions.incremental``) started and why
     #: (:class:`fauna_usd.incremental.Plan`); None when it did not compare inputs.
     plan: object = None

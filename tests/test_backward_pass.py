@@ -103,11 +103,19 @@ def test_the_restart_mode_is_recorded_and_old_records_read_as_clean():
 
 def _track_on(shot_dir: str) -> tuple:
     """A Dask task: the dancer's first 31 frames tracked inside a worker (as fauna-usd batch does)."""
+    from distributed import get_worker
+
     from fauna_usd.stage.shot import Shot
     from fauna_usd.track import track
 
     summary = track(Shot.open(shot_dir), TrackOptions(frames=range(1, 32), occlusion="analytic"))
-    return summary.backward_frames_elsewhere, (Path(shot_dir) / "solve.usda").read_text()
+    tasks = [(t.kind, t.part, t.worker, t.wall, t.cpu) for t in summary.tasks_elsewhere]
+    return (
+        summary.backward_frames_elsewhere,
+        (Path(shot_dir) / "solve.usda").read_text(),
+        tasks,
+        get_worker().address,
+    )
 
 
 def test_inside_a_dask_worker_the_chunks_are_cluster_tasks(tmp_path):
@@ -126,8 +134,11 @@ def test_inside_a_dask_worker_the_chunks_are_cluster_tasks(tmp_path):
         LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None) as cluster,
         Client(cluster) as client,
     ):
-        elsewhere, text = client.submit(_track_on, str(d)).result()
+        elsewhere, text, tasks, here = client.submit(_track_on, str(d)).result()
     assert elsewhere == 18  # both chunks below the topmost (20..12, 10..2), on the other worker
+    # Their tasks as the other worker timed them (fauna-usd batch --timings lists them).
+    assert sorted(t[:2] for t in tasks) == [("backward", "10-2"), ("backward", "20-12")]
+    assert all(t[2] != here and t[3] > 0 and t[4] >= 0 for t in tasks)
     assert text == (one / "solve.usda").read_text()
     assert not list(d.glob(".backward-*"))  # its own claims removed too
 

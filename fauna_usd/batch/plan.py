@@ -150,8 +150,9 @@ class ShotResult:
     intervals : int
         Intervals the track was split into (1: not split).
     tasks : list of fauna_usd.batch.timings.TaskTime
-        The shot's tasks as its workers ran them (the intervals', then the
-        finishing one's; the client adds the prepare task's).
+        The shot's tasks as its workers ran them (the intervals', the backward
+        chunks its track gave to other workers, then the finishing one's; the
+        client adds the prepare task's).
     """
 
     shot: str

@@ -278,11 +278,12 @@ def finish_shot(
     """Run the steps of ``shot`` (joining its tracked intervals when split) and record them.
 
     :attr:`ShotResult.tasks <fauna_usd.batch.plan.ShotResult.tasks>` gets the times of the
-    intervals' tasks and of this one.
+    intervals' tasks, of the backward chunks its track gave to other workers (kind
+    "backward") and of this one.
     """
     with task_clock("finish", shot) as clock:
         result = _finish(shot, options, prepared, *intervals)
-    result.tasks = [r.timing for r in intervals if r.timing is not None] + [clock]
+    result.tasks = [r.timing for r in intervals if r.timing is not None] + list(result.tasks) + [clock]
     return result
 
 
@@ -333,6 +334,7 @@ def _finish(shot: str, options: BatchOptions, prepared: Prepared, *intervals: In
                     progress=_reporter(options.topic, shot, ""),
                 )
             result.frames, result.seconds = len(summary.frames), summary.wall
+            result.tasks = list(summary.tasks_elsewhere)  # its backward chunks on other workers
             plan = summary.plan
             done.append(
                 "track (nothing to re-track)"

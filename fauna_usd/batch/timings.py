@@ -25,7 +25,9 @@ class TaskTime:
     Attributes
     ----------
     kind : str
-        ``"prepare"``, ``"track"`` (an interval of a split shot) or ``"finish"``
+        ``"prepare"``, ``"track"`` (an interval of a split shot), ``"backward"``
+        (a chunk of a two-way track's backward pass, ``part`` its frames from
+        the highest down, run for a track on another worker) or ``"finish"``
         (a whole shot's steps, or the join of a split one).
     shot : str
         The shot folder's name.
