@@ -74,7 +74,11 @@ class PointsMixin:
             flow_error=None if flow is None else flow.error,
             lost=lost if lost is not None and len(lost) == len(prev) else None,
             along_weight=snake.params.flow_along,
-            along_share=None if dense is None or flow is None else dense.along_share(prev),
+            along_share=(
+                dense.along_share(prev)
+                if dense is not None and flow is not None and snake.params.flow_along > 0
+                else None
+            ),
         )
 
     def _follow_found(self, snake: TrackSnake, f: int, pts, flow):

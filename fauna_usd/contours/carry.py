@@ -170,15 +170,10 @@ def carry_with_model(
             if along_weight > 0:
                 if along_share is None:
                     wa = along_weight * w
-                else:  # the flow's variance along the snake: its variance across / the share
-                    r = np.asarray(along_share, float)
-                    err = np.where(
-                        r > 0, np.asarray(flow_error, float) / np.sqrt(np.where(r > 0, r, 1.0)), np.inf
-                    )
-                    floor = FLOW_FLOOR_PX / np.sqrt(np.where(r > 0, r, 1.0))
-                    vf = floor**2 + np.where(np.isfinite(err), err, np.inf) ** 2
-                    vm = np.asarray(model_sigma, float) ** 2
-                    wa = along_weight * np.where(np.isfinite(vf), vm / (vm + vf), 0.0)
+                else:  # the flow's variance along the snake is its variance across / the share:
+                    # the same weight as the model's sigma times sqrt(share) gives (0 for share 0)
+                    r = np.clip(np.asarray(along_share, float), 0.0, 1.0)
+                    wa = along_weight * flow_weight(flow_error, np.asarray(model_sigma, float) * np.sqrt(r))
                 along = wa * np.sum(d_flow * tangent, axis=1) + (1.0 - wa) * along
         moved = prev_points + across[:, None] * normal + along[:, None] * tangent
     if lost is not None and np.any(lost):
