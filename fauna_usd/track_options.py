@@ -136,6 +136,17 @@ class TrackOptions:
         its segment closely) and points that slide along their contour
         together show none, so a tight fit alone does not silence the keys
         (:func:`fauna_usd.solve.solve_snakes`, ``misfit_floor``).
+    key_prior_evidence : bool
+        With ``key_prior_turn``: in each frame the keys' expected error is
+        also at least what the frame's points show of it, pooled over its
+        segments (:func:`fauna_usd.solve.key_turn_from_evidence`: how far a
+        solve without the keys puts each segment's tip from its key, less
+        what its points' own misfit explains), so the keys count for less
+        where the evidence as a whole puts the body far from them: a pose
+        held long after its only key, keys that are a poor guess. Default
+        True: measured better on position on all six of
+        ``benchmarks/mocap_accuracy.py``'s shots (BENCHMARKS.md); False
+        (``track --fixed-key-error``): ``key_prior_turn`` in every frame.
     solve_from_keys : bool
         With the key prior: each frame's solve starts from the keys' joint
         rotations below the root (the root from the prediction), so a
@@ -237,6 +248,7 @@ class TrackOptions:
     key_prior_translation: float = 1.0
     key_prior_turn: float | None = 0.25
     key_prior_floor: float = 0.0
+    key_prior_evidence: bool = True
     solve_from_keys: bool = False
     interval_sweeps: int = 0
     interval_turn: float | None = None
@@ -265,6 +277,7 @@ class TrackOptions:
         "keyPriorTranslation": "key_prior_translation",
         "keyPriorTurn": "key_prior_turn",
         "keyPriorFloor": "key_prior_floor",
+        "keyPriorEvidence": "key_prior_evidence",
         "solveFromKeys": "solve_from_keys",
         "solveRefine": "solve_refine",
         "window": "window",
@@ -291,6 +304,8 @@ class TrackOptions:
             values["interval_sweeps"] = 0  # recorded before the interval solve: one way
         if "intervalTurn" not in record:
             values["interval_turn"] = None
+        if "keyPriorEvidence" not in record:
+            values["key_prior_evidence"] = False  # recorded before: key_prior_turn alone
         if "keyPriorFloor" not in record:
             values["key_prior_floor"] = 0.0  # recorded before the floor: none
         if "solveFromKeys" not in record:

@@ -399,6 +399,7 @@ class TrackState(PointsMixin, IntervalMixin):
                     prior=self._prior(f),
                     prior_turn=self.options.key_prior_turn,
                     misfit_floor=self.options.key_prior_floor,
+                    prior_from_evidence=self.options.key_prior_evidence,
                     **solve_kw,
                 )
                 pose, residual_px, world = (fit.root_translation, fit.rotations), fit.residuals, fit.world

@@ -229,3 +229,53 @@ def test_default_track_beats_the_keys_on_a_cmu_take(tmp_path):
     )
     assert t["position_mm"] < 0.95 * k["position_mm"]
     assert t["angle_deg"] <= 1.10 * k["angle_deg"]
+
+
+# --- the keys' expected error from the frame's evidence (key_turn_from_evidence) ------------
+def test_key_error_from_evidence_is_the_turn_the_points_show():
+    from fauna_usd.solve import key_turn_from_evidence
+
+    h = _chain()
+    keys = np.tile([0.0, 0, 0, 1], (2, 1))
+    pulled = np.array([False, True])
+    theta = np.radians(20.0)
+    pose = (np.zeros(3), keys.copy())
+    pose[1][1] = rot.from_rotvec(np.array([0, 0, theta]))
+    quiet = np.zeros(2), np.ones(2)
+    # The tip of the unit arm is 2 sin(theta / 2) from the key's on the plate.
+    got = key_turn_from_evidence(h, pose, keys, pulled, *quiet)
+    assert got == pytest.approx((2 * np.sin(theta / 2)) ** 2)
+    assert key_turn_from_evidence(h, (np.zeros(3), keys), keys, pulled, *quiet) == pytest.approx(0.0)
+    # What the points' own error explains (misfit^2 over their count) is taken off.
+    noisy = key_turn_from_evidence(h, pose, keys, pulled, np.array([0.0, 0.02]), np.array([0.0, 5.0]))
+    assert noisy == pytest.approx(got - 0.02 / 5)
+    # A turn out of the plate that keeps the tip's plate position shows nothing; no segment: 0.
+    flip = (np.zeros(3), keys.copy())
+    flip[1][1] = rot.from_rotvec(np.array([np.pi, 0, 0]))  # about the arm's own axis
+    assert key_turn_from_evidence(h, flip, keys, pulled, *quiet) == pytest.approx(0.0, abs=1e-12)
+    assert key_turn_from_evidence(h, pose, keys, np.zeros(2, bool), *quiet) == 0.0
+
+
+def test_key_error_from_evidence_leaves_out_the_largest_of_three_or_more():
+    from fauna_usd.solve import key_turn_from_evidence
+
+    h = Hierarchy(
+        names=["root", "a", "b", "c"],
+        parents=np.array([-1, 0, 0, 0]),
+        rest_offsets=np.zeros((4, 3)),
+        axes=np.tile([1.0, 0, 0], (4, 1)),
+        lengths=np.ones(4),
+        influence=["own"] * 4,
+    )
+    keys = np.tile([0.0, 0, 0, 1], (4, 1))
+    turns = np.radians([0.0, 10.0, 20.0, 90.0])  # the 90 degrees: one snake off its edge
+    pose = np.array([rot.from_rotvec([0, 0, a]) for a in turns])
+    quiet = np.zeros(4), np.ones(4)
+    each = (2 * np.sin(turns / 2)) ** 2
+    pulled = np.array([False, True, True, True])
+    got = key_turn_from_evidence(h, (np.zeros(3), pose), keys, pulled, *quiet)
+    assert got == pytest.approx(np.mean(each[1:3]))
+    two = np.array([False, True, False, True])
+    assert key_turn_from_evidence(h, (np.zeros(3), pose), keys, two, *quiet) == pytest.approx(
+        np.mean(each[[1, 3]])
+    )

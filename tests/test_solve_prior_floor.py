@@ -3,7 +3,8 @@
 ``solve_snakes``: a segment's points are weighed against the keys by at least the frame's
 pooled misfit (and ``misfit_floor``); a segment no point of its own pulls gets the weight of the points that pull
 it (chain influence), so the refinement that turns it also holds it; ``start_from_prior``: the
-solve starts from the keys' joint rotations. End to end on the playground sample's first key
+solve starts from the keys' joint rotations; ``prior_from_evidence``: keys far from what the
+points show count for less. End to end on the playground sample's first key
 interval (real renders, truth.usda): the default track against the keys.
 """
 
@@ -39,7 +40,16 @@ def _arm():
     )
 
 
-def _solve(floor=0.0, start_from_prior=False, key_deg=10.0, predicted_deg=0.0, refine=0, hand=0.0):
+def _solve(
+    floor=0.0,
+    start_from_prior=False,
+    key_deg=10.0,
+    predicted_deg=0.0,
+    refine=0,
+    hand=0.0,
+    evidence=False,
+    fore_key_deg=0.0,
+):
     """Five forearm points seen exactly where the arm turned 20 degrees about Z puts them;
     the keys turn the upper arm by ``key_deg``, the prediction by ``predicted_deg``; the
     "hand" (a second child of the root) has no points, or with ``hand`` four points that no
@@ -54,6 +64,7 @@ def _solve(floor=0.0, start_from_prior=False, key_deg=10.0, predicted_deg=0.0, r
     plane = ImagePlane(400, 400, UPP)
     key = np.tile([0.0, 0, 0, 1], (4, 1))
     key[1] = rot.from_rotvec([0, 0, np.radians(key_deg)])
+    key[2] = rot.from_rotvec([0, 0, np.radians(fore_key_deg)])
     key[3] = rot.from_rotvec([0, 0, np.radians(15.0)])
     start = np.tile([0.0, 0, 0, 1], (4, 1))
     start[1] = rot.from_rotvec([0, 0, np.radians(predicted_deg)])
@@ -79,6 +90,7 @@ def _solve(floor=0.0, start_from_prior=False, key_deg=10.0, predicted_deg=0.0, r
         prior=KeyPrior(key, np.zeros(3), weight=1.0, translation_weight=0.0),
         prior_turn=TURN,
         misfit_floor=floor,
+        prior_from_evidence=evidence,
         start_from_prior=start_from_prior,
     )
 
@@ -136,6 +148,23 @@ def test_start_from_the_keys_keeps_the_key_where_nothing_turns():
     # The arm the points pull ends at the same fit either way (one minimum here).
     up = lambda f: np.degrees(rot.to_rotvec(f.rotations[1])[2])  # noqa: E731
     assert up(keys) == pytest.approx(up(pred), abs=0.05)
+
+
+def test_keys_far_from_what_the_points_show_count_for_less():
+    """The points put the forearm straight on the upper arm, its key turns it by -40 degrees
+    (the points fit tightly, a 2 px floor): the keys' expected error is raised to what the
+    points show, so the solve ends nearer the points. With the forearm's key near the points
+    (0 degrees) the expected error stays at its floor, and the solve is the same with or
+    without the evidence."""
+    fore = lambda f: np.degrees(rot.to_rotvec(f.rotations[2])[2])  # noqa: E731
+    _, fixed = _solve(floor=2.0, fore_key_deg=-40.0)
+    _, shown = _solve(floor=2.0, fore_key_deg=-40.0, evidence=True)
+    assert shown.prior_weights[2] < 0.5 * fixed.prior_weights[2]
+    assert abs(fore(shown)) < 0.5 * abs(fore(fixed))
+    _, near_fixed = _solve(floor=2.0)
+    _, near_shown = _solve(floor=2.0, evidence=True)
+    assert near_shown.prior_weights[2] == pytest.approx(near_fixed.prior_weights[2])
+    assert fore(near_shown) == pytest.approx(fore(near_fixed))
 
 
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_stages" / "playground"

@@ -249,6 +249,12 @@ def main(argv=None) -> int:
         "measured as their misfit without the prior",
     )
     p.add_argument(
+        "--fixed-key-error",
+        action="store_true",
+        help="the keys' expected error is --key-prior-turn in every frame (default: at least "
+        "that, and more where the frame's points as a whole put the body farther from the keys)",
+    )
+    p.add_argument(
         "--key-prior-floor",
         type=bounded_float(min=0.0, max=1000.0),
         default=TrackOptions.key_prior_floor,
@@ -339,6 +345,7 @@ def main(argv=None) -> int:
         key_prior_translation=a.key_prior_translation,
         key_prior_turn=None if a.fixed_key_prior else a.key_prior_turn,
         key_prior_floor=a.key_prior_floor,
+        key_prior_evidence=not a.fixed_key_error,
         solve_from_keys=a.from_keys,
         interval_sweeps=a.interval_sweeps,
         interval_turn=a.interval_turn,

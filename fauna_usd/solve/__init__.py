@@ -40,7 +40,7 @@ from ._options import ACCELERATIONS, ROBUST_MODES, KeyPrior, SolveOptions, Solve
 from ._robust import robust_weights
 from ._silhouette import Silhouette
 from ._world import fit_world_motion
-from .across_edges import AcrossEdgeOptions, solve_snakes
+from .across_edges import AcrossEdgeOptions, key_turn_from_evidence, solve_snakes
 
 __all__ = [
     "ACCELERATIONS",
@@ -51,6 +51,7 @@ __all__ = [
     "Silhouette",
     "SolveResult",
     "fit_world_motion",
+    "key_turn_from_evidence",
     "robust_weights",
     "solve_frame",
     "solve_snakes",

@@ -28,7 +28,7 @@ if TYPE_CHECKING:
     from ..prediction import Pins
     from ..projection import ImagePlane
 
-__all__ = ["AcrossEdgeOptions", "FrameSolve", "solve_snakes"]
+__all__ = ["AcrossEdgeOptions", "FrameSolve", "key_turn_from_evidence", "solve_snakes"]
 
 
 @dataclass(frozen=True)
@@ -96,6 +96,65 @@ class FrameSolve:
     misfit2: np.ndarray | None = None
 
 
+def key_turn_from_evidence(
+    hierarchy: Hierarchy,
+    pose: tuple,
+    key_rotations: np.ndarray,
+    pulled: np.ndarray,
+    misfit2: np.ndarray,
+    evidence: np.ndarray,
+) -> float:
+    """The key pose's squared turn error that a frame's evidence shows, radians squared.
+
+    For each segment its own points pull, its tip in ``pose`` (solved from
+    the points without the keys) is compared with its tip turned to the
+    key's local rotation under the same parent: the squared distance on the
+    plate, less what the points' own error explains (their mean squared
+    misfit over their count, ``misfit2 / evidence``), over the segment's
+    squared length, estimates the key's squared turn error there (an
+    empirical-Bayes estimate of the prior's variance). The mean over the
+    segments pools the frame's evidence, with the largest estimate left out
+    where there are three or more: one segment's points alone (a snake that
+    drifted off its edge) do not make the keys count for less everywhere.
+
+    Parameters
+    ----------
+    hierarchy : fauna_usd.kinematics.Hierarchy
+    pose : tuple (root_translation (3,), rotations (N, 4))
+        The pose solved without the prior, world units and quaternions (x, y, z, w).
+    key_rotations : ndarray, shape (N, 4)
+        The key-interpolated local rotations.
+    pulled : ndarray of bool, shape (N,)
+        Segments with points of their own that pull.
+    misfit2, evidence : ndarray, shape (N,)
+        Per segment its points' mean squared misfit (plate units squared) and
+        the sum of their weights.
+
+    Returns
+    -------
+    float
+        The pooled estimate (below 0 where the points' error explains more
+        than the distance); 0 with no pulled segment of non-zero length.
+    """
+    from .. import rotations as rot
+
+    h = hierarchy
+    own = np.asarray(pulled, bool) & (h.lengths > 1e-12)
+    if not np.any(own):
+        return 0.0
+    wr, wp = forward_kinematics(h, np.asarray(pose[1], float), np.asarray(pose[0], float))
+    bone = h.axes * h.lengths[:, None]
+    par = h.parents
+    parent_rot = np.where((par >= 0)[:, None, None], wr[np.maximum(par, 0)], np.eye(3))
+    key = rot.to_matrix(rot.normalize(np.asarray(key_rotations, float)))
+    tip = np.einsum("nab,nb->na", wr, bone)
+    key_tip = np.einsum("nab,nbc,nc->na", parent_rot, key, bone)
+    d2 = np.sum((tip - key_tip)[own, :2] ** 2, axis=1)
+    noise = np.asarray(misfit2, float)[own] / np.maximum(np.asarray(evidence, float)[own], 1e-300)
+    est = np.sort((d2 - noise) / h.lengths[own] ** 2)
+    return float(np.mean(est[:-1] if len(est) >= 3 else est))
+
+
 def solve_snakes(
     hierarchy: Hierarchy,
     pose: tuple,
@@ -113,6 +172,7 @@ def solve_snakes(
     prior: KeyPrior | None = None,
     prior_turn: float | None = None,
     misfit_floor: float = 0.0,
+    prior_from_evidence: bool = False,
     start_from_prior: bool = False,
     silhouette=None,
 ) -> FrameSolve:
@@ -182,6 +242,15 @@ def solve_snakes(
         point with an in-plane turn fits exactly) and points that slide
         along their contour together show none; the frame's points as a
         whole say how well this frame's contours fit any pose.
+    prior_from_evidence : bool
+        With ``prior_turn``: the key's expected turn error in this frame is
+        also at least what the first solve shows of it
+        (:func:`key_turn_from_evidence`): where the frame's points
+        together put the body far from the keys (a pose held long after
+        its only key, keys that are a poor guess), the keys count for less
+        in every segment with points of its own. ``prior_turn`` stays the
+        least expected error, and the error of segments that only other
+        segments' points (their chain) or the matte turn. Default False.
     start_from_prior : bool
         With ``prior``: the solve starts from the prior's joint rotations
         below the root (the root's rotation and translation from ``pose``)
@@ -279,7 +348,13 @@ def solve_snakes(
         pooled = float(np.sum(w_eff * miss**2)) / max(float(np.sum(w_eff)), 1e-300)
         floor2 = max((float(misfit_floor) * plane.units_per_pixel) ** 2, pooled)
         var = np.where(n_s > 0, np.maximum(var, floor2), 0.0)
-        key_err2 = (np.maximum(h.lengths, 1e-12) * float(prior_turn)) ** 2
+        turn2 = float(prior_turn) ** 2
+        if prior_from_evidence:  # where the segment's own points show the keys' error
+            own = np.zeros(len(h), bool)
+            own[segs[body & (w_eff > 0)]] = True
+            shown = key_turn_from_evidence(h, (t, r), prior.rotations, own, var, n_s)
+            turn2 = np.where(own, max(turn2, shown), turn2)
+        key_err2 = np.maximum(h.lengths, 1e-12) ** 2 * turn2
         nv = n_s * var
         if silhouette is not None:  # what only the matte shows, weighed by its expected error
             m_s = silhouette.samples_per_segment * silhouette.sw**2
