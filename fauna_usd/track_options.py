@@ -126,8 +126,9 @@ class TrackOptions:
         disagree with each other do not. Chosen on one CMU take (01_01:
         fixed tip weights 1, 3, 10, 30, 100 and turns 0.1, 0.25 measured)
         and the figure test shot, checked on the others
-        (``benchmarks/mocap_accuracy.py``). None: ``key_prior`` is a fixed
-        tip weight.
+        (``benchmarks/mocap_accuracy.py``). With ``key_prior_evidence``
+        (default) the least expected error: a frame's evidence can raise
+        it. None: ``key_prior`` is a fixed tip weight.
     key_prior_floor : float
         With ``key_prior_turn``: the smallest misfit the points' expected
         error is measured as, pixels (default 0). The misfit is also never
@@ -143,9 +144,12 @@ class TrackOptions:
         solve without the keys puts each segment's tip from its key, less
         what its points' own misfit explains), so the keys count for less
         where the evidence as a whole puts the body far from them: a pose
-        held long after its only key, keys that are a poor guess. Default
-        True: measured better on position on all six of
-        ``benchmarks/mocap_accuracy.py``'s shots (BENCHMARKS.md); False
+        held long after its only key, keys that are a poor guess; for the
+        segments with points of their own (the others keep
+        ``key_prior_turn``). Default True: on the six shots of
+        ``benchmarks/mocap_accuracy.py`` the mean track/keys ratio is 0.68
+        against 0.71 on position and 0.94 against 0.95 on angle, better or
+        within 0.1 mm on each (``docs/design_notes/solve.md``); False
         (``track --fixed-key-error``): ``key_prior_turn`` in every frame.
     solve_from_keys : bool
         With the key prior: each frame's solve starts from the keys' joint

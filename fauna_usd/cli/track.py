@@ -32,9 +32,11 @@ solved once in each pass). --solve-tolerance: each frame's solve stops when no a
 this many pixels in a pass (default 0.01). Every tracked segment is also
 pulled toward its key pose by a virtual contour point at its tip, weighed
 against its snake's points by their expected errors (the keys'
---key-prior-turn radians, the points' measured misfit, at least the
-frame's pooled misfit and --key-prior-floor pixels), so it follows the keys
-where its snake says little; its twist follows the keys; --key-prior 0 gives the paper's solve.
+--key-prior-turn radians, raised to what the frame's points as a whole show
+of the keys' error unless --fixed-key-error; the points' measured misfit,
+at least the frame's pooled misfit and --key-prior-floor pixels), so it
+follows the keys where its snake says little and not where the frame shows
+them far off; its twist follows the keys; --key-prior 0 gives the paper's solve.
 Each frame's solve starts from the prediction; --from-keys starts it from
 the keys' joint rotations (the root from the prediction). --refine N adds, after each frame's closed-form
 passes, up to N Levenberg-Marquardt steps over all its segments at once
@@ -244,7 +246,8 @@ def main(argv=None) -> int:
         type=positive_float(max=3.2),
         default=0.25,
         metavar="RAD",
-        help="expected error of the key poses, radians (default 0.25): the keys and "
+        help="expected error of the key poses, radians (default 0.25; at least this, more "
+        "where the frame's points show more, unless --fixed-key-error): the keys and "
         "each segment's points are weighed by their expected errors, the points' "
         "measured as their misfit without the prior",
     )
