@@ -12,7 +12,9 @@ key prior weighed by what the whole interval shows (:meth:`IntervalSolve._reweig
 
 * the keys' expected error at a segment's tip is ``(L key_turn)^2 4ab/N^2`` at
   ``a`` frames after the first key and ``b`` before the second (``N = a + b``;
-  a Brownian bridge: 0 at the keys, ``(L key_turn)^2`` half way);
+  a Brownian bridge: 0 at the keys, ``(L key_turn)^2`` half way; ``key_turn``
+  squared is the one the frame's forward solve used, which its evidence may
+  have raised, :attr:`fauna_usd.solve.FrameSolve.key_turn2`);
 * the points' is ``s^2 + rate a``: their own misfit plus the forward contours'
   drift, a random walk from the first key whose rate is measured next to the
   second key (the squared distance of that frame's pulling points from their
@@ -101,6 +103,7 @@ class PendingFrame:
     pose: tuple = field(default=None)
     evidence: np.ndarray | None = None
     misfit2: np.ndarray | None = None
+    key_turn2: np.ndarray | None = None
     translation_gain: float = 1.0
     user: frozenset = frozenset()
 
@@ -232,7 +235,8 @@ class IntervalSolve:
                 continue
             a, b = it.frame - start.frame, end.frame - it.frame
             bridge = 4.0 * a * b / float(n * n)
-            key_err2 = (self.lengths * self.key_turn) ** 2 * bridge
+            turn2 = self.key_turn**2 if it.key_turn2 is None else it.key_turn2
+            key_err2 = self.lengths**2 * turn2 * bridge
             it.tip_weights = self.key_prior * it.evidence * (it.misfit2 + rate * a) / key_err2
             it.translation_gain = 1.0 / bridge
         return True
@@ -346,6 +350,7 @@ class IntervalMixin:
                 held=held,
                 evidence=None if fit is None else fit.evidence,
                 misfit2=None if fit is None else fit.misfit2,
+                key_turn2=None if fit is None else fit.key_turn2,
                 user=frozenset(user),
             )
         )

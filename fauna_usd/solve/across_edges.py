@@ -85,6 +85,10 @@ class FrameSolve:
         With ``prior_turn``: per segment, its points' mean squared misfit
         in that solve (``s^2``, at least the frame's pooled misfit and
         ``misfit_floor`` squared), plate units squared; else None.
+    key_turn2 : ndarray, shape (N,), or None
+        With ``prior_turn``: per segment, the key's expected squared turn
+        error the weights used, radians squared (``prior_turn`` squared, or
+        more with ``prior_from_evidence``); else None.
     """
 
     root_translation: np.ndarray
@@ -94,6 +98,7 @@ class FrameSolve:
     prior_weights: np.ndarray | None = None
     evidence: np.ndarray | None = None
     misfit2: np.ndarray | None = None
+    key_turn2: np.ndarray | None = None
 
 
 def key_turn_from_evidence(
@@ -323,7 +328,7 @@ def solve_snakes(
     goal = targets
     extra = {} if prior is None else {"prior": prior}
     sil = {} if silhouette is None else {"silhouette": silhouette}
-    n_s = var = None
+    n_s = var = turn2 = None
     if prior is not None and prior_turn is not None and np.any(body):
         # The misfit is the passes' (the refinement, if any, is for the solve with the prior).
         first_options = solve_options
@@ -405,4 +410,6 @@ def solve_snakes(
         world = WorldMotion(np.asarray(res.world_translation), float(res.world_rotation))
     used = extra.get("prior")
     weights_used = None if used is None else np.broadcast_to(np.asarray(used.weight, float), (len(h),)).copy()
-    return FrameSolve(t, r, residual_px, world, weights_used, n_s, var)
+    if turn2 is not None:
+        turn2 = np.broadcast_to(np.asarray(turn2, float), (len(h),)).copy()
+    return FrameSolve(t, r, residual_px, world, weights_used, n_s, var, turn2)
