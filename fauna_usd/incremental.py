@@ -33,7 +33,7 @@ if TYPE_CHECKING:
 __all__ = ["Plan", "input_record", "plan"]
 
 #: Version of the record's layout; a record of another version means a full run.
-VERSION = 2  # 2: the mattes' part
+VERSION = 3  # 2: the mattes' part; 3: the key prior's growth beyond the keys
 
 
 def _feed(h, obj) -> None:
@@ -160,8 +160,15 @@ def input_record(inputs: TrackInputs, frames: range, plane: ImagePlane) -> dict:
     parts = {}
     if inputs.model is not None:
         keys = KeyPoses(inputs.model.hierarchy, inputs.rotation_keys, inputs.translation_keys)
+        # A frame's key prior also depends on how far it is beyond the keys (KeyPoses.beyond_scales).
         parts["key poses"] = [
-            _digest(*keys.pose(f), keys.rotation_keyed_at(f), keys.translation_keyed_at(f)) for f in frames
+            _digest(
+                *keys.pose(f),
+                *keys.beyond_scales(f, inputs.fps),
+                keys.rotation_keyed_at(f),
+                keys.translation_keyed_at(f),
+            )
+            for f in frames
         ]
     for s in inputs.snakes:
         parts.update(_snake_parts(s, frames))

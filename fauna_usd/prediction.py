@@ -62,6 +62,38 @@ class KeyPoses:
         t, r = interpolate_pose(h, self.rotation_keys, self.translation_keys, [f])
         return t[0] - h.rest_offsets[0], r[0]
 
+    def beyond_scales(self, f: int, fps: float) -> tuple[np.ndarray, float]:
+        """How much larger the keys' expected error is at frame ``f`` beyond the keys.
+
+        Before the first key and after the last, key interpolation holds a
+        key's pose: its error grows with the time from that key like a random
+        walk, a variance ``4 a`` for ``a`` seconds away, the growth of a
+        Brownian bridge between keys one second apart, whose middle (half a
+        second from both) is where the expected error is the one given
+        (``TrackOptions.key_prior_turn``). Between the keys, and up to a
+        quarter of a second beyond them, the factor is 1.
+
+        Parameters
+        ----------
+        f : int
+            The frame.
+        fps : float
+            Frames per second of the shot (the stage's time codes per second).
+
+        Returns
+        -------
+        rotations : ndarray, shape (N,)
+            Per segment, from that segment's own rotation keys (1 without keys).
+        translation : float
+            From the root translation's keys (1 without keys).
+        """
+        rate = max(float(fps), 1e-9)
+        g = np.ones(len(self.hierarchy))
+        for i, (kt, _) in self.rotation_keys.items():
+            g[i] = _beyond(np.asarray(kt), f, rate)
+        gt = 1.0 if self.translation_keys is None else _beyond(np.asarray(self.translation_keys[0]), f, rate)
+        return g, gt
+
     def rotation_keyed_at(self, f: int) -> list:
         """Indices of the segments with a rotation key at frame ``f``."""
         return [i for i, (kt, _) in self.rotation_keys.items() if np.any(np.asarray(kt) == f)]
@@ -85,6 +117,14 @@ class KeyPoses:
         key_t, key_r = self.pose(f)
         idx = np.array(sorted(idx), dtype=int)
         return Pins(idx, key_r[idx], key_t if t_keyed else None)
+
+
+def _beyond(key_frames: np.ndarray, f: int, fps: float) -> float:
+    """:meth:`KeyPoses.beyond_scales` for one set of key frames."""
+    if len(key_frames) == 0:
+        return 1.0
+    a = max(float(key_frames.min()) - f, f - float(key_frames.max()), 0.0) / fps
+    return max(1.0, 4.0 * a)
 
 
 class TrackKeyPoses(KeyPoses):

@@ -126,9 +126,10 @@ class TrackOptions:
         disagree with each other do not. Chosen on one CMU take (01_01:
         fixed tip weights 1, 3, 10, 30, 100 and turns 0.1, 0.25 measured)
         and the figure test shot, checked on the others
-        (``benchmarks/mocap_accuracy.py``). With ``key_prior_evidence``
-        (default) the least expected error: a frame's evidence can raise
-        it. None: ``key_prior`` is a fixed tip weight.
+        (``benchmarks/mocap_accuracy.py``). Between the keys; beyond them
+        it grows (``key_prior_beyond``), and with ``key_prior_evidence`` a
+        frame's evidence can raise it. None: ``key_prior`` is a fixed tip
+        weight.
     key_prior_floor : float
         With ``key_prior_turn``: the smallest misfit the points' expected
         error is measured as, pixels (default 0). The misfit is also never
@@ -146,10 +147,20 @@ class TrackOptions:
         where the evidence as a whole puts the body far from them: a pose
         held long after its only key, keys that are a poor guess; for the
         segments with points of their own (the others keep
-        ``key_prior_turn``). Default True: on the six shots of
-        ``benchmarks/mocap_accuracy.py`` the mean track/keys ratio is 0.68
-        against 0.71 on position and 0.94 against 0.95 on angle, better or
-        within 0.1 mm on each (``docs/design_notes/solve.md``); False
+        ``key_prior_turn``). Default False (``track --key-error-from-evidence``
+        turns it on): on the six shots of ``benchmarks/mocap_accuracy.py``
+        the mean track/keys ratio is 0.68 against 0.71 on position, but on
+        three motions none of those shots uses it is worse on all three
+        (``docs/design_notes/solve.md``).
+    key_prior_beyond : bool
+        With ``key_prior_turn``: before the first key and after the last, where
+        the keys hold a pose, their expected error grows with the time from
+        that key (:meth:`fauna_usd.prediction.KeyPoses.beyond_scales`: the
+        variance ``4 a`` times ``key_prior_turn`` squared, ``a`` seconds
+        away, from a quarter of a second on), so a shot keyed once follows
+        its snakes rather than the held pose. Default True (the dancer sample,
+        keyed at its first frame only: 71.1 -> 61.7 mm; the other five shots
+        of ``benchmarks/mocap_accuracy.py`` within 0.6 mm); False
         (``track --fixed-key-error``): ``key_prior_turn`` in every frame.
     solve_from_keys : bool
         With the key prior: each frame's solve starts from the keys' joint
@@ -252,7 +263,8 @@ class TrackOptions:
     key_prior_translation: float = 1.0
     key_prior_turn: float | None = 0.25
     key_prior_floor: float = 0.0
-    key_prior_evidence: bool = True
+    key_prior_evidence: bool = False
+    key_prior_beyond: bool = True
     solve_from_keys: bool = False
     interval_sweeps: int = 0
     interval_turn: float | None = None
@@ -282,6 +294,7 @@ class TrackOptions:
         "keyPriorTurn": "key_prior_turn",
         "keyPriorFloor": "key_prior_floor",
         "keyPriorEvidence": "key_prior_evidence",
+        "keyPriorBeyond": "key_prior_beyond",
         "solveFromKeys": "solve_from_keys",
         "solveRefine": "solve_refine",
         "window": "window",
@@ -308,6 +321,8 @@ class TrackOptions:
             values["interval_sweeps"] = 0  # recorded before the interval solve: one way
         if "intervalTurn" not in record:
             values["interval_turn"] = None
+        if "keyPriorBeyond" not in record:
+            values["key_prior_beyond"] = False  # recorded before: key_prior_turn beyond the keys too
         if "keyPriorEvidence" not in record:
             values["key_prior_evidence"] = False  # recorded before: key_prior_turn alone
         if "keyPriorFloor" not in record:

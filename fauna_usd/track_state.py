@@ -475,7 +475,13 @@ class TrackState(PointsMixin, IntervalMixin):
         if o.key_prior <= 0:
             return None
         key_t, key_r = self.keys.pose(f)
-        return KeyPrior(key_r, key_t, weight=o.key_prior, translation_weight=o.key_prior_translation)
+        weight, translation_weight = o.key_prior, o.key_prior_translation
+        if o.key_prior_beyond and o.key_prior_turn is not None:
+            g, gt = self.keys.beyond_scales(f, self.inputs.fps)
+            if np.any(g != 1.0):
+                weight = weight / g
+            translation_weight = translation_weight / gt
+        return KeyPrior(key_r, key_t, weight=weight, translation_weight=translation_weight)
 
     def _reference(self, snake: TrackSnake, f: int, prepared):
         """The snake's reference shape for frame ``f`` (latest reference frame <= f)."""

@@ -279,3 +279,32 @@ def test_key_error_from_evidence_leaves_out_the_largest_of_three_or_more():
     assert key_turn_from_evidence(h, (np.zeros(3), pose), keys, two, *quiet) == pytest.approx(
         np.mean(each[[1, 3]])
     )
+
+
+# --- the keys' expected error beyond the first and last keys (KeyPoses.beyond_scales) -------
+def test_key_error_grows_beyond_the_keys_as_a_random_walk():
+    from fauna_usd.prediction import KeyPoses
+
+    h = _chain()
+    q = np.tile([0.0, 0, 0, 1], (2, 1))
+    keys = KeyPoses(h, {1: (np.array([11, 41]), q)}, (np.array([11]), np.zeros((1, 3))))
+    # Between the keys and up to a quarter of a second beyond them: unchanged.
+    for f in (11, 26, 41, 48):
+        g, gt = keys.beyond_scales(f, 30.0)
+        assert g[1] == 1.0
+    # Two seconds after the last key: variance 4 a = 8 times; the unkeyed root segment: 1.
+    g, gt = keys.beyond_scales(101, 30.0)
+    assert g == pytest.approx([1.0, 8.0])
+    assert gt == pytest.approx(4 * 90 / 30)  # the root translation's only key is at 11
+    assert keys.beyond_scales(1, 30.0)[0][1] == pytest.approx(4 * 10 / 30)  # before the first
+    assert keys.beyond_scales(101, 60.0)[0][1] == pytest.approx(4.0)  # the same frames at 60 fps
+
+
+def test_tracks_recorded_before_the_growth_resume_without_it():
+    from fauna_usd.track_options import TrackOptions
+
+    old = TrackOptions().record()
+    del old["keyPriorBeyond"], old["keyPriorEvidence"]
+    resumed = TrackOptions().with_record(old)
+    assert resumed.key_prior_beyond is False and resumed.key_prior_evidence is False
+    assert TrackOptions().key_prior_beyond is True and TrackOptions().key_prior_evidence is False

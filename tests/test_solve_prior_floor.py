@@ -185,9 +185,9 @@ def test_playground_first_interval_no_worse_than_the_keys(tmp_path):
     points that fit tightly while they drift, and they alone weighed the spine against its
     keys. Measured: default 130.8 mm / 24.0 deg, the keys 159.0 / 24.2; before the pooled
     misfit (main at f838e8f) 156.0 / 34.6, with a fixed 2 px floor instead 128.1 / 27.2.
-    2026-12-22, evening (the flow along the snakes, the keys' error from the evidence):
-    105.4 / 23.9; with ``--fixed-key-error`` 106.0 / 23.9; the evidence raised for every
-    segment, also those only their chain turns, 108.6 / 24.8 (fails here)."""
+    2026-12-22, evening (the flow along the snakes): 106.0 / 23.9; with
+    ``--key-error-from-evidence`` 105.4 / 23.9, and with the evidence raising every segment's,
+    also those only their chain turns, 108.6 / 24.8 (which fails here)."""
     new, keys = _first_interval(tmp_path, "new")
     print(f"\nplayground 1-22: default {new}, keys {keys}")
     assert new["angle_deg"] < 1.02 * keys["angle_deg"]

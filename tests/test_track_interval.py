@@ -271,8 +271,8 @@ def _line(label, t, t1):
 def test_interval_track_holds_the_keys_and_stays_near_the_one_way_track(tmp_path):
     """A generated motion (tests/test_key_prior.py), 61 frames, a key every 20. Here the interval
     solve is slightly worse than the one-way track (docs/design_notes/track.md: 137.8 mm /
-    22.9 deg against 133.8 / 22.6; 2026-12-22 evening, with the keys' error from the evidence
-    in both, 125.0 / 20.88 against 120.6 / 20.43); the test holds it within 5 % and checks the
+    22.9 deg against 133.8 / 22.6; with ``--key-error-from-evidence`` in both, 2026-12-22
+    evening, 125.0 / 20.88 against 120.6 / 20.43); the test holds it within 5 % and checks the
     key frames."""
     from test_key_prior import _write_bvh
 

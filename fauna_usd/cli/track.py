@@ -32,11 +32,11 @@ solved once in each pass). --solve-tolerance: each frame's solve stops when no a
 this many pixels in a pass (default 0.01). Every tracked segment is also
 pulled toward its key pose by a virtual contour point at its tip, weighed
 against its snake's points by their expected errors (the keys'
---key-prior-turn radians, raised to what the frame's points as a whole show
-of the keys' error unless --fixed-key-error; the points' measured misfit,
-at least the frame's pooled misfit and --key-prior-floor pixels), so it
-follows the keys where its snake says little and not where the frame shows
-them far off; its twist follows the keys; --key-prior 0 gives the paper's solve.
+--key-prior-turn radians between the keys, growing beyond the first and
+last keys unless --fixed-key-error, raised to what the frame's points show
+with --key-error-from-evidence; the points' measured misfit, at least the
+frame's pooled misfit and --key-prior-floor pixels), so it follows the keys
+where its snake says little; its twist follows the keys; --key-prior 0 gives the paper's solve.
 Each frame's solve starts from the prediction; --from-keys starts it from
 the keys' joint rotations (the root from the prediction). --refine N adds, after each frame's closed-form
 passes, up to N Levenberg-Marquardt steps over all its segments at once
@@ -246,16 +246,24 @@ def main(argv=None) -> int:
         type=positive_float(max=3.2),
         default=0.25,
         metavar="RAD",
-        help="expected error of the key poses, radians (default 0.25; at least this, more "
-        "where the frame's points show more, unless --fixed-key-error): the keys and "
+        help="expected error of the key poses between the keys, radians (default 0.25; more "
+        "beyond them unless --fixed-key-error): the keys and "
         "each segment's points are weighed by their expected errors, the points' "
         "measured as their misfit without the prior",
     )
     p.add_argument(
         "--fixed-key-error",
         action="store_true",
-        help="the keys' expected error is --key-prior-turn in every frame (default: at least "
-        "that, and more where the frame's points as a whole put the body farther from the keys)",
+        help="the keys' expected error is --key-prior-turn in every frame (default: it grows "
+        "beyond the first and last keys, where they hold a pose, as a random walk: variance "
+        "4a times its square, a seconds away, from a quarter of a second on)",
+    )
+    p.add_argument(
+        "--key-error-from-evidence",
+        action="store_true",
+        help="the keys' expected error is also at least what the frame's points as a whole "
+        "show of it (a solve without the keys against them; not the default: better on the "
+        "benchmark's samples, worse on motions keyed every second)",
     )
     p.add_argument(
         "--key-prior-floor",
@@ -348,7 +356,8 @@ def main(argv=None) -> int:
         key_prior_translation=a.key_prior_translation,
         key_prior_turn=None if a.fixed_key_prior else a.key_prior_turn,
         key_prior_floor=a.key_prior_floor,
-        key_prior_evidence=not a.fixed_key_error,
+        key_prior_evidence=a.key_error_from_evidence,
+        key_prior_beyond=not a.fixed_key_error,
         solve_from_keys=a.from_keys,
         interval_sweeps=a.interval_sweeps,
         interval_turn=a.interval_turn,

@@ -354,12 +354,13 @@ def solve_snakes(
         floor2 = max((float(misfit_floor) * plane.units_per_pixel) ** 2, pooled)
         var = np.where(n_s > 0, np.maximum(var, floor2), 0.0)
         turn2 = float(prior_turn) ** 2
+        key_err2 = (np.maximum(h.lengths, 1e-12) * float(prior_turn)) ** 2
         if prior_from_evidence:  # where the segment's own points show the keys' error
             own = np.zeros(len(h), bool)
             own[segs[body & (w_eff > 0)]] = True
             shown = key_turn_from_evidence(h, (t, r), prior.rotations, own, var, n_s)
             turn2 = np.where(own, max(turn2, shown), turn2)
-        key_err2 = np.maximum(h.lengths, 1e-12) ** 2 * turn2
+            key_err2 = np.maximum(h.lengths, 1e-12) ** 2 * turn2
         nv = n_s * var
         if silhouette is not None:  # what only the matte shows, weighed by its expected error
             m_s = silhouette.samples_per_segment * silhouette.sw**2

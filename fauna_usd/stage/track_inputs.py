@@ -106,6 +106,8 @@ class TrackInputs:
         ``fauna:matte``, :mod:`fauna_usd.stage.mattes_io`); empty without mattes.
     plate_size : (int, int)
         Width and height of the plate, pixels (what a matte must measure).
+    fps : float
+        Time codes per second of the stage (the key prior's growth beyond the keys).
     """
 
     snakes: list[TrackSnake]
@@ -117,6 +119,7 @@ class TrackInputs:
     solve_options: SolveOptions | None = None
     mattes: dict = field(default_factory=dict)
     plate_size: tuple = (0, 0)
+    fps: float = 24.0
 
     def matte(self, f: int) -> np.ndarray | None:
         """The matte of frame ``f``, float32 ``(H, W)`` 0..1, or None (PlateError naming a bad file)."""
@@ -163,6 +166,7 @@ def read_track_inputs(shot, *, model: bool = True) -> TrackInputs:
         plate_depth=float(plate.GetAttribute("fauna:depth").Get()),
         mattes=matte_paths(shot),
         plate_size=(shot.plane.width, shot.plane.height),
+        fps=shot.fps,
     )
     if model:
         inputs.model = shot.model
