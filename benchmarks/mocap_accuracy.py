@@ -4,7 +4,7 @@
 Usage::
 
     python benchmarks/mocap_accuracy.py [--data DIR] [--work DIR] [--takes 01_01,05_02]
-                                        [--no-samples] [--track-args "--fast-one-way"]
+                                        [--motion FILE ...] [--no-samples] [--track-args "--one-way"]
 
 For each CMU take (``01_01.bvh``, ``05_02.amc`` with ``05.asf``, ``131_01.bvh`` under
 ``--data``, default ``/work/shared/data/mocap/cmu``): ``fauna-usd synth`` renders 150 frames
@@ -19,6 +19,13 @@ second (wall clock of the whole ``track`` verb, noisy on a shared machine).
 Also printed per take: ``depth``, the keys' mean error of the root's depth (world Z, mm).
 The orthographic plate does not show depth, so the track keeps the keys' root depth and
 this is a floor under its 3D position error (see the report of issue 15).
+
+``--motion FILE`` (repeatable) adds motions the benchmark's takes are not, to check that a
+change generalises (``../shared/data/mocap``'s ``parser-tests/test_mocapbank.bvh``,
+``parser-tests/test_freebvh.bvh``, ``deepmimic/motions/humanoid3d_dance_a.txt`` were the
+held-out check of the key prior's variants, ``docs/design_notes/solve.md``): each is rendered
+at its own frame rate (every frame), 150 frames or to its end, a key every 30 frames, auto
+snakes, and measured the same way.
 
 Then the same for the three ``sample_stages`` (:data:`samples_accuracy.SAMPLES`, tracked in
 copies the same way; ``benchmarks/samples_accuracy.py`` has the other variants) unless
@@ -84,6 +91,31 @@ def synth_take(take: str, data: Path, out: Path) -> Path:
     return out
 
 
+def synth_motion(motion: Path, out: Path) -> Path:
+    """A ``--motion`` file's synthetic shot in ``out`` (made once): every frame of the motion,
+    at most 150, a key every 30 frames, auto snakes."""
+    if (out / "shot.usda").exists() and (out / "truth.usda").exists():
+        return out
+    from fauna_usd.mocap import load_motion
+
+    count = min(150, load_motion(motion).n_frames)
+    _fauna(
+        "synth",
+        "--motion",
+        motion,
+        "--count",
+        count,
+        "--keys-every",
+        "30",
+        "--snakes",
+        "auto",
+        "--out",
+        out,
+        "--force",
+    )
+    return out
+
+
 def root_depth_error_mm(shot_dir: Path) -> float:
     """Mean |root Z error| of key interpolation against the truth, mm (unobservable depth)."""
     import numpy as np
@@ -142,7 +174,14 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--data", type=Path, default=Path("/work/shared/data/mocap/cmu"))
     p.add_argument("--work", type=Path, help="keep the shots here (default: a temporary folder)")
-    p.add_argument("--takes", default=",".join(TAKES), help="comma-separated takes")
+    p.add_argument("--takes", default=",".join(TAKES), help="comma-separated takes ('' for none)")
+    p.add_argument(
+        "--motion",
+        type=Path,
+        action="append",
+        default=[],
+        help="one more motion file (repeatable): every frame, at most 150, a key every 30",
+    )
     p.add_argument("--no-samples", action="store_true", help="skip the sample_stages")
     p.add_argument("--only-samples", action="store_true", help="skip the CMU takes")
     p.add_argument("--track-args", default="", help="extra arguments of fauna-usd track")
@@ -161,10 +200,17 @@ def main(argv=None) -> int:
             if not a.data.is_dir():
                 print(f"no motion capture at {a.data}: takes skipped")
             else:
-                for take in a.takes.split(","):
+                for take in filter(None, a.takes.split(",")):
                     shot = synth_take(take, a.data, work / f"synth_{take}")
                     results[take] = measure(take, shot, work, track_args)
                     print(_line(take, results[take]), flush=True)
+        for motion in a.motion:
+            if not motion.is_file():
+                raise SystemExit(f"--motion {motion}: no such file")
+            name = motion.stem
+            shot = synth_motion(motion, work / f"synth_{name}")
+            results[name] = measure(name, shot, work, track_args)
+            print(_line(name, results[name]), flush=True)
         if not a.no_samples:
             from samples_accuracy import SAMPLES
 
