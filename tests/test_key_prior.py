@@ -308,3 +308,36 @@ def test_tracks_recorded_before_the_growth_resume_without_it():
     resumed = TrackOptions().with_record(old)
     assert resumed.key_prior_beyond is False and resumed.key_prior_evidence is False
     assert TrackOptions().key_prior_beyond is True and TrackOptions().key_prior_evidence is False
+
+
+def test_the_track_weakens_a_held_key_pose_with_the_time_since_it(tmp_path):
+    """The dancer sample is keyed at frame 1 only (30 fps): the track's key prior is the plain
+    weight within a quarter of a second of that key, and three seconds later a twelfth of it
+    (variance 4 a); with ``key_prior_beyond`` off, the plain weight everywhere."""
+    import shutil
+    from pathlib import Path
+
+    from fauna_usd.stage.shot import Shot
+    from fauna_usd.stage.track_inputs import read_track_inputs
+    from fauna_usd.track_options import TrackOptions, TrackSummary
+    from fauna_usd.track_state import TrackState
+
+    shot_dir = tmp_path / "dancer"
+    shutil.copytree(Path(__file__).resolve().parents[1] / "sample_stages" / "dancer", shot_dir)
+    shot = Shot.open(shot_dir)
+    inputs = read_track_inputs(shot)
+    assert inputs.fps == 30.0
+
+    def prior(beyond, f):
+        options = TrackOptions(occlusion="none", key_prior_beyond=beyond)
+        return TrackState(inputs, shot, options, None, TrackSummary())._prior(f)
+
+    keyed = np.array(sorted(inputs.rotation_keys))
+    assert len(keyed) > 0
+    near, far = prior(True, 8), prior(True, 91)
+    assert np.all(np.asarray(near.weight) == 1.0) and near.translation_weight == 1.0
+    assert np.asarray(far.weight)[keyed] == pytest.approx(1.0 / 12.0)
+    if inputs.translation_keys is not None:
+        assert far.translation_weight == pytest.approx(1.0 / 12.0)
+    off = prior(False, 91)
+    assert np.all(np.asarray(off.weight) == 1.0) and off.translation_weight == 1.0

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .. import rotations as rot
 from ..contours.carry import anchor_world
 from ..contours.params import polyline_normals
 from ..kinematics import forward_kinematics
@@ -141,8 +142,6 @@ def key_turn_from_evidence(
         The pooled estimate (below 0 where the points' error explains more
         than the distance); 0 with no pulled segment of non-zero length.
     """
-    from .. import rotations as rot
-
     h = hierarchy
     own = np.asarray(pulled, bool) & (h.lengths > 1e-12)
     if not np.any(own):
